@@ -1,0 +1,81 @@
+"""The marl_spec exception hierarchy: one class per kind of failure a user can act on."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+__all__ = [
+    "MarlSpecError",
+    "SpecError",
+    "SpecSyntaxError",
+    "UnknownPredicateError",
+    "PredicateArgumentError",
+    "GameCapabilityError",
+    "EstimationError",
+    "StateBudgetExceeded",
+    "SolverError",
+    "DependencyNotInstalled",
+]
+
+
+class MarlSpecError(Exception):
+    """Base class of every error raised by marl_spec."""
+
+
+class SpecError(MarlSpecError, ValueError):
+    """An ill-formed specification or an ill-used predicate."""
+
+
+class SpecSyntaxError(SpecError):
+    """The spec text does not parse: carries the line, column, offending token and what was expected."""
+
+    def __init__(self, text: str, line: int, column: int, token: str, expected: str) -> None:
+        self.text = text
+        self.line = line
+        self.column = column
+        self.token = token
+        self.expected = expected
+        src_line = text.splitlines()[line - 1] if text.splitlines() else ""
+        caret = " " * (column - 1) + "^"
+        shown = repr(token) if token else "end of input"
+        super().__init__(
+            f"line {line}, column {column}: expected {expected}, found {shown}\n  {src_line}\n  {caret}"
+        )
+
+
+class UnknownPredicateError(SpecError):
+    """A predicate name is not in the game's registry; lists the names that are."""
+
+    def __init__(self, name: str, known: Iterable[str], line: int | None = None, column: int | None = None) -> None:
+        self.name = name
+        self.known = sorted(known)
+        self.line = line
+        self.column = column
+        where = f"line {line}, column {column}: " if line is not None else ""
+        super().__init__(
+            f"{where}unknown predicate {name!r}; known predicates: {', '.join(self.known) or '(none)'}"
+        )
+
+
+class PredicateArgumentError(SpecError):
+    """A predicate got the wrong number or kind of arguments (e.g. an unknown agent)."""
+
+
+class GameCapabilityError(MarlSpecError, TypeError):
+    """The game lacks a capability the algorithm needs (the message names it)."""
+
+
+class EstimationError(MarlSpecError):
+    """The estimated model cannot answer a query (e.g. a reachable state has no samples)."""
+
+
+class StateBudgetExceeded(EstimationError):
+    """BFS-ESTIMATE discovered more states than its ``max_states`` bound allows."""
+
+
+class SolverError(MarlSpecError):
+    """A linear program or equilibrium solver failed (carries the solver's status)."""
+
+
+class DependencyNotInstalled(MarlSpecError, ImportError):
+    """An optional dependency is missing; the message gives the pip command."""

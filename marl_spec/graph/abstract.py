@@ -1,0 +1,254 @@
+"""Abstract graphs of SPECTRL specifications (Def. 5.1 / Def. 6.1, construction of §5.2.2).
+
+𝒢_φ = (U, E, u₀, F, β, 𝒵_safe) is a DAG whose vertices are subgoal regions β(u) and
+whose edges carry the safe trajectories 𝒵_safe^e; the terminal safe trajectories 𝒵_term^f
+of each final vertex are kept beside them, as Def. 6.1 folds them into 𝒵_safe.
+Every safe set has the form 𝒵_b or 𝒵_{b₁} ∘ 𝒵_{b₂} (Lemma 5.11), represented by
+``SafeSet``. ζ ⊨ φ ⇔ ζ ⊨ (𝒢_φ, 𝒵_term) (Lemma 5.5) and |U| ≤ |φ| + 1 (Thm. 5.6).
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+
+import networkx as nx
+
+from ..errors import SpecError
+from ..spec.ast import Achieve, Choice, Ensuring, Sequencing, Spec
+from ..spec.predicates import TRUE, Predicate, conj
+from ..types import EnvState
+
+__all__ = ["SafeSet", "AbstractGraph", "abstract_graph"]
+
+
+@dataclass(frozen=True)
+class SafeSet:
+    """𝒵_b (``second is None``) or the concatenation 𝒵_{b₁} ∘ 𝒵_{b₂}.
+
+    𝒵_b = {ζ | ∀k. s_k ⊨ b};  𝒵₁ ∘ 𝒵₂ = {ζ | ∃ i < t. ζ₀:ᵢ ∈ 𝒵₁ ∧ ζᵢ₊₁:t ∈ 𝒵₂}.
+    """
+
+    first: Predicate
+    second: Predicate | None = None
+
+    @property
+    def is_concatenation(self) -> bool:
+        return self.second is not None
+
+    def first_part(self) -> Predicate:
+        """First(𝒵'): b for 𝒵_b, b₁ for 𝒵_{b₁} ∘ 𝒵_{b₂} (§6.4.2)."""
+        return self.first
+
+    def intersect(self, safe: Predicate) -> SafeSet:
+        """𝒵' ∩ 𝒵_b: 𝒵_{b'∧b}, or 𝒵_{b₁∧b} ∘ 𝒵_{b₂∧b}."""
+        if self.second is None:
+            return SafeSet(conj(self.first, safe))
+        return SafeSet(conj(self.first, safe), conj(self.second, safe))
+
+    def contains(self, trajectory: Sequence[EnvState], start: int = 0, end: int | None = None) -> bool:
+        """Whether the segment ζ_{start:end} (inclusive) belongs to the set."""
+        end = len(trajectory) - 1 if end is None else end
+        if end < start:
+            raise SpecError(f"empty segment [{start}, {end}]")
+        if self.second is None:
+            return all(self.first.holds(trajectory[k]) for k in range(start, end + 1))
+        # ∃ split i ∈ [start, end): b₁ on [start, i], b₂ on [i+1, end]
+        ok1 = [self.first.holds(trajectory[k]) for k in range(start, end + 1)]
+        ok2 = [self.second.holds(trajectory[k]) for k in range(start, end + 1)]
+        n = end - start + 1
+        prefix_ok = list(itertools.accumulate(ok1, lambda a, b: a and b))
+        suffix_ok = [True] * (n + 1)
+        for k in range(n - 1, -1, -1):
+            suffix_ok[k] = suffix_ok[k + 1] and ok2[k]
+        return any(prefix_ok[i] and suffix_ok[i + 1] for i in range(n - 1))
+
+    def __str__(self) -> str:
+        if self.second is None:
+            return f"Z[{self.first}]"
+        return f"Z[{self.first}] ∘ Z[{self.second}]"
+
+
+class AbstractGraph:
+    """𝒢 = (U, E, u₀, F, β, 𝒵_safe) backed by a ``networkx.DiGraph``.
+
+    Vertices are ints ``0 … |U|-1`` (``initial`` is 0). Node attributes: ``beta``
+    (Predicate), ``final`` (bool), ``terminal`` (SafeSet, final vertices only). Edge
+    attribute: ``safe`` (SafeSet).
+    """
+
+    def __init__(self, graph: nx.DiGraph, initial: int, spec: Spec | None = None) -> None:
+        self.graph = graph
+        self.initial = initial
+        self.spec = spec
+        self.final = frozenset(u for u, data in graph.nodes(data=True) if data["final"])
+
+    # --- Def. 5.1 accessors
+    @property
+    def vertices(self) -> list[int]:
+        return list(self.graph.nodes)
+
+    @property
+    def edges(self) -> list[tuple[int, int]]:
+        return list(self.graph.edges)
+
+    @property
+    def num_vertices(self) -> int:
+        return self.graph.number_of_nodes()
+
+    def beta(self, u: int) -> Predicate:
+        """β(u) as a predicate (⊤ for the initial vertex, the whole state space)."""
+        return self.graph.nodes[u]["beta"]
+
+    def safe(self, u: int, v: int) -> SafeSet:
+        """𝒵_safe^{u→v}."""
+        return self.graph.edges[u, v]["safe"]
+
+    def terminal(self, u: int) -> SafeSet:
+        """𝒵_safe^f for a final vertex f (𝒵_term^f of Def. 5.4)."""
+        if u not in self.final:
+            raise KeyError(f"vertex {u} is not final")
+        return self.graph.nodes[u]["terminal"]
+
+    def outgoing(self, u: int) -> list[int]:
+        return list(self.graph.successors(u))
+
+    def stay_constraint(self, u: int) -> Predicate:
+        """What must hold while an agent sits at u without progressing (Def. 6.3, item 2).
+
+        ∧_{w ∈ outgoing(u)} First(𝒵_safe^{u→w}) for a non-final u, First(𝒵_safe^u) for a final u.
+        """
+        if u in self.final:
+            return self.terminal(u).first_part()
+        return conj(*(self.safe(u, w).first_part() for w in self.outgoing(u)))
+
+    # --- Def. 5.4
+    def satisfies(self, trajectory: Sequence[EnvState]) -> bool:
+        """ζ ⊨ (𝒢, 𝒵_term) by Def. 5.4 (indices 0 = i₀ ≤ i₁ < … < i_k ≤ t)."""
+        traj = list(trajectory)
+        if not traj:
+            raise SpecError("a trajectory has at least one state")
+        t = len(traj) - 1
+        reach: dict[int, set[int]] = {u: set() for u in self.graph.nodes}
+        if self.beta(self.initial).holds(traj[0]):
+            reach[self.initial].add(0)
+        for u in nx.topological_sort(self.graph):
+            for i in sorted(reach[u]):
+                lo = i if u == self.initial else i + 1
+                for v in self.graph.successors(u):
+                    safe = self.safe(u, v)
+                    beta_v = self.beta(v)
+                    for j in range(lo, t + 1):
+                        if j not in reach[v] and beta_v.holds(traj[j]) and safe.contains(traj, i, j):
+                            reach[v].add(j)
+        return any(self.terminal(f).contains(traj, i, t) for f in self.final for i in reach[f])
+
+    def paths(self) -> Iterator[list[int]]:
+        """All paths from u₀ to a final vertex."""
+        for f in sorted(self.final):
+            yield from nx.all_simple_paths(self.graph, self.initial, f) if f != self.initial else iter([[f]])
+
+    def describe(self) -> str:
+        """A readable listing of vertices and edges."""
+        lines = [f"abstract graph of {self.spec}" if self.spec is not None else "abstract graph"]
+        for u in sorted(self.graph.nodes):
+            tag = " (initial)" if u == self.initial else ""
+            if u in self.final:
+                tag += f" (final, terminal {self.terminal(u)})"
+            lines.append(f"  u{u}: β = {self.beta(u)}{tag}")
+        for u, v in sorted(self.graph.edges):
+            lines.append(f"  u{u} -> u{v}: {self.safe(u, v)}")
+        return "\n".join(lines)
+
+    def __repr__(self) -> str:
+        return f"AbstractGraph(|U|={self.num_vertices}, |E|={self.graph.number_of_edges()}, F={sorted(self.final)})"
+
+
+@dataclass
+class _Parts:
+    """The pieces of (𝒢_φ, 𝒵_term) during construction, vertices numbered globally."""
+
+    beta: dict[int, Predicate]
+    edges: dict[tuple[int, int], SafeSet]
+    initial: int
+    final: list[int]
+    terminal: dict[int, SafeSet]
+
+
+def _build(spec: Spec, fresh: Iterator[int]) -> _Parts:
+    if isinstance(spec, Achieve):
+        u0, ub = next(fresh), next(fresh)
+        return _Parts({u0: TRUE, ub: spec.reach}, {(u0, ub): SafeSet(TRUE)}, u0, [ub], {ub: SafeSet(TRUE)})
+    if isinstance(spec, Ensuring):
+        p = _build(spec.spec, fresh)
+        b = spec.safe
+        beta = {u: (pred if u == p.initial else conj(pred, b)) for u, pred in p.beta.items()}
+        edges = {e: z.intersect(b) for e, z in p.edges.items()}
+        terminal = {u: z.intersect(b) for u, z in p.terminal.items()}
+        return _Parts(beta, edges, p.initial, p.final, terminal)
+    if isinstance(spec, Sequencing):
+        p1 = _build(spec.first, fresh)
+        p2 = _build(spec.second, fresh)
+        beta = {**p1.beta, **{u: b for u, b in p2.beta.items() if u != p2.initial}}
+        edges = dict(p1.edges)
+        edges.update({(u, v): z for (u, v), z in p2.edges.items() if u != p2.initial})
+        for f in p1.final:
+            term = p1.terminal[f]
+            for (u, v), z in p2.edges.items():
+                if u == p2.initial:
+                    if term.is_concatenation or z.is_concatenation:  # pragma: no cover - Lemma 5.11
+                        raise AssertionError("Lemma 5.11 violated: nested concatenation")
+                    edges[(f, v)] = SafeSet(term.first, z.first)
+        return _Parts(beta, edges, p1.initial, list(p2.final), dict(p2.terminal))
+    if isinstance(spec, Choice):
+        p1 = _build(spec.left, fresh)
+        p2 = _build(spec.right, fresh)
+        u0 = next(fresh)
+        beta = {u0: TRUE}
+        edges: dict[tuple[int, int], SafeSet] = {}
+        for p in (p1, p2):
+            beta.update({u: b for u, b in p.beta.items() if u != p.initial})
+            for (u, v), z in p.edges.items():
+                edges[(u0 if u == p.initial else u, v)] = z
+        return _Parts(beta, edges, u0, p1.final + p2.final, {**p1.terminal, **p2.terminal})
+    raise SpecError(f"not a SPECTRL specification: {spec!r}")
+
+
+def abstract_graph(spec: Spec) -> AbstractGraph:
+    """Build 𝒢_φ with its terminal safe sets (§5.2.2, Def. 6.1).
+
+    Args:
+        spec: a SPECTRL specification.
+
+    Returns:
+        The abstract graph; vertices are renumbered ``0 … |U|-1`` in topological order with
+        the initial vertex 0.
+
+    Example:
+        >>> from marl_spec.spec.predicates import Atom
+        >>> from marl_spec.spec.ast import achieve
+        >>> a, b = Atom("a", lambda s: s - 1), Atom("b", lambda s: -s)
+        >>> g = abstract_graph(achieve(a).then(achieve(b)))
+        >>> g.num_vertices, sorted(g.edges)
+        (3, [(0, 1), (1, 2)])
+    """
+    if not isinstance(spec, Spec):
+        raise SpecError(f"abstract_graph expects a Spec, got {type(spec).__name__}")
+    parts = _build(spec, itertools.count())
+    raw = nx.DiGraph()
+    raw.add_nodes_from(parts.beta)
+    raw.add_edges_from(parts.edges)
+    order = list(nx.lexicographical_topological_sort(raw, key=lambda u: (u != parts.initial, u)))
+    index = {u: k for k, u in enumerate(order)}
+    graph = nx.DiGraph()
+    finals = set(parts.final)
+    for u in order:
+        attrs = {"beta": parts.beta[u], "final": u in finals}
+        if u in finals:
+            attrs["terminal"] = parts.terminal[u]
+        graph.add_node(index[u], **attrs)
+    for (u, v), z in parts.edges.items():
+        graph.add_edge(index[u], index[v], safe=z)
+    return AbstractGraph(graph, index[parts.initial], spec)
+

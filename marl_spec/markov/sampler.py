@@ -1,0 +1,107 @@
+"""The counting sampler: how algorithms see a game (and the only way they do).
+
+Every simulator step any algorithm takes goes through ``Sampler.sample`` (or
+``Sampler.step``) and is counted in ``Sampler.steps``; counts can be split by phase with
+``Sampler.phase(name)``.
+"""
+
+from __future__ import annotations
+
+import itertools
+from collections import Counter
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
+from typing import Any
+
+import numpy as np
+
+from ..errors import GameCapabilityError
+from ..rng import child_seed
+from ..types import AgentID, EnvState, JointActionTuple
+from .protocols import require_capability
+
+__all__ = ["Sampler", "joint_actions_of"]
+
+
+def joint_actions_of(game: Any) -> tuple[list[AgentID], tuple[int, ...]]:
+    """The game's agents and each agent's number of actions (Discrete spaces only)."""
+    require_capability(game, "possible_agents", "action_space")
+    agents = list(game.possible_agents)
+    sizes = []
+    for agent in agents:
+        space = game.action_space(agent)
+        n = getattr(space, "n", None)
+        if n is None or type(space).__name__ != "Discrete":
+            raise GameCapabilityError(
+                f"marl_spec needs Discrete action spaces; agent {agent!r} of {type(game).__name__} has {space!r}"
+            )
+        if int(getattr(space, "start", 0)) != 0:
+            raise GameCapabilityError(f"Discrete action spaces must start at 0; agent {agent!r} has start={space.start}")
+        sizes.append(int(n))
+    return agents, tuple(sizes)
+
+
+class Sampler:
+    """Resets, restores and steps a game, counting every simulator step.
+
+    Args:
+        game: a game following ``marl_spec.markov.protocols.RestorableGame``.
+        rng: the generator every reset seed is drawn from.
+        require_restore: check ``snapshot``/``restore`` up front (Assumption 6.1).
+
+    Attributes:
+        agents: the agent order used for joint-action tuples.
+        action_sizes: |A_i| per agent.
+        joint_actions: all joint actions as tuples, in lexicographic order.
+        initial_state: s₀, the snapshot after ``reset``.
+        steps: simulator steps taken so far.
+    """
+
+    def __init__(self, game: Any, *, rng: np.random.Generator, require_restore: bool = True, who: str = "this algorithm") -> None:
+        require_capability(game, "reset", "step", "possible_agents", "action_space", "snapshot", who=who)
+        if require_restore:
+            require_capability(game, "restore", who=who)
+        self.game = game
+        self.agents, self.action_sizes = joint_actions_of(game)
+        self.joint_actions: list[JointActionTuple] = list(itertools.product(*(range(n) for n in self.action_sizes)))
+        self.rng = rng
+        self.steps = 0
+        self.by_phase: Counter[str] = Counter()
+        self._phase = "other"
+        self.game.reset(seed=child_seed(rng))
+        self.initial_state: EnvState = self.game.snapshot()
+        self._current: EnvState | None = self.initial_state
+        self._fast = getattr(game, "sample_transition", None)
+
+    @contextmanager
+    def phase(self, name: str) -> Iterator[None]:
+        """Attribute the steps taken inside the block to ``name``."""
+        previous, self._phase = self._phase, name
+        try:
+            yield
+        finally:
+            self._phase = previous
+
+    def sample(self, state: EnvState, joint_action: JointActionTuple) -> EnvState:
+        """One step s' ~ P(s, a, ·) from a previously observed state (counted)."""
+        self.steps += 1
+        self.by_phase[self._phase] += 1
+        if self._fast is not None:
+            nxt = self._fast(state, joint_action)
+            self._current = None
+            return nxt
+        game = self.game
+        if self._current != state or not getattr(game, "agents", True):
+            game.restore(state)
+        game.step(dict(zip(self.agents, (int(a) for a in joint_action))))
+        nxt = game.snapshot()
+        self._current = nxt
+        return nxt
+
+    def reset(self) -> EnvState:
+        """Start an episode at s₀ (no step is counted)."""
+        self._current = None
+        return self.initial_state
+
+    def joint_action_dict(self, joint_action: JointActionTuple) -> Mapping[AgentID, int]:
+        return dict(zip(self.agents, joint_action))
