@@ -98,6 +98,26 @@ class Sampler:
         self._current = nxt
         return nxt
 
+    def sample_counts(self, state: EnvState, joint_action: JointActionTuple, n: int) -> dict[EnvState, int]:
+        """``n`` independent steps from (s, a), returned as next-state counts (all ``n`` counted).
+
+        Uses the game's batch sampler ``sample_transitions(state, joint_action, n)`` when it has
+        one (e.g. a multinomial draw from its own table, like a vectorized env), else ``n``
+        single steps.
+        """
+        if n <= 0:
+            return {}
+        batch = getattr(self.game, "sample_transitions", None)
+        if batch is None:
+            counts: Counter[EnvState] = Counter()
+            for _ in range(n):
+                counts[self.sample(state, joint_action)] += 1
+            return dict(counts)
+        self.steps += n
+        self.by_phase[self._phase] += n
+        self._current = None
+        return dict(batch(state, joint_action, n))
+
     def reset(self) -> EnvState:
         """Start an episode at s₀ (no step is counted)."""
         self._current = None

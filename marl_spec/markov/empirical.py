@@ -1,0 +1,97 @@
+"""The estimated Markov game M̃ = (S̃, A, s₀, P̃, H) that BFS-ESTIMATE returns (Alg. 5).
+
+States are integer-indexed (``index[snapshot] -> int``, ``states[int] -> snapshot``);
+joint actions are integer-indexed in lexicographic order of the agents' actions. Counts
+are kept, not just frequencies; ``matrix`` is P̃ as a sparse matrix of shape
+(|S̃|·|A|, |S̃|) with row ``s·|A| + a``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+import scipy.sparse as sp
+
+from ..types import AgentID, EnvState, JointActionTuple
+
+__all__ = ["EmpiricalGame"]
+
+
+@dataclass
+class EmpiricalGame:
+    """M̃ estimated from samples.
+
+    Attributes:
+        agents: agent order of joint-action tuples.
+        action_sizes: |A_i| per agent.
+        joint_actions: every joint action tuple; index = position.
+        states: S̃ as snapshots; ``states[0]`` is s₀.
+        horizon: H.
+        samples_per_pair: K.
+        next_states / counts: per (s, a) index pair, the observed successors and their counts.
+        num_samples: total simulator steps spent.
+    """
+
+    agents: list[AgentID]
+    action_sizes: tuple[int, ...]
+    joint_actions: list[JointActionTuple]
+    states: list[EnvState]
+    horizon: int
+    samples_per_pair: int
+    next_states: list[list[npt.NDArray[np.int64]]]
+    counts: list[list[npt.NDArray[np.int64]]]
+    num_samples: int
+    index: dict[EnvState, int] = field(default_factory=dict)
+    _matrix: sp.csr_matrix | None = None
+
+    def __post_init__(self) -> None:
+        if not self.index:
+            self.index = {s: i for i, s in enumerate(self.states)}
+
+    @property
+    def num_states(self) -> int:
+        return len(self.states)
+
+    @property
+    def num_joint_actions(self) -> int:
+        return len(self.joint_actions)
+
+    @property
+    def initial_state(self) -> EnvState:
+        return self.states[0]
+
+    def joint_action_index(self, joint_action: Sequence[int]) -> int:
+        """Index of a joint-action tuple (mixed radix over ``action_sizes``)."""
+        idx = 0
+        for a, n in zip(joint_action, self.action_sizes):
+            idx = idx * n + int(a)
+        return idx
+
+    def probabilities(self, state: EnvState, joint_action: Sequence[int]) -> dict[EnvState, float]:
+        """P̃(s, a, ·) as {next snapshot: probability}."""
+        s = self.index[state]
+        a = self.joint_action_index(joint_action)
+        nxt, cnt = self.next_states[s][a], self.counts[s][a]
+        total = cnt.sum()
+        return {self.states[int(t)]: float(c) / total for t, c in zip(nxt, cnt)}
+
+    @property
+    def matrix(self) -> sp.csr_matrix:
+        """P̃ as a CSR matrix, rows s·|A| + a, columns next-state indices."""
+        if self._matrix is None:
+            rows, cols, vals = [], [], []
+            na = self.num_joint_actions
+            for s in range(self.num_states):
+                for a in range(na):
+                    cnt = self.counts[s][a]
+                    rows.append(np.full(len(cnt), s * na + a))
+                    cols.append(self.next_states[s][a])
+                    vals.append(cnt / cnt.sum())
+            self._matrix = sp.csr_matrix(
+                (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                shape=(self.num_states * na, self.num_states),
+            )
+        return self._matrix

@@ -1,0 +1,106 @@
+"""BFS-ESTIMATE (Alg. 5) and the sample sizes of Lemma 6.9 / Thm. 6.10.
+
+Breadth-first over the states seen so far: from each, every joint action is sampled K
+times through the counting sampler (Assumption 6.1: the sampler restores the state), new
+states join the queue, and P̃(s, a, s') = N[s'] / K.
+
+Line 2 of Alg. 5 sets
+
+    K = ⌈ 2 |S|² |M|² |Q|² H⁴ / δ² · log(2 |S|² |A| / p) ⌉
+
+so that, with probability ≥ 1 − p, every |P̃ − P| ≤ δ / (2|S||M||Q|H²) (Lemma 6.9) and every
+punishment-game value is within δ of the truth (Thm. 6.10). ``certified_delta`` inverts
+it: the precision a given K actually certifies.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+
+from ..errors import StateBudgetExceeded
+from .empirical import EmpiricalGame
+from .sampler import Sampler
+
+__all__ = ["bfs_estimate", "pac_samples_per_pair", "certified_delta"]
+
+
+def pac_samples_per_pair(
+    *, delta: float, p: float, num_states: int, memory_states: int, rm_states: int, horizon: int, joint_actions: int
+) -> int:
+    """K of Alg. 5, line 2, for precision δ and failure probability p."""
+    s, m, q, h, a = num_states, memory_states, rm_states, horizon, joint_actions
+    return int(math.ceil(2 * s**2 * m**2 * q**2 * h**4 / delta**2 * math.log(2 * s**2 * a / p)))
+
+
+def certified_delta(
+    *, samples_per_pair: int, p: float, num_states: int, memory_states: int, rm_states: int, horizon: int, joint_actions: int
+) -> float:
+    """The δ that K samples per pair certify at failure probability p (line 2 inverted)."""
+    s, m, q, h, a = num_states, memory_states, rm_states, horizon, joint_actions
+    return math.sqrt(2 * s**2 * m**2 * q**2 * h**4 * math.log(2 * s**2 * a / p) / samples_per_pair)
+
+
+def bfs_estimate(sampler: Sampler, *, samples_per_pair: int, horizon: int, max_states: int = 100_000) -> EmpiricalGame:
+    """Estimate M̃ by BFS from s₀ with K samples per (state, joint action) (Alg. 5).
+
+    Args:
+        sampler: the counting sampler of the game.
+        samples_per_pair: K.
+        horizon: H (stored with the model).
+        max_states: stop with ``StateBudgetExceeded`` when more states than this are discovered.
+
+    Returns:
+        The estimated game; ``num_samples`` = |S̃| · |A| · K steps.
+
+    Raises:
+        StateBudgetExceeded: the game has more reachable states than ``max_states``.
+    """
+    if samples_per_pair < 1:
+        raise ValueError(f"samples_per_pair must be ≥ 1, got {samples_per_pair}")
+    start_steps = sampler.steps
+    s0 = sampler.initial_state
+    states = [s0]
+    index = {s0: 0}
+    next_states: list[list[np.ndarray]] = []
+    counts: list[list[np.ndarray]] = []
+    queue = deque([0])
+    while queue:
+        s = queue.popleft()
+        state = states[s]
+        row_next, row_counts = [], []
+        for a in sampler.joint_actions:
+            observed = sampler.sample_counts(state, a, samples_per_pair)
+            nxt = []
+            for succ in observed:
+                t = index.get(succ)
+                if t is None:
+                    if len(states) >= max_states:
+                        raise StateBudgetExceeded(
+                            f"BFS-ESTIMATE discovered more than max_states={max_states} states "
+                            f"(after {sampler.steps - start_steps} samples); raise max_states or use a smaller game"
+                        )
+                    t = len(states)
+                    index[succ] = t
+                    states.append(succ)
+                    queue.append(t)
+                nxt.append(t)
+            order = np.argsort(nxt)
+            row_next.append(np.asarray(nxt, dtype=np.int64)[order])
+            row_counts.append(np.asarray(list(observed.values()), dtype=np.int64)[order])
+        next_states.append(row_next)
+        counts.append(row_counts)
+    return EmpiricalGame(
+        agents=list(sampler.agents),
+        action_sizes=sampler.action_sizes,
+        joint_actions=list(sampler.joint_actions),
+        states=states,
+        horizon=horizon,
+        samples_per_pair=samples_per_pair,
+        next_states=next_states,
+        counts=counts,
+        num_samples=sampler.steps - start_steps,
+        index=index,
+    )

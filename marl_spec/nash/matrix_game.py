@@ -1,0 +1,241 @@
+"""Zero-sum matrix games: the stage games of min-max value iteration (§6.5.4).
+
+The row player (the deviator j) maximizes, the column player (the coalition −j)
+minimizes the payoff M[a_j, a_−j]. The value is
+
+    v = max_x min_y xᵀ M y = min_y max_x xᵀ M y        (von Neumann)
+
+and the coalition's optimal strategy y solves the LP
+
+    minimize   v
+    subject to Σ_c M[r, c] y_c ≤ v    for every row r      (no deviator action gains more)
+               Σ_c y_c = 1,  y ≥ 0
+
+(HiGHS through ``scipy.optimize.linprog``); the deviator's optimal x is minus the duals of
+the row constraints. Cheaper exact routes are tried first, in this order:
+
+1. a pure saddle point (max_r min_c M = min_c max_r M): no LP;
+2. a coalition with two actions (N × 2): minimize the upper envelope of N lines in q;
+3. a deviator with two actions (2 × N): maximize the lower envelope of N lines in p;
+4. otherwise the LP.
+
+``ZeroSumSolver`` solves each distinct matrix once (cache keyed by the matrix bytes).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from scipy.optimize import linprog
+
+from ..errors import SolverError
+
+__all__ = ["ZeroSumSolution", "solve_zero_sum", "ZeroSumSolver"]
+
+_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class ZeroSumSolution:
+    """Value and optimal strategies of a zero-sum matrix game.
+
+    Attributes:
+        value: the min-max value v.
+        col_strategy: the minimizer's (coalition's) optimal mixed strategy y.
+        row_strategy: the maximizer's (deviator's) optimal mixed strategy x.
+        method: "saddle", "n-by-2", "2-by-n" or "lp".
+    """
+
+    value: float
+    col_strategy: npt.NDArray[np.float64]
+    row_strategy: npt.NDArray[np.float64]
+    method: str
+
+    @property
+    def col_is_pure(self) -> bool:
+        return int(np.count_nonzero(self.col_strategy > _TOL)) == 1
+
+
+def _pure(n: int, k: int) -> npt.NDArray[np.float64]:
+    x = np.zeros(n)
+    x[k] = 1.0
+    return x
+
+
+def _saddle(m: npt.NDArray[np.float64]) -> ZeroSumSolution | None:
+    row_mins = m.min(axis=1)
+    col_maxs = m.max(axis=0)
+    lower, upper = row_mins.max(), col_maxs.min()
+    if upper - lower <= _TOL:
+        return ZeroSumSolution(
+            float(upper), _pure(m.shape[1], int(col_maxs.argmin())), _pure(m.shape[0], int(row_mins.argmax())), "saddle"
+        )
+    return None
+
+
+def _n_by_2(m: npt.NDArray[np.float64]) -> ZeroSumSolution:
+    """Coalition mixes (q, 1−q): minimize f(q) = max_r (q M[r,0] + (1−q) M[r,1])."""
+    a, b = m[:, 0], m[:, 1]  # line r: b_r + q (a_r − b_r)
+    slope = a - b
+    candidates = [0.0, 1.0]
+    ds = slope[:, None] - slope[None, :]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        qs = (b[None, :] - b[:, None]) / ds
+    ok = np.isfinite(qs) & (qs > 0) & (qs < 1)
+    candidates.extend(qs[ok].tolist())
+    qarr = np.array(candidates)
+    vals = (b[None, :] + qarr[:, None] * slope[None, :]).max(axis=1)
+    k = int(vals.argmin())
+    q, value = float(qarr[k]), float(vals[k])
+    y = np.array([q, 1.0 - q])
+    # the deviator's best mix: rows active at q with slopes of opposite sign (or one flat row)
+    active = np.flatnonzero(np.abs(b + q * slope - value) <= 1e-9 * max(1.0, abs(value)))
+    x = _opposite_mix(active, slope, m.shape[0], q)
+    return ZeroSumSolution(value, y, x, "n-by-2")
+
+
+def _opposite_mix(active: npt.NDArray[np.intp], slope: npt.NDArray[np.float64], n: int, t: float) -> npt.NDArray[np.float64]:
+    pos = [r for r in active if slope[r] >= 0]
+    neg = [r for r in active if slope[r] <= 0]
+    if t <= 0 and neg:
+        return _pure(n, int(neg[0]))
+    if t >= 1 and pos:
+        return _pure(n, int(pos[0]))
+    if pos and neg:
+        r, s = int(max(pos, key=lambda i: slope[i])), int(min(neg, key=lambda i: slope[i]))
+        if slope[r] == slope[s]:
+            return _pure(n, r)
+        w = -slope[s] / (slope[r] - slope[s])
+        x = np.zeros(n)
+        x[r] += w
+        x[s] += 1 - w
+        return x
+    return _pure(n, int(active[0]))
+
+
+def _2_by_n(m: npt.NDArray[np.float64]) -> ZeroSumSolution:
+    """Deviator mixes (p, 1−p): maximize g(p) = min_c (p M[0,c] + (1−p) M[1,c])."""
+    a, b = m[0], m[1]
+    slope = a - b
+    candidates = [0.0, 1.0]
+    ds = slope[:, None] - slope[None, :]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ps = (b[None, :] - b[:, None]) / ds
+    ok = np.isfinite(ps) & (ps > 0) & (ps < 1)
+    candidates.extend(ps[ok].tolist())
+    parr = np.array(candidates)
+    vals = (b[None, :] + parr[:, None] * slope[None, :]).min(axis=1)
+    k = int(vals.argmax())
+    p, value = float(parr[k]), float(vals[k])
+    x = np.array([p, 1.0 - p])
+    active = np.flatnonzero(np.abs(b + p * slope - value) <= 1e-9 * max(1.0, abs(value)))
+    # coalition: columns active at p*, mixed so the deviator is indifferent (or pure at an end)
+    pos = [c for c in active if slope[c] >= 0]
+    neg = [c for c in active if slope[c] <= 0]
+    n = m.shape[1]
+    if p <= 0 and pos:
+        y = _pure(n, int(min(pos, key=lambda c: slope[c])))
+    elif p >= 1 and neg:
+        y = _pure(n, int(max(neg, key=lambda c: slope[c])))
+    elif pos and neg:
+        c, d = int(min(pos, key=lambda i: slope[i])), int(max(neg, key=lambda i: slope[i]))
+        if slope[c] == slope[d]:
+            y = _pure(n, c)
+        else:
+            w = -slope[d] / (slope[c] - slope[d])
+            y = np.zeros(n)
+            y[c] += w
+            y[d] += 1 - w
+    else:
+        y = _pure(n, int(active[0]))
+    return ZeroSumSolution(value, y, x, "2-by-n")
+
+
+def _lp(m: npt.NDArray[np.float64]) -> ZeroSumSolution:
+    rows, cols = m.shape
+    # variables (y_1..y_cols, v): minimize v s.t. M y − v ≤ 0, Σ y = 1, y ≥ 0, v free
+    c = np.zeros(cols + 1)
+    c[-1] = 1.0
+    a_ub = np.hstack([m, -np.ones((rows, 1))])
+    a_eq = np.zeros((1, cols + 1))
+    a_eq[0, :cols] = 1.0
+    bounds = [(0, None)] * cols + [(None, None)]
+    res = linprog(c, A_ub=a_ub, b_ub=np.zeros(rows), A_eq=a_eq, b_eq=[1.0], bounds=bounds, method="highs")
+    if res.status != 0:
+        raise SolverError(f"zero-sum LP failed: status {res.status} ({res.message}) for a {rows}x{cols} game")
+    y = np.clip(res.x[:cols], 0.0, None)
+    y /= y.sum()
+    x = np.clip(-np.asarray(res.ineqlin.marginals), 0.0, None)
+    x = x / x.sum() if x.sum() > 0 else _pure(rows, int((m @ y).argmax()))
+    return ZeroSumSolution(float(res.x[-1]), y, x, "lp")
+
+
+def _prefer_pure(m: npt.NDArray[np.float64], sol: ZeroSumSolution) -> ZeroSumSolution:
+    """Where a pure coalition action achieves the value (within 1e-9), use it."""
+    if sol.col_is_pure:
+        return sol
+    col_maxs = m.max(axis=0)
+    k = int(col_maxs.argmin())
+    if col_maxs[k] <= sol.value + _TOL:
+        return ZeroSumSolution(sol.value, _pure(m.shape[1], k), sol.row_strategy, sol.method)
+    return sol
+
+
+def solve_zero_sum(payoffs: npt.ArrayLike) -> ZeroSumSolution:
+    """Solve the zero-sum game with payoff matrix M (row player maximizes).
+
+    Args:
+        payoffs: M, shape (|A_j|, |A_−j|).
+
+    Returns:
+        value, the coalition's optimal mixed strategy (pure where a pure action attains the
+        value), the deviator's optimal mixed strategy, and which method was used.
+
+    Example:
+        >>> round(solve_zero_sum([[1, 0], [0, 1]]).value, 6)   # matching pennies (0/1 payoffs)
+        0.5
+    """
+    m = np.asarray(payoffs, dtype=np.float64)
+    if m.ndim != 2 or m.size == 0:
+        raise ValueError(f"payoffs must be a non-empty 2-D matrix, got shape {m.shape}")
+    sol = _saddle(m)
+    if sol is None:
+        if m.shape[1] == 2:
+            sol = _n_by_2(m)
+        elif m.shape[0] == 2:
+            sol = _2_by_n(m)
+        else:
+            sol = _lp(m)
+    return _prefer_pure(m, sol)
+
+
+class ZeroSumSolver:
+    """``solve_zero_sum`` with a cache: each distinct matrix is solved once.
+
+    Attributes:
+        calls: matrices asked for; ``solved``: distinct ones actually solved;
+        by_method: how the distinct ones were solved.
+    """
+
+    def __init__(self, decimals: int = 12) -> None:
+        self.decimals = decimals
+        self._cache: dict[tuple[tuple[int, ...], bytes], ZeroSumSolution] = {}
+        self.calls = 0
+        self.by_method: dict[str, int] = {}
+
+    @property
+    def solved(self) -> int:
+        return len(self._cache)
+
+    def solve(self, payoffs: npt.NDArray[np.float64]) -> ZeroSumSolution:
+        self.calls += 1
+        m = np.round(np.asarray(payoffs, dtype=np.float64), self.decimals) + 0.0
+        key = (m.shape, m.tobytes())
+        sol = self._cache.get(key)
+        if sol is None:
+            sol = solve_zero_sum(m)
+            self._cache[key] = sol
+            self.by_method[sol.method] = self.by_method.get(sol.method, 0) + 1
+        return sol

@@ -1,0 +1,77 @@
+"""Zero-sum stage games: known values, and every fast path checked against its guarantees."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from marl_spec.nash.matrix_game import ZeroSumSolver, _lp, solve_zero_sum
+
+
+def _check_optimal(m: np.ndarray, sol) -> None:  # noqa: ANN001
+    # the coalition's y holds every deviator action to ≤ v, the deviator's x guarantees ≥ v
+    assert (m @ sol.col_strategy).max() <= sol.value + 1e-7
+    assert (sol.row_strategy @ m).min() >= sol.value - 1e-7
+    assert sol.col_strategy.sum() == pytest.approx(1.0) and sol.col_strategy.min() >= -1e-12
+    assert sol.row_strategy.sum() == pytest.approx(1.0) and sol.row_strategy.min() >= -1e-12
+
+
+def test_matching_pennies_value_one_half() -> None:
+    m = np.array([[1.0, 0.0], [0.0, 1.0]])
+    sol = solve_zero_sum(m)
+    assert sol.value == pytest.approx(0.5)
+    assert sol.col_strategy == pytest.approx([0.5, 0.5])
+    assert sol.row_strategy == pytest.approx([0.5, 0.5])
+    assert not sol.col_is_pure
+
+
+def test_dominated_strategy_game_has_pure_saddle() -> None:
+    # row 1 dominates row 0; against row 1 the coalition picks column 2
+    m = np.array([[0.1, 0.2, 0.0], [0.6, 0.9, 0.4]])
+    sol = solve_zero_sum(m)
+    assert sol.method == "saddle"
+    assert sol.value == pytest.approx(0.4)
+    assert sol.col_strategy == pytest.approx([0, 0, 1])
+
+
+def test_two_by_n_by_hand() -> None:
+    # g(p) = min(3p, 2 − p, 1 + 0p): 3p = 1 at p = 1/3 → value 1; columns 0 and 2 mix
+    m = np.array([[3.0, 1.0, 1.0], [0.0, 2.0, 1.0]])
+    sol = solve_zero_sum(m)
+    assert sol.value == pytest.approx(1.0)
+    _check_optimal(m, sol)
+    # a pure coalition action (column 2) already holds the deviator to 1: it is preferred
+    assert sol.col_is_pure and sol.col_strategy[2] == 1
+
+
+def test_two_by_n_mixed_by_hand() -> None:
+    # value 1.5 at p = 1/2 from columns 0 (3p) and 1 (3 − 3p); coalition mixes 1/2-1/2
+    m = np.array([[3.0, 0.0, 5.0], [0.0, 3.0, 5.0]])
+    sol = solve_zero_sum(m)
+    assert sol.method == "2-by-n"
+    assert sol.value == pytest.approx(1.5)
+    assert sol.col_strategy == pytest.approx([0.5, 0.5, 0.0])
+
+
+@pytest.mark.parametrize("shape", [(2, 2), (2, 7), (5, 2), (3, 3), (4, 6), (2, 16), (16, 2)])
+def test_fast_paths_agree_with_lp(shape: tuple[int, int]) -> None:
+    rng = np.random.default_rng(sum(shape))
+    for _ in range(40):
+        m = rng.integers(0, 4, size=shape).astype(float) / 3.0
+        sol = solve_zero_sum(m)
+        assert sol.value == pytest.approx(_lp(m).value, abs=1e-7)
+        _check_optimal(m, sol)
+
+
+def test_solver_cache_solves_each_distinct_matrix_once() -> None:
+    solver = ZeroSumSolver()
+    m = np.array([[1.0, 0.0], [0.0, 1.0]])
+    for _ in range(5):
+        solver.solve(m.copy())
+    solver.solve(np.eye(3))
+    assert solver.calls == 6 and solver.solved == 2
+
+
+def test_bad_input() -> None:
+    with pytest.raises(ValueError, match="2-D"):
+        solve_zero_sum([1.0, 2.0])
