@@ -15,7 +15,7 @@ the other, its memory being (index z on the path, edge-monitor state).
 from __future__ import annotations
 
 from collections.abc import Hashable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -78,6 +78,7 @@ class EdgePolicy:
     default: int
     success: float = 0.0
     steps: int = 0
+    feature_cache: dict[EnvState, int] = field(default_factory=dict, repr=False)
 
     def action(self, state: EnvState, monitor_state: tuple[int, ...]) -> int:
         return self.table.get((state, monitor_state), self.default)

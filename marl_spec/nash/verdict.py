@@ -1,0 +1,115 @@
+"""π ⋈ τ: a path policy with punishment strategies (§6.5.1, Fig. 6.5).
+
+Every agent follows π while nobody has deviated. Once agent j is the earliest deviator
+(ties: the smallest index), the others play τ[j], keyed by the punishment-game state
+(t, s, q_j) with q_j j's reward-machine state before reading s. The deviator's own
+component keeps following π (any choice would do: a deviation is by definition off π).
+
+The coalition's min-max strategy is a distribution over the punishers' *joint* actions,
+so a mixed punishment is correlated among the punishers (they share the random draw, e.g.
+a common seed). Where a pure coalition action attains the min-max value it is used, and
+``all_pure`` says whether every punishment is pure (then π ⋈ τ is an ordinary Nash
+equilibrium in independent strategies).
+
+Memory: ``(path memory, (q_1, …, q_n), deviator)`` with deviator −1 while nobody has
+deviated; the path memory has read s₀ … s_t, the q's have read s₀ … s_{t−1} (so they are
+exactly the punishment game's q at time t).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Hashable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from ..learning.policies import INITIAL_MEMORY, PathPolicy, as_tuple, sample_from
+from ..types import AgentID, EnvState, JointActionTuple
+from .reward_machine import RewardMachine
+
+__all__ = ["NashPolicy"]
+
+Punishment = Mapping[tuple[int, EnvState, int], Mapping[tuple[int, ...], float]]
+
+
+class NashPolicy:
+    """The joint policy π ⋈ τ returned by HIGHNASHSEARCH.
+
+    Args:
+        path_policy: π, the accepted path policy.
+        machines: ℛ_i per agent (in ``agents`` order), to track q_i.
+        punishments: τ[j] per agent j: (t, state, q_j) → distribution over the coalition's
+            joint actions (tuples over the other agents, in order). States outside the table
+            (never reached in the estimated model) fall back to the coalition's part of π.
+    """
+
+    def __init__(self, path_policy: PathPolicy, machines: Sequence[RewardMachine], punishments: Sequence[Punishment]):
+        self.path_policy = path_policy
+        self.agents: list[AgentID] = list(path_policy.agents)
+        self.machines = list(machines)
+        self.punishments = [dict(p) for p in punishments]
+        self._labels: dict[EnvState, tuple[int, ...]] = {}
+
+    @property
+    def all_pure(self) -> bool:
+        """Whether every punishment strategy is a pure (point-mass) coalition action."""
+        return all(len(dist) == 1 for table in self.punishments for dist in table.values())
+
+    def initial_memory(self) -> Hashable:
+        return INITIAL_MEMORY
+
+    def _resolve(self, memory: Hashable, state: EnvState) -> tuple[Any, tuple[int, ...], int]:
+        if memory == INITIAL_MEMORY:
+            return self.path_policy.read_first(INITIAL_MEMORY, state), tuple(rm.initial for rm in self.machines), -1
+        return memory  # type: ignore[return-value]
+
+    def _qs_after(self, qs: tuple[int, ...], state: EnvState) -> tuple[int, ...]:
+        labels = self._labels.get(state)
+        if labels is None:
+            labels = tuple(rm.label(state) for rm in self.machines)
+            self._labels[state] = labels
+        return tuple(int(rm.table[q, lab]) for rm, q, lab in zip(self.machines, qs, labels))
+
+    def deviator(self, memory: Hashable) -> AgentID | None:
+        """The earliest deviator recorded in ``memory`` (None while nobody has deviated)."""
+        if memory == INITIAL_MEMORY:
+            return None
+        dev = memory[2]  # type: ignore[index]
+        return None if dev < 0 else self.agents[dev]
+
+    def action_distribution(self, memory: Hashable, state: EnvState, t: int) -> dict[JointActionTuple, float]:
+        pm, qs, dev = self._resolve(memory, state)
+        plan = self.path_policy.action(pm, state)
+        if dev < 0:
+            return {plan: 1.0}
+        dist = self.punishments[dev].get((t, state, qs[dev]))
+        if dist is None:
+            return {plan: 1.0}
+        out: dict[JointActionTuple, float] = {}
+        for coalition, prob in dist.items():
+            joint = list(coalition)
+            joint.insert(dev, plan[dev])
+            key = tuple(joint)
+            out[key] = out.get(key, 0.0) + prob
+        return out
+
+    def next_memory(
+        self, memory: Hashable, state: EnvState, joint_action: Mapping[AgentID, int] | Sequence[int], next_state: EnvState, t: int
+    ) -> Hashable:
+        pm, qs, dev = self._resolve(memory, state)
+        if dev < 0:
+            plan = self.path_policy.action(pm, state)
+            actual = as_tuple(self.agents, joint_action)
+            for i, (a, b) in enumerate(zip(actual, plan)):
+                if a != b:
+                    dev = i
+                    break
+        return self.path_policy.advance(pm, state, next_state), self._qs_after(qs, state), dev
+
+    def sample(self, memory: Hashable, state: EnvState, t: int, rng: np.random.Generator) -> dict[AgentID, int]:
+        return dict(zip(self.agents, sample_from(self.action_distribution(memory, state, t), rng)))
+
+    def to_json(self) -> dict[str, Any]:
+        from ..results import nash_policy_to_json
+
+        return nash_policy_to_json(self)

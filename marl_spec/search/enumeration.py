@@ -1,0 +1,184 @@
+"""PRIORITIZEDENUMERATION (Alg. 4, §6.4).
+
+For every set B of active agents (∅ included): build 𝒢_B, walk its vertices in
+topological order, learn one cooperative edge policy per outgoing edge from the average
+of the reach distributions of the incoming edges (η_ū₀ = the initial state), record each
+edge's success probability and reach distribution, compose path policies for every path
+from ū₀ to a final vertex, estimate each one's welfare by Monte Carlo, and rank them in a
+max-heap. Edge policies are learned once per edge and shared by all paths through it;
+vertices no incoming edge ever reached get no outgoing policies (paths through them
+cannot start).
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+import logging
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..graph.abstract import AbstractGraph
+from ..graph.product import ProductGraph, ProductVertex, product_graph
+from ..learning.policies import EdgePolicy, PathPolicy
+from ..learning.qlearning import QLearningConfig, learn_edge_policy, reach_distribution
+from ..markov.sampler import Sampler
+from ..nash.reward_machine import RewardMachine
+from ..types import AgentID, EnvState
+
+__all__ = ["Candidate", "enumerate_candidates", "estimate_welfare"]
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass
+class Candidate:
+    """A path policy π_ρ with its Monte-Carlo welfare estimate (an entry of the max-heap)."""
+
+    active: tuple[AgentID, ...]
+    path: list[ProductVertex]
+    policy: PathPolicy
+    welfare: float
+    scores: dict[AgentID, float]
+    edge_success: list[float]
+    rank: int = -1
+    verdict: dict[str, object] = field(default_factory=dict)
+
+    def label(self) -> str:
+        b = "{" + ",".join(str(a) for a in self.active) + "}"
+        return f"B={b} path={'->'.join(str(v) for v in self.path)}"
+
+
+def _average_distribution(dists: list[list[EnvState]], size: int, rng: np.random.Generator) -> list[EnvState]:
+    """AverageDistribution: a sample of the uniform mixture of the incoming reach distributions."""
+    if len(dists) == 1:
+        return list(dists[0])
+    which = rng.integers(0, len(dists), size=size)
+    return [dists[w][int(rng.integers(0, len(dists[w])))] for w in which]
+
+
+def estimate_welfare(
+    sampler: Sampler,
+    policy: PathPolicy,
+    rms: Mapping[AgentID, RewardMachine],
+    *,
+    horizon: int,
+    rollouts: int,
+    label_cache: dict[EnvState, tuple[int, ...]],
+) -> dict[AgentID, float]:
+    """EstimatePolicyWelfare: J_i(π) by Monte Carlo over ``rollouts`` runs s₀ … s_H."""
+    agents = list(rms)
+    machines = [rms[a] for a in agents]
+    wins = [0] * len(agents)
+    joint_actions = sampler.joint_actions
+    for _ in range(rollouts):
+        s = sampler.reset()
+        mem = policy.initial_memory()
+        qs = [rm.initial for rm in machines]
+        for t in range(horizon + 1):
+            labels = label_cache.get(s)
+            if labels is None:
+                labels = tuple(rm.label(s) for rm in machines)
+                label_cache[s] = labels
+            qs = [int(rm.table[q, lab]) for rm, q, lab in zip(machines, qs, labels)]
+            if t == horizon:
+                break
+            mem = policy.read_first(mem, s)
+            s2 = sampler.sample(s, joint_actions[policy.action_index(mem, s)])
+            mem = policy.advance(mem, s, s2)
+            s = s2
+        for k, (rm, q) in enumerate(zip(machines, qs)):
+            wins[k] += rm.is_accepting(q)
+    return {a: w / rollouts for a, w in zip(agents, wins)}
+
+
+def enumerate_candidates(
+    sampler: Sampler,
+    graphs: Mapping[AgentID, AbstractGraph],
+    rms: Mapping[AgentID, RewardMachine],
+    *,
+    horizon: int,
+    config: QLearningConfig,
+    welfare_rollouts: int,
+    default_action: int,
+    rng: np.random.Generator,
+    on_progress: Callable[[str, int, int], None] | None = None,
+) -> Iterator[Candidate]:
+    """Yield path-policy candidates best estimated welfare first (Alg. 4 + the max-heap).
+
+    All edge policies are learned and all candidates estimated before the first one is
+    yielded (the heap needs every welfare). Steps are counted by the sampler under the
+    phases "enumeration" (Q-learning and edge-success rollouts) and "evaluation"
+    (welfare rollouts).
+    """
+    agents = list(graphs)
+    subsets = [tuple(c) for r in range(len(agents), -1, -1) for c in itertools.combinations(agents, r)]
+    heap: list[tuple[float, int, Candidate]] = []
+    label_cache: dict[EnvState, tuple[int, ...]] = {}
+    counter = itertools.count()
+    for b_index, active in enumerate(subsets):
+        pg = product_graph(graphs, active=active)
+        with sampler.phase("enumeration"):
+            edge_policies = _learn_product(sampler, pg, config=config, default_action=default_action, rng=rng)
+        for path in pg.paths():
+            edges = list(zip(path, path[1:]))
+            if any(e not in edge_policies for e in edges):
+                continue
+            policy = PathPolicy(
+                sampler.agents,
+                sampler.joint_actions,
+                path,
+                [pg.monitor(e) for e in edges],
+                [edge_policies[e] for e in edges],
+                default=default_action,
+                active=active,
+                feature_cache=[edge_policies[e].feature_cache for e in edges],
+            )
+            with sampler.phase("evaluation"):
+                scores = estimate_welfare(
+                    sampler, policy, rms, horizon=horizon, rollouts=welfare_rollouts, label_cache=label_cache
+                )
+            welfare = float(np.mean(list(scores.values())))
+            cand = Candidate(active, list(path), policy, welfare, scores, [edge_policies[e].success for e in edges])
+            heapq.heappush(heap, (-welfare, next(counter), cand))
+        if on_progress is not None:
+            on_progress("enumeration", b_index + 1, len(subsets))
+        logger.debug("B=%s: %d edges learned, heap size %d", active, len(edge_policies), len(heap))
+    rank = 0
+    while heap:
+        _, _, cand = heapq.heappop(heap)
+        cand.rank = rank
+        rank += 1
+        yield cand
+
+
+def _learn_product(
+    sampler: Sampler, pg: ProductGraph, *, config: QLearningConfig, default_action: int, rng: np.random.Generator
+) -> dict[tuple[ProductVertex, ProductVertex], EdgePolicy]:
+    """Lines 5-16 of Alg. 4 for one product graph: edge policies in topological order."""
+    gamma: dict[ProductVertex, list[list[EnvState]]] = {v: [] for v in pg.graph.nodes}
+    gamma[pg.initial].append([sampler.initial_state])
+    policies: dict[tuple[ProductVertex, ProductVertex], EdgePolicy] = {}
+    for u in pg.topological_order():
+        if not gamma[u]:
+            continue
+        eta = _average_distribution(gamma[u], max(config.rollouts, 1), rng)
+        for v in sorted(pg.graph.successors(u)):
+            monitor = pg.monitor((u, v))
+            cache: dict[EnvState, int] = {}
+            policy = learn_edge_policy(
+                sampler, monitor, eta, config=config, default=default_action, rng=rng, feature_cache=cache
+            )
+            success, reached = reach_distribution(
+                sampler, monitor, policy, eta, rollouts=config.rollouts, cap=config.episode_cap, rng=rng,
+                feature_cache=cache,
+            )
+            policy.success = success
+            policy.feature_cache = cache
+            policies[(u, v)] = policy
+            if reached:
+                gamma[v].append(reached)
+    return policies
+
