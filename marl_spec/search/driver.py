@@ -43,32 +43,28 @@ logger = logging.getLogger(__name__)
 ProgressCallback = Callable[[str, int, int], None]
 
 
+def _opt(default: Any, help: str) -> Any:
+    return field(default=default, metadata={"help": help})
+
+
 @dataclass(frozen=True)
 class SearchConfig:
-    """Every setting of one HIGHNASHSEARCH run (defaults: the published ones)."""
+    """Every setting of one HIGHNASHSEARCH run (defaults: the published ones); the CLI flags are
+    generated from these fields."""
 
-    epsilon: float = 0.05
-    """Nash factor ε."""
-    delta: float = 0.01
-    """Precision δ of the deviation estimates (0 < δ < ε)."""
-    p: float = 0.05
-    """Failure probability p of the PAC guarantee."""
-    edge_steps: int = 20_000
-    """Q-learning steps per product edge."""
-    rollouts: int = 500
-    """Rollouts per edge-success estimate and per candidate welfare estimate."""
-    samples_per_pair: int | str = 2000
-    """K of BFS-ESTIMATE, or "pac" for line 2 of Alg. 5."""
-    exploration: float = 0.15
-    learning_rate: float = 0.1
-    discount: float = 0.9
-    episode_cap: int = 20
-    max_states: int = 100_000
-    """BFS-ESTIMATE stops with StateBudgetExceeded beyond this many states."""
-    max_pac_samples: float = 1e9
-    """samples_per_pair="pac" refuses to spend more simulator steps than this."""
-    max_candidates: int | None = None
-    """Verify at most this many candidates (None: all)."""
+    epsilon: float = _opt(0.05, "Nash factor ε > 0")
+    delta: float = _opt(0.01, "precision δ of the deviation estimates, 0 < δ < ε")
+    p: float = _opt(0.05, "failure probability p of the PAC guarantee, 0 < p ≤ 1")
+    edge_steps: int = _opt(20_000, "Q-learning steps per product edge (game default if it has one)")
+    rollouts: int = _opt(500, "rollouts per edge-success estimate and per candidate welfare estimate")
+    samples_per_pair: int | str = _opt(2000, 'K of BFS-ESTIMATE per (state, joint action), or "pac" (Alg. 5, line 2)')
+    exploration: float = _opt(0.15, "ε-greedy exploration of edge Q-learning")
+    learning_rate: float = _opt(0.1, "Q-learning rate")
+    discount: float = _opt(0.9, "Q-learning discount")
+    episode_cap: int = _opt(20, "steps after which an edge episode is cut off")
+    max_states: int = _opt(100_000, "BFS-ESTIMATE stops with StateBudgetExceeded beyond this many states")
+    max_pac_samples: float = _opt(1e9, 'samples_per_pair="pac" refuses to spend more simulator steps than this')
+    max_candidates: int | None = _opt(None, "verify at most this many candidates (default: all)")
 
 
 @dataclass

@@ -1,0 +1,133 @@
+"""HIGHNASHSEARCH end to end on small settings: verified equilibria checked exactly against the
+true model, a rejected top candidate, determinism, and argument errors."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+import games
+from marl_spec import GameCapabilityError
+from marl_spec.evaluation import exact_scores
+from marl_spec.results import policy_from_json
+from marl_spec.search.driver import high_nash_search
+
+SMALL = dict(edge_steps=4000, rollouts=200, samples_per_pair=400)
+
+
+@pytest.fixture(scope="module")
+def intersection_1():  # noqa: ANN201
+    sc = games.scenario("intersection", 1)
+    return sc, high_nash_search(sc.game, sc.specs, seed=3, **SMALL)
+
+
+def test_intersection_phi1_rejects_the_cooperative_optimum_and_returns_a_true_equilibrium(intersection_1) -> None:  # noqa: ANN001
+    sc, result = intersection_1
+    assert result.found
+    # the top candidates let both NS cars go first (2/3) — the EW car can always rush: rejected
+    top = result.candidates[0]
+    assert top["welfare"] == pytest.approx(2 / 3, abs=0.02)
+    assert not top["accepted"]
+    assert top["deviations"]["agent_2"] > top["scores"]["agent_2"] + 0.04
+    # the accepted one lets the EW car go first: 1/3 (the thesis' 0.33)
+    assert result.welfare == pytest.approx(1 / 3, abs=0.02)
+    assert result.candidates[-1]["accepted"]
+    # ground truth: π ⋈ τ on the true model is an ε-Nash equilibrium
+    ev = exact_scores(sc.game, sc.specs, result.policy)
+    assert ev.epsilon_min <= 0.05
+    assert ev.welfare == pytest.approx(result.welfare, abs=0.03)
+    # without its punishment strategies the same path policy is not (the NS cars could rush)
+    bare = exact_scores(sc.game, sc.specs, result.policy.path_policy)
+    assert bare.epsilon_min > ev.epsilon_min
+
+
+def test_policy_json_round_trip_preserves_exact_values(intersection_1) -> None:  # noqa: ANN001
+    sc, result = intersection_1
+    data = json.loads(json.dumps(result.to_json()))
+    policy = policy_from_json(data["policy"], sc.game.predicates)
+    a = exact_scores(sc.game, sc.specs, result.policy)
+    b = exact_scores(sc.game, sc.specs, policy)
+    assert a.scores == pytest.approx(b.scores) and a.best_response == pytest.approx(b.best_response)
+
+
+def test_single_lane_phi1_everyone_reaches() -> None:
+    sc = games.scenario("single-lane", 1)
+    result = high_nash_search(sc.game, sc.specs, seed=0, **SMALL)
+    assert result.found and result.verdict == "verified on the estimated model"
+    assert result.welfare == pytest.approx(1.0, abs=0.01)
+    ev = exact_scores(sc.game, sc.specs, result.policy)
+    assert ev.epsilon_min <= 0.05 and ev.welfare > 0.99
+    assert result.samples["total"] == sum(result.samples[k] for k in ("enumeration", "estimation", "evaluation"))
+
+
+def test_same_seed_same_result() -> None:
+    sc = games.scenario("single-lane", 2)
+    settings = dict(edge_steps=1500, rollouts=50, samples_per_pair=100)
+    a = high_nash_search(sc.game, sc.specs, seed=11, **settings).to_json()
+    sc2 = games.scenario("single-lane", 2)
+    b = high_nash_search(sc2.game, sc2.specs, seed=11, **settings).to_json()
+    for d in (a, b):
+        d.pop("wall_time")
+        d.pop("cpu_time")
+    assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        (dict(epsilon=0.0), "epsilon must be a number > 0"),
+        (dict(delta=0.05), "delta must satisfy 0 < delta < epsilon"),
+        (dict(delta=-0.01), "delta must satisfy"),
+        (dict(p=0.0), "p must satisfy 0 < p <= 1"),
+        (dict(p=1.5), "p must satisfy"),
+        (dict(samples_per_pair="lots"), "samples_per_pair"),
+        (dict(edge_steps=0), "edge_steps must be a positive integer"),
+    ],
+)
+def test_bad_arguments_name_the_argument(kwargs: dict, message: str) -> None:
+    sc = games.scenario("single-lane", 1)
+    with pytest.raises(ValueError, match=message):
+        high_nash_search(sc.game, sc.specs, **kwargs)
+
+
+def test_specs_must_match_the_agents() -> None:
+    sc = games.scenario("single-lane", 1)
+    specs = dict(sc.specs)
+    specs["agent_9"] = specs.pop("agent_0")
+    with pytest.raises(ValueError, match=r"unknown: \['agent_9'\].*missing: \['agent_0'\]"):
+        high_nash_search(sc.game, specs)
+
+
+class _NoRestore:
+    """Single Lane without restore(): the search must refuse it by name."""
+
+    def __init__(self) -> None:
+        self._env = games.make("single-lane")
+        self.possible_agents = self._env.possible_agents
+        self.horizon = self._env.horizon
+        self.predicates = self._env.predicates
+
+    def reset(self, seed=None, options=None):  # noqa: ANN001, ANN201
+        return self._env.reset(seed=seed, options=options)
+
+    def step(self, actions):  # noqa: ANN001, ANN201
+        return self._env.step(actions)
+
+    def action_space(self, agent):  # noqa: ANN001, ANN201
+        return self._env.action_space(agent)
+
+    def snapshot(self):  # noqa: ANN201
+        return self._env.snapshot()
+
+
+def test_game_without_restore_is_refused_by_name() -> None:
+    sc = games.scenario("single-lane", 1)
+    with pytest.raises(GameCapabilityError, match=r"HIGHNASHSEARCH needs restore\(state\) \(Assumption 6.1"):
+        high_nash_search(_NoRestore(), sc.specs)
+
+
+def test_pac_samples_per_pair_is_refused_when_astronomical() -> None:
+    sc = games.scenario("single-lane", 1)
+    with pytest.raises(ValueError, match="max_pac_samples"):
+        high_nash_search(sc.game, sc.specs, samples_per_pair="pac", edge_steps=200, rollouts=10)
