@@ -35,8 +35,14 @@ from .spec import (
 
 __version__ = "0.1.0"
 
+from .evaluation import Evaluation, evaluate, exact_scores  # noqa: E402
+from .results import policy_from_json, write_json_atomic  # noqa: E402
+from .search import SearchConfig, SearchResult, high_nash_search  # noqa: E402
+
 __all__ = [
     "__version__",
+    "high_nash_search", "SearchConfig", "SearchResult",
+    "evaluate", "exact_scores", "Evaluation", "policy_from_json", "write_json_atomic",
     "parse_spec", "parse_predicate", "Spec", "achieve", "ensuring", "seq", "or_",
     "Predicate", "Atom", "TRUE", "PredicateFactory", "predicate",
     "abstract_graph", "AbstractGraph", "product_graph", "ProductGraph",

@@ -151,7 +151,7 @@ def policy_from_json(data: Mapping[str, Any], predicates: Any) -> Any:
     if kind == "TimedPolicy":
         from .baselines.common import TimedPolicy
 
-        return TimedPolicy.from_json(data)
+        return TimedPolicy.from_json(data, predicates)
     raise ValueError(f"unknown policy type {kind!r}; expected PathPolicy, NashPolicy or TimedPolicy")
 
 

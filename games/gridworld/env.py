@@ -65,6 +65,8 @@ class GridworldEnv(TabularParallelEnv):
     """
 
     metadata: dict[str, Any] = {"name": "gridworld_v0", "render_modes": []}
+    default_edge_steps: int = 600_000
+    """Q-learning steps per product edge used for the published Gridworld figures."""
 
     def __init__(
         self,

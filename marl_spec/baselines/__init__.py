@@ -1,0 +1,5 @@
+"""The baselines of §6.7.2: NVI (Alg. 7) and MAQRM (Alg. 8)."""
+
+from .common import BaselineResult, TimedPolicy
+
+__all__ = ["BaselineResult", "TimedPolicy"]
