@@ -153,3 +153,127 @@ def evaluate(
         "learned evaluation (Monte-Carlo J_i and Q-learning best responses) is not available yet; "
         "use exact=True on a game with transition_distribution"
     )
+
+
+# --- exact best-response *actions* (used by ``marl_spec.viz`` to replay a deviation) ---------
+
+
+@dataclass
+class BestResponse:
+    """The exact best response br_i(π) of one agent, as action values per DP node.
+
+    A node is ``(t, state, memory, q)``: the step t, the state s_t, the policy's memory
+    having read s₀ … s_t, and q the agent's reward-machine state having read s₀ … s_{t−1}
+    (the same nodes as ``exact_scores``). ``q_values[node][a]`` is the probability that φ_i
+    ends up satisfied when the agent plays ``a`` at the node and best-responds afterwards
+    while the others keep drawing from the policy (whose memory sees the deviation).
+
+    Attributes:
+        agent: the deviating agent.
+        index: its position in the joint action.
+        value: J_i(π₋ᵢ, br_i(π)) from the initial node (equals ``exact_scores``' best_response).
+        machine: the agent's reward machine (to track q along a rollout).
+        q_values: node → one value per action of the agent.
+    """
+
+    agent: str
+    index: int
+    value: float
+    machine: RewardMachine
+    q_values: dict[tuple[int, EnvState, Hashable, int], tuple[float, ...]]
+
+    def action(self, t: int, state: EnvState, memory: Hashable, q: int, *, prefer: int | None = None,
+               exclude: int | None = None, tolerance: float = 1e-12) -> int:
+        """A best action at a node: ``prefer`` if it attains the maximum, else the smallest maximizer.
+
+        With ``exclude``, the best action other than ``exclude`` (a forced deviation).
+
+        Raises:
+            KeyError: the node was not reachable (in the forward pass) under any deviation.
+        """
+        values = self.q_values[(t, state, memory, q)]
+        candidates = [a for a in range(len(values)) if a != exclude] or list(range(len(values)))
+        best = max(values[a] for a in candidates)
+        if prefer is not None and prefer in candidates and values[prefer] >= best - tolerance:
+            return prefer
+        return next(a for a in candidates if values[a] >= best - tolerance)
+
+
+def exact_best_response(game: Any, spec: Spec, policy: Any, agent: AgentID, *, horizon: int | None = None) -> BestResponse:
+    """br_i(π) with the game's true model: the action values behind ``exact_scores``' best response.
+
+    The recurrence is the one of ``exact_scores`` (finite-horizon DP over (s, memory, q_i, t)):
+
+        Q_t(n, a_i) = δ_r(q, s) + Σ_{a₋ᵢ} π₋ᵢ(a₋ᵢ | n) Σ_{s'} P(s' | s, (a_i, a₋ᵢ)) V_{t+1}(n')
+        V_t(n)      = max_{a_i} Q_t(n, a_i),   V_H(n) = δ_r(q, s_H)
+
+    Args:
+        game: a game with ``transition_distribution`` (and ``initial_state`` or ``snapshot``).
+        spec: the agent's specification φ_i.
+        policy: a ``JointPolicy``.
+        agent: the deviating agent.
+        horizon: H (default ``game.horizon``).
+
+    Raises:
+        GameCapabilityError: the game has no true model.
+        ValueError: ``agent`` is not one of the game's agents.
+    """
+    if not callable(getattr(game, "transition_distribution", None)):
+        raise GameCapabilityError(
+            f"exact best responses need transition_distribution(state, joint_action); {type(game).__name__} has none"
+        )
+    agents, sizes = joint_actions_of(game)
+    if agent not in agents:
+        raise ValueError(f"unknown agent {agent!r}; agents are {list(agents)}")
+    i = list(agents).index(agent)
+    rm = reward_machine(spec)
+    horizon = int(game.horizon if horizon is None else horizon)
+    s0 = game.initial_state if hasattr(game, "initial_state") else game.snapshot()
+    labels: dict[EnvState, int] = {}
+
+    def label(s: EnvState) -> int:
+        lab = labels.get(s)
+        if lab is None:
+            lab = labels[s] = rm.label(s)
+        return lab
+
+    layers: list[dict[Node, None]] = [{(s0, policy.initial_memory(), rm.initial): None}]
+    edges: list[dict[Node, list[list[tuple[float, Node]]]]] = []
+    for t in range(horizon):
+        nxt: dict[Node, None] = {}
+        per_node: dict[Node, list[list[tuple[float, Node]]]] = {}
+        for node in layers[t]:
+            s, mem, q = node
+            q2 = int(rm.table[q, label(s)])
+            others: dict[tuple[int, ...], float] = {}
+            for a, pa in policy.action_distribution(mem, s, t).items():
+                rest = tuple(a[:i]) + tuple(a[i + 1 :])
+                others[rest] = others.get(rest, 0.0) + pa
+            per_action = []
+            for ai in range(sizes[i]):
+                out: list[tuple[float, Node]] = []
+                for rest, pr in others.items():
+                    joint = rest[:i] + (ai,) + rest[i:]
+                    for s2, ps in game.transition_distribution(s, joint).items():
+                        n2 = (s2, policy.next_memory(mem, s, joint, s2, t), q2)
+                        nxt[n2] = None
+                        out.append((pr * ps, n2))
+                per_action.append(out)
+            per_node[node] = per_action
+        edges.append(per_node)
+        layers.append(nxt)
+    values = {n: float(rm.reward_table[n[2], label(n[0])]) for n in layers[horizon]}
+    q_values: dict[tuple[int, EnvState, Hashable, int], tuple[float, ...]] = {}
+    for t in range(horizon - 1, -1, -1):
+        new_values = {}
+        for node in layers[t]:
+            r = float(rm.reward_table[node[2], label(node[0])])
+            qs = tuple(r + sum(p * values[n2] for p, n2 in out) for out in edges[t][node])
+            q_values[(t, node[0], node[1], node[2])] = qs
+            new_values[node] = max(qs)
+        values = new_values
+    root = next(iter(layers[0]))
+    return BestResponse(str(agent), i, values[root], rm, q_values)
+
+
+__all__ += ["BestResponse", "exact_best_response"]
