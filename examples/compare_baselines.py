@@ -40,7 +40,11 @@ def main() -> None:
         ),
         "maqrm": lambda g, s: baselines.maqrm(g, s, seed=args.seed, **(dict(steps=100_000) if fast else {})),
     }
-    available = {"high-nash": True, "nvi": hasattr(baselines, "nash_value_iteration"), "maqrm": hasattr(baselines, "maqrm")}
+    available = {
+        "high-nash": True,
+        "nvi": hasattr(baselines, "nash_value_iteration"),
+        "maqrm": hasattr(baselines, "maqrm"),
+    }
 
     title = games.scenario(args.game, args.spec).title
     print(title)

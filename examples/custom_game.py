@@ -128,8 +128,10 @@ class CorridorEnv(ParallelEnv):
         agents = list(self.agents)
         if done:
             self.agents = []
-        zeros = {a: 0.0 for a in agents}  # no rewards: the specs define the goals
-        return self._observations(agents), zeros, {a: False for a in agents}, {a: done for a in agents}, {a: {} for a in agents}
+        rewards = {a: 0.0 for a in agents}  # no rewards: the specs define the goals
+        terminations = {a: False for a in agents}
+        truncations = {a: done for a in agents}  # every episode is cut at the horizon
+        return self._observations(agents), rewards, terminations, truncations, {a: {} for a in agents}
 
     def _observations(self, agents: list[str] | None = None) -> dict[str, np.ndarray]:
         return {a: np.array(self._state, dtype=np.int64) for a in (agents or self.agents)}
@@ -149,6 +151,7 @@ def _predicates(env: CorridorEnv) -> dict[str, marl_spec.PredicateFactory]:
         # 1 at the goal, <= 0 elsewhere (minus the distance still to go)
         return lambda s: 1.0 - abs(goal - (BAY_CELL if s[i] == IN_BAY else s[i]))
 
+    # Not used by the specs below; try e.g. "(achieve in_bay(right) ; achieve at_goal(right)) ensuring safe".
     @predicate("in_bay", "robot", doc="the robot is in the passing bay")
     def in_bay(name: Any):  # noqa: ANN202
         i = robot(name)
@@ -200,6 +203,7 @@ def main() -> None:
             state = env.snapshot()
             used_bay |= {agent for i, agent in enumerate(env.possible_agents) if state[i] == IN_BAY}
         print(f"one rollout: final state {state}; robot(s) that waited in the bay: {sorted(used_bay) or 'none'}")
+
 
 if __name__ == "__main__":
     main()

@@ -39,7 +39,7 @@ def main() -> None:
     parser.add_argument("--game", default="intersection", help="game, if the JSON does not name it")
     parser.add_argument("--spec", type=int, default=1, help="spec number, if the JSON does not name it")
     parser.add_argument("--deviate", default="agent_0", help="the deviating agent ('none' to follow the plan)")
-    parser.add_argument("--action", type=int, default=1, help="the action the deviator plays (1 = MOVE in Intersection)")
+    parser.add_argument("--action", type=int, default=1, help="the deviator's action (1 = MOVE in Intersection)")
     parser.add_argument("--from-step", type=int, default=0, help="first step at which the deviator ignores the plan")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--fast", action="store_true", help="small search budgets when no result file is given")

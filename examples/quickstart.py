@@ -60,7 +60,8 @@ def main() -> None:
     data = json.loads(out.read_text())
     policy = marl_spec.policy_from_json(data["policy"], sc.game)
     again = marl_spec.evaluate(sc.game, sc.specs, policy)
-    print(f"saved to {out}; reloaded policy welfare {again.welfare:.3f} (same: {abs(again.welfare - ev.welfare) < 1e-12})")
+    same = abs(again.welfare - ev.welfare) < 1e-12
+    print(f"saved to {out}; reloaded policy welfare {again.welfare:.3f} (same: {same})")
 
 
 if __name__ == "__main__":
