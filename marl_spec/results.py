@@ -78,6 +78,7 @@ def _monitor_from_json(data: Mapping[str, Any], predicates: Any) -> EdgeMonitor:
 
 
 def path_policy_to_json(policy: PathPolicy) -> dict[str, Any]:
+    """Plain JSON of a ``PathPolicy`` (``"type": "PathPolicy"``)."""
     return {
         "type": "PathPolicy",
         "format": FORMAT_VERSION,
@@ -98,6 +99,16 @@ def path_policy_to_json(policy: PathPolicy) -> dict[str, Any]:
 
 
 def path_policy_from_json(data: Mapping[str, Any], predicates: Any) -> PathPolicy:
+    """A ``PathPolicy`` from ``path_policy_to_json`` output.
+
+    Args:
+        data: the JSON object.
+        predicates: the game, or its predicate registry, to re-resolve the stored predicate text.
+
+    Raises:
+        SpecError: a stored predicate does not parse against ``predicates``.
+
+    """
     monitors, edges = [], []
     for edge in data["edges"]:
         monitors.append(_monitor_from_json(edge["monitor"], predicates))
@@ -115,6 +126,7 @@ def path_policy_from_json(data: Mapping[str, Any], predicates: Any) -> PathPolic
 
 
 def nash_policy_to_json(policy: Any) -> dict[str, Any]:
+    """Plain JSON of a ``NashPolicy`` (``"type": "NashPolicy"``): path policy, specs as text, punishment tables."""
     return {
         "type": "NashPolicy",
         "format": FORMAT_VERSION,
@@ -129,6 +141,16 @@ def nash_policy_to_json(policy: Any) -> dict[str, Any]:
 
 
 def nash_policy_from_json(data: Mapping[str, Any], predicates: Any) -> Any:
+    """A ``NashPolicy`` from ``nash_policy_to_json`` output.
+
+    Args:
+        data: the JSON object.
+        predicates: the game, or its predicate registry, to re-resolve specs and predicates.
+
+    Raises:
+        SpecError: a stored spec or predicate does not parse against ``predicates``.
+
+    """
     from .nash.reward_machine import reward_machine
     from .nash.verdict import NashPolicy
 
@@ -142,7 +164,24 @@ def nash_policy_from_json(data: Mapping[str, Any], predicates: Any) -> Any:
 
 
 def policy_from_json(data: Mapping[str, Any], predicates: Any) -> Any:
-    """Load any policy written by ``to_json`` (``predicates``: the game or its registry)."""
+    """Load any policy written by ``to_json``: a ``PathPolicy``, ``NashPolicy`` or ``TimedPolicy``.
+
+    Args:
+        data: the policy's JSON object (``result_json["policy"]`` of a result file).
+        predicates: the game, or its predicate registry: stored predicates and specs are text,
+            re-resolved by name on load, so the game must be configured as when it was saved.
+
+    Returns:
+        The policy, in the ``JointPolicy`` interface.
+
+    Raises:
+        ValueError: an unknown ``"type"``.
+        SpecError: stored predicate or spec text that does not parse against ``predicates``.
+
+    Example (``sc`` a scenario, ``result`` a ``SearchResult``)::
+
+        policy = policy_from_json(result.to_json()["policy"], sc.game)
+    """
     kind = data.get("type")
     if kind == "PathPolicy":
         return path_policy_from_json(data, predicates)
@@ -156,7 +195,20 @@ def policy_from_json(data: Mapping[str, Any], predicates: Any) -> Any:
 
 
 def write_json_atomic(path: str | os.PathLike[str], data: Any) -> Path:
-    """Write JSON to ``path`` atomically (temporary file in the same folder, then rename)."""
+    """Write JSON to ``path`` atomically (temporary file in the same folder, then rename).
+
+    A reader never sees a half-written file, and a killed writer leaves the old file intact.
+
+    Args:
+        path: the target file; missing parent folders are created.
+        data: a JSON-serializable object (e.g. ``SearchResult.to_json()``).
+
+    Returns:
+        ``path`` as a ``Path``.
+
+    Raises:
+        TypeError: ``data`` is not JSON-serializable (the target is left untouched).
+    """
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=target.name, suffix=".tmp")

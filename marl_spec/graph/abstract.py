@@ -35,6 +35,7 @@ class SafeSet:
 
     @property
     def is_concatenation(self) -> bool:
+        """Whether this is 𝒵_{b₁} ∘ 𝒵_{b₂} rather than a plain 𝒵_b."""
         return self.second is not None
 
     def first_part(self) -> Predicate:
@@ -87,14 +88,17 @@ class AbstractGraph:
     # --- Def. 5.1 accessors
     @property
     def vertices(self) -> list[int]:
+        """The vertex ids U (ints; ``initial`` is u₀)."""
         return list(self.graph.nodes)
 
     @property
     def edges(self) -> list[tuple[int, int]]:
+        """The edges E as (u, v) pairs; each is a subtask with safe set ``safe(u, v)``."""
         return list(self.graph.edges)
 
     @property
     def num_vertices(self) -> int:
+        """|U|, the number of vertices."""
         return self.graph.number_of_nodes()
 
     def beta(self, u: int) -> Predicate:
@@ -112,6 +116,7 @@ class AbstractGraph:
         return self.graph.nodes[u]["terminal"]
 
     def outgoing(self, u: int) -> list[int]:
+        """The successors of vertex ``u`` (raises ``networkx.NetworkXError`` for an unknown vertex)."""
         return list(self.graph.successors(u))
 
     def stay_constraint(self, u: int) -> Predicate:
@@ -224,6 +229,9 @@ def abstract_graph(spec: Spec) -> AbstractGraph:
     Returns:
         The abstract graph; vertices are renumbered ``0 … |U|-1`` in topological order with
         the initial vertex 0.
+
+    Raises:
+        SpecError: ``spec`` is not a ``Spec`` (parse text with ``parse_spec`` first).
 
     Example:
         >>> from marl_spec.spec.predicates import Atom

@@ -121,9 +121,11 @@ class EdgeMonitor:
         return tuple(masks)
 
     def start(self, state: EnvState) -> tuple[int, ...]:
+        """The monitor state after reading the first state of an edge segment."""
         return self.start_bits(self.features(state))
 
     def step(self, monitor_state: tuple[int, ...], state: EnvState) -> tuple[int, ...]:
+        """The monitor state after reading one more state of the segment."""
         return self.step_bits(monitor_state, self.features(state))
 
     def status(self, monitor_state: tuple[int, ...]) -> EdgeStatus:
@@ -189,6 +191,7 @@ class ProductGraph:
 
     @property
     def active(self) -> frozenset[AgentID]:
+        """B, the set of active agents this product is built for."""
         return frozenset(self.agents)
 
     def progress(self, edge: ProductEdge) -> frozenset[AgentID]:
@@ -196,6 +199,7 @@ class ProductGraph:
         return self.graph.edges[edge]["progress"]
 
     def component(self, vertex: ProductVertex, agent: AgentID) -> int:
+        """The vertex of ``agent``'s own abstract graph inside product vertex ``vertex``."""
         return vertex[self.agents.index(agent)]
 
     def topological_order(self) -> list[ProductVertex]:
@@ -293,6 +297,7 @@ class ProductGraph:
         return any(all(final_pred.holds(traj[k]) for k in range(start, t + 1)) for start in positions)
 
     def describe(self) -> str:
+        """A one-line summary: agents, numbers of vertices, edges, final vertices and paths."""
         return (
             f"product graph over {list(self.agents)}: {self.graph.number_of_nodes()} vertices, "
             f"{self.graph.number_of_edges()} edges, {len(self.final)} final, {self.count_paths()} paths"

@@ -35,17 +35,27 @@ class JointPolicy(Protocol):
 
     agents: list[AgentID]
 
-    def initial_memory(self) -> Hashable: ...
+    def initial_memory(self) -> Hashable:
+        """The memory before anything has been read."""
+        ...
 
-    def action_distribution(self, memory: Hashable, state: EnvState, t: int) -> Mapping[JointActionTuple, float]: ...
+    def action_distribution(self, memory: Hashable, state: EnvState, t: int) -> Mapping[JointActionTuple, float]:
+        """The distribution over joint actions (tuples in ``agents`` order) after reading s_t = ``state``."""
+        ...
 
     def next_memory(
         self, memory: Hashable, state: EnvState, joint_action: Mapping[AgentID, int] | Sequence[int], next_state: EnvState, t: int
-    ) -> Hashable: ...
+    ) -> Hashable:
+        """The memory after reading s_t, the joint action a_t and s_{t+1}."""
+        ...
 
-    def sample(self, memory: Hashable, state: EnvState, t: int, rng: np.random.Generator) -> dict[AgentID, int]: ...
+    def sample(self, memory: Hashable, state: EnvState, t: int, rng: np.random.Generator) -> dict[AgentID, int]:
+        """One joint action ``{agent: action}`` drawn from ``action_distribution`` with ``rng``."""
+        ...
 
-    def to_json(self) -> dict[str, Any]: ...
+    def to_json(self) -> dict[str, Any]:
+        """Plain JSON that ``marl_spec.policy_from_json`` reads back."""
+        ...
 
 
 def as_tuple(agents: Sequence[AgentID], joint_action: Mapping[AgentID, int] | Sequence[int]) -> JointActionTuple:
@@ -56,6 +66,7 @@ def as_tuple(agents: Sequence[AgentID], joint_action: Mapping[AgentID, int] | Se
 
 
 def sample_from(dist: Mapping[JointActionTuple, float], rng: np.random.Generator) -> JointActionTuple:
+    """One joint action drawn from ``dist`` with ``rng`` (no draw when it is a point mass)."""
     items = list(dist.items())
     if len(items) == 1:
         return items[0][0]
@@ -81,6 +92,7 @@ class EdgePolicy:
     feature_cache: dict[EnvState, int] = field(default_factory=dict, repr=False)
 
     def action(self, state: EnvState, monitor_state: tuple[int, ...]) -> int:
+        """The greedy joint-action index at (state, monitor state), ``default`` where the table has no entry."""
         return self.table.get((state, monitor_state), self.default)
 
 
@@ -113,6 +125,7 @@ class PathPolicy:
 
     @property
     def num_edges(self) -> int:
+        """Number of edges on the path (the last memory index means the path is complete)."""
         return len(self.monitors)
 
     def _bits(self, z: int, state: EnvState) -> int:
@@ -139,18 +152,22 @@ class PathPolicy:
         return memory  # type: ignore[return-value]
 
     def initial_memory(self) -> Hashable:
+        """The memory before s₀ has been read."""
         return INITIAL_MEMORY
 
     def action_index(self, memory: Hashable, state: EnvState) -> int:
+        """The index (into ``joint_actions``) of the joint action played at (memory, state)."""
         z, m = self.read_first(memory, state)
         if z >= self.num_edges:
             return self.default
         return self.edge_policies[z].action(state, m)
 
     def action(self, memory: Hashable, state: EnvState) -> JointActionTuple:
+        """The joint action played at (memory, state): the current edge's, or the default after the path."""
         return self.joint_actions[self.action_index(memory, state)]
 
     def action_distribution(self, memory: Hashable, state: EnvState, t: int) -> dict[JointActionTuple, float]:
+        """A point mass on ``action(memory, state)`` (path policies are deterministic)."""
         return {self.action(memory, state): 1.0}
 
     def advance(self, memory: Hashable, state: EnvState, next_state: EnvState) -> tuple[int, tuple[int, ...]]:
@@ -166,15 +183,19 @@ class PathPolicy:
     def next_memory(
         self, memory: Hashable, state: EnvState, joint_action: Any, next_state: EnvState, t: int
     ) -> Hashable:
+        """The memory after reading ``next_state`` (the joint action is not needed: see ``advance``)."""
         return self.advance(memory, state, next_state)
 
     def sample(self, memory: Hashable, state: EnvState, t: int, rng: np.random.Generator) -> dict[AgentID, int]:
+        """The joint action ``{agent: action}`` (deterministic; ``rng`` is unused)."""
         return dict(zip(self.agents, self.action(memory, state)))
 
     def describe(self) -> str:
+        """The path as ``vertex -> vertex ...`` with the active agents B."""
         return " -> ".join(str(v) for v in self.path) + f" (B={self.active})"
 
     def to_json(self) -> dict[str, Any]:
+        """Plain JSON (monitors with predicates as text, Q-table argmaxes); see ``marl_spec.policy_from_json``."""
         from ..results import path_policy_to_json
 
         return path_policy_to_json(self)

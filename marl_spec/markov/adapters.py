@@ -63,35 +63,52 @@ class DeepCopyAdapter:
     # PettingZoo surface, delegated
     @property
     def possible_agents(self) -> list[AgentID]:
+        """The wrapped env's ``possible_agents``."""
         return list(self.env.possible_agents)
 
     @property
     def agents(self) -> list[AgentID]:
+        """The wrapped env's live agents."""
         return list(self.env.agents)
 
     def action_space(self, agent: AgentID) -> Any:
+        """The wrapped env's action space of ``agent`` (must be ``Discrete``)."""
         return self.env.action_space(agent)
 
     def observation_space(self, agent: AgentID) -> Any:
+        """The wrapped env's observation space of ``agent``."""
         return self.env.observation_space(agent)
 
     def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> Any:
+        """Reset the wrapped env (PettingZoo ``reset``) and remember a copy of its initial state."""
         out = self.env.reset(seed=seed, options=options)
         self.snapshot()
         return out
 
     def step(self, actions: Mapping[AgentID, int]) -> Any:
+        """Step the wrapped env (PettingZoo ``step``) and remember a copy of the state it reached."""
         out = self.env.step(dict(actions))
         self.snapshot()
         return out
 
     def snapshot(self) -> EnvState:
+        """The key of the current state (``key(env)``), keeping a deep copy of the env the first time it is seen."""
         key = self._key(self.env)
         if key not in self._copies:
             self._copies[key] = copy.deepcopy(self.env)
         return key
 
     def restore(self, state: EnvState) -> dict[AgentID, Any]:
+        """Replace the wrapped env by a copy of the one saved under ``state``.
+
+        Returns:
+            The observations of that state (``env.observe(agent)`` per agent when the env has
+            ``observe``, else an empty dict).
+
+        Raises:
+            GameCapabilityError: ``state`` was never observed through ``snapshot``.
+
+        """
         stored = self._copies.get(state)
         if stored is None:
             raise GameCapabilityError(

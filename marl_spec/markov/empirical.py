@@ -53,14 +53,17 @@ class EmpiricalGame:
 
     @property
     def num_states(self) -> int:
+        """|S̃|, the number of states discovered."""
         return len(self.states)
 
     @property
     def num_joint_actions(self) -> int:
+        """|A|, the number of joint actions."""
         return len(self.joint_actions)
 
     @property
     def initial_state(self) -> EnvState:
+        """s₀ (the snapshot ``states[0]``)."""
         return self.states[0]
 
     def joint_action_index(self, joint_action: Sequence[int]) -> int:

@@ -30,7 +30,21 @@ __all__ = ["bfs_estimate", "pac_samples_per_pair", "certified_delta"]
 def pac_samples_per_pair(
     *, delta: float, p: float, num_states: int, memory_states: int, rm_states: int, horizon: int, joint_actions: int
 ) -> int:
-    """K of Alg. 5, line 2, for precision δ and failure probability p."""
+    """K of Alg. 5, line 2, for precision δ and failure probability p.
+
+    Args:
+        delta: the precision δ of the punishment-game values.
+        p: the failure probability.
+        num_states: |S| (states of the game).
+        memory_states: |M| (memory states of the candidate policy).
+        rm_states: |Q| = max_j |Q_j| (reward-machine states).
+        horizon: H.
+        joint_actions: |A|.
+
+    Returns:
+        K, samples per (state, joint action); astronomically large for any real game
+        (about 1.4·10¹⁶ for Intersection φ1).
+    """
     s, m, q, h, a = num_states, memory_states, rm_states, horizon, joint_actions
     return int(math.ceil(2 * s**2 * m**2 * q**2 * h**4 / delta**2 * math.log(2 * s**2 * a / p)))
 
@@ -38,7 +52,11 @@ def pac_samples_per_pair(
 def certified_delta(
     *, samples_per_pair: int, p: float, num_states: int, memory_states: int, rm_states: int, horizon: int, joint_actions: int
 ) -> float:
-    """The δ that K samples per pair certify at failure probability p (line 2 inverted)."""
+    """The δ that K samples per pair certify at failure probability p (line 2 inverted).
+
+    Takes the same sizes as ``pac_samples_per_pair``. Values are probabilities, so a result
+    ≥ 1 certifies nothing; with K = 2000 it is typically 10⁴-10⁵.
+    """
     s, m, q, h, a = num_states, memory_states, rm_states, horizon, joint_actions
     return math.sqrt(2 * s**2 * m**2 * q**2 * h**4 * math.log(2 * s**2 * a / p) / samples_per_pair)
 

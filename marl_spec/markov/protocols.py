@@ -10,7 +10,15 @@ observation, plus:
   read snapshots, never observations;
 - optionally ``transition_distribution(state, joint_action) -> {next_state: prob}``, the
   true model, for exact evaluation and tests only. A game that has it samples ``step``
-  from that same table.
+  from that same table;
+- recommended, ``initial_state``: s₀. Exact evaluation starts from it, and from the env's
+  *current* snapshot when it is missing;
+- optionally ``sample_transition(state, joint_action)`` / ``sample_transitions(state,
+  joint_action, n)``: fast single and batched sampling, used instead of ``restore`` + ``step``.
+
+Action 0 of every agent is the default action: learned policies play it in states they
+never visited, so it should be a sensible one. ``games.conformance`` checks a game against
+this protocol; ``adapters.DeepCopyAdapter`` supplies ``snapshot``/``restore`` by deep copies.
 
 Algorithms never touch the env directly: they go through a ``Sampler`` (see
 ``marl_spec.markov.sampler``), which counts every simulator step.
@@ -35,22 +43,34 @@ class RestorableGame(Protocol):
     horizon: int
     predicates: Mapping[str, Any]
 
-    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict[Any, Any], dict[Any, Any]]: ...
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[dict[Any, Any], dict[Any, Any]]:
+        """Start an episode (PettingZoo ``reset``); ``seed`` seeds ``np_random``. Returns (observations, infos)."""
+        ...
 
-    def step(self, actions: Mapping[AgentID, int]) -> tuple[dict[Any, Any], ...]: ...
+    def step(self, actions: Mapping[AgentID, int]) -> tuple[dict[Any, Any], ...]:
+        """Apply one joint action (PettingZoo ``step``); returns the usual five per-agent dicts."""
+        ...
 
-    def action_space(self, agent: AgentID) -> Any: ...
+    def action_space(self, agent: AgentID) -> Any:
+        """Agent ``agent``'s action space: ``gymnasium.spaces.Discrete`` starting at 0."""
+        ...
 
-    def snapshot(self) -> EnvState: ...
+    def snapshot(self) -> EnvState:
+        """The current state: hashable, immutable and complete (everything ``step`` reads)."""
+        ...
 
-    def restore(self, state: EnvState) -> dict[AgentID, Any]: ...
+    def restore(self, state: EnvState) -> dict[AgentID, Any]:
+        """Resume from a previously observed ``state`` with every agent live; returns the observations."""
+        ...
 
 
 @runtime_checkable
 class TransitionModel(Protocol):
     """The true model of a game (exact evaluation and tests only)."""
 
-    def transition_distribution(self, state: EnvState, joint_action: Any) -> Mapping[EnvState, float]: ...
+    def transition_distribution(self, state: EnvState, joint_action: Any) -> Mapping[EnvState, float]:
+        """P(state, joint_action, ·) as ``{next_state: probability}`` (probabilities sum to 1)."""
+        ...
 
 
 _CAPABILITY_HELP = {
@@ -75,4 +95,5 @@ def require_capability(game: object, *capabilities: str, who: str = "this algori
 
 
 def has_transition_model(game: object) -> bool:
+    """Whether ``game`` has a callable ``transition_distribution`` (so exact evaluation is possible)."""
     return callable(getattr(game, "transition_distribution", None))

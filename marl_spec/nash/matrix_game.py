@@ -55,6 +55,7 @@ class ZeroSumSolution:
 
     @property
     def col_is_pure(self) -> bool:
+        """Whether the minimizer's (coalition's) optimal strategy is a single pure action."""
         return int(np.count_nonzero(self.col_strategy > _TOL)) == 1
 
 
@@ -227,9 +228,23 @@ class ZeroSumSolver:
 
     @property
     def solved(self) -> int:
+        """Number of distinct matrices solved so far (the cache size)."""
         return len(self._cache)
 
     def solve(self, payoffs: npt.NDArray[np.float64]) -> ZeroSumSolution:
+        """The solution of ``payoffs`` (rows: maximizer, columns: minimizer), from the cache if seen.
+
+        Matrices are compared after rounding to ``decimals`` places.
+
+        Args:
+            payoffs: the payoff matrix to the maximizer (the deviator).
+
+        Returns:
+            The ``ZeroSumSolution`` (value and both optimal strategies).
+
+        Raises:
+            SolverError: the linear program could not be solved.
+        """
         self.calls += 1
         m = np.round(np.asarray(payoffs, dtype=np.float64), self.decimals) + 0.0
         key = (m.shape, m.tobytes())

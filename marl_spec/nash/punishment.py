@@ -39,9 +39,11 @@ class SupportGraph:
 
     @property
     def num_nodes(self) -> int:
+        """Total number of (t, s, m, q⃗) nodes over all layers."""
         return sum(len(layer) for layer in self.layers)
 
     def memories(self) -> int:
+        """Number of distinct policy memories reached in M̃ (|M| in the PAC bound of Alg. 5)."""
         return len({node[1] for layer in self.layers for node in layer})
 
 

@@ -143,6 +143,7 @@ class RewardMachine:
 
     @property
     def states(self) -> range:
+        """The machine states Q as ``range(num_states)``."""
         return range(self.num_states)
 
     @property
@@ -172,6 +173,7 @@ class RewardMachine:
         return int(self.table[q, lab]), int(self.reward_table[q, lab])
 
     def is_accepting(self, q: int) -> bool:
+        """Whether ``q`` is in F (the spec holds on what has been read)."""
         return bool(self._accepting_mask[q])
 
     def run(self, states: Sequence[EnvState]) -> int:

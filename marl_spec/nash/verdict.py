@@ -56,6 +56,7 @@ class NashPolicy:
         return all(len(dist) == 1 for table in self.punishments for dist in table.values())
 
     def initial_memory(self) -> Hashable:
+        """The memory before s₀ has been read (nobody has deviated yet)."""
         return INITIAL_MEMORY
 
     def _resolve(self, memory: Hashable, state: EnvState) -> tuple[Any, tuple[int, ...], int]:
@@ -78,6 +79,21 @@ class NashPolicy:
         return None if dev < 0 else self.agents[dev]
 
     def action_distribution(self, memory: Hashable, state: EnvState, t: int) -> dict[JointActionTuple, float]:
+        """The distribution over joint actions (tuples in ``agents`` order) at (memory, state, t).
+
+        While nobody has deviated this is a point mass on π's joint action. Once agent j has
+        deviated, the others play τ[j] at (t, state, q_j) — a distribution over their joint actions,
+        correlated among them when mixed — and j's own entry stays π's (it is ignored anyway).
+
+        Args:
+            memory: the policy memory (``initial_memory()`` at t = 0, then ``next_memory``'s result).
+            state: the current snapshot s_t.
+            t: the current step, 0 ≤ t < H.
+
+        Returns:
+            ``{joint action tuple: probability}``.
+
+        """
         pm, qs, dev = self._resolve(memory, state)
         plan = self.path_policy.action(pm, state)
         if dev < 0:
@@ -96,6 +112,20 @@ class NashPolicy:
     def next_memory(
         self, memory: Hashable, state: EnvState, joint_action: Mapping[AgentID, int] | Sequence[int], next_state: EnvState, t: int
     ) -> Hashable:
+        """The memory after (s_t, a_t, s_{t+1}); records the first agent whose action differs from π's.
+
+        Args:
+            memory: the memory at step t.
+            state: s_t.
+            joint_action: a_t as played (a dict agent → action or a tuple in ``agents`` order).
+            next_state: s_{t+1}.
+            t: the step t.
+
+        Returns:
+            The new memory; ``deviator(new memory)`` names the deviator from then on
+            (ties among simultaneous deviators go to the smallest agent index).
+
+        """
         pm, qs, dev = self._resolve(memory, state)
         if dev < 0:
             plan = self.path_policy.action(pm, state)
@@ -107,9 +137,16 @@ class NashPolicy:
         return self.path_policy.advance(pm, state, next_state), self._qs_after(qs, state), dev
 
     def sample(self, memory: Hashable, state: EnvState, t: int, rng: np.random.Generator) -> dict[AgentID, int]:
+        """Draw one joint action at (memory, state, t) with ``rng``: ``{agent: action}``.
+
+        Every agent must use the same draw when a punishment is mixed (the punishers' randomness
+        is shared); passing one generator for the whole joint action does exactly that.
+
+        """
         return dict(zip(self.agents, sample_from(self.action_distribution(memory, state, t), rng)))
 
     def to_json(self) -> dict[str, Any]:
+        """Plain JSON (path policy, specs as text, punishment tables); see ``marl_spec.policy_from_json``."""
         from ..results import nash_policy_to_json
 
         return nash_policy_to_json(self)

@@ -82,6 +82,15 @@ class SearchResult:
         samples: simulator steps per phase (enumeration, estimation, evaluation) and total.
         verdict: "PAC-certified", "verified on the estimated model" or "no equilibrium found".
         certified_delta: the δ that the K used certifies at p (Lemma 6.9 / Thm. 6.10 inverted).
+        requested_delta: the δ asked for (the acceptance margin is ε − δ).
+        samples_per_pair: the K used by BFS-ESTIMATE.
+        punishments_pure: whether every punishment strategy is pure (None when not found).
+        wall_time, cpu_time: seconds.
+        config: the ``SearchConfig`` as a dict; seed: the seed (None for a Generator).
+        stats: sizes and solver counters (model states, candidates enumerated, stage games, …).
+        game: the game's name, when the caller sets it (``marl-search run`` writes it into the
+            JSON; ``high_nash_search`` leaves it empty).
+        specs: agent → its spec as text.
     """
 
     found: bool
@@ -106,7 +115,11 @@ class SearchResult:
     specs: dict[str, str] = field(default_factory=dict)
 
     def to_json(self, *, include_policy: bool = True) -> dict[str, Any]:
-        """Plain JSON (the policy included unless ``include_policy=False``)."""
+        """Plain JSON (the policy included unless ``include_policy=False``).
+
+        Adds ``"algorithm": "high-nash"`` and ``"version"``; ``marl_spec.policy_from_json`` reads
+        the ``"policy"`` entry back.
+        """
         data = {f: getattr(self, f) for f in self.__dataclass_fields__ if f != "policy"}
         data["algorithm"] = "high-nash"
         data["version"] = __version__
@@ -114,6 +127,7 @@ class SearchResult:
         return data
 
     def summary(self) -> str:
+        """A few lines for a terminal: verdict, welfare, J/dev/gain per agent, samples, candidates and time."""
         lines = [
             f"verdict: {self.verdict} (ε={self.config['epsilon']}, δ={self.requested_delta}; "
             f"K={self.samples_per_pair} certifies δ={self.certified_delta:.3g} at p={self.config['p']})",
@@ -204,6 +218,11 @@ def high_nash_search(
             any real game — e.g. > 10¹² for Intersection φ1 — and refused beyond ``max_pac_samples``).
         on_progress: called with (phase, done, total).
         **options: further ``SearchConfig`` fields (``episode_cap``, ``exploration``, ``max_states``, …).
+
+    Notes:
+        Joint action 0 (every agent's action 0) is the default action of the learned edge
+        policies: it is played in states Q-learning never visited, and ties in the Q-table go
+        to it. The game is left in an arbitrary state afterwards; reset it before using it.
 
     Returns:
         A ``SearchResult``; ``found`` is False (with the best candidate's numbers) if no candidate passes.

@@ -47,6 +47,7 @@ class Candidate:
     verdict: dict[str, object] = field(default_factory=dict)
 
     def label(self) -> str:
+        """``B={...} path=u->v->...``, a readable name for logs."""
         b = "{" + ",".join(str(a) for a in self.active) + "}"
         return f"B={b} path={'->'.join(str(v) for v in self.path)}"
 

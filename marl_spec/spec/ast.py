@@ -121,9 +121,11 @@ class Achieve(Spec):
 
     @property
     def size(self) -> int:
+        """|φ| = 1: ``achieve b`` is one operator."""
         return 1
 
     def predicates(self) -> tuple[Predicate, ...]:
+        """The predicates the spec mentions, in order of first occurrence (here: the reach predicate)."""
         return (self.reach,)
 
     def _fmt(self, level: int) -> str:
@@ -143,9 +145,11 @@ class Ensuring(Spec):
 
     @property
     def size(self) -> int:
+        """Number of operators in the spec: one more than the inner spec's."""
         return self.spec.size + 1
 
     def predicates(self) -> tuple[Predicate, ...]:
+        """The predicates of the inner spec, then the safety predicate."""
         return (*self.spec.predicates(), self.safe)
 
     def _fmt(self, level: int) -> str:
@@ -166,9 +170,11 @@ class Sequencing(Spec):
 
     @property
     def size(self) -> int:
+        """Number of operators in the spec: the sizes of both parts, plus one."""
         return self.first.size + self.second.size + 1
 
     def predicates(self) -> tuple[Predicate, ...]:
+        """The predicates of the first part, then those of the second."""
         return (*self.first.predicates(), *self.second.predicates())
 
     def _fmt(self, level: int) -> str:
@@ -189,9 +195,11 @@ class Choice(Spec):
 
     @property
     def size(self) -> int:
+        """Number of operators in the spec: the sizes of both branches, plus one."""
         return self.left.size + self.right.size + 1
 
     def predicates(self) -> tuple[Predicate, ...]:
+        """The predicates of the left branch, then those of the right."""
         return (*self.left.predicates(), *self.right.predicates())
 
     def _fmt(self, level: int) -> str:

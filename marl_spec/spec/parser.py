@@ -277,7 +277,20 @@ def parse_spec(text: str, predicates: Any) -> Spec:
 
 
 def parse_predicate(text: str, predicates: Any) -> Predicate:
-    """Parse a predicate ``b`` alone (same grammar as after ``achieve``)."""
+    """Parse a predicate ``b`` alone (the ``pred`` rule: what follows ``achieve`` or ``ensuring``).
+
+    Args:
+        text: the predicate, e.g. ``"crossed(0) & no_collision"``.
+        predicates: a mapping name → ``PredicateFactory`` (or a game with a ``predicates`` mapping).
+
+    Returns:
+        The predicate (an ``Atom``, or ``&`` / ``|`` combinations of atoms).
+
+    Raises:
+        SpecSyntaxError: malformed text, or text left over after the predicate.
+        UnknownPredicateError: a name not in the registry.
+        PredicateArgumentError: wrong arity or an argument the predicate rejects.
+    """
     parser = _Parser(text, resolve_registry(predicates))
     if parser.at("eof"):
         raise parser.error("a predicate")

@@ -135,9 +135,11 @@ class Atom(Predicate):
     boolean: Callable[[EnvState], bool] | None = field(default=None, compare=False, hash=False)
 
     def robustness(self, state: EnvState) -> float:
+        """⟦p⟧_q(s) = ``fn(state)`` as a float; positive exactly when the atom holds."""
         return float(self.fn(state))
 
     def holds(self, state: EnvState) -> bool:
+        """⟦p⟧(s): the Boolean shortcut if one was given, else ``fn(state) > 0``."""
         if self.boolean is not None:
             return bool(self.boolean(state))
         return self.fn(state) > 0
@@ -146,6 +148,7 @@ class Atom(Predicate):
         yield self
 
     def eval_atoms(self, truth: Mapping[Atom, bool]) -> bool:
+        """The atom's truth value as given in ``truth`` (raises ``KeyError`` if absent)."""
         return truth[self]
 
     def _fmt(self, level: int) -> str:
@@ -165,9 +168,11 @@ class Conj(Predicate):
     right: Predicate
 
     def robustness(self, state: EnvState) -> float:
+        """min(⟦b₁⟧_q(s), ⟦b₂⟧_q(s))."""
         return min(self.left.robustness(state), self.right.robustness(state))
 
     def holds(self, state: EnvState) -> bool:
+        """⟦b₁⟧(s) and ⟦b₂⟧(s)."""
         return self.left.holds(state) and self.right.holds(state)
 
     def _iter_atoms(self) -> Iterator[Atom]:
@@ -175,6 +180,7 @@ class Conj(Predicate):
         yield from self.right._iter_atoms()
 
     def eval_atoms(self, truth: Mapping[Atom, bool]) -> bool:
+        """b₁ ∧ b₂ given the truth value of each atom."""
         return self.left.eval_atoms(truth) and self.right.eval_atoms(truth)
 
     def _fmt(self, level: int) -> str:
@@ -193,9 +199,11 @@ class Disj(Predicate):
     right: Predicate
 
     def robustness(self, state: EnvState) -> float:
+        """max(⟦b₁⟧_q(s), ⟦b₂⟧_q(s))."""
         return max(self.left.robustness(state), self.right.robustness(state))
 
     def holds(self, state: EnvState) -> bool:
+        """⟦b₁⟧(s) or ⟦b₂⟧(s)."""
         return self.left.holds(state) or self.right.holds(state)
 
     def _iter_atoms(self) -> Iterator[Atom]:
@@ -203,6 +211,7 @@ class Disj(Predicate):
         yield from self.right._iter_atoms()
 
     def eval_atoms(self, truth: Mapping[Atom, bool]) -> bool:
+        """b₁ ∨ b₂ given the truth value of each atom."""
         return self.left.eval_atoms(truth) or self.right.eval_atoms(truth)
 
     def _fmt(self, level: int) -> str:
@@ -218,15 +227,18 @@ class Top(Predicate):
     """⊤: holds everywhere (the region S, and 𝒵_⊤ = 𝒵_f). Not part of the text syntax."""
 
     def robustness(self, state: EnvState) -> float:
+        """+∞: ⊤ holds everywhere."""
         return math.inf
 
     def holds(self, state: EnvState) -> bool:
+        """Always True."""
         return True
 
     def _iter_atoms(self) -> Iterator[Atom]:
         return iter(())
 
     def eval_atoms(self, truth: Mapping[Atom, bool]) -> bool:
+        """Always True (⊤ has no atoms)."""
         return True
 
     def _fmt(self, level: int) -> str:
@@ -283,9 +295,11 @@ class PredicateFactory:
 
     @property
     def arity(self) -> int:
+        """Number of arguments the predicate takes (``len(params)``)."""
         return len(self.params)
 
     def signature(self) -> str:
+        """The predicate as written in spec text, e.g. ``before(i, L)`` (just the name if it takes none)."""
         return f"{self.name}({', '.join(self.params)})" if self.params else self.name
 
     def __call__(self, *args: Any) -> Atom:
