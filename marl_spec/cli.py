@@ -8,6 +8,9 @@ own package can add games the same way.
 Subcommands:
     marl-search list [--graphs] [--game NAME]   list scenarios (and their graph sizes)
     marl-search run GAME --spec K [...]         run HIGHNASHSEARCH, print a summary, write the result JSON
+    marl-search render RESULT.json --out F      replay a result's policy as a GIF / MP4 / PNG strip
+    marl-search graph GAME --spec K --out F     draw an abstract graph or a product graph G_B
+    marl-search plot RESULTS_DIR [--out DIR]    welfare / ε_min / samples plots beside the thesis' figures
 """
 
 from __future__ import annotations
@@ -193,6 +196,98 @@ def _find_variant(args: argparse.Namespace) -> Any:
     return find_scenario(args.game, args.spec)
 
 
+def _cmd_render(args: argparse.Namespace) -> int:
+    from .viz.render import render_rollout
+
+    select = [int(k) for k in args.frames.split(",") if k.strip()] if args.frames else None
+    rendered = render_rollout(
+        args.result, out=args.out, seed=args.seed, deviate=args.deviate, deviation_step=args.deviation_step,
+        deviation_action=args.deviation_action, fps=args.fps, select=select,
+    )
+    replay = rendered.rollout
+    print(f"{len(rendered.frames)} frames (H = {replay.horizon}) written to {rendered.path}")
+    if replay.deviator is not None:
+        when = f"from step {replay.deviation_step}" if replay.deviation_step is not None else "never (it matched the policy)"
+        punished = next((p for p in replay.punished if p is not None), None)
+        print(f"{replay.deviator} deviates ({replay.mode}) {when}; punishment {'started' if punished else 'not triggered'}")
+    return 0
+
+
+def _cmd_graph(args: argparse.Namespace) -> int:
+    from .viz.graphs import draw_graph, graph_for
+
+    sc = find_scenario(args.game, args.spec) if args.variant is None else _find_variant(args)
+    agents = list(sc.specs)
+    active = None
+    if args.active is not None:
+        active = [_agent_name(a, agents) for a in args.active.split(",") if a.strip()]
+    agent = _agent_name(args.agent, agents) if args.agent is not None else None
+    picture = graph_for(sc.specs, agent=agent, active=active, result=args.result)
+    draw_graph(picture, out=args.out, layout=args.layout, edge_labels=not args.no_edge_labels)
+    print(f"{picture.title} written to {args.out}")
+    return 0
+
+
+def _agent_name(text: str, agents: list[str]) -> str:
+    text = text.strip()
+    if text in agents:
+        return text
+    if text.isdigit() and int(text) < len(agents):
+        return agents[int(text)]
+    raise ValueError(f"unknown agent {text!r}; agents are {', '.join(agents)}")
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    from .viz.plots import plot_results
+
+    out = args.out if args.out is not None else os.path.join(args.results_dir, "plots")
+    formats = [f.strip().lstrip(".") for f in args.formats.split(",") if f.strip()]
+    written = plot_results(args.results_dir, out, formats=formats)
+    if not written:
+        print(f"marl-search: no run files under {args.results_dir} (expected runs/<game>/phi<k>/<algorithm>/seed<s>.json)", file=sys.stderr)
+        return 1
+    for game, paths in written.items():
+        print(f"{game}: {', '.join(str(p) for p in paths)}")
+    return 0
+
+
+def _add_viz_parsers(sub: Any) -> None:
+    """The ``render``, ``graph`` and ``plot`` subcommands (``marl_spec.viz``)."""
+    p_render = sub.add_parser("render", help="replay a result's policy in its game and write an animation")
+    p_render.add_argument("result", help="a result JSON written by `marl-search run`")
+    p_render.add_argument("--out", required=True, help="output file: .gif, .mp4 or .png (a strip of frames)")
+    p_render.add_argument("--seed", type=int, default=0, help="seed of the replay (default: 0)")
+    p_render.add_argument("--deviate", default=None, help="an agent (agent_2 or 2) that deviates")
+    p_render.add_argument("--deviation-step", type=int, default=0, help="the step from which it deviates (default: 0)")
+    p_render.add_argument(
+        "--deviation-action", type=int, default=None,
+        help="the action it plays from then on (default: its exact best response, first step forced off the policy)",
+    )
+    p_render.add_argument("--fps", type=float, default=2.0, help="frames per second (default: 2)")
+    p_render.add_argument("--frames", default=None, help="only these frames, e.g. 0,1,2,3 (default: all H+1)")
+    p_render.set_defaults(func=_cmd_render)
+
+    p_graph = sub.add_parser("graph", help="draw an agent's abstract graph or a product graph G_B")
+    p_graph.add_argument("game", help="game name (see `marl-search list`)")
+    p_graph.add_argument("--spec", type=int, required=True, help="the thesis' spec number k (φk)")
+    p_graph.add_argument("--variant", default=None, help="spec variant (e.g. prose for single-lane)")
+    which = p_graph.add_mutually_exclusive_group()
+    which.add_argument("--agent", default=None, help="draw this agent's abstract graph")
+    which.add_argument("--active", default=None, help="draw G_B for these agents, e.g. agent_0,agent_2 or 0,2")
+    p_graph.add_argument("--result", default=None, help="highlight the path of this result's policy (and its edge successes)")
+    p_graph.add_argument("--layout", choices=("auto", "dot", "layered"), default="auto",
+                         help="auto: Graphviz dot if installed, else a layered networkx layout")
+    p_graph.add_argument("--no-edge-labels", action="store_true", help="leave the safe sets off the edges")
+    p_graph.add_argument("--out", required=True, help="output file: .svg, .png or .pdf")
+    p_graph.set_defaults(func=_cmd_graph)
+
+    p_plot = sub.add_parser("plot", help="plot welfare, ε_min and samples per game beside the thesis' figures")
+    p_plot.add_argument("results_dir", help="results folder holding runs/<game>/phi<k>/<algorithm>/seed<s>.json")
+    p_plot.add_argument("--out", default=None, help="output folder (default: RESULTS_DIR/plots)")
+    p_plot.add_argument("--formats", default="png,svg", help="file formats (default: png,svg)")
+    p_plot.set_defaults(func=_cmd_plot)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="marl-search", description="High-welfare ε-Nash equilibria from SPECTRL specifications (HIGHNASHSEARCH)."
@@ -218,6 +313,7 @@ def build_parser() -> argparse.ArgumentParser:
     p_run.add_argument("--no-evaluate", action="store_true", help="skip exact evaluation on the true model")
     p_run.add_argument("--quiet", action="store_true", help="no summary and no progress bars")
     p_run.set_defaults(func=_cmd_run)
+    _add_viz_parsers(sub)
     return parser
 
 

@@ -1,0 +1,84 @@
+"""Shared pieces of ``marl_spec.viz``: agent colours, result loading, scenario lookup.
+
+The scenario of a result JSON is found through the ``marl_spec.scenarios`` entry-point
+group (as the CLI does), so ``marl_spec`` never imports ``games``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Mapping
+from importlib.metadata import entry_points
+from pathlib import Path
+from typing import Any
+
+__all__ = ["AGENT_COLORS", "agent_color", "agent_color_hex", "load_result", "find_scenario", "resolve_agent"]
+
+AGENT_COLORS: tuple[tuple[int, int, int], ...] = (
+    (31, 119, 180),  # blue
+    (214, 39, 40),  # red
+    (44, 160, 44),  # green
+    (255, 127, 14),  # orange
+    (148, 103, 189),  # purple
+    (140, 86, 75),  # brown
+    (227, 119, 194),  # pink
+    (23, 190, 207),  # cyan
+)
+"""One colour per agent index (RGB 0-255), the same in every picture."""
+
+
+def agent_color(index: int) -> tuple[int, int, int]:
+    """The RGB colour of agent ``index`` (cycling through ``AGENT_COLORS``)."""
+    return AGENT_COLORS[index % len(AGENT_COLORS)]
+
+
+def agent_color_hex(index: int) -> str:
+    """``agent_color`` as ``#rrggbb`` (for matplotlib)."""
+    return "#{:02x}{:02x}{:02x}".format(*agent_color(index))
+
+
+def load_result(result: str | os.PathLike[str] | Mapping[str, Any]) -> dict[str, Any]:
+    """A result JSON as a dict (``result`` is a path or an already loaded mapping)."""
+    if isinstance(result, Mapping):
+        return dict(result)
+    path = Path(result)
+    if not path.is_file():
+        raise ValueError(f"result file {str(path)!r} does not exist")
+    with path.open(encoding="utf-8") as handle:
+        data = json.load(handle)
+    if not isinstance(data, dict):
+        raise ValueError(f"{str(path)!r} is not a result JSON (expected an object, got {type(data).__name__})")
+    return data
+
+
+def find_scenario(name: str, k: int, variant: str | None = None) -> Any:
+    """Scenario ``(name, φk)`` from the first registered catalogue that knows game ``name``.
+
+    Raises:
+        ValueError: no catalogue has the game.
+    """
+    known: list[str] = []
+    for ep in entry_points(group="marl_spec.scenarios"):
+        catalog = ep.load()
+        names = {n for n, _ in catalog.scenarios()}
+        if name in names:
+            if variant is None:
+                return catalog.scenario(name, int(k))
+            return catalog.scenario(name, int(k), variant=variant)
+        known.extend(names)
+    raise ValueError(f"unknown game {name!r}; available: {', '.join(sorted(set(known))) or '(none)'}")
+
+
+def resolve_agent(agent: str | int, agents: list[str]) -> str:
+    """An agent id from ``"agent_2"``, ``"2"`` or ``2``.
+
+    Raises:
+        ValueError: no such agent.
+    """
+    text = str(agent)
+    if text in agents:
+        return text
+    if text.isdigit() and int(text) < len(agents):
+        return agents[int(text)]
+    raise ValueError(f"unknown agent {agent!r}; agents are {', '.join(agents)}")

@@ -1,0 +1,275 @@
+"""Result plots: welfare, ε_min and samples per game, spec and algorithm (issue 5, item 3).
+
+``plot_results(results_dir, out_dir)`` reads the harness' run files
+``<results_dir>/runs/<game>/phi<k>/<algorithm>/seed<s>.json`` and writes, for each game,
+``<out_dir>/<game>.png`` and ``.svg``: three panels side by side,
+
+- welfare per spec and algorithm (mean over the runs that finished, error bars one standard
+  deviation; the count of finished runs above each bar) with the thesis' figure as a ◆ marker;
+- ε_min likewise;
+- samples per run on a log axis (one dot per run) with the thesis' figure as a ◆.
+
+The thesis' figures (Tables 6.1-6.3, as reprinted in ``benchmarks.md``) are in
+``THESIS_FIGURES``. Drawing is matplotlib on an Agg canvas (no display needed).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import re
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ..errors import DependencyNotInstalled
+
+__all__ = ["ThesisFigure", "THESIS_FIGURES", "RunRecord", "load_runs", "plot_results", "ALGORITHMS"]
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ThesisFigure:
+    """One cell of Tables 6.1-6.3: welfare (± std where given), ε_min, runs terminated of 10,
+    samples in millions."""
+
+    welfare: float
+    epsilon_min: float
+    runs_terminated: int
+    samples_millions: float
+    welfare_std: float | None = None
+
+
+def _t(welfare: float, eps: float, runs: int, samples: float, std: float | None = None) -> ThesisFigure:
+    return ThesisFigure(welfare, eps, runs, samples, std)
+
+
+THESIS_FIGURES: dict[str, dict[int, dict[str, ThesisFigure | None]]] = {
+    "single-lane": {
+        1: {"high-nash": _t(1.00, 0.00, 10, 3.02), "nvi": _t(1.00, 0.00, 10, 5.00), "maqrm": _t(1.00, 0.01, 10, 4.00)},
+        2: {"high-nash": _t(1.00, 0.00, 10, 3.01), "nvi": _t(1.00, 0.00, 10, 5.00), "maqrm": _t(0.66, 0.99, 10, 4.00)},
+        3: {"high-nash": _t(1.00, 0.00, 10, 3.50), "nvi": _t(1.00, 0.00, 8, 5.00), "maqrm": _t(0.81, 0.56, 10, 4.00)},
+        4: {"high-nash": _t(0.67, 0.00, 10, 3.03), "nvi": _t(0.33, 0.00, 10, 5.00), "maqrm": _t(0.63, 0.57, 10, 4.00)},
+        5: {"high-nash": _t(1.00, 0.00, 10, 3.60), "nvi": _t(0.33, 0.00, 10, 5.00), "maqrm": _t(0.62, 0.47, 10, 4.00)},
+        6: {"high-nash": _t(1.00, 0.00, 10, 3.68), "nvi": _t(0.00, 0.00, 10, 5.00), "maqrm": _t(0.44, 0.55, 10, 4.00)},
+    },
+    "intersection": {
+        1: {"high-nash": _t(0.33, 0.00, 10, 1.78), "nvi": _t(0.32, 0.00, 10, 1.92), "maqrm": _t(0.18, 0.51, 10, 2.00)},
+        2: {"high-nash": _t(0.55, 0.01, 10, 11.53, 0.10), "nvi": _t(0.04, 0.02, 10, 12.60), "maqrm": _t(0.12, 0.20, 10, 15.00)},
+        3: {"high-nash": _t(0.49, 0.00, 10, 11.26), "nvi": _t(0.45, 0.00, 10, 12.60), "maqrm": _t(0.11, 0.22, 10, 15.00)},
+        4: {"high-nash": _t(0.90, 0.00, 10, 2.16, 0.15), "nvi": _t(0.98, 0.00, 4, 2.18), "maqrm": _t(0.23, 0.39, 10, 2.00)},
+        5: {"high-nash": _t(0.58, 0.00, 10, 62.17), "nvi": _t(0.05, 0.01, 7, 80.64), "maqrm": None},
+    },
+    "gridworld": {
+        1: {"high-nash": _t(0.95, 0.00, 10, 18.86), "nvi": _t(1.00, 0.00, 10, 22.40), "maqrm": None},
+        2: {"high-nash": _t(0.99, 0.00, 10, 29.74), "nvi": _t(1.00, 0.00, 8, 38.40), "maqrm": None},
+        3: {"high-nash": _t(0.98, 0.00, 10, 48.40), "nvi": _t(1.00, 0.00, 4, 57.60), "maqrm": None},
+        4: {"high-nash": _t(0.94, 0.00, 10, 65.91), "nvi": _t(0.94, 0.00, 7, 92.80), "maqrm": None},
+        5: {"high-nash": _t(0.86, 0.00, 10, 87.05), "nvi": _t(0.13, 0.00, 10, 128.00), "maqrm": None},
+    },
+}
+"""The thesis' Tables 6.1-6.3 (``benchmarks.md``): game → φk → algorithm → figure; None = timeout."""
+
+ALGORITHMS: tuple[str, ...] = ("high-nash", "nvi", "maqrm")
+"""Algorithms in plotting order (others found in the results follow, sorted)."""
+
+_ALGORITHM_COLORS = {"high-nash": "#1f77b4", "nvi": "#ff7f0e", "maqrm": "#2ca02c"}
+_EXTRA_COLORS = ("#9467bd", "#8c564b", "#e377c2", "#17becf")
+_TITLES = {"single-lane": "Single Lane", "intersection": "Intersection", "gridworld": "Gridworld"}
+
+
+@dataclass(frozen=True)
+class RunRecord:
+    """The fields of one run file that the plots read."""
+
+    game: str
+    spec: int
+    algorithm: str
+    seed: int
+    status: str
+    welfare: float | None
+    epsilon_min: float | None
+    samples: float | None
+    wall_time: float | None
+    path: Path
+
+
+def _number(value: Any) -> float | None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return None
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+_RUN = re.compile(r"phi(\d+)$")
+
+
+def load_runs(results_dir: str | os.PathLike[str]) -> list[RunRecord]:
+    """Every run file under ``results_dir`` (its ``runs/`` folder, or the folder itself).
+
+    Files that are not valid JSON objects are skipped with a warning.
+    """
+    root = Path(results_dir)
+    base = root / "runs" if (root / "runs").is_dir() else root
+    records = []
+    for path in sorted(base.glob("*/phi*/*/seed*.json")):
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            logger.warning("skipping %s: %s", path, exc)
+            continue
+        if not isinstance(data, dict):
+            logger.warning("skipping %s: not a JSON object", path)
+            continue
+        game_dir, spec_dir, alg_dir = path.parts[-4], path.parts[-3], path.parts[-2]
+        match = _RUN.match(spec_dir)
+        spec = data.get("spec", int(match.group(1)) if match else 0)
+        seed_text = path.stem.removeprefix("seed")
+        samples = data.get("samples")
+        total = samples.get("total") if isinstance(samples, Mapping) else samples
+        records.append(
+            RunRecord(
+                game=str(data.get("game", game_dir)),
+                spec=int(spec) if str(spec).isdigit() else 0,
+                algorithm=str(data.get("algorithm", alg_dir)),
+                seed=int(data.get("seed", int(seed_text) if seed_text.isdigit() else 0)),
+                status=str(data.get("status", "ok")),
+                welfare=_number(data.get("welfare")),
+                epsilon_min=_number(data.get("epsilon_min")),
+                samples=_number(total),
+                wall_time=_number(data.get("wall_time")),
+                path=path,
+            )
+        )
+    return records
+
+
+def _mean_std(values: Iterable[float]) -> tuple[float, float] | None:
+    vals = list(values)
+    if not vals:
+        return None
+    mean = sum(vals) / len(vals)
+    var = sum((v - mean) ** 2 for v in vals) / (len(vals) - 1) if len(vals) > 1 else 0.0
+    return mean, math.sqrt(var)
+
+
+def _algorithms(records: Iterable[RunRecord]) -> list[str]:
+    found = {r.algorithm for r in records}
+    return [a for a in ALGORITHMS if a in found] + sorted(found - set(ALGORITHMS))
+
+
+def _color(algorithm: str, extras: list[str]) -> str:
+    if algorithm in _ALGORITHM_COLORS:
+        return _ALGORITHM_COLORS[algorithm]
+    return _EXTRA_COLORS[extras.index(algorithm) % len(_EXTRA_COLORS)] if algorithm in extras else "#7f7f7f"
+
+
+def _plot_game(game: str, records: list[RunRecord], thesis: Mapping[int, Mapping[str, ThesisFigure | None]]) -> Any:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.lines import Line2D
+
+    specs = sorted({r.spec for r in records} | set(thesis))
+    algorithms = _algorithms(records)
+    for alg in ALGORITHMS:
+        if alg not in algorithms and any(thesis.get(k, {}).get(alg) for k in specs):
+            algorithms.append(alg)
+    extras = [a for a in algorithms if a not in _ALGORITHM_COLORS]
+    width = 0.8 / max(1, len(algorithms))
+    fig = Figure(figsize=(3 * max(3.8, 0.85 * len(specs) * max(1, len(algorithms)) / 2), 3.8), dpi=100)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(1, 3)
+    panels = (("welfare", "welfare"), ("epsilon_min", "ε_min"), ("samples", "samples per run"))
+    for ax, (field, label) in zip(axes, panels):
+        for j, alg in enumerate(algorithms):
+            color = _color(alg, extras)
+            for s_index, k in enumerate(specs):
+                x = s_index + (j - (len(algorithms) - 1) / 2) * width
+                runs = [r for r in records if r.spec == k and r.algorithm == alg]
+                finished = [r for r in runs if r.status == "ok"]
+                figure = thesis.get(k, {}).get(alg)
+                if field == "samples":
+                    values = [r.samples for r in finished if r.samples is not None and r.samples > 0]
+                    if values:
+                        offsets = [((n % 5) - 2) * width * 0.12 for n in range(len(values))]
+                        ax.scatter([x + o for o in offsets], values, s=14, color=color, alpha=0.8, zorder=3)
+                    if figure is not None:
+                        ax.scatter([x], [figure.samples_millions * 1e6], marker="D", s=36, facecolor="white",
+                                   edgecolor="black", zorder=4)
+                    continue
+                values = [getattr(r, field) for r in finished if getattr(r, field) is not None]
+                stats = _mean_std(values)
+                if stats is not None:
+                    ax.bar([x], [stats[0]], width=width * 0.9, color=color, alpha=0.85, zorder=2)
+                    if len(values) > 1:
+                        ax.errorbar([x], [stats[0]], yerr=[stats[1]], color="black", capsize=3, linewidth=1, zorder=3)
+                if runs and field == "welfare":
+                    ax.text(x, 1.06, f"{len(finished)}/{len(runs)}", ha="center", va="bottom", fontsize=6,
+                            color=color, rotation=90)
+                if figure is not None:
+                    value = figure.welfare if field == "welfare" else figure.epsilon_min
+                    ax.scatter([x], [value], marker="D", s=30, facecolor="white", edgecolor="black", zorder=4)
+                    if field == "welfare" and figure.welfare_std:
+                        ax.errorbar([x], [value], yerr=[figure.welfare_std], color="#555555", capsize=2,
+                                    linewidth=0.8, linestyle=":", zorder=4)
+                elif thesis.get(k) and alg in thesis[k]:
+                    ax.text(x, 0.01, "t/o", ha="center", va="bottom", fontsize=6, color="#555555", rotation=90)
+        ax.set_xticks(range(len(specs)), [f"φ{k}" for k in specs])
+        ax.set_title(label, fontsize=10)
+        ax.grid(axis="y", alpha=0.3, zorder=0)
+        if field == "samples":
+            ax.set_yscale("log")
+        else:
+            ax.set_ylim(0, 1.2 if field == "welfare" else max(0.1, ax.get_ylim()[1]))
+    handles = [Line2D([], [], color=_color(a, extras), marker="s", linestyle="", markersize=8, label=a) for a in algorithms]
+    handles.append(Line2D([], [], marker="D", linestyle="", markerfacecolor="white", markeredgecolor="black", label="thesis"))
+    fig.legend(handles=handles, loc="upper right", fontsize=8, ncol=len(handles), frameon=False)
+    fig.suptitle(f"{_TITLES.get(game, game)}: ours (bars, dots; error bars ±1 sd; k/n = runs finished) vs thesis (◆)",
+                 fontsize=10, x=0.01, ha="left")
+    fig.tight_layout(rect=(0, 0, 1, 0.92))
+    return fig
+
+
+def plot_results(
+    results_dir: str | os.PathLike[str],
+    out_dir: str | os.PathLike[str],
+    *,
+    formats: Iterable[str] = ("png", "svg"),
+    thesis: Mapping[str, Mapping[int, Mapping[str, ThesisFigure | None]]] | None = None,
+) -> dict[str, list[Path]]:
+    """One figure per game with welfare, ε_min and samples per spec and algorithm.
+
+    Args:
+        results_dir: the results folder (holding ``runs/``) or its ``runs/`` folder.
+        out_dir: where ``<game>.png`` / ``<game>.svg`` go (created if needed).
+        formats: file formats to write.
+        thesis: the comparison figures (default ``THESIS_FIGURES``).
+
+    Returns:
+        game → the files written. A results folder without runs gives an empty mapping.
+
+    Raises:
+        DependencyNotInstalled: matplotlib is missing.
+    """
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError as exc:
+        raise DependencyNotInstalled('result plots need matplotlib; pip install "marl-spec[viz]"') from exc
+    thesis = THESIS_FIGURES if thesis is None else thesis
+    records = load_runs(results_dir)
+    out = Path(out_dir)
+    written: dict[str, list[Path]] = {}
+    for game in sorted({r.game for r in records}):
+        fig = _plot_game(game, [r for r in records if r.game == game], thesis.get(game, {}))
+        out.mkdir(parents=True, exist_ok=True)
+        paths = []
+        for fmt in formats:
+            path = out / f"{game}.{fmt}"
+            fig.savefig(path)
+            paths.append(path)
+        written[game] = paths
+    return written
