@@ -202,10 +202,11 @@ def _cmd_render(args: argparse.Namespace) -> int:
     select = [int(k) for k in args.frames.split(",") if k.strip()] if args.frames else None
     rendered = render_rollout(
         args.result, out=args.out, seed=args.seed, deviate=args.deviate, deviation_step=args.deviation_step,
-        deviation_action=args.deviation_action, fps=args.fps, select=select,
+        deviation_action=args.deviation_action, fps=args.fps, select=select, columns=args.columns,
     )
     replay = rendered.rollout
-    print(f"{len(rendered.frames)} frames (H = {replay.horizon}) written to {rendered.path}")
+    count = len(select) if select is not None else len(rendered.frames)
+    print(f"{count} of {len(rendered.frames)} frames (H = {replay.horizon}) written to {rendered.path}")
     if replay.deviator is not None:
         when = f"from step {replay.deviation_step}" if replay.deviation_step is not None else "never (it matched the policy)"
         punished = next((p for p in replay.punished if p is not None), None)
@@ -265,6 +266,7 @@ def _add_viz_parsers(sub: Any) -> None:
     )
     p_render.add_argument("--fps", type=float, default=2.0, help="frames per second (default: 2)")
     p_render.add_argument("--frames", default=None, help="only these frames, e.g. 0,1,2,3 (default: all H+1)")
+    p_render.add_argument("--columns", type=int, default=7, help="frames per row of a .png strip (default: 7)")
     p_render.set_defaults(func=_cmd_render)
 
     p_graph = sub.add_parser("graph", help="draw an agent's abstract graph or a product graph G_B")

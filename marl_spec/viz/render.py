@@ -691,6 +691,7 @@ def render_rollout(
     deviation_action: int | None = None,
     fps: float = 2.0,
     select: Sequence[int] | None = None,
+    columns: int = 7,
 ) -> RenderedRollout:
     """Replay a result's policy in its game and draw it (issue 5, item 1).
 
@@ -703,6 +704,7 @@ def render_rollout(
         deviation_action: a fixed action it plays from then on (default: its exact best response).
         fps: frames per second of an animation.
         select: the frame indices to write (default all; frames are always all returned).
+        columns: frames per row of a PNG strip.
 
     Returns:
         The H + 1 frames, the replay and the file written.
@@ -717,7 +719,7 @@ def render_rollout(
                      deviation_step=deviation_step, deviation_action=deviation_action)
     rendered = render_frames(sc.game, sc.specs, replay, title=_short_title(loaded.data))
     if out is not None:
-        rendered.path = write_frames(rendered.frames, out, fps=fps, select=select)
+        rendered.path = write_frames(rendered.frames, out, fps=fps, select=select, columns=columns)
     return rendered
 
 
