@@ -47,7 +47,10 @@ class Evaluation:
 Node = tuple[EnvState, Hashable, int]
 
 
-def _exact_agent(game: Any, agents: list[AgentID], sizes: tuple[int, ...], rm: RewardMachine, i: int, policy: Any, horizon: int) -> tuple[float, float]:
+def _exact_agent(
+    game: Any, agents: list[AgentID], sizes: tuple[int, ...], rm: RewardMachine, i: int, policy: Any, horizon: int,
+    caches: dict[str, Any],
+) -> tuple[float, float]:
     """(J_i(π), J_i(π₋ᵢ, br_i(π))) by DP over (s, memory, q_i, t)."""
     s0 = game.initial_state if hasattr(game, "initial_state") else game.snapshot()
     labels: dict[EnvState, int] = {}
@@ -58,7 +61,7 @@ def _exact_agent(game: Any, agents: list[AgentID], sizes: tuple[int, ...], rm: R
             lab = labels[s] = rm.label(s)
         return lab
 
-    dist_cache: dict[tuple[EnvState, tuple[int, ...]], Mapping[EnvState, float]] = {}
+    dist_cache: dict[tuple[EnvState, tuple[int, ...]], Mapping[EnvState, float]] = caches.setdefault("model", {})
 
     def model(s: EnvState, a: tuple[int, ...]) -> Mapping[EnvState, float]:
         key = (s, a)
@@ -67,11 +70,24 @@ def _exact_agent(game: Any, agents: list[AgentID], sizes: tuple[int, ...], rm: R
             d = dist_cache[key] = game.transition_distribution(s, a)
         return d
 
-    # forward: reachable nodes per t under every action of i and the policy's support for the others
+    # forward: reachable nodes per t under every action of i and the policy's support for the others.
+    # The policy is a deterministic function of its arguments, so its answers are memoized (the
+    # same (memory, s, a, s') recurs for every q_i and every deviation branch).
     layers: list[dict[Node, None]] = [{(s0, policy.initial_memory(), rm.initial): None}]
     # per node: list over a_i of list of (prob, next node); and the on-policy list
     br_edges: list[dict[Node, list[list[tuple[float, Node]]]]] = []
     on_edges: list[dict[Node, list[tuple[float, Node]]]] = []
+    mem_cache = caches.setdefault("memory", {})
+    act_cache = caches.setdefault("actions", {})
+
+    def successors(mem: Hashable, s: EnvState, joint: tuple[int, ...], t: int) -> list[tuple[float, EnvState, Hashable]]:
+        key = (mem, s, joint, t)
+        out = mem_cache.get(key)
+        if out is None:
+            out = [(ps, s2, policy.next_memory(mem, s, joint, s2, t)) for s2, ps in model(s, joint).items()]
+            mem_cache[key] = out
+        return out
+
     for t in range(horizon):
         nxt: dict[Node, None] = {}
         br_t: dict[Node, list[list[tuple[float, Node]]]] = {}
@@ -79,26 +95,31 @@ def _exact_agent(game: Any, agents: list[AgentID], sizes: tuple[int, ...], rm: R
         for node in layers[t]:
             s, mem, q = node
             q2 = int(rm.table[q, label(s)])
-            dist = policy.action_distribution(mem, s, t)
-            others: dict[tuple[int, ...], float] = {}
-            for a, pa in dist.items():
-                rest = a[:i] + a[i + 1 :]
-                others[rest] = others.get(rest, 0.0) + pa
+            akey = (mem, s, t, i)
+            cached = act_cache.get(akey)
+            if cached is None:
+                dist = policy.action_distribution(mem, s, t)
+                others: dict[tuple[int, ...], float] = {}
+                for a, pa in dist.items():
+                    rest = a[:i] + a[i + 1 :]
+                    others[rest] = others.get(rest, 0.0) + pa
+                cached = act_cache[akey] = (dist, others)
+            dist, others = cached
             per_action = []
             for ai in range(sizes[i]):
                 out: list[tuple[float, Node]] = []
                 for rest, pr in others.items():
                     joint = rest[:i] + (ai,) + rest[i:]
-                    for s2, ps in model(s, joint).items():
-                        n2 = (s2, policy.next_memory(mem, s, joint, s2, t), q2)
+                    for ps, s2, m2 in successors(mem, s, joint, t):
+                        n2 = (s2, m2, q2)
                         nxt[n2] = None
                         out.append((pr * ps, n2))
                 per_action.append(out)
             br_t[node] = per_action
             on: list[tuple[float, Node]] = []
             for a, pa in dist.items():
-                for s2, ps in model(s, a).items():
-                    n2 = (s2, policy.next_memory(mem, s, a, s2, t), q2)
+                for ps, s2, m2 in successors(mem, s, a, t):
+                    n2 = (s2, m2, q2)
                     nxt[n2] = None
                     on.append((pa * ps, n2))
             on_t[node] = on
@@ -128,8 +149,9 @@ def exact_scores(game: Any, specs: Mapping[AgentID, Spec], policy: Any, *, horiz
     agents, sizes = joint_actions_of(game)
     horizon = int(game.horizon if horizon is None else horizon)
     scores, brs = {}, {}
+    caches: dict[str, Any] = {}
     for i, agent in enumerate(agents):
-        j, br = _exact_agent(game, agents, sizes, reward_machine(specs[agent]), i, policy, horizon)
+        j, br = _exact_agent(game, agents, sizes, reward_machine(specs[agent]), i, policy, horizon, caches)
         scores[str(agent)], brs[str(agent)] = j, br
     gains = [brs[a] - scores[a] for a in scores]
     return Evaluation(

@@ -72,6 +72,11 @@ class Sampler:
         self.initial_state: EnvState = self.game.snapshot()
         self._current: EnvState | None = self.initial_state
         self._fast = getattr(game, "sample_transition", None)
+        indexed = getattr(game, "sample_indexed", None)
+        has_ids = callable(getattr(game, "state_index", None)) and callable(getattr(game, "state_of", None))
+        self._indexed = indexed if (callable(indexed) and has_ids) else None
+        self._ids: dict[EnvState, int] = {}
+        self._states: list[EnvState] = []
 
     @contextmanager
     def phase(self, name: str) -> Iterator[None]:
@@ -117,6 +122,45 @@ class Sampler:
         self.by_phase[self._phase] += n
         self._current = None
         return dict(batch(state, joint_action, n))
+
+    # -- integer-indexed, vectorized sampling (for learners that keep numpy tables) -------
+    @property
+    def vectorized(self) -> bool:
+        """Whether the game has a native vectorized simulator (``sample_indexed``)."""
+        return self._indexed is not None
+
+    def index(self, state: EnvState) -> int:
+        """The integer id of a state (assigned on first sight; the game's own ids if it has them)."""
+        if self._indexed is not None:
+            return int(self.game.state_index(state))
+        sid = self._ids.get(state)
+        if sid is None:
+            sid = self._ids[state] = len(self._states)
+            self._states.append(state)
+        return sid
+
+    def state_of(self, index: int) -> EnvState:
+        """The state with id ``index``."""
+        if self._indexed is not None:
+            return self.game.state_of(int(index))
+        return self._states[int(index)]
+
+    def sample_batch(self, states: np.ndarray, joint_actions: np.ndarray) -> np.ndarray:
+        """One step from each (state id, joint-action id) pair; ``len(states)`` steps counted.
+
+        Joint-action ids index ``self.joint_actions``. Uses the game's ``sample_indexed`` when it
+        has one (a vectorized simulator), else one ``sample`` per pair.
+        """
+        n = len(states)
+        if self._indexed is not None:
+            self.steps += n
+            self.by_phase[self._phase] += n
+            self._current = None
+            return self._indexed(states, joint_actions)
+        out = np.empty(n, dtype=np.int64)
+        for k, (sid, aid) in enumerate(zip(states.tolist(), joint_actions.tolist())):
+            out[k] = self.index(self.sample(self._states[sid], self.joint_actions[aid]))
+        return out
 
     def reset(self) -> EnvState:
         """Start an episode at s₀ (no step is counted)."""

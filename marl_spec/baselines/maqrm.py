@@ -1,0 +1,284 @@
+"""MAQRM: multi-agent Q-learning with reward machines (Alg. 8, §6.7.2).
+
+Every agent i learns its own Q_i(s, (q₁ … q_n), a_i) by ε-greedy Q-learning on the
+reward of its own machine ℛ_i, the others being part of its environment; the returned joint
+policy is every agent's greedy action (line 25). MAQRM makes no equilibrium claim: the
+harness measures its ε_min like everyone else's.
+
+Reading convention (the project's one, see ``marl_spec.nash.reward_machine``): at step t the
+reward r_i = δ_r^i(q_i, s_t) is earned while reading s_t and q_i' = δ_u^i(q_i, s_t); an
+episode reads s₀ … s_H, so the terminal update (line 14) also adds the reward of reading s_H.
+The returns of an episode therefore sum to 1(ζ ⊨ φ_i) exactly (Thm. 6.7).
+
+Implementation: ``envs`` episodes run in lockstep on the game's vectorized simulator
+(``Sampler.sample_batch``; a loop of single steps for games without one), with integer ids
+for states and numpy Q-tables. Updates that hit the same (s, q, a_i) entry in one batch are
+applied as ``c`` sequential updates towards their mean target — Q ← Q + (1 − (1 − α)^c)(T̄ − Q)
+— so a batch of E episodes learns like E episodes played one after the other with slightly
+staler targets (the usual vectorized-environment trade). ``envs=1`` is Alg. 8 verbatim.
+Every simulator step is counted; the budget ``steps`` is the published N.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from ..errors import GameCapabilityError
+from ..markov.sampler import Sampler
+from ..nash.reward_machine import RewardMachine, reward_machine
+from ..rng import as_generator
+from ..spec.ast import Spec
+from ..types import AgentID
+from .common import BaselineResult, TimedPolicy
+
+__all__ = ["maqrm"]
+
+ProgressCallback = Callable[[str, int, int], None]
+
+
+class _Product:
+    """Integer-indexed product of the game's states with all agents' RM states."""
+
+    def __init__(self, sampler: Sampler, machines: list[RewardMachine], action_sizes: tuple[int, ...]) -> None:
+        self.sampler = sampler
+        self.machines = machines
+        self.rm_sizes = [rm.num_states for rm in machines]
+        self.q_strides = np.array([math.prod(self.rm_sizes[i + 1 :]) for i in range(len(machines))], dtype=np.int64)
+        self.num_q = math.prod(self.rm_sizes)
+        self.labels = np.zeros((len(machines), 0), dtype=np.int64)
+        self.row_of = np.full((0, self.num_q), -1, dtype=np.int64)  # (state id, q index) → row
+        self.row_state: list[int] = []
+        self.row_q: list[int] = []
+        self.q_tables = [np.zeros((0, n)) for n in action_sizes]
+        self.labelled = 0
+
+    def ensure(self, sids: npt.NDArray[np.int64]) -> None:
+        """Make room for and label every state id up to ``max(sids)``."""
+        top = int(sids.max())
+        have = self.labels.shape[1]
+        if top >= have:
+            cap = max(top + 1, 2 * have, 256)
+            labels = np.zeros((len(self.machines), cap), dtype=np.int64)
+            labels[:, :have] = self.labels
+            self.labels = labels
+            rows = np.full((cap, self.num_q), -1, dtype=np.int64)
+            rows[:have] = self.row_of
+            self.row_of = rows
+        for sid in range(self.labelled, top + 1):
+            state = self.sampler.state_of(sid)
+            for i, rm in enumerate(self.machines):
+                self.labels[i, sid] = rm.label(state)
+        self.labelled = max(self.labelled, top + 1)
+
+    def rows(self, sids: npt.NDArray[np.int64], qidx: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
+        rows = self.row_of[sids, qidx]
+        missing = rows < 0
+        if missing.any():
+            keys = np.unique(sids[missing] * self.num_q + qidx[missing])
+            start = len(self.row_state)
+            new_s, new_q = np.divmod(keys, self.num_q)
+            self.row_of[new_s, new_q] = np.arange(start, start + len(keys))
+            self.row_state.extend(new_s.tolist())
+            self.row_q.extend(new_q.tolist())
+            total = len(self.row_state)
+            for i, table in enumerate(self.q_tables):
+                if total > len(table):
+                    grown = np.zeros((max(total, 2 * len(table), 1024), table.shape[1]))
+                    grown[: len(table)] = table
+                    self.q_tables[i] = grown
+            rows = self.row_of[sids, qidx]
+        return rows
+
+    def q_index(self, qs: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
+        """qs: (n agents, E) RM states → one combined index per episode."""
+        return (qs * self.q_strides[:, None]).sum(axis=0)
+
+
+def _update(table: npt.NDArray[np.float64], rows: npt.NDArray[np.int64], actions: npt.NDArray[np.int64],
+            targets: npt.NDArray[np.float64], alpha: float) -> None:
+    """Q(row, a) ←α target, collisions applied as c sequential updates towards their mean."""
+    width = table.shape[1]
+    keys = rows * width + actions
+    uniq, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
+    flat = table.reshape(-1)
+    if len(uniq) == len(keys):
+        flat[keys] += alpha * (targets - flat[keys])
+        return
+    mean = np.bincount(inverse, weights=targets, minlength=len(uniq)) / counts
+    rate = 1.0 - (1.0 - alpha) ** counts
+    flat[uniq] += rate * (mean - flat[uniq])
+
+
+def _check(name: str, value: Any, low: float, high: float, *, low_open: bool = True) -> float:
+    ok = isinstance(value, (int, float)) and math.isfinite(value) and (value > low if low_open else value >= low) and value <= high
+    if not ok:
+        bracket = "(" if low_open else "["
+        raise ValueError(f"{name} must be in {bracket}{low}, {high}], got {value!r}")
+    return float(value)
+
+
+def maqrm(
+    game: Any,
+    specs: Mapping[AgentID, Spec],
+    *,
+    seed: int | np.random.Generator | None = 0,
+    steps: int | None = None,
+    exploration: float = 0.15,
+    learning_rate: float = 0.1,
+    discount: float = 0.9,
+    envs: int = 256,
+    rollouts: int = 500,
+    on_progress: ProgressCallback | None = None,
+) -> BaselineResult:
+    """Multi-agent QRM (Alg. 8): independent ε-greedy Q-learners on the RM product.
+
+    Args:
+        game: a game following the protocol (resets and steps only; no ``restore`` needed).
+        specs: one spec per agent (exactly the game's ``possible_agents``).
+        seed: the one seed every random choice flows from.
+        steps: the simulator-step budget N (default: the game's ``default_maqrm_steps`` if it
+            has one, else 2,000,000). Whole episodes of H steps are played: ⌊N / H⌋ of them.
+        exploration, learning_rate, discount: ε of ε-greedy, α, γ (published: 0.15, 0.1, 0.9).
+        envs: episodes run in lockstep on the vectorized simulator (1 = Alg. 8 verbatim).
+        rollouts: greedy-policy episodes for the Monte-Carlo estimate of J_i (counted apart).
+        on_progress: called with ("training", episodes done, episodes) now and then.
+
+    Returns:
+        A ``BaselineResult`` (algorithm "maqrm", status "ok") whose policy is the greedy joint
+        policy, a stationary ``TimedPolicy`` over (s, q₁ … q_n).
+
+    Raises:
+        ValueError: a setting out of range or specs that do not match the game's agents.
+        GameCapabilityError: the game lacks ``reset``/``step``/``snapshot`` or Discrete actions.
+    """
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    if steps is None:
+        steps = int(getattr(game, "default_maqrm_steps", 2_000_000))
+    if not isinstance(steps, (int, np.integer)) or isinstance(steps, bool) or steps < 1:
+        raise ValueError(f"steps must be a positive integer (the simulator-step budget N), got {steps!r}")
+    exploration = _check("exploration", exploration, 0.0, 1.0, low_open=False)
+    learning_rate = _check("learning_rate", learning_rate, 0.0, 1.0)
+    discount = _check("discount", discount, 0.0, 1.0)
+    for name, value in (("envs", envs), ("rollouts", rollouts)):
+        if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
+            raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    rng = as_generator(seed)
+    sampler = Sampler(game, rng=rng, require_restore=False, who="MAQRM")
+    agents = list(sampler.agents)
+    if set(specs) != set(agents):
+        raise ValueError(
+            f"specs must name exactly the game's agents {agents}; got {sorted(map(str, specs))}"
+        )
+    if not hasattr(game, "horizon"):
+        raise GameCapabilityError(f"MAQRM needs the game's horizon H; {type(game).__name__} has no `horizon`")
+    horizon = int(game.horizon)
+    machines = [reward_machine(specs[a]) for a in agents]
+    sizes = sampler.action_sizes
+    n = len(agents)
+    a_strides = np.array([math.prod(sizes[i + 1 :]) for i in range(n)], dtype=np.int64)
+    prod = _Product(sampler, machines, sizes)
+    trans = [rm.table.astype(np.int64) for rm in machines]
+    rew = [rm.reward_table.astype(np.float64) for rm in machines]
+    q0 = np.array([rm.initial for rm in machines], dtype=np.int64)
+    s0 = sampler.index(sampler.reset())
+
+    def run(n_episodes: int, explore: float, learn: bool) -> npt.NDArray[np.float64]:
+        """Play n_episodes in lockstep; returns each episode's RM return per agent, shape (n, E)."""
+        sids = np.full(n_episodes, s0, dtype=np.int64)
+        qs = np.repeat(q0[:, None], n_episodes, axis=1)
+        returns = np.zeros((n, n_episodes))
+        prod.ensure(sids)
+        rows = prod.rows(sids, prod.q_index(qs))
+        for t in range(horizon):
+            acts = np.empty((n, n_episodes), dtype=np.int64)
+            for i in range(n):
+                acts[i] = prod.q_tables[i][rows].argmax(axis=1)
+                if explore > 0.0:
+                    mask = rng.random(n_episodes) < explore
+                    k = int(mask.sum())
+                    if k:
+                        acts[i, mask] = rng.integers(sizes[i], size=k)
+            joint = (acts * a_strides[:, None]).sum(axis=0)
+            nxt = sampler.sample_batch(sids, joint)
+            prod.ensure(nxt)
+            labs = prod.labels[:, sids]
+            q_next = np.empty_like(qs)
+            r = np.empty((n, n_episodes))
+            for i in range(n):
+                r[i] = rew[i][qs[i], labs[i]]
+                q_next[i] = trans[i][qs[i], labs[i]]
+            last = t == horizon - 1
+            if last:  # the episode also reads s_H (terminal update, line 14)
+                labs2 = prod.labels[:, nxt]
+                for i in range(n):
+                    r[i] += rew[i][q_next[i], labs2[i]]
+                rows2 = rows
+            else:
+                rows2 = prod.rows(nxt, prod.q_index(q_next))
+            returns += r
+            if learn:
+                for i in range(n):
+                    table = prod.q_tables[i]
+                    target = r[i] if last else r[i] + discount * table[rows2].max(axis=1)
+                    _update(table, rows, acts[i], target, learning_rate)
+            sids, qs, rows = nxt, q_next, rows2
+        return returns
+
+    episodes = steps // horizon
+    done = 0
+    with sampler.phase("training"):
+        while done < episodes:
+            batch = min(envs, episodes - done)
+            run(batch, exploration, True)
+            done += batch
+            if on_progress is not None:
+                on_progress("training", done, episodes)
+    with sampler.phase("evaluation"):
+        returns = run(rollouts, 0.0, False)
+    scores = {str(a): float(returns[i].mean()) for i, a in enumerate(agents)}
+    # line 25: the greedy joint policy on every (s, q) row learned
+    table: dict[tuple[None, Any, tuple[int, ...]], dict[tuple[int, ...], float]] = {}
+    n_rows = len(prod.row_state)
+    if n_rows:
+        greedy = np.stack([prod.q_tables[i][:n_rows].argmax(axis=1) for i in range(n)], axis=1)
+        q_combo = np.array(prod.row_q, dtype=np.int64)
+        q_parts = np.stack([(q_combo // prod.q_strides[i]) % prod.rm_sizes[i] for i in range(n)], axis=1)
+        for row, sid in enumerate(prod.row_state):
+            action = tuple(int(x) for x in greedy[row])
+            if any(action):  # (0, …, 0) is the default: keep the table small
+                table[(None, sampler.state_of(sid), tuple(int(x) for x in q_parts[row]))] = {action: 1.0}
+    policy = TimedPolicy(agents, machines, table, (0,) * n, timed=False)
+    samples = {
+        "training": int(sampler.by_phase.get("training", 0)),
+        "evaluation": int(sampler.by_phase.get("evaluation", 0)),
+    }
+    samples["total"] = int(sampler.steps)
+    return BaselineResult(
+        algorithm="maqrm",
+        found=True,
+        status="ok",
+        policy=policy,
+        welfare=float(np.mean(list(scores.values()))),
+        scores=scores,
+        samples=samples,
+        wall_time=time.perf_counter() - wall0,
+        cpu_time=time.process_time() - cpu0,
+        config={
+            "steps": int(steps), "exploration": exploration, "learning_rate": learning_rate,
+            "discount": discount, "envs": int(envs), "rollouts": int(rollouts), "episodes": int(episodes),
+        },
+        seed=seed if isinstance(seed, int) else None,
+        stats={
+            "q_rows": n_rows,
+            "states_seen": prod.labelled,
+            "vectorized_simulator": sampler.vectorized,
+            "reward_machine_states": {str(a): rm.num_states for a, rm in zip(agents, machines)},
+        },
+        specs={str(a): str(s) for a, s in specs.items()},
+    )
