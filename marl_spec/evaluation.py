@@ -80,8 +80,10 @@ def _exact_agent(
     mem_cache = caches.setdefault("memory", {})
     act_cache = caches.setdefault("actions", {})
 
+    timeless = bool(getattr(policy, "memory_ignores_time", False))
+
     def successors(mem: Hashable, s: EnvState, joint: tuple[int, ...], t: int) -> list[tuple[float, EnvState, Hashable]]:
-        key = (mem, s, joint, t)
+        key = (mem, s, joint) if timeless else (mem, s, joint, t)
         out = mem_cache.get(key)
         if out is None:
             out = [(ps, s2, policy.next_memory(mem, s, joint, s2, t)) for s2, ps in model(s, joint).items()]

@@ -40,6 +40,9 @@ class TimedPolicy:
         timed: whether the table depends on t (NVI) or not (MAQRM).
     """
 
+    memory_ignores_time = True
+    """``next_memory`` does not depend on t (lets evaluators share work across time steps)."""
+
     def __init__(
         self,
         agents: Sequence[AgentID],

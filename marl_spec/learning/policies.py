@@ -103,6 +103,9 @@ class PathPolicy:
     the default joint action is played. A deterministic, finite-state joint policy.
     """
 
+    memory_ignores_time = True
+    """``next_memory`` does not depend on t (lets evaluators share work across time steps)."""
+
     def __init__(
         self,
         agents: Sequence[AgentID],

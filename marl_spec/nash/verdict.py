@@ -43,12 +43,16 @@ class NashPolicy:
             (never reached in the estimated model) fall back to the coalition's part of π.
     """
 
+    memory_ignores_time = True
+    """``next_memory`` does not depend on t (lets evaluators share work across time steps)."""
+
     def __init__(self, path_policy: PathPolicy, machines: Sequence[RewardMachine], punishments: Sequence[Punishment]):
         self.path_policy = path_policy
         self.agents: list[AgentID] = list(path_policy.agents)
         self.machines = list(machines)
         self.punishments = [dict(p) for p in punishments]
         self._labels: dict[EnvState, tuple[int, ...]] = {}
+        self._qs_memo: dict[tuple[tuple[int, ...], EnvState], tuple[int, ...]] = {}
 
     @property
     def all_pure(self) -> bool:
@@ -65,6 +69,13 @@ class NashPolicy:
         return memory  # type: ignore[return-value]
 
     def _qs_after(self, qs: tuple[int, ...], state: EnvState) -> tuple[int, ...]:
+        key = (qs, state)
+        out = self._qs_memo.get(key)
+        if out is None:
+            out = self._qs_memo[key] = self._qs_after_uncached(qs, state)
+        return out
+
+    def _qs_after_uncached(self, qs: tuple[int, ...], state: EnvState) -> tuple[int, ...]:
         labels = self._labels.get(state)
         if labels is None:
             labels = tuple(rm.label(state) for rm in self.machines)
