@@ -316,6 +316,9 @@ def build_parser() -> argparse.ArgumentParser:
     p_run.add_argument("--quiet", action="store_true", help="no summary and no progress bars")
     p_run.set_defaults(func=_cmd_run)
     _add_viz_parsers(sub)
+    from .bench.command import add_bench_parser
+
+    add_bench_parser(sub)
     return parser
 
 

@@ -1,0 +1,168 @@
+"""``marl-search bench``: the grid of (game, spec, algorithm, seed) runs, a progress bar, status
+lines, ``results/tables.md`` and a compact table on the terminal."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shlex
+import sys
+from collections import defaultdict
+from typing import Any
+
+from .settings import ALGORITHMS
+
+__all__ = ["add_bench_parser"]
+
+
+def _split(values: list[str] | None) -> list[str]:
+    out: list[str] = []
+    for v in values or []:
+        out.extend(x for x in v.replace(",", " ").split() if x)
+    return out
+
+
+def _parse_overrides(items: list[str] | None) -> dict[str, dict[str, Any]]:
+    """``ALG.KEY=VALUE`` (VALUE parsed as JSON when it can be, e.g. 100000, 0.2, "pac")."""
+    out: dict[str, dict[str, Any]] = defaultdict(dict)
+    for item in items or []:
+        head, sep, value = item.partition("=")
+        alg, dot, key = head.partition(".")
+        if not sep or not dot or alg not in ALGORITHMS or not key:
+            raise ValueError(f"--set expects ALGORITHM.KEY=VALUE with ALGORITHM in {', '.join(ALGORITHMS)}; got {item!r}")
+        try:
+            parsed = json.loads(value)
+        except ValueError:
+            parsed = value
+        out[alg][key] = parsed
+    return dict(out)
+
+
+def add_bench_parser(sub: Any) -> None:
+    p = sub.add_parser(
+        "bench",
+        help="run the benchmark grid (Tables 6.1-6.3), resumably, and write results/tables.md",
+        description="Every (game, spec, algorithm, seed) in its own process with a wall-clock timeout; finished "
+        "runs in --out are not rerun. Writes one JSON per run under OUT/runs/ and OUT/tables.md.",
+    )
+    p.add_argument("--games", nargs="+", default=None, help="games (default: all built-in), e.g. intersection gridworld")
+    p.add_argument("--specs", nargs="+", default=None, help="spec numbers k (default: every spec of each game)")
+    p.add_argument("--algorithms", nargs="+", default=None, help=f"default: {','.join(ALGORITHMS)}")
+    p.add_argument("--runs", type=int, default=10, help="seeds per cell: 0 … runs−1 (default 10)")
+    p.add_argument("--first-seed", type=int, default=0, help="first seed (default 0)")
+    p.add_argument("--timeout", type=float, default=20.0, help="wall-clock minutes per run (default 20)")
+    p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="runs in parallel (default: all cores)")
+    p.add_argument("--backend", choices=("process", "ray"), default="process")
+    p.add_argument("--address", default=None, help="Ray cluster address (ray backend; default: a local cluster)")
+    p.add_argument("--out", default="results", help="results folder (default: results)")
+    p.add_argument("--set", dest="overrides", action="append", metavar="ALG.KEY=VALUE",
+                   help="override a setting for every run of one algorithm, e.g. maqrm.steps=100000 (repeatable)")
+    p.add_argument("--rerun-errors", action="store_true", help="also rerun runs recorded as errors")
+    p.add_argument("--tables-only", action="store_true", help="only (re)write OUT/tables.md from the records there")
+    p.add_argument("--quiet", action="store_true", help="no progress bar and no status lines")
+    p.set_defaults(func=_cmd_bench)
+
+
+def _status_line(task: Any, rec: dict[str, Any], done: int, total: int) -> str:
+    status = rec.get("status")
+    bits = [f"[{done}/{total}] {status:<14} {task.label}"]
+    if rec.get("welfare") is not None:
+        bits.append(f"welfare {rec['welfare']:.3f}")
+    if rec.get("epsilon_min") is not None:
+        bits.append(f"ε_min {rec['epsilon_min']:.3f}")
+    if rec.get("samples") is not None:
+        bits.append(f"{rec['samples'] / 1e6:.2f}M samples")
+    if rec.get("wall_time") is not None:
+        bits.append(f"{rec['wall_time']:.1f}s")
+    if status == "error":
+        bits.append(str(rec.get("message", "")).splitlines()[0][:120])
+    return "  ".join(bits)
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    import games as builtin
+
+    from .harness import grid, pending_tasks, run_grid
+    from .tables import summarize, write_tables
+
+    command = "marl-search " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else "marl-search bench"
+    if args.tables_only:
+        path = write_tables(args.out, command=_previous_command(args.out) or command)
+        print(f"tables written to {path}")
+        return 0
+    known = sorted({name for name, _ in builtin.scenarios()})
+    names = _split(args.games) or known
+    for name in names:
+        if name not in known:
+            raise ValueError(f"unknown game {name!r}; built-in games: {', '.join(known)}")
+    wanted = [int(k) for k in _split(args.specs)] if args.specs else None
+    cells = []
+    for name in names:
+        specs = sorted({k for n, k in builtin.scenarios() if n == name})
+        chosen = [k for k in specs if wanted is None or k in wanted]
+        if chosen:
+            cells.append((name, chosen))
+    algorithms = _split(args.algorithms) or list(ALGORITHMS)
+    tasks = grid(cells, algorithms, args.runs, args.out, settings=_parse_overrides(args.overrides), first_seed=args.first_seed)
+    todo = pending_tasks(tasks, rerun_errors=args.rerun_errors)
+    interactive = sys.stderr.isatty() and not args.quiet
+    if not args.quiet:
+        print(f"{len(tasks)} runs in the grid, {len(tasks) - len(todo)} already finished in {args.out}/runs, "
+              f"{len(todo)} to run on {args.workers} worker(s), timeout {args.timeout:g} min", flush=True)
+    bar = None
+    if interactive:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(todo), unit="run", dynamic_ncols=True)
+    done = [0]
+
+    def on_event(task: Any, rec: dict[str, Any]) -> None:
+        done[0] += 1
+        if bar is not None:
+            bar.update(1)
+            bar.write(_status_line(task, rec, done[0], len(todo)))
+        elif not args.quiet:
+            print(_status_line(task, rec, done[0], len(todo)), flush=True)
+
+    try:
+        run_grid(
+            tasks, workers=args.workers, timeout=args.timeout * 60.0, backend=args.backend, address=args.address,
+            rerun_errors=args.rerun_errors, on_event=on_event,
+        )
+    finally:
+        if bar is not None:
+            bar.close()
+    path = write_tables(args.out, command=_previous_command(args.out) or command)
+    _record_command(args.out, command)
+    if not args.quiet:
+        summary = summarize(args.out)
+        print()
+        print(f"{'game':<13} {'spec':<4} {'algorithm':<9} {'welfare':>14} {'ε_min':>14} {'runs':>6} {'samples(M)':>11}")
+        for (game, k, alg), cell in sorted(summary.items(), key=lambda kv: (kv[0][0], kv[0][1], kv[0][2])):
+            if (game, k) not in {(g, s) for g, ss in cells for s in ss} or alg not in algorithms:
+                continue
+            w, e, s = cell["welfare"], cell["epsilon_min"], cell["samples_millions"]
+            print(f"{game:<13} φ{k:<3} {alg:<9} {_ms(w):>14} {_ms(e, 3):>14} {cell['terminated']:>3}/{cell['runs']:<2} {_ms(s):>11}")
+        print(f"\ntables written to {path}")
+    return 0
+
+
+def _ms(ms: Any, digits: int = 2) -> str:
+    return "–" if ms is None else f"{ms[0]:.{digits}f}±{ms[1]:.{digits}f}"
+
+
+def _previous_command(out: str) -> str | None:
+    try:
+        with open(os.path.join(out, "bench_command.txt")) as fh:
+            return fh.read().strip() or None
+    except OSError:
+        return None
+
+
+def _record_command(out: str, command: str) -> None:
+    """Keep the first command that filled this results folder (reruns resume it)."""
+    path = os.path.join(out, "bench_command.txt")
+    if not os.path.exists(path):
+        with open(path, "w") as fh:
+            fh.write(command + "\n")

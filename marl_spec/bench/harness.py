@@ -1,0 +1,212 @@
+"""The benchmark harness: every (game, spec, algorithm, seed) in its own process, in parallel,
+with a wall-clock timeout, resumable.
+
+A run's record is written atomically by the process that ran it; a run killed at the timeout
+gets a "timeout" record from the harness. Finished runs found in the output folder are not
+rerun (``rerun_errors=True`` retries "error" records), so a killed harness loses at most the
+runs in flight. Backends: ``process`` (local processes, each in its own process group so a
+timeout also kills any solver subprocess it started) and ``ray`` (the optional extra; a local
+cluster by default, ``address`` for a real one).
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import os
+import signal
+import time
+from collections.abc import Callable, Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+from ..errors import DependencyNotInstalled
+from ..results import write_json_atomic
+from .runner import RunTask, error_record, run_task, timeout_record
+from .settings import ALGORITHMS
+
+__all__ = ["grid", "pending_tasks", "run_grid", "read_record"]
+
+EventCallback = Callable[[RunTask, dict[str, Any]], None]
+
+
+def grid(
+    games: Iterable[tuple[str, Sequence[int]]],
+    algorithms: Sequence[str],
+    runs: int,
+    out: str,
+    *,
+    settings: dict[str, dict[str, Any]] | None = None,
+    first_seed: int = 0,
+) -> list[RunTask]:
+    """The tasks of a grid: for each game and spec, each algorithm, seeds first_seed … first_seed+runs−1.
+
+    ``settings`` maps an algorithm to keyword overrides for every run of it.
+    """
+    for a in algorithms:
+        if a not in ALGORITHMS:
+            raise ValueError(f"unknown algorithm {a!r}; choose from {', '.join(ALGORITHMS)}")
+    if not isinstance(runs, int) or runs < 1:
+        raise ValueError(f"runs must be a positive integer, got {runs!r}")
+    settings = settings or {}
+    return [
+        RunTask(game=g, spec=int(k), algorithm=a, seed=first_seed + r, out=str(out), settings=dict(settings.get(a, {})))
+        for g, specs in games
+        for k in specs
+        for a in algorithms
+        for r in range(runs)
+    ]
+
+
+def read_record(path: str | os.PathLike[str]) -> dict[str, Any] | None:
+    """A run record, or None if it is missing or unreadable (a torn write never happens: writes are atomic)."""
+    try:
+        with open(path) as fh:
+            data = json.load(fh)
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) and "status" in data else None
+
+
+def pending_tasks(tasks: Sequence[RunTask], *, rerun_errors: bool = False) -> list[RunTask]:
+    """The tasks without a finished record (``rerun_errors``: "error" records count as unfinished)."""
+    todo = []
+    for task in tasks:
+        rec = read_record(task.path)
+        if rec is None or (rerun_errors and rec.get("status") == "error"):
+            todo.append(task)
+    return todo
+
+
+def _child(task: RunTask) -> None:
+    os.setpgrp()  # the harness kills the whole group at the timeout (solver subprocesses too)
+    run_task(task)
+
+
+def _kill_group(proc: multiprocessing.process.BaseProcess) -> None:
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)  # type: ignore[arg-type]
+    except (ProcessLookupError, PermissionError):
+        pass
+    proc.join(5)
+
+
+def _run_processes(tasks: Sequence[RunTask], workers: int, timeout: float | None, on_event: EventCallback | None) -> None:
+    ctx = multiprocessing.get_context("fork")
+    queue = list(tasks)
+    queue.reverse()
+    running: dict[Any, tuple[RunTask, float]] = {}
+    try:
+        while queue or running:
+            while queue and len(running) < workers:
+                task = queue.pop()
+                proc = ctx.Process(target=_child, args=(task,), name=task.label, daemon=False)
+                proc.start()
+                running[proc] = (task, time.monotonic())
+            time.sleep(0.05)
+            for proc in list(running):
+                task, start = running[proc]
+                elapsed = time.monotonic() - start
+                if not proc.is_alive():
+                    proc.join()
+                    rec = read_record(task.path)
+                    if rec is None:
+                        rec = error_record(task, f"the run's process died with exit code {proc.exitcode}", elapsed)
+                        write_json_atomic(task.path, rec)
+                    del running[proc]
+                    if on_event:
+                        on_event(task, rec)
+                elif timeout is not None and elapsed > timeout:
+                    _kill_group(proc)
+                    rec = timeout_record(task, elapsed)
+                    write_json_atomic(task.path, rec)
+                    del running[proc]
+                    if on_event:
+                        on_event(task, rec)
+    except BaseException:
+        for proc in running:
+            _kill_group(proc)
+        raise
+
+
+def _run_ray(tasks: Sequence[RunTask], workers: int, timeout: float | None, on_event: EventCallback | None, address: str | None) -> None:
+    try:
+        import ray
+    except ImportError as exc:
+        raise DependencyNotInstalled('the ray backend needs Ray: pip install "marl-spec[ray]"') from exc
+    started_here = not ray.is_initialized()
+    if started_here:
+        kwargs: dict[str, Any] = {"address": address} if address else {"num_cpus": workers}
+        ray.init(include_dashboard=False, log_to_driver=False, ignore_reinit_error=True, **kwargs)
+    remote = ray.remote(max_calls=1, num_cpus=1)(lambda task: run_task(task, write=False))
+    queue = list(tasks)
+    queue.reverse()
+    running: dict[Any, tuple[RunTask, float]] = {}
+    try:
+        while queue or running:
+            while queue and len(running) < workers:
+                task = queue.pop()
+                running[remote.remote(task)] = (task, time.monotonic())
+            ready, _ = ray.wait(list(running), num_returns=1, timeout=0.2)
+            for ref in ready:
+                task, start = running.pop(ref)
+                try:
+                    rec = ray.get(ref)
+                except Exception as exc:  # noqa: BLE001 - a crashed worker is an error record
+                    rec = error_record(task, f"ray task failed: {exc}", time.monotonic() - start)
+                write_json_atomic(task.path, rec)
+                if on_event:
+                    on_event(task, rec)
+            if timeout is not None:
+                now = time.monotonic()
+                for ref, (task, start) in list(running.items()):
+                    if now - start > timeout:
+                        ray.cancel(ref, force=True)
+                        del running[ref]
+                        rec = timeout_record(task, now - start)
+                        write_json_atomic(task.path, rec)
+                        if on_event:
+                            on_event(task, rec)
+    finally:
+        for ref in running:
+            ray.cancel(ref, force=True)
+        if started_here:
+            ray.shutdown()
+
+
+def run_grid(
+    tasks: Sequence[RunTask],
+    *,
+    workers: int = 1,
+    timeout: float | None = None,
+    backend: str = "process",
+    address: str | None = None,
+    rerun_errors: bool = False,
+    on_event: EventCallback | None = None,
+) -> list[RunTask]:
+    """Run every unfinished task; returns the tasks that were run.
+
+    Args:
+        tasks: the grid (see ``grid``).
+        workers: runs in parallel.
+        timeout: wall-clock seconds per run (None: no limit); a run over it is killed and
+            recorded with status "timeout".
+        backend: "process" or "ray".
+        address: a Ray cluster address (ray backend; default: a local cluster).
+        rerun_errors: also rerun tasks whose record says "error".
+        on_event: called with (task, record) as each run finishes.
+    """
+    if not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    if timeout is not None and not timeout > 0:
+        raise ValueError(f"timeout must be positive (seconds), got {timeout!r}")
+    todo = pending_tasks(tasks, rerun_errors=rerun_errors)
+    for task in todo:
+        Path(task.path).parent.mkdir(parents=True, exist_ok=True)
+    if backend == "process":
+        _run_processes(todo, workers, timeout, on_event)
+    elif backend == "ray":
+        _run_ray(todo, workers, timeout, on_event, address)
+    else:
+        raise ValueError(f"unknown backend {backend!r}; choose process or ray")
+    return todo

@@ -1,0 +1,144 @@
+"""One benchmark run: (game, φk, algorithm, seed) → one JSON record, written atomically.
+
+The record has at least the fields the harness issue lists: ``game``, ``spec``, ``algorithm``,
+``seed``, ``status`` ("ok" | "timeout" | "error" | "no-equilibrium"), ``welfare``, ``scores``,
+``epsilon_min``, ``epsilon_min_method`` ("exact" | "learned"), ``samples`` (simulator steps
+of the algorithm; evaluation takes none from it), ``wall_time``, ``cpu_time`` and
+``settings``. ``welfare`` and ``scores`` are those of the returned policy measured by the
+evaluator (exact on the true model where the game has one); the algorithm's own estimates
+are kept as ``welfare_estimate`` / ``scores_estimate``.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .. import __version__
+from ..results import write_json_atomic
+from .settings import default_settings
+
+__all__ = ["RunTask", "run_task", "record_path", "timeout_record", "error_record"]
+
+
+@dataclass(frozen=True)
+class RunTask:
+    """One cell-run of the grid."""
+
+    game: str
+    spec: int
+    algorithm: str
+    seed: int
+    out: str
+    """The results folder; the record goes to ``record_path(out, ...)``."""
+    settings: dict[str, Any] = field(default_factory=dict)
+    variant: str | None = None
+    evaluate: bool = True
+
+    @property
+    def path(self) -> Path:
+        return record_path(self.out, self.game, self.spec, self.algorithm, self.seed)
+
+    @property
+    def label(self) -> str:
+        return f"{self.game} φ{self.spec} {self.algorithm} seed {self.seed}"
+
+
+def record_path(out: str | os.PathLike[str], game: str, spec: int, algorithm: str, seed: int) -> Path:
+    """``<out>/runs/<game>/phi<k>/<algorithm>/seed<s>.json``."""
+    return Path(out) / "runs" / game / f"phi{spec}" / algorithm / f"seed{seed}.json"
+
+
+def _base(task: RunTask) -> dict[str, Any]:
+    return {
+        "game": task.game, "spec": task.spec, "variant": task.variant, "algorithm": task.algorithm,
+        "seed": task.seed, "version": __version__, "host": platform.node(),
+        "settings": dict(task.settings),
+    }
+
+
+def timeout_record(task: RunTask, seconds: float) -> dict[str, Any]:
+    """The record of a run killed at its wall-clock limit."""
+    return {
+        **_base(task), "status": "timeout", "welfare": None, "scores": None, "epsilon_min": None,
+        "epsilon_min_method": None, "samples": None, "wall_time": float(seconds), "cpu_time": None,
+        "message": f"killed after {seconds:.0f} s (the harness' --timeout)",
+    }
+
+
+def error_record(task: RunTask, message: str, wall: float | None = None) -> dict[str, Any]:
+    return {
+        **_base(task), "status": "error", "welfare": None, "scores": None, "epsilon_min": None,
+        "epsilon_min_method": None, "samples": None, "wall_time": wall, "cpu_time": None, "message": message,
+    }
+
+
+def _run_algorithm(task: RunTask, scenario: Any) -> Any:
+    settings = {**default_settings(task.game, task.spec, task.algorithm), **task.settings}
+    if task.algorithm == "high-nash":
+        from ..search.driver import high_nash_search
+
+        return high_nash_search(scenario.game, scenario.specs, seed=task.seed, **settings), settings
+    if task.algorithm == "nvi":
+        from ..baselines.nvi import nash_value_iteration
+
+        return nash_value_iteration(scenario.game, scenario.specs, seed=task.seed, **settings), settings
+    if task.algorithm == "maqrm":
+        from ..baselines.maqrm import maqrm
+
+        return maqrm(scenario.game, scenario.specs, seed=task.seed, **settings), settings
+    raise ValueError(f"unknown algorithm {task.algorithm!r}")
+
+
+def run_task(task: RunTask, *, write: bool = True) -> dict[str, Any]:
+    """Run one task in this process and (by default) write its record atomically.
+
+    Errors inside the algorithm become an "error" record (with the traceback) rather than an
+    exception, so one bad cell never stops a grid.
+    """
+    import games as builtin  # the built-in scenarios
+
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    try:
+        scenario = builtin.scenario(task.game, task.spec, **({"variant": task.variant} if task.variant else {}))
+        result, settings = _run_algorithm(task, scenario)
+        record = _base(task)
+        record["settings"] = {k: v for k, v in settings.items()}
+        found = bool(result.found)
+        record["status"] = "ok" if found else "no-equilibrium"
+        record["welfare_estimate"] = float(result.welfare)
+        record["scores_estimate"] = dict(result.scores)
+        record["samples"] = int(result.samples["total"])
+        record["samples_by_phase"] = dict(result.samples)
+        record["algorithm_wall_time"] = float(result.wall_time)
+        record["algorithm_cpu_time"] = float(result.cpu_time)
+        record["stats"] = result.stats
+        record["verdict"] = getattr(result, "verdict", result.status if hasattr(result, "status") else None)
+        record["specs"] = {str(a): str(s) for a, s in scenario.specs.items()}
+        record["welfare"], record["scores"] = None, None
+        record["epsilon_min"], record["epsilon_min_method"] = None, None
+        if found and result.policy is not None and task.evaluate:
+            from ..evaluation import evaluate
+
+            t_eval = time.perf_counter()
+            ev = evaluate(scenario.game, scenario.specs, result.policy, seed=task.seed)
+            record.update(
+                welfare=ev.welfare, scores=ev.scores, best_response=ev.best_response,
+                epsilon_min=ev.epsilon_min, epsilon_min_method=ev.method, evaluation_time=time.perf_counter() - t_eval,
+                evaluation_samples=ev.samples,
+            )
+        elif not found:
+            record["welfare_estimate_of_best_candidate"] = float(result.welfare)
+        record["wall_time"] = time.perf_counter() - wall0
+        record["cpu_time"] = time.process_time() - cpu0
+    except Exception as exc:  # noqa: BLE001 - recorded, the grid goes on
+        record = error_record(task, f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}", time.perf_counter() - wall0)
+        record["cpu_time"] = time.process_time() - cpu0
+    if write:
+        write_json_atomic(task.path, record)
+    return record

@@ -1,0 +1,146 @@
+"""``results/tables.md``: Tables 6.1-6.3 from the run records, the thesis' figures beside ours.
+
+Per game, one row per (spec, algorithm): welfare avg ± std and ε_min avg ± std over the runs
+that terminated ("ok"; welfare and ε_min of the returned policy, exact on the true model
+where the game has one), runs terminated of runs recorded, samples (millions, mean), wall
+time (s, mean) — and the thesis' welfare, ε_min, runs terminated and samples for the cell.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections import defaultdict
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+from ..results import write_json_atomic
+from .settings import ALGORITHMS
+
+__all__ = ["summarize", "render_tables", "write_tables", "GAME_TITLES"]
+
+GAME_TITLES = {"single-lane": "Single Lane (Table 6.1)", "intersection": "Intersection (Table 6.2)", "gridworld": "Gridworld (Table 6.3)"}
+GAME_ORDER = ("single-lane", "intersection", "gridworld")
+
+
+def _records(results_dir: str | os.PathLike[str]) -> list[dict[str, Any]]:
+    import json
+
+    out = []
+    for path in sorted(Path(results_dir).glob("runs/*/phi*/*/seed*.json")):
+        try:
+            data = json.loads(path.read_text())
+        except (OSError, ValueError):
+            continue
+        if isinstance(data, dict) and "status" in data:
+            out.append(data)
+    return out
+
+
+def _mean_std(values: Sequence[float]) -> tuple[float, float] | None:
+    if not values:
+        return None
+    m = sum(values) / len(values)
+    var = sum((v - m) ** 2 for v in values) / len(values)
+    return m, math.sqrt(var)
+
+
+def summarize(results_dir: str | os.PathLike[str]) -> dict[tuple[str, int, str], dict[str, Any]]:
+    """(game, spec, algorithm) → aggregate figures over that cell's run records."""
+    cells: dict[tuple[str, int, str], list[dict[str, Any]]] = defaultdict(list)
+    for rec in _records(results_dir):
+        cells[(str(rec["game"]), int(rec["spec"]), str(rec["algorithm"]))].append(rec)
+    out = {}
+    for key, recs in cells.items():
+        ok = [r for r in recs if r.get("status") == "ok" and r.get("welfare") is not None]
+        statuses: dict[str, int] = defaultdict(int)
+        for r in recs:
+            statuses[str(r.get("status"))] += 1
+        eps = [float(r["epsilon_min"]) for r in ok if r.get("epsilon_min") is not None]
+        methods = sorted({str(r.get("epsilon_min_method")) for r in ok if r.get("epsilon_min_method")})
+        finished = [r for r in recs if r.get("status") in ("ok", "no-equilibrium")]
+        out[key] = {
+            "runs": len(recs),
+            "terminated": len(finished),
+            "ok": len(ok),
+            "statuses": dict(statuses),
+            "welfare": _mean_std([float(r["welfare"]) for r in ok]),
+            "epsilon_min": _mean_std(eps),
+            "epsilon_min_method": "/".join(methods) if methods else None,
+            "samples_millions": _mean_std([r["samples"] / 1e6 for r in finished if r.get("samples") is not None]),
+            "wall_time": _mean_std([float(r["wall_time"]) for r in finished if r.get("wall_time") is not None]),
+            "cpu_time": _mean_std([float(r["cpu_time"]) for r in finished if r.get("cpu_time") is not None]),
+        }
+    return out
+
+
+def _fmt(ms: tuple[float, float] | None, digits: int = 2) -> str:
+    if ms is None:
+        return "–"
+    m, s = ms
+    return f"{m:.{digits}f} ± {s:.{digits}f}" if s >= 0.5 * 10 ** (-digits) else f"{m:.{digits}f}"
+
+
+def render_tables(summary: Mapping[tuple[str, int, str], Mapping[str, Any]], *, command: str = "", thesis: Any = None) -> str:
+    """The markdown of ``results/tables.md``."""
+    if thesis is None:
+        from ..viz.plots import THESIS_FIGURES as thesis
+    lines = ["# Tables 6.1-6.3, reproduced", ""]
+    if command:
+        lines += ["Produced by:", "", "```", command, "```", ""]
+    lines += [
+        "Each cell: ours | thesis. *welfare* and *ε_min* are averaged over the runs that returned a policy",
+        "(exact evaluation on the true model: `ε_min` = max_i J_i(π₋ᵢ, br_i) − J_i(π)); *runs* = runs terminated",
+        "(returned a policy or reported that none was found) of runs recorded; *samples* = simulator steps of the",
+        "algorithm in millions (ours count every step: Q-learning, edge-success and welfare rollouts, BFS-ESTIMATE;",
+        "the thesis left welfare rollouts out); *time* = mean wall-clock seconds per run incl. exact evaluation.",
+        "A thesis cell `timeout` ran past its 24 h limit.",
+        "",
+    ]
+    games = [g for g in GAME_ORDER if any(k[0] == g for k in summary)] + sorted({k[0] for k in summary} - set(GAME_ORDER))
+    for game in games:
+        lines += [f"## {GAME_TITLES.get(game, game)}", ""]
+        lines += [
+            "| spec | algorithm | welfare | thesis | ε_min | thesis | runs | thesis | samples (M) | thesis | time (s) | statuses |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        ]
+        keys = sorted((k for k in summary if k[0] == game), key=lambda k: (k[1], _alg_order(k[2])))
+        for key in keys:
+            cell = summary[key]
+            fig = thesis.get(game, {}).get(key[1], {}).get(key[2], "missing") if isinstance(thesis, Mapping) else "missing"
+            if fig is None:
+                tw = te = tr = ts = "timeout"
+            elif fig == "missing":
+                tw = te = tr = ts = "–"
+            else:
+                tw = f"{fig.welfare:.2f}" + (f" ± {fig.welfare_std:.2f}" if fig.welfare_std else "")
+                te, tr, ts = f"{fig.epsilon_min:.2f}", f"{fig.runs_terminated}/10", f"{fig.samples_millions:.2f}"
+            statuses = ", ".join(f"{n} {s}" for s, n in sorted(cell["statuses"].items()))
+            lines.append(
+                f"| φ{key[1]} | {key[2]} | {_fmt(cell['welfare'])} | {tw} | {_fmt(cell['epsilon_min'], 3)} | {te} | "
+                f"{cell['terminated']}/{cell['runs']} | {tr} | {_fmt(cell['samples_millions'])} | {ts} | "
+                f"{_fmt(cell['wall_time'], 1)} | {statuses} |"
+            )
+        lines.append("")
+    return "\n".join(lines)
+
+
+def _alg_order(name: str) -> tuple[int, str]:
+    return (ALGORITHMS.index(name) if name in ALGORITHMS else len(ALGORITHMS), name)
+
+
+def write_tables(results_dir: str | os.PathLike[str], *, command: str = "", out: str | os.PathLike[str] | None = None) -> Path:
+    """Write ``<results_dir>/tables.md`` (and ``summary.json``) from the run records; returns the .md path."""
+    summary = summarize(results_dir)
+    text = render_tables(summary, command=command)
+    target = Path(out) if out else Path(results_dir) / "tables.md"
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = target.with_suffix(".md.tmp")
+    tmp.write_text(text + "\n")
+    os.replace(tmp, target)
+    write_json_atomic(
+        target.with_name("summary.json"),
+        [{"game": k[0], "spec": k[1], "algorithm": k[2], **v} for k, v in sorted(summary.items(), key=lambda kv: (kv[0][0], kv[0][1], _alg_order(kv[0][2])))],
+    )
+    return target

@@ -1,0 +1,56 @@
+"""The benchmark harness: parallel runs, timeouts recorded, resumable, tables written."""
+
+from __future__ import annotations
+
+import json
+
+from marl_spec.bench import grid, pending_tasks, run_grid, summarize, write_tables
+from marl_spec.bench.runner import RunTask, run_task
+
+
+def test_tiny_grid_two_workers_timeout_recorded_and_nothing_rerun(tmp_path) -> None:
+    out = str(tmp_path)
+    tasks = grid([("single-lane", [1])], ["maqrm"], 2, out, settings={"maqrm": {"steps": 20_000, "rollouts": 50}})
+    # a run that cannot finish in time: MAQRM with a budget of 10⁹ steps
+    slow = RunTask(game="intersection", spec=1, algorithm="maqrm", seed=0, out=out, settings={"steps": 1_000_000_000})
+    events = []
+    ran = run_grid([*tasks, slow], workers=2, timeout=6.0, on_event=lambda t, r: events.append((t, r["status"])))
+    assert len(ran) == 3 and len(events) == 3
+    statuses = {t.label: s for t, s in events}
+    assert statuses[slow.label] == "timeout"
+    assert all(statuses[t.label] == "ok" for t in tasks)
+    record = json.loads(slow.path.read_text())
+    assert record["status"] == "timeout" and record["wall_time"] >= 6.0
+    ok = json.loads(tasks[0].path.read_text())
+    for key in ("game", "spec", "algorithm", "seed", "status", "welfare", "scores", "epsilon_min",
+                "epsilon_min_method", "samples", "wall_time", "cpu_time", "settings"):
+        assert key in ok
+    assert ok["epsilon_min_method"] == "exact" and ok["settings"]["steps"] == 20_000
+    # a second invocation finds every record and reruns nothing
+    assert pending_tasks([*tasks, slow]) == []
+    assert run_grid([*tasks, slow], workers=2, timeout=6.0) == []
+    # tables: the cell of the timed-out run says so
+    summary = summarize(out)
+    assert summary[("intersection", 1, "maqrm")]["statuses"] == {"timeout": 1}
+    assert summary[("single-lane", 1, "maqrm")]["terminated"] == 2
+    text = write_tables(out, command="marl-search bench (test)").read_text()
+    assert "marl-search bench (test)" in text and "| φ1 | maqrm |" in text and "1 timeout" in text
+
+
+def test_an_error_is_recorded_and_can_be_rerun(tmp_path) -> None:
+    bad = RunTask(game="single-lane", spec=1, algorithm="maqrm", seed=0, out=str(tmp_path), settings={"steps": -1})
+    rec = run_task(bad)
+    assert rec["status"] == "error" and "steps" in rec["message"]
+    assert pending_tasks([bad]) == []
+    assert pending_tasks([bad], rerun_errors=True) == [bad]
+
+
+def test_bad_grid_arguments() -> None:
+    import pytest
+
+    with pytest.raises(ValueError, match="unknown algorithm"):
+        grid([("single-lane", [1])], ["qmix"], 1, "x")
+    with pytest.raises(ValueError, match="runs"):
+        grid([("single-lane", [1])], ["maqrm"], 0, "x")
+    with pytest.raises(ValueError, match="workers"):
+        run_grid([], workers=0)
