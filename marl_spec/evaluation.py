@@ -19,13 +19,15 @@ from collections.abc import Hashable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from .errors import GameCapabilityError
 from .markov.sampler import joint_actions_of
 from .nash.reward_machine import RewardMachine, reward_machine
 from .spec.ast import Spec
 from .types import AgentID, EnvState
 
-__all__ = ["Evaluation", "evaluate", "exact_scores"]
+__all__ = ["Evaluation", "evaluate", "exact_scores", "learned_scores"]
 
 
 @dataclass
@@ -52,7 +54,7 @@ def _exact_agent(
     caches: dict[str, Any],
 ) -> tuple[float, float]:
     """(J_i(π), J_i(π₋ᵢ, br_i(π))) by DP over (s, memory, q_i, t)."""
-    s0 = game.initial_state if hasattr(game, "initial_state") else game.snapshot()
+    s0 = _initial_state(game)
     labels: dict[EnvState, int] = {}
 
     def label(s: EnvState) -> int:
@@ -165,18 +167,167 @@ def exact_scores(game: Any, specs: Mapping[AgentID, Spec], policy: Any, *, horiz
     )
 
 
-def evaluate(
-    game: Any, specs: Mapping[AgentID, Spec], policy: Any, *, exact: bool | None = None, episodes: int = 500, seed: int = 0
+def _initial_state(game: Any) -> EnvState:
+    """s₀: the game's ``initial_state`` or, failing that, the snapshot after a reset."""
+    s0 = getattr(game, "initial_state", None)
+    if s0 is not None:
+        return s0
+    game.reset()
+    return game.snapshot()
+
+
+def learned_scores(
+    game: Any,
+    specs: Mapping[AgentID, Spec],
+    policy: Any,
+    *,
+    episodes: int = 500,
+    br_steps: int = 300_000,
+    exploration: float = 0.15,
+    learning_rate: float = 0.1,
+    seed: int | np.random.Generator | None = 0,
 ) -> Evaluation:
-    """Evaluate ``policy``: exact when the game has a true model (``exact=None``) or when asked."""
+    """J_i by Monte Carlo and br_i by single-agent Q-learning against the fixed policy (§6.7, the thesis' way).
+
+    For each agent i, tabular ε-greedy Q-learning over (t, s, policy memory, q_i) — the policy's
+    memory reads the joint action actually played, so deviations trigger its punishments —
+    for ``br_steps`` simulator steps (undiscounted, finite horizon, reward from ℛ_i); the greedy
+    response is then evaluated by ``episodes`` rollouts. The learned best response is a lower
+    bound on the true one, so the learned ε_min tends to underestimate the exact one. Every
+    simulator step is counted in ``samples``.
+
+    Raises:
+        ValueError: ``episodes`` or ``br_steps`` not positive.
+        GameCapabilityError: the game cannot be reset and stepped (or has no horizon).
+    """
+    from .markov.sampler import Sampler
+    from .rng import as_generator
+
+    for name, value in (("episodes", episodes), ("br_steps", br_steps)):
+        if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
+            raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    if not hasattr(game, "horizon"):
+        raise GameCapabilityError(f"evaluation needs the game's horizon H; {type(game).__name__} has no `horizon`")
+    rng = as_generator(seed)
+    sampler = Sampler(game, rng=rng, require_restore=False, who="learned evaluation")
+    agents, sizes = sampler.agents, sampler.action_sizes
+    horizon = int(game.horizon)
+    machines = [reward_machine(specs[a]) for a in agents]
+    s0 = sampler.initial_state
+
+    def rollout() -> list[int]:
+        """One on-policy episode s₀ … s_H; each agent's RM return (1 iff its spec holds)."""
+        s, mem = s0, policy.initial_memory()
+        qs = [rm.initial for rm in machines]
+        total = [0] * len(machines)
+        for t in range(horizon + 1):
+            for k, rm in enumerate(machines):
+                qs[k], r = rm.step(qs[k], s)
+                total[k] += r
+            if t == horizon:
+                break
+            a = tuple(policy.sample(mem, s, t, rng).values())
+            s2 = sampler.sample(s, a)
+            mem = policy.next_memory(mem, s, a, s2, t)
+            s = s2
+        return total
+
+    with sampler.phase("evaluation"):
+        on_policy = np.array([rollout() for _ in range(episodes)], dtype=float)
+    scores = {str(a): float(on_policy[:, i].mean()) for i, a in enumerate(agents)}
+    brs: dict[str, float] = {}
+    for i, agent in enumerate(agents):
+        rm = machines[i]
+        q_table: dict[Any, list[float]] = {}
+        zeros = [0.0] * sizes[i]
+        with sampler.phase("best-response"):
+            steps = 0
+            while steps < br_steps:
+                s, mem, q = s0, policy.initial_memory(), rm.initial
+                for t in range(horizon):
+                    q_next, r = rm.step(q, s)
+                    key = (t, s, mem, q)
+                    row = q_table.get(key)
+                    if row is None:
+                        row = q_table[key] = list(zeros)
+                    ai = int(rng.integers(sizes[i])) if rng.random() < exploration else row.index(max(row))
+                    joint = list(policy.sample(mem, s, t, rng).values())
+                    joint[i] = ai
+                    a = tuple(joint)
+                    s2 = sampler.sample(s, a)
+                    steps += 1
+                    mem2 = policy.next_memory(mem, s, a, s2, t)
+                    if t == horizon - 1:
+                        target = r + rm.reward(q_next, s2)
+                    else:
+                        nxt = q_table.get((t + 1, s2, mem2, q_next))
+                        target = r + (max(nxt) if nxt is not None else 0.0)
+                    row[ai] += learning_rate * (target - row[ai])
+                    s, mem, q = s2, mem2, q_next
+                    if steps >= br_steps:
+                        break
+        with sampler.phase("evaluation"):
+            returns = []
+            for _ in range(episodes):
+                s, mem, q = s0, policy.initial_memory(), rm.initial
+                total = 0
+                for t in range(horizon + 1):
+                    q_next, r = rm.step(q, s)
+                    total += r
+                    if t == horizon:
+                        break
+                    joint = list(policy.sample(mem, s, t, rng).values())
+                    row = q_table.get((t, s, mem, q))
+                    if row is not None:
+                        joint[i] = row.index(max(row))
+                    a = tuple(joint)
+                    s2 = sampler.sample(s, a)
+                    mem = policy.next_memory(mem, s, a, s2, t)
+                    s, q = s2, q_next
+                returns.append(total)
+        brs[str(agent)] = float(np.mean(returns))
+    gains = [brs[a] - scores[a] for a in scores]
+    return Evaluation(
+        welfare=sum(scores.values()) / len(scores),
+        scores=scores,
+        best_response=brs,
+        epsilon_min=max(0.0, max(gains)),
+        method="learned",
+        samples=int(sampler.steps),
+        details={"episodes": int(episodes), "br_steps": int(br_steps), "samples_by_phase": dict(sampler.by_phase)},
+    )
+
+
+def evaluate(
+    game: Any,
+    specs: Mapping[AgentID, Spec],
+    policy: Any,
+    *,
+    exact: bool | None = None,
+    episodes: int = 500,
+    br_steps: int = 300_000,
+    seed: int | np.random.Generator | None = 0,
+) -> Evaluation:
+    """Evaluate ``policy``: J_i, best-response values and ε_min = max_i J_i(π₋ᵢ, br_i) − J_i(π).
+
+    Args:
+        game: the game (exact evaluation needs its ``transition_distribution``).
+        specs: one spec per agent.
+        policy: any ``JointPolicy`` (HIGHNASHSEARCH's, NVI's, MAQRM's, your own).
+        exact: True = dynamic programming on the true model (``exact_scores``); False = the
+            thesis' learned evaluation (``learned_scores``: Monte Carlo and Q-learning best
+            responses, ``episodes`` rollouts and ``br_steps`` steps each); None = exact when the
+            game has a true model.
+        seed: seeds the learned evaluation.
+
+    Raises:
+        GameCapabilityError: ``exact=True`` on a game without a true model.
+    """
     if exact is None:
         exact = callable(getattr(game, "transition_distribution", None))
     if exact:
         return exact_scores(game, specs, policy)
-    raise NotImplementedError(
-        "learned evaluation (Monte-Carlo J_i and Q-learning best responses) is not available yet; "
-        "use exact=True on a game with transition_distribution"
-    )
+    return learned_scores(game, specs, policy, episodes=episodes, br_steps=br_steps, seed=seed)
 
 
 # --- exact best-response *actions* (used by ``marl_spec.viz`` to replay a deviation) ---------
@@ -252,7 +403,7 @@ def exact_best_response(game: Any, spec: Spec, policy: Any, agent: AgentID, *, h
     i = list(agents).index(agent)
     rm = reward_machine(spec)
     horizon = int(game.horizon if horizon is None else horizon)
-    s0 = game.initial_state if hasattr(game, "initial_state") else game.snapshot()
+    s0 = _initial_state(game)
     labels: dict[EnvState, int] = {}
 
     def label(s: EnvState) -> int:

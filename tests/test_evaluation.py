@@ -1,0 +1,133 @@
+"""Evaluation: exact J_i / best responses on a hand-computed game; learned ε_min against exact."""
+
+from __future__ import annotations
+
+from collections.abc import Hashable
+from typing import Any
+
+import gymnasium
+import numpy as np
+import pytest
+
+import games
+from marl_spec import achieve
+from marl_spec.evaluation import evaluate, exact_scores, learned_scores
+from marl_spec.spec.predicates import Atom
+
+
+class TwoBits:
+    """Two agents, state (b0, b1) ∈ {0,1}²; action 1 = try to set one's own bit (succeeds w.p. 0.8);
+    if both try while both bits are 0 they collide and nothing changes. H = 2."""
+
+    possible_agents = ["a0", "a1"]
+    horizon = 2
+    initial_state = (0, 0)
+
+    def __init__(self) -> None:
+        self.np_random = np.random.default_rng(0)
+        self.state = self.initial_state
+        self.agents = list(self.possible_agents)
+
+    def action_space(self, agent: str) -> gymnasium.spaces.Discrete:
+        return gymnasium.spaces.Discrete(2)
+
+    def transition_distribution(self, s: tuple[int, int], a: tuple[int, int]) -> dict[tuple[int, int], float]:
+        if s == (0, 0) and a == (1, 1):
+            return {s: 1.0}
+        marginals = []
+        for bit, act in zip(s, a):
+            marginals.append({1: 1.0} if bit == 1 else ({1: 0.8, 0: 0.2} if act == 1 else {0: 1.0}))
+        out: dict[tuple[int, int], float] = {}
+        for x, p in marginals[0].items():
+            for y, q in marginals[1].items():
+                out[(x, y)] = out.get((x, y), 0.0) + p * q
+        return out
+
+    def sample_transition(self, s: Any, a: Any) -> tuple[int, int]:
+        dist = self.transition_distribution(s, tuple(a))
+        keys = list(dist)
+        return keys[int(self.np_random.choice(len(keys), p=[dist[k] for k in keys]))]
+
+    def reset(self, seed: int | None = None, options: Any = None) -> tuple[dict[str, Any], dict[str, Any]]:
+        if seed is not None:
+            self.np_random = np.random.default_rng(seed)
+        self.state = self.initial_state
+        return {a: self.state for a in self.agents}, {a: {} for a in self.agents}
+
+    def step(self, actions: dict[str, int]) -> Any:
+        self.state = self.sample_transition(self.state, (actions["a0"], actions["a1"]))
+        return {a: self.state for a in self.agents}, {}, {}, {}, {}
+
+    def snapshot(self) -> tuple[int, int]:
+        return self.state
+
+
+class GreedyFirst:
+    """a0 tries until its bit is set, then waits; a1 always waits (memoryless)."""
+
+    agents = ["a0", "a1"]
+
+    def initial_memory(self) -> Hashable:
+        return ("init",)
+
+    def action_distribution(self, memory: Hashable, state: Any, t: int) -> dict[tuple[int, int], float]:
+        return {((1 if state[0] == 0 else 0), 0): 1.0}
+
+    def next_memory(self, memory: Hashable, state: Any, joint_action: Any, next_state: Any, t: int) -> Hashable:
+        return "m"
+
+    def sample(self, memory: Hashable, state: Any, t: int, rng: np.random.Generator) -> dict[str, int]:
+        (a,) = self.action_distribution(memory, state, t)
+        return dict(zip(self.agents, a))
+
+
+SPECS = {
+    "a0": achieve(Atom("bit0", lambda s: 1.0 if s[0] else -1.0)),
+    "a1": achieve(Atom("bit1", lambda s: 1.0 if s[1] else -1.0)),
+}
+
+
+def test_exact_values_match_the_hand_computation() -> None:
+    ev = exact_scores(TwoBits(), SPECS, GreedyFirst())
+    # J_0 = 1 − 0.2² (two tries); J_1 = 0 (a1 never moves)
+    assert ev.scores["a0"] == pytest.approx(0.96)
+    assert ev.scores["a1"] == pytest.approx(0.0)
+    # a0 already best-responds; a1's best response: wait at t=0 (trying collides), try at t=1
+    # if a0's bit is set (0.8) and succeed (0.8): 0.64
+    assert ev.best_response["a0"] == pytest.approx(0.96)
+    assert ev.best_response["a1"] == pytest.approx(0.64)
+    assert ev.epsilon_min == pytest.approx(0.64)
+    assert ev.method == "exact" and ev.welfare == pytest.approx(0.48)
+
+
+def test_evaluate_picks_exact_when_there_is_a_model_and_learned_on_request() -> None:
+    assert evaluate(TwoBits(), SPECS, GreedyFirst()).method == "exact"
+    ev = evaluate(TwoBits(), SPECS, GreedyFirst(), exact=False, episodes=2000, br_steps=4000, seed=1)
+    assert ev.method == "learned" and ev.samples > 0
+    # Monte-Carlo tolerance: 4 standard errors of a Bernoulli mean over 2000 episodes
+    tol = 4 * np.sqrt(0.25 / 2000)
+    assert abs(ev.scores["a0"] - 0.96) < tol and ev.scores["a1"] == 0.0
+    assert abs(ev.best_response["a1"] - 0.64) < tol
+    assert abs(ev.epsilon_min - 0.64) < tol
+
+
+def test_learned_epsilon_min_converges_to_exact_on_single_lane() -> None:
+    from marl_spec.baselines.maqrm import maqrm
+
+    sc = games.scenario("single-lane", 1)
+    policy = maqrm(sc.game, sc.specs, seed=0, steps=2000, envs=16).policy  # barely trained: real gains
+    exact = exact_scores(sc.game, sc.specs, policy)
+    assert exact.epsilon_min > 0.5  # the check below is not vacuous
+    learned = learned_scores(sc.game, sc.specs, policy, episodes=2000, br_steps=100_000, seed=0)
+    tol = 4 * np.sqrt(0.25 / 2000)
+    for agent in exact.scores:
+        assert abs(learned.scores[agent] - exact.scores[agent]) < tol
+        # a learned best response is (up to MC noise) never better than the exact one
+        assert learned.best_response[agent] <= exact.best_response[agent] + tol
+    # stated tolerance for the learned ε_min: 0.05 (Q-learning error + MC noise)
+    assert abs(learned.epsilon_min - exact.epsilon_min) < 0.05, (learned.epsilon_min, exact.epsilon_min)
+
+
+def test_learned_evaluation_rejects_bad_settings() -> None:
+    with pytest.raises(ValueError, match="episodes"):
+        learned_scores(TwoBits(), SPECS, GreedyFirst(), episodes=0)
