@@ -94,7 +94,10 @@ class DeepCopyAdapter:
     def snapshot(self) -> EnvState:
         """The key of the current state (``key(env)``), keeping a deep copy of the env the first time it is seen."""
         key = self._key(self.env)
-        if key not in self._copies:
+        saved = self._copies.get(key)
+        # prefer a copy whose agents are still live: a copy taken when the env's own episode
+        # limit had ended the episode could not be stepped after restore
+        if saved is None or (not getattr(saved, "agents", True) and getattr(self.env, "agents", False)):
             self._copies[key] = copy.deepcopy(self.env)
         return key
 

@@ -322,6 +322,15 @@ def high_nash_search(
             accepted, accepted_graph = cand, graph
             best = (cand, devs, scores)
             break
+    warnings: list[str] = []
+    if accepted is not None and not accepted.active and all(
+        not any(v > 0 for v in rec.get("edge_success", []) or [0]) for rec in verified if rec["active"]
+    ):
+        warnings.append(
+            "only the empty coalition (B = ∅, welfare 0) passed and no learned edge ever succeeded: the edge "
+            "policies learned nothing — raise edge_steps, check the specs' predicates, or make action 0 a sensible default"
+        )
+        logger.warning(warnings[-1])
     policy = None
     pure = None
     if accepted is not None and accepted_graph is not None:
@@ -382,6 +391,8 @@ def high_nash_search(
             "distinct_games_solved": solver.solved,
             "solver_methods": dict(solver.by_method),
             "reward_machine_states": {str(a): rms[a].size for a in agents},
+            "warnings": warnings,
         },
         specs={str(a): str(s) for a, s in specs.items()},
+        game=str(getattr(game, "metadata", {}).get("name", type(game).__name__)),
     )
