@@ -49,12 +49,14 @@ def grid(
     if not isinstance(runs, int) or runs < 1:
         raise ValueError(f"runs must be a positive integer, got {runs!r}")
     settings = settings or {}
+    # seed-major order: every cell gets its first run before any cell gets its second, so an
+    # interrupted grid still covers every cell
     return [
         RunTask(game=g, spec=int(k), algorithm=a, seed=first_seed + r, out=str(out), settings=dict(settings.get(a, {})))
+        for r in range(runs)
         for g, specs in games
         for k in specs
         for a in algorithms
-        for r in range(runs)
     ]
 
 
