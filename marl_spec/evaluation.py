@@ -15,6 +15,7 @@ algorithms never do.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Hashable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -76,9 +77,6 @@ def _exact_agent(
     # The policy is a deterministic function of its arguments, so its answers are memoized (the
     # same (memory, s, a, s') recurs for every q_i and every deviation branch).
     layers: list[dict[Node, None]] = [{(s0, policy.initial_memory(), rm.initial): None}]
-    # per node: list over a_i of list of (prob, next node); and the on-policy list
-    br_edges: list[dict[Node, list[list[tuple[float, Node]]]]] = []
-    on_edges: list[dict[Node, list[tuple[float, Node]]]] = []
     mem_cache = caches.setdefault("memory", {})
     act_cache = caches.setdefault("actions", {})
 
@@ -92,53 +90,56 @@ def _exact_agent(
             mem_cache[key] = out
         return out
 
+    def actions(mem: Hashable, s: EnvState, t: int) -> tuple[Mapping[tuple[int, ...], float], dict[tuple[int, ...], float]]:
+        """π's joint-action distribution and its marginal over the others (cached)."""
+        akey = (mem, s, t, i)
+        cached = act_cache.get(akey)
+        if cached is None:
+            dist = policy.action_distribution(mem, s, t)
+            others: dict[tuple[int, ...], float] = {}
+            for a, pa in dist.items():
+                rest = a[:i] + a[i + 1 :]
+                others[rest] = others.get(rest, 0.0) + pa
+            cached = act_cache[akey] = (dist, others)
+        return cached
+
+    # Two passes, so that no successor list is stored per node (memory stays at the size of the
+    # layers and of the policy caches): forward, the reachable nodes per t under every action of
+    # i (π's support for the others; π's own joint actions are among them); backward, the values.
     for t in range(horizon):
         nxt: dict[Node, None] = {}
-        br_t: dict[Node, list[list[tuple[float, Node]]]] = {}
-        on_t: dict[Node, list[tuple[float, Node]]] = {}
         for node in layers[t]:
             s, mem, q = node
             q2 = int(rm.table[q, label(s)])
-            akey = (mem, s, t, i)
-            cached = act_cache.get(akey)
-            if cached is None:
-                dist = policy.action_distribution(mem, s, t)
-                others: dict[tuple[int, ...], float] = {}
-                for a, pa in dist.items():
-                    rest = a[:i] + a[i + 1 :]
-                    others[rest] = others.get(rest, 0.0) + pa
-                cached = act_cache[akey] = (dist, others)
-            dist, others = cached
-            per_action = []
+            _, others = actions(mem, s, t)
             for ai in range(sizes[i]):
-                out: list[tuple[float, Node]] = []
-                for rest, pr in others.items():
-                    joint = rest[:i] + (ai,) + rest[i:]
-                    for ps, s2, m2 in successors(mem, s, joint, t):
-                        n2 = (s2, m2, q2)
-                        nxt[n2] = None
-                        out.append((pr * ps, n2))
-                per_action.append(out)
-            br_t[node] = per_action
-            on: list[tuple[float, Node]] = []
-            for a, pa in dist.items():
-                for ps, s2, m2 in successors(mem, s, a, t):
-                    n2 = (s2, m2, q2)
-                    nxt[n2] = None
-                    on.append((pa * ps, n2))
-            on_t[node] = on
-        br_edges.append(br_t)
-        on_edges.append(on_t)
+                for rest in others:
+                    for _, s2, m2 in successors(mem, s, rest[:i] + (ai,) + rest[i:], t):
+                        nxt[(s2, m2, q2)] = None
         layers.append(nxt)
     v_on = {n: float(rm.reward_table[n[2], label(n[0])]) for n in layers[horizon]}
     v_br = dict(v_on)
     for t in range(horizon - 1, -1, -1):
         new_on, new_br = {}, {}
         for node in layers[t]:
-            r = float(rm.reward_table[node[2], label(node[0])])
-            new_on[node] = r + sum(p * v_on[n2] for p, n2 in on_edges[t][node])
-            new_br[node] = r + max(sum(p * v_br[n2] for p, n2 in out) for out in br_edges[t][node])
+            s, mem, q = node
+            q2 = int(rm.table[q, label(s)])
+            r = float(rm.reward_table[q, label(s)])
+            dist, others = actions(mem, s, t)
+            on = 0.0
+            for a, pa in dist.items():
+                on += pa * sum(ps * v_on[(s2, m2, q2)] for ps, s2, m2 in successors(mem, s, a, t))
+            best = -math.inf
+            for ai in range(sizes[i]):
+                val = 0.0
+                for rest, pr in others.items():
+                    val += pr * sum(ps * v_br[(s2, m2, q2)] for ps, s2, m2 in successors(mem, s, rest[:i] + (ai,) + rest[i:], t))
+                if val > best:
+                    best = val
+            new_on[node] = r + on
+            new_br[node] = r + best
         v_on, v_br = new_on, new_br
+        layers[t + 1] = {}  # no longer needed
     root = next(iter(layers[0]))
     return v_on[root], v_br[root]
 

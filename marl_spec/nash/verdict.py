@@ -134,17 +134,20 @@ class NashPolicy:
 
         Returns:
             The new memory; ``deviator(new memory)`` names the deviator from then on
-            (ties among simultaneous deviators go to the smallest agent index).
+            (ties among simultaneous deviators go to the smallest agent index). Once someone
+            has deviated, π's own memory stops advancing (it is only consulted, frozen, where
+            τ has no entry: states the estimated model never reached), so punishment depends
+            on (t, s, q_j) alone, as in the punishment game of Thm. 6.8.
 
         """
         pm, qs, dev = self._resolve(memory, state)
-        if dev < 0:
-            plan = self.path_policy.action(pm, state)
-            actual = as_tuple(self.agents, joint_action)
-            for i, (a, b) in enumerate(zip(actual, plan)):
-                if a != b:
-                    dev = i
-                    break
+        if dev >= 0:  # punishing: π's memory is frozen where the deviation happened
+            return pm, self._qs_after(qs, state), dev
+        plan = self.path_policy.action(pm, state)
+        actual = as_tuple(self.agents, joint_action)
+        for i, (a, b) in enumerate(zip(actual, plan)):
+            if a != b:
+                return pm, self._qs_after(qs, state), i
         return self.path_policy.advance(pm, state, next_state), self._qs_after(qs, state), dev
 
     def sample(self, memory: Hashable, state: EnvState, t: int, rng: np.random.Generator) -> dict[AgentID, int]:
