@@ -30,6 +30,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ..errors import GameCapabilityError
+from ..learning.vectorized import collision_update as _update
 from ..markov.sampler import Sampler
 from ..nash.reward_machine import RewardMachine, reward_machine
 from ..rng import as_generator
@@ -98,21 +99,6 @@ class _Product:
     def q_index(self, qs: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
         """qs: (n agents, E) RM states → one combined index per episode."""
         return (qs * self.q_strides[:, None]).sum(axis=0)
-
-
-def _update(table: npt.NDArray[np.float64], rows: npt.NDArray[np.int64], actions: npt.NDArray[np.int64],
-            targets: npt.NDArray[np.float64], alpha: float) -> None:
-    """Q(row, a) ←α target, collisions applied as c sequential updates towards their mean."""
-    width = table.shape[1]
-    keys = rows * width + actions
-    uniq, inverse, counts = np.unique(keys, return_inverse=True, return_counts=True)
-    flat = table.reshape(-1)
-    if len(uniq) == len(keys):
-        flat[keys] += alpha * (targets - flat[keys])
-        return
-    mean = np.bincount(inverse, weights=targets, minlength=len(uniq)) / counts
-    rate = 1.0 - (1.0 - alpha) ** counts
-    flat[uniq] += rate * (mean - flat[uniq])
 
 
 def _check(name: str, value: Any, low: float, high: float, *, low_open: bool = True) -> float:

@@ -1,0 +1,238 @@
+"""Building blocks of the vectorized tabular learners (edge Q-learning, MAQRM).
+
+* ``collision_update``: one batch of Q-learning updates, several of which may hit the same
+  entry (two lockstep episodes in the same (state, action) at the same step).
+* ``MonitorTable``: an ``EdgeMonitor`` tabulated over integer ids — monitor states and
+  feature bitmasks are interned, and (monitor id, bits id) → next monitor id is a dense
+  table filled lazily by calling the Python monitor the first time a pair is seen.
+* ``IndexedMonitor``: the same on simulator state ids — each state's features computed once
+  (through the caller's feature cache, which keeps a ``{state: bits}`` dict for ``PathPolicy``),
+  (monitor id, state id) → next monitor id a dense, lazily filled table.
+* ``RowIndex``: (state id, monitor id) → Q-table row, rows allocated on first visit.
+
+None of these draws random numbers; they only replace dict look-ups by array indexing.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import numpy.typing as npt
+
+from ..graph.product import EdgeMonitor
+from ..types import EnvState
+
+__all__ = ["IndexedMonitor", "MonitorTable", "RowIndex", "collision_update"]
+
+IntArray = npt.NDArray[np.int64]
+
+
+def collision_update(table: npt.NDArray[np.float64], rows: IntArray, actions: IntArray,
+                     targets: npt.NDArray[np.float64], alpha: float) -> None:
+    """Q(row, a) ←α target for a batch; colliding entries get c sequential updates towards their mean.
+
+    c updates Q ← Q + α(T_j − Q) applied one after the other give
+    Q ← (1 − α)^c Q + α Σ_j (1 − α)^{c−j} T_j, which depends on their order; averaged over a
+    uniformly random order every T_j has the same weight, i.e. Q ← Q + (1 − (1 − α)^c)(T̄ − Q),
+    the rule applied here (exact when the targets agree).
+    """
+    n = len(rows)
+    flat = table.reshape(-1)
+    keys = rows * table.shape[1] + actions
+    # group equal keys without sorting: every key's representative is the last batch position
+    # that wrote it into a scratch array (only positions written are read back)
+    scratch = np.empty(flat.size, dtype=np.intp)
+    scratch[keys] = np.arange(n)
+    rep = scratch[keys]
+    counts = np.bincount(rep, minlength=n)
+    lead = np.flatnonzero(counts)
+    if len(lead) == n:
+        flat[keys] += alpha * (targets - flat[keys])
+        return
+    mean = np.bincount(rep, weights=targets, minlength=n)[lead] / counts[lead]
+    rate = 1.0 - (1.0 - alpha) ** counts[lead]
+    uniq = keys[lead]
+    flat[uniq] += rate * (mean - flat[uniq])
+
+
+def grow(array: np.ndarray, size: int, fill: float, axis: int = 0) -> np.ndarray:
+    """``array`` enlarged along ``axis`` to at least ``size`` (capacity doubling), new cells = ``fill``."""
+    have = array.shape[axis]
+    if size <= have:
+        return array
+    shape = list(array.shape)
+    shape[axis] = max(size, 2 * have, 16)
+    out = np.full(shape, fill, dtype=array.dtype)
+    out[tuple(slice(0, n) for n in array.shape)] = array
+    return out
+
+
+class MonitorTable:
+    """An ``EdgeMonitor`` over integer ids (pure: it depends on the monitor only).
+
+    Attributes:
+        states: monitor states (tuples) by monitor id.
+        bits: feature bitmasks by bits id.
+        status: ``EdgeStatus`` value per monitor id (int8 array, valid up to ``len(states)``).
+        start: monitor id of ``start_bits(bits)`` per bits id.
+    """
+
+    def __init__(self, monitor: EdgeMonitor) -> None:
+        self.monitor = monitor
+        self.states: list[tuple[int, ...]] = []
+        self._state_ids: dict[tuple[int, ...], int] = {}
+        self.bits: list[int] = []
+        self._bits_ids: dict[int, int] = {}
+        self.status = np.zeros(0, dtype=np.int8)
+        self.start = np.zeros(0, dtype=np.int64)
+        self._next = np.full((0, 0), -1, dtype=np.int64)  # (monitor id, bits id) → monitor id
+
+    def monitor_id(self, m: tuple[int, ...]) -> int:
+        """The id of monitor state ``m`` (interned on first sight)."""
+        mid = self._state_ids.get(m)
+        if mid is None:
+            mid = self._state_ids[m] = len(self.states)
+            self.states.append(m)
+            self.status = grow(self.status, mid + 1, 0)
+            self.status[mid] = int(self.monitor.status(m))
+        return mid
+
+    def bits_id(self, bits: int) -> int:
+        """The id of feature bitmask ``bits`` (interned on first sight, with its start monitor state)."""
+        bid = self._bits_ids.get(bits)
+        if bid is None:
+            bid = self._bits_ids[bits] = len(self.bits)
+            self.bits.append(bits)
+            self.start = grow(self.start, bid + 1, -1)
+            self.start[bid] = self.monitor_id(self.monitor.start_bits(bits))
+        return bid
+
+    def step(self, mids: IntArray, bids: IntArray) -> IntArray:
+        """Next monitor ids after reading states with bits ids ``bids`` from monitor ids ``mids``."""
+        table = self._next
+        if len(mids) and (int(mids.max()) >= table.shape[0] or int(bids.max()) >= table.shape[1]):
+            table = grow(table, int(mids.max()) + 1, -1, axis=0)
+            table = self._next = grow(table, int(bids.max()) + 1, -1, axis=1)
+        out = table[mids, bids]
+        missing = out < 0
+        if missing.any():
+            width = table.shape[1]
+            for key in np.unique(mids[missing] * width + bids[missing]).tolist():
+                mid, bid = divmod(key, width)
+                table[mid, bid] = self.monitor_id(self.monitor.step_bits(self.states[mid], self.bits[bid]))
+            out = table[mids, bids]
+        return out
+
+
+class IndexedMonitor:
+    """An ``EdgeMonitor`` read on simulator state ids: start / next monitor ids per state id.
+
+    Every state's features are computed once (``features``, which may fill the caller's
+    ``{state: bits}`` cache); (monitor id, state id) → next monitor id is a dense table filled
+    lazily through the ``MonitorTable``, so a step of many slots is one array look-up.
+
+    Attributes:
+        table: the underlying ``MonitorTable`` (``table.states``: monitor states by id).
+    """
+
+    def __init__(self, monitor: EdgeMonitor, state_of: Callable[[int], EnvState], features: Callable[[EnvState], int]) -> None:
+        self.table = MonitorTable(monitor)
+        self.state_of = state_of
+        self.features = features
+        self._bits = np.full(0, -1, dtype=np.int64)  # state id → bits id
+        self._next = np.full((0, 0), -1, dtype=np.int64)  # (monitor id, state id) → monitor id
+
+    @property
+    def status(self) -> npt.NDArray[np.int8]:
+        """``EdgeStatus`` value per monitor id (read it after ``start``/``step``, which may add ids)."""
+        return self.table.status
+
+    def bits_ids(self, sids: IntArray) -> IntArray:
+        """Bits ids (of ``table``) of the states ``sids``."""
+        if len(sids) == 0:
+            return sids
+        top = int(sids.max())
+        if top >= len(self._bits):
+            self._bits = grow(self._bits, top + 1, -1)
+        out = self._bits[sids]
+        missing = out < 0
+        if missing.any():
+            for sid in np.unique(sids[missing]).tolist():
+                self._bits[sid] = self.table.bits_id(self.features(self.state_of(sid)))
+            out = self._bits[sids]
+        return out
+
+    def start(self, sids: IntArray) -> IntArray:
+        """Monitor ids after reading the first state of a segment, per state id."""
+        bids = self.bits_ids(sids)
+        return self.table.start[bids]
+
+    def step(self, mids: IntArray, sids: IntArray) -> IntArray:
+        """Monitor ids after reading the states ``sids`` from monitor ids ``mids``."""
+        try:  # (ids are ≥ 0: only a new id beyond the table raises; cheaper than checking max)
+            out = self._next[mids, sids]
+        except IndexError:
+            nxt = grow(self._next, int(mids.max()) + 1, -1, axis=0)
+            self._next = grow(nxt, int(sids.max()) + 1, -1, axis=1)
+            out = self._next[mids, sids]
+        nxt = self._next
+        missing = out < 0
+        if missing.any():
+            m, s = mids[missing], sids[missing]
+            nxt[m, s] = self.table.step(m, self.bits_ids(s))
+            out = nxt[mids, sids]
+        return out
+
+
+class RowIndex:
+    """(state id, monitor id) → row of the Q-table ``q`` (``width`` columns), allocated on first
+    sight with Q = 0 (as a missing dict entry reads). Row 0 is unused (0 marks "no row yet").
+
+    Attributes:
+        q: the Q-table (may be reallocated by ``rows``: read it after calling).
+        best, best_value: argmax_a Q(row, a) (lowest index on ties) and max_a Q(row, a) per
+            row, kept up to date by ``update`` (a row changes only there), so that greedy
+            actions and targets are look-ups instead of reductions over the actions.
+        state, monitor: state id and monitor id of every row.
+    """
+
+    def __init__(self, width: int) -> None:
+        self.of = np.zeros((0, 0), dtype=np.int64)
+        self.q = np.zeros((1024, width))
+        self.best = np.zeros(1024, dtype=np.int64)
+        self.best_value = np.zeros(1024)
+        self.state: list[int] = [-1]
+        self.monitor: list[int] = [-1]
+
+    def rows(self, sids: IntArray, mids: IntArray) -> IntArray:
+        """The rows of the pairs (sids[j], mids[j]), new ones allocated."""
+        try:  # (ids are ≥ 0: only a new id beyond the table raises; cheaper than checking max)
+            out = self.of[sids, mids]
+        except IndexError:
+            of = grow(self.of, int(sids.max()) + 1, 0, axis=0)
+            self.of = grow(of, int(mids.max()) + 1, 0, axis=1)
+            out = self.of[sids, mids]
+        of = self.of
+        missing = out == 0
+        if missing.any():
+            width = of.shape[1]
+            keys = np.unique(sids[missing] * width + mids[missing])
+            first = len(self.state)
+            new_s, new_m = np.divmod(keys, width)
+            of[new_s, new_m] = np.arange(first, first + len(keys))
+            self.state.extend(new_s.tolist())
+            self.monitor.extend(new_m.tolist())
+            self.q = grow(self.q, len(self.state), 0.0)
+            self.best = grow(self.best, len(self.state), 0)
+            self.best_value = grow(self.best_value, len(self.state), 0.0)
+            out = of[sids, mids]
+        return out
+
+    def update(self, rows: IntArray, actions: IntArray, targets: npt.NDArray[np.float64], alpha: float) -> None:
+        """``collision_update`` of Q, then ``best``/``best_value`` of the rows it touched."""
+        collision_update(self.q, rows, actions, targets, alpha)
+        values = self.q[rows]
+        best = values.argmax(axis=1)
+        self.best[rows] = best
+        self.best_value[rows] = values[np.arange(len(rows)), best]
