@@ -3,4 +3,4 @@
 from .policies import INITIAL_MEMORY, EdgePolicy, JointPolicy, PathPolicy
 from .qlearning import QLearningConfig, learn_edge_policy, reach_distribution
 
-__all__ = ["JointPolicy", "EdgePolicy", "PathPolicy", "INITIAL_MEMORY", "QLearningConfig", "learn_edge_policy", "reach_distribution"]
+__all__ = ["INITIAL_MEMORY", "EdgePolicy", "JointPolicy", "PathPolicy", "QLearningConfig", "learn_edge_policy", "reach_distribution"]

@@ -23,7 +23,7 @@ import numpy as np
 from ..graph.product import EdgeMonitor, EdgeStatus
 from ..types import AgentID, EnvState, JointActionTuple
 
-__all__ = ["JointPolicy", "EdgePolicy", "PathPolicy", "INITIAL_MEMORY"]
+__all__ = ["INITIAL_MEMORY", "EdgePolicy", "JointPolicy", "PathPolicy"]
 
 INITIAL_MEMORY: tuple[Any, ...] = ("init",)
 """The memory of a policy that has read nothing yet."""
