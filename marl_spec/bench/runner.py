@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import os
 import platform
+import signal
+import threading
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -95,6 +97,44 @@ def _run_algorithm(task: RunTask, scenario: Any) -> Any:
     raise ValueError(f"unknown algorithm {task.algorithm!r}")
 
 
+EXACT_EVALUATION_BUDGET = 300.0
+"""Seconds the exact evaluation of one run may take before the harness falls back to the
+learned one (the thesis' method); the record says which was used and why."""
+
+
+class _Budget(Exception):
+    pass
+
+
+def _evaluate(scenario: Any, policy: Any, task: RunTask) -> tuple[Any, str | None]:
+    """Exact evaluation when the game has a true model and it fits the budget, else learned."""
+    from ..evaluation import evaluate, learned_scores
+
+    budget = EXACT_EVALUATION_BUDGET
+    if not callable(getattr(scenario.game, "transition_distribution", None)):
+        return evaluate(scenario.game, scenario.specs, policy, exact=False, seed=task.seed), None
+    if threading.current_thread() is not threading.main_thread():
+        return evaluate(scenario.game, scenario.specs, policy, exact=True), None
+
+    def on_alarm(signum: int, frame: Any) -> None:
+        raise _Budget
+
+    previous = signal.signal(signal.SIGALRM, on_alarm)
+    signal.setitimer(signal.ITIMER_REAL, budget)
+    try:
+        return evaluate(scenario.game, scenario.specs, policy, exact=True), None
+    except _Budget:
+        pass
+    finally:
+        signal.setitimer(signal.ITIMER_REAL, 0)
+        signal.signal(signal.SIGALRM, previous)
+    ev = learned_scores(scenario.game, scenario.specs, policy, seed=task.seed)
+    return ev, (
+        f"exact evaluation exceeded its budget of {budget:.0f} s; learned evaluation used instead "
+        f"(Monte Carlo {ev.details['episodes']} episodes, Q-learning best responses {ev.details['br_steps']} steps)"
+    )
+
+
 def run_task(task: RunTask, *, write: bool = True) -> dict[str, Any]:
     """Run one task in this process and (by default) write its record atomically.
 
@@ -123,10 +163,10 @@ def run_task(task: RunTask, *, write: bool = True) -> dict[str, Any]:
         record["welfare"], record["scores"] = None, None
         record["epsilon_min"], record["epsilon_min_method"] = None, None
         if found and result.policy is not None and task.evaluate:
-            from ..evaluation import evaluate
-
             t_eval = time.perf_counter()
-            ev = evaluate(scenario.game, scenario.specs, result.policy, seed=task.seed)
+            ev, note = _evaluate(scenario, result.policy, task)
+            if note:
+                record["evaluation_note"] = note
             record.update(
                 welfare=ev.welfare, scores=ev.scores, best_response=ev.best_response,
                 epsilon_min=ev.epsilon_min, epsilon_min_method=ev.method, evaluation_time=time.perf_counter() - t_eval,
