@@ -58,7 +58,10 @@ def summarize(results_dir: str | os.PathLike[str]) -> dict[tuple[str, int, str],
         for r in recs:
             statuses[str(r.get("status"))] += 1
         eps = [float(r["epsilon_min"]) for r in ok if r.get("epsilon_min") is not None]
-        methods = sorted({str(r.get("epsilon_min_method")) for r in ok if r.get("epsilon_min_method")})
+        method_counts: dict[str, int] = defaultdict(int)
+        for r in ok:
+            if r.get("epsilon_min_method"):
+                method_counts[str(r["epsilon_min_method"])] += 1
         finished = [r for r in recs if r.get("status") in ("ok", "no-equilibrium")]
         out[key] = {
             "runs": len(recs),
@@ -67,7 +70,10 @@ def summarize(results_dir: str | os.PathLike[str]) -> dict[tuple[str, int, str],
             "statuses": dict(statuses),
             "welfare": _mean_std([float(r["welfare"]) for r in ok]),
             "epsilon_min": _mean_std(eps),
-            "epsilon_min_method": "/".join(methods) if methods else None,
+            "epsilon_min_method": (
+                next(iter(method_counts)) if len(method_counts) == 1
+                else ", ".join(f"{n} {m}" for m, n in sorted(method_counts.items()))
+            ) if method_counts else None,
             "samples_millions": _mean_std([r["samples"] / 1e6 for r in finished if r.get("samples") is not None]),
             "wall_time": _mean_std([float(r["wall_time"]) for r in finished if r.get("wall_time") is not None]),
             "cpu_time": _mean_std([float(r["cpu_time"]) for r in finished if r.get("cpu_time") is not None]),
@@ -91,7 +97,8 @@ def render_tables(summary: Mapping[tuple[str, int, str], Mapping[str, Any]], *, 
         lines += ["Produced by:", "", "```", command, "```", ""]
     lines += [
         "Each cell: ours | thesis. *welfare* and *ε_min* are averaged over the runs that returned a policy",
-        "(exact evaluation on the true model: `ε_min` = max_i J_i(π₋ᵢ, br_i) − J_i(π)); *runs* = runs terminated",
+        "(exact evaluation on the true model: `ε_min` = max_i J_i(π₋ᵢ, br_i) − J_i(π); where the exact evaluation",
+        "exceeded 300 s the learned one was used — *ε_min by* says which); *runs* = runs terminated",
         "(returned a policy or reported that none was found) of runs recorded; *samples* = simulator steps of the",
         "algorithm in millions (ours count every step: Q-learning, edge-success and welfare rollouts, BFS-ESTIMATE;",
         "the thesis left welfare rollouts out); *time* = mean wall-clock seconds per run incl. exact evaluation.",
@@ -102,8 +109,8 @@ def render_tables(summary: Mapping[tuple[str, int, str], Mapping[str, Any]], *, 
     for game in games:
         lines += [f"## {GAME_TITLES.get(game, game)}", ""]
         lines += [
-            "| spec | algorithm | welfare | thesis | ε_min | thesis | runs | thesis | samples (M) | thesis | time (s) | statuses |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|",
+            "| spec | algorithm | welfare | thesis | ε_min | thesis | ε_min by | runs | thesis | samples (M) | thesis | time (s) | statuses |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
         ]
         keys = sorted((k for k in summary if k[0] == game), key=lambda k: (k[1], _alg_order(k[2])))
         for key in keys:
@@ -119,6 +126,7 @@ def render_tables(summary: Mapping[tuple[str, int, str], Mapping[str, Any]], *, 
             statuses = ", ".join(f"{n} {s}" for s, n in sorted(cell["statuses"].items()))
             lines.append(
                 f"| φ{key[1]} | {key[2]} | {_fmt(cell['welfare'])} | {tw} | {_fmt(cell['epsilon_min'], 3)} | {te} | "
+                f"{cell['epsilon_min_method'] or '–'} | "
                 f"{cell['terminated']}/{cell['runs']} | {tr} | {_fmt(cell['samples_millions'])} | {ts} | "
                 f"{_fmt(cell['wall_time'], 1)} | {statuses} |"
             )
