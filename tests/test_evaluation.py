@@ -112,12 +112,15 @@ def test_evaluate_picks_exact_when_there_is_a_model_and_learned_on_request() -> 
 
 
 def test_learned_epsilon_min_converges_to_exact_on_single_lane() -> None:
-    from marl_spec.baselines.maqrm import maqrm
+    from marl_spec.baselines.common import TimedPolicy
+    from marl_spec.nash.reward_machine import reward_machine
 
-    sc = games.scenario("single-lane", 1)
-    policy = maqrm(sc.game, sc.specs, seed=0, steps=2000, envs=16).policy  # barely trained: real gains
+    sc = games.scenario("single-lane", 4)
+    agents = list(sc.game.possible_agents)
+    # everyone always plays action 1: real but fractional gains (agents 0 and 1 gain 0.85)
+    policy = TimedPolicy(agents, [reward_machine(sc.specs[a]) for a in agents], {}, (1, 1, 1), timed=False)
     exact = exact_scores(sc.game, sc.specs, policy)
-    assert exact.epsilon_min > 0.5  # the check below is not vacuous
+    assert 0.5 < exact.epsilon_min < 0.95  # the check below is not vacuous
     learned = learned_scores(sc.game, sc.specs, policy, episodes=2000, br_steps=100_000, seed=0)
     tol = 4 * np.sqrt(0.25 / 2000)
     for agent in exact.scores:

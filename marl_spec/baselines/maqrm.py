@@ -16,7 +16,9 @@ for states and numpy Q-tables. Updates that hit the same (s, q, a_i) entry in on
 applied as ``c`` sequential updates towards their mean target — Q ← Q + (1 − (1 − α)^c)(T̄ − Q)
 — so a batch of E episodes learns like E episodes played one after the other with slightly
 staler targets (the usual vectorized-environment trade). ``envs=1`` is Alg. 8 verbatim.
-Every simulator step is counted; the budget ``steps`` is the published N.
+Every simulator step is counted; the budget ``steps`` is the published N. While learning, ties
+among greedy actions are broken at random (with zero-initialized Q-tables a fixed tie-break
+would replay action 0 until a reward is first seen); the returned policy takes the lowest.
 """
 
 from __future__ import annotations
@@ -118,7 +120,7 @@ def maqrm(
     exploration: float = 0.15,
     learning_rate: float = 0.1,
     discount: float = 0.9,
-    envs: int = 256,
+    envs: int = 64,
     rollouts: int = 500,
     on_progress: ProgressCallback | None = None,
 ) -> BaselineResult:
@@ -131,7 +133,10 @@ def maqrm(
         steps: the simulator-step budget N (default: the game's ``default_maqrm_steps`` if it
             has one, else 2,000,000). Whole episodes of H steps are played: ⌊N / H⌋ of them.
         exploration, learning_rate, discount: ε of ε-greedy, α, γ (published: 0.15, 0.1, 0.9).
-        envs: episodes run in lockstep on the vectorized simulator (1 = Alg. 8 verbatim).
+        envs: episodes run in lockstep on the vectorized simulator (1 = Alg. 8 verbatim). Larger
+            batches are faster per step but learn worse: on a one-agent 4×4 reachability task
+            (1M steps) 32 and 64 reach the optimum 0.95, 128 reaches 0.91 and 256 only 0.03,
+            because every batch starts from s₀ and its collided updates move Q at rate ≈ 1.
         rollouts: greedy-policy episodes for the Monte-Carlo estimate of J_i (counted apart).
         on_progress: called with ("training", episodes done, episodes) now and then.
 
@@ -184,7 +189,12 @@ def maqrm(
         for t in range(horizon):
             acts = np.empty((n, n_episodes), dtype=np.int64)
             for i in range(n):
-                acts[i] = prod.q_tables[i][rows].argmax(axis=1)
+                q_rows = prod.q_tables[i][rows]
+                if learn:  # while learning, ties among the greedy actions are broken at random
+                    ties = q_rows >= q_rows.max(axis=1, keepdims=True)
+                    acts[i] = (rng.random(q_rows.shape) * ties).argmax(axis=1)
+                else:  # the returned policy: the lowest greedy action (deterministic)
+                    acts[i] = q_rows.argmax(axis=1)
                 if explore > 0.0:
                     mask = rng.random(n_episodes) < explore
                     k = int(mask.sum())

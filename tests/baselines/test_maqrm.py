@@ -91,3 +91,16 @@ def test_specs_must_match_agents() -> None:
     specs.pop(next(iter(specs)))
     with pytest.raises(ValueError, match="agents"):
         maqrm(sc.game, specs, steps=1000)
+
+
+def test_maqrm_learns_the_obvious_policy_on_a_one_agent_reachability_task() -> None:
+    from games.gridworld.env import GridworldEnv
+    from marl_spec import parse_spec
+
+    game = GridworldEnv(starts=((0, 0),), horizon=10)
+    specs = {"agent_0": parse_spec("achieve at(0, (3, 3))", game.predicates)}
+    result = maqrm(game, specs, seed=0, steps=1_000_000)
+    ev = exact_scores(game, specs, result.policy)
+    # one agent: its exact best response is the optimal value; the greedy policy reaches it
+    assert ev.best_response["agent_0"] > 0.9
+    assert ev.scores["agent_0"] >= ev.best_response["agent_0"] - 0.02
