@@ -87,10 +87,6 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from .tables import summarize, write_tables
 
     command = "marl-search " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else "marl-search bench"
-    if args.tables_only:
-        path = write_tables(args.out, command=_previous_command(args.out) or command)
-        print(f"tables written to {path}")
-        return 0
     known = sorted({name for name, _ in builtin.scenarios()})
     names = _split(args.games) or known
     for name in names:
@@ -105,7 +101,13 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             cells.append((name, chosen))
     algorithms = _split(args.algorithms) or list(ALGORITHMS)
     tasks = grid(cells, algorithms, args.runs, args.out, settings=_parse_overrides(args.overrides), first_seed=args.first_seed)
+    if args.tables_only:
+        path = write_tables(args.out, command=_previous_command(args.out) or command, expected_runs=len(tasks))
+        print(f"tables written to {path}")
+        return 0
     todo = pending_tasks(tasks, rerun_errors=args.rerun_errors)
+    os.makedirs(args.out, exist_ok=True)
+    _record_command(args.out, command)
     interactive = sys.stderr.isatty() and not args.quiet
     if not args.quiet:
         print(f"{len(tasks)} runs in the grid, {len(tasks) - len(todo)} already finished in {args.out}/runs, "
@@ -133,8 +135,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     finally:
         if bar is not None:
             bar.close()
-    path = write_tables(args.out, command=_previous_command(args.out) or command)
-    _record_command(args.out, command)
+    path = write_tables(args.out, command=_previous_command(args.out) or command, expected_runs=len(tasks))
     if not args.quiet:
         summary = summarize(args.out)
         print()

@@ -88,13 +88,20 @@ def _fmt(ms: tuple[float, float] | None, digits: int = 2) -> str:
     return f"{m:.{digits}f} ± {s:.{digits}f}" if s >= 0.5 * 10 ** (-digits) else f"{m:.{digits}f}"
 
 
-def render_tables(summary: Mapping[tuple[str, int, str], Mapping[str, Any]], *, command: str = "", thesis: Any = None) -> str:
-    """The markdown of ``results/tables.md``."""
+def render_tables(
+    summary: Mapping[tuple[str, int, str], Mapping[str, Any]], *, command: str = "", thesis: Any = None,
+    expected_runs: int | None = None,
+) -> str:
+    """The markdown of ``results/tables.md`` (``expected_runs``: the grid's size, to say how complete it is)."""
     if thesis is None:
         from ..viz.plots import THESIS_FIGURES as thesis
     lines = ["# Tables 6.1-6.3, reproduced", ""]
     if command:
         lines += ["Produced by:", "", "```", command, "```", ""]
+    recorded = sum(int(c["runs"]) for c in summary.values())
+    if expected_runs:
+        state = "complete" if recorded >= expected_runs else "in progress: rerun the command to resume it"
+        lines += [f"Runs recorded: {recorded} of {expected_runs} ({state}).", ""]
     lines += [
         "Each cell: ours | thesis. *welfare* and *ε_min* are averaged over the runs that returned a policy",
         "(exact evaluation on the true model: `ε_min` = max_i J_i(π₋ᵢ, br_i) − J_i(π); where the exact evaluation",
@@ -138,10 +145,13 @@ def _alg_order(name: str) -> tuple[int, str]:
     return (ALGORITHMS.index(name) if name in ALGORITHMS else len(ALGORITHMS), name)
 
 
-def write_tables(results_dir: str | os.PathLike[str], *, command: str = "", out: str | os.PathLike[str] | None = None) -> Path:
+def write_tables(
+    results_dir: str | os.PathLike[str], *, command: str = "", out: str | os.PathLike[str] | None = None,
+    expected_runs: int | None = None,
+) -> Path:
     """Write ``<results_dir>/tables.md`` (and ``summary.json``) from the run records; returns the .md path."""
     summary = summarize(results_dir)
-    text = render_tables(summary, command=command)
+    text = render_tables(summary, command=command, expected_runs=expected_runs)
     target = Path(out) if out else Path(results_dir) / "tables.md"
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = target.with_suffix(".md.tmp")
