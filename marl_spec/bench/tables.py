@@ -111,6 +111,9 @@ def render_tables(
         "the thesis left welfare rollouts out); *time* = mean wall-clock seconds per run incl. exact evaluation.",
         "A thesis cell `timeout` ran past its 24 h limit.",
         "",
+        "Plots of the same records (welfare, ε_min and samples per spec and algorithm beside the thesis' figures):",
+        "`marl-search plot results --out results/plots` → `plots/<game>.png` / `.svg`.",
+        "",
     ]
     games = [g for g in GAME_ORDER if any(k[0] == g for k in summary)] + sorted({k[0] for k in summary} - set(GAME_ORDER))
     for game in games:
