@@ -50,12 +50,8 @@ class Evaluation:
 Node = tuple[EnvState, Hashable, int]
 
 
-def _exact_agent(
-    game: Any, agents: list[AgentID], sizes: tuple[int, ...], rm: RewardMachine, i: int, policy: Any, horizon: int,
-    caches: dict[str, Any],
-) -> tuple[float, float]:
-    """(J_i(π), J_i(π₋ᵢ, br_i(π))) by DP over (s, memory, q_i, t)."""
-    s0 = _initial_state(game)
+def _memo_label(rm: RewardMachine) -> Any:
+    """``rm.label`` memoized per state (labels are evaluated once per distinct state)."""
     labels: dict[EnvState, int] = {}
 
     def label(s: EnvState) -> int:
@@ -63,6 +59,17 @@ def _exact_agent(
         if lab is None:
             lab = labels[s] = rm.label(s)
         return lab
+
+    return label
+
+
+def _exact_agent(
+    game: Any, agents: list[AgentID], sizes: tuple[int, ...], rm: RewardMachine, i: int, policy: Any, horizon: int,
+    caches: dict[str, Any],
+) -> tuple[float, float]:
+    """(J_i(π), J_i(π₋ᵢ, br_i(π))) by DP over (s, memory, q_i, t)."""
+    s0 = _initial_state(game)
+    label = _memo_label(rm)
 
     dist_cache: dict[tuple[EnvState, tuple[int, ...]], Mapping[EnvState, float]] = caches.setdefault("model", {})
 
@@ -405,13 +412,7 @@ def exact_best_response(game: Any, spec: Spec, policy: Any, agent: AgentID, *, h
     rm = reward_machine(spec)
     horizon = int(game.horizon if horizon is None else horizon)
     s0 = _initial_state(game)
-    labels: dict[EnvState, int] = {}
-
-    def label(s: EnvState) -> int:
-        lab = labels.get(s)
-        if lab is None:
-            lab = labels[s] = rm.label(s)
-        return lab
+    label = _memo_label(rm)
 
     layers: list[dict[Node, None]] = [{(s0, policy.initial_memory(), rm.initial): None}]
     edges: list[dict[Node, list[list[tuple[float, Node]]]]] = []
