@@ -150,6 +150,25 @@ class NashPolicy:
                 return pm, self._qs_after(qs, state), i
         return self.path_policy.advance(pm, state, next_state), self._qs_after(qs, state), dev
 
+    def next_memories(
+        self, memory: Hashable, state: EnvState, joint_action: Mapping[AgentID, int] | Sequence[int],
+        next_states: Sequence[EnvState], t: int,
+    ) -> list[Hashable]:
+        """``next_memory`` for several next states of one (memory, state, joint action) at once.
+
+        Exact evaluators call this once per (node, joint action) instead of once per successor:
+        whether someone deviated does not depend on s_{t+1}, only π's own advance does.
+        """
+        pm, qs, dev = self._resolve(memory, state)
+        qs_next = self._qs_after(qs, state)
+        if dev < 0:
+            plan = self.path_policy.action(pm, state)
+            actual = as_tuple(self.agents, joint_action)
+            dev = next((i for i, (a, b) in enumerate(zip(actual, plan)) if a != b), -1)
+        if dev >= 0:
+            return [(pm, qs_next, dev)] * len(next_states)
+        return [(self.path_policy.advance(pm, state, s2), qs_next, -1) for s2 in next_states]
+
     def sample(self, memory: Hashable, state: EnvState, t: int, rng: np.random.Generator) -> dict[AgentID, int]:
         """Draw one joint action at (memory, state, t) with ``rng``: ``{agent: action}``.
 
