@@ -80,8 +80,8 @@ class _PolicyGraph:
         self._succ: dict[tuple[Any, ...], tuple[np.ndarray, np.ndarray]] = {}
         self._dist: dict[tuple[int, int], tuple[int, dict[tuple[int, ...], float]]] = {}
         self._sigs: dict[tuple[Any, ...], int] = {}
-        self._on_blocks: dict[tuple[Any, ...], Block] = {}
-        self._dev_blocks: dict[tuple[Any, ...], Block] = {}
+        self.on_store = _BlockStore()
+        self.dev_store = _BlockStore()
         self._model: dict[tuple[EnvState, tuple[int, ...]], Mapping[EnvState, float]] = {}
         self.root = self.node(initial_state(game), policy.initial_memory())
 
@@ -123,24 +123,24 @@ class _PolicyGraph:
             out = self._succ[key] = (probs, ids)
         return out
 
-    def on_policy_block(self, nid: int, t: int) -> Block:
-        """Row ``nid`` of the on-policy step matrix at t: Σ_a π(a | n, t) P(n' | n, a)."""
+    def on_policy_block(self, nid: int, t: int) -> int:
+        """Row ``nid`` of the on-policy step matrix at t, Σ_a π(a | n, t) P(n' | n, a): its id in ``on_store``."""
         sig, d = self.dist(nid, t)
         key = (nid, sig) if self.timeless else (nid, sig, t)
-        block = self._on_blocks.get(key)
+        block = self.on_store.ids.get(key)
         if block is None:
             parts = [self.successors(nid, a, t) for a in d]
             ids = np.concatenate([c for _, c in parts])
             weights = np.concatenate([p * pa for (p, _), pa in zip(parts, d.values())])
-            block = self._on_blocks[key] = (np.full(len(ids), nid, dtype=np.int64), ids, weights)
+            block = self.on_store.add(key, np.full(len(ids), nid, dtype=np.int64), ids, weights)
         return block
 
-    def deviation_block(self, i: int, n_actions: int, nid: int, t: int) -> Block:
-        """Rows ``nid·|A_i| + a_i`` of i's best-response step matrix at t:
-        Σ_{a₋ᵢ} π₋ᵢ(a₋ᵢ | n, t) P(n' | n, (a_i, a₋ᵢ)), for every action a_i of i."""
+    def deviation_block(self, i: int, n_actions: int, nid: int, t: int) -> int:
+        """Rows ``nid·|A_i| + a_i`` of i's best-response step matrix at t,
+        Σ_{a₋ᵢ} π₋ᵢ(a₋ᵢ | n, t) P(n' | n, (a_i, a₋ᵢ)) for every action a_i: its id in ``dev_store``."""
         sig, d = self.dist(nid, t)
         key = (i, nid, sig) if self.timeless else (i, nid, sig, t)
-        block = self._dev_blocks.get(key)
+        block = self.dev_store.ids.get(key)
         if block is None:
             rows, ids, weights = [], [], []
             for rest, pr in _others(d, i).items():
@@ -149,12 +149,64 @@ class _PolicyGraph:
                     rows.append(np.full(len(c), nid * n_actions + ai, dtype=np.int64))
                     ids.append(c)
                     weights.append(p * pr)
-            block = self._dev_blocks[key] = (np.concatenate(rows), np.concatenate(ids), np.concatenate(weights))
+            block = self.dev_store.add(key, np.concatenate(rows), np.concatenate(ids), np.concatenate(weights))
         return block
 
 
-Block = tuple[np.ndarray, np.ndarray, np.ndarray]
-"""(rows, columns, weights) of one node's entries in a sparse step matrix."""
+class _BlockStore:
+    """Memoized per-node blocks (rows, columns, weights) of sparse step matrices, stored end to end
+    so that a step's matrix is gathered from its nodes' block ids with a few numpy operations."""
+
+    def __init__(self) -> None:
+        self.ids: dict[tuple[Any, ...], int] = {}
+        self._pending: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self._rows = np.empty(1024, dtype=np.int64)
+        self._cols = np.empty(1024, dtype=np.int64)
+        self._weights = np.empty(1024, dtype=np.float64)
+        self._starts: list[int] = []
+        self._lens: list[int] = []
+        self._size = 0  # entries added
+        self._stored = 0  # entries written to the arrays
+
+    def add(self, key: tuple[Any, ...], rows: np.ndarray, cols: np.ndarray, weights: np.ndarray) -> int:
+        block = self.ids[key] = len(self._lens)
+        self._starts.append(self._size)
+        self._lens.append(len(rows))
+        self._size += len(rows)
+        self._pending.append((rows, cols, weights))
+        return block
+
+    def _flush(self) -> None:
+        if not self._pending:
+            return
+        if self._size > len(self._rows):  # grow geometrically: amortized O(1) per entry
+            capacity = max(self._size, 2 * len(self._rows))
+            for name in ("_rows", "_cols", "_weights"):
+                old = getattr(self, name)
+                grown = np.empty(capacity, dtype=old.dtype)
+                grown[: self._stored] = old[: self._stored]
+                setattr(self, name, grown)
+        rows, cols, weights = (np.concatenate(parts) for parts in zip(*self._pending))
+        end = self._stored + len(rows)
+        self._rows[self._stored : end], self._cols[self._stored : end], self._weights[self._stored : end] = rows, cols, weights
+        self._stored, self._pending = end, []
+
+    def _entries(self, blocks: np.ndarray) -> np.ndarray:
+        lens = np.asarray(self._lens, dtype=np.int64)[blocks]
+        starts = np.asarray(self._starts, dtype=np.int64)[blocks]
+        offsets = np.cumsum(lens) - lens
+        return np.arange(int(lens.sum()), dtype=np.int64) + np.repeat(starts - offsets, lens)
+
+    def columns(self, blocks: np.ndarray) -> np.ndarray:
+        """The column (successor node) ids of the given blocks, end to end."""
+        self._flush()
+        return self._cols[self._entries(blocks)]
+
+    def matrix(self, blocks: np.ndarray, shape: tuple[int, int]) -> sparse.csr_matrix:
+        """The sparse matrix holding the given blocks (duplicate entries summed)."""
+        self._flush()
+        idx = self._entries(blocks)
+        return sparse.csr_matrix((self._weights[idx], (self._rows[idx], self._cols[idx])), shape=shape)
 
 
 def _others(dist: Mapping[tuple[int, ...], float], i: int) -> dict[tuple[int, ...], float]:
@@ -164,11 +216,6 @@ def _others(dist: Mapping[tuple[int, ...], float], i: int) -> dict[tuple[int, ..
         rest = a[:i] + a[i + 1 :]
         out[rest] = out.get(rest, 0.0) + p
     return out
-
-
-def _step_matrix(blocks: list[Block], shape: tuple[int, int]) -> sparse.csr_matrix:
-    rows, cols, weights = (np.concatenate(parts) for parts in zip(*blocks))
-    return sparse.csr_matrix((weights, (rows, cols)), shape=shape)
 
 
 @dataclass
@@ -185,13 +232,16 @@ def _solve_agent(
     """J_i(π) and J_i(π₋ᵢ, br_i(π)) by the two-pass DP of the module docstring.
 
     Values are held for every node id (rows of nodes unreachable at t are never read); the step
-    matrices are assembled from per-node blocks memoized across t.
+    matrices are gathered from per-node blocks memoized across t, and reused as they are when a
+    step's blocks equal the next step's.
     """
     # forward: the nodes reachable at each t under every action of i (π's support for the others)
     layers = [np.array([graph.root], dtype=np.int64)]
+    dev_blocks: list[np.ndarray] = []
     for t in range(horizon):
-        blocks = [graph.deviation_block(i, n_actions, nid, t)[1] for nid in layers[t].tolist()]
-        layers.append(np.unique(np.concatenate(blocks)))
+        blocks = np.fromiter((graph.deviation_block(i, n_actions, nid, t) for nid in layers[t].tolist()), dtype=np.int64)
+        dev_blocks.append(blocks)
+        layers.append(np.unique(graph.dev_store.columns(blocks)))
 
     n = len(graph.nodes)
     labels: dict[EnvState, int] = {}
@@ -207,10 +257,15 @@ def _solve_agent(
     v_on = reward.copy()  # V_H
     v_br = reward.copy()
     q_values: list[np.ndarray] | None = [np.empty(0)] * horizon if keep_q_values else None
+    previous: tuple[np.ndarray, np.ndarray, Any, Any] | None = None
     for t in range(horizon - 1, -1, -1):
-        layer = layers[t].tolist()
-        on = _step_matrix([graph.on_policy_block(nid, t) for nid in layer], (n, n))
-        dev = _step_matrix([graph.deviation_block(i, n_actions, nid, t) for nid in layer], (n * n_actions, n))
+        on_blocks = np.fromiter((graph.on_policy_block(nid, t) for nid in layers[t].tolist()), dtype=np.int64)
+        if previous is not None and np.array_equal(previous[0], on_blocks) and np.array_equal(previous[1], dev_blocks[t]):
+            on, dev = previous[2], previous[3]  # the same step matrices as at t + 1 (typical once layers saturate)
+        else:
+            on = graph.on_store.matrix(on_blocks, (n, n))
+            dev = graph.dev_store.matrix(dev_blocks[t], (n * n_actions, n))
+            previous = (on_blocks, dev_blocks[t], on, dev)
         v_on = reward + np.take_along_axis(on @ v_on, q_next, axis=1)
         w = (dev @ v_br).reshape(n, n_actions, -1)
         qv = reward[:, None, :] + np.take_along_axis(w, np.broadcast_to(q_next[:, None, :], w.shape), axis=2)
