@@ -24,6 +24,7 @@ from .exact import BestResponse, exact_best_response, exact_scores
 from .nash.reward_machine import reward_machine
 from .spec.ast import Spec
 from .types import AgentID
+from .validation import positive_int
 
 __all__ = ["BestResponse", "Evaluation", "evaluate", "exact_best_response", "exact_scores", "learned_scores"]
 
@@ -71,9 +72,8 @@ def learned_scores(
     from .markov.sampler import Sampler
     from .rng import as_generator
 
-    for name, value in (("episodes", episodes), ("br_steps", br_steps)):
-        if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
-            raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    positive_int("episodes", episodes)
+    positive_int("br_steps", br_steps)
     if not hasattr(game, "horizon"):
         raise GameCapabilityError(f"evaluation needs the game's horizon H; {type(game).__name__} has no `horizon`")
     rng = as_generator(seed)

@@ -31,13 +31,13 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from ..errors import GameCapabilityError
 from ..learning.vectorized import collision_update as _update
 from ..markov.sampler import Sampler
 from ..nash.reward_machine import RewardMachine, reward_machine
 from ..rng import as_generator
 from ..spec.ast import Spec
 from ..types import AgentID
+from ..validation import check_game_and_specs, in_range, positive_int
 from .common import BaselineResult, TimedPolicy
 
 __all__ = ["maqrm"]
@@ -103,14 +103,6 @@ class _Product:
         return (qs * self.q_strides[:, None]).sum(axis=0)
 
 
-def _check(name: str, value: Any, low: float, high: float, *, low_open: bool = True) -> float:
-    ok = isinstance(value, (int, float)) and math.isfinite(value) and (value > low if low_open else value >= low) and value <= high
-    if not ok:
-        bracket = "(" if low_open else "["
-        raise ValueError(f"{name} must be in {bracket}{low}, {high}], got {value!r}")
-    return float(value)
-
-
 def maqrm(
     game: Any,
     specs: Mapping[AgentID, Spec],
@@ -151,23 +143,16 @@ def maqrm(
     wall0, cpu0 = time.perf_counter(), time.process_time()
     if steps is None:
         steps = int(getattr(game, "default_maqrm_steps", 2_000_000))
-    if not isinstance(steps, (int, np.integer)) or isinstance(steps, bool) or steps < 1:
-        raise ValueError(f"steps must be a positive integer (the simulator-step budget N), got {steps!r}")
-    exploration = _check("exploration", exploration, 0.0, 1.0, low_open=False)
-    learning_rate = _check("learning_rate", learning_rate, 0.0, 1.0)
-    discount = _check("discount", discount, 0.0, 1.0)
-    for name, value in (("envs", envs), ("rollouts", rollouts)):
-        if not isinstance(value, (int, np.integer)) or isinstance(value, bool) or value < 1:
-            raise ValueError(f"{name} must be a positive integer, got {value!r}")
+    steps = positive_int("steps", steps, what=" (the simulator-step budget N)")
+    exploration = in_range("exploration", exploration, 0.0, 1.0)
+    learning_rate = in_range("learning_rate", learning_rate, 0.0, 1.0, low_open=True)
+    discount = in_range("discount", discount, 0.0, 1.0, low_open=True)
+    positive_int("envs", envs)
+    positive_int("rollouts", rollouts)
+    check_game_and_specs(game, specs, "MAQRM")
     rng = as_generator(seed)
     sampler = Sampler(game, rng=rng, require_restore=False, who="MAQRM")
     agents = list(sampler.agents)
-    if set(specs) != set(agents):
-        raise ValueError(
-            f"specs must name exactly the game's agents {agents}; got {sorted(map(str, specs))}"
-        )
-    if not hasattr(game, "horizon"):
-        raise GameCapabilityError(f"MAQRM needs the game's horizon H; {type(game).__name__} has no `horizon`")
     horizon = int(game.horizon)
     machines = [reward_machine(specs[a]) for a in agents]
     sizes = sampler.action_sizes

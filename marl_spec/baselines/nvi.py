@@ -34,7 +34,6 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 
-from ..errors import GameCapabilityError
 from ..markov.empirical import EmpiricalGame
 from ..markov.estimate import bfs_estimate
 from ..markov.sampler import Sampler
@@ -42,6 +41,7 @@ from ..nash.reward_machine import RewardMachine, reward_machine
 from ..rng import as_generator
 from ..spec.ast import Spec
 from ..types import AgentID, JointActionTuple
+from ..validation import check_game_and_specs, positive_int
 from .common import BaselineResult, TimedPolicy
 from .general_sum import ROUND_DECIMALS, MixedSolver, StepGameSolver, StepSolution
 
@@ -68,33 +68,6 @@ _CONSTANT_TOL = 1e-9
 def _children_cpu() -> float:
     times = os.times()
     return float(times.children_user + times.children_system)
-
-
-def _positive_int(name: str, value: Any) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ValueError(f"{name} must be a positive integer, got {value!r}")
-    return int(value)
-
-
-def _validate(game: Any, specs: Mapping[AgentID, Spec]) -> None:
-    agents = getattr(game, "possible_agents", None)
-    if agents is None:
-        raise GameCapabilityError(f"{type(game).__name__} has no possible_agents: is it a PettingZoo ParallelEnv?")
-    if not isinstance(specs, Mapping):
-        raise ValueError(f"specs must map each agent to its Spec, got {type(specs).__name__}")  # noqa: TRY004
-    unknown = [a for a in specs if a not in agents]
-    missing = [a for a in agents if a not in specs]
-    if unknown or missing:
-        raise ValueError(
-            f"specs must name exactly the game's agents {list(agents)}"
-            + (f"; unknown: {unknown}" if unknown else "")
-            + (f"; missing: {missing}" if missing else "")
-        )
-    for agent, spec in specs.items():
-        if not isinstance(spec, Spec):
-            raise ValueError(f"spec of {agent!r} must be a Spec (use parse_spec), got {type(spec).__name__}")  # noqa: TRY004
-    if not hasattr(game, "horizon"):
-        raise GameCapabilityError(f"NVI needs a `horizon` attribute H; {type(game).__name__} has none")
 
 
 class _Product:
@@ -235,11 +208,11 @@ def nash_value_iteration(
     """
     if samples_per_pair is None:
         samples_per_pair = getattr(game, "default_nvi_samples", DEFAULT_NVI_SAMPLES)
-    k = _positive_int("samples_per_pair", samples_per_pair)
-    max_states = _positive_int("max_states", max_states)
+    k = positive_int("samples_per_pair", samples_per_pair)
+    max_states = positive_int("max_states", max_states)
     if on_progress is not None and not callable(on_progress):
         raise ValueError(f"on_progress must be callable or None, got {type(on_progress).__name__}")
-    _validate(game, specs)
+    check_game_and_specs(game, specs, "NVI")
     solver = StepGameSolver(
         timeout=step_timeout, budget=solver_budget, regret_tol=regret_tol,
         mixed_solver=mixed_solver, fallback_solver=fallback_solver, start_method=worker_start_method,

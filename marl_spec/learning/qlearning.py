@@ -44,6 +44,7 @@ import numpy.typing as npt
 from ..graph.product import EdgeMonitor, EdgeStatus
 from ..markov.sampler import Sampler
 from ..types import EnvState
+from ..validation import positive_int
 from .policies import EdgePolicy
 from .vectorized import IndexedMonitor, RowIndex, grow
 
@@ -212,9 +213,7 @@ propagates back by one step per batch step, and an episode may need up to ``epis
 def _num_envs(envs: int | None, budget: int) -> int:
     if envs is None:
         return max(1, min(DEFAULT_ENVS, budget // _MIN_BATCH_STEPS))
-    if not isinstance(envs, (int, np.integer)) or isinstance(envs, bool) or envs < 1:
-        raise ValueError(f"envs must be a positive integer, got {envs!r}")
-    return int(envs)
+    return positive_int("envs", envs)
 
 
 class _StartDraws:

@@ -21,7 +21,6 @@ from typing import Any
 import numpy as np
 
 from .. import __version__
-from ..errors import GameCapabilityError
 from ..graph.abstract import abstract_graph
 from ..learning.qlearning import QLearningConfig
 from ..markov.estimate import bfs_estimate, certified_delta, pac_samples_per_pair
@@ -34,6 +33,7 @@ from ..nash.verdict import NashPolicy
 from ..rng import as_generator
 from ..spec.ast import Spec
 from ..types import AgentID
+from ..validation import check_game_and_specs, in_range, positive_int
 from .enumeration import Candidate, enumerate_candidates
 
 __all__ = ["high_nash_search", "SearchResult", "SearchConfig", "validate_search_arguments"]
@@ -158,34 +158,13 @@ def validate_search_arguments(game: Any, specs: Mapping[AgentID, Spec], config: 
     if not (isinstance(config.p, (int, float)) and 0 < config.p <= 1):
         raise ValueError(f"p must satisfy 0 < p <= 1, got {config.p!r}")
     for name in ("edge_steps", "rollouts", "episode_cap", "max_states"):
-        value = getattr(config, name)
-        if not isinstance(value, int) or isinstance(value, bool) or value < 1:
-            raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        positive_int(name, getattr(config, name))
     k = config.samples_per_pair
     if not (k == "pac" or (isinstance(k, int) and not isinstance(k, bool) and k >= 1)):
         raise ValueError(f'samples_per_pair must be a positive integer or "pac", got {k!r}')
     for name in ("exploration", "learning_rate", "discount"):
-        value = getattr(config, name)
-        if not 0 <= value <= 1:
-            raise ValueError(f"{name} must be in [0, 1], got {value!r}")
-    agents = getattr(game, "possible_agents", None)
-    if agents is None:
-        raise GameCapabilityError(f"{type(game).__name__} has no possible_agents: is it a PettingZoo ParallelEnv?")
-    if not isinstance(specs, Mapping):
-        raise ValueError(f"specs must map each agent to its Spec, got {type(specs).__name__}")
-    unknown = [a for a in specs if a not in agents]
-    missing = [a for a in agents if a not in specs]
-    if unknown or missing:
-        raise ValueError(
-            f"specs must name exactly the game's agents {list(agents)}"
-            + (f"; unknown: {unknown}" if unknown else "")
-            + (f"; missing: {missing}" if missing else "")
-        )
-    for agent, spec in specs.items():
-        if not isinstance(spec, Spec):
-            raise ValueError(f"spec of {agent!r} must be a Spec (use parse_spec), got {type(spec).__name__}")
-    if not hasattr(game, "horizon"):
-        raise GameCapabilityError(f"HIGHNASHSEARCH needs a `horizon` attribute H; {type(game).__name__} has none")
+        in_range(name, getattr(config, name), 0.0, 1.0)
+    check_game_and_specs(game, specs, "HIGHNASHSEARCH")
 
 
 def high_nash_search(
