@@ -22,6 +22,7 @@ from typing import Any
 
 from ..errors import DependencyNotInstalled
 from ..results import write_json_atomic
+from ..validation import positive_int
 from .runner import RunTask, error_record, run_task, timeout_record
 from .settings import ALGORITHMS
 
@@ -80,6 +81,14 @@ def pending_tasks(tasks: Sequence[RunTask], *, rerun_errors: bool = False) -> li
     return todo
 
 
+def _finish(task: RunTask, record: dict[str, Any], on_event: EventCallback | None, *, write: bool = True) -> None:
+    """A run is over: write its record atomically (unless the run wrote it) and report it."""
+    if write:
+        write_json_atomic(task.path, record)
+    if on_event:
+        on_event(task, record)
+
+
 def _child(task: RunTask) -> None:
     os.setpgrp()  # the harness kills the whole group at the timeout (solver subprocesses too)
     run_task(task)
@@ -111,20 +120,16 @@ def _run_processes(tasks: Sequence[RunTask], workers: int, timeout: float | None
                 elapsed = time.monotonic() - start
                 if not proc.is_alive():
                     proc.join()
-                    rec = read_record(task.path)
-                    if rec is None:
-                        rec = error_record(task, f"the run's process died with exit code {proc.exitcode}", elapsed)
-                        write_json_atomic(task.path, rec)
                     del running[proc]
-                    if on_event:
-                        on_event(task, rec)
+                    rec = read_record(task.path)  # the run wrote it, unless its process died
+                    died = rec is None
+                    if died:
+                        rec = error_record(task, f"the run's process died with exit code {proc.exitcode}", elapsed)
+                    _finish(task, rec, on_event, write=died)
                 elif timeout is not None and elapsed > timeout:
                     _kill_group(proc)
-                    rec = timeout_record(task, elapsed)
-                    write_json_atomic(task.path, rec)
                     del running[proc]
-                    if on_event:
-                        on_event(task, rec)
+                    _finish(task, timeout_record(task, elapsed), on_event)
     except BaseException:
         for proc in running:
             _kill_group(proc)
@@ -156,19 +161,14 @@ def _run_ray(tasks: Sequence[RunTask], workers: int, timeout: float | None, on_e
                     rec = ray.get(ref)
                 except Exception as exc:  # noqa: BLE001 - a crashed worker is an error record
                     rec = error_record(task, f"ray task failed: {exc}", time.monotonic() - start)
-                write_json_atomic(task.path, rec)
-                if on_event:
-                    on_event(task, rec)
+                _finish(task, rec, on_event)
             if timeout is not None:
                 now = time.monotonic()
                 for ref, (task, start) in list(running.items()):
                     if now - start > timeout:
                         ray.cancel(ref, force=True)
                         del running[ref]
-                        rec = timeout_record(task, now - start)
-                        write_json_atomic(task.path, rec)
-                        if on_event:
-                            on_event(task, rec)
+                        _finish(task, timeout_record(task, now - start), on_event)
     finally:
         for ref in running:
             ray.cancel(ref, force=True)
@@ -198,8 +198,7 @@ def run_grid(
         rerun_errors: also rerun tasks whose record says "error".
         on_event: called with (task, record) as each run finishes.
     """
-    if not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    workers = positive_int("workers", workers)
     if timeout is not None and not timeout > 0:
         raise ValueError(f"timeout must be positive (seconds), got {timeout!r}")
     todo = pending_tasks(tasks, rerun_errors=rerun_errors)
