@@ -76,6 +76,11 @@ def summarize(results_dir: str | os.PathLike[str]) -> dict[tuple[str, int, str],
             ) if method_counts else None,
             "samples_millions": _mean_std([r["samples"] / 1e6 for r in finished if r.get("samples") is not None]),
             "wall_time": _mean_std([float(r["wall_time"]) for r in finished if r.get("wall_time") is not None]),
+            "algorithm_time": _mean_std([
+                float(r.get("algorithm_wall_time", r.get("wall_time")))
+                for r in finished if r.get("algorithm_wall_time", r.get("wall_time")) is not None
+            ]),
+            "evaluation_time": _mean_std([float(r["evaluation_time"]) for r in ok if r.get("evaluation_time") is not None]),
             "cpu_time": _mean_std([float(r["cpu_time"]) for r in finished if r.get("cpu_time") is not None]),
         }
     return out
@@ -108,7 +113,8 @@ def render_tables(
         "exceeded 300 s the learned one was used — *ε_min by* says which); *runs* = runs terminated",
         "(returned a policy or reported that none was found) of runs recorded; *samples* = simulator steps of the",
         "algorithm in millions (ours count every step: Q-learning, edge-success and welfare rollouts, BFS-ESTIMATE;",
-        "the thesis left welfare rollouts out); *time* = mean wall-clock seconds per run incl. exact evaluation.",
+        "the thesis left welfare rollouts out); *time* = mean wall-clock seconds of the algorithm per run; *eval* =",
+        "mean seconds of the evaluation that produced welfare and ε_min (not part of the algorithm).",
         "A thesis cell `timeout` ran past its 24 h limit.",
         "",
         "Plots of the same records (welfare, ε_min and samples per spec and algorithm beside the thesis' figures):",
@@ -119,8 +125,8 @@ def render_tables(
     for game in games:
         lines += [f"## {GAME_TITLES.get(game, game)}", ""]
         lines += [
-            "| spec | algorithm | welfare | thesis | ε_min | thesis | ε_min by | runs | thesis | samples (M) | thesis | time (s) | statuses |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+            "| spec | algorithm | welfare | thesis | ε_min | thesis | ε_min by | runs | thesis | samples (M) | thesis | time (s) | eval (s) | statuses |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
         ]
         keys = sorted((k for k in summary if k[0] == game), key=lambda k: (k[1], _alg_order(k[2])))
         for key in keys:
@@ -138,7 +144,7 @@ def render_tables(
                 f"| φ{key[1]} | {key[2]} | {_fmt(cell['welfare'])} | {tw} | {_fmt(cell['epsilon_min'], 3)} | {te} | "
                 f"{cell['epsilon_min_method'] or '–'} | "
                 f"{cell['terminated']}/{cell['runs']} | {tr} | {_fmt(cell['samples_millions'])} | {ts} | "
-                f"{_fmt(cell['wall_time'], 1)} | {statuses} |"
+                f"{_fmt(cell['algorithm_time'], 1)} | {_fmt(cell['evaluation_time'], 1)} | {statuses} |"
             )
         lines.append("")
     return "\n".join(lines)
