@@ -81,9 +81,41 @@ def summarize(results_dir: str | os.PathLike[str]) -> dict[tuple[str, int, str],
                 for r in finished if r.get("algorithm_wall_time", r.get("wall_time")) is not None
             ]),
             "evaluation_time": _mean_std([float(r["evaluation_time"]) for r in ok if r.get("evaluation_time") is not None]),
+            "samples_by_phase_millions": _phase_means(finished),
             "cpu_time": _mean_std([float(r["cpu_time"]) for r in finished if r.get("cpu_time") is not None]),
         }
     return out
+
+
+def _phase_means(records: Sequence[Mapping[str, Any]]) -> dict[str, float]:
+    """Mean simulator steps (millions) per phase over the records that report phases."""
+    phases = [r["samples_by_phase"] for r in records if isinstance(r.get("samples_by_phase"), Mapping)]
+    names = sorted({k for p in phases for k in p if k != "total"})
+    return {k: sum(float(p.get(k, 0)) for p in phases) / len(phases) / 1e6 for k in names} if phases else {}
+
+
+def _phase_table(summary: Mapping[tuple[str, int, str], Mapping[str, Any]], game: str, thesis: Any) -> list[str]:
+    """HIGHNASHSEARCH's samples by phase, with the total the thesis counted (no welfare rollouts)."""
+    keys = sorted(k for k in summary if k[0] == game and k[2] == "high-nash" and summary[k]["samples_by_phase_millions"])
+    if not keys:
+        return []
+    lines = [
+        "HIGHNASHSEARCH samples by phase (M, mean): edge learning and edge-success rollouts (*enumeration*),",
+        "BFS-ESTIMATE (*estimation*), welfare-estimate rollouts of the candidates (*rollouts*); *without rollouts*",
+        "is what the thesis' samples column counted.",
+        "",
+        "| spec | enumeration | estimation | rollouts | without rollouts | thesis |",
+        "|---|---|---|---|---|---|",
+    ]
+    for key in keys:
+        ph = summary[key]["samples_by_phase_millions"]
+        fig = thesis.get(game, {}).get(key[1], {}).get(key[2]) if isinstance(thesis, Mapping) else None
+        lines.append(
+            f"| φ{key[1]} | {ph.get('enumeration', 0.0):.2f} | {ph.get('estimation', 0.0):.2f} | {ph.get('evaluation', 0.0):.2f} | "
+            f"{ph.get('enumeration', 0.0) + ph.get('estimation', 0.0):.2f} | "
+            f"{f'{fig.samples_millions:.2f}' if fig is not None and fig != 'missing' else '–'} |"
+        )
+    return ["", *lines]
 
 
 def _fmt(ms: tuple[float, float] | None, digits: int = 2) -> str:
@@ -146,6 +178,7 @@ def render_tables(
                 f"{cell['terminated']}/{cell['runs']} | {tr} | {_fmt(cell['samples_millions'])} | {ts} | "
                 f"{_fmt(cell['algorithm_time'], 1)} | {_fmt(cell['evaluation_time'], 1)} | {statuses} |"
             )
+        lines += _phase_table(summary, game, thesis)
         lines.append("")
     return "\n".join(lines)
 
