@@ -31,7 +31,13 @@ INITIAL_MEMORY: tuple[Any, ...] = ("init",)
 
 @runtime_checkable
 class JointPolicy(Protocol):
-    """A finite-state joint policy (the interface of the HIGHNASHSEARCH issue)."""
+    """A finite-state joint policy (the interface of the HIGHNASHSEARCH issue).
+
+    Optional, read by the exact evaluator (``marl_spec.exact``) to share work: a class attribute
+    ``memory_ignores_time = True`` when ``next_memory`` does not depend on t, and a method
+    ``next_memories(memory, state, joint_action, next_states, t) -> list`` returning
+    ``[next_memory(memory, state, joint_action, s2, t) for s2 in next_states]`` faster.
+    """
 
     agents: list[AgentID]
 
