@@ -140,15 +140,10 @@ class NashPolicy:
             on (t, s, q_j) alone, as in the punishment game of Thm. 6.8.
 
         """
-        pm, qs, dev = self._resolve(memory, state)
+        pm, qs_next, dev = self._step(memory, state, joint_action)
         if dev >= 0:  # punishing: π's memory is frozen where the deviation happened
-            return pm, self._qs_after(qs, state), dev
-        plan = self.path_policy.action(pm, state)
-        actual = as_tuple(self.agents, joint_action)
-        for i, (a, b) in enumerate(zip(actual, plan)):
-            if a != b:
-                return pm, self._qs_after(qs, state), i
-        return self.path_policy.advance(pm, state, next_state), self._qs_after(qs, state), dev
+            return pm, qs_next, dev
+        return self.path_policy.advance(pm, state, next_state), qs_next, dev
 
     def next_memories(
         self, memory: Hashable, state: EnvState, joint_action: Mapping[AgentID, int] | Sequence[int],
@@ -159,15 +154,22 @@ class NashPolicy:
         Exact evaluators call this once per (node, joint action) instead of once per successor:
         whether someone deviated does not depend on s_{t+1}, only π's own advance does.
         """
+        pm, qs_next, dev = self._step(memory, state, joint_action)
+        if dev >= 0:
+            return [(pm, qs_next, dev)] * len(next_states)
+        return [(self.path_policy.advance(pm, state, s2), qs_next, dev) for s2 in next_states]
+
+    def _step(
+        self, memory: Hashable, state: EnvState, joint_action: Mapping[AgentID, int] | Sequence[int]
+    ) -> tuple[Any, tuple[int, ...], int]:
+        """(π's memory, every q after reading s_t, the earliest deviator or −1) — all but π's
+        advance on s_{t+1}, which is the same for every next state."""
         pm, qs, dev = self._resolve(memory, state)
-        qs_next = self._qs_after(qs, state)
         if dev < 0:
             plan = self.path_policy.action(pm, state)
             actual = as_tuple(self.agents, joint_action)
             dev = next((i for i, (a, b) in enumerate(zip(actual, plan)) if a != b), -1)
-        if dev >= 0:
-            return [(pm, qs_next, dev)] * len(next_states)
-        return [(self.path_policy.advance(pm, state, s2), qs_next, -1) for s2 in next_states]
+        return pm, self._qs_after(qs, state), dev
 
     def sample(self, memory: Hashable, state: EnvState, t: int, rng: np.random.Generator) -> dict[AgentID, int]:
         """Draw one joint action at (memory, state, t) with ``rng``: ``{agent: action}``.
