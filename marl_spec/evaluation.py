@@ -44,6 +44,15 @@ class Evaluation:
     def to_json(self) -> dict[str, Any]:
         return {f: getattr(self, f) for f in self.__dataclass_fields__}
 
+    @classmethod
+    def of(cls, scores: dict[str, float], best_response: dict[str, float], method: str, **extra: Any) -> Evaluation:
+        """From J_i and J_i(π₋ᵢ, br_i): welfare = mean J_i, ε_min = max(0, max_i gain_i)."""
+        gains = [best_response[a] - scores[a] for a in scores]
+        return cls(
+            welfare=sum(scores.values()) / len(scores), scores=scores, best_response=best_response,
+            epsilon_min=max(0.0, max(gains)), method=method, **extra,
+        )
+
 
 def learned_scores(
     game: Any,
@@ -154,13 +163,8 @@ def learned_scores(
                     s, q = s2, q_next
                 returns.append(total)
         brs[str(agent)] = float(np.mean(returns))
-    gains = [brs[a] - scores[a] for a in scores]
-    return Evaluation(
-        welfare=sum(scores.values()) / len(scores),
-        scores=scores,
-        best_response=brs,
-        epsilon_min=max(0.0, max(gains)),
-        method="learned",
+    return Evaluation.of(
+        scores, brs, "learned",
         samples=int(sampler.steps),
         details={"episodes": int(episodes), "br_steps": int(br_steps), "samples_by_phase": dict(sampler.by_phase)},
     )

@@ -165,6 +165,7 @@ class _BlockStore:
         self._weights = np.empty(1024, dtype=np.float64)
         self._starts: list[int] = []
         self._lens: list[int] = []
+        self._start_array = self._len_array = np.empty(0, dtype=np.int64)  # the lists as of the last flush
         self._size = 0  # entries added
         self._stored = 0  # entries written to the arrays
 
@@ -190,10 +191,12 @@ class _BlockStore:
         end = self._stored + len(rows)
         self._rows[self._stored : end], self._cols[self._stored : end], self._weights[self._stored : end] = rows, cols, weights
         self._stored, self._pending = end, []
+        self._start_array = np.asarray(self._starts, dtype=np.int64)
+        self._len_array = np.asarray(self._lens, dtype=np.int64)
 
     def _entries(self, blocks: np.ndarray) -> np.ndarray:
-        lens = np.asarray(self._lens, dtype=np.int64)[blocks]
-        starts = np.asarray(self._starts, dtype=np.int64)[blocks]
+        lens = self._len_array[blocks]
+        starts = self._start_array[blocks]
         offsets = np.cumsum(lens) - lens
         return np.arange(int(lens.sum()), dtype=np.int64) + np.repeat(starts - offsets, lens)
 
@@ -301,15 +304,7 @@ def exact_scores(game: Any, specs: Mapping[AgentID, Spec], policy: Any, *, horiz
     for i, agent in enumerate(agents):
         sol = _solve_agent(graph, reward_machine(specs[agent]), i, sizes[i], horizon)
         scores[str(agent)], brs[str(agent)] = sol.on_policy, sol.best_response
-    gains = [brs[a] - scores[a] for a in scores]
-    return Evaluation(
-        welfare=sum(scores.values()) / len(scores),
-        scores=scores,
-        best_response=brs,
-        epsilon_min=max(0.0, max(gains)),
-        method="exact",
-        details={"nodes": len(graph.nodes)},
-    )
+    return Evaluation.of(scores, brs, "exact", details={"nodes": len(graph.nodes)})
 
 
 # --- exact best-response *actions* (used by ``marl_spec.viz`` to replay a deviation) ---------
