@@ -114,9 +114,8 @@ def test_batch_memory_updates_equal_single_ones(search_result: Any) -> None:
 class RandomPolicy:
     """A stochastic, time-dependent policy whose memory is the last joint action and t mod 2."""
 
-    agents = ["a0", "a1"]
-
     def __init__(self, seed: int) -> None:
+        self.agents = ["a0", "a1"]
         self.rng_seed = seed
         self.table: dict[tuple[Any, ...], dict[tuple[int, int], float]] = {}
 

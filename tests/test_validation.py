@@ -54,7 +54,7 @@ def test_every_algorithm_names_missing_and_unknown_agents_alike(name: str) -> No
 
 def test_a_game_without_horizon_is_named() -> None:
     class NoHorizon:
-        possible_agents = ["a"]
+        possible_agents = ("a",)
 
     sc = games.scenario("single-lane", 1)
     with pytest.raises(GameCapabilityError, match="NVI needs a `horizon` attribute H; NoHorizon has none"):

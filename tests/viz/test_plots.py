@@ -22,8 +22,9 @@ def _write_runs(root: Path) -> None:
     for game, k, alg, seed, status, welfare, eps, samples in rows:
         path = root / "runs" / game / f"phi{k}" / alg / f"seed{seed}.json"
         path.parent.mkdir(parents=True, exist_ok=True)
-        data = dict(game=game, spec=k, algorithm=alg, seed=seed, status=status, welfare=welfare, scores={},
-                    epsilon_min=eps, epsilon_min_method="exact", samples={"total": samples}, wall_time=1.0, cpu_time=1.0)
+        data = {"game": game, "spec": k, "algorithm": alg, "seed": seed, "status": status, "welfare": welfare,
+                "scores": {}, "epsilon_min": eps, "epsilon_min_method": "exact", "samples": {"total": samples},
+                "wall_time": 1.0, "cpu_time": 1.0}
         path.write_text(json.dumps(data))
     bad = root / "runs" / "gridworld" / "phi1" / "nvi" / "seed0.json"
     bad.parent.mkdir(parents=True)
