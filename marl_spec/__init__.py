@@ -32,17 +32,19 @@ from .spec import (
     predicate,
     seq,
 )
-
-__version__ = "0.1.0"
-
-from .evaluation import Evaluation, evaluate, exact_scores  # noqa: E402
-from .results import policy_from_json, write_json_atomic  # noqa: E402
-from .search import SearchConfig, SearchResult, high_nash_search  # noqa: E402
+from .version import __version__
+from .jsonio import write_json_atomic
+from .policy import INITIAL_MEMORY, DeterministicPolicy, JointPolicy, policy_from_json, register_policy
+from .evaluation import Evaluation, evaluate, exact_scores
+from .search import SearchConfig, SearchResult, high_nash_search
+from .baselines import BaselineResult, TimedPolicy, maqrm, nash_value_iteration
 
 __all__ = [
     "__version__",
     "high_nash_search", "SearchConfig", "SearchResult",
-    "evaluate", "exact_scores", "Evaluation", "policy_from_json", "write_json_atomic",
+    "evaluate", "exact_scores", "Evaluation", "policy_from_json", "register_policy", "write_json_atomic",
+    "JointPolicy", "DeterministicPolicy", "INITIAL_MEMORY",
+    "nash_value_iteration", "maqrm", "BaselineResult", "TimedPolicy",
     "parse_spec", "parse_predicate", "Spec", "achieve", "ensuring", "seq", "or_",
     "Predicate", "Atom", "TRUE", "PredicateFactory", "predicate",
     "abstract_graph", "AbstractGraph", "product_graph", "ProductGraph",

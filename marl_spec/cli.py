@@ -28,6 +28,7 @@ from typing import Any
 
 from .graph.abstract import abstract_graph
 from .graph.product import product_graph
+from .markov.protocols import has_transition_model
 from .nash.reward_machine import reward_machine
 from .spec.ast import Spec
 from .types import AgentID
@@ -142,7 +143,7 @@ def _parse_k(text: str) -> int | str:
 
 def _add_search_flags(parser: argparse.ArgumentParser) -> None:
     """One flag per ``SearchConfig`` field (``--edge-steps`` for ``edge_steps``)."""
-    from .search.driver import SearchConfig
+    from .search import SearchConfig
 
     for f in dataclasses.fields(SearchConfig):
         flag = "--" + f.name.replace("_", "-")
@@ -156,8 +157,8 @@ def _add_search_flags(parser: argparse.ArgumentParser) -> None:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from .evaluation import exact_scores
-    from .results import write_json_atomic
-    from .search.driver import SearchConfig, high_nash_search
+    from .jsonio import write_json_atomic
+    from .search import SearchConfig, high_nash_search
 
     sc = find_scenario(args.game, args.spec) if args.variant is None else _find_variant(args)
     options = {f.name: getattr(args, f.name) for f in dataclasses.fields(SearchConfig) if getattr(args, f.name) is not None}
@@ -175,7 +176,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(f"{sc.title}  [seed {args.seed}]")
         print(result.summary())
-    if result.found and not args.no_evaluate and callable(getattr(sc.game, "transition_distribution", None)):
+    if result.found and not args.no_evaluate and has_transition_model(sc.game):
         ev = exact_scores(sc.game, sc.specs, result.policy)
         data["epsilon_min"] = ev.epsilon_min
         data["epsilon_min_method"] = "exact"

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from collections.abc import Hashable, Mapping
+from collections.abc import Callable, Hashable, Mapping
 from typing import TypeVar
 
-__all__ = ["AgentID", "EnvState", "JointAction", "JointActionTuple", "Distribution"]
+__all__ = ["AgentID", "EnvState", "JointAction", "JointActionTuple", "Distribution", "ProgressCallback"]
 
 AgentID = Hashable
 """A PettingZoo agent id (a string in the built-in games)."""
@@ -18,3 +18,5 @@ JointActionTuple = tuple[int, ...]
 T = TypeVar("T", bound=Hashable)
 Distribution = Mapping[T, float]
 """A finite distribution: outcome -> probability."""
+ProgressCallback = Callable[[str, int, int], None]
+"""Called by long runs with (phase, done, total)."""

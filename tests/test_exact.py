@@ -21,7 +21,7 @@ import games
 from marl_spec.evaluation import exact_best_response, exact_scores
 from marl_spec.markov.sampler import joint_actions_of
 from marl_spec.nash.reward_machine import reward_machine
-from marl_spec.search.driver import high_nash_search
+from marl_spec.search import high_nash_search
 
 from .test_evaluation import SPECS, TwoBits
 

@@ -9,7 +9,7 @@ import games
 from marl_spec import GameCapabilityError
 from marl_spec.baselines.maqrm import maqrm
 from marl_spec.baselines.nvi import nash_value_iteration
-from marl_spec.search.driver import high_nash_search
+from marl_spec.search import high_nash_search
 from marl_spec.validation import check_game_and_specs, in_range, positive_int
 
 

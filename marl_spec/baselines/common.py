@@ -5,7 +5,7 @@ NVI (Alg. 7) returns a time-dependent policy σ_t(s, q₁ … q_n), MAQRM (Alg. 
 greedy one. ``TimedPolicy`` is that policy in the ``JointPolicy`` interface, so the same
 evaluators (``marl_spec.evaluate``), JSON files and harness read every algorithm's output.
 
-Memory convention (the one of ``marl_spec.learning.policies``): the memory is the tuple of RM
+Memory convention (the one of ``marl_spec.policy``): the memory is the tuple of RM
 states *before* reading the current state (``INITIAL_MEMORY`` before s₀, which stands for
 (q₀¹ … q₀ⁿ)); ``action_distribution(m, s_t, t)`` looks up the key (t, s_t, q) and
 ``next_memory`` advances every machine by one state: q' = δ(q, s_t).
@@ -19,9 +19,11 @@ from typing import Any
 
 import numpy as np
 
-from .. import __version__
-from ..learning.policies import INITIAL_MEMORY, sample_from
-from ..nash.reward_machine import RewardMachine
+from ..version import __version__
+from ..jsonio import from_jsonable, to_jsonable
+from ..nash.reward_machine import RewardMachine, reward_machine
+from ..policy import INITIAL_MEMORY, register_policy, sample_from
+from ..spec.parser import parse_spec
 from ..types import AgentID, EnvState, JointActionTuple
 
 __all__ = ["TimedPolicy", "BaselineResult"]
@@ -29,6 +31,7 @@ __all__ = ["TimedPolicy", "BaselineResult"]
 Key = tuple[int | None, EnvState, tuple[int, ...]]
 
 
+@register_policy
 class TimedPolicy:
     """σ(t, s, q) → distribution over joint actions; the ``default`` joint action off the table.
 
@@ -40,6 +43,7 @@ class TimedPolicy:
         timed: whether the table depends on t (NVI) or not (MAQRM).
     """
 
+    json_type = "TimedPolicy"
     memory_ignores_time = True
     """``next_memory`` does not depend on t (lets evaluators share work across time steps)."""
 
@@ -90,10 +94,9 @@ class TimedPolicy:
         return dict(zip(self.agents, sample_from(self.action_distribution(memory, state, t), rng)))
 
     def to_json(self) -> dict[str, Any]:
-        from ..results import to_jsonable
-
+        """Plain JSON (specs as text, the table); see ``marl_spec.policy_from_json``."""
         return {
-            "type": "TimedPolicy",
+            "type": self.json_type,
             "agents": list(self.agents),
             "specs": [str(rm.spec) for rm in self.machines],
             "timed": self.timed,
@@ -105,11 +108,8 @@ class TimedPolicy:
         }
 
     @classmethod
-    def from_json(cls, data: Mapping[str, Any], predicates: Any) -> "TimedPolicy":
-        from ..nash.reward_machine import reward_machine
-        from ..results import from_jsonable
-        from ..spec.parser import parse_spec
-
+    def from_json(cls, data: Mapping[str, Any], predicates: Any) -> TimedPolicy:
+        """A ``TimedPolicy`` from ``to_json`` output (specs re-parsed against ``predicates``)."""
         machines = [reward_machine(parse_spec(text, predicates)) for text in data["specs"]]
         table = {
             (None if t is None else int(t), from_jsonable(s), tuple(int(x) for x in q)): {

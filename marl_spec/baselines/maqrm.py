@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -36,13 +36,12 @@ from ..markov.sampler import Sampler
 from ..nash.reward_machine import RewardMachine, reward_machine
 from ..rng import as_generator
 from ..spec.ast import Spec
-from ..types import AgentID
+from ..types import AgentID, ProgressCallback
 from ..validation import check_game_and_specs, in_range, positive_int
 from .common import BaselineResult, TimedPolicy
 
 __all__ = ["maqrm"]
 
-ProgressCallback = Callable[[str, int, int], None]
 
 
 class _Product:
@@ -235,11 +234,7 @@ def maqrm(
             if any(action):  # (0, …, 0) is the default: keep the table small
                 table[(None, sampler.state_of(sid), tuple(int(x) for x in q_parts[row]))] = {action: 1.0}
     policy = TimedPolicy(agents, machines, table, (0,) * n, timed=False)
-    samples = {
-        "training": int(sampler.by_phase.get("training", 0)),
-        "evaluation": int(sampler.by_phase.get("evaluation", 0)),
-    }
-    samples["total"] = int(sampler.steps)
+    samples = sampler.counts("training", "evaluation")
     return BaselineResult(
         algorithm="maqrm",
         found=True,

@@ -27,7 +27,7 @@ import logging
 import os
 import time
 from collections import Counter
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -40,7 +40,7 @@ from ..markov.sampler import Sampler
 from ..nash.reward_machine import RewardMachine, reward_machine
 from ..rng import as_generator
 from ..spec.ast import Spec
-from ..types import AgentID, JointActionTuple
+from ..types import AgentID, JointActionTuple, ProgressCallback
 from ..validation import check_game_and_specs, positive_int
 from .common import BaselineResult, TimedPolicy
 from .general_sum import ROUND_DECIMALS, MixedSolver, StepGameSolver, StepSolution
@@ -49,7 +49,6 @@ __all__ = ["DEFAULT_NVI_SAMPLES", "PUBLISHED_NVI_SAMPLES", "nash_value_iteration
 
 logger = logging.getLogger(__name__)
 
-ProgressCallback = Callable[[str, int, int], None]
 
 DEFAULT_NVI_SAMPLES = 2000
 """K when neither the caller nor the game (``default_nvi_samples``) sets one."""
@@ -248,7 +247,7 @@ def nash_value_iteration(
     scores = {str(a): float(v) for a, v in zip(agents, values)}
     found = counts["non_equilibrium"] == 0
     policy = TimedPolicy(agents, machines, table, default=(0,) * len(agents), timed=True)
-    samples = {"estimation": int(sampler.by_phase.get("estimation", 0)), "total": int(sampler.steps)}
+    samples = sampler.counts("estimation")
     stats: dict[str, Any] = {
         "model_states": model.num_states,
         "joint_actions": model.num_joint_actions,

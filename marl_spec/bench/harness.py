@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import DependencyNotInstalled
-from ..results import write_json_atomic
+from ..jsonio import write_json_atomic
 from ..validation import positive_int
 from .runner import RunTask, error_record, run_task, timeout_record
 from .settings import ALGORITHMS

@@ -21,8 +21,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .. import __version__
-from ..results import write_json_atomic
+from ..version import __version__
+from ..jsonio import write_json_atomic
+from ..markov.protocols import has_transition_model
 from .settings import default_settings
 
 __all__ = ["RunTask", "run_task", "record_path", "timeout_record", "error_record"]
@@ -83,7 +84,7 @@ def error_record(task: RunTask, message: str, wall: float | None = None) -> dict
 def _run_algorithm(task: RunTask, scenario: Any) -> Any:
     settings = {**default_settings(task.game, task.spec, task.algorithm), **task.settings}
     if task.algorithm == "high-nash":
-        from ..search.driver import high_nash_search
+        from ..search import high_nash_search
 
         return high_nash_search(scenario.game, scenario.specs, seed=task.seed, **settings), settings
     if task.algorithm == "nvi":
@@ -111,7 +112,7 @@ def _evaluate(scenario: Any, policy: Any, task: RunTask) -> tuple[Any, str | Non
     from ..evaluation import evaluate, learned_scores
 
     budget = EXACT_EVALUATION_BUDGET
-    if not callable(getattr(scenario.game, "transition_distribution", None)):
+    if not has_transition_model(scenario.game):
         return evaluate(scenario.game, scenario.specs, policy, exact=False, seed=task.seed), None
     if threading.current_thread() is not threading.main_thread():
         return evaluate(scenario.game, scenario.specs, policy, exact=True), None

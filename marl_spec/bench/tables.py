@@ -15,7 +15,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from ..results import write_json_atomic
+from ..jsonio import write_json_atomic
 from .settings import ALGORITHMS
 
 __all__ = ["summarize", "render_tables", "write_tables", "GAME_TITLES"]

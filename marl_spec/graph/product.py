@@ -15,13 +15,15 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Iterator, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from enum import IntEnum
+from typing import Any
 
 import networkx as nx
 
 from ..errors import SpecError
-from ..spec.predicates import Predicate, conj
+from ..spec.parser import parse_predicate
+from ..spec.predicates import TRUE, Predicate, Top, conj
 from ..types import AgentID, EnvState
 from .abstract import AbstractGraph
 
@@ -74,6 +76,25 @@ class EdgeMonitor:
         self.predicates = tuple(predicates)
         self._violated = tuple(0 for _ in self.tracks) if self.tracks else (0,)
         self.violated_state: tuple[int, ...] = self._violated
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain JSON: predicates as text (⊤ as null), the tracks and the stay feature."""
+        return {
+            "predicates": [None if isinstance(p, Top) else str(p) for p in self.predicates],
+            "tracks": [asdict(tr) for tr in self.tracks],
+            "stay": self.stay,
+        }
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any], predicates: Any) -> EdgeMonitor:
+        """The monitor of ``to_json`` output; predicate text is re-resolved through ``predicates``
+        (the game or its registry).
+
+        Raises:
+            SpecError: a stored predicate does not parse against ``predicates``.
+        """
+        preds = [TRUE if text is None else parse_predicate(text, predicates) for text in data["predicates"]]
+        return cls([_Track(**tr) for tr in data["tracks"]], data["stay"], preds)
 
     def features(self, state: EnvState) -> int:
         """Bitmask of the predicates this monitor reads, evaluated at ``state``."""

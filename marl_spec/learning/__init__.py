@@ -1,6 +1,6 @@
 """Compositional RL of §6.4: edge policies by Q-learning, reach distributions, path policies."""
 
-from .policies import INITIAL_MEMORY, EdgePolicy, JointPolicy, PathPolicy
+from .policies import EdgePolicy, PathPolicy
 from .qlearning import QLearningConfig, learn_edge_policy, reach_distribution
 
-__all__ = ["INITIAL_MEMORY", "EdgePolicy", "JointPolicy", "PathPolicy", "QLearningConfig", "learn_edge_policy", "reach_distribution"]
+__all__ = ["EdgePolicy", "PathPolicy", "QLearningConfig", "learn_edge_policy", "reach_distribution"]

@@ -1,85 +1,25 @@
-"""Finite-state joint policies: the interface every algorithm returns and every evaluator reads.
-
-A ``JointPolicy`` has a memory that carries everything it needs. Convention (the same as
-the reward machines'): ``initial_memory()`` has read nothing; ``action_distribution(m, s_t, t)``
-reads s_t (when m is the initial memory) and returns a distribution over joint actions
-(tuples in ``agents`` order); ``next_memory(m, s_t, a_t, s_{t+1}, t)`` is the memory having
-read s₀ … s_{t+1}. An outside evaluator can therefore compute exact values by dynamic
-programming over (state, memory, t).
+"""Policies of compositional RL (§6.4): edge policies and path policies.
 
 ``EdgePolicy`` is greedy on a Q-table with a fixed default action where it has no entry;
 ``PathPolicy`` (π_ρ of §6.4.3) runs the edge policies of a product-graph path one after
-the other, its memory being (index z on the path, edge-monitor state).
+the other, its memory being (index z on the path, edge-monitor state). The joint-policy
+interface both follow is ``marl_spec.policy``.
 """
 
 from __future__ import annotations
 
 from collections.abc import Hashable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol, runtime_checkable
+from typing import Any
 
 import numpy as np
 
 from ..graph.product import EdgeMonitor, EdgeStatus
+from ..jsonio import FORMAT_VERSION, from_jsonable, to_jsonable
+from ..policy import INITIAL_MEMORY, register_policy
 from ..types import AgentID, EnvState, JointActionTuple
 
-__all__ = ["INITIAL_MEMORY", "EdgePolicy", "JointPolicy", "PathPolicy"]
-
-INITIAL_MEMORY: tuple[Any, ...] = ("init",)
-"""The memory of a policy that has read nothing yet."""
-
-
-@runtime_checkable
-class JointPolicy(Protocol):
-    """A finite-state joint policy (the interface of the HIGHNASHSEARCH issue).
-
-    Optional, read by the exact evaluator (``marl_spec.exact``) to share work: a class attribute
-    ``memory_ignores_time = True`` when ``next_memory`` does not depend on t, and a method
-    ``next_memories(memory, state, joint_action, next_states, t) -> list`` returning
-    ``[next_memory(memory, state, joint_action, s2, t) for s2 in next_states]`` faster.
-    """
-
-    agents: list[AgentID]
-
-    def initial_memory(self) -> Hashable:
-        """The memory before anything has been read."""
-        ...
-
-    def action_distribution(self, memory: Hashable, state: EnvState, t: int) -> Mapping[JointActionTuple, float]:
-        """The distribution over joint actions (tuples in ``agents`` order) after reading s_t = ``state``."""
-        ...
-
-    def next_memory(
-        self, memory: Hashable, state: EnvState, joint_action: Mapping[AgentID, int] | Sequence[int], next_state: EnvState, t: int
-    ) -> Hashable:
-        """The memory after reading s_t, the joint action a_t and s_{t+1}."""
-        ...
-
-    def sample(self, memory: Hashable, state: EnvState, t: int, rng: np.random.Generator) -> dict[AgentID, int]:
-        """One joint action ``{agent: action}`` drawn from ``action_distribution`` with ``rng``."""
-        ...
-
-    def to_json(self) -> dict[str, Any]:
-        """Plain JSON that ``marl_spec.policy_from_json`` reads back."""
-        ...
-
-
-def as_tuple(agents: Sequence[AgentID], joint_action: Mapping[AgentID, int] | Sequence[int]) -> JointActionTuple:
-    """A joint action as a tuple in ``agents`` order (accepts a dict or a sequence)."""
-    if isinstance(joint_action, Mapping):
-        return tuple(int(joint_action[a]) for a in agents)
-    return tuple(int(a) for a in joint_action)
-
-
-def sample_from(dist: Mapping[JointActionTuple, float], rng: np.random.Generator) -> JointActionTuple:
-    """One joint action drawn from ``dist`` with ``rng`` (no draw when it is a point mass)."""
-    items = list(dist.items())
-    if len(items) == 1:
-        return items[0][0]
-    probs = np.array([p for _, p in items])
-    k = int(rng.choice(len(items), p=probs / probs.sum()))
-    return items[k][0]
-
+__all__ = ["EdgePolicy", "PathPolicy"]
 
 @dataclass
 class EdgePolicy:
@@ -102,6 +42,7 @@ class EdgePolicy:
         return self.table.get((state, monitor_state), self.default)
 
 
+@register_policy
 class PathPolicy:
     """π_ρ (§6.4.3): follow π_{e[z]} until the trajectory achieves e[z], then z ← z + 1.
 
@@ -109,6 +50,7 @@ class PathPolicy:
     the default joint action is played. A deterministic, finite-state joint policy.
     """
 
+    json_type = "PathPolicy"
     memory_ignores_time = True
     """``next_memory`` does not depend on t (lets evaluators share work across time steps)."""
 
@@ -205,6 +147,46 @@ class PathPolicy:
 
     def to_json(self) -> dict[str, Any]:
         """Plain JSON (monitors with predicates as text, Q-table argmaxes); see ``marl_spec.policy_from_json``."""
-        from ..results import path_policy_to_json
+        return {
+            "type": self.json_type,
+            "format": FORMAT_VERSION,
+            "agents": list(self.agents),
+            "joint_actions": [list(a) for a in self.joint_actions],
+            "active": list(self.active),
+            "path": [list(v) for v in self.path],
+            "default": self.default,
+            "edges": [
+                {
+                    "monitor": m.to_json(),
+                    "success": e.success,
+                    "table": [[to_jsonable(s), list(ms), a] for (s, ms), a in sorted(e.table.items(), key=repr)],
+                }
+                for m, e in zip(self.monitors, self.edge_policies)
+            ],
+        }
 
-        return path_policy_to_json(self)
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any], predicates: Any) -> PathPolicy:
+        """A ``PathPolicy`` from ``to_json`` output.
+
+        Args:
+            data: the JSON object.
+            predicates: the game, or its predicate registry, to re-resolve the stored predicate text.
+
+        Raises:
+            SpecError: a stored predicate does not parse against ``predicates``.
+        """
+        monitors, edges = [], []
+        for edge in data["edges"]:
+            monitors.append(EdgeMonitor.from_json(edge["monitor"], predicates))
+            table = {(from_jsonable(s), tuple(ms)): int(a) for s, ms, a in edge["table"]}
+            edges.append(EdgePolicy(table=table, default=int(data["default"]), success=float(edge["success"])))
+        return cls(
+            data["agents"],
+            [tuple(a) for a in data["joint_actions"]],
+            [tuple(v) for v in data["path"]],
+            monitors,
+            edges,
+            default=int(data["default"]),
+            active=data["active"],
+        )

@@ -63,7 +63,7 @@ RUNNING, ACHIEVED = int(_RUNNING), int(_ACHIEVED)  # plain ints to compare numpy
 
 @dataclass(frozen=True)
 class QLearningConfig:
-    """Settings of LearnEdgePolicy (defaults: the published ones, ../shared/benchmarks.md)."""
+    """Settings of LearnEdgePolicy (defaults: the published ones, §6.7)."""
 
     edge_steps: int = 20_000
     """Q-learning steps per product edge."""

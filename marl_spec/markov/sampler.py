@@ -87,6 +87,12 @@ class Sampler:
         finally:
             self._phase = previous
 
+    def counts(self, *phases: str) -> dict[str, int]:
+        """Steps taken per phase in ``phases`` (0 for a phase never entered), and ``"total"``: every step."""
+        out = {name: int(self.by_phase.get(name, 0)) for name in phases}
+        out["total"] = int(self.steps)
+        return out
+
     def sample(self, state: EnvState, joint_action: JointActionTuple) -> EnvState:
         """One step s' ~ P(s, a, ·) from a previously observed state (counted)."""
         self.steps += 1

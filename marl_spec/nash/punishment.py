@@ -21,9 +21,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..learning.policies import INITIAL_MEMORY, PathPolicy
 from ..markov.empirical import EmpiricalGame
-from ..nash.reward_machine import RewardMachine
+from ..policy import INITIAL_MEMORY, DeterministicPolicy
+from .reward_machine import RewardMachine
 from .minmax import PunisherValues
 
 __all__ = ["SupportGraph", "support_graph", "deviation_values", "punishment_tables"]
@@ -47,7 +47,7 @@ class SupportGraph:
         return len({node[1] for layer in self.layers for node in layer})
 
 
-def support_graph(model: EmpiricalGame, policy: PathPolicy, rms: Sequence[RewardMachine], labels: Sequence[np.ndarray]) -> SupportGraph:
+def support_graph(model: EmpiricalGame, policy: DeterministicPolicy, rms: Sequence[RewardMachine], labels: Sequence[np.ndarray]) -> SupportGraph:
     """Forward pass over the support of π in M̃ for t = 0 … H."""
     horizon = model.horizon
     states = model.states

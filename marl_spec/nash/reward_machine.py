@@ -159,6 +159,10 @@ class RewardMachine:
                 bits |= 1 << k
         return bits
 
+    def labels_of(self, states: Sequence[EnvState]) -> np.ndarray:
+        """L(s) for every state of ``states`` (e.g. the states of M̃), as an int64 array."""
+        return np.array([self.label(s) for s in states], dtype=np.int64)
+
     def transition(self, q: int, state: EnvState) -> int:
         """δ_u(s, q): the machine state after reading s in q."""
         return int(self.table[q, self.label(state)])

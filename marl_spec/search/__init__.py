@@ -1,5 +1,15 @@
-"""HIGHNASHSEARCH (Alg. 3): prioritized enumeration (Alg. 4) and verification (Alg. 6)."""
+"""HIGHNASHSEARCH (Alg. 3): candidate sources (PRIORITIZEDENUMERATION, Alg. 4), VERIFYNASH (Alg. 6)
+and PUNSTRAT."""
 
-from .driver import SearchConfig, SearchResult, high_nash_search, validate_search_arguments
+from .candidates import Candidate, CandidateContext, CandidateSource, merge_candidates
+from .config import SearchConfig, validate_search_arguments
+from .high_nash_search import high_nash_search
+from .prioritized_enumeration import PathCandidates, prioritized_enumeration
+from .result import SearchResult
+from .verify import CandidateVerdict, punishment_strategy, verify_candidate, verify_nash
 
-__all__ = ["high_nash_search", "SearchConfig", "SearchResult", "validate_search_arguments"]
+__all__ = [
+    "high_nash_search", "SearchConfig", "SearchResult", "validate_search_arguments",
+    "Candidate", "CandidateContext", "CandidateSource", "merge_candidates", "PathCandidates",
+    "prioritized_enumeration", "CandidateVerdict", "verify_candidate", "verify_nash", "punishment_strategy",
+]

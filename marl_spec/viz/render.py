@@ -666,7 +666,7 @@ class _Loaded:
 
 
 def _load(result: str | os.PathLike[str] | Mapping[str, Any]) -> _Loaded:
-    from ..results import policy_from_json
+    from ..policy import policy_from_json
 
     data = load_result(result)
     missing = [k for k in ("game", "spec") if k not in data]

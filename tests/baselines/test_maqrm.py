@@ -10,7 +10,7 @@ from marl_spec.baselines.maqrm import _update, maqrm
 from marl_spec.evaluation import exact_scores
 from marl_spec.markov.adapters import DeepCopyAdapter
 from marl_spec.markov.sampler import Sampler
-from marl_spec.results import policy_from_json
+from marl_spec.policy import policy_from_json
 
 
 def test_collision_update_equals_sequential_updates_with_the_mean_target() -> None:

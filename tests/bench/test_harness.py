@@ -57,7 +57,7 @@ def test_bad_grid_arguments() -> None:
 
 
 def test_tables_split_time_and_count_samples_by_phase(tmp_path) -> None:
-    from marl_spec.results import write_json_atomic
+    from marl_spec.jsonio import write_json_atomic
 
     for seed, (enum, est, roll) in enumerate([(1_000_000, 2_000_000, 400_000), (3_000_000, 2_000_000, 600_000)]):
         task = RunTask(game="single-lane", spec=1, algorithm="high-nash", seed=seed, out=str(tmp_path))

@@ -10,8 +10,8 @@ import pytest
 import games
 from marl_spec import GameCapabilityError
 from marl_spec.evaluation import exact_scores
-from marl_spec.results import policy_from_json
-from marl_spec.search.driver import high_nash_search
+from marl_spec.policy import policy_from_json
+from marl_spec.search import high_nash_search
 
 SMALL = dict(edge_steps=4000, rollouts=200, samples_per_pair=400)
 

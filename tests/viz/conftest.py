@@ -7,7 +7,7 @@ from typing import Any
 import pytest
 
 import games
-from marl_spec.search.driver import high_nash_search
+from marl_spec.search import high_nash_search
 
 SMALL = dict(edge_steps=3000, rollouts=100, samples_per_pair=200)
 

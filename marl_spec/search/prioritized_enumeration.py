@@ -8,6 +8,9 @@ from ū₀ to a final vertex, estimate each one's welfare by Monte Carlo, and ra
 max-heap. Edge policies are learned once per edge and shared by all paths through it;
 vertices no incoming edge ever reached get no outgoing policies (paths through them
 cannot start).
+
+``PathCandidates`` is this algorithm as a candidate source of HIGHNASHSEARCH
+(``search.candidates``): it runs before BFS-ESTIMATE, with the run's generator.
 """
 
 from __future__ import annotations
@@ -15,8 +18,8 @@ from __future__ import annotations
 import heapq
 import itertools
 import logging
-from collections.abc import Callable, Iterator, Mapping
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -27,14 +30,15 @@ from ..learning.qlearning import QLearningConfig, learn_edge_policy, reach_distr
 from ..markov.sampler import Sampler
 from ..nash.reward_machine import RewardMachine
 from ..types import AgentID, EnvState
+from .candidates import Candidate, CandidateContext
 
-__all__ = ["Candidate", "enumerate_candidates", "estimate_welfare"]
+__all__ = ["PathCandidate", "PathCandidates", "prioritized_enumeration", "estimate_welfare"]
 
 logger = logging.getLogger(__name__)
 
 
 @dataclass
-class Candidate:
+class PathCandidate:
     """A path policy π_ρ with its Monte-Carlo welfare estimate (an entry of the max-heap)."""
 
     active: tuple[AgentID, ...]
@@ -44,12 +48,41 @@ class Candidate:
     scores: dict[AgentID, float]
     edge_success: list[float]
     rank: int = -1
-    verdict: dict[str, object] = field(default_factory=dict)
 
     def label(self) -> str:
         """``B={...} path=u->v->...``, a readable name for logs."""
         b = "{" + ",".join(str(a) for a in self.active) + "}"
         return f"B={b} path={'->'.join(str(v) for v in self.path)}"
+
+    def candidate(self) -> Candidate:
+        """This path policy as a HIGHNASHSEARCH candidate (source ``"path"``)."""
+        return Candidate(
+            source=PathCandidates.name, rank=self.rank, policy=self.policy, welfare=self.welfare,
+            scores=self.scores, memory_bound=len(self.path),
+            record={
+                "active": list(self.active),
+                "path": [list(v) for v in self.path],
+                "welfare_mc": self.welfare,
+                "scores_mc": dict(self.scores),
+                "edge_success": self.edge_success,
+            },
+        )
+
+
+class PathCandidates:
+    """PRIORITIZEDENUMERATION (Alg. 4) as a candidate source: path policies, before BFS-ESTIMATE."""
+
+    name = "path"
+    needs_model = False
+
+    def candidates(self, context: CandidateContext) -> list[Candidate]:
+        """Every path policy of every 𝒢_B, best Monte-Carlo welfare first."""
+        found = prioritized_enumeration(
+            context.sampler, context.graphs, dict(zip(context.agents, context.machines)),
+            horizon=context.horizon, config=context.config.qlearning, welfare_rollouts=context.config.rollouts,
+            default_action=context.default_action, rng=context.rng, on_progress=context.on_progress,
+        )
+        return [c.candidate() for c in found]
 
 
 def _average_distribution(dists: list[list[EnvState]], size: int, rng: np.random.Generator) -> list[EnvState]:
@@ -95,7 +128,7 @@ def estimate_welfare(
     return {a: w / rollouts for a, w in zip(agents, wins)}
 
 
-def enumerate_candidates(
+def prioritized_enumeration(
     sampler: Sampler,
     graphs: Mapping[AgentID, AbstractGraph],
     rms: Mapping[AgentID, RewardMachine],
@@ -106,17 +139,15 @@ def enumerate_candidates(
     default_action: int,
     rng: np.random.Generator,
     on_progress: Callable[[str, int, int], None] | None = None,
-) -> Iterator[Candidate]:
-    """Yield path-policy candidates best estimated welfare first (Alg. 4 + the max-heap).
+) -> list[PathCandidate]:
+    """Path-policy candidates, best estimated welfare first (Alg. 4 + the max-heap), ranks 0, 1, …
 
-    All edge policies are learned and all candidates estimated before the first one is
-    yielded (the heap needs every welfare). Steps are counted by the sampler under the
-    phases "enumeration" (Q-learning and edge-success rollouts) and "evaluation"
-    (welfare rollouts).
+    Steps are counted by the sampler under the phases "enumeration" (Q-learning and
+    edge-success rollouts) and "evaluation" (welfare rollouts).
     """
     agents = list(graphs)
     subsets = [tuple(c) for r in range(len(agents), -1, -1) for c in itertools.combinations(agents, r)]
-    heap: list[tuple[float, int, Candidate]] = []
+    heap: list[tuple[float, int, PathCandidate]] = []
     label_cache: dict[EnvState, tuple[int, ...]] = {}
     counter = itertools.count()
     for b_index, active in enumerate(subsets):
@@ -142,17 +173,17 @@ def enumerate_candidates(
                     sampler, policy, rms, horizon=horizon, rollouts=welfare_rollouts, label_cache=label_cache
                 )
             welfare = float(np.mean(list(scores.values())))
-            cand = Candidate(active, list(path), policy, welfare, scores, [edge_policies[e].success for e in edges])
+            cand = PathCandidate(active, list(path), policy, welfare, scores, [edge_policies[e].success for e in edges])
             heapq.heappush(heap, (-welfare, next(counter), cand))
         if on_progress is not None:
             on_progress("enumeration", b_index + 1, len(subsets))
         logger.debug("B=%s: %d edges learned, heap size %d", active, len(edge_policies), len(heap))
-    rank = 0
+    ranked = []
     while heap:
         _, _, cand = heapq.heappop(heap)
-        cand.rank = rank
-        rank += 1
-        yield cand
+        cand.rank = len(ranked)
+        ranked.append(cand)
+    return ranked
 
 
 def _learn_product(

@@ -1,57 +1,25 @@
-"""Evaluation of any joint policy: J_i, best responses and ε_min (§6.7).
-
-    J_i(π)   = Pr_{ζ ~ D_π}[ζ₀:H ⊨ φ_i]
-    ε_min(π) = max_i  J_i(π₋ᵢ, br_i(π)) − J_i(π)
-
-**Exact** (the project's ground truth, ``marl_spec.exact``), for games with
-``transition_distribution``: dynamic programming over (state, policy memory, DFA state of φ_i,
-t) with the true model; no simulator step is taken.
-
-**Learned** (the thesis' way): J_i by Monte Carlo, br_i by tabular Q-learning against the
-fixed policy (its memory tracked), every step counted by a ``Sampler``.
+"""Learned evaluation of a joint policy, the thesis' way (§6.7): J_i by Monte Carlo, br_i by
+tabular Q-learning against the fixed policy (its memory tracked), every step counted by a
+``Sampler``.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from .errors import GameCapabilityError
-from .exact import BestResponse, exact_best_response, exact_scores
-from .nash.reward_machine import reward_machine
-from .spec.ast import Spec
-from .types import AgentID
-from .validation import positive_int
+from ..errors import GameCapabilityError
+from ..markov.sampler import Sampler
+from ..nash.reward_machine import reward_machine
+from ..rng import as_generator
+from ..spec.ast import Spec
+from ..types import AgentID
+from ..validation import positive_int
+from .result import Evaluation
 
-__all__ = ["BestResponse", "Evaluation", "evaluate", "exact_best_response", "exact_scores", "learned_scores"]
-
-
-@dataclass
-class Evaluation:
-    """J_i, best-response values and ε_min of a joint policy."""
-
-    welfare: float
-    scores: dict[str, float]
-    best_response: dict[str, float]
-    epsilon_min: float
-    method: str
-    samples: int = 0
-    details: dict[str, Any] = field(default_factory=dict)
-
-    def to_json(self) -> dict[str, Any]:
-        return {f: getattr(self, f) for f in self.__dataclass_fields__}
-
-    @classmethod
-    def of(cls, scores: dict[str, float], best_response: dict[str, float], method: str, **extra: Any) -> Evaluation:
-        """From J_i and J_i(π₋ᵢ, br_i): welfare = mean J_i, ε_min = max(0, max_i gain_i)."""
-        gains = [best_response[a] - scores[a] for a in scores]
-        return cls(
-            welfare=sum(scores.values()) / len(scores), scores=scores, best_response=best_response,
-            epsilon_min=max(0.0, max(gains)), method=method, **extra,
-        )
+__all__ = ["learned_scores"]
 
 
 def learned_scores(
@@ -78,9 +46,6 @@ def learned_scores(
         ValueError: ``episodes`` or ``br_steps`` not positive.
         GameCapabilityError: the game cannot be reset and stepped (or has no horizon).
     """
-    from .markov.sampler import Sampler
-    from .rng import as_generator
-
     positive_int("episodes", episodes)
     positive_int("br_steps", br_steps)
     if not hasattr(game, "horizon"):
@@ -168,35 +133,3 @@ def learned_scores(
         samples=int(sampler.steps),
         details={"episodes": int(episodes), "br_steps": int(br_steps), "samples_by_phase": dict(sampler.by_phase)},
     )
-
-
-def evaluate(
-    game: Any,
-    specs: Mapping[AgentID, Spec],
-    policy: Any,
-    *,
-    exact: bool | None = None,
-    episodes: int = 500,
-    br_steps: int = 300_000,
-    seed: int | np.random.Generator | None = 0,
-) -> Evaluation:
-    """Evaluate ``policy``: J_i, best-response values and ε_min = max_i J_i(π₋ᵢ, br_i) − J_i(π).
-
-    Args:
-        game: the game (exact evaluation needs its ``transition_distribution``).
-        specs: one spec per agent.
-        policy: any ``JointPolicy`` (HIGHNASHSEARCH's, NVI's, MAQRM's, your own).
-        exact: True = dynamic programming on the true model (``exact_scores``); False = the
-            thesis' learned evaluation (``learned_scores``: Monte Carlo and Q-learning best
-            responses, ``episodes`` rollouts and ``br_steps`` steps each); None = exact when the
-            game has a true model.
-        seed: seeds the learned evaluation.
-
-    Raises:
-        GameCapabilityError: ``exact=True`` on a game without a true model.
-    """
-    if exact is None:
-        exact = callable(getattr(game, "transition_distribution", None))
-    if exact:
-        return exact_scores(game, specs, policy)
-    return learned_scores(game, specs, policy, episodes=episodes, br_steps=br_steps, seed=seed)

@@ -23,30 +23,34 @@ from typing import Any
 
 import numpy as np
 
-from ..learning.policies import INITIAL_MEMORY, PathPolicy, as_tuple, sample_from
+from ..jsonio import FORMAT_VERSION, from_jsonable, to_jsonable
+from ..policy import INITIAL_MEMORY, DeterministicPolicy, as_tuple, policy_from_json, register_policy, sample_from
+from ..spec.parser import parse_spec
 from ..types import AgentID, EnvState, JointActionTuple
-from .reward_machine import RewardMachine
+from .reward_machine import RewardMachine, reward_machine
 
 __all__ = ["NashPolicy"]
 
 Punishment = Mapping[tuple[int, EnvState, int], Mapping[tuple[int, ...], float]]
 
 
+@register_policy
 class NashPolicy:
     """The joint policy π ⋈ τ returned by HIGHNASHSEARCH.
 
     Args:
-        path_policy: π, the accepted path policy.
+        path_policy: π, the accepted candidate (a path policy π_ρ, or any ``DeterministicPolicy``).
         machines: ℛ_i per agent (in ``agents`` order), to track q_i.
         punishments: τ[j] per agent j: (t, state, q_j) → distribution over the coalition's
             joint actions (tuples over the other agents, in order). States outside the table
             (never reached in the estimated model) fall back to the coalition's part of π.
     """
 
+    json_type = "NashPolicy"
     memory_ignores_time = True
     """``next_memory`` does not depend on t (lets evaluators share work across time steps)."""
 
-    def __init__(self, path_policy: PathPolicy, machines: Sequence[RewardMachine], punishments: Sequence[Punishment]):
+    def __init__(self, path_policy: DeterministicPolicy, machines: Sequence[RewardMachine], punishments: Sequence[Punishment]):
         self.path_policy = path_policy
         self.agents: list[AgentID] = list(path_policy.agents)
         self.machines = list(machines)
@@ -181,7 +185,34 @@ class NashPolicy:
         return dict(zip(self.agents, sample_from(self.action_distribution(memory, state, t), rng)))
 
     def to_json(self) -> dict[str, Any]:
-        """Plain JSON (path policy, specs as text, punishment tables); see ``marl_spec.policy_from_json``."""
-        from ..results import nash_policy_to_json
+        """Plain JSON (π, specs as text, punishment tables); see ``marl_spec.policy_from_json``."""
+        return {
+            "type": self.json_type,
+            "format": FORMAT_VERSION,
+            "path_policy": self.path_policy.to_json(),
+            "specs": [str(rm.spec) for rm in self.machines],
+            "punishments": [
+                [[t, to_jsonable(s), q, [[list(c), p] for c, p in dist.items()]] for (t, s, q), dist in sorted(table.items(), key=repr)]
+                for table in self.punishments
+            ],
+            "all_pure": self.all_pure,
+        }
 
-        return nash_policy_to_json(self)
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any], predicates: Any) -> NashPolicy:
+        """A ``NashPolicy`` from ``to_json`` output.
+
+        Args:
+            data: the JSON object.
+            predicates: the game, or its predicate registry, to re-resolve specs and predicates.
+
+        Raises:
+            SpecError: a stored spec or predicate does not parse against ``predicates``.
+        """
+        path = policy_from_json(data["path_policy"], predicates)
+        machines = [reward_machine(parse_spec(text, predicates)) for text in data["specs"]]
+        punishments = [
+            {(int(t), from_jsonable(s), int(q)): {tuple(c): float(p) for c, p in dist} for t, s, q, dist in table}
+            for table in data["punishments"]
+        ]
+        return cls(path, machines, punishments)

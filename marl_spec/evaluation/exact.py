@@ -36,11 +36,13 @@ from typing import Any
 import numpy as np
 from scipy import sparse
 
-from .errors import GameCapabilityError
-from .markov.sampler import joint_actions_of
-from .nash.reward_machine import RewardMachine, reward_machine
-from .spec.ast import Spec
-from .types import AgentID, EnvState
+from ..errors import GameCapabilityError
+from ..markov.protocols import has_transition_model
+from ..markov.sampler import joint_actions_of
+from ..nash.reward_machine import RewardMachine, reward_machine
+from ..spec.ast import Spec
+from ..types import AgentID, EnvState
+from .result import Evaluation
 
 __all__ = ["BestResponse", "exact_best_response", "exact_scores", "initial_state"]
 
@@ -55,7 +57,7 @@ def initial_state(game: Any) -> EnvState:
 
 
 def _require_model(game: Any, what: str) -> None:
-    if not callable(getattr(game, "transition_distribution", None)):
+    if not has_transition_model(game):
         raise GameCapabilityError(
             f"{what} needs transition_distribution(state, joint_action) (the true model); "
             f"{type(game).__name__} has none — use exact=False"
@@ -278,7 +280,7 @@ def _solve_agent(
     return _AgentSolution(float(v_on[graph.root, rm.initial]), float(v_br[graph.root, rm.initial]), layers, q_values)
 
 
-def exact_scores(game: Any, specs: Mapping[AgentID, Spec], policy: Any, *, horizon: int | None = None) -> Any:
+def exact_scores(game: Any, specs: Mapping[AgentID, Spec], policy: Any, *, horizon: int | None = None) -> Evaluation:
     """Exact J_i, best-response values and ε_min of ``policy`` with the game's true model.
 
     Args:
@@ -294,8 +296,6 @@ def exact_scores(game: Any, specs: Mapping[AgentID, Spec], policy: Any, *, horiz
     Raises:
         GameCapabilityError: the game has no true model.
     """
-    from .evaluation import Evaluation
-
     _require_model(game, "exact evaluation")
     agents, sizes = joint_actions_of(game)
     horizon = int(game.horizon if horizon is None else horizon)

@@ -1,0 +1,59 @@
+"""Evaluation of any joint policy: J_i, best responses and ε_min (§6.7).
+
+**Exact** (the project's ground truth, ``exact``), for games with ``transition_distribution``:
+dynamic programming over (state, policy memory, DFA state of φ_i, t) with the true model; no
+simulator step is taken.
+
+**Learned** (the thesis' way, ``learned``): J_i by Monte Carlo, br_i by tabular Q-learning
+against the fixed policy (its memory tracked), every step counted by a ``Sampler``.
+
+Imports point one way: ``result`` ← ``exact``, ``learned`` ← this package face.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from ..markov.protocols import has_transition_model
+from ..spec.ast import Spec
+from ..types import AgentID
+from .exact import BestResponse, exact_best_response, exact_scores
+from .learned import learned_scores
+from .result import Evaluation
+
+__all__ = ["BestResponse", "Evaluation", "evaluate", "exact_best_response", "exact_scores", "learned_scores"]
+
+
+def evaluate(
+    game: Any,
+    specs: Mapping[AgentID, Spec],
+    policy: Any,
+    *,
+    exact: bool | None = None,
+    episodes: int = 500,
+    br_steps: int = 300_000,
+    seed: int | np.random.Generator | None = 0,
+) -> Evaluation:
+    """Evaluate ``policy``: J_i, best-response values and ε_min = max_i J_i(π₋ᵢ, br_i) − J_i(π).
+
+    Args:
+        game: the game (exact evaluation needs its ``transition_distribution``).
+        specs: one spec per agent.
+        policy: any ``JointPolicy`` (HIGHNASHSEARCH's, NVI's, MAQRM's, your own).
+        exact: True = dynamic programming on the true model (``exact_scores``); False = the
+            thesis' learned evaluation (``learned_scores``: Monte Carlo and Q-learning best
+            responses, ``episodes`` rollouts and ``br_steps`` steps each); None = exact when the
+            game has a true model.
+        seed: seeds the learned evaluation.
+
+    Raises:
+        GameCapabilityError: ``exact=True`` on a game without a true model.
+    """
+    if exact is None:
+        exact = has_transition_model(game)
+    if exact:
+        return exact_scores(game, specs, policy)
+    return learned_scores(game, specs, policy, episodes=episodes, br_steps=br_steps, seed=seed)

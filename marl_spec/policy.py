@@ -1,0 +1,171 @@
+"""Finite-state joint policies: the interface every algorithm returns and every evaluator reads.
+
+A ``JointPolicy`` has a memory that carries everything it needs. Convention (the same as
+the reward machines'): ``initial_memory()`` has read nothing; ``action_distribution(m, s_t, t)``
+reads s_t (when m is the initial memory) and returns a distribution over joint actions
+(tuples in ``agents`` order); ``next_memory(m, s_t, a_t, s_{t+1}, t)`` is the memory having
+read s₀ … s_{t+1}. An outside evaluator can therefore compute exact values by dynamic
+programming over (state, memory, t).
+
+Serialized policies carry a ``"type"``; every policy class registers its loader under that
+name (``register_policy``), and ``policy_from_json`` is a lookup in that registry.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Hashable, Mapping, Sequence
+from typing import Any, Protocol, TypeVar, runtime_checkable
+
+import numpy as np
+
+from .types import AgentID, EnvState, JointActionTuple
+
+__all__ = [
+    "INITIAL_MEMORY", "JointPolicy", "DeterministicPolicy", "as_tuple", "sample_from",
+    "register_policy", "policy_from_json", "policy_types",
+]
+
+INITIAL_MEMORY: tuple[Any, ...] = ("init",)
+"""The memory of a policy that has read nothing yet."""
+
+
+@runtime_checkable
+class JointPolicy(Protocol):
+    """A finite-state joint policy.
+
+    Optional capabilities (read with ``getattr`` by the exact evaluator, ``marl_spec.evaluation``,
+    to share work; a policy without them is evaluated all the same):
+
+    - ``memory_ignores_time: bool`` (class attribute) — True when ``next_memory`` does not
+      depend on t;
+    - ``next_memories(memory, state, joint_action, next_states, t) -> list`` — the same as
+      ``[next_memory(memory, state, joint_action, s2, t) for s2 in next_states]``, faster.
+    """
+
+    agents: list[AgentID]
+
+    def initial_memory(self) -> Hashable:
+        """The memory before anything has been read."""
+        ...
+
+    def action_distribution(self, memory: Hashable, state: EnvState, t: int) -> Mapping[JointActionTuple, float]:
+        """The distribution over joint actions (tuples in ``agents`` order) after reading s_t = ``state``."""
+        ...
+
+    def next_memory(
+        self, memory: Hashable, state: EnvState, joint_action: Mapping[AgentID, int] | Sequence[int], next_state: EnvState, t: int
+    ) -> Hashable:
+        """The memory after reading s_t, the joint action a_t and s_{t+1}."""
+        ...
+
+    def sample(self, memory: Hashable, state: EnvState, t: int, rng: np.random.Generator) -> dict[AgentID, int]:
+        """One joint action ``{agent: action}`` drawn from ``action_distribution`` with ``rng``."""
+        ...
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain JSON that ``policy_from_json`` reads back."""
+        ...
+
+
+@runtime_checkable
+class DeterministicPolicy(Protocol):
+    """A deterministic finite-state joint policy σ whose memory update α ignores the action (§6.5.1).
+
+    This is what VERIFYNASH runs on the estimated model (``nash.punishment.support_graph``) and
+    what π ⋈ τ follows while nobody deviates: π_ρ of §6.4.3 (``learning.policies.PathPolicy``)
+    and any other candidate policy with these methods.
+    """
+
+    agents: list[AgentID]
+    joint_actions: list[JointActionTuple]
+
+    def initial_memory(self) -> Hashable:
+        """The memory before s₀ has been read."""
+        ...
+
+    def read_first(self, memory: Hashable, state: EnvState) -> Hashable:
+        """The memory after reading ``state`` if ``memory`` is the initial memory (else ``memory``)."""
+        ...
+
+    def action_index(self, memory: Hashable, state: EnvState) -> int:
+        """σ(s, m) as an index into ``joint_actions``."""
+        ...
+
+    def action(self, memory: Hashable, state: EnvState) -> JointActionTuple:
+        """σ(s, m) as a joint-action tuple."""
+        ...
+
+    def advance(self, memory: Hashable, state: EnvState, next_state: EnvState) -> Hashable:
+        """α(m, s, s'): the memory after reading ``next_state``."""
+        ...
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain JSON that ``policy_from_json`` reads back."""
+        ...
+
+
+def as_tuple(agents: Sequence[AgentID], joint_action: Mapping[AgentID, int] | Sequence[int]) -> JointActionTuple:
+    """A joint action as a tuple in ``agents`` order (accepts a dict or a sequence)."""
+    if isinstance(joint_action, Mapping):
+        return tuple(int(joint_action[a]) for a in agents)
+    return tuple(int(a) for a in joint_action)
+
+
+def sample_from(dist: Mapping[JointActionTuple, float], rng: np.random.Generator) -> JointActionTuple:
+    """One joint action drawn from ``dist`` with ``rng`` (no draw when it is a point mass)."""
+    items = list(dist.items())
+    if len(items) == 1:
+        return items[0][0]
+    probs = np.array([p for _, p in items])
+    k = int(rng.choice(len(items), p=probs / probs.sum()))
+    return items[k][0]
+
+
+P = TypeVar("P", bound=type)
+
+_REGISTRY: dict[str, Callable[[Mapping[str, Any], Any], Any]] = {}
+
+def register_policy(cls: P) -> P:
+    """Class decorator: ``policy_from_json`` loads ``{"type": cls.json_type, ...}`` with ``cls.from_json``.
+
+    Raises:
+        ValueError: another class already registered the same ``json_type``.
+    """
+    name = cls.json_type  # type: ignore[attr-defined]
+    known = _REGISTRY.get(name)
+    if known is not None and getattr(known, "__self__", None) is not cls:
+        raise ValueError(f"policy type {name!r} is already registered by {known!r}")
+    _REGISTRY[name] = cls.from_json  # type: ignore[attr-defined]
+    return cls
+
+
+def policy_types() -> list[str]:
+    """The registered ``"type"`` names (the package face ``marl_spec`` imports the built-in policy
+    classes, so they are always registered)."""
+    return sorted(_REGISTRY)
+
+
+def policy_from_json(data: Mapping[str, Any], predicates: Any) -> Any:
+    """Load any registered policy from its ``to_json`` output (``PathPolicy``, ``NashPolicy``, ``TimedPolicy``, …).
+
+    Args:
+        data: the policy's JSON object (``result_json["policy"]`` of a result file).
+        predicates: the game, or its predicate registry: stored predicates and specs are text,
+            re-resolved by name on load, so the game must be configured as when it was saved.
+
+    Returns:
+        The policy, in the ``JointPolicy`` interface.
+
+    Raises:
+        ValueError: an unknown ``"type"``.
+        SpecError: stored predicate or spec text that does not parse against ``predicates``.
+
+    Example (``sc`` a scenario, ``result`` a ``SearchResult``)::
+
+        policy = policy_from_json(result.to_json()["policy"], sc.game)
+    """
+    kind = data.get("type")
+    loader = _REGISTRY.get(kind)  # type: ignore[arg-type]
+    if loader is None:
+        raise ValueError(f"unknown policy type {kind!r}; expected one of {', '.join(policy_types())}")
+    return loader(data, predicates)

@@ -1,0 +1,72 @@
+"""The settings of one HIGHNASHSEARCH run (Alg. 3) and their checks.
+
+Every default is written once, here or in the learner it belongs to (``QLearningConfig`` for
+the edge-learning settings); ``high_nash_search``'s keyword defaults and the CLI flags read them.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from ..learning.qlearning import QLearningConfig
+from ..spec.ast import Spec
+from ..types import AgentID
+from ..validation import check_game_and_specs, in_range, positive_int
+
+__all__ = ["SearchConfig", "validate_search_arguments"]
+
+
+def _opt(default: Any, help: str) -> Any:
+    return field(default=default, metadata={"help": help})
+
+
+_Q = QLearningConfig
+
+
+@dataclass(frozen=True)
+class SearchConfig:
+    """Every setting of one HIGHNASHSEARCH run (defaults: the published ones, §6.7); the CLI flags are
+    generated from these fields."""
+
+    epsilon: float = _opt(0.05, "Nash factor ε > 0")
+    delta: float = _opt(0.01, "precision δ of the deviation estimates, 0 < δ < ε")
+    p: float = _opt(0.05, "failure probability p of the PAC guarantee, 0 < p ≤ 1")
+    edge_steps: int = _opt(_Q.edge_steps, "Q-learning steps per product edge (game default if it has one)")
+    rollouts: int = _opt(_Q.rollouts, "rollouts per edge-success estimate and per candidate welfare estimate")
+    samples_per_pair: int | str = _opt(2000, 'K of BFS-ESTIMATE per (state, joint action), or "pac" (Alg. 5, line 2)')
+    exploration: float = _opt(_Q.exploration, "ε-greedy exploration of edge Q-learning")
+    learning_rate: float = _opt(_Q.learning_rate, "Q-learning rate")
+    discount: float = _opt(_Q.discount, "Q-learning discount")
+    episode_cap: int = _opt(_Q.episode_cap, "steps after which an edge episode is cut off")
+    max_states: int = _opt(100_000, "BFS-ESTIMATE stops with StateBudgetExceeded beyond this many states")
+    max_pac_samples: float = _opt(1e9, 'samples_per_pair="pac" refuses to spend more simulator steps than this')
+    max_candidates: int | None = _opt(None, "verify at most this many candidates (default: all)")
+
+    @property
+    def qlearning(self) -> QLearningConfig:
+        """The settings of LearnEdgePolicy (Alg. 4, line 9) within this run."""
+        return QLearningConfig(
+            edge_steps=self.edge_steps, exploration=self.exploration, learning_rate=self.learning_rate,
+            discount=self.discount, episode_cap=self.episode_cap, rollouts=self.rollouts,
+        )
+
+
+def validate_search_arguments(game: Any, specs: Mapping[AgentID, Spec], config: SearchConfig) -> None:
+    """Raise ``ValueError`` naming the bad argument (ε > 0, 0 < δ < ε, 0 < p ≤ 1, specs per agent)."""
+    if not (isinstance(config.epsilon, (int, float)) and math.isfinite(config.epsilon) and config.epsilon > 0):
+        raise ValueError(f"epsilon must be a number > 0, got {config.epsilon!r}")
+    if not (isinstance(config.delta, (int, float)) and 0 < config.delta < config.epsilon):
+        raise ValueError(f"delta must satisfy 0 < delta < epsilon = {config.epsilon}, got {config.delta!r}")
+    if not (isinstance(config.p, (int, float)) and 0 < config.p <= 1):
+        raise ValueError(f"p must satisfy 0 < p <= 1, got {config.p!r}")
+    for name in ("edge_steps", "rollouts", "episode_cap", "max_states"):
+        positive_int(name, getattr(config, name))
+    k = config.samples_per_pair
+    if not (k == "pac" or (isinstance(k, int) and not isinstance(k, bool) and k >= 1)):
+        raise ValueError(f'samples_per_pair must be a positive integer or "pac", got {k!r}')
+    for name in ("exploration", "learning_rate", "discount"):
+        in_range(name, getattr(config, name), 0.0, 1.0)
+    check_game_and_specs(game, specs, "HIGHNASHSEARCH")

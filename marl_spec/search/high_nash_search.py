@@ -1,0 +1,211 @@
+"""HIGHNASHSEARCH (Alg. 3): candidates, one BFS-ESTIMATE, VERIFYNASH, PUNSTRAT.
+
+    candidates ← PRIORITIZEDENUMERATION(M, φ₁ … φₙ)         # path policies, best welfare first
+    M̃ ← BFS-ESTIMATE(M, δ, p)                               # once, reused for every candidate
+    V^⊤_j ← min-max value iteration on M̃ × ℛ_j, for every j  # independent of the candidate
+    candidates ← candidates ∪ sources that need M̃, merged by welfare estimate
+    for π in candidates:                                     # VERIFYNASH (Alg. 6)
+        dev_j, Ĵ_j ← values of the punishment game ℳ̃_j^π     # exact on M̃
+        if dev_j ≤ Ĵ_j + ε − δ for all j: return π ⋈ τ       # τ = PUNSTRAT(coalition strategies)
+    return "no ε-Nash equilibrium found" (with the best candidate and its deviations)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from ..graph.abstract import abstract_graph
+from ..markov.empirical import EmpiricalGame
+from ..markov.estimate import bfs_estimate, certified_delta, pac_samples_per_pair
+from ..markov.sampler import Sampler
+from ..nash.matrix_game import ZeroSumSolver
+from ..nash.minmax import solve_deviated_game
+from ..nash.reward_machine import reward_machine
+from ..rng import as_generator
+from ..spec.ast import Spec
+from ..types import AgentID, ProgressCallback
+from .candidates import CandidateContext, CandidateSource, merge_candidates
+from .config import SearchConfig, validate_search_arguments
+from .prioritized_enumeration import PathCandidates
+from .result import SearchResult
+from .verify import CandidateVerdict, punishment_strategy, verify_nash
+
+__all__ = ["high_nash_search", "estimate_model"]
+
+logger = logging.getLogger(__name__)
+
+
+def high_nash_search(
+    game: Any,
+    specs: Mapping[AgentID, Spec],
+    *,
+    epsilon: float = SearchConfig.epsilon,
+    delta: float = SearchConfig.delta,
+    p: float = SearchConfig.p,
+    seed: int | None = 0,
+    edge_steps: int | None = None,
+    rollouts: int = SearchConfig.rollouts,
+    samples_per_pair: int | str = SearchConfig.samples_per_pair,
+    on_progress: ProgressCallback | None = None,
+    sources: Sequence[CandidateSource] | None = None,
+    **options: Any,
+) -> SearchResult:
+    """Find a high-welfare ε-Nash equilibrium with punishment strategies (Alg. 3).
+
+    Args:
+        game: a game following the protocol (``marl_spec.markov.protocols``), with ``restore``.
+        specs: one SPECTRL spec per agent (exactly the game's ``possible_agents``).
+        epsilon: Nash factor ε > 0.
+        delta: precision δ, 0 < δ < ε; a candidate is accepted when dev_j ≤ Ĵ_j + ε − δ.
+        p: failure probability, 0 < p ≤ 1 (used by ``samples_per_pair="pac"`` and the certificate).
+        seed: the one seed every random choice flows from.
+        edge_steps: Q-learning steps per product edge (default: the game's ``default_edge_steps``
+            if it has one, else ``SearchConfig.edge_steps``).
+        rollouts: rollouts per edge-success and per welfare estimate.
+        samples_per_pair: K of BFS-ESTIMATE, or ``"pac"`` (Alg. 5, line 2: astronomically large for
+            any real game — e.g. > 10¹² for Intersection φ1 — and refused beyond ``max_pac_samples``).
+        on_progress: called with (phase, done, total).
+        sources: the candidate sources (``search.candidates.CandidateSource``), in tie-break
+            order; default: PRIORITIZEDENUMERATION alone (``PathCandidates()``).
+        **options: further ``SearchConfig`` fields (``episode_cap``, ``exploration``, ``max_states``, …).
+
+    Notes:
+        Joint action 0 (every agent's action 0) is the default action of the learned edge
+        policies: it is played in states Q-learning never visited, and ties in the Q-table go
+        to it. The game is left in an arbitrary state afterwards; reset it before using it.
+
+    Returns:
+        A ``SearchResult``; ``found`` is False (with the best candidate's numbers) if no candidate passes.
+
+    Raises:
+        ValueError: invalid ε, δ, p, settings, or specs that do not match the game's agents.
+        GameCapabilityError: the game lacks ``snapshot``/``restore`` or a needed attribute.
+        StateBudgetExceeded: BFS-ESTIMATE found more than ``max_states`` states.
+    """
+    if edge_steps is None:
+        edge_steps = int(getattr(game, "default_edge_steps", SearchConfig.edge_steps))
+    unknown = set(options) - set(SearchConfig.__dataclass_fields__)
+    if unknown:
+        raise TypeError(f"unknown option(s) {sorted(unknown)}; valid: {sorted(SearchConfig.__dataclass_fields__)}")
+    config = SearchConfig(
+        epsilon=epsilon, delta=delta, p=p, edge_steps=edge_steps, rollouts=rollouts,
+        samples_per_pair=samples_per_pair, **options,
+    )
+    validate_search_arguments(game, specs, config)
+    sources = list(sources) if sources is not None else [PathCandidates()]
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    rng = as_generator(seed)
+    sampler = Sampler(game, rng=rng, who="HIGHNASHSEARCH")
+    agents = tuple(sampler.agents)
+    specs = {a: specs[a] for a in agents}
+    machines = tuple(reward_machine(specs[a]) for a in agents)
+    context = CandidateContext(
+        sampler=sampler, rng=rng, agents=agents, specs=specs, graphs={a: abstract_graph(s) for a, s in specs.items()},
+        machines=machines, horizon=int(game.horizon), config=config, on_progress=on_progress,
+    )
+    found = {i: src.candidates(context) for i, src in enumerate(sources) if not src.needs_model}  # Alg. 4
+    max_memory = max((c.memory_bound for cands in found.values() for c in cands), default=1)
+    q_max = max(rm.size for rm in machines)
+    model, k = estimate_model(sampler, config, context.horizon, memory_states=max_memory, rm_states=q_max)  # Alg. 5
+    if on_progress is not None:
+        on_progress("estimation", 1, 1)
+    solver = ZeroSumSolver()
+    tops = tuple(solve_deviated_game(model, machines[j], j, solver=solver) for j in range(len(agents)))
+    labels = tuple(rm.labels_of(model.states) for rm in machines)
+    context = dataclasses.replace(context, model=model, labels=labels, tops=tops, solver=solver)
+    found |= {i: src.candidates(context) for i, src in enumerate(sources) if src.needs_model}
+    candidates = merge_candidates([found[i] for i in range(len(sources))])
+    verdicts = verify_nash(  # Alg. 6
+        candidates, model, machines, labels, tops, epsilon=config.epsilon, delta=config.delta,
+        max_candidates=config.max_candidates, on_progress=on_progress,
+    )
+    accepted = verdicts[-1] if verdicts and verdicts[-1].accepted else None
+    best = accepted if accepted is not None else (verdicts[0] if verdicts else None)
+    policy = punishment_strategy(accepted, model, machines, tops) if accepted is not None else None
+    cert = certified_delta(
+        samples_per_pair=k, p=config.p, num_states=model.num_states, rm_states=q_max, horizon=context.horizon,
+        memory_states=max(verdicts[-1].memory_states if verdicts else 1, 1), joint_actions=model.num_joint_actions,
+    )
+    verdict = "no equilibrium found" if accepted is None else ("PAC-certified" if cert <= config.delta else "verified on the estimated model")
+    return SearchResult(
+        found=accepted is not None,
+        policy=policy,
+        welfare=best.welfare if best is not None else 0.0,
+        scores={str(a): float(v) for a, v in zip(agents, best.scores)} if best is not None else {},
+        scores_mc={str(a): float(v) for a, v in best.candidate.scores.items()} if best is not None else {},
+        deviations={str(a): float(v) for a, v in zip(agents, best.deviations)} if best is not None else {},
+        candidates=[v.record(agents, rank) for rank, v in enumerate(verdicts)],
+        samples=sampler.counts("enumeration", "estimation", "evaluation"),
+        wall_time=time.perf_counter() - wall0,
+        cpu_time=time.process_time() - cpu0,
+        verdict=verdict,
+        certified_delta=cert,
+        requested_delta=config.delta,
+        samples_per_pair=k,
+        punishments_pure=policy.all_pure if policy is not None else None,
+        config=dataclasses.asdict(config),
+        seed=seed if isinstance(seed, int) else None,
+        stats={
+            "model_states": model.num_states,
+            "joint_actions": model.num_joint_actions,
+            "candidates_enumerated": len(candidates),
+            "stage_games": sum(t.stage_games for t in tops),
+            "non_saddle_stage_games": sum(t.non_saddle for t in tops),
+            "distinct_games_solved": solver.solved,
+            "solver_methods": dict(solver.by_method),
+            "reward_machine_states": {str(a): rm.size for a, rm in zip(agents, machines)},
+            "warnings": _warnings(verdicts),
+        },
+        specs={str(a): str(s) for a, s in specs.items()},
+        game=str(getattr(game, "metadata", {}).get("name", type(game).__name__)),
+    )
+
+
+def estimate_model(
+    sampler: Sampler, config: SearchConfig, horizon: int, *, memory_states: int, rm_states: int
+) -> tuple[EmpiricalGame, int]:
+    """BFS-ESTIMATE (Alg. 5) once per search, with K = ``config.samples_per_pair`` or, for ``"pac"``,
+    the K of line 2 for |M| = ``memory_states`` and |Q| = ``rm_states``; returns (M̃, K).
+
+    Raises:
+        ValueError: ``"pac"`` would take more than ``config.max_pac_samples`` simulator steps.
+    """
+    with sampler.phase("estimation"):
+        k = config.samples_per_pair
+        if k == "pac":
+            probe = bfs_estimate(sampler, samples_per_pair=64, horizon=horizon, max_states=config.max_states)
+            k = pac_samples_per_pair(
+                delta=config.delta, p=config.p, num_states=probe.num_states, memory_states=memory_states,
+                rm_states=rm_states, horizon=horizon, joint_actions=probe.num_joint_actions,
+            )
+            total = float(k) * probe.num_states * probe.num_joint_actions
+            if total > config.max_pac_samples:
+                raise ValueError(
+                    f'samples_per_pair="pac" needs K = {k:.3g} samples per (state, joint action), '
+                    f"{total:.3g} simulator steps for |S̃|={probe.num_states}, |A|={probe.num_joint_actions}; "
+                    f"that exceeds max_pac_samples={config.max_pac_samples:.3g}. Use an integer K (the result "
+                    "reports the δ it certifies) or raise max_pac_samples"
+                )
+        model = bfs_estimate(sampler, samples_per_pair=int(k), horizon=horizon, max_states=config.max_states)
+    return model, int(k)
+
+
+def _warnings(verdicts: Sequence[CandidateVerdict]) -> list[str]:
+    """A warning when only the empty coalition B = ∅ passed and no learned edge ever succeeded."""
+    if not verdicts or not verdicts[-1].accepted or verdicts[-1].candidate.record.get("active", True):
+        return []
+    tried = [v.candidate.record for v in verdicts if v.candidate.record.get("active")]
+    if any(any(s > 0 for s in rec.get("edge_success", []) or [0]) for rec in tried):
+        return []
+    message = (
+        "only the empty coalition (B = ∅, welfare 0) passed and no learned edge ever succeeded: the edge "
+        "policies learned nothing — raise edge_steps, check the specs' predicates, or make action 0 a sensible default"
+    )
+    logger.warning(message)
+    return [message]

@@ -1,0 +1,93 @@
+"""What HIGHNASHSEARCH (Alg. 3) returns."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from ..nash.nash_policy import NashPolicy
+from ..version import __version__
+
+__all__ = ["SearchResult"]
+
+
+@dataclass
+class SearchResult:
+    """What ``high_nash_search`` returns.
+
+    Attributes:
+        found: whether a candidate passed VERIFYNASH.
+        policy: π ⋈ τ (a ``NashPolicy``) when found, else None.
+        welfare: mean of ``scores`` (the accepted or, if none, the best candidate).
+        scores: Ĵ_i(π) per agent, exact on the estimated model.
+        scores_mc: the Monte-Carlo estimates of J_i(π) from the enumeration.
+        deviations: dev_j per agent (min-max value of the punishment game).
+        candidates: every verified candidate, in rank order, with its verdict.
+        samples: simulator steps per phase (enumeration, estimation, evaluation) and total.
+        verdict: "PAC-certified", "verified on the estimated model" or "no equilibrium found".
+        certified_delta: the δ that the K used certifies at p (Lemma 6.9 / Thm. 6.10 inverted).
+        requested_delta: the δ asked for (the acceptance margin is ε − δ).
+        samples_per_pair: the K used by BFS-ESTIMATE.
+        punishments_pure: whether every punishment strategy is pure (None when not found).
+        wall_time, cpu_time: seconds.
+        config: the ``SearchConfig`` as a dict; seed: the seed (None for a Generator).
+        stats: sizes and solver counters (model states, candidates enumerated, stage games, …).
+        game: the game's name, when the caller sets it (``marl-search run`` writes it into the
+            JSON; ``high_nash_search`` leaves it empty).
+        specs: agent → its spec as text.
+    """
+
+    found: bool
+    policy: NashPolicy | None
+    welfare: float
+    scores: dict[str, float]
+    scores_mc: dict[str, float]
+    deviations: dict[str, float]
+    candidates: list[dict[str, Any]]
+    samples: dict[str, int]
+    wall_time: float
+    cpu_time: float
+    verdict: str
+    certified_delta: float
+    requested_delta: float
+    samples_per_pair: int
+    punishments_pure: bool | None
+    config: dict[str, Any]
+    seed: int | None
+    stats: dict[str, Any] = field(default_factory=dict)
+    game: str = ""
+    specs: dict[str, str] = field(default_factory=dict)
+
+    def to_json(self, *, include_policy: bool = True) -> dict[str, Any]:
+        """Plain JSON (the policy included unless ``include_policy=False``).
+
+        Adds ``"algorithm": "high-nash"`` and ``"version"``; ``marl_spec.policy_from_json`` reads
+        the ``"policy"`` entry back.
+        """
+        data = {f: getattr(self, f) for f in self.__dataclass_fields__ if f != "policy"}
+        data["algorithm"] = "high-nash"
+        data["version"] = __version__
+        data["policy"] = self.policy.to_json() if (include_policy and self.policy is not None) else None
+        return data
+
+    def summary(self) -> str:
+        """A few lines for a terminal: verdict, welfare, J/dev/gain per agent, samples, candidates and time."""
+        lines = [
+            f"verdict: {self.verdict} (ε={self.config['epsilon']}, δ={self.requested_delta}; "
+            f"K={self.samples_per_pair} certifies δ={self.certified_delta:.3g} at p={self.config['p']})",
+            f"welfare: {self.welfare:.3f}",
+        ]
+        for agent in self.scores:
+            lines.append(
+                f"  {agent}: J={self.scores[agent]:.3f} (MC {self.scores_mc.get(agent, float('nan')):.3f})  "
+                f"dev={self.deviations[agent]:.3f}  gain={self.deviations[agent] - self.scores[agent]:+.3f}"
+            )
+        s = self.samples
+        lines.append(
+            f"samples: {s['total'] / 1e6:.3f}M (enumeration {s['enumeration'] / 1e6:.3f}M, "
+            f"estimation {s['estimation'] / 1e6:.3f}M, evaluation {s['evaluation'] / 1e6:.3f}M)"
+        )
+        lines.append(f"candidates verified: {len(self.candidates)}; time: {self.wall_time:.1f}s wall, {self.cpu_time:.1f}s CPU")
+        if self.punishments_pure is not None:
+            lines.append(f"punishments: {'all pure' if self.punishments_pure else 'some mixed (correlated among punishers)'}")
+        return "\n".join(lines)

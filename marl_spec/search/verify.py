@@ -1,0 +1,148 @@
+"""VERIFYNASH (Alg. 6) and PUNSTRAT: accept a candidate π on M̃, then give it its punishments.
+
+For a candidate π and every agent j, the punishment game ℳ̃_j^π (Thm. 6.8) is solved exactly
+on the estimated model: Ĵ_j(π) is j's score when everybody follows π, dev_j the min-max
+value when j may deviate and the others then punish it. π is accepted when
+
+    dev_j ≤ Ĵ_j(π) + ε − δ    for every agent j,
+
+and the accepted π becomes π ⋈ τ, τ[j] being the coalition's min-max strategy on every state
+(t, s, q_j) reachable after a deviation of j (§6.5.1, Fig. 6.5).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..markov.empirical import EmpiricalGame
+from ..nash.minmax import PunisherValues
+from ..nash.nash_policy import NashPolicy
+from ..nash.punishment import SupportGraph, deviation_values, punishment_tables, support_graph
+from ..nash.reward_machine import RewardMachine
+from ..types import AgentID
+from .candidates import Candidate
+
+__all__ = ["CandidateVerdict", "verify_candidate", "verify_nash", "punishment_strategy"]
+
+_TOLERANCE = 1e-12
+"""Slack on the acceptance test, so rounding never rejects a candidate that passes exactly."""
+
+
+@dataclass(frozen=True)
+class CandidateVerdict:
+    """VERIFYNASH's answer for one candidate (Alg. 6).
+
+    Attributes:
+        candidate: the candidate π.
+        accepted: dev_j ≤ Ĵ_j + ε − δ for every agent j.
+        scores: Ĵ_j(π) per agent (agent order), exact on M̃.
+        deviations: dev_j per agent, the min-max value of ℳ̃_j^π.
+        support: π's run in M̃ (what PUNSTRAT starts from).
+    """
+
+    candidate: Candidate
+    accepted: bool
+    scores: tuple[float, ...]
+    deviations: tuple[float, ...]
+    support: SupportGraph
+
+    @property
+    def welfare(self) -> float:
+        """(1/n) Σ_j Ĵ_j(π)."""
+        return float(np.mean(self.scores))
+
+    @property
+    def memory_states(self) -> int:
+        """|M|: the distinct memories of π reached in M̃ (the PAC bound of Alg. 5)."""
+        return self.support.memories()
+
+    def record(self, agents: Sequence[AgentID], rank: int) -> dict[str, Any]:
+        """Plain JSON of the verdict: its place ``rank`` in the verification order, the source's
+        fields, then Ĵ_j, dev_j, |M| and the decision."""
+        return {
+            "rank": rank,
+            "source": self.candidate.source,
+            **self.candidate.record,
+            "welfare": self.welfare,
+            "scores": dict(zip(agents, self.scores)),
+            "deviations": dict(zip(agents, self.deviations)),
+            "memory_states": self.memory_states,
+            "accepted": self.accepted,
+        }
+
+
+def verify_candidate(
+    candidate: Candidate,
+    model: EmpiricalGame,
+    machines: Sequence[RewardMachine],
+    labels: Sequence[np.ndarray],
+    tops: Sequence[PunisherValues],
+    *,
+    epsilon: float,
+    delta: float,
+) -> CandidateVerdict:
+    """Lines 2-6 of Alg. 6 for one candidate: Ĵ_j and dev_j for every j, and the decision.
+
+    Args:
+        candidate: π (its policy must be a ``DeterministicPolicy``).
+        model: M̃ from BFS-ESTIMATE.
+        machines: ℛ_j per agent, in the model's agent order.
+        labels: per agent, ℛ_j's label of every state of M̃.
+        tops: per agent, V^⊤ on M̃ × ℛ_j (``nash.minmax.solve_deviated_game``), shared by every candidate.
+        epsilon, delta: ε and δ; the acceptance margin is ε − δ.
+    """
+    graph = support_graph(model, candidate.policy, machines, labels)
+    devs, scores = deviation_values(graph, model, tops)
+    margin = epsilon - delta
+    ok = all(d <= s + margin + _TOLERANCE for d, s in zip(devs, scores))
+    return CandidateVerdict(candidate, ok, tuple(scores), tuple(devs), graph)
+
+
+def verify_nash(
+    candidates: Sequence[Candidate],
+    model: EmpiricalGame,
+    machines: Sequence[RewardMachine],
+    labels: Sequence[np.ndarray],
+    tops: Sequence[PunisherValues],
+    *,
+    epsilon: float,
+    delta: float,
+    max_candidates: int | None = None,
+    on_progress: Callable[[str, int, int], None] | None = None,
+) -> list[CandidateVerdict]:
+    """The verification loop of Alg. 3: verify candidates in order until one is accepted.
+
+    Returns:
+        The verdicts in order; the last one is the accepted candidate's, if any was accepted.
+        At most ``max_candidates`` candidates are verified (None: all).
+    """
+    verdicts: list[CandidateVerdict] = []
+    for cand in candidates:
+        if max_candidates is not None and len(verdicts) >= max_candidates:
+            break
+        verdict = verify_candidate(cand, model, machines, labels, tops, epsilon=epsilon, delta=delta)
+        verdicts.append(verdict)
+        if on_progress is not None:
+            on_progress("verification", len(verdicts), len(candidates))
+        if verdict.accepted:
+            break
+    return verdicts
+
+
+def punishment_strategy(
+    verdict: CandidateVerdict, model: EmpiricalGame, machines: Sequence[RewardMachine], tops: Sequence[PunisherValues]
+) -> NashPolicy:
+    """PUNSTRAT: π ⋈ τ for an accepted verdict, τ[j] keyed by (t, snapshot, q_j).
+
+    Raises:
+        ValueError: the verdict was not accepted.
+    """
+    if not verdict.accepted:
+        raise ValueError("PUNSTRAT needs an accepted candidate; this verdict rejected it")
+    tables = punishment_tables(verdict.support, model, tops)
+    punishments = [{(t, model.states[s], q): dist for (t, s, q), dist in table.items()} for table in tables]
+    return NashPolicy(verdict.candidate.policy, machines, punishments)

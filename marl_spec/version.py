@@ -1,0 +1,3 @@
+"""The package version (the one number written into every result file)."""
+
+__version__ = "0.1.0"
