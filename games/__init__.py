@@ -20,7 +20,7 @@ from types import ModuleType
 from typing import Any
 
 from marl_spec import parse_spec
-from marl_spec.spec.ast import Spec
+from marl_spec.spectrl.ast import Spec
 
 from . import gridworld, intersection, single_lane
 from ._base import TabularParallelEnv, UnknownScenarioError

@@ -25,7 +25,7 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from marl_spec.errors import PredicateArgumentError
-from marl_spec.spec.predicates import ListArg
+from marl_spec.spectrl.predicates import ListArg
 
 __all__ = [
     "TabularParallelEnv",

@@ -17,8 +17,8 @@ from .errors import (
     UnknownPredicateError,
 )
 from .graph import AbstractGraph, ProductGraph, abstract_graph, product_graph
-from .nash import RewardMachine, reward_machine
-from .spec import (
+from .spectrl.reward_machine import RewardMachine, reward_machine
+from .spectrl import (
     TRUE,
     Atom,
     Predicate,

@@ -1,9 +1,8 @@
 """The ``marl-search`` command line.
 
-Games are found through the entry-point group ``marl_spec.scenarios``: each entry point
-loads a catalogue object with ``scenarios() -> [(name, k)]`` and
-``scenario(name, k) -> Scenario`` (``games:catalog`` is the built-in one), so a user's
-own package can add games the same way.
+Games are found through the entry-point group ``marl_spec.scenarios`` (``marl_spec.scenarios``
+reads it; ``games:catalog`` is the built-in catalogue), so a user's own package can add games
+the same way.
 
 Subcommands:
     marl-search list [--graphs] [--game NAME]   list scenarios (and their graph sizes)
@@ -23,40 +22,21 @@ import os
 import sys
 from pathlib import Path
 from collections.abc import Mapping, Sequence
-from importlib.metadata import entry_points
 from typing import Any
 
 from .graph.abstract import abstract_graph
 from .graph.product import product_graph
 from .markov.protocols import has_transition_model
-from .nash.reward_machine import reward_machine
-from .spec.ast import Spec
+from .scenarios import find_scenario, load_catalogs
+from .spectrl.ast import Spec
+from .spectrl.reward_machine import reward_machine
 from .types import AgentID
 
-__all__ = ["main", "load_catalogs", "graph_summary"]
-
-
-def load_catalogs() -> list[Any]:
-    """Every scenario catalogue registered under the ``marl_spec.scenarios`` entry-point group."""
-    catalogs = []
-    for ep in entry_points(group="marl_spec.scenarios"):
-        catalogs.append(ep.load())
-    return catalogs
-
-
-def find_scenario(name: str, k: int) -> Any:
-    """Scenario ``(name, k)`` from the first catalogue that has game ``name``."""
-    known: list[str] = []
-    for catalog in load_catalogs():
-        names = {n for n, _ in catalog.scenarios()}
-        if name in names:
-            return catalog.scenario(name, k)
-        known.extend(sorted(names))
-    raise SystemExit(f"marl-search: unknown game {name!r}; available: {', '.join(sorted(set(known))) or '(none)'}")
+__all__ = ["main", "graph_summary"]
 
 
 def graph_summary(specs: Mapping[AgentID, Spec]) -> dict[str, Any]:
-    """Sizes the foundation issue asks for: |U_i|, Σ_B |Ū_B| and |Ē_B|, |Q_i| per agent."""
+    """Graph sizes of a scenario: |U_i|, Σ_B |Ū_B| and |Ē_B| (Def. 6.2), Σ_B paths, |Q_i| per agent."""
     graphs = {a: abstract_graph(s) for a, s in specs.items()}
     agents = list(specs)
     vertices = edges = paths = 0
@@ -160,7 +140,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from .jsonio import write_json_atomic
     from .search import SearchConfig, high_nash_search
 
-    sc = find_scenario(args.game, args.spec) if args.variant is None else _find_variant(args)
+    sc = find_scenario(args.game, args.spec, args.variant)
     options = {f.name: getattr(args, f.name) for f in dataclasses.fields(SearchConfig) if getattr(args, f.name) is not None}
     interactive = sys.stderr.isatty() and not args.quiet
     progress = _Progress(interactive)
@@ -190,14 +170,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _find_variant(args: argparse.Namespace) -> Any:
-    for catalog in load_catalogs():
-        names = {n for n, _ in catalog.scenarios()}
-        if args.game in names:
-            return catalog.scenario(args.game, args.spec, variant=args.variant)
-    return find_scenario(args.game, args.spec)
-
-
 def _cmd_render(args: argparse.Namespace) -> int:
     from .viz.render import render_rollout
 
@@ -219,7 +191,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
 def _cmd_graph(args: argparse.Namespace) -> int:
     from .viz.graphs import draw_graph, graph_for
 
-    sc = find_scenario(args.game, args.spec) if args.variant is None else _find_variant(args)
+    sc = find_scenario(args.game, args.spec, args.variant)
     agents = list(sc.specs)
     active = None
     if args.active is not None:

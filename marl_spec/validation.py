@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from .errors import GameCapabilityError
-from .spec.ast import Spec
+from .spectrl.ast import Spec
 from .types import AgentID
 
 __all__ = ["check_game_and_specs", "in_range", "positive_int"]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from marl_spec.spec.predicates import PredicateFactory
+from marl_spec.spectrl.predicates import PredicateFactory
 
 NUM_STATES = 5
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 from hypothesis import strategies as st
 
-from marl_spec.spec.ast import Achieve, Choice, Ensuring, Sequencing, Spec
-from marl_spec.spec.predicates import Atom, Conj, Disj, Predicate
+from marl_spec.spectrl.ast import Achieve, Choice, Ensuring, Sequencing, Spec
+from marl_spec.spectrl.predicates import Atom, Conj, Disj, Predicate
 
 NUM_STATES = 4
 NUM_ATOMS = 4

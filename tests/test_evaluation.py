@@ -12,7 +12,7 @@ import pytest
 import games
 from marl_spec import achieve
 from marl_spec.evaluation import evaluate, exact_scores, learned_scores
-from marl_spec.spec.predicates import Atom
+from marl_spec.spectrl.predicates import Atom
 
 
 class TwoBits:
@@ -113,7 +113,7 @@ def test_evaluate_picks_exact_when_there_is_a_model_and_learned_on_request() -> 
 
 def test_learned_epsilon_min_converges_to_exact_on_single_lane() -> None:
     from marl_spec.baselines.common import TimedPolicy
-    from marl_spec.nash.reward_machine import reward_machine
+    from marl_spec.spectrl.reward_machine import reward_machine
 
     sc = games.scenario("single-lane", 4)
     agents = list(sc.game.possible_agents)

@@ -30,7 +30,7 @@ import numpy as np
 import numpy.typing as npt
 
 from marl_spec.errors import PredicateArgumentError
-from marl_spec.spec.predicates import ListArg, PredicateFactory, predicate
+from marl_spec.spectrl.predicates import ListArg, PredicateFactory, predicate
 
 from .._base import TabularParallelEnv, check_probability, resolve_agent
 

@@ -36,7 +36,7 @@ import numpy as np
 import numpy.typing as npt
 
 from marl_spec.errors import PredicateArgumentError
-from marl_spec.spec.predicates import PredicateFactory, predicate
+from marl_spec.spectrl.predicates import PredicateFactory, predicate
 
 from .._base import TabularParallelEnv, check_probability, resolve_agent, resolve_agent_list
 

@@ -21,9 +21,9 @@ import numpy as np
 
 from ..version import __version__
 from ..jsonio import from_jsonable, to_jsonable
-from ..nash.reward_machine import RewardMachine, reward_machine
+from ..spectrl.reward_machine import JointLabeller, RewardMachine, reward_machine
 from ..policy import INITIAL_MEMORY, register_policy, sample_from
-from ..spec.parser import parse_spec
+from ..spectrl.parser import parse_spec
 from ..types import AgentID, EnvState, JointActionTuple
 
 __all__ = ["TimedPolicy", "BaselineResult"]
@@ -62,7 +62,7 @@ class TimedPolicy:
         self.default = tuple(int(a) for a in default)
         self.timed = bool(timed)
         self._initial = tuple(rm.initial for rm in self.machines)
-        self._labels: list[dict[EnvState, int]] = [{} for _ in self.machines]
+        self._labeller = JointLabeller(self.machines)
 
     def initial_memory(self) -> Hashable:
         return INITIAL_MEMORY
@@ -70,15 +70,6 @@ class TimedPolicy:
     def rm_states(self, memory: Hashable) -> tuple[int, ...]:
         """(q₁ … q_n) before reading the current state."""
         return self._initial if memory == INITIAL_MEMORY else memory  # type: ignore[return-value]
-
-    def _advance(self, qs: tuple[int, ...], state: EnvState) -> tuple[int, ...]:
-        out = []
-        for rm, q, cache in zip(self.machines, qs, self._labels):
-            lab = cache.get(state)
-            if lab is None:
-                lab = cache[state] = rm.label(state)
-            out.append(int(rm.table[q, lab]))
-        return tuple(out)
 
     def action_distribution(self, memory: Hashable, state: EnvState, t: int) -> Mapping[JointActionTuple, float]:
         key = (t if self.timed else None, state, self.rm_states(memory))
@@ -88,7 +79,7 @@ class TimedPolicy:
     def next_memory(
         self, memory: Hashable, state: EnvState, joint_action: Any, next_state: EnvState, t: int
     ) -> Hashable:
-        return self._advance(self.rm_states(memory), state)
+        return self._labeller.advance(self.rm_states(memory), state)
 
     def sample(self, memory: Hashable, state: EnvState, t: int, rng: np.random.Generator) -> dict[AgentID, int]:
         return dict(zip(self.agents, sample_from(self.action_distribution(memory, state, t), rng)))

@@ -5,7 +5,7 @@ reward of its own machine ℛ_i, the others being part of its environment; the r
 policy is every agent's greedy action (line 25). MAQRM makes no equilibrium claim: the
 harness measures its ε_min like everyone else's.
 
-Reading convention (the project's one, see ``marl_spec.nash.reward_machine``): at step t the
+Reading convention (the project's one, see ``marl_spec.spectrl.reward_machine``): at step t the
 reward r_i = δ_r^i(q_i, s_t) is earned while reading s_t and q_i' = δ_u^i(q_i, s_t); an
 episode reads s₀ … s_H, so the terminal update (line 14) also adds the reward of reading s_H.
 The returns of an episode therefore sum to 1(ζ ⊨ φ_i) exactly (Thm. 6.7).
@@ -33,9 +33,9 @@ import numpy.typing as npt
 
 from ..learning.vectorized import collision_update as _update
 from ..markov.sampler import Sampler
-from ..nash.reward_machine import RewardMachine, reward_machine
+from ..spectrl.reward_machine import RewardMachine, reward_machine
 from ..rng import as_generator
-from ..spec.ast import Spec
+from ..spectrl.ast import Spec
 from ..types import AgentID, ProgressCallback
 from ..validation import check_game_and_specs, in_range, positive_int
 from .common import BaselineResult, TimedPolicy

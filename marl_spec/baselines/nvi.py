@@ -8,7 +8,7 @@
         σ_t(s, q)    = BEST-NASH-GENERAL-SUM(G_{s,q}^t)                             # Alg. 7, line 9
         V_i^t(s, q)  = E_{a ~ σ_t(s, q)} G_{s,q}^t(a)_i
 
-Conventions (those of ``marl_spec.nash.reward_machine`` and ``baselines.common``): q is the tuple
+Conventions (those of ``marl_spec.spectrl.reward_machine`` and ``baselines.common``): q is the tuple
 of the agents' reward-machine states *before* reading s_t, r_i(q_i, s) = δ_r^i(s, q_i) is the
 reward earned while reading s, and the rewards over s₀ … s_H sum to 1 iff the trajectory
 satisfies φ_i. So V_i^0(s₀, q₀) is agent i's satisfaction probability on the estimated model
@@ -37,9 +37,9 @@ import scipy.sparse as sp
 from ..markov.empirical import EmpiricalGame
 from ..markov.estimate import bfs_estimate
 from ..markov.sampler import Sampler
-from ..nash.reward_machine import RewardMachine, reward_machine
+from ..spectrl.reward_machine import RewardMachine, reward_machine
 from ..rng import as_generator
-from ..spec.ast import Spec
+from ..spectrl.ast import Spec
 from ..types import AgentID, JointActionTuple, ProgressCallback
 from ..validation import check_game_and_specs, positive_int
 from .common import BaselineResult, TimedPolicy
@@ -82,7 +82,7 @@ class _Product:
 
     def __init__(self, model: EmpiricalGame, machines: list[RewardMachine]) -> None:
         n, num_actions = len(machines), model.num_joint_actions
-        labels = np.array([[rm.label(s) for s in model.states] for rm in machines], dtype=np.int64)  # (n, |S|)
+        labels = np.stack([rm.labels_of(model.states) for rm in machines])  # (n, |S|)
         matrix = model.matrix
         indptr, indices, data = matrix.indptr, matrix.indices, matrix.data
         # successors of each env state under any joint action

@@ -11,6 +11,7 @@ import sys
 from collections import defaultdict
 from typing import Any
 
+from ..scenarios import all_scenarios
 from .settings import ALGORITHMS
 
 __all__ = ["add_bench_parser"]
@@ -81,21 +82,20 @@ def _status_line(task: Any, rec: dict[str, Any], done: int, total: int) -> str:
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
-    import games as builtin
-
     from .harness import grid, pending_tasks, run_grid
     from .tables import summarize, write_tables
 
     command = "marl-search " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else "marl-search bench"
-    known = sorted({name for name, _ in builtin.scenarios()})
+    pairs = all_scenarios()
+    known = sorted({name for name, _ in pairs})
     names = _split(args.games) or known
     for name in names:
         if name not in known:
-            raise ValueError(f"unknown game {name!r}; built-in games: {', '.join(known)}")
+            raise ValueError(f"unknown game {name!r}; registered games: {', '.join(known)}")
     wanted = [int(k) for k in _split(args.specs)] if args.specs else None
     cells = []
     for name in names:
-        specs = sorted({k for n, k in builtin.scenarios() if n == name})
+        specs = sorted({k for n, k in pairs if n == name})
         chosen = [k for k in specs if wanted is None or k in wanted]
         if chosen:
             cells.append((name, chosen))

@@ -24,6 +24,7 @@ from typing import Any
 from ..version import __version__
 from ..jsonio import write_json_atomic
 from ..markov.protocols import has_transition_model
+from ..scenarios import find_scenario
 from .settings import default_settings
 
 __all__ = ["RunTask", "run_task", "record_path", "timeout_record", "error_record"]
@@ -142,11 +143,9 @@ def run_task(task: RunTask, *, write: bool = True) -> dict[str, Any]:
     Errors inside the algorithm become an "error" record (with the traceback) rather than an
     exception, so one bad cell never stops a grid.
     """
-    import games as builtin  # the built-in scenarios
-
     wall0, cpu0 = time.perf_counter(), time.process_time()
     try:
-        scenario = builtin.scenario(task.game, task.spec, **({"variant": task.variant} if task.variant else {}))
+        scenario = find_scenario(task.game, task.spec, task.variant or None)
         result, settings = _run_algorithm(task, scenario)
         record = _base(task)
         record["settings"] = {k: v for k, v in settings.items()}

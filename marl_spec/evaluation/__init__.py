@@ -18,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from ..markov.protocols import has_transition_model
-from ..spec.ast import Spec
+from ..spectrl.ast import Spec
 from ..types import AgentID
 from .exact import BestResponse, exact_best_response, exact_scores
 from .learned import learned_scores

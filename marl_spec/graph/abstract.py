@@ -16,8 +16,8 @@ from dataclasses import dataclass
 import networkx as nx
 
 from ..errors import SpecError
-from ..spec.ast import Achieve, Choice, Ensuring, Sequencing, Spec
-from ..spec.predicates import TRUE, Predicate, conj
+from ..spectrl.ast import Achieve, Choice, Ensuring, Sequencing, Spec
+from ..spectrl.predicates import TRUE, Predicate, conj
 from ..types import EnvState
 
 __all__ = ["SafeSet", "AbstractGraph", "abstract_graph"]
@@ -234,8 +234,8 @@ def abstract_graph(spec: Spec) -> AbstractGraph:
         SpecError: ``spec`` is not a ``Spec`` (parse text with ``parse_spec`` first).
 
     Example:
-        >>> from marl_spec.spec.predicates import Atom
-        >>> from marl_spec.spec.ast import achieve
+        >>> from marl_spec.spectrl.predicates import Atom
+        >>> from marl_spec.spectrl.ast import achieve
         >>> a, b = Atom("a", lambda s: s - 1), Atom("b", lambda s: -s)
         >>> g = abstract_graph(achieve(a).then(achieve(b)))
         >>> g.num_vertices, sorted(g.edges)

@@ -22,8 +22,8 @@ from typing import Any
 import networkx as nx
 
 from ..errors import SpecError
-from ..spec.parser import parse_predicate
-from ..spec.predicates import TRUE, Predicate, Top, conj
+from ..spectrl.parser import parse_predicate
+from ..spectrl.predicates import TRUE, Predicate, Top, conj
 from ..types import AgentID, EnvState
 from .abstract import AbstractGraph
 

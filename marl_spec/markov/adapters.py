@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import GameCapabilityError
-from ..spec.predicates import PredicateFactory
+from ..spectrl.predicates import PredicateFactory
 from ..types import AgentID, EnvState
 
 __all__ = ["DeepCopyAdapter"]

@@ -1,5 +1,10 @@
-"""Verification side of HIGHNASHSEARCH (§6.5): reward machines, punishment games, min-max."""
+"""Verification side of HIGHNASHSEARCH (§6.5): punishment games, min-max values, π ⋈ τ."""
 
-from .reward_machine import RewardMachine, reward_machine
+from .minmax import PunisherValues, solve_deviated_game
+from .nash_policy import NashPolicy
+from .punishment import SupportGraph, deviation_values, punishment_tables, support_graph
 
-__all__ = ["RewardMachine", "reward_machine"]
+__all__ = [
+    "NashPolicy", "PunisherValues", "solve_deviated_game", "SupportGraph", "support_graph",
+    "deviation_values", "punishment_tables",
+]

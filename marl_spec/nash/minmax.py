@@ -29,7 +29,7 @@ import numpy.typing as npt
 
 from ..markov.empirical import EmpiricalGame
 from .matrix_game import ZeroSumSolver
-from .reward_machine import RewardMachine
+from ..spectrl.reward_machine import RewardMachine
 
 __all__ = ["PunisherValues", "solve_deviated_game"]
 
@@ -79,7 +79,7 @@ def solve_deviated_game(
     horizon = model.horizon
     num_s, num_a, num_q = model.num_states, model.num_joint_actions, rm.size
     sizes = model.action_sizes
-    labels = np.array([rm.label(s) for s in model.states], dtype=np.int64)
+    labels = rm.labels_of(model.states)
     next_q = rm.table[:, labels]  # (Q, S)
     reward = rm.reward_table[:, labels].T.copy()  # (S, Q)
     values = np.zeros((horizon + 1, num_s, num_q))

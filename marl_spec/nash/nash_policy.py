@@ -25,9 +25,9 @@ import numpy as np
 
 from ..jsonio import FORMAT_VERSION, from_jsonable, to_jsonable
 from ..policy import INITIAL_MEMORY, DeterministicPolicy, as_tuple, policy_from_json, register_policy, sample_from
-from ..spec.parser import parse_spec
+from ..spectrl.parser import parse_spec
 from ..types import AgentID, EnvState, JointActionTuple
-from .reward_machine import RewardMachine, reward_machine
+from ..spectrl.reward_machine import JointLabeller, RewardMachine, reward_machine
 
 __all__ = ["NashPolicy"]
 
@@ -55,7 +55,7 @@ class NashPolicy:
         self.agents: list[AgentID] = list(path_policy.agents)
         self.machines = list(machines)
         self.punishments = [dict(p) for p in punishments]
-        self._labels: dict[EnvState, tuple[int, ...]] = {}
+        self._labeller = JointLabeller(self.machines)
         self._qs_memo: dict[tuple[tuple[int, ...], EnvState], tuple[int, ...]] = {}
 
     @property
@@ -76,15 +76,8 @@ class NashPolicy:
         key = (qs, state)
         out = self._qs_memo.get(key)
         if out is None:
-            out = self._qs_memo[key] = self._qs_after_uncached(qs, state)
+            out = self._qs_memo[key] = self._labeller.advance(qs, state)
         return out
-
-    def _qs_after_uncached(self, qs: tuple[int, ...], state: EnvState) -> tuple[int, ...]:
-        labels = self._labels.get(state)
-        if labels is None:
-            labels = tuple(rm.label(state) for rm in self.machines)
-            self._labels[state] = labels
-        return tuple(int(rm.table[q, lab]) for rm, q, lab in zip(self.machines, qs, labels))
 
     def deviator(self, memory: Hashable) -> AgentID | None:
         """The earliest deviator recorded in ``memory`` (None while nobody has deviated)."""

@@ -23,7 +23,7 @@ import numpy as np
 
 from ..markov.empirical import EmpiricalGame
 from ..policy import INITIAL_MEMORY, DeterministicPolicy
-from .reward_machine import RewardMachine
+from ..spectrl.reward_machine import RewardMachine
 from .minmax import PunisherValues
 
 __all__ = ["SupportGraph", "support_graph", "deviation_values", "punishment_tables"]

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..learning.qlearning import QLearningConfig
-from ..spec.ast import Spec
+from ..spectrl.ast import Spec
 from ..types import AgentID
 from ..validation import check_game_and_specs, in_range, positive_int
 

@@ -26,9 +26,9 @@ from ..markov.estimate import bfs_estimate, certified_delta, pac_samples_per_pai
 from ..markov.sampler import Sampler
 from ..nash.matrix_game import ZeroSumSolver
 from ..nash.minmax import solve_deviated_game
-from ..nash.reward_machine import reward_machine
+from ..spectrl.reward_machine import reward_machine
 from ..rng import as_generator
-from ..spec.ast import Spec
+from ..spectrl.ast import Spec
 from ..types import AgentID, ProgressCallback
 from .candidates import CandidateContext, CandidateSource, merge_candidates
 from .config import SearchConfig, validate_search_arguments

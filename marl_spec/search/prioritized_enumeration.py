@@ -28,7 +28,7 @@ from ..graph.product import ProductGraph, ProductVertex, product_graph
 from ..learning.policies import EdgePolicy, PathPolicy
 from ..learning.qlearning import QLearningConfig, learn_edge_policy, reach_distribution
 from ..markov.sampler import Sampler
-from ..nash.reward_machine import RewardMachine
+from ..spectrl.reward_machine import JointLabeller, RewardMachine
 from ..types import AgentID, EnvState
 from .candidates import Candidate, CandidateContext
 
@@ -100,23 +100,20 @@ def estimate_welfare(
     *,
     horizon: int,
     rollouts: int,
-    label_cache: dict[EnvState, tuple[int, ...]],
+    labeller: JointLabeller,
 ) -> dict[AgentID, float]:
-    """EstimatePolicyWelfare: J_i(π) by Monte Carlo over ``rollouts`` runs s₀ … s_H."""
+    """EstimatePolicyWelfare: J_i(π) by Monte Carlo over ``rollouts`` runs s₀ … s_H (``labeller``:
+    the machines of ``rms``, in that order, with the labels read so far)."""
     agents = list(rms)
-    machines = [rms[a] for a in agents]
+    machines = labeller.machines
     wins = [0] * len(agents)
     joint_actions = sampler.joint_actions
     for _ in range(rollouts):
         s = sampler.reset()
         mem = policy.initial_memory()
-        qs = [rm.initial for rm in machines]
+        qs = tuple(rm.initial for rm in machines)
         for t in range(horizon + 1):
-            labels = label_cache.get(s)
-            if labels is None:
-                labels = tuple(rm.label(s) for rm in machines)
-                label_cache[s] = labels
-            qs = [int(rm.table[q, lab]) for rm, q, lab in zip(machines, qs, labels)]
+            qs = labeller.advance(qs, s)
             if t == horizon:
                 break
             mem = policy.read_first(mem, s)
@@ -148,7 +145,7 @@ def prioritized_enumeration(
     agents = list(graphs)
     subsets = [tuple(c) for r in range(len(agents), -1, -1) for c in itertools.combinations(agents, r)]
     heap: list[tuple[float, int, PathCandidate]] = []
-    label_cache: dict[EnvState, tuple[int, ...]] = {}
+    labeller = JointLabeller([rms[a] for a in agents])
     counter = itertools.count()
     for b_index, active in enumerate(subsets):
         pg = product_graph(graphs, active=active)
@@ -170,7 +167,7 @@ def prioritized_enumeration(
             )
             with sampler.phase("evaluation"):
                 scores = estimate_welfare(
-                    sampler, policy, rms, horizon=horizon, rollouts=welfare_rollouts, label_cache=label_cache
+                    sampler, policy, rms, horizon=horizon, rollouts=welfare_rollouts, labeller=labeller
                 )
             welfare = float(np.mean(list(scores.values())))
             cand = PathCandidate(active, list(path), policy, welfare, scores, [edge_policies[e].success for e in edges])

@@ -22,7 +22,7 @@ from ..markov.empirical import EmpiricalGame
 from ..nash.minmax import PunisherValues
 from ..nash.nash_policy import NashPolicy
 from ..nash.punishment import SupportGraph, deviation_values, punishment_tables, support_graph
-from ..nash.reward_machine import RewardMachine
+from ..spectrl.reward_machine import RewardMachine
 from ..types import AgentID
 from .candidates import Candidate
 

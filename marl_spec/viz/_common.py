@@ -1,7 +1,7 @@
-"""Shared pieces of ``marl_spec.viz``: agent colours, result loading, scenario lookup.
+"""Shared pieces of ``marl_spec.viz``: agent colours, result loading, agent names.
 
-The scenario of a result JSON is found through the ``marl_spec.scenarios`` entry-point
-group (as the CLI does), so ``marl_spec`` never imports ``games``.
+The scenario of a result JSON is found through ``marl_spec.scenarios`` (the entry-point
+registry the CLI reads too), so ``marl_spec`` never imports ``games``.
 """
 
 from __future__ import annotations
@@ -9,11 +9,10 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Mapping
-from importlib.metadata import entry_points
 from pathlib import Path
 from typing import Any
 
-__all__ = ["AGENT_COLORS", "agent_color", "agent_color_hex", "load_result", "find_scenario", "resolve_agent"]
+__all__ = ["AGENT_COLORS", "agent_color", "agent_color_hex", "load_result", "resolve_agent"]
 
 AGENT_COLORS: tuple[tuple[int, int, int], ...] = (
     (31, 119, 180),  # blue
@@ -50,24 +49,6 @@ def load_result(result: str | os.PathLike[str] | Mapping[str, Any]) -> dict[str,
     if not isinstance(data, dict):
         raise ValueError(f"{str(path)!r} is not a result JSON (expected an object, got {type(data).__name__})")
     return data
-
-
-def find_scenario(name: str, k: int, variant: str | None = None) -> Any:
-    """Scenario ``(name, φk)`` from the first registered catalogue that knows game ``name``.
-
-    Raises:
-        ValueError: no catalogue has the game.
-    """
-    known: list[str] = []
-    for ep in entry_points(group="marl_spec.scenarios"):
-        catalog = ep.load()
-        names = {n for n, _ in catalog.scenarios()}
-        if name in names:
-            if variant is None:
-                return catalog.scenario(name, int(k))
-            return catalog.scenario(name, int(k), variant=variant)
-        known.extend(names)
-    raise ValueError(f"unknown game {name!r}; available: {', '.join(sorted(set(known))) or '(none)'}")
 
 
 def resolve_agent(agent: str | int, agents: list[str]) -> str:

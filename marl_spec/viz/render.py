@@ -35,7 +35,8 @@ import numpy.typing as npt
 
 from ..errors import DependencyNotInstalled
 from ..types import AgentID, EnvState
-from ._common import agent_color, agent_color_hex, find_scenario, load_result, resolve_agent
+from ..scenarios import find_scenario
+from ._common import agent_color, agent_color_hex, load_result, resolve_agent
 
 __all__ = [
     "Rollout",
@@ -182,7 +183,7 @@ def rollout(
     Raises:
         ValueError: an unknown agent, a negative step or an invalid action.
     """
-    from ..nash.reward_machine import reward_machine
+    from ..spectrl.reward_machine import reward_machine
 
     agents = [str(a) for a in getattr(policy, "agents", game.possible_agents)]
     horizon = int(game.horizon if horizon is None else horizon)

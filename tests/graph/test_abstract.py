@@ -7,7 +7,7 @@ from hypothesis import strategies as st
 
 from marl_spec import abstract_graph, achieve, or_, seq
 from marl_spec.graph import SafeSet
-from marl_spec.spec.predicates import TRUE, Atom, Conj
+from marl_spec.spectrl.predicates import TRUE, Atom, Conj
 
 from ..strategies import atom_family, specs_over, trajectories
 

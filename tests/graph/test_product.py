@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 from marl_spec import abstract_graph, achieve, product_graph, seq
 from marl_spec.graph import ProductGraph
 from marl_spec.graph.product import EdgeStatus
-from marl_spec.spec.predicates import Atom
+from marl_spec.spectrl.predicates import Atom
 
 from ..strategies import NUM_STATES, atom_family, specs_over, trajectories
 

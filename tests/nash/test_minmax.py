@@ -10,7 +10,7 @@ import pytest
 from marl_spec import achieve, reward_machine
 from marl_spec.markov.empirical import EmpiricalGame
 from marl_spec.nash.minmax import solve_deviated_game
-from marl_spec.spec.predicates import Atom
+from marl_spec.spectrl.predicates import Atom
 
 goal = Atom("goal", lambda s: 1.0 if s == 2 else -1.0)
 

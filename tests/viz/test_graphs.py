@@ -11,7 +11,7 @@ import pytest
 
 import games
 from marl_spec import abstract_graph, achieve, or_, product_graph, seq
-from marl_spec.spec.predicates import Atom
+from marl_spec.spectrl.predicates import Atom
 from marl_spec.viz import draw_graph, graph_for
 from marl_spec.viz import graphs as graphs_module
 

@@ -16,7 +16,7 @@ Predicate names are resolved, at parse time, through a registry of named
 ``PredicateFactory`` objects that the game supplies; ``#`` starts a comment.
 
 Example:
-    >>> from marl_spec.spec.predicates import predicate
+    >>> from marl_spec.spectrl.predicates import predicate
     >>> @predicate("at", "cell")
     ... def at(cell):
     ...     return lambda s: 1.0 if s == cell else -1.0

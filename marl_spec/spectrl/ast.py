@@ -211,7 +211,7 @@ def achieve(reach: Predicate) -> Achieve:
     """achieve b.
 
     Example:
-        >>> from marl_spec.spec.predicates import Atom
+        >>> from marl_spec.spectrl.predicates import Atom
         >>> goal = Atom("goal", lambda s: 1.0 if s == 3 else -1.0)
         >>> achieve(goal).holds([0, 1, 3])
         True

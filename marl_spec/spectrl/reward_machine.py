@@ -28,11 +28,11 @@ import numpy as np
 import numpy.typing as npt
 
 from ..errors import SpecError
-from ..spec.ast import Achieve, Choice, Ensuring, Sequencing, Spec
-from ..spec.predicates import Atom, Predicate
 from ..types import EnvState
+from .ast import Achieve, Choice, Ensuring, Sequencing, Spec
+from .predicates import Atom, Predicate
 
-__all__ = ["RewardMachine", "reward_machine", "MAX_ATOMS"]
+__all__ = ["JointLabeller", "RewardMachine", "reward_machine", "MAX_ATOMS"]
 
 MAX_ATOMS = 16
 """The DFA alphabet is 2^|atoms|; more atoms than this is refused with a clear error."""
@@ -57,7 +57,7 @@ class _NFABuilder:
 
     def guard(self, pred: Predicate) -> npt.NDArray[np.bool_]:
         """The set of labels satisfying ``pred`` as a boolean vector."""
-        from ..spec.predicates import Conj, Disj, Top
+        from ..spectrl.predicates import Conj, Disj, Top
 
         if isinstance(pred, Atom):
             return self.atom_truth[pred]
@@ -105,8 +105,8 @@ class RewardMachine:
     a table over labels: bit k of a label is the truth of ``atoms[k]``.
 
     Example:
-        >>> from marl_spec.spec.predicates import Atom
-        >>> from marl_spec.spec.ast import achieve
+        >>> from marl_spec.spectrl.predicates import Atom
+        >>> from marl_spec.spectrl.ast import achieve
         >>> goal = Atom("goal", lambda s: 1.0 if s == 2 else -1.0)
         >>> rm = reward_machine(achieve(goal))
         >>> rm.total([0, 1, 2]), rm.total([0, 1])
@@ -294,3 +294,28 @@ def reward_machine(spec: Spec) -> RewardMachine:
     subset_states = table.shape[0]
     table, initial, accepting = _minimize(table, initial, accepting)
     return RewardMachine(spec, atoms, table, initial, frozenset(accepting), builder.count, subset_states)
+
+
+class JointLabeller:
+    """(L₁(s), …, L_n(s)) of several reward machines, computed once per state (a cache that grows
+    with the states read), and every machine's step δ_u^i(s, q_i) from it.
+
+    Args:
+        machines: ℛ₁ … ℛ_n, in agent order.
+    """
+
+    def __init__(self, machines: Sequence[RewardMachine]) -> None:
+        self.machines = tuple(machines)
+        self._cache: dict[EnvState, tuple[int, ...]] = {}
+
+    def labels(self, state: EnvState) -> tuple[int, ...]:
+        """(L₁(s), …, L_n(s)) as bitmasks."""
+        labels = self._cache.get(state)
+        if labels is None:
+            labels = self._cache[state] = tuple(rm.label(state) for rm in self.machines)
+        return labels
+
+    def advance(self, qs: Sequence[int], state: EnvState) -> tuple[int, ...]:
+        """(δ_u¹(s, q₁), …, δ_uⁿ(s, q_n)): every machine after reading ``state``."""
+        return tuple(int(rm.table[q, lab]) for rm, q, lab in zip(self.machines, qs, self.labels(state)))
+

@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from marl_spec import SpecError, achieve, or_, seq
-from marl_spec.spec.predicates import Atom
+from marl_spec.spectrl.predicates import Atom
 
 from ..strategies import atom_family, specs_over, trajectories
 

@@ -1,4 +1,5 @@
-"""SPECTRL (Ch. 4): predicates, specifications, semantics and the text syntax."""
+"""SPECTRL (Ch. 4): predicates, specifications, semantics, the text syntax, and the reward machine
+ℛ_φ of a specification (Thm. 6.7) with one labelling cache for several machines."""
 
 from .ast import Achieve, Choice, Ensuring, Sequencing, Spec, achieve, ensuring, or_, seq
 from .parser import parse_predicate, parse_spec
@@ -14,9 +15,10 @@ from .predicates import (
     conj,
     predicate,
 )
+from .reward_machine import JointLabeller, RewardMachine, reward_machine
 
 __all__ = [
     "Spec", "Achieve", "Ensuring", "Sequencing", "Choice", "achieve", "ensuring", "seq", "or_",
     "parse_spec", "parse_predicate", "Predicate", "Atom", "Conj", "Disj", "TRUE", "conj", "ListArg",
-    "PredicateFactory", "PredicateRegistry", "predicate",
+    "PredicateFactory", "PredicateRegistry", "predicate", "RewardMachine", "reward_machine", "JointLabeller",
 ]

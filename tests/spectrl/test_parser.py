@@ -7,8 +7,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from marl_spec import PredicateArgumentError, SpecSyntaxError, UnknownPredicateError, parse_spec
-from marl_spec.spec.ast import Achieve, Choice, Ensuring, Sequencing
-from marl_spec.spec.predicates import Conj, Disj, ListArg, PredicateFactory
+from marl_spec.spectrl.ast import Achieve, Choice, Ensuring, Sequencing
+from marl_spec.spectrl.predicates import Conj, Disj, ListArg, PredicateFactory
 
 from ..strategies import NUM_ATOMS, atom_family, specs_over
 
