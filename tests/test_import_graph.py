@@ -18,7 +18,7 @@ import marl_spec
 ROOT = Path(marl_spec.__file__).parent
 
 LAYERS = [
-    {"errors", "types", "version", "jsonio", "rng", "scenarios"},
+    {"errors", "types", "version", "jsonio", "rng", "scenarios", "published"},
     {"spectrl", "validation", "policy"},
     {"graph", "markov"},
     {"learning", "nash"},

@@ -32,15 +32,19 @@ import numpy as np
 import numpy.typing as npt
 
 from ..learning.vectorized import collision_update as _update
+from ..markov.protocols import game_default
 from ..markov.sampler import Sampler
-from ..spectrl.reward_machine import RewardMachine, reward_machine
 from ..rng import as_generator
 from ..spectrl.ast import Spec
+from ..spectrl.reward_machine import RewardMachine, reward_machine
 from ..types import AgentID, ProgressCallback
 from ..validation import check_game_and_specs, in_range, positive_int
 from .common import BaselineResult, TimedPolicy
 
-__all__ = ["maqrm"]
+__all__ = ["DEFAULT_MAQRM_STEPS", "maqrm"]
+
+DEFAULT_MAQRM_STEPS = 2_000_000
+"""N when neither the caller nor the game (``default_maqrm_steps``) sets one."""
 
 
 
@@ -141,7 +145,7 @@ def maqrm(
     """
     wall0, cpu0 = time.perf_counter(), time.process_time()
     if steps is None:
-        steps = int(getattr(game, "default_maqrm_steps", 2_000_000))
+        steps = int(game_default(game, "default_maqrm_steps", DEFAULT_MAQRM_STEPS))
     steps = positive_int("steps", steps, what=" (the simulator-step budget N)")
     exploration = in_range("exploration", exploration, 0.0, 1.0)
     learning_rate = in_range("learning_rate", learning_rate, 0.0, 1.0, low_open=True)

@@ -36,6 +36,7 @@ import scipy.sparse as sp
 
 from ..markov.empirical import EmpiricalGame
 from ..markov.estimate import bfs_estimate
+from ..markov.protocols import game_default
 from ..markov.sampler import Sampler
 from ..spectrl.reward_machine import RewardMachine, reward_machine
 from ..rng import as_generator
@@ -45,7 +46,7 @@ from ..validation import check_game_and_specs, positive_int
 from .common import BaselineResult, TimedPolicy
 from .general_sum import ROUND_DECIMALS, MixedSolver, StepGameSolver, StepSolution
 
-__all__ = ["DEFAULT_NVI_SAMPLES", "PUBLISHED_NVI_SAMPLES", "nash_value_iteration"]
+__all__ = ["DEFAULT_NVI_SAMPLES", "nash_value_iteration"]
 
 logger = logging.getLogger(__name__)
 
@@ -53,13 +54,6 @@ logger = logging.getLogger(__name__)
 DEFAULT_NVI_SAMPLES = 2000
 """K when neither the caller nor the game (``default_nvi_samples``) sets one."""
 
-PUBLISHED_NVI_SAMPLES: dict[tuple[str, int], int] = {
-    **{("intersection", k): v for k, v in zip(range(1, 6), (5000, 3500, 3500, 4250, 3500))},
-    **{("single-lane", k): 5000 for k in range(1, 7)},
-    **{("gridworld", k): v for k, v in zip(range(1, 6), (3500, 5500, 6000, 9000, 14500))},
-}
-"""K per (game, spec) behind the thesis' NVI figures (benchmarks.md; the published gridworld runs
-also used H = 20 for every spec). Pass it as ``samples_per_pair`` to reproduce them."""
 
 _CONSTANT_TOL = 1e-9
 
@@ -178,7 +172,7 @@ def nash_value_iteration(
         specs: one SPECTRL spec per agent (exactly the game's ``possible_agents``).
         seed: the one seed every random choice (the BFS-ESTIMATE samples) flows from.
         samples_per_pair: K of BFS-ESTIMATE (default: the game's ``default_nvi_samples`` if it
-            has one, else ``DEFAULT_NVI_SAMPLES``; ``PUBLISHED_NVI_SAMPLES`` has the thesis' K).
+            has one, else ``DEFAULT_NVI_SAMPLES``; ``marl_spec.published.NVI_SAMPLES`` has the thesis' K).
         step_timeout: hard wall-clock limit (s) of one pygambit call on one step game.
         solver_budget: total seconds the full equilibrium enumeration may use (None: no limit);
             step games after that keep the best pure equilibrium (counted as incomplete).
@@ -206,7 +200,7 @@ def nash_value_iteration(
         StateBudgetExceeded: BFS-ESTIMATE found more than ``max_states`` states.
     """
     if samples_per_pair is None:
-        samples_per_pair = getattr(game, "default_nvi_samples", DEFAULT_NVI_SAMPLES)
+        samples_per_pair = game_default(game, "default_nvi_samples", DEFAULT_NVI_SAMPLES)
     k = positive_int("samples_per_pair", samples_per_pair)
     max_states = positive_int("max_states", max_states)
     if on_progress is not None and not callable(on_progress):

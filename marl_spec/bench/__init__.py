@@ -2,7 +2,7 @@
 
 from .harness import grid, pending_tasks, read_record, run_grid
 from .runner import RunTask, record_path, run_task
-from .settings import ALGORITHMS, MAQRM_STEPS, NVI_SAMPLES, default_settings
+from ..published import ALGORITHMS, MAQRM_STEPS, NVI_SAMPLES, default_settings
 from .tables import render_tables, summarize, write_tables
 
 __all__ = [

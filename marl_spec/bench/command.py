@@ -12,7 +12,7 @@ from collections import defaultdict
 from typing import Any
 
 from ..scenarios import all_scenarios
-from .settings import ALGORITHMS
+from ..published import ALGORITHMS
 
 __all__ = ["add_bench_parser"]
 

@@ -24,7 +24,7 @@ from ..errors import DependencyNotInstalled
 from ..jsonio import write_json_atomic
 from ..validation import positive_int
 from .runner import RunTask, error_record, run_task, timeout_record
-from .settings import ALGORITHMS
+from ..published import ALGORITHMS
 
 __all__ = ["grid", "pending_tasks", "run_grid", "read_record"]
 

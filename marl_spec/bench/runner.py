@@ -25,7 +25,7 @@ from ..version import __version__
 from ..jsonio import write_json_atomic
 from ..markov.protocols import has_transition_model
 from ..scenarios import find_scenario
-from .settings import default_settings
+from ..published import default_settings
 
 __all__ = ["RunTask", "run_task", "record_path", "timeout_record", "error_record"]
 

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from ..jsonio import write_json_atomic
-from .settings import ALGORITHMS
+from ..published import ALGORITHMS, THESIS_FIGURES
 
 __all__ = ["summarize", "render_tables", "write_tables", "GAME_TITLES"]
 
@@ -131,7 +131,7 @@ def render_tables(
 ) -> str:
     """The markdown of ``results/tables.md`` (``expected_runs``: the grid's size, to say how complete it is)."""
     if thesis is None:
-        from ..viz.plots import THESIS_FIGURES as thesis
+        thesis = THESIS_FIGURES
     lines = ["# Tables 6.1-6.3, reproduced", ""]
     if command:
         lines += ["Produced by:", "", "```", command, "```", ""]

@@ -14,7 +14,11 @@ observation, plus:
 - recommended, ``initial_state``: s₀. Exact evaluation starts from it, and from the env's
   *current* snapshot when it is missing;
 - optionally ``sample_transition(state, joint_action)`` / ``sample_transitions(state,
-  joint_action, n)``: fast single and batched sampling, used instead of ``restore`` + ``step``.
+  joint_action, n)``: fast single and batched sampling, used instead of ``restore`` + ``step``;
+- optionally an integer-indexed simulator (``IndexedSimulator``: ``state_index``, ``state_of``,
+  ``sample_indexed``), used by the vectorized learners;
+- optionally per-game budgets (``GameDefaults``: ``default_edge_steps``, ``default_nvi_samples``,
+  ``default_maqrm_steps``), read by the algorithms through ``game_default``.
 
 Action 0 of every agent is the default action: learned policies play it in states they
 never visited, so it should be a sensible one. ``games.conformance`` checks a game against
@@ -27,12 +31,18 @@ Algorithms never touch the env directly: they go through a ``Sampler`` (see
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, Protocol, TypeVar, runtime_checkable
+
+import numpy as np
+import numpy.typing as npt
 
 from ..errors import GameCapabilityError
 from ..types import AgentID, EnvState
 
-__all__ = ["RestorableGame", "TransitionModel", "require_capability", "has_transition_model"]
+__all__ = [
+    "RestorableGame", "TransitionModel", "IndexedSimulator", "GameDefaults", "require_capability",
+    "has_transition_model", "has_indexed_simulator", "game_default",
+]
 
 
 @runtime_checkable
@@ -73,6 +83,49 @@ class TransitionModel(Protocol):
         ...
 
 
+@runtime_checkable
+class IndexedSimulator(Protocol):
+    """An integer-indexed simulator: states as ids, many transitions drawn in one call."""
+
+    def state_index(self, state: EnvState) -> int:
+        """The id of ``state`` (ids from 0, in order of first sight)."""
+        ...
+
+    def state_of(self, index: int) -> EnvState:
+        """The state with id ``index`` (the inverse of ``state_index``)."""
+        ...
+
+    def sample_indexed(self, states: npt.NDArray[np.int64], joint_actions: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
+        """One next-state id per (state id, joint-action id) pair; joint-action ids index
+        ``itertools.product(*(range(n_i) for each agent))``."""
+        ...
+
+
+class GameDefaults(Protocol):
+    """Per-game budgets an algorithm uses when its caller sets none (each attribute optional)."""
+
+    default_edge_steps: int
+    """HIGHNASHSEARCH: Q-learning steps per product edge."""
+    default_nvi_samples: int
+    """NVI: K of BFS-ESTIMATE per (state, joint action)."""
+    default_maqrm_steps: int
+    """MAQRM: the simulator-step budget N."""
+
+
+T = TypeVar("T")
+
+
+def game_default(game: object, name: str, fallback: T) -> T:
+    """The game's ``GameDefaults`` attribute ``name`` if it declares one, else ``fallback``.
+
+    Raises:
+        ValueError: ``name`` is not a ``GameDefaults`` attribute.
+    """
+    if name not in GameDefaults.__annotations__:
+        raise ValueError(f"{name!r} is not a game default; known: {', '.join(GameDefaults.__annotations__)}")
+    return getattr(game, name, fallback)
+
+
 _CAPABILITY_HELP = {
     "snapshot": "snapshot() -> hashable state (see marl_spec.markov.adapters.DeepCopyAdapter for any env)",
     "restore": "restore(state) (Assumption 6.1: resume from any previously observed state)",
@@ -97,3 +150,8 @@ def require_capability(game: object, *capabilities: str, who: str = "this algori
 def has_transition_model(game: object) -> bool:
     """Whether ``game`` has a callable ``transition_distribution`` (so exact evaluation is possible)."""
     return callable(getattr(game, "transition_distribution", None))
+
+
+def has_indexed_simulator(game: object) -> bool:
+    """Whether ``game`` has the three callables of ``IndexedSimulator``."""
+    return all(callable(getattr(game, name, None)) for name in ("state_index", "state_of", "sample_indexed"))

@@ -18,7 +18,7 @@ import numpy as np
 from ..errors import GameCapabilityError
 from ..rng import child_seed
 from ..types import AgentID, EnvState, JointActionTuple
-from .protocols import require_capability
+from .protocols import has_indexed_simulator, require_capability
 
 __all__ = ["Sampler", "joint_actions_of"]
 
@@ -72,9 +72,7 @@ class Sampler:
         self.initial_state: EnvState = self.game.snapshot()
         self._current: EnvState | None = self.initial_state
         self._fast = getattr(game, "sample_transition", None)
-        indexed = getattr(game, "sample_indexed", None)
-        has_ids = callable(getattr(game, "state_index", None)) and callable(getattr(game, "state_of", None))
-        self._indexed = indexed if (callable(indexed) and has_ids) else None
+        self._indexed = game.sample_indexed if has_indexed_simulator(game) else None
         self._ids: dict[EnvState, int] = {}
         self._states: list[EnvState] = []
 

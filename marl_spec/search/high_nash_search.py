@@ -23,6 +23,7 @@ import numpy as np
 from ..graph.abstract import abstract_graph
 from ..markov.empirical import EmpiricalGame
 from ..markov.estimate import bfs_estimate, certified_delta, pac_samples_per_pair
+from ..markov.protocols import game_default
 from ..markov.sampler import Sampler
 from ..nash.matrix_game import ZeroSumSolver
 from ..nash.minmax import solve_deviated_game
@@ -89,7 +90,7 @@ def high_nash_search(
         StateBudgetExceeded: BFS-ESTIMATE found more than ``max_states`` states.
     """
     if edge_steps is None:
-        edge_steps = int(getattr(game, "default_edge_steps", SearchConfig.edge_steps))
+        edge_steps = int(game_default(game, "default_edge_steps", SearchConfig.edge_steps))
     unknown = set(options) - set(SearchConfig.__dataclass_fields__)
     if unknown:
         raise TypeError(f"unknown option(s) {sorted(unknown)}; valid: {sorted(SearchConfig.__dataclass_fields__)}")

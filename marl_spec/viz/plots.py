@@ -1,4 +1,4 @@
-"""Result plots: welfare, ε_min and samples per game, spec and algorithm (issue 5, item 3).
+"""Result plots: welfare, ε_min and samples per game, spec and algorithm (§6.7.3).
 
 ``plot_results(results_dir, out_dir)`` reads the harness' run files
 ``<results_dir>/runs/<game>/phi<k>/<algorithm>/seed<s>.json`` and writes, for each game,
@@ -9,8 +9,7 @@
 - ε_min likewise;
 - samples per run on a log axis (one dot per run) with the thesis' figure as a ◆.
 
-The thesis' figures (Tables 6.1-6.3, as reprinted in ``benchmarks.md``) are in
-``THESIS_FIGURES``. Drawing is matplotlib on an Agg canvas (no display needed).
+The thesis' figures (Tables 6.1-6.3) are ``marl_spec.published.THESIS_FIGURES``. Drawing is matplotlib on an Agg canvas (no display needed).
 """
 
 from __future__ import annotations
@@ -26,56 +25,12 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import DependencyNotInstalled
+from ..published import ALGORITHMS, THESIS_FIGURES, ThesisFigure
 
 __all__ = ["ThesisFigure", "THESIS_FIGURES", "RunRecord", "load_runs", "plot_results", "ALGORITHMS"]
 
 logger = logging.getLogger(__name__)
 
-
-@dataclass(frozen=True)
-class ThesisFigure:
-    """One cell of Tables 6.1-6.3: welfare (± std where given), ε_min, runs terminated of 10,
-    samples in millions."""
-
-    welfare: float
-    epsilon_min: float
-    runs_terminated: int
-    samples_millions: float
-    welfare_std: float | None = None
-
-
-def _t(welfare: float, eps: float, runs: int, samples: float, std: float | None = None) -> ThesisFigure:
-    return ThesisFigure(welfare, eps, runs, samples, std)
-
-
-THESIS_FIGURES: dict[str, dict[int, dict[str, ThesisFigure | None]]] = {
-    "single-lane": {
-        1: {"high-nash": _t(1.00, 0.00, 10, 3.02), "nvi": _t(1.00, 0.00, 10, 5.00), "maqrm": _t(1.00, 0.01, 10, 4.00)},
-        2: {"high-nash": _t(1.00, 0.00, 10, 3.01), "nvi": _t(1.00, 0.00, 10, 5.00), "maqrm": _t(0.66, 0.99, 10, 4.00)},
-        3: {"high-nash": _t(1.00, 0.00, 10, 3.50), "nvi": _t(1.00, 0.00, 8, 5.00), "maqrm": _t(0.81, 0.56, 10, 4.00)},
-        4: {"high-nash": _t(0.67, 0.00, 10, 3.03), "nvi": _t(0.33, 0.00, 10, 5.00), "maqrm": _t(0.63, 0.57, 10, 4.00)},
-        5: {"high-nash": _t(1.00, 0.00, 10, 3.60), "nvi": _t(0.33, 0.00, 10, 5.00), "maqrm": _t(0.62, 0.47, 10, 4.00)},
-        6: {"high-nash": _t(1.00, 0.00, 10, 3.68), "nvi": _t(0.00, 0.00, 10, 5.00), "maqrm": _t(0.44, 0.55, 10, 4.00)},
-    },
-    "intersection": {
-        1: {"high-nash": _t(0.33, 0.00, 10, 1.78), "nvi": _t(0.32, 0.00, 10, 1.92), "maqrm": _t(0.18, 0.51, 10, 2.00)},
-        2: {"high-nash": _t(0.55, 0.01, 10, 11.53, 0.10), "nvi": _t(0.04, 0.02, 10, 12.60), "maqrm": _t(0.12, 0.20, 10, 15.00)},
-        3: {"high-nash": _t(0.49, 0.00, 10, 11.26), "nvi": _t(0.45, 0.00, 10, 12.60), "maqrm": _t(0.11, 0.22, 10, 15.00)},
-        4: {"high-nash": _t(0.90, 0.00, 10, 2.16, 0.15), "nvi": _t(0.98, 0.00, 4, 2.18), "maqrm": _t(0.23, 0.39, 10, 2.00)},
-        5: {"high-nash": _t(0.58, 0.00, 10, 62.17), "nvi": _t(0.05, 0.01, 7, 80.64), "maqrm": None},
-    },
-    "gridworld": {
-        1: {"high-nash": _t(0.95, 0.00, 10, 18.86), "nvi": _t(1.00, 0.00, 10, 22.40), "maqrm": None},
-        2: {"high-nash": _t(0.99, 0.00, 10, 29.74), "nvi": _t(1.00, 0.00, 8, 38.40), "maqrm": None},
-        3: {"high-nash": _t(0.98, 0.00, 10, 48.40), "nvi": _t(1.00, 0.00, 4, 57.60), "maqrm": None},
-        4: {"high-nash": _t(0.94, 0.00, 10, 65.91), "nvi": _t(0.94, 0.00, 7, 92.80), "maqrm": None},
-        5: {"high-nash": _t(0.86, 0.00, 10, 87.05), "nvi": _t(0.13, 0.00, 10, 128.00), "maqrm": None},
-    },
-}
-"""The thesis' Tables 6.1-6.3 (``benchmarks.md``): game → φk → algorithm → figure; None = timeout."""
-
-ALGORITHMS: tuple[str, ...] = ("high-nash", "nvi", "maqrm")
-"""Algorithms in plotting order (others found in the results follow, sorted)."""
 
 _ALGORITHM_COLORS = {"high-nash": "#1f77b4", "nvi": "#ff7f0e", "maqrm": "#2ca02c"}
 _EXTRA_COLORS = ("#9467bd", "#8c564b", "#e377c2", "#17becf")
