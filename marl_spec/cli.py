@@ -150,7 +150,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         progress.close()
     data = result.to_json(include_policy=not args.no_policy)
     data.update(game=sc.name, spec=sc.k, variant=sc.variant, seed=args.seed)
-    data["status"] = "ok" if result.found else "no-equilibrium"
+    data["status"] = result.status
     data["epsilon_min"] = None
     data["epsilon_min_method"] = None
     if not args.quiet:

@@ -14,12 +14,12 @@ states *before* reading the current state (``INITIAL_MEMORY`` before s₀, which
 from __future__ import annotations
 
 from collections.abc import Hashable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from ..version import __version__
+from ..run_result import RunResult
 from ..jsonio import from_jsonable, to_jsonable
 from ..spectrl.reward_machine import JointLabeller, RewardMachine, reward_machine
 from ..policy import INITIAL_MEMORY, register_policy, sample_from
@@ -111,42 +111,18 @@ class TimedPolicy:
         return cls(data["agents"], machines, table, tuple(data["default"]), timed=bool(data["timed"]))
 
 
-@dataclass
-class BaselineResult:
-    """What a baseline returns (the fields the harness and ``SearchResult`` share).
+@dataclass(kw_only=True)
+class BaselineResult(RunResult):
+    """What a baseline returns (``RunResult``'s fields).
 
     Attributes:
         algorithm: "nvi" or "maqrm".
         found: whether the algorithm produced a policy it stands behind (NVI: an equilibrium of
             every step game was found; MAQRM: always True, it makes no equilibrium claim).
-        status: "ok" or "no-equilibrium".
         policy: the joint policy (a ``TimedPolicy``) or None.
-        welfare: mean of ``scores``.
         scores: the algorithm's own estimate of J_i (NVI: value on the estimated model; MAQRM:
             Monte Carlo with the learned greedy policy).
-        samples: simulator steps, per phase and ``total``.
     """
-
-    algorithm: str
-    found: bool
-    status: str
-    policy: Any
-    welfare: float
-    scores: dict[str, float]
-    samples: dict[str, int]
-    wall_time: float
-    cpu_time: float
-    config: dict[str, Any]
-    seed: int | None
-    stats: dict[str, Any] = field(default_factory=dict)
-    game: str = ""
-    specs: dict[str, str] = field(default_factory=dict)
-
-    def to_json(self, *, include_policy: bool = True) -> dict[str, Any]:
-        data = {f: getattr(self, f) for f in self.__dataclass_fields__ if f != "policy"}
-        data["version"] = __version__
-        data["policy"] = self.policy.to_json() if (include_policy and self.policy is not None) else None
-        return data
 
     def summary(self) -> str:
         lines = [f"{self.algorithm}: {self.status}", f"welfare: {self.welfare:.3f}"]

@@ -242,7 +242,6 @@ def maqrm(
     return BaselineResult(
         algorithm="maqrm",
         found=True,
-        status="ok",
         policy=policy,
         welfare=float(np.mean(list(scores.values()))),
         scores=scores,

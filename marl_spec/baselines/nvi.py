@@ -268,7 +268,6 @@ def nash_value_iteration(
     return BaselineResult(
         algorithm="nvi",
         found=found,
-        status="ok" if found else "no-equilibrium",
         policy=policy,
         welfare=float(np.mean(values)),
         scores=scores,

@@ -24,6 +24,7 @@ from typing import Any
 from ..version import __version__
 from ..jsonio import write_json_atomic
 from ..markov.protocols import has_transition_model
+from ..run_result import run_summary
 from ..scenarios import find_scenario
 from ..published import default_settings
 
@@ -150,15 +151,7 @@ def run_task(task: RunTask, *, write: bool = True) -> dict[str, Any]:
         record = _base(task)
         record["settings"] = {k: v for k, v in settings.items()}
         found = bool(result.found)
-        record["status"] = "ok" if found else "no-equilibrium"
-        record["welfare_estimate"] = float(result.welfare)
-        record["scores_estimate"] = dict(result.scores)
-        record["samples"] = int(result.samples["total"])
-        record["samples_by_phase"] = dict(result.samples)
-        record["algorithm_wall_time"] = float(result.wall_time)
-        record["algorithm_cpu_time"] = float(result.cpu_time)
-        record["stats"] = result.stats
-        record["verdict"] = getattr(result, "verdict", result.status if hasattr(result, "status") else None)
+        record.update(run_summary(result))
         record["specs"] = {str(a): str(s) for a, s in scenario.specs.items()}
         record["welfare"], record["scores"] = None, None
         record["epsilon_min"], record["epsilon_min_method"] = None, None

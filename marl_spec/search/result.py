@@ -2,18 +2,19 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 from ..nash.nash_policy import NashPolicy
-from ..version import __version__
+from ..run_result import RunResult
 
 __all__ = ["SearchResult"]
 
 
-@dataclass
-class SearchResult:
-    """What ``high_nash_search`` returns.
+@dataclass(kw_only=True)
+class SearchResult(RunResult):
+    """What ``high_nash_search`` returns (``to_json`` adds ``"algorithm": "high-nash"``, ``"status"``
+    and ``"version"``).
 
     Attributes:
         found: whether a candidate passed VERIFYNASH.
@@ -37,38 +38,20 @@ class SearchResult:
         specs: agent → its spec as text.
     """
 
-    found: bool
+    algorithm: str = "high-nash"
     policy: NashPolicy | None
-    welfare: float
-    scores: dict[str, float]
     scores_mc: dict[str, float]
     deviations: dict[str, float]
     candidates: list[dict[str, Any]]
-    samples: dict[str, int]
-    wall_time: float
-    cpu_time: float
     verdict: str
     certified_delta: float
     requested_delta: float
     samples_per_pair: int
     punishments_pure: bool | None
-    config: dict[str, Any]
-    seed: int | None
-    stats: dict[str, Any] = field(default_factory=dict)
-    game: str = ""
-    specs: dict[str, str] = field(default_factory=dict)
 
-    def to_json(self, *, include_policy: bool = True) -> dict[str, Any]:
-        """Plain JSON (the policy included unless ``include_policy=False``).
-
-        Adds ``"algorithm": "high-nash"`` and ``"version"``; ``marl_spec.policy_from_json`` reads
-        the ``"policy"`` entry back.
-        """
-        data = {f: getattr(self, f) for f in self.__dataclass_fields__ if f != "policy"}
-        data["algorithm"] = "high-nash"
-        data["version"] = __version__
-        data["policy"] = self.policy.to_json() if (include_policy and self.policy is not None) else None
-        return data
+    def verdict_text(self) -> str:
+        """``verdict``: "PAC-certified", "verified on the estimated model" or "no equilibrium found"."""
+        return self.verdict
 
     def summary(self) -> str:
         """A few lines for a terminal: verdict, welfare, J/dev/gain per agent, samples, candidates and time."""
