@@ -47,7 +47,13 @@ GAMES: dict[str, ModuleType] = {
     "intersection": intersection,
     "single-lane": single_lane,
 }
-"""Game name → its package (with ``make`` and a ``specs`` catalogue module)."""
+"""Game name → its package (with ``make``, ``renderer`` and a ``specs`` catalogue module)."""
+
+_BY_METADATA_NAME: dict[str, ModuleType] = {
+    env.metadata["name"]: module
+    for env, module in ((GridworldEnv, gridworld), (IntersectionEnv, intersection), (SingleLaneEnv, single_lane))
+}
+"""The env's ``metadata["name"]`` (what ``marl_spec.viz`` looks renderers up by) → its package."""
 
 
 @dataclass(frozen=True)
@@ -120,6 +126,15 @@ class _Catalog:
 
     def scenario(self, name: str, k: int, **kwargs: Any) -> Scenario:
         return scenario(name, k, **kwargs)
+
+    def renderer_names(self) -> list[str]:
+        """The ``metadata["name"]`` of every built-in game (each has a renderer)."""
+        return sorted(_BY_METADATA_NAME)
+
+    def renderer(self, metadata_name: str) -> Any:
+        """The frame-renderer factory of the game whose ``metadata["name"]`` is ``metadata_name``, or None."""
+        module = _BY_METADATA_NAME.get(metadata_name)
+        return None if module is None else module.renderer()
 
 
 catalog = _Catalog()

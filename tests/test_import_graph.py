@@ -19,7 +19,7 @@ ROOT = Path(marl_spec.__file__).parent
 
 LAYERS = [
     {"errors", "types", "version", "jsonio", "rng", "scenarios", "published"},
-    {"spectrl", "validation", "policy"},
+    {"spectrl", "validation", "policy", "run_result"},
     {"graph", "markov"},
     {"learning", "nash"},
     {"search", "evaluation", "baselines"},

@@ -1,4 +1,4 @@
-"""Pictures of marl_spec results (issue 5): rendered rollouts, graph drawings, result plots.
+"""Pictures of marl_spec results: rendered rollouts, graph drawings, result plots.
 
 - ``render_rollout(result, out=...)``: replay a result's policy in its game (Intersection in
   highway-env's intersection scene, Single Lane and Gridworld as matplotlib frames) and
@@ -35,18 +35,19 @@ __all__ = [
 
 _WHERE = {
     "render_rollout": "render",
-    "rollout": "render",
-    "render_frames": "render",
-    "write_frames": "render",
-    "register_renderer": "render",
-    "Rollout": "render",
-    "RenderedRollout": "render",
+    "rollout": "replay",
+    "render_frames": "frames",
+    "write_frames": "video",
+    "register_renderer": "frames",
+    "Rollout": "replay",
+    "RenderedRollout": "frames",
     "draw_graph": "graphs",
     "graph_for": "graphs",
     "plot_results": "plots",
     "load_runs": "plots",
     "THESIS_FIGURES": "plots",
 }
+"""Public name → the submodule that defines it (imported on first use)."""
 
 
 def __getattr__(name: str) -> Any:

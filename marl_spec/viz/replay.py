@@ -1,0 +1,169 @@
+"""Replay of a joint policy in its game (the data behind a rendered rollout).
+
+``rollout`` replays a ``JointPolicy`` for H steps (optionally with one agent deviating: its
+exact best response from ``marl_spec.evaluation.exact_best_response`` or a fixed action),
+recording states, joint actions, each agent's satisfaction status and when the policy's
+punishment started (``NashPolicy.deviator``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..evaluation import exact_best_response
+from ..spectrl.reward_machine import reward_machine
+from ..types import AgentID, EnvState
+from ._common import resolve_agent
+
+__all__ = ["Rollout", "rollout", "SATISFIED", "VIOLATED", "PENDING", "NOT_SATISFIED"]
+
+SATISFIED = "satisfied"
+VIOLATED = "violated"
+PENDING = "not yet"
+NOT_SATISFIED = "not satisfied"
+
+
+@dataclass(frozen=True)
+class Rollout:
+    """One replayed trajectory s₀ … s_H of a joint policy.
+
+    Attributes:
+        agents: the agents, in joint-action order.
+        states: s₀ … s_H.
+        actions: a₀ … a_{H−1} (tuples in ``agents`` order; the deviator's entry is what it played).
+        planned: the policy's own joint action at each step (differs from ``actions`` where the
+            deviator deviated).
+        status: per state s_t, agent → ``SATISFIED`` / ``VIOLATED`` / ``PENDING`` for the prefix s₀ … s_t.
+        punished: per state s_t, the deviator the policy has detected so far (None before).
+        deviator: the agent that deviated in this replay (None for an on-policy replay).
+        deviation_step: the first step at which it departed from the policy.
+        mode: ``"policy"``, ``"best-response"`` or ``"action <a>"``.
+        seed: the replay's seed.
+    """
+
+    agents: tuple[AgentID, ...]
+    states: tuple[EnvState, ...]
+    actions: tuple[tuple[int, ...], ...]
+    planned: tuple[tuple[int, ...], ...]
+    status: tuple[dict[str, str], ...]
+    punished: tuple[AgentID | None, ...]
+    deviator: AgentID | None = None
+    deviation_step: int | None = None
+    mode: str = "policy"
+    seed: int = 0
+
+    @property
+    def horizon(self) -> int:
+        return len(self.actions)
+
+
+def _status(rm: Any, q_after: int, final: bool) -> str:
+    if rm.is_accepting(q_after):
+        return SATISFIED
+    if rm.dead is not None and q_after == rm.dead:
+        return VIOLATED
+    return NOT_SATISFIED if final else PENDING
+
+
+def rollout(
+    game: Any,
+    specs: Mapping[AgentID, Any],
+    policy: Any,
+    *,
+    seed: int = 0,
+    deviate: AgentID | int | None = None,
+    deviation_step: int = 0,
+    deviation_action: int | None = None,
+    horizon: int | None = None,
+) -> Rollout:
+    """Replay ``policy`` in ``game`` for H steps.
+
+    Args:
+        game: a restorable game (``reset``/``step``/``snapshot``).
+        specs: agent → specification (for the satisfaction status and best responses).
+        policy: a ``JointPolicy``.
+        seed: seeds both the game (``reset(seed=...)``) and the policy's draws.
+        deviate: an agent that deviates (id or index), or None.
+        deviation_step: the step T from which it deviates.
+        deviation_action: the action it plays at every step from T on; None plays its exact
+            best response (``exact_best_response``) against the policy, with the first step
+            forced off the policy (the best action other than the policy's), so that the
+            deviation is visible even when the policy is already a best response.
+        horizon: H (default ``game.horizon``).
+
+    Raises:
+        ValueError: an unknown agent, a negative step or an invalid action.
+    """
+    agents = [str(a) for a in getattr(policy, "agents", game.possible_agents)]
+    horizon = int(game.horizon if horizon is None else horizon)
+    machines = {a: reward_machine(specs[a]) for a in agents}
+    deviator = None if deviate is None else resolve_agent(str(deviate), agents)
+    if deviation_step < 0:
+        raise ValueError(f"deviation_step must be >= 0, got {deviation_step}")
+    br = None
+    if deviator is not None:
+        i = agents.index(deviator)
+        n_actions = int(game.action_space(deviator).n)
+        if deviation_action is not None and not 0 <= int(deviation_action) < n_actions:
+            raise ValueError(f"deviation_action must be in 0..{n_actions - 1} for {deviator}, got {deviation_action}")
+        if deviation_action is None:
+            br = exact_best_response(game, specs[deviator], policy, deviator, horizon=horizon)
+    rng = np.random.default_rng(seed)
+    game.reset(seed=seed)
+    s = game.snapshot()
+    memory = policy.initial_memory()
+    qs = {a: machines[a].initial for a in agents}
+    states, actions, planned, status, punished = [s], [], [], [], [None]
+    first_dev: int | None = None
+
+    def snapshot_status(final: bool) -> dict[str, str]:
+        return {a: _status(machines[a], qs[a], final) for a in agents}
+
+    deviator_of = getattr(policy, "deviator", None)
+    for t in range(horizon):
+        plan = policy.sample(memory, s, t, rng)
+        plan_tuple = tuple(int(plan[a]) for a in agents)
+        act = list(plan_tuple)
+        if deviator is not None and t >= deviation_step:
+            i = agents.index(deviator)
+            if deviation_action is not None:
+                act[i] = int(deviation_action)
+            elif br is not None:
+                q_dev = qs[deviator]
+                if first_dev is None:
+                    act[i] = br.action(t, s, memory, q_dev, exclude=plan_tuple[i])
+                else:
+                    act[i] = br.action(t, s, memory, q_dev, prefer=plan_tuple[i])
+            if act[i] != plan_tuple[i] and first_dev is None:
+                first_dev = t
+        for a in agents:
+            qs[a] = machines[a].transition(qs[a], s)
+        status.append(snapshot_status(False))
+        game.step(dict(zip(agents, act)))
+        s2 = game.snapshot()
+        memory = policy.next_memory(memory, s, tuple(act), s2, t)
+        states.append(s2)
+        actions.append(tuple(act))
+        planned.append(plan_tuple)
+        punished.append(deviator_of(memory) if callable(deviator_of) else None)
+        s = s2
+    # the status at s_t is the machine after reading s_0 .. s_t
+    final_qs = {a: machines[a].transition(qs[a], s) for a in agents}
+    status.append({a: _status(machines[a], final_qs[a], True) for a in agents})
+    mode = "policy" if deviator is None else ("best-response" if deviation_action is None else f"action {deviation_action}")
+    return Rollout(
+        agents=tuple(agents),
+        states=tuple(states),
+        actions=tuple(actions),
+        planned=tuple(planned),
+        status=tuple(status),
+        punished=tuple(punished),
+        deviator=deviator,
+        deviation_step=first_dev if deviator is not None else None,
+        mode=mode,
+        seed=seed,
+    )
