@@ -40,24 +40,15 @@ def main() -> None:
         ),
         "maqrm": lambda g, s: baselines.maqrm(g, s, seed=args.seed, **(dict(steps=100_000) if fast else {})),
     }
-    available = {
-        "high-nash": True,
-        "nvi": hasattr(baselines, "nash_value_iteration"),
-        "maqrm": hasattr(baselines, "maqrm"),
-    }
-
     title = games.scenario(args.game, args.spec).title
     print(title)
     print(f"{'algorithm':10s} {'status':15s} {'welfare':>8s} {'eps_min':>8s} {'samples':>10s} {'time':>7s}")
     for name, run in runs.items():
-        if not available[name]:
-            print(f"{name:10s} (not available in this version of marl_spec)")
-            continue
         sc = games.scenario(args.game, args.spec)  # a fresh env per algorithm
         start = time.perf_counter()
         result = run(sc.game, sc.specs)
         seconds = time.perf_counter() - start
-        status = getattr(result, "status", None) or ("ok" if result.found else "no-equilibrium")
+        status = result.status
         if result.policy is None:  # e.g. HIGHNASHSEARCH found no equilibrium
             print(f"{name:10s} {status:15s} {'-':>8s} {'-':>8s} {result.samples['total'] / 1e6:9.2f}M {seconds:6.1f}s")
             continue

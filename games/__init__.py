@@ -1,7 +1,7 @@
 """The benchmark games of the thesis' experiments (§6.7.1, Tables 6.1-6.3).
 
 Three games, each a PettingZoo ``ParallelEnv`` with an exact transition model, and their
-specification catalogues (exact definitions in ``/work/shared/benchmarks.md``):
+specification catalogues (definitions: thesis §6.7.1 and Tables 6.1-6.3):
 
 - ``single-lane`` (φ1..φ6), ``intersection`` (φ1..φ5), ``gridworld`` (φ1..φ5).
 

@@ -1,4 +1,4 @@
-"""Shared machinery of the benchmark games (thesis §6.7.1, ``/work/shared/benchmarks.md``).
+"""Shared machinery of the benchmark games (thesis §6.7.1).
 
 All three games are small tabular Markov games with full observability, per-agent
 independent noise and no rewards (the SPECTRL specifications define the goals). They share:

@@ -1,4 +1,4 @@
-"""Gridworld (thesis §6.7.1; definitions in ``/work/shared/benchmarks.md``).
+"""Gridworld (thesis §6.7.1).
 
 Two agents on a 4×4 grid of cells (row, col); row is vertical: (0,0) is bottom-left,
 (0,3) bottom-right, (3,0) top-left, (3,3) top-right. Agent 0 starts at (0,0), agent 1 at

@@ -1,4 +1,4 @@
-"""The Gridworld specification catalogue (Table 6.3; ``/work/shared/benchmarks.md``).
+"""The Gridworld specification catalogue (Table 6.3, §6.7).
 
 Variants:
 

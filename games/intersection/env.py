@@ -1,4 +1,4 @@
-"""Intersection (thesis §6.7.1; definitions in ``/work/shared/benchmarks.md``).
+"""Intersection (thesis §6.7.1).
 
 k cars on two crossing roads. Each car has a position ≥ 0 on its own road: 1 is the
 intersection cell, 0 means crossed (absorbing), values ≥ 2 are before the intersection.

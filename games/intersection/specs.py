@@ -1,4 +1,4 @@
-"""The Intersection specification catalogue (Table 6.2; ``/work/shared/benchmarks.md``).
+"""The Intersection specification catalogue (Table 6.2, §6.7).
 
 Every spec is ``... ensuring no_collision``; the cars (and so the number of agents) differ
 per spec and are given by ``env_kwargs(k)``. Agents: NS cars first, then EW cars.

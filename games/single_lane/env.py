@@ -1,4 +1,4 @@
-"""Single Lane (thesis §6.7.1; definitions in ``/work/shared/benchmarks.md``).
+"""Single Lane (thesis §6.7.1).
 
 Three agents (by default) drive along one lane of cells ``0 .. length-1`` (0..4); all start
 at 0 and the last cell is the destination, which is absorbing. Actions: 0 = stay,

@@ -1,4 +1,4 @@
-"""The Single Lane specification catalogue (Table 6.1; ``/work/shared/benchmarks.md``).
+"""The Single Lane specification catalogue (Table 6.1, §6.7).
 
 Two readings are offered:
 

@@ -1,6 +1,6 @@
 """One benchmark run: (game, φk, algorithm, seed) → one JSON record, written atomically.
 
-The record has at least the fields the harness issue lists: ``game``, ``spec``, ``algorithm``,
+The record has at least these fields: ``game``, ``spec``, ``algorithm``,
 ``seed``, ``status`` ("ok" | "timeout" | "error" | "no-equilibrium"), ``welfare``, ``scores``,
 ``epsilon_min``, ``epsilon_min_method`` ("exact" | "learned"), ``samples`` (simulator steps
 of the algorithm; evaluation takes none from it), ``wall_time``, ``cpu_time`` and

@@ -1,4 +1,4 @@
-"""Drawings of abstract graphs 𝒢_φ (Def. 5.1 / 6.1) and product graphs 𝒢_B (Def. 6.2) (issue 5, item 2).
+"""Drawings of abstract graphs 𝒢_φ (Def. 5.1 / 6.1) and product graphs 𝒢_B (Def. 6.2).
 
 Vertices are labelled with their subgoal predicates β(u) (⊤ for an initial vertex), final
 vertices get a double border (with their terminal safe set 𝒵_term), the initial vertex an

@@ -205,7 +205,7 @@ def test_intersection_phi1_is_an_equilibrium_on_the_true_model(intersection_1) -
     # through the estimation error of P̃ (K = 200: ≈ 0.015 per 0.95/0.05 transition), so a
     # tolerance well below the Nash factor 0.05 used elsewhere: 0.02 (measured: ~1e-4)
     assert ev.epsilon_min <= 0.02
-    assert ev.welfare <= 2 / 3 + 1e-9  # the cooperative optimum (benchmarks.md)
+    assert ev.welfare <= 2 / 3 + 1e-9  # the cooperative optimum (§6.7.1)
     assert ev.welfare == pytest.approx(1 / 3, abs=0.05)  # the EW car goes first (thesis: 0.32)
     assert result.welfare == pytest.approx(ev.welfare, abs=0.05)
     assert result.welfare == pytest.approx(np.mean(list(result.scores.values())))

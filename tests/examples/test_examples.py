@@ -61,14 +61,10 @@ def test_deploy_policy_without_deviation_follows_the_plan() -> None:
     assert re.search(r"agent_2: satisfied", out)
 
 
-@pytest.mark.skipif(
-    not (hasattr(baselines, "nash_value_iteration") and hasattr(baselines, "maqrm")),
-    reason="marl_spec.baselines.nash_value_iteration / maqrm not available yet",
-)
 def test_compare_baselines() -> None:
     out = run_example("compare_baselines.py", "--fast", timeout=300)
     rows = {line.split()[0]: line.split() for line in out.splitlines()[2:]}
     assert set(rows) == {"high-nash", "nvi", "maqrm"}
-    assert all("not available" not in " ".join(r) for r in rows.values())
+    assert all(r[1] in ("ok", "no-equilibrium") for r in rows.values())
     assert float(rows["high-nash"][2]) == pytest.approx(1 / 3, abs=0.01)
     assert float(rows["high-nash"][3]) <= 0.05

@@ -1,4 +1,4 @@
-"""Tests of the benchmark games (``games``; definitions in /work/shared/benchmarks.md)."""
+"""Tests of the benchmark games (``games``; definitions in the thesis, §6.7.1 and Tables 6.1-6.3)."""
 
 from __future__ import annotations
 
@@ -226,9 +226,9 @@ def test_catalogue_specs(name: str, k: int, variant: str) -> None:
         assert parse_spec(str(spec), sc.game.predicates) == spec
         assert parse_spec(sc.text[agent], sc.game) == spec
         graph = abstract_graph(spec)
-        assert graph is not None
+        assert graph.num_vertices >= 2 and graph.final  # u₀ and at least one final vertex
         machine = reward_machine(spec)
-        assert machine is not None
+        assert machine.accepting and machine.initial not in machine.accepting  # satisfiable, not by s₀ alone
 
 
 def test_catalogue_parameters() -> None:

@@ -27,7 +27,7 @@ def test_bfs_estimate_discovers_all_reachable_states_and_counts_samples() -> Non
     sc = games.scenario("intersection", 1)
     sampler = Sampler(sc.game, rng=np.random.default_rng(1))
     model = bfs_estimate(sampler, samples_per_pair=300, horizon=sc.game.horizon)
-    assert model.num_states == 48  # benchmarks.md
+    assert model.num_states == 48  # §6.7.1
     assert model.num_samples == 48 * 8 * 300 == sampler.steps
     # estimated probabilities are close to the true ones
     for state in model.states[:10]:
