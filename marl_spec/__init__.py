@@ -4,6 +4,7 @@ The method is HIGHNASHSEARCH (Chapter 6 of the thesis): prioritized enumeration 
 path policies over product abstract graphs, then verification with punishment games.
 """
 
+from .baselines import BaselineResult, TimedPolicy, maqrm, nash_value_iteration
 from .errors import (
     DependencyNotInstalled,
     EstimationError,
@@ -16,8 +17,11 @@ from .errors import (
     StateBudgetExceeded,
     UnknownPredicateError,
 )
+from .evaluation import Evaluation, evaluate, exact_scores
 from .graph import AbstractGraph, ProductGraph, abstract_graph, product_graph
-from .spectrl.reward_machine import RewardMachine, reward_machine
+from .jsonio import write_json_atomic
+from .policy import INITIAL_MEMORY, DeterministicPolicy, JointPolicy, policy_from_json, register_policy
+from .search import SearchConfig, SearchResult, high_nash_search
 from .spectrl import (
     TRUE,
     Atom,
@@ -32,12 +36,8 @@ from .spectrl import (
     predicate,
     seq,
 )
+from .spectrl.reward_machine import RewardMachine, reward_machine
 from .version import __version__
-from .jsonio import write_json_atomic
-from .policy import INITIAL_MEMORY, DeterministicPolicy, JointPolicy, policy_from_json, register_policy
-from .evaluation import Evaluation, evaluate, exact_scores
-from .search import SearchConfig, SearchResult, high_nash_search
-from .baselines import BaselineResult, TimedPolicy, maqrm, nash_value_iteration
 
 __all__ = [
     "__version__",

@@ -20,8 +20,8 @@ import itertools
 import logging
 import os
 import sys
-from pathlib import Path
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 from .graph.abstract import abstract_graph

@@ -20,8 +20,8 @@ from hypothesis import strategies as st
 import games
 from marl_spec.evaluation import exact_best_response, exact_scores
 from marl_spec.markov.sampler import joint_actions_of
-from marl_spec.spectrl.reward_machine import reward_machine
 from marl_spec.search import high_nash_search
+from marl_spec.spectrl.reward_machine import reward_machine
 
 from .test_evaluation import SPECS, TwoBits
 

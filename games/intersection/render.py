@@ -15,6 +15,7 @@ from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import numpy as np
+import numpy.typing as npt
 
 from marl_spec.errors import DependencyNotInstalled
 from marl_spec.types import AgentID, EnvState

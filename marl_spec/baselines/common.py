@@ -19,11 +19,11 @@ from typing import Any
 
 import numpy as np
 
-from ..run_result import RunResult
 from ..jsonio import from_jsonable, to_jsonable
-from ..spectrl.reward_machine import JointLabeller, RewardMachine, reward_machine
 from ..policy import INITIAL_MEMORY, register_policy, sample_from
+from ..run_result import RunResult
 from ..spectrl.parser import parse_spec
+from ..spectrl.reward_machine import JointLabeller, RewardMachine, reward_machine
 from ..types import AgentID, EnvState, JointActionTuple
 
 __all__ = ["TimedPolicy", "BaselineResult"]

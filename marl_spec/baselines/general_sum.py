@@ -42,8 +42,8 @@ Solver policy, cheapest first (each step states when the answer is known to be t
    ("joint-action-fallback"; ``StepSolution.is_equilibrium`` is False).
 
 The C++ solvers cannot be interrupted by signals, so steps 4-5 run in one persistent worker
-process (``multiprocessing``, fork where available) that is killed and restarted lazily when a
-call exceeds ``timeout``. ``StepGameSolver`` caches solutions by the rounded payoff array, so
+process (``gambit_worker``) that is killed and restarted lazily when a call exceeds ``timeout``.
+The numpy kernels (regret, pure equilibria, IESDS) are ``marl_spec.nash.normal_form``. ``StepGameSolver`` caches solutions by the rounded payoff array, so
 identical step games are solved once. Pure answers are equilibria by construction (regret ≤
 1e-9 on the rounded game); mixed ones from a solver are accepted when their regret ≤ ``regret_tol``.
 """
@@ -52,225 +52,36 @@ from __future__ import annotations
 
 import itertools
 import logging
-import multiprocessing
-import multiprocessing.connection
 import time
 from collections import Counter
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Self
 
 import numpy as np
 import numpy.typing as npt
 
-from ..errors import DependencyNotInstalled, SolverError
+from ..nash.normal_form import (
+    TOL,
+    FloatArray,
+    eliminate_dominated,
+    joint_distribution,
+    max_regret,
+    pure_equilibria,
+    pure_strategies,
+)
 from ..types import JointActionTuple
+from .gambit_worker import MixedSolver, Worker, gambit_all_equilibria, gambit_logit_equilibrium
 
-__all__ = [
-    "StepGameSolver",
-    "StepSolution",
-    "best_nash_general_sum",
-    "gambit_all_equilibria",
-    "gambit_logit_equilibrium",
-    "max_regret",
-    "pure_equilibria",
-]
+__all__ = ["StepGameSolver", "StepSolution", "best_nash_general_sum"]
 
 logger = logging.getLogger(__name__)
 
-FloatArray = npt.NDArray[np.float64]
 Strategies = list[FloatArray]
-MixedSolver = Callable[[FloatArray], Sequence[Sequence[Sequence[float]]]]
-"""Runs in the worker: payoff array (n, m_1..m_n) → equilibria, each a list of n probability vectors."""
-
-_TOL = 1e-9
-"""Payoff comparisons (best responses, domination, welfare ties)."""
-
-_STARTUP_TIMEOUT = 120.0
-"""Seconds a new worker may take to start and import pygambit."""
+_TOL = TOL
 
 ROUND_DECIMALS = 10
 """Payoffs are rounded to this many decimals for the cache key and for the solvers."""
-
-
-def _require_pygambit() -> Any:
-    try:
-        import pygambit  # type: ignore[import-untyped]
-    except ImportError as exc:  # pragma: no cover - pygambit is a core dependency
-        raise DependencyNotInstalled(
-            'NVI solves its step games with pygambit, which is not installed: pip install "pygambit>=16.1"'
-        ) from exc
-    return pygambit
-
-
-# -- solvers run inside the worker process -----------------------------------------------------
-
-
-def _profiles(game: Any, result: Any) -> list[list[list[float]]]:
-    return [[[float(eq[s]) for s in player.strategies] for player in game.players] for eq in result.equilibria]
-
-
-def gambit_all_equilibria(payoffs: FloatArray) -> list[list[list[float]]]:
-    """All equilibria pygambit can enumerate: ``enummixed_solve`` (2 players), else ``enumpoly_solve``."""
-    gbt = _require_pygambit()
-    game = gbt.Game.from_arrays(*[np.asarray(p, dtype=float) for p in payoffs])
-    if payoffs.shape[0] == 2:
-        result = gbt.nash.enummixed_solve(game, rational=False)
-    else:
-        result = gbt.nash.enumpoly_solve(game, use_strategic=True)
-    return _profiles(game, result)
-
-
-def gambit_logit_equilibrium(payoffs: FloatArray) -> list[list[list[float]]]:
-    """One equilibrium by following the logit (quantal response) path (``logit_solve``)."""
-    gbt = _require_pygambit()
-    game = gbt.Game.from_arrays(*[np.asarray(p, dtype=float) for p in payoffs])
-    return _profiles(game, gbt.nash.logit_solve(game, use_strategic=True))
-
-
-def _preload() -> None:
-    """Import pygambit (≈2 s) so that a worker is ready before its first timed call."""
-    try:
-        import pygambit  # noqa: F401
-    except ImportError:
-        pass  # reported by the solver functions themselves (DependencyNotInstalled)
-
-
-def _worker_main(conn: multiprocessing.connection.Connection) -> None:  # pragma: no cover - child process
-    _preload()
-    conn.send(("ready", None))
-    while True:
-        try:
-            message = conn.recv()
-        except EOFError:
-            return
-        if message is None:
-            return
-        solver, payoffs = message
-        try:
-            conn.send(("ok", solver(payoffs)))
-        except Exception as exc:  # noqa: BLE001 - any solver failure is reported to the parent, which counts it
-            conn.send(("error", f"{type(exc).__name__}: {exc}"))
-
-
-class _Worker:
-    """One persistent child process running solver calls with a hard wall-clock timeout."""
-
-    def __init__(self, start_method: str | None) -> None:
-        if start_method is None:
-            start_method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
-        self._context: Any = multiprocessing.get_context(start_method)
-        self._process: Any = None
-        self._conn: multiprocessing.connection.Connection | None = None
-        self.starts = 0
-
-    def _start(self) -> None:
-        """Start the child and wait until it has imported pygambit (not counted in any timeout)."""
-        if self._context.get_start_method() == "fork":
-            _preload()  # forked children inherit the module: restarts after a timeout are cheap
-        parent, child = self._context.Pipe()
-        process = self._context.Process(target=_worker_main, args=(child,), daemon=True, name="nvi-step-solver")
-        process.start()
-        child.close()
-        self._process, self._conn = process, parent
-        self.starts += 1
-        if not parent.poll(_STARTUP_TIMEOUT):
-            self.kill()
-            raise SolverError(f"the step-game worker process did not start within {_STARTUP_TIMEOUT:.0f}s")
-        parent.recv()
-
-    def call(self, solver: MixedSolver, payoffs: FloatArray, timeout: float) -> tuple[str, Any]:
-        """("ok", result) | ("error", message) | ("timeout", None) | ("crash", exitcode)."""
-        if self._process is None or not self._process.is_alive():
-            self._start()
-        assert self._conn is not None
-        try:
-            self._conn.send((solver, payoffs))
-            if not self._conn.poll(timeout):
-                self.kill()
-                return "timeout", None
-            status, value = self._conn.recv()
-        except (EOFError, BrokenPipeError, ConnectionResetError, OSError):
-            code = self._process.exitcode if self._process is not None else None
-            self.kill()
-            return "crash", code
-        return status, value
-
-    def kill(self) -> None:
-        if self._process is not None:
-            self._process.kill()
-            self._process.join(timeout=5)
-        if self._conn is not None:
-            self._conn.close()
-        self._process, self._conn = None, None
-
-    def close(self) -> None:
-        if self._process is not None and self._process.is_alive() and self._conn is not None:
-            try:
-                self._conn.send(None)
-                self._process.join(timeout=1)
-            except (BrokenPipeError, OSError):
-                pass  # the child is gone already; kill() below reaps it
-        self.kill()
-
-
-# -- numpy kernels -----------------------------------------------------------------------------
-
-
-def _own_action_values(u_i: FloatArray, i: int, strategies: Sequence[FloatArray]) -> FloatArray:
-    """Player i's expected payoff of each of its pure actions against the others' mixtures."""
-    values = np.moveaxis(u_i, i, 0)
-    for j in reversed(range(len(strategies))):
-        if j == i:
-            continue
-        values = values @ strategies[j]  # contracts the last remaining axis (player j)
-    return values
-
-
-def max_regret(payoffs: FloatArray, strategies: Sequence[FloatArray]) -> float:
-    """max_i [max_{a_i} u_i(a_i, σ_−i) − u_i(σ)]: 0 exactly at a Nash equilibrium."""
-    worst = 0.0
-    for i in range(payoffs.shape[0]):
-        values = _own_action_values(payoffs[i], i, strategies)
-        worst = max(worst, float(values.max() - values @ strategies[i]))
-    return worst
-
-
-def _joint_distribution(strategies: Sequence[FloatArray]) -> FloatArray:
-    joint = np.ones(())
-    for s in strategies:
-        joint = np.multiply.outer(joint, s)
-    return joint.reshape(-1)
-
-
-def pure_equilibria(payoffs: FloatArray, tol: float = _TOL) -> list[JointActionTuple]:
-    """Every pure Nash equilibrium (lexicographic order), as pygambit's ``enumpure_solve`` finds them."""
-    mask = np.ones(payoffs.shape[1:], dtype=bool)
-    for i in range(payoffs.shape[0]):
-        mask &= payoffs[i] >= payoffs[i].max(axis=i, keepdims=True) - tol
-    return [tuple(int(x) for x in a) for a in zip(*np.nonzero(mask))]
-
-
-def _eliminate_dominated(payoffs: FloatArray, tol: float) -> list[npt.NDArray[np.int64]]:
-    """Surviving actions of each player after iterated strict domination by pure strategies."""
-    alive = [np.arange(m) for m in payoffs.shape[1:]]
-    n = payoffs.shape[0]
-    changed = True
-    while changed:
-        changed = False
-        sub = payoffs[np.ix_(np.arange(n), *alive)]
-        for i in range(n):
-            if len(alive[i]) == 1:
-                continue
-            rows = np.moveaxis(sub[i], i, 0).reshape(len(alive[i]), -1)
-            # dominates[b, a]: b is strictly better than a against every profile of the others
-            dominates = np.all(rows[:, None, :] > rows[None, :, :] + tol, axis=2)
-            dominated = dominates.any(axis=0)
-            if dominated.any():
-                alive[i] = alive[i][~dominated]
-                changed = True
-                break
-    return alive
 
 
 @dataclass(frozen=True)
@@ -304,7 +115,7 @@ class StepSolution:
     @property
     def joint(self) -> FloatArray:
         """σ as a distribution over joint actions (lexicographic order)."""
-        return _joint_distribution(self.strategies)
+        return joint_distribution(self.strategies)
 
     def distribution(self, min_prob: float = 1e-12) -> dict[JointActionTuple, float]:
         """σ as {joint action tuple: probability} (entries below ``min_prob`` dropped, renormalized)."""
@@ -317,15 +128,6 @@ class StepSolution:
             out[tuple(int(x) for x in a)] = p
         total = sum(out.values())
         return {a: p / total for a, p in out.items()}
-
-
-def _pure_strategies(shape: Sequence[int], action: Sequence[int]) -> tuple[FloatArray, ...]:
-    out = []
-    for m, a in zip(shape, action):
-        s = np.zeros(m)
-        s[a] = 1.0
-        out.append(s)
-    return tuple(out)
 
 
 class StepGameSolver:
@@ -369,7 +171,7 @@ class StepGameSolver:
         self.regret_tol = float(regret_tol)
         self.mixed_solver: MixedSolver = mixed_solver or gambit_all_equilibria
         self.fallback_solver: MixedSolver = fallback_solver or gambit_logit_equilibrium
-        self._worker = _Worker(start_method)
+        self._worker = Worker(start_method)
         self._cache: dict[bytes, StepSolution] = {}
         self.solved = 0
         self.by_method: Counter[str] = Counter()
@@ -454,7 +256,7 @@ class StepGameSolver:
                 continue
             action = (0,) * n if constant[g] else np.unravel_index(int(best[g]), shape)
             values = spread[g][:, int(np.ravel_multi_index(action, shape))].copy()
-            strategies = _pure_strategies(shape, [int(a) for a in action])
+            strategies = pure_strategies(shape, [int(a) for a in action])
             out.append(StepSolution(strategies, values, float(values.sum()), "constant" if constant[g] else "pure", True))
         return out
 
@@ -525,7 +327,7 @@ class StepGameSolver:
         *, eq: bool = True, restricted: bool = False,
     ) -> StepSolution:
         strategies = tuple(np.asarray(s, dtype=np.float64) for s in strategies)
-        values = u.reshape(u.shape[0], -1) @ _joint_distribution(strategies)
+        values = u.reshape(u.shape[0], -1) @ joint_distribution(strategies)
         pure = all(np.count_nonzero(s) == 1 for s in strategies)
         regret = max_regret(u, strategies) if (eq and not pure) else 0.0  # pure ones: ≤ tol by construction
         return StepSolution(strategies, values, float(values.sum()), method, complete, eq, regret, note, restricted)
@@ -535,12 +337,12 @@ class StepGameSolver:
         flat = u.reshape(n, -1)
         # 1. constant game
         if float(np.max(flat.max(axis=1) - flat.min(axis=1))) <= _TOL:
-            return self._solution(u, _pure_strategies(shape, [0] * n), "constant", True)
+            return self._solution(u, pure_strategies(shape, [0] * n), "constant", True)
         # 2. IESDS
-        alive = _eliminate_dominated(u, _TOL)
+        alive = eliminate_dominated(u, _TOL)
         reduced = u[np.ix_(np.arange(n), *alive)]
         if all(len(a) == 1 for a in alive):
-            return self._solution(u, _pure_strategies(shape, [int(a[0]) for a in alive]), "dominance", True)
+            return self._solution(u, pure_strategies(shape, [int(a[0]) for a in alive]), "dominance", True)
         # 3. pure equilibria of the reduced game (= those of the full game)
         welfare = reduced.sum(axis=0)
         upper = float(welfare.max())
@@ -548,7 +350,7 @@ class StepGameSolver:
         candidates: list[tuple[float, tuple[FloatArray, ...], str]] = []  # the best pure one first
         if pures:
             best_pure = pures[int(np.argmax([welfare[a] for a in pures]))]  # the first of the maxima
-            strategies = _pure_strategies(shape, [int(alive[i][best_pure[i]]) for i in range(n)])
+            strategies = pure_strategies(shape, [int(alive[i][best_pure[i]]) for i in range(n)])
             if welfare[best_pure] >= upper - _TOL:
                 return self._solution(u, strategies, "pure", True)
             candidates.append((float(welfare[best_pure]), strategies, "pure"))
@@ -611,7 +413,7 @@ class StepGameSolver:
                 strategies.append(s)
             if max_regret(u, strategies) > self.regret_tol:
                 continue
-            w = float(u.sum(axis=0).reshape(-1) @ _joint_distribution(strategies))
+            w = float(u.sum(axis=0).reshape(-1) @ joint_distribution(strategies))
             candidates.append((w, tuple(strategies), f"{sol.method}+indifferent"))
         note = notes[0] if notes else ""
         if candidates:
@@ -636,7 +438,7 @@ class StepGameSolver:
         )
         best = np.unravel_index(int(np.argmax(u.sum(axis=0))), u.shape[1:])
         return self._solution(
-            u, _pure_strategies(u.shape[1:], [int(a) for a in best]), "joint-action-fallback", False, note, eq=False
+            u, pure_strategies(u.shape[1:], [int(a) for a in best]), "joint-action-fallback", False, note, eq=False
         )
 
     def _accept(
@@ -665,7 +467,7 @@ class StepGameSolver:
                 strategies.append(s)
             if not ok or max_regret(u, strategies) > self.regret_tol:
                 continue
-            joint = _joint_distribution(strategies)
+            joint = joint_distribution(strategies)
             out.append((float(u.sum(axis=0).reshape(-1) @ joint), tuple(strategies)))
         return out
 

@@ -38,9 +38,9 @@ from ..markov.empirical import EmpiricalGame
 from ..markov.estimate import bfs_estimate
 from ..markov.protocols import game_default
 from ..markov.sampler import Sampler
-from ..spectrl.reward_machine import RewardMachine, reward_machine
 from ..rng import as_generator
 from ..spectrl.ast import Spec
+from ..spectrl.reward_machine import RewardMachine, reward_machine
 from ..types import AgentID, JointActionTuple, ProgressCallback
 from ..validation import check_game_and_specs, positive_int
 from .common import BaselineResult, TimedPolicy

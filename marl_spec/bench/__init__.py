@@ -1,8 +1,8 @@
 """The benchmark harness (``marl-search bench``): Tables 6.1-6.3 reproduced, resumably."""
 
+from ..published import ALGORITHMS, MAQRM_STEPS, NVI_SAMPLES, default_settings
 from .harness import grid, pending_tasks, read_record, run_grid
 from .runner import RunTask, record_path, run_task
-from ..published import ALGORITHMS, MAQRM_STEPS, NVI_SAMPLES, default_settings
 from .tables import render_tables, summarize, write_tables
 
 __all__ = [

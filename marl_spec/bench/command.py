@@ -11,8 +11,8 @@ import sys
 from collections import defaultdict
 from typing import Any
 
-from ..scenarios import all_scenarios
 from ..published import ALGORITHMS
+from ..scenarios import all_scenarios
 
 __all__ = ["add_bench_parser"]
 

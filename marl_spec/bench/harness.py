@@ -22,9 +22,9 @@ from typing import Any
 
 from ..errors import DependencyNotInstalled
 from ..jsonio import write_json_atomic
+from ..published import ALGORITHMS
 from ..validation import positive_int
 from .runner import RunTask, error_record, run_task, timeout_record
-from ..published import ALGORITHMS
 
 __all__ = ["grid", "pending_tasks", "run_grid", "read_record"]
 

@@ -21,12 +21,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..version import __version__
 from ..jsonio import write_json_atomic
 from ..markov.protocols import has_transition_model
+from ..published import default_settings
 from ..run_result import run_summary
 from ..scenarios import find_scenario
-from ..published import default_settings
+from ..version import __version__
 
 __all__ = ["RunTask", "run_task", "record_path", "timeout_record", "error_record"]
 

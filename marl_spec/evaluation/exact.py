@@ -39,8 +39,8 @@ from scipy import sparse
 from ..errors import GameCapabilityError
 from ..markov.protocols import has_transition_model
 from ..markov.sampler import joint_actions_of
-from ..spectrl.reward_machine import RewardMachine, reward_machine
 from ..spectrl.ast import Spec
+from ..spectrl.reward_machine import RewardMachine, reward_machine
 from ..types import AgentID, EnvState
 from .result import Evaluation
 

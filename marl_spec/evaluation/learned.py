@@ -12,9 +12,9 @@ import numpy as np
 
 from ..errors import GameCapabilityError
 from ..markov.sampler import Sampler
-from ..spectrl.reward_machine import reward_machine
 from ..rng import as_generator
 from ..spectrl.ast import Spec
+from ..spectrl.reward_machine import reward_machine
 from ..types import AgentID
 from ..validation import positive_int
 from .result import Evaluation

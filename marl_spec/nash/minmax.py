@@ -28,8 +28,8 @@ import numpy as np
 import numpy.typing as npt
 
 from ..markov.empirical import EmpiricalGame
-from .matrix_game import ZeroSumSolver
 from ..spectrl.reward_machine import RewardMachine
+from .matrix_game import ZeroSumSolver
 
 __all__ = ["PunisherValues", "solve_deviated_game"]
 

@@ -26,8 +26,8 @@ import numpy as np
 from ..jsonio import FORMAT_VERSION, from_jsonable, to_jsonable
 from ..policy import INITIAL_MEMORY, DeterministicPolicy, as_tuple, policy_from_json, register_policy, sample_from
 from ..spectrl.parser import parse_spec
-from ..types import AgentID, EnvState, JointActionTuple
 from ..spectrl.reward_machine import JointLabeller, RewardMachine, reward_machine
+from ..types import AgentID, EnvState, JointActionTuple
 
 __all__ = ["NashPolicy"]
 

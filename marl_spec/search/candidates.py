@@ -24,9 +24,9 @@ from ..markov.empirical import EmpiricalGame
 from ..markov.sampler import Sampler
 from ..nash.matrix_game import ZeroSumSolver
 from ..nash.minmax import PunisherValues
-from ..spectrl.reward_machine import RewardMachine
 from ..policy import DeterministicPolicy
 from ..spectrl.ast import Spec
+from ..spectrl.reward_machine import RewardMachine
 from ..types import AgentID
 from .config import SearchConfig
 

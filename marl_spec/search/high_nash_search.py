@@ -18,8 +18,6 @@ import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-import numpy as np
-
 from ..graph.abstract import abstract_graph
 from ..markov.empirical import EmpiricalGame
 from ..markov.estimate import bfs_estimate, certified_delta, pac_samples_per_pair
@@ -27,9 +25,9 @@ from ..markov.protocols import game_default
 from ..markov.sampler import Sampler
 from ..nash.matrix_game import ZeroSumSolver
 from ..nash.minmax import solve_deviated_game
-from ..spectrl.reward_machine import reward_machine
 from ..rng import as_generator
 from ..spectrl.ast import Spec
+from ..spectrl.reward_machine import reward_machine
 from ..types import AgentID, ProgressCallback
 from .candidates import CandidateContext, CandidateSource, merge_candidates
 from .config import SearchConfig, validate_search_arguments

@@ -13,8 +13,9 @@ import pytest
 import games
 from marl_spec import GameCapabilityError
 from marl_spec.baselines import nash_value_iteration
-from marl_spec.baselines.general_sum import StepGameSolver, max_regret, pure_equilibria
+from marl_spec.baselines.general_sum import StepGameSolver
 from marl_spec.evaluation import exact_scores
+from marl_spec.nash.normal_form import max_regret, pure_equilibria
 from marl_spec.policy import policy_from_json
 
 # -- solvers injected into the worker process (module level so the worker can unpickle them) --

@@ -9,8 +9,6 @@ from pathlib import Path
 
 import pytest
 
-from marl_spec import baselines
-
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLES = ROOT / "examples"
 
