@@ -5,7 +5,8 @@ independent noise and no rewards (the SPECTRL specifications define the goals). 
 
 - ``TabularParallelEnv``: a PettingZoo ``ParallelEnv`` whose ``step`` samples from the exact
   model ``transition_distribution`` (per-agent marginals multiplied out, equal outcomes
-  merged), with ``snapshot``/``restore`` (Assumption 6.1) and a fast ``sample_transition``;
+  merged), with ``snapshot``/``restore`` (Assumption 6.1), a fast ``sample_transition`` and
+  the integer-indexed simulator of ``marl_spec.markov.indexed`` over the same table;
 - helpers resolving predicate arguments (agent indices or names, lists of agents);
 - ``UnknownScenarioError``, raised for an unknown game, spec number or variant.
 """
@@ -25,6 +26,7 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from marl_spec.errors import PredicateArgumentError
+from marl_spec.markov.indexed import IndexedTransitions
 from marl_spec.spectrl.predicates import ListArg
 
 __all__ = [
@@ -262,60 +264,21 @@ class TabularParallelEnv(ParallelEnv):  # type: ignore[misc]
         counts = self._rng().multinomial(int(n), probs)
         return {o: int(c) for o, c in zip(outcomes, counts) if c}
 
-    # -- the vectorized simulator (integer-indexed states) ---------------------------------
+    # -- the vectorized simulator (integer-indexed states): ``marl_spec.markov.indexed`` ------
+    def _indexed(self) -> IndexedTransitions:
+        table = getattr(self, "_indexed_table", None)
+        if table is None:
+            joint = list(itertools.product(range(self.n_actions), repeat=len(self.possible_agents)))
+            table = self._indexed_table = IndexedTransitions(self._distribution, joint, self._rng, self._validate_state)
+        return table
+
     def state_index(self, state: Any) -> int:
         """The integer id of ``state`` (ids are assigned in order of first sight, from 0)."""
-        ids = self._ensure_index()
-        sid = ids.get(state)
-        if sid is None:
-            s = self._validate_state(state)
-            sid = ids.get(s)
-            if sid is None:
-                sid = ids[s] = len(self._index_states)
-                self._index_states.append(s)
-            ids[state] = sid
-        return sid
+        return self._indexed().state_index(state)
 
     def state_of(self, index: int) -> State:
         """The state with id ``index`` (the inverse of ``state_index``)."""
-        self._ensure_index()
-        return self._index_states[int(index)]
-
-    def _ensure_index(self) -> dict[Any, int]:
-        if not hasattr(self, "_index_ids"):
-            self._index_ids: dict[Any, int] = {}
-            self._index_states: list[State] = []
-            self._joint_tuples = list(itertools.product(range(self.n_actions), repeat=len(self.possible_agents)))
-            self._rows_built = np.zeros(0, dtype=bool)
-            self._row_next = np.zeros((0, 1), dtype=np.int64)
-            self._row_cum = np.ones((0, 1), dtype=np.float64)
-        return self._index_ids
-
-    def _build_rows(self, rows: npt.NDArray[np.int64]) -> None:
-        n_joint = len(self._joint_tuples)
-        need = int(rows.max()) + 1
-        if need > len(self._rows_built):
-            cap = max(need, 2 * len(self._rows_built), 64 * n_joint)
-            grow = cap - len(self._rows_built)
-            self._rows_built = np.concatenate([self._rows_built, np.zeros(grow, dtype=bool)])
-            width = self._row_next.shape[1]
-            self._row_next = np.concatenate([self._row_next, np.zeros((grow, width), dtype=np.int64)])
-            self._row_cum = np.concatenate([self._row_cum, np.ones((grow, width))])
-        for row in np.unique(rows[~self._rows_built[rows]]).tolist():
-            sid, aid = divmod(row, n_joint)
-            outcomes, cumulative = self._sampling_entry(self._index_states[sid], self._joint_tuples[aid])
-            width = self._row_next.shape[1]
-            if len(outcomes) > width:
-                extra = len(outcomes) - width
-                self._row_next = np.concatenate([self._row_next, np.repeat(self._row_next[:, -1:], extra, axis=1)], axis=1)
-                self._row_cum = np.concatenate([self._row_cum, np.ones((len(self._row_cum), extra))], axis=1)
-                width = len(outcomes)
-            ids = [self.state_index(o) for o in outcomes]
-            self._row_next[row, : len(ids)] = ids
-            self._row_next[row, len(ids) :] = ids[-1]
-            self._row_cum[row, : len(ids)] = cumulative
-            self._row_cum[row, len(ids) - 1 :] = 1.0
-            self._rows_built[row] = True
+        return self._indexed().state_of(index)
 
     def sample_indexed(self, states: npt.NDArray[np.int64], joint_actions: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
         """One next-state id per (state id, joint-action id) pair, all drawn at once.
@@ -324,17 +287,7 @@ class TabularParallelEnv(ParallelEnv):  # type: ignore[misc]
         the order of ``Sampler.joint_actions``). Same table as ``step``; the caller counts
         ``len(states)`` simulator steps.
         """
-        self._ensure_index()
-        rows = np.asarray(states, dtype=np.int64) * len(self._joint_tuples) + np.asarray(joint_actions, dtype=np.int64)
-        if len(rows) == 0:
-            return rows
-        if int(rows.max()) >= len(self._rows_built) or not self._rows_built[rows].all():
-            self._build_rows(rows)
-        u = self._rng().random(len(rows))
-        cum = self._row_cum[rows]
-        k = (u[:, None] >= cum).sum(axis=1)
-        np.minimum(k, cum.shape[1] - 1, out=k)
-        return self._row_next[rows, k]
+        return self._indexed().sample_indexed(states, joint_actions)
 
     def _rng(self) -> np.random.Generator:
         if self.np_random is None:
