@@ -13,16 +13,12 @@ import games
 from marl_spec.graph.abstract import abstract_graph
 from marl_spec.graph.product import EdgeMonitor, EdgeStatus, product_graph
 from marl_spec.learning.policies import EdgePolicy
-from marl_spec.learning.qlearning import (
-    QLearningConfig,
-    learn_edge_policy,
-    learn_edge_policy_sequential,
-    reach_distribution,
-    reach_distribution_sequential,
-)
+from marl_spec.learning.qlearning import QLearningConfig, learn_edge_policy, reach_distribution
 from marl_spec.learning.vectorized import IndexedMonitor, collision_update
 from marl_spec.markov.sampler import Sampler
 from marl_spec.types import EnvState
+
+from .sequential import learn_edge_policy_sequential, reach_distribution_sequential
 
 
 def _setup(name: str, spec: int, seed: int = 0):
