@@ -24,9 +24,36 @@ import numpy as np
 from ..markov.empirical import EmpiricalGame
 from ..policy import INITIAL_MEMORY, DeterministicPolicy
 from ..spectrl.reward_machine import RewardMachine
-from .minmax import PunisherValues
+from .matrix_game import ZeroSumSolver
+from .minmax import PunisherValues, solve_deviated_game
 
-__all__ = ["SupportGraph", "support_graph", "deviation_values", "punishment_tables"]
+__all__ = ["PunishmentGames", "SupportGraph", "support_graph", "deviation_values", "punishment_tables"]
+
+
+@dataclass(frozen=True)
+class PunishmentGames:
+    """What every punishment game ℳ̃_j^π shares, whatever the candidate π: the estimated model M̃,
+    the reward machines ℛ_j, their labels of M̃'s states, and the deviated-game values V^⊤ of
+    every agent j (``minmax.PunisherValues``; Thm. 6.8).
+
+    Attributes:
+        model: M̃ from BFS-ESTIMATE.
+        machines: ℛ_j per agent, in the model's agent order.
+        labels: per agent, ℛ_j's label of every state of M̃.
+        tops: per agent, V^⊤ on M̃ × ℛ_j and the coalition's min-max strategies.
+    """
+
+    model: EmpiricalGame
+    machines: tuple[RewardMachine, ...]
+    labels: tuple[np.ndarray, ...]
+    tops: tuple[PunisherValues, ...]
+
+    @classmethod
+    def solve(cls, model: EmpiricalGame, machines: Sequence[RewardMachine], solver: ZeroSumSolver) -> PunishmentGames:
+        """Min-max value iteration on M̃ × ℛ_j for every agent j (once per search)."""
+        machines = tuple(machines)
+        tops = tuple(solve_deviated_game(model, machines[j], j, solver=solver) for j in range(len(machines)))
+        return cls(model, machines, tuple(rm.labels_of(model.states) for rm in machines), tops)
 
 
 @dataclass

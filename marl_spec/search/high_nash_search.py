@@ -24,7 +24,7 @@ from ..markov.estimate import bfs_estimate, certified_delta, pac_samples_per_pai
 from ..markov.protocols import game_default
 from ..markov.sampler import Sampler
 from ..nash.matrix_game import ZeroSumSolver
-from ..nash.minmax import solve_deviated_game
+from ..nash.punishment import PunishmentGames
 from ..rng import as_generator
 from ..spectrl.ast import Spec
 from ..spectrl.reward_machine import reward_machine
@@ -115,18 +115,17 @@ def high_nash_search(
     if on_progress is not None:
         on_progress("estimation", 1, 1)
     solver = ZeroSumSolver()
-    tops = tuple(solve_deviated_game(model, machines[j], j, solver=solver) for j in range(len(agents)))
-    labels = tuple(rm.labels_of(model.states) for rm in machines)
-    context = dataclasses.replace(context, model=model, labels=labels, tops=tops, solver=solver)
+    games = PunishmentGames.solve(model, machines, solver)
+    context = dataclasses.replace(context, model=model, labels=games.labels, tops=games.tops, solver=solver)
     found |= {i: src.candidates(context) for i, src in enumerate(sources) if src.needs_model}
     candidates = merge_candidates([found[i] for i in range(len(sources))])
     verdicts = verify_nash(  # Alg. 6
-        candidates, model, machines, labels, tops, epsilon=config.epsilon, delta=config.delta,
-        max_candidates=config.max_candidates, on_progress=on_progress,
+        candidates, games, epsilon=config.epsilon, delta=config.delta, max_candidates=config.max_candidates,
+        on_progress=on_progress,
     )
     accepted = verdicts[-1] if verdicts and verdicts[-1].accepted else None
     best = accepted if accepted is not None else (verdicts[0] if verdicts else None)
-    policy = punishment_strategy(accepted, model, machines, tops) if accepted is not None else None
+    policy = punishment_strategy(accepted, games) if accepted is not None else None
     cert = certified_delta(
         samples_per_pair=k, p=config.p, num_states=model.num_states, rm_states=q_max, horizon=context.horizon,
         memory_states=max(verdicts[-1].memory_states if verdicts else 1, 1), joint_actions=model.num_joint_actions,
@@ -154,8 +153,8 @@ def high_nash_search(
             "model_states": model.num_states,
             "joint_actions": model.num_joint_actions,
             "candidates_enumerated": len(candidates),
-            "stage_games": sum(t.stage_games for t in tops),
-            "non_saddle_stage_games": sum(t.non_saddle for t in tops),
+            "stage_games": sum(t.stage_games for t in games.tops),
+            "non_saddle_stage_games": sum(t.non_saddle for t in games.tops),
             "distinct_games_solved": solver.solved,
             "solver_methods": dict(solver.by_method),
             "reward_machine_states": {str(a): rm.size for a, rm in zip(agents, machines)},

@@ -18,11 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from ..markov.empirical import EmpiricalGame
-from ..nash.minmax import PunisherValues
 from ..nash.nash_policy import NashPolicy
-from ..nash.punishment import SupportGraph, deviation_values, punishment_tables, support_graph
-from ..spectrl.reward_machine import RewardMachine
+from ..nash.punishment import PunishmentGames, SupportGraph, deviation_values, punishment_tables, support_graph
 from ..types import AgentID
 from .candidates import Candidate
 
@@ -75,28 +72,16 @@ class CandidateVerdict:
         }
 
 
-def verify_candidate(
-    candidate: Candidate,
-    model: EmpiricalGame,
-    machines: Sequence[RewardMachine],
-    labels: Sequence[np.ndarray],
-    tops: Sequence[PunisherValues],
-    *,
-    epsilon: float,
-    delta: float,
-) -> CandidateVerdict:
+def verify_candidate(candidate: Candidate, games: PunishmentGames, *, epsilon: float, delta: float) -> CandidateVerdict:
     """Lines 2-6 of Alg. 6 for one candidate: Ĵ_j and dev_j for every j, and the decision.
 
     Args:
         candidate: π (its policy must be a ``DeterministicPolicy``).
-        model: M̃ from BFS-ESTIMATE.
-        machines: ℛ_j per agent, in the model's agent order.
-        labels: per agent, ℛ_j's label of every state of M̃.
-        tops: per agent, V^⊤ on M̃ × ℛ_j (``nash.minmax.solve_deviated_game``), shared by every candidate.
+        games: M̃, ℛ_j, their labels and V^⊤_j, shared by every candidate.
         epsilon, delta: ε and δ; the acceptance margin is ε − δ.
     """
-    graph = support_graph(model, candidate.policy, machines, labels)
-    devs, scores = deviation_values(graph, model, tops)
+    graph = support_graph(games.model, candidate.policy, games.machines, games.labels)
+    devs, scores = deviation_values(graph, games.model, games.tops)
     margin = epsilon - delta
     ok = all(d <= s + margin + _TOLERANCE for d, s in zip(devs, scores))
     return CandidateVerdict(candidate, ok, tuple(scores), tuple(devs), graph)
@@ -104,10 +89,7 @@ def verify_candidate(
 
 def verify_nash(
     candidates: Sequence[Candidate],
-    model: EmpiricalGame,
-    machines: Sequence[RewardMachine],
-    labels: Sequence[np.ndarray],
-    tops: Sequence[PunisherValues],
+    games: PunishmentGames,
     *,
     epsilon: float,
     delta: float,
@@ -124,7 +106,7 @@ def verify_nash(
     for cand in candidates:
         if max_candidates is not None and len(verdicts) >= max_candidates:
             break
-        verdict = verify_candidate(cand, model, machines, labels, tops, epsilon=epsilon, delta=delta)
+        verdict = verify_candidate(cand, games, epsilon=epsilon, delta=delta)
         verdicts.append(verdict)
         if on_progress is not None:
             on_progress("verification", len(verdicts), len(candidates))
@@ -133,9 +115,7 @@ def verify_nash(
     return verdicts
 
 
-def punishment_strategy(
-    verdict: CandidateVerdict, model: EmpiricalGame, machines: Sequence[RewardMachine], tops: Sequence[PunisherValues]
-) -> NashPolicy:
+def punishment_strategy(verdict: CandidateVerdict, games: PunishmentGames) -> NashPolicy:
     """PUNSTRAT: π ⋈ τ for an accepted verdict, τ[j] keyed by (t, snapshot, q_j).
 
     Raises:
@@ -143,6 +123,7 @@ def punishment_strategy(
     """
     if not verdict.accepted:
         raise ValueError("PUNSTRAT needs an accepted candidate; this verdict rejected it")
-    tables = punishment_tables(verdict.support, model, tops)
-    punishments = [{(t, model.states[s], q): dist for (t, s, q), dist in table.items()} for table in tables]
-    return NashPolicy(verdict.candidate.policy, machines, punishments)
+    tables = punishment_tables(verdict.support, games.model, games.tops)
+    states = games.model.states
+    punishments = [{(t, states[s], q): dist for (t, s, q), dist in table.items()} for table in tables]
+    return NashPolicy(verdict.candidate.policy, games.machines, punishments)
