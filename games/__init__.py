@@ -1,7 +1,7 @@
 """The benchmark games of the thesis' experiments (§6.7.1, Tables 6.1-6.3).
 
 Three games, each a PettingZoo ``ParallelEnv`` with an exact transition model, and their
-specification catalogues (exact definitions in ``/work/shared/benchmarks.md``):
+specification catalogues (definitions: thesis §6.7.1 and Tables 6.1-6.3):
 
 - ``single-lane`` (φ1..φ6), ``intersection`` (φ1..φ5), ``gridworld`` (φ1..φ5).
 
@@ -20,7 +20,7 @@ from types import ModuleType
 from typing import Any
 
 from marl_spec import parse_spec
-from marl_spec.spec.ast import Spec
+from marl_spec.spectrl.ast import Spec
 
 from . import gridworld, intersection, single_lane
 from ._base import TabularParallelEnv, UnknownScenarioError
@@ -47,7 +47,13 @@ GAMES: dict[str, ModuleType] = {
     "intersection": intersection,
     "single-lane": single_lane,
 }
-"""Game name → its package (with ``make`` and a ``specs`` catalogue module)."""
+"""Game name → its package (with ``make``, ``renderer`` and a ``specs`` catalogue module)."""
+
+_BY_METADATA_NAME: dict[str, ModuleType] = {
+    env.metadata["name"]: module
+    for env, module in ((GridworldEnv, gridworld), (IntersectionEnv, intersection), (SingleLaneEnv, single_lane))
+}
+"""The env's ``metadata["name"]`` (what ``marl_spec.viz`` looks renderers up by) → its package."""
 
 
 @dataclass(frozen=True)
@@ -120,6 +126,15 @@ class _Catalog:
 
     def scenario(self, name: str, k: int, **kwargs: Any) -> Scenario:
         return scenario(name, k, **kwargs)
+
+    def renderer_names(self) -> list[str]:
+        """The ``metadata["name"]`` of every built-in game (each has a renderer)."""
+        return sorted(_BY_METADATA_NAME)
+
+    def renderer(self, metadata_name: str) -> Any:
+        """The frame-renderer factory of the game whose ``metadata["name"]`` is ``metadata_name``, or None."""
+        module = _BY_METADATA_NAME.get(metadata_name)
+        return None if module is None else module.renderer()
 
 
 catalog = _Catalog()

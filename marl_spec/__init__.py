@@ -4,6 +4,7 @@ The method is HIGHNASHSEARCH (Chapter 6 of the thesis): prioritized enumeration 
 path policies over product abstract graphs, then verification with punishment games.
 """
 
+from .baselines import BaselineResult, TimedPolicy, maqrm, nash_value_iteration
 from .errors import (
     DependencyNotInstalled,
     EstimationError,
@@ -16,9 +17,12 @@ from .errors import (
     StateBudgetExceeded,
     UnknownPredicateError,
 )
+from .evaluation import Evaluation, evaluate, exact_scores
 from .graph import AbstractGraph, ProductGraph, abstract_graph, product_graph
-from .nash import RewardMachine, reward_machine
-from .spec import (
+from .jsonio import write_json_atomic
+from .policy import INITIAL_MEMORY, DeterministicPolicy, JointPolicy, policy_from_json, register_policy
+from .search import SearchConfig, SearchResult, high_nash_search
+from .spectrl import (
     TRUE,
     Atom,
     Predicate,
@@ -32,17 +36,15 @@ from .spec import (
     predicate,
     seq,
 )
-
-__version__ = "0.1.0"
-
-from .evaluation import Evaluation, evaluate, exact_scores  # noqa: E402
-from .results import policy_from_json, write_json_atomic  # noqa: E402
-from .search import SearchConfig, SearchResult, high_nash_search  # noqa: E402
+from .spectrl.reward_machine import RewardMachine, reward_machine
+from .version import __version__
 
 __all__ = [
     "__version__",
     "high_nash_search", "SearchConfig", "SearchResult",
-    "evaluate", "exact_scores", "Evaluation", "policy_from_json", "write_json_atomic",
+    "evaluate", "exact_scores", "Evaluation", "policy_from_json", "register_policy", "write_json_atomic",
+    "JointPolicy", "DeterministicPolicy", "INITIAL_MEMORY",
+    "nash_value_iteration", "maqrm", "BaselineResult", "TimedPolicy",
     "parse_spec", "parse_predicate", "Spec", "achieve", "ensuring", "seq", "or_",
     "Predicate", "Atom", "TRUE", "PredicateFactory", "predicate",
     "abstract_graph", "AbstractGraph", "product_graph", "ProductGraph",

@@ -1,9 +1,8 @@
 """The ``marl-search`` command line.
 
-Games are found through the entry-point group ``marl_spec.scenarios``: each entry point
-loads a catalogue object with ``scenarios() -> [(name, k)]`` and
-``scenario(name, k) -> Scenario`` (``games:catalog`` is the built-in one), so a user's
-own package can add games the same way.
+Games are found through the entry-point group ``marl_spec.scenarios`` (``marl_spec.scenarios``
+reads it; ``games:catalog`` is the built-in catalogue), so a user's own package can add games
+the same way.
 
 Subcommands:
     marl-search list [--graphs] [--game NAME]   list scenarios (and their graph sizes)
@@ -21,41 +20,23 @@ import itertools
 import logging
 import os
 import sys
-from pathlib import Path
 from collections.abc import Mapping, Sequence
-from importlib.metadata import entry_points
+from pathlib import Path
 from typing import Any
 
 from .graph.abstract import abstract_graph
 from .graph.product import product_graph
-from .nash.reward_machine import reward_machine
-from .spec.ast import Spec
+from .markov.protocols import has_transition_model
+from .scenarios import find_scenario, load_catalogs
+from .spectrl.ast import Spec
+from .spectrl.reward_machine import reward_machine
 from .types import AgentID
 
-__all__ = ["main", "load_catalogs", "graph_summary"]
-
-
-def load_catalogs() -> list[Any]:
-    """Every scenario catalogue registered under the ``marl_spec.scenarios`` entry-point group."""
-    catalogs = []
-    for ep in entry_points(group="marl_spec.scenarios"):
-        catalogs.append(ep.load())
-    return catalogs
-
-
-def find_scenario(name: str, k: int) -> Any:
-    """Scenario ``(name, k)`` from the first catalogue that has game ``name``."""
-    known: list[str] = []
-    for catalog in load_catalogs():
-        names = {n for n, _ in catalog.scenarios()}
-        if name in names:
-            return catalog.scenario(name, k)
-        known.extend(sorted(names))
-    raise SystemExit(f"marl-search: unknown game {name!r}; available: {', '.join(sorted(set(known))) or '(none)'}")
+__all__ = ["main", "graph_summary"]
 
 
 def graph_summary(specs: Mapping[AgentID, Spec]) -> dict[str, Any]:
-    """Sizes the foundation issue asks for: |U_i|, Σ_B |Ū_B| and |Ē_B|, |Q_i| per agent."""
+    """Graph sizes of a scenario: |U_i|, Σ_B |Ū_B| and |Ē_B| (Def. 6.2), Σ_B paths, |Q_i| per agent."""
     graphs = {a: abstract_graph(s) for a, s in specs.items()}
     agents = list(specs)
     vertices = edges = paths = 0
@@ -142,7 +123,7 @@ def _parse_k(text: str) -> int | str:
 
 def _add_search_flags(parser: argparse.ArgumentParser) -> None:
     """One flag per ``SearchConfig`` field (``--edge-steps`` for ``edge_steps``)."""
-    from .search.driver import SearchConfig
+    from .search import SearchConfig
 
     for f in dataclasses.fields(SearchConfig):
         flag = "--" + f.name.replace("_", "-")
@@ -156,10 +137,10 @@ def _add_search_flags(parser: argparse.ArgumentParser) -> None:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from .evaluation import exact_scores
-    from .results import write_json_atomic
-    from .search.driver import SearchConfig, high_nash_search
+    from .jsonio import write_json_atomic
+    from .search import SearchConfig, high_nash_search
 
-    sc = find_scenario(args.game, args.spec) if args.variant is None else _find_variant(args)
+    sc = find_scenario(args.game, args.spec, args.variant)
     options = {f.name: getattr(args, f.name) for f in dataclasses.fields(SearchConfig) if getattr(args, f.name) is not None}
     interactive = sys.stderr.isatty() and not args.quiet
     progress = _Progress(interactive)
@@ -169,13 +150,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
         progress.close()
     data = result.to_json(include_policy=not args.no_policy)
     data.update(game=sc.name, spec=sc.k, variant=sc.variant, seed=args.seed)
-    data["status"] = "ok" if result.found else "no-equilibrium"
+    data["status"] = result.status
     data["epsilon_min"] = None
     data["epsilon_min_method"] = None
     if not args.quiet:
         print(f"{sc.title}  [seed {args.seed}]")
         print(result.summary())
-    if result.found and not args.no_evaluate and callable(getattr(sc.game, "transition_distribution", None)):
+    if result.found and not args.no_evaluate and has_transition_model(sc.game):
         ev = exact_scores(sc.game, sc.specs, result.policy)
         data["epsilon_min"] = ev.epsilon_min
         data["epsilon_min_method"] = "exact"
@@ -187,14 +168,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if not args.quiet:
         print(f"result written to {out}")
     return 0
-
-
-def _find_variant(args: argparse.Namespace) -> Any:
-    for catalog in load_catalogs():
-        names = {n for n, _ in catalog.scenarios()}
-        if args.game in names:
-            return catalog.scenario(args.game, args.spec, variant=args.variant)
-    return find_scenario(args.game, args.spec)
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
@@ -218,7 +191,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
 def _cmd_graph(args: argparse.Namespace) -> int:
     from .viz.graphs import draw_graph, graph_for
 
-    sc = find_scenario(args.game, args.spec) if args.variant is None else _find_variant(args)
+    sc = find_scenario(args.game, args.spec, args.variant)
     agents = list(sc.specs)
     active = None
     if args.active is not None:

@@ -1,4 +1,4 @@
-"""Gridworld (thesis §6.7.1; definitions in ``/work/shared/benchmarks.md``).
+"""Gridworld (thesis §6.7.1).
 
 Two agents on a 4×4 grid of cells (row, col); row is vertical: (0,0) is bottom-left,
 (0,3) bottom-right, (3,0) top-left, (3,3) top-right. Agent 0 starts at (0,0), agent 1 at
@@ -30,7 +30,7 @@ import numpy as np
 import numpy.typing as npt
 
 from marl_spec.errors import PredicateArgumentError
-from marl_spec.spec.predicates import ListArg, PredicateFactory, predicate
+from marl_spec.spectrl.predicates import ListArg, PredicateFactory, predicate
 
 from .._base import TabularParallelEnv, check_probability, resolve_agent
 

@@ -1,4 +1,4 @@
-"""Intersection (thesis §6.7.1; definitions in ``/work/shared/benchmarks.md``).
+"""Intersection (thesis §6.7.1).
 
 k cars on two crossing roads. Each car has a position ≥ 0 on its own road: 1 is the
 intersection cell, 0 means crossed (absorbing), values ≥ 2 are before the intersection.
@@ -36,7 +36,7 @@ import numpy as np
 import numpy.typing as npt
 
 from marl_spec.errors import PredicateArgumentError
-from marl_spec.spec.predicates import PredicateFactory, predicate
+from marl_spec.spectrl.predicates import PredicateFactory, predicate
 
 from .._base import TabularParallelEnv, check_probability, resolve_agent, resolve_agent_list
 

@@ -1,4 +1,4 @@
-"""Single Lane (thesis §6.7.1; definitions in ``/work/shared/benchmarks.md``).
+"""Single Lane (thesis §6.7.1).
 
 Three agents (by default) drive along one lane of cells ``0 .. length-1`` (0..4); all start
 at 0 and the last cell is the destination, which is absorbing. Actions: 0 = stay,
@@ -27,7 +27,7 @@ import gymnasium
 import numpy as np
 import numpy.typing as npt
 
-from marl_spec.spec.predicates import PredicateFactory, predicate
+from marl_spec.spectrl.predicates import PredicateFactory, predicate
 
 from .._base import TabularParallelEnv, check_probability, resolve_agent
 

@@ -5,7 +5,7 @@ NVI (Alg. 7) returns a time-dependent policy σ_t(s, q₁ … q_n), MAQRM (Alg. 
 greedy one. ``TimedPolicy`` is that policy in the ``JointPolicy`` interface, so the same
 evaluators (``marl_spec.evaluate``), JSON files and harness read every algorithm's output.
 
-Memory convention (the one of ``marl_spec.learning.policies``): the memory is the tuple of RM
+Memory convention (the one of ``marl_spec.policy``): the memory is the tuple of RM
 states *before* reading the current state (``INITIAL_MEMORY`` before s₀, which stands for
 (q₀¹ … q₀ⁿ)); ``action_distribution(m, s_t, t)`` looks up the key (t, s_t, q) and
 ``next_memory`` advances every machine by one state: q' = δ(q, s_t).
@@ -14,14 +14,16 @@ states *before* reading the current state (``INITIAL_MEMORY`` before s₀, which
 from __future__ import annotations
 
 from collections.abc import Hashable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from .. import __version__
-from ..learning.policies import INITIAL_MEMORY, sample_from
-from ..nash.reward_machine import RewardMachine
+from ..jsonio import from_jsonable, to_jsonable
+from ..policy import INITIAL_MEMORY, register_policy, sample_from
+from ..run_result import RunResult
+from ..spectrl.parser import parse_spec
+from ..spectrl.reward_machine import JointLabeller, RewardMachine, reward_machine
 from ..types import AgentID, EnvState, JointActionTuple
 
 __all__ = ["TimedPolicy", "BaselineResult"]
@@ -29,6 +31,7 @@ __all__ = ["TimedPolicy", "BaselineResult"]
 Key = tuple[int | None, EnvState, tuple[int, ...]]
 
 
+@register_policy
 class TimedPolicy:
     """σ(t, s, q) → distribution over joint actions; the ``default`` joint action off the table.
 
@@ -40,6 +43,7 @@ class TimedPolicy:
         timed: whether the table depends on t (NVI) or not (MAQRM).
     """
 
+    json_type = "TimedPolicy"
     memory_ignores_time = True
     """``next_memory`` does not depend on t (lets evaluators share work across time steps)."""
 
@@ -58,7 +62,7 @@ class TimedPolicy:
         self.default = tuple(int(a) for a in default)
         self.timed = bool(timed)
         self._initial = tuple(rm.initial for rm in self.machines)
-        self._labels: list[dict[EnvState, int]] = [{} for _ in self.machines]
+        self._labeller = JointLabeller(self.machines)
 
     def initial_memory(self) -> Hashable:
         return INITIAL_MEMORY
@@ -66,15 +70,6 @@ class TimedPolicy:
     def rm_states(self, memory: Hashable) -> tuple[int, ...]:
         """(q₁ … q_n) before reading the current state."""
         return self._initial if memory == INITIAL_MEMORY else memory  # type: ignore[return-value]
-
-    def _advance(self, qs: tuple[int, ...], state: EnvState) -> tuple[int, ...]:
-        out = []
-        for rm, q, cache in zip(self.machines, qs, self._labels):
-            lab = cache.get(state)
-            if lab is None:
-                lab = cache[state] = rm.label(state)
-            out.append(int(rm.table[q, lab]))
-        return tuple(out)
 
     def action_distribution(self, memory: Hashable, state: EnvState, t: int) -> Mapping[JointActionTuple, float]:
         key = (t if self.timed else None, state, self.rm_states(memory))
@@ -84,16 +79,15 @@ class TimedPolicy:
     def next_memory(
         self, memory: Hashable, state: EnvState, joint_action: Any, next_state: EnvState, t: int
     ) -> Hashable:
-        return self._advance(self.rm_states(memory), state)
+        return self._labeller.advance(self.rm_states(memory), state)
 
     def sample(self, memory: Hashable, state: EnvState, t: int, rng: np.random.Generator) -> dict[AgentID, int]:
         return dict(zip(self.agents, sample_from(self.action_distribution(memory, state, t), rng)))
 
     def to_json(self) -> dict[str, Any]:
-        from ..results import to_jsonable
-
+        """Plain JSON (specs as text, the table); see ``marl_spec.policy_from_json``."""
         return {
-            "type": "TimedPolicy",
+            "type": self.json_type,
             "agents": list(self.agents),
             "specs": [str(rm.spec) for rm in self.machines],
             "timed": self.timed,
@@ -105,11 +99,8 @@ class TimedPolicy:
         }
 
     @classmethod
-    def from_json(cls, data: Mapping[str, Any], predicates: Any) -> "TimedPolicy":
-        from ..nash.reward_machine import reward_machine
-        from ..results import from_jsonable
-        from ..spec.parser import parse_spec
-
+    def from_json(cls, data: Mapping[str, Any], predicates: Any) -> TimedPolicy:
+        """A ``TimedPolicy`` from ``to_json`` output (specs re-parsed against ``predicates``)."""
         machines = [reward_machine(parse_spec(text, predicates)) for text in data["specs"]]
         table = {
             (None if t is None else int(t), from_jsonable(s), tuple(int(x) for x in q)): {
@@ -120,42 +111,18 @@ class TimedPolicy:
         return cls(data["agents"], machines, table, tuple(data["default"]), timed=bool(data["timed"]))
 
 
-@dataclass
-class BaselineResult:
-    """What a baseline returns (the fields the harness and ``SearchResult`` share).
+@dataclass(kw_only=True)
+class BaselineResult(RunResult):
+    """What a baseline returns (``RunResult``'s fields).
 
     Attributes:
         algorithm: "nvi" or "maqrm".
         found: whether the algorithm produced a policy it stands behind (NVI: an equilibrium of
             every step game was found; MAQRM: always True, it makes no equilibrium claim).
-        status: "ok" or "no-equilibrium".
         policy: the joint policy (a ``TimedPolicy``) or None.
-        welfare: mean of ``scores``.
         scores: the algorithm's own estimate of J_i (NVI: value on the estimated model; MAQRM:
             Monte Carlo with the learned greedy policy).
-        samples: simulator steps, per phase and ``total``.
     """
-
-    algorithm: str
-    found: bool
-    status: str
-    policy: Any
-    welfare: float
-    scores: dict[str, float]
-    samples: dict[str, int]
-    wall_time: float
-    cpu_time: float
-    config: dict[str, Any]
-    seed: int | None
-    stats: dict[str, Any] = field(default_factory=dict)
-    game: str = ""
-    specs: dict[str, str] = field(default_factory=dict)
-
-    def to_json(self, *, include_policy: bool = True) -> dict[str, Any]:
-        data = {f: getattr(self, f) for f in self.__dataclass_fields__ if f != "policy"}
-        data["version"] = __version__
-        data["policy"] = self.policy.to_json() if (include_policy and self.policy is not None) else None
-        return data
 
     def summary(self) -> str:
         lines = [f"{self.algorithm}: {self.status}", f"welfare: {self.welfare:.3f}"]

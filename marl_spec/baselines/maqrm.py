@@ -5,7 +5,7 @@ reward of its own machine ℛ_i, the others being part of its environment; the r
 policy is every agent's greedy action (line 25). MAQRM makes no equilibrium claim: the
 harness measures its ε_min like everyone else's.
 
-Reading convention (the project's one, see ``marl_spec.nash.reward_machine``): at step t the
+Reading convention (the project's one, see ``marl_spec.spectrl.reward_machine``): at step t the
 reward r_i = δ_r^i(q_i, s_t) is earned while reading s_t and q_i' = δ_u^i(q_i, s_t); an
 episode reads s₀ … s_H, so the terminal update (line 14) also adds the reward of reading s_H.
 The returns of an episode therefore sum to 1(ζ ⊨ φ_i) exactly (Thm. 6.7).
@@ -25,24 +25,27 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
 from ..learning.vectorized import collision_update as _update
+from ..markov.protocols import game_default
 from ..markov.sampler import Sampler
-from ..nash.reward_machine import RewardMachine, reward_machine
 from ..rng import as_generator
-from ..spec.ast import Spec
-from ..types import AgentID
+from ..spectrl.ast import Spec
+from ..spectrl.reward_machine import RewardMachine, reward_machine
+from ..types import AgentID, ProgressCallback
 from ..validation import check_game_and_specs, in_range, positive_int
 from .common import BaselineResult, TimedPolicy
 
-__all__ = ["maqrm"]
+__all__ = ["DEFAULT_MAQRM_STEPS", "maqrm"]
 
-ProgressCallback = Callable[[str, int, int], None]
+DEFAULT_MAQRM_STEPS = 2_000_000
+"""N when neither the caller nor the game (``default_maqrm_steps``) sets one."""
+
 
 
 class _Product:
@@ -142,7 +145,7 @@ def maqrm(
     """
     wall0, cpu0 = time.perf_counter(), time.process_time()
     if steps is None:
-        steps = int(getattr(game, "default_maqrm_steps", 2_000_000))
+        steps = int(game_default(game, "default_maqrm_steps", DEFAULT_MAQRM_STEPS))
     steps = positive_int("steps", steps, what=" (the simulator-step budget N)")
     exploration = in_range("exploration", exploration, 0.0, 1.0)
     learning_rate = in_range("learning_rate", learning_rate, 0.0, 1.0, low_open=True)
@@ -235,15 +238,10 @@ def maqrm(
             if any(action):  # (0, …, 0) is the default: keep the table small
                 table[(None, sampler.state_of(sid), tuple(int(x) for x in q_parts[row]))] = {action: 1.0}
     policy = TimedPolicy(agents, machines, table, (0,) * n, timed=False)
-    samples = {
-        "training": int(sampler.by_phase.get("training", 0)),
-        "evaluation": int(sampler.by_phase.get("evaluation", 0)),
-    }
-    samples["total"] = int(sampler.steps)
+    samples = sampler.counts("training", "evaluation")
     return BaselineResult(
         algorithm="maqrm",
         found=True,
-        status="ok",
         policy=policy,
         welfare=float(np.mean(list(scores.values()))),
         scores=scores,

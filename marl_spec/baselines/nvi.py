@@ -8,7 +8,7 @@
         σ_t(s, q)    = BEST-NASH-GENERAL-SUM(G_{s,q}^t)                             # Alg. 7, line 9
         V_i^t(s, q)  = E_{a ~ σ_t(s, q)} G_{s,q}^t(a)_i
 
-Conventions (those of ``marl_spec.nash.reward_machine`` and ``baselines.common``): q is the tuple
+Conventions (those of ``marl_spec.spectrl.reward_machine`` and ``baselines.common``): q is the tuple
 of the agents' reward-machine states *before* reading s_t, r_i(q_i, s) = δ_r^i(s, q_i) is the
 reward earned while reading s, and the rewards over s₀ … s_H sum to 1 iff the trajectory
 satisfies φ_i. So V_i^0(s₀, q₀) is agent i's satisfaction probability on the estimated model
@@ -27,7 +27,7 @@ import logging
 import os
 import time
 from collections import Counter
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -36,31 +36,24 @@ import scipy.sparse as sp
 
 from ..markov.empirical import EmpiricalGame
 from ..markov.estimate import bfs_estimate
+from ..markov.protocols import game_default
 from ..markov.sampler import Sampler
-from ..nash.reward_machine import RewardMachine, reward_machine
 from ..rng import as_generator
-from ..spec.ast import Spec
-from ..types import AgentID, JointActionTuple
+from ..spectrl.ast import Spec
+from ..spectrl.reward_machine import RewardMachine, reward_machine
+from ..types import AgentID, JointActionTuple, ProgressCallback
 from ..validation import check_game_and_specs, positive_int
 from .common import BaselineResult, TimedPolicy
 from .general_sum import ROUND_DECIMALS, MixedSolver, StepGameSolver, StepSolution
 
-__all__ = ["DEFAULT_NVI_SAMPLES", "PUBLISHED_NVI_SAMPLES", "nash_value_iteration"]
+__all__ = ["DEFAULT_NVI_SAMPLES", "nash_value_iteration"]
 
 logger = logging.getLogger(__name__)
 
-ProgressCallback = Callable[[str, int, int], None]
 
 DEFAULT_NVI_SAMPLES = 2000
 """K when neither the caller nor the game (``default_nvi_samples``) sets one."""
 
-PUBLISHED_NVI_SAMPLES: dict[tuple[str, int], int] = {
-    **{("intersection", k): v for k, v in zip(range(1, 6), (5000, 3500, 3500, 4250, 3500))},
-    **{("single-lane", k): 5000 for k in range(1, 7)},
-    **{("gridworld", k): v for k, v in zip(range(1, 6), (3500, 5500, 6000, 9000, 14500))},
-}
-"""K per (game, spec) behind the thesis' NVI figures (benchmarks.md; the published gridworld runs
-also used H = 20 for every spec). Pass it as ``samples_per_pair`` to reproduce them."""
 
 _CONSTANT_TOL = 1e-9
 
@@ -83,7 +76,7 @@ class _Product:
 
     def __init__(self, model: EmpiricalGame, machines: list[RewardMachine]) -> None:
         n, num_actions = len(machines), model.num_joint_actions
-        labels = np.array([[rm.label(s) for s in model.states] for rm in machines], dtype=np.int64)  # (n, |S|)
+        labels = np.stack([rm.labels_of(model.states) for rm in machines])  # (n, |S|)
         matrix = model.matrix
         indptr, indices, data = matrix.indptr, matrix.indices, matrix.data
         # successors of each env state under any joint action
@@ -179,7 +172,7 @@ def nash_value_iteration(
         specs: one SPECTRL spec per agent (exactly the game's ``possible_agents``).
         seed: the one seed every random choice (the BFS-ESTIMATE samples) flows from.
         samples_per_pair: K of BFS-ESTIMATE (default: the game's ``default_nvi_samples`` if it
-            has one, else ``DEFAULT_NVI_SAMPLES``; ``PUBLISHED_NVI_SAMPLES`` has the thesis' K).
+            has one, else ``DEFAULT_NVI_SAMPLES``; ``marl_spec.published.NVI_SAMPLES`` has the thesis' K).
         step_timeout: hard wall-clock limit (s) of one pygambit call on one step game.
         solver_budget: total seconds the full equilibrium enumeration may use (None: no limit);
             step games after that keep the best pure equilibrium (counted as incomplete).
@@ -207,7 +200,7 @@ def nash_value_iteration(
         StateBudgetExceeded: BFS-ESTIMATE found more than ``max_states`` states.
     """
     if samples_per_pair is None:
-        samples_per_pair = getattr(game, "default_nvi_samples", DEFAULT_NVI_SAMPLES)
+        samples_per_pair = game_default(game, "default_nvi_samples", DEFAULT_NVI_SAMPLES)
     k = positive_int("samples_per_pair", samples_per_pair)
     max_states = positive_int("max_states", max_states)
     if on_progress is not None and not callable(on_progress):
@@ -248,7 +241,7 @@ def nash_value_iteration(
     scores = {str(a): float(v) for a, v in zip(agents, values)}
     found = counts["non_equilibrium"] == 0
     policy = TimedPolicy(agents, machines, table, default=(0,) * len(agents), timed=True)
-    samples = {"estimation": int(sampler.by_phase.get("estimation", 0)), "total": int(sampler.steps)}
+    samples = sampler.counts("estimation")
     stats: dict[str, Any] = {
         "model_states": model.num_states,
         "joint_actions": model.num_joint_actions,
@@ -275,7 +268,6 @@ def nash_value_iteration(
     return BaselineResult(
         algorithm="nvi",
         found=found,
-        status="ok" if found else "no-equilibrium",
         policy=policy,
         welfare=float(np.mean(values)),
         scores=scores,

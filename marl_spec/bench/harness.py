@@ -21,10 +21,10 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import DependencyNotInstalled
-from ..results import write_json_atomic
+from ..jsonio import write_json_atomic
+from ..published import ALGORITHMS
 from ..validation import positive_int
 from .runner import RunTask, error_record, run_task, timeout_record
-from .settings import ALGORITHMS
 
 __all__ = ["grid", "pending_tasks", "run_grid", "read_record"]
 

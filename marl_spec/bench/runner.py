@@ -1,6 +1,6 @@
 """One benchmark run: (game, φk, algorithm, seed) → one JSON record, written atomically.
 
-The record has at least the fields the harness issue lists: ``game``, ``spec``, ``algorithm``,
+The record has at least these fields: ``game``, ``spec``, ``algorithm``,
 ``seed``, ``status`` ("ok" | "timeout" | "error" | "no-equilibrium"), ``welfare``, ``scores``,
 ``epsilon_min``, ``epsilon_min_method`` ("exact" | "learned"), ``samples`` (simulator steps
 of the algorithm; evaluation takes none from it), ``wall_time``, ``cpu_time`` and
@@ -21,9 +21,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .. import __version__
-from ..results import write_json_atomic
-from .settings import default_settings
+from ..jsonio import write_json_atomic
+from ..markov.protocols import has_transition_model
+from ..published import default_settings
+from ..run_result import run_summary
+from ..scenarios import find_scenario
+from ..version import __version__
 
 __all__ = ["RunTask", "run_task", "record_path", "timeout_record", "error_record"]
 
@@ -83,7 +86,7 @@ def error_record(task: RunTask, message: str, wall: float | None = None) -> dict
 def _run_algorithm(task: RunTask, scenario: Any) -> Any:
     settings = {**default_settings(task.game, task.spec, task.algorithm), **task.settings}
     if task.algorithm == "high-nash":
-        from ..search.driver import high_nash_search
+        from ..search import high_nash_search
 
         return high_nash_search(scenario.game, scenario.specs, seed=task.seed, **settings), settings
     if task.algorithm == "nvi":
@@ -111,7 +114,7 @@ def _evaluate(scenario: Any, policy: Any, task: RunTask) -> tuple[Any, str | Non
     from ..evaluation import evaluate, learned_scores
 
     budget = EXACT_EVALUATION_BUDGET
-    if not callable(getattr(scenario.game, "transition_distribution", None)):
+    if not has_transition_model(scenario.game):
         return evaluate(scenario.game, scenario.specs, policy, exact=False, seed=task.seed), None
     if threading.current_thread() is not threading.main_thread():
         return evaluate(scenario.game, scenario.specs, policy, exact=True), None
@@ -141,24 +144,14 @@ def run_task(task: RunTask, *, write: bool = True) -> dict[str, Any]:
     Errors inside the algorithm become an "error" record (with the traceback) rather than an
     exception, so one bad cell never stops a grid.
     """
-    import games as builtin  # the built-in scenarios
-
     wall0, cpu0 = time.perf_counter(), time.process_time()
     try:
-        scenario = builtin.scenario(task.game, task.spec, **({"variant": task.variant} if task.variant else {}))
+        scenario = find_scenario(task.game, task.spec, task.variant or None)
         result, settings = _run_algorithm(task, scenario)
         record = _base(task)
         record["settings"] = {k: v for k, v in settings.items()}
         found = bool(result.found)
-        record["status"] = "ok" if found else "no-equilibrium"
-        record["welfare_estimate"] = float(result.welfare)
-        record["scores_estimate"] = dict(result.scores)
-        record["samples"] = int(result.samples["total"])
-        record["samples_by_phase"] = dict(result.samples)
-        record["algorithm_wall_time"] = float(result.wall_time)
-        record["algorithm_cpu_time"] = float(result.cpu_time)
-        record["stats"] = result.stats
-        record["verdict"] = getattr(result, "verdict", result.status if hasattr(result, "status") else None)
+        record.update(run_summary(result))
         record["specs"] = {str(a): str(s) for a, s in scenario.specs.items()}
         record["welfare"], record["scores"] = None, None
         record["epsilon_min"], record["epsilon_min_method"] = None, None

@@ -8,6 +8,9 @@ from ū₀ to a final vertex, estimate each one's welfare by Monte Carlo, and ra
 max-heap. Edge policies are learned once per edge and shared by all paths through it;
 vertices no incoming edge ever reached get no outgoing policies (paths through them
 cannot start).
+
+``PathCandidates`` is this algorithm as a candidate source of HIGHNASHSEARCH
+(``search.candidates``): it runs before BFS-ESTIMATE, with the run's generator.
 """
 
 from __future__ import annotations
@@ -15,8 +18,8 @@ from __future__ import annotations
 import heapq
 import itertools
 import logging
-from collections.abc import Callable, Iterator, Mapping
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -25,16 +28,17 @@ from ..graph.product import ProductGraph, ProductVertex, product_graph
 from ..learning.policies import EdgePolicy, PathPolicy
 from ..learning.qlearning import QLearningConfig, learn_edge_policy, reach_distribution
 from ..markov.sampler import Sampler
-from ..nash.reward_machine import RewardMachine
+from ..spectrl.reward_machine import JointLabeller, RewardMachine
 from ..types import AgentID, EnvState
+from .candidates import Candidate, CandidateContext
 
-__all__ = ["Candidate", "enumerate_candidates", "estimate_welfare"]
+__all__ = ["PathCandidate", "PathCandidates", "prioritized_enumeration", "estimate_welfare"]
 
 logger = logging.getLogger(__name__)
 
 
 @dataclass
-class Candidate:
+class PathCandidate:
     """A path policy π_ρ with its Monte-Carlo welfare estimate (an entry of the max-heap)."""
 
     active: tuple[AgentID, ...]
@@ -44,12 +48,41 @@ class Candidate:
     scores: dict[AgentID, float]
     edge_success: list[float]
     rank: int = -1
-    verdict: dict[str, object] = field(default_factory=dict)
 
     def label(self) -> str:
         """``B={...} path=u->v->...``, a readable name for logs."""
         b = "{" + ",".join(str(a) for a in self.active) + "}"
         return f"B={b} path={'->'.join(str(v) for v in self.path)}"
+
+    def candidate(self) -> Candidate:
+        """This path policy as a HIGHNASHSEARCH candidate (source ``"path"``)."""
+        return Candidate(
+            source=PathCandidates.name, rank=self.rank, policy=self.policy, welfare=self.welfare,
+            scores=self.scores, memory_bound=len(self.path),
+            record={
+                "active": list(self.active),
+                "path": [list(v) for v in self.path],
+                "welfare_mc": self.welfare,
+                "scores_mc": dict(self.scores),
+                "edge_success": self.edge_success,
+            },
+        )
+
+
+class PathCandidates:
+    """PRIORITIZEDENUMERATION (Alg. 4) as a candidate source: path policies, before BFS-ESTIMATE."""
+
+    name = "path"
+    needs_model = False
+
+    def candidates(self, context: CandidateContext) -> list[Candidate]:
+        """Every path policy of every 𝒢_B, best Monte-Carlo welfare first."""
+        found = prioritized_enumeration(
+            context.sampler, context.graphs, dict(zip(context.agents, context.machines)),
+            horizon=context.horizon, config=context.config.qlearning, welfare_rollouts=context.config.rollouts,
+            default_action=context.default_action, rng=context.rng, on_progress=context.on_progress,
+        )
+        return [c.candidate() for c in found]
 
 
 def _average_distribution(dists: list[list[EnvState]], size: int, rng: np.random.Generator) -> list[EnvState]:
@@ -67,23 +100,20 @@ def estimate_welfare(
     *,
     horizon: int,
     rollouts: int,
-    label_cache: dict[EnvState, tuple[int, ...]],
+    labeller: JointLabeller,
 ) -> dict[AgentID, float]:
-    """EstimatePolicyWelfare: J_i(π) by Monte Carlo over ``rollouts`` runs s₀ … s_H."""
+    """EstimatePolicyWelfare: J_i(π) by Monte Carlo over ``rollouts`` runs s₀ … s_H (``labeller``:
+    the machines of ``rms``, in that order, with the labels read so far)."""
     agents = list(rms)
-    machines = [rms[a] for a in agents]
+    machines = labeller.machines
     wins = [0] * len(agents)
     joint_actions = sampler.joint_actions
     for _ in range(rollouts):
         s = sampler.reset()
         mem = policy.initial_memory()
-        qs = [rm.initial for rm in machines]
+        qs = tuple(rm.initial for rm in machines)
         for t in range(horizon + 1):
-            labels = label_cache.get(s)
-            if labels is None:
-                labels = tuple(rm.label(s) for rm in machines)
-                label_cache[s] = labels
-            qs = [int(rm.table[q, lab]) for rm, q, lab in zip(machines, qs, labels)]
+            qs = labeller.advance(qs, s)
             if t == horizon:
                 break
             mem = policy.read_first(mem, s)
@@ -95,7 +125,7 @@ def estimate_welfare(
     return {a: w / rollouts for a, w in zip(agents, wins)}
 
 
-def enumerate_candidates(
+def prioritized_enumeration(
     sampler: Sampler,
     graphs: Mapping[AgentID, AbstractGraph],
     rms: Mapping[AgentID, RewardMachine],
@@ -106,18 +136,16 @@ def enumerate_candidates(
     default_action: int,
     rng: np.random.Generator,
     on_progress: Callable[[str, int, int], None] | None = None,
-) -> Iterator[Candidate]:
-    """Yield path-policy candidates best estimated welfare first (Alg. 4 + the max-heap).
+) -> list[PathCandidate]:
+    """Path-policy candidates, best estimated welfare first (Alg. 4 + the max-heap), ranks 0, 1, …
 
-    All edge policies are learned and all candidates estimated before the first one is
-    yielded (the heap needs every welfare). Steps are counted by the sampler under the
-    phases "enumeration" (Q-learning and edge-success rollouts) and "evaluation"
-    (welfare rollouts).
+    Steps are counted by the sampler under the phases "enumeration" (Q-learning and
+    edge-success rollouts) and "evaluation" (welfare rollouts).
     """
     agents = list(graphs)
     subsets = [tuple(c) for r in range(len(agents), -1, -1) for c in itertools.combinations(agents, r)]
-    heap: list[tuple[float, int, Candidate]] = []
-    label_cache: dict[EnvState, tuple[int, ...]] = {}
+    heap: list[tuple[float, int, PathCandidate]] = []
+    labeller = JointLabeller([rms[a] for a in agents])
     counter = itertools.count()
     for b_index, active in enumerate(subsets):
         pg = product_graph(graphs, active=active)
@@ -139,20 +167,20 @@ def enumerate_candidates(
             )
             with sampler.phase("evaluation"):
                 scores = estimate_welfare(
-                    sampler, policy, rms, horizon=horizon, rollouts=welfare_rollouts, label_cache=label_cache
+                    sampler, policy, rms, horizon=horizon, rollouts=welfare_rollouts, labeller=labeller
                 )
             welfare = float(np.mean(list(scores.values())))
-            cand = Candidate(active, list(path), policy, welfare, scores, [edge_policies[e].success for e in edges])
+            cand = PathCandidate(active, list(path), policy, welfare, scores, [edge_policies[e].success for e in edges])
             heapq.heappush(heap, (-welfare, next(counter), cand))
         if on_progress is not None:
             on_progress("enumeration", b_index + 1, len(subsets))
         logger.debug("B=%s: %d edges learned, heap size %d", active, len(edge_policies), len(heap))
-    rank = 0
+    ranked = []
     while heap:
         _, _, cand = heapq.heappop(heap)
-        cand.rank = rank
-        rank += 1
-        yield cand
+        cand.rank = len(ranked)
+        ranked.append(cand)
+    return ranked
 
 
 def _learn_product(

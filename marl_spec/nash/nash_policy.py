@@ -23,35 +23,39 @@ from typing import Any
 
 import numpy as np
 
-from ..learning.policies import INITIAL_MEMORY, PathPolicy, as_tuple, sample_from
+from ..jsonio import FORMAT_VERSION, from_jsonable, to_jsonable
+from ..policy import INITIAL_MEMORY, DeterministicPolicy, as_tuple, policy_from_json, register_policy, sample_from
+from ..spectrl.parser import parse_spec
+from ..spectrl.reward_machine import JointLabeller, RewardMachine, reward_machine
 from ..types import AgentID, EnvState, JointActionTuple
-from .reward_machine import RewardMachine
 
 __all__ = ["NashPolicy"]
 
 Punishment = Mapping[tuple[int, EnvState, int], Mapping[tuple[int, ...], float]]
 
 
+@register_policy
 class NashPolicy:
     """The joint policy π ⋈ τ returned by HIGHNASHSEARCH.
 
     Args:
-        path_policy: π, the accepted path policy.
+        path_policy: π, the accepted candidate (a path policy π_ρ, or any ``DeterministicPolicy``).
         machines: ℛ_i per agent (in ``agents`` order), to track q_i.
         punishments: τ[j] per agent j: (t, state, q_j) → distribution over the coalition's
             joint actions (tuples over the other agents, in order). States outside the table
             (never reached in the estimated model) fall back to the coalition's part of π.
     """
 
+    json_type = "NashPolicy"
     memory_ignores_time = True
     """``next_memory`` does not depend on t (lets evaluators share work across time steps)."""
 
-    def __init__(self, path_policy: PathPolicy, machines: Sequence[RewardMachine], punishments: Sequence[Punishment]):
+    def __init__(self, path_policy: DeterministicPolicy, machines: Sequence[RewardMachine], punishments: Sequence[Punishment]):
         self.path_policy = path_policy
         self.agents: list[AgentID] = list(path_policy.agents)
         self.machines = list(machines)
         self.punishments = [dict(p) for p in punishments]
-        self._labels: dict[EnvState, tuple[int, ...]] = {}
+        self._labeller = JointLabeller(self.machines)
         self._qs_memo: dict[tuple[tuple[int, ...], EnvState], tuple[int, ...]] = {}
 
     @property
@@ -72,15 +76,8 @@ class NashPolicy:
         key = (qs, state)
         out = self._qs_memo.get(key)
         if out is None:
-            out = self._qs_memo[key] = self._qs_after_uncached(qs, state)
+            out = self._qs_memo[key] = self._labeller.advance(qs, state)
         return out
-
-    def _qs_after_uncached(self, qs: tuple[int, ...], state: EnvState) -> tuple[int, ...]:
-        labels = self._labels.get(state)
-        if labels is None:
-            labels = tuple(rm.label(state) for rm in self.machines)
-            self._labels[state] = labels
-        return tuple(int(rm.table[q, lab]) for rm, q, lab in zip(self.machines, qs, labels))
 
     def deviator(self, memory: Hashable) -> AgentID | None:
         """The earliest deviator recorded in ``memory`` (None while nobody has deviated)."""
@@ -181,7 +178,34 @@ class NashPolicy:
         return dict(zip(self.agents, sample_from(self.action_distribution(memory, state, t), rng)))
 
     def to_json(self) -> dict[str, Any]:
-        """Plain JSON (path policy, specs as text, punishment tables); see ``marl_spec.policy_from_json``."""
-        from ..results import nash_policy_to_json
+        """Plain JSON (π, specs as text, punishment tables); see ``marl_spec.policy_from_json``."""
+        return {
+            "type": self.json_type,
+            "format": FORMAT_VERSION,
+            "path_policy": self.path_policy.to_json(),
+            "specs": [str(rm.spec) for rm in self.machines],
+            "punishments": [
+                [[t, to_jsonable(s), q, [[list(c), p] for c, p in dist.items()]] for (t, s, q), dist in sorted(table.items(), key=repr)]
+                for table in self.punishments
+            ],
+            "all_pure": self.all_pure,
+        }
 
-        return nash_policy_to_json(self)
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any], predicates: Any) -> NashPolicy:
+        """A ``NashPolicy`` from ``to_json`` output.
+
+        Args:
+            data: the JSON object.
+            predicates: the game, or its predicate registry, to re-resolve specs and predicates.
+
+        Raises:
+            SpecError: a stored spec or predicate does not parse against ``predicates``.
+        """
+        path = policy_from_json(data["path_policy"], predicates)
+        machines = [reward_machine(parse_spec(text, predicates)) for text in data["specs"]]
+        punishments = [
+            {(int(t), from_jsonable(s), int(q)): {tuple(c): float(p) for c, p in dist} for t, s, q, dist in table}
+            for table in data["punishments"]
+        ]
+        return cls(path, machines, punishments)
