@@ -4,6 +4,8 @@ and PUNSTRAT."""
 from .candidates import Candidate, CandidateContext, CandidateSource, merge_candidates
 from .config import SearchConfig, validate_search_arguments
 from .high_nash_search import high_nash_search
+from .planned_policy import PlannedPolicy
+from .planner import PlannedCandidates, PlannerConfig, plan_candidates
 from .prioritized_enumeration import PathCandidates, prioritized_enumeration
 from .result import SearchResult
 from .verify import CandidateVerdict, punishment_strategy, verify_candidate, verify_nash
@@ -11,5 +13,5 @@ from .verify import CandidateVerdict, punishment_strategy, verify_candidate, ver
 __all__ = [
     "high_nash_search", "SearchConfig", "SearchResult", "validate_search_arguments",
     "Candidate", "CandidateContext", "CandidateSource", "merge_candidates", "PathCandidates",
-    "prioritized_enumeration", "CandidateVerdict", "verify_candidate", "verify_nash", "punishment_strategy",
+    "prioritized_enumeration", "PlannedCandidates", "PlannedPolicy", "PlannerConfig", "plan_candidates", "CandidateVerdict", "verify_candidate", "verify_nash", "punishment_strategy",
 ]

@@ -10,38 +10,45 @@ simulation lemma makes this precise to first order: for a value function V with 
 with d the occupancy measure of the process whose value V is. So the rule here is:
 
 1. BFS-ESTIMATE with ``base`` samples per pair (every state, every joint action).
-2. Plan and verify; for the best candidate compute the occupancy weights d(s, a) of π's run,
-   of every one-step deviation from it (weight: the occupancy of the node it leaves), and of each
-   agent's best response against τ in the punished phase.
-3. With n(s, a) samples, a pair's error is at most d(s, a) · w(s, a), w = sqrt(ln(2 / p_r) / (2 n))
-   (Hoeffding for a fixed V in [0, 1]; p_r = p / (|S̃| |A| 2^{r+1}) in round r, so the repeated looks
-   are paid for). If Σ d · w ≤ δ / 2 for π's run and for every deviator — the deviation gains are
-   then within δ of their estimates, the precision the thesis gives δ — stop.
-4. Otherwise quadruple n on the pairs with the largest d · w (halving their w) until the excess is
-   covered, re-estimate, and go to 2. Stop too when the total would exceed ``budget``.
+2. Propose the best candidate on M̃ and compute the occupancy weights d(s, a) of π's run, of every
+   one-step deviation from it (weight: the occupancy of the node it leaves, so a deviation that
+   looks worthless on M̃ is looked at too), and of each agent's best response against τ in the
+   punished phase.
+3. With n(s, a) samples a pair's contribution is at most d(s, a) · w(s, a), w = sqrt(ln(2 / p_r) / (2 n))
+   (Hoeffding for a fixed V in [0, 1]; p_r = p / (|S̃| |A| 2^{r+1}) in round r, so repeated looks are
+   paid for). Stop when Σ d · w ≤ δ / 2 for π's run and for every deviator (the gains are then within
+   δ of their estimates: the precision the thesis gives δ).
+4. Otherwise multiply n by ``growth`` on the pairs with the largest d · w, within this round's share of
+   the budget (``budget_factor`` × the first BFS-ESTIMATE's samples), and go to 2.
 
-This is a sizing rule, not a certificate: V is chosen from the same samples, and a pair whose
-deviation looks worthless on M̃ is only refined through its one-step weight. The sample rule is the
-same for every game (no per-scenario K).
+With Hoeffding widths the stopping test of step 3 is rarely met on the built-in games (their sums run
+over H steps), so in practice the budget ends the rounds; the rule's value is *where* it puts the
+samples. It is a sizing rule, not a certificate (V is chosen from the same samples). It is the same
+rule for every game: no per-scenario K.
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Sequence
-from dataclasses import dataclass, field
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
 from ..errors import StateBudgetExceeded
 from ..markov.empirical import EmpiricalGame
+from ..markov.estimate import bfs_estimate
 from ..markov.sampler import Sampler
+from ..nash.matrix_game import ZeroSumSolver
 from ..nash.minmax import PunisherValues
-from ..nash.punishment import SupportGraph
+from ..nash.punishment import PunishmentGames, SupportGraph, support_graph
+from ..policy import DeterministicPolicy
+from ..spectrl.reward_machine import RewardMachine
 
-__all__ = ["AdaptiveRule", "occupancy_weights", "error_estimate", "refine", "plan_top_ups"]
+__all__ = ["AdaptiveRule", "RoundReport", "estimate_adaptively", "occupancy_weights", "error_estimate", "refine"]
 
 
 @dataclass(frozen=True)
@@ -58,7 +65,7 @@ class AdaptiveRule:
     base: int = 50
     budget_factor: float = 4.0
     growth: int = 4
-    max_rounds: int = 6
+    max_rounds: int = 2
 
 
 @dataclass
@@ -196,32 +203,25 @@ def error_estimate(weights: Sequence[npt.NDArray[np.float64]], width: npt.NDArra
     return [float((d * width).sum()) for d in weights]
 
 
-def plan_top_ups(
+def choose_top_ups(
     weights: Sequence[npt.NDArray[np.float64]], counts: npt.NDArray[np.float64], width: npt.NDArray[np.float64],
-    target: float, growth: int,
+    *, growth: int, room: float,
 ) -> dict[tuple[int, int], int]:
-    """Extra samples per pair so that the worst error estimate would drop to ``target``.
-
-    Pairs are refined in order of their contribution d · w to the worst weights; refining a pair
-    multiplies its count by ``growth`` and its width by 1/sqrt(growth).
-    """
-    worst = max(range(len(weights)), key=lambda k: float((weights[k] * width).sum()))
-    contrib = weights[worst] * width
-    excess = float(contrib.sum()) - target
-    if excess <= 0:
-        return {}
-    shrink = 1.0 - 1.0 / math.sqrt(growth)
-    flat = np.argsort(-contrib, axis=None)
-    out: dict[tuple[int, int], int] = {}
-    covered = 0.0
+    """Extra samples per pair: largest max_k d_k · w first, each pair's count × ``growth``, within ``room``."""
+    score = np.max(np.stack(list(weights)), axis=0) * width
+    order = np.argsort(-score, axis=None, kind="stable")
     num_a = counts.shape[1]
-    for f in flat.tolist():
-        c = float(contrib.flat[f])
-        if c <= 0 or covered >= excess:
+    out: dict[tuple[int, int], int] = {}
+    used = 0
+    for f in order.tolist():
+        if score.flat[f] <= 0:
             break
         s, a = divmod(f, num_a)
-        out[(s, a)] = int(counts[s, a] * (growth - 1))
-        covered += c * shrink
+        extra = int(counts[s, a] * (growth - 1))
+        if used + extra > room:
+            break
+        out[(s, a)] = extra
+        used += extra
     return out
 
 
@@ -269,3 +269,65 @@ def refine(
         states=states, horizon=model.horizon, samples_per_pair=model.samples_per_pair,
         next_states=nxt_rows, counts=cnt_rows, num_samples=model.num_samples + sampler.steps - start, index=index,
     )
+
+
+def estimate_adaptively(
+    sampler: Sampler,
+    machines: Sequence[RewardMachine],
+    propose: Callable[[PunishmentGames], DeterministicPolicy | None],
+    *,
+    horizon: int,
+    delta: float,
+    p: float,
+    max_states: int,
+    solver: ZeroSumSolver,
+    rule: AdaptiveRule | None = None,
+) -> tuple[PunishmentGames, list[RoundReport]]:
+    """BFS-ESTIMATE with ``rule.base`` per pair, then refinement rounds sized for ``propose``'s candidate.
+
+    Args:
+        sampler: the run's counting sampler (every step is counted under the phase "estimation").
+        machines: ℛ_j per agent.
+        propose: the candidate to size the estimate for, given the punishment games on the current M̃
+            (None: stop refining).
+        horizon, delta, p, max_states: H, δ, p and BFS-ESTIMATE's state budget.
+        solver: the run's zero-sum solver.
+        rule: the adaptive rule.
+
+    Returns:
+        The punishment games on the final M̃ and one report per round.
+    """
+    rule = rule or AdaptiveRule()
+    start = sampler.steps
+    with sampler.phase("estimation"):
+        model = bfs_estimate(sampler, samples_per_pair=rule.base, horizon=horizon, max_states=max_states)
+    budget = rule.budget_factor * (sampler.steps - start)
+    reports: list[RoundReport] = []
+    games = PunishmentGames.solve(model, machines, solver)
+    for r in range(rule.max_rounds + 1):
+        policy = propose(games)
+        if policy is None:
+            break
+        graph = support_graph(model, policy, games.machines, games.labels)
+        d_pi, d_js = occupancy_weights(graph, model, games.tops)
+        counts = pair_counts(model)
+        width = widths(counts, p / (model.num_states * model.num_joint_actions * 2 ** (r + 1)))
+        errs = error_estimate([d_pi, *d_js], width)
+        report = RoundReport(r, sampler.steps - start, max(errs[0] + e for e in errs[1:]), per_agent=errs[1:])
+        reports.append(report)
+        if report.error <= delta / 2 or r == rule.max_rounds:
+            break
+        room = (start + budget - sampler.steps) / (rule.max_rounds - r)
+        top = choose_top_ups([d_pi, *d_js], counts, width, growth=rule.growth, room=room)
+        if not top:
+            break
+        report.pairs_refined, report.extra_samples = len(top), int(sum(top.values()))
+        with sampler.phase("estimation"):
+            model = refine(sampler, model, top, base=rule.base, max_states=max_states)
+        games = PunishmentGames.solve(model, machines, solver)
+    return games, reports
+
+
+def report_json(reports: Sequence[RoundReport]) -> list[dict[str, Any]]:
+    """The rounds as plain JSON."""
+    return [asdict(r) for r in reports]

@@ -25,6 +25,12 @@ def _opt(default: Any, help: str) -> Any:
 
 _Q = QLearningConfig
 
+CANDIDATE_SOURCES = ("paths", "planned", "both")
+"""The values of ``SearchConfig.candidates``."""
+
+PUBLISHED_SAMPLES_PER_PAIR = 2000
+"""K of BFS-ESTIMATE in the published runs (§6.7): the default for path candidates."""
+
 
 @dataclass(frozen=True)
 class SearchConfig:
@@ -36,7 +42,17 @@ class SearchConfig:
     p: float = _opt(0.05, "failure probability p of the PAC guarantee, 0 < p ≤ 1")
     edge_steps: int = _opt(_Q.edge_steps, "Q-learning steps per product edge (game default if it has one)")
     rollouts: int = _opt(_Q.rollouts, "rollouts per edge-success estimate and per candidate welfare estimate")
-    samples_per_pair: int | str = _opt(2000, 'K of BFS-ESTIMATE per (state, joint action), or "pac" (Alg. 5, line 2)')
+    samples_per_pair: int | str | None = _opt(
+        None,
+        'K of BFS-ESTIMATE per (state, joint action), "pac" (Alg. 5, line 2) or "adaptive" (sample where the '
+        'verification of the best candidate needs it); default: 2000 (published) for candidates="paths", '
+        '"adaptive" otherwise',
+    )
+    candidates: str = _opt(
+        "paths",
+        'candidate source: "paths" (PRIORITIZEDENUMERATION, Alg. 4: the reproduction), "planned" (plans on '
+        'M̃ that keep deviations unprofitable, no Q-learning) or "both" (merged by welfare on M̃)',
+    )
     exploration: float = _opt(_Q.exploration, "ε-greedy exploration of edge Q-learning")
     learning_rate: float = _opt(_Q.learning_rate, "Q-learning rate")
     discount: float = _opt(_Q.discount, "Q-learning discount")
@@ -65,8 +81,17 @@ def validate_search_arguments(game: Any, specs: Mapping[AgentID, Spec], config: 
     for name in ("edge_steps", "rollouts", "episode_cap", "max_states"):
         positive_int(name, getattr(config, name))
     k = config.samples_per_pair
-    if not (k == "pac" or (isinstance(k, int) and not isinstance(k, bool) and k >= 1)):
-        raise ValueError(f'samples_per_pair must be a positive integer or "pac", got {k!r}')
+    if not (k is None or k in ("pac", "adaptive") or (isinstance(k, int) and not isinstance(k, bool) and k >= 1)):
+        raise ValueError(f'samples_per_pair must be a positive integer, "pac" or "adaptive", got {k!r}')
+    if config.candidates not in CANDIDATE_SOURCES:
+        raise ValueError(f"candidates must be one of {', '.join(map(repr, CANDIDATE_SOURCES))}, got {config.candidates!r}")
     for name in ("exploration", "learning_rate", "discount"):
         in_range(name, getattr(config, name), 0.0, 1.0)
     check_game_and_specs(game, specs, "HIGHNASHSEARCH")
+
+
+def resolved_samples_per_pair(config: SearchConfig) -> int | str:
+    """K as the run uses it: the published 2000 for path candidates, ``"adaptive"`` otherwise, unless set."""
+    if config.samples_per_pair is not None:
+        return config.samples_per_pair
+    return PUBLISHED_SAMPLES_PER_PAIR if config.candidates == "paths" else "adaptive"

@@ -29,13 +29,15 @@ from ..rng import as_generator
 from ..spectrl.ast import Spec
 from ..spectrl.reward_machine import reward_machine
 from ..types import AgentID, ProgressCallback
-from .candidates import CandidateContext, CandidateSource, merge_candidates
-from .config import SearchConfig, validate_search_arguments
+from .adaptive_estimation import AdaptiveRule, estimate_adaptively, report_json
+from .candidates import Candidate, CandidateContext, CandidateSource, merge_candidates
+from .config import SearchConfig, resolved_samples_per_pair, validate_search_arguments
+from .planner import PlannedCandidates
 from .prioritized_enumeration import PathCandidates
 from .result import SearchResult
-from .verify import CandidateVerdict, punishment_strategy, verify_nash
+from .verify import CandidateVerdict, punishment_strategy, verify_candidate, verify_nash
 
-__all__ = ["high_nash_search", "estimate_model"]
+__all__ = ["high_nash_search", "estimate_model", "default_sources", "rank_on_model"]
 
 logger = logging.getLogger(__name__)
 
@@ -50,7 +52,8 @@ def high_nash_search(
     seed: int | None = 0,
     edge_steps: int | None = None,
     rollouts: int = SearchConfig.rollouts,
-    samples_per_pair: int | str = SearchConfig.samples_per_pair,
+    samples_per_pair: int | str | None = None,
+    candidates: str = SearchConfig.candidates,
     on_progress: ProgressCallback | None = None,
     sources: Sequence[CandidateSource] | None = None,
     **options: Any,
@@ -67,11 +70,18 @@ def high_nash_search(
         edge_steps: Q-learning steps per product edge (default: the game's ``default_edge_steps``
             if it has one, else ``SearchConfig.edge_steps``).
         rollouts: rollouts per edge-success and per welfare estimate.
-        samples_per_pair: K of BFS-ESTIMATE, or ``"pac"`` (Alg. 5, line 2: astronomically large for
-            any real game — e.g. > 10¹² for Intersection φ1 — and refused beyond ``max_pac_samples``).
+        samples_per_pair: K of BFS-ESTIMATE, ``"pac"`` (Alg. 5, line 2: astronomically large for
+            any real game — e.g. > 10¹² for Intersection φ1 — and refused beyond ``max_pac_samples``),
+            or ``"adaptive"`` (``search.adaptive_estimation``: 50 per pair, then more where the
+            verification of the best candidate needs it, up to 4× in all). Default: 2000 (the
+            published K) for ``candidates="paths"``, ``"adaptive"`` otherwise.
+        candidates: ``"paths"`` — PRIORITIZEDENUMERATION (Alg. 4), the reproduction; ``"planned"`` —
+            joint policies planned on M̃ × ℛ⃗ that keep every deviation unprofitable
+            (``search.planner``; no Q-learning, no rollouts: its only samples are BFS-ESTIMATE's);
+            ``"both"`` — the two lists merged by welfare on M̃. Verification is Alg. 6 for all.
         on_progress: called with (phase, done, total).
         sources: the candidate sources (``search.candidates.CandidateSource``), in tie-break
-            order; default: PRIORITIZEDENUMERATION alone (``PathCandidates()``).
+            order; default: those ``candidates`` names.
         **options: further ``SearchConfig`` fields (``episode_cap``, ``exploration``, ``max_states``, …).
 
     Notes:
@@ -94,10 +104,10 @@ def high_nash_search(
         raise TypeError(f"unknown option(s) {sorted(unknown)}; valid: {sorted(SearchConfig.__dataclass_fields__)}")
     config = SearchConfig(
         epsilon=epsilon, delta=delta, p=p, edge_steps=edge_steps, rollouts=rollouts,
-        samples_per_pair=samples_per_pair, **options,
+        samples_per_pair=samples_per_pair, candidates=candidates, **options,
     )
     validate_search_arguments(game, specs, config)
-    sources = list(sources) if sources is not None else [PathCandidates()]
+    sources = list(sources) if sources is not None else default_sources(config.candidates)
     wall0, cpu0 = time.perf_counter(), time.process_time()
     rng = as_generator(seed)
     sampler = Sampler(game, rng=rng, who="HIGHNASHSEARCH")
@@ -111,14 +121,32 @@ def high_nash_search(
     found = {i: src.candidates(context) for i, src in enumerate(sources) if not src.needs_model}  # Alg. 4
     max_memory = max((c.memory_bound for cands in found.values() for c in cands), default=1)
     q_max = max(rm.size for rm in machines)
-    model, k = estimate_model(sampler, config, context.horizon, memory_states=max_memory, rm_states=q_max)  # Alg. 5
+    solver = ZeroSumSolver()
+    k = resolved_samples_per_pair(config)
+    rounds: list[dict[str, Any]] = []
+    if k == "adaptive":
+        def propose(g: PunishmentGames) -> Any:
+            ctx = dataclasses.replace(context, model=g.model, labels=g.labels, tops=g.tops, solver=solver)
+            lists = [src.candidates(ctx) for src in sources if src.needs_model] + list(found.values())
+            best = merge_candidates(lists)
+            return best[0].policy if best else None
+
+        games, reports = estimate_adaptively(  # Alg. 5, sized for the verification
+            sampler, machines, propose, horizon=context.horizon, delta=config.delta, p=config.p,
+            max_states=config.max_states, solver=solver, rule=AdaptiveRule(),
+        )
+        model, k, rounds = games.model, AdaptiveRule().base, report_json(reports)
+    else:
+        model, k = estimate_model(sampler, config, context.horizon, memory_states=max_memory, rm_states=q_max)  # Alg. 5
+        games = PunishmentGames.solve(model, machines, solver)
     if on_progress is not None:
         on_progress("estimation", 1, 1)
-    solver = ZeroSumSolver()
-    games = PunishmentGames.solve(model, machines, solver)
     context = dataclasses.replace(context, model=model, labels=games.labels, tops=games.tops, solver=solver)
     found |= {i: src.candidates(context) for i, src in enumerate(sources) if src.needs_model}
-    candidates = merge_candidates([found[i] for i in range(len(sources))])
+    lists = [found[i] for i in range(len(sources))]
+    if any(src.needs_model for src in sources) and not all(src.needs_model for src in sources):
+        lists = rank_on_model(lists, sources, games, config)
+    candidates = merge_candidates(lists)
     verdicts = verify_nash(  # Alg. 6
         candidates, games, epsilon=config.epsilon, delta=config.delta, max_candidates=config.max_candidates,
         on_progress=on_progress,
@@ -159,10 +187,51 @@ def high_nash_search(
             "solver_methods": dict(solver.by_method),
             "reward_machine_states": {str(a): rm.size for a, rm in zip(agents, machines)},
             "warnings": _warnings(verdicts),
+            "candidate_sources": [src.name for src in sources],
+            **({"adaptive_estimation": rounds} if rounds else {}),
         },
         specs={str(a): str(s) for a, s in specs.items()},
         game=str(getattr(game, "metadata", {}).get("name", type(game).__name__)),
     )
+
+
+def default_sources(candidates: str) -> list[CandidateSource]:
+    """The candidate sources that ``SearchConfig.candidates`` names."""
+    if candidates == "paths":
+        return [PathCandidates()]
+    if candidates == "planned":
+        return [PlannedCandidates()]
+    return [PathCandidates(), PlannedCandidates()]
+
+
+RANKING_WINDOW = 0.1
+"""Path candidates whose Monte-Carlo welfare is this far below the best planned welfare are not
+re-ranked on M̃ (they could only be tried after a planned candidate, which always passes on M̃)."""
+
+
+def rank_on_model(
+    lists: Sequence[Sequence[Candidate]], sources: Sequence[CandidateSource], games: PunishmentGames, config: SearchConfig
+) -> list[list[Candidate]]:
+    """Give every candidate its welfare on M̃ as its ordering key (``"both"``: one scale for all).
+
+    Model sources already estimate on M̃; the others' estimates (Monte Carlo) are replaced by Ĵ on M̃,
+    for the candidates within ``RANKING_WINDOW`` of the best model-source welfare.
+    """
+    best_planned = max((c.welfare for src, cands in zip(sources, lists) if src.needs_model for c in cands), default=None)
+    out: list[list[Candidate]] = []
+    for src, cands in zip(sources, lists):
+        if src.needs_model:
+            out.append(list(cands))
+            continue
+        kept = []
+        for c in cands:
+            if best_planned is not None and c.welfare < best_planned - RANKING_WINDOW:
+                continue
+            v = verify_candidate(c, games, epsilon=config.epsilon, delta=config.delta)
+            kept.append(dataclasses.replace(c, welfare=v.welfare, record={**c.record, "welfare_mc": c.welfare}))
+        kept.sort(key=lambda c: -c.welfare)
+        out.append([dataclasses.replace(c, rank=r) for r, c in enumerate(kept)])
+    return out
 
 
 def estimate_model(
@@ -175,7 +244,7 @@ def estimate_model(
         ValueError: ``"pac"`` would take more than ``config.max_pac_samples`` simulator steps.
     """
     with sampler.phase("estimation"):
-        k = config.samples_per_pair
+        k = resolved_samples_per_pair(config)
         if k == "pac":
             probe = bfs_estimate(sampler, samples_per_pair=64, horizon=horizon, max_states=config.max_states)
             k = pac_samples_per_pair(

@@ -44,16 +44,14 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from ..learning.policies import INITIAL_MEMORY
 from ..markov.empirical import EmpiricalGame
 from ..nash.minmax import PunisherValues
-from ..nash.reward_machine import RewardMachine
-from ..types import AgentID, EnvState, JointActionTuple
+from ..spectrl.reward_machine import RewardMachine
+from ..types import AgentID, EnvState
+from .candidates import Candidate, CandidateContext
+from .planned_policy import PlannedPolicy
 
-__all__ = ["PlannedPolicy", "PlannedCandidate", "PlannerConfig", "plan_candidates", "best_deviation_values"]
-
-OFF_PLAN = -1
-"""Memory of a planned policy that has left its plan (a successor M̃ never produced)."""
+__all__ = ["PlannedCandidate", "PlannedCandidates", "PlannerConfig", "plan_candidates", "best_deviation_values"]
 
 _TOL = 1e-9
 
@@ -70,99 +68,17 @@ class PlannerConfig:
         margin_fraction: the planner keeps h^j ≤ margin_fraction · (ε − δ) (VERIFYNASH still
             accepts up to ε − δ): what is left over absorbs the estimation error of M̃, so the plan
             does not balance on the edge of the margin the estimate happens to allow.
-        discount: the welfare objective (not the constraints) discounts each step by this factor,
-            None for K / (K + 1): the rule-of-succession mass of an outcome never seen in K samples,
-            counted as lost. Among plans of equal welfare on M̃ it prefers those finishing sooner,
-            which depend on fewer estimated transitions.
+        discount: the welfare objective (not the constraints) discounts each step by this factor.
+            A tie-breaker: among plans of (nearly) equal welfare on M̃ it prefers those finishing
+            sooner. A plan that waits because M̃ happens to show a move as certain (all K samples
+            succeeded) loses in the real game, where the move can still fail.
     """
 
     levels: tuple[float, ...] = (0.01, 0.03, 0.1, 0.3, 0.6, 0.9)
     swap_rounds: int = 4
     max_candidates: int = 1
     margin_fraction: float = 0.5
-    discount: float | None = None
-
-
-class PlannedPolicy:
-    """A deterministic, finite-state, time-dependent joint policy: a plan over nodes of M̃ × ℛ⃗.
-
-    Memory: the index of the current plan node (after reading s_t), or ``OFF_PLAN`` once a
-    successor outside the plan was read, after which the default joint action is played.
-    Node k holds (t, s, joint-action index, successors {s' → node}).
-    """
-
-    memory_ignores_time = True
-    """``next_memory`` does not read t (the node index already encodes it)."""
-
-    def __init__(
-        self,
-        agents: Sequence[AgentID],
-        joint_actions: Sequence[JointActionTuple],
-        nodes: Sequence[tuple[int, EnvState, int, dict[EnvState, int]]],
-        default: int = 0,
-        description: str = "",
-    ) -> None:
-        self.agents = list(agents)
-        self.joint_actions = [tuple(a) for a in joint_actions]
-        self.nodes = [(int(t), s, int(a), dict(succ)) for t, s, a, succ in nodes]
-        self.default = int(default)
-        self.description = description
-        self.active: list[AgentID] = []
-
-    @property
-    def num_nodes(self) -> int:
-        """Number of plan nodes (t, s, q⃗, option) reached by the plan in M̃."""
-        return len(self.nodes)
-
-    def initial_memory(self) -> Hashable:
-        """The memory before s₀ has been read."""
-        return INITIAL_MEMORY
-
-    def read_first(self, memory: Hashable, state: EnvState) -> int:
-        """The memory after reading ``state`` when ``memory`` is the initial memory."""
-        if memory == INITIAL_MEMORY:
-            return 0 if self.nodes and self.nodes[0][1] == state else OFF_PLAN
-        return memory  # type: ignore[return-value]
-
-    def action_index(self, memory: Hashable, state: EnvState) -> int:
-        """The joint-action index the plan plays at (memory, state); the default off the plan."""
-        k = self.read_first(memory, state)
-        if k == OFF_PLAN:
-            return self.default
-        return self.nodes[k][2]
-
-    def action(self, memory: Hashable, state: EnvState) -> JointActionTuple:
-        """The joint action played at (memory, state)."""
-        return self.joint_actions[self.action_index(memory, state)]
-
-    def action_distribution(self, memory: Hashable, state: EnvState, t: int) -> dict[JointActionTuple, float]:
-        """A point mass on ``action(memory, state)`` (planned policies are deterministic)."""
-        return {self.action(memory, state): 1.0}
-
-    def advance(self, memory: Hashable, state: EnvState, next_state: EnvState) -> int:
-        """The memory after reading ``next_state`` (the plan node's successor, or ``OFF_PLAN``)."""
-        k = self.read_first(memory, state)
-        if k == OFF_PLAN:
-            return OFF_PLAN
-        return self.nodes[k][3].get(next_state, OFF_PLAN)
-
-    def next_memory(self, memory: Hashable, state: EnvState, joint_action: Any, next_state: EnvState, t: int) -> Hashable:
-        """The memory after (s_t, a_t, s_{t+1}); the joint action is not needed (see ``advance``)."""
-        return self.advance(memory, state, next_state)
-
-    def sample(self, memory: Hashable, state: EnvState, t: int, rng: np.random.Generator) -> dict[AgentID, int]:
-        """The joint action ``{agent: action}`` (deterministic; ``rng`` is unused)."""
-        return dict(zip(self.agents, self.action(memory, state)))
-
-    def describe(self) -> str:
-        """One line: what the plan was optimized for and its size."""
-        return f"planned: {self.description} ({self.num_nodes} plan nodes)"
-
-    def to_json(self) -> dict[str, Any]:
-        """Plain JSON; see ``marl_spec.policy_from_json``."""
-        from ..results import planned_policy_to_json
-
-        return planned_policy_to_json(self)
+    discount: float = 0.999
 
 
 @dataclass
@@ -301,7 +217,7 @@ def plan_candidates(
     if labels is None:
         labels = [np.array([rm.label(s) for s in model.states], dtype=np.int64) for rm in rms]
     m = float(margin) * float(config.margin_fraction) - _TOL
-    gamma = config.discount if config.discount is not None else model.samples_per_pair / (model.samples_per_pair + 1.0)
+    gamma = float(config.discount)
     horizon = model.horizon
     num_a = model.num_joint_actions
     layers = _forward(model, rms, labels)
@@ -634,3 +550,34 @@ def _plan_nodes(
         first_id = next_first
         del ids_here
     return nodes
+
+
+class PlannedCandidates:
+    """Planned candidates as a candidate source (after BFS-ESTIMATE; no simulator step of its own)."""
+
+    name = "planned"
+    needs_model = True
+
+    def __init__(self, config: PlannerConfig | None = None) -> None:
+        self.config = config or PlannerConfig()
+        self._memo: tuple[int, float, list[Candidate]] | None = None
+
+    def candidates(self, context: CandidateContext) -> list[Candidate]:
+        """The planner's plans on ``context.model``, best welfare on M̃ first (memoized per model)."""
+        assert context.model is not None and context.tops is not None and context.labels is not None
+        margin = context.config.epsilon - context.config.delta
+        if self._memo is not None and self._memo[0] == id(context.model) and self._memo[1] == margin:
+            return self._memo[2]
+        plans = plan_candidates(
+            context.model, context.machines, context.tops, margin=margin, labels=context.labels, config=self.config
+        )
+        out = [
+            Candidate(
+                source=self.name, rank=c.rank, policy=c.policy, welfare=c.welfare, scores=c.scores,
+                memory_bound=max(c.policy.num_nodes, 1),
+                record={"target": c.target, "plan_nodes": c.policy.num_nodes, "planner": c.stats},
+            )
+            for c in plans
+        ]
+        self._memo = (id(context.model), margin, out)
+        return out

@@ -1,0 +1,135 @@
+"""The planned joint policy: a deterministic, finite-state, time-dependent plan over M̃ × ℛ⃗.
+
+A plan node is (t, s, q⃗, option) of the promise-keeping planner (``search.planner``); the policy's
+memory is the index of the current node, so the memory has read s₀ … s_t and the plan may depend
+on t and on every agent's reward-machine state. Successors M̃ never produced lead to ``OFF_PLAN``,
+where the default joint action is played.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Hashable, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from ..errors import SpecError
+from ..jsonio import FORMAT_VERSION, from_jsonable, to_jsonable
+from ..policy import INITIAL_MEMORY, register_policy
+from ..types import AgentID, EnvState, JointActionTuple
+
+__all__ = ["PlannedPolicy", "OFF_PLAN"]
+
+OFF_PLAN = -1
+"""Memory of a planned policy that has left its plan (a successor M̃ never produced)."""
+
+
+@register_policy
+class PlannedPolicy:
+    """A deterministic, finite-state, time-dependent joint policy: a plan over nodes of M̃ × ℛ⃗.
+
+    Memory: the index of the current plan node (after reading s_t), or ``OFF_PLAN`` once a
+    successor outside the plan was read, after which the default joint action is played.
+    Node k holds (t, s, joint-action index, successors {s' → node}).
+    """
+
+    json_type = "PlannedPolicy"
+    memory_ignores_time = True
+    """``next_memory`` does not read t (the node index already encodes it)."""
+
+    def __init__(
+        self,
+        agents: Sequence[AgentID],
+        joint_actions: Sequence[JointActionTuple],
+        nodes: Sequence[tuple[int, EnvState, int, dict[EnvState, int]]],
+        default: int = 0,
+        description: str = "",
+    ) -> None:
+        self.agents = list(agents)
+        self.joint_actions = [tuple(a) for a in joint_actions]
+        self.nodes = [(int(t), s, int(a), dict(succ)) for t, s, a, succ in nodes]
+        self.default = int(default)
+        self.description = description
+        self.active: list[AgentID] = []
+
+    @property
+    def num_nodes(self) -> int:
+        """Number of plan nodes (t, s, q⃗, option) reached by the plan in M̃."""
+        return len(self.nodes)
+
+    def initial_memory(self) -> Hashable:
+        """The memory before s₀ has been read."""
+        return INITIAL_MEMORY
+
+    def read_first(self, memory: Hashable, state: EnvState) -> int:
+        """The memory after reading ``state`` when ``memory`` is the initial memory."""
+        if memory == INITIAL_MEMORY:
+            return 0 if self.nodes and self.nodes[0][1] == state else OFF_PLAN
+        return memory  # type: ignore[return-value]
+
+    def action_index(self, memory: Hashable, state: EnvState) -> int:
+        """The joint-action index the plan plays at (memory, state); the default off the plan."""
+        k = self.read_first(memory, state)
+        if k == OFF_PLAN:
+            return self.default
+        return self.nodes[k][2]
+
+    def action(self, memory: Hashable, state: EnvState) -> JointActionTuple:
+        """The joint action played at (memory, state)."""
+        return self.joint_actions[self.action_index(memory, state)]
+
+    def action_distribution(self, memory: Hashable, state: EnvState, t: int) -> dict[JointActionTuple, float]:
+        """A point mass on ``action(memory, state)`` (planned policies are deterministic)."""
+        return {self.action(memory, state): 1.0}
+
+    def advance(self, memory: Hashable, state: EnvState, next_state: EnvState) -> int:
+        """The memory after reading ``next_state`` (the plan node's successor, or ``OFF_PLAN``)."""
+        k = self.read_first(memory, state)
+        if k == OFF_PLAN:
+            return OFF_PLAN
+        return self.nodes[k][3].get(next_state, OFF_PLAN)
+
+    def next_memory(self, memory: Hashable, state: EnvState, joint_action: Any, next_state: EnvState, t: int) -> Hashable:
+        """The memory after (s_t, a_t, s_{t+1}); the joint action is not needed (see ``advance``)."""
+        return self.advance(memory, state, next_state)
+
+    def sample(self, memory: Hashable, state: EnvState, t: int, rng: np.random.Generator) -> dict[AgentID, int]:
+        """The joint action ``{agent: action}`` (deterministic; ``rng`` is unused)."""
+        return dict(zip(self.agents, self.action(memory, state)))
+
+    def describe(self) -> str:
+        """One line: what the plan was optimized for and its size."""
+        return f"planned: {self.description} ({self.num_nodes} plan nodes)"
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain JSON: the nodes as [t, state, joint-action index, [[next state, node], …]]."""
+        return {
+            "type": self.json_type,
+            "format": FORMAT_VERSION,
+            "agents": list(self.agents),
+            "joint_actions": [list(a) for a in self.joint_actions],
+            "default": self.default,
+            "description": self.description,
+            "nodes": [
+                [t, to_jsonable(s), a, [[to_jsonable(s2), k] for s2, k in succ.items()]] for t, s, a, succ in self.nodes
+            ],
+        }
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any], predicates: Any = None) -> PlannedPolicy:
+        """A ``PlannedPolicy`` from ``to_json`` output (``predicates`` is not needed).
+
+        Raises:
+            SpecError: a node names an action or a successor node that does not exist.
+        """
+        joint = [tuple(int(x) for x in a) for a in data["joint_actions"]]
+        raw = data["nodes"]
+        nodes = []
+        for k, (t, s, a, succ) in enumerate(raw):
+            if not 0 <= int(a) < len(joint):
+                raise SpecError(f"policy.nodes[{k}]: joint-action index {a} outside 0..{len(joint) - 1}")
+            targets = {from_jsonable(s2): int(n) for s2, n in succ}
+            if any(not 0 <= n < len(raw) for n in targets.values()):
+                raise SpecError(f"policy.nodes[{k}]: a successor node outside 0..{len(raw) - 1}")
+            nodes.append((int(t), from_jsonable(s), int(a), targets))
+        return cls(data["agents"], joint, nodes, default=int(data["default"]), description=str(data.get("description", "")))
