@@ -113,12 +113,12 @@ class _Progress:
 
 
 def _parse_k(text: str) -> int | str:
-    if text == "pac":
+    if text in ("pac", "adaptive"):
         return text
     try:
         return int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f'expected a positive integer or "pac", got {text!r}') from None
+        raise argparse.ArgumentTypeError(f'expected a positive integer, "pac" or "adaptive", got {text!r}') from None
 
 
 def _add_search_flags(parser: argparse.ArgumentParser) -> None:
@@ -132,7 +132,14 @@ def _add_search_flags(parser: argparse.ArgumentParser) -> None:
             kind = _parse_k
         elif f.name == "max_candidates":
             kind = int
-        parser.add_argument(flag, dest=f.name, type=kind, default=None, help=f"{f.metadata.get('help', '')} (default: {f.default})")
+        extra: dict[str, Any] = {}
+        if f.name == "candidates":
+            from .search.config import CANDIDATE_SOURCES
+
+            extra["choices"] = CANDIDATE_SOURCES
+        parser.add_argument(
+            flag, dest=f.name, type=kind, default=None, help=f"{f.metadata.get('help', '')} (default: {f.default})", **extra
+        )
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -163,7 +170,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         data["exact"] = ev.to_json()
         if not args.quiet:
             print(f"exact evaluation on the true model: welfare {ev.welfare:.3f}, ε_min {ev.epsilon_min:.4f}")
-    out = Path(args.out) if args.out else default_run_path(args.results, sc.name, sc.k, "high-nash", args.seed)
+    out = Path(args.out) if args.out else default_run_path(args.results, sc.name, sc.k, result.algorithm, args.seed)
     write_json_atomic(out, data)
     if not args.quiet:
         print(f"result written to {out}")

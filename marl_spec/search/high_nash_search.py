@@ -107,6 +107,7 @@ def high_nash_search(
         samples_per_pair=samples_per_pair, candidates=candidates, **options,
     )
     validate_search_arguments(game, specs, config)
+    sources_named = sources is None
     sources = list(sources) if sources is not None else default_sources(config.candidates)
     wall0, cpu0 = time.perf_counter(), time.process_time()
     rng = as_generator(seed)
@@ -160,6 +161,7 @@ def high_nash_search(
     )
     verdict = "no equilibrium found" if accepted is None else ("PAC-certified" if cert <= config.delta else "verified on the estimated model")
     return SearchResult(
+        algorithm=ALGORITHM_NAMES.get(config.candidates, "high-nash") if sources_named else "high-nash",
         found=accepted is not None,
         policy=policy,
         welfare=best.welfare if best is not None else 0.0,
@@ -193,6 +195,10 @@ def high_nash_search(
         specs={str(a): str(s) for a, s in specs.items()},
         game=str(getattr(game, "metadata", {}).get("name", type(game).__name__)),
     )
+
+
+ALGORITHM_NAMES = {"paths": "high-nash", "planned": "high-nash-planned", "both": "high-nash-both"}
+"""The harness' name of HIGHNASHSEARCH with each candidate source."""
 
 
 def default_sources(candidates: str) -> list[CandidateSource]:

@@ -21,7 +21,8 @@ class SearchResult(RunResult):
         policy: π ⋈ τ (a ``NashPolicy``) when found, else None.
         welfare: mean of ``scores`` (the accepted or, if none, the best candidate).
         scores: Ĵ_i(π) per agent, exact on the estimated model.
-        scores_mc: the Monte-Carlo estimates of J_i(π) from the enumeration.
+        scores_mc: the source's own estimates of J_i(π) (Monte Carlo for path policies, the
+            planner's values on M̃ for planned ones).
         deviations: dev_j per agent (min-max value of the punishment game).
         candidates: every verified candidate, in rank order, with its verdict.
         samples: simulator steps per phase (enumeration, estimation, evaluation) and total.
@@ -60,9 +61,11 @@ class SearchResult(RunResult):
             f"K={self.samples_per_pair} certifies δ={self.certified_delta:.3g} at p={self.config['p']})",
             f"welfare: {self.welfare:.3f}",
         ]
+        source = self.candidates[-1].get("source", "path") if self.candidates else "path"
+        label = "MC" if source == "path" else "planner"
         for agent in self.scores:
             lines.append(
-                f"  {agent}: J={self.scores[agent]:.3f} (MC {self.scores_mc.get(agent, float('nan')):.3f})  "
+                f"  {agent}: J={self.scores[agent]:.3f} ({label} {self.scores_mc.get(agent, float('nan')):.3f})  "
                 f"dev={self.deviations[agent]:.3f}  gain={self.deviations[agent] - self.scores[agent]:+.3f}"
             )
         s = self.samples

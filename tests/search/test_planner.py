@@ -1,0 +1,196 @@
+"""Planned candidates (search/planner.py): promise keeping on a hand-solved game, soundness on random games.
+
+Oracles: the hand-derived equilibrium of ``PromiseGame`` below; on random small games with
+M̃ = M, VERIFYNASH on M̃ and the exact evaluator on the true model (Thm. 6.8: the punishment
+game's values are the policy's exact values when the model is exact).
+"""
+
+from __future__ import annotations
+
+import itertools
+from typing import Any
+
+import gymnasium
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from marl_spec import achieve
+from marl_spec.evaluation import exact_scores
+from marl_spec.markov.empirical import EmpiricalGame
+from marl_spec.nash.matrix_game import ZeroSumSolver
+from marl_spec.nash.punishment import PunishmentGames
+from marl_spec.search import Candidate, high_nash_search, punishment_strategy, verify_candidate
+from marl_spec.search.planner import PlannerConfig, plan_candidates
+from marl_spec.spectrl.predicates import Atom
+from marl_spec.spectrl.reward_machine import reward_machine
+
+
+class TableGame:
+    """A game given by a transition table {state: {joint action: {next state: probability}}}."""
+
+    def __init__(self, table: dict[int, dict[tuple[int, ...], dict[int, float]]], agents: list[str], horizon: int, actions: int = 2) -> None:
+        self.table = table
+        self.possible_agents = list(agents)
+        self.agents = list(agents)
+        self.horizon = horizon
+        self._actions = actions
+        self.initial_state = 0
+        self.state = 0
+        self.np_random = np.random.default_rng(0)
+        self.metadata = {"name": "table"}
+
+    def action_space(self, agent: str) -> gymnasium.spaces.Discrete:
+        return gymnasium.spaces.Discrete(self._actions)
+
+    def transition_distribution(self, s: int, a: tuple[int, ...]) -> dict[int, float]:
+        return dict(self.table[s][tuple(int(x) for x in a)])
+
+    def reset(self, seed: int | None = None, options: Any = None) -> tuple[dict[str, Any], dict[str, Any]]:
+        if seed is not None:
+            self.np_random = np.random.default_rng(seed)
+        self.state = self.initial_state
+        return {a: self.state for a in self.agents}, {a: {} for a in self.agents}
+
+    def step(self, actions: dict[str, int]) -> Any:
+        dist = self.transition_distribution(self.state, tuple(actions[a] for a in self.possible_agents))
+        keys = sorted(dist)
+        self.state = keys[int(self.np_random.choice(len(keys), p=[dist[k] for k in keys]))]
+        obs = {a: self.state for a in self.agents}
+        zero = {a: 0.0 for a in self.agents}
+        no = {a: False for a in self.agents}
+        return obs, zero, no, no, {a: {} for a in self.agents}
+
+    def snapshot(self) -> int:
+        return self.state
+
+    def restore(self, state: int) -> None:
+        self.state = state
+
+
+def exact_model(game: TableGame, scale: int = 1000) -> EmpiricalGame:
+    """M̃ = M: an EmpiricalGame whose counts are the true probabilities × ``scale`` (exact for multiples of 1/scale)."""
+    n = len(game.possible_agents)
+    joint = list(itertools.product(range(game._actions), repeat=n))
+    states = sorted(game.table)
+    nxt, cnt = [], []
+    for s in states:
+        rn, rc = [], []
+        for a in joint:
+            dist = game.table[s][a]
+            keys = sorted(dist)
+            rn.append(np.array([states.index(k) for k in keys], dtype=np.int64))
+            rc.append(np.array([round(dist[k] * scale) for k in keys], dtype=np.int64))
+        nxt.append(rn)
+        cnt.append(rc)
+    return EmpiricalGame(list(game.possible_agents), (game._actions,) * n, joint, states, game.horizon, scale, nxt, cnt, 0)
+
+
+# PromiseGame: A (agent 0) and B (agent 1), H = 2. At s0 the plan (wait, go) moves B on (s1, w.p. 0.9)
+# or not (s2, w.p. 0.1); A rushing wins at once w.p. 0.05. In s1 B wins surely with (0, 1) and A
+# half the time with (1, 0); in s2 B wins w.p. 0.5, A w.p. 0.4. Everything else lands in the dead
+# state 5. Best welfare: B in both branches (J_A = 0, J_B = 0.95) — but A gains 0.05 by rushing,
+# more than ε − δ = 0.04. The equilibrium pays A in the cheap branch: s1 → B, s2 → A, so
+# J_A = 0.1 · 0.4 = 0.04, J_B = 0.9, welfare 0.47 and A's gain 0.01.
+S0, S1, S2, WON_A, WON_B, DEAD = range(6)
+PROMISE_TABLE: dict[int, dict[tuple[int, ...], dict[int, float]]] = {
+    S0: {(0, 1): {S1: 0.9, S2: 0.1}, (1, 1): {WON_A: 0.05, DEAD: 0.95}, (1, 0): {WON_A: 0.05, DEAD: 0.95}, (0, 0): {DEAD: 1.0}},
+    S1: {(0, 1): {WON_B: 1.0}, (1, 0): {WON_A: 0.5, DEAD: 0.5}, (1, 1): {DEAD: 1.0}, (0, 0): {DEAD: 1.0}},
+    S2: {(0, 1): {WON_B: 0.5, DEAD: 0.5}, (1, 0): {WON_A: 0.4, DEAD: 0.6}, (1, 1): {DEAD: 1.0}, (0, 0): {DEAD: 1.0}},
+}
+for _s in (WON_A, WON_B, DEAD):
+    PROMISE_TABLE[_s] = {a: {_s: 1.0} for a in itertools.product(range(2), repeat=2)}
+PROMISE_SPECS = {
+    "A": achieve(Atom("won_A", lambda s: 1.0 if s == WON_A else -1.0)),
+    "B": achieve(Atom("won_B", lambda s: 1.0 if s == WON_B else -1.0)),
+}
+
+
+def _plan(game: TableGame, specs: dict[str, Any], model: EmpiricalGame, margin: float, config: PlannerConfig | None = None) -> tuple[list[Any], PunishmentGames]:
+    games = PunishmentGames.solve(model, [reward_machine(specs[a]) for a in game.possible_agents], ZeroSumSolver())
+    return plan_candidates(model, games.machines, games.tops, margin=margin, labels=games.labels, config=config), games
+
+
+def _verify(plan: Any, games: PunishmentGames, margin: float) -> Any:
+    cand = Candidate(source="planned", rank=0, policy=plan.policy, welfare=plan.welfare, scores=plan.scores)
+    return verify_candidate(cand, games, epsilon=margin + 0.01, delta=0.01)
+
+
+def test_promise_game_equilibrium_is_the_hand_derived_one() -> None:
+    game = TableGame(PROMISE_TABLE, ["A", "B"], horizon=2)
+    model = exact_model(game)
+    cands, games = _plan(game, PROMISE_SPECS, model, margin=0.04)
+    best = cands[0]
+    assert best.scores["A"] == pytest.approx(0.04)
+    assert best.scores["B"] == pytest.approx(0.9)
+    assert best.welfare == pytest.approx(0.47)
+    verdict = _verify(best, games, 0.04)
+    assert verdict.accepted
+    assert verdict.scores == pytest.approx((0.04, 0.9))
+    assert verdict.deviations == pytest.approx((0.05, 0.9))
+    ev = exact_scores(game, PROMISE_SPECS, punishment_strategy(verdict, games))
+    assert ev.welfare == pytest.approx(0.47)
+    assert ev.epsilon_min == pytest.approx(0.01)
+
+
+def test_without_promise_levels_backward_induction_loses_the_equilibrium() -> None:
+    """The failure promise keeping fixes: plain backward induction gives the branches to B, then
+    finds (wait, go) infeasible at the root and falls back to A's rush (welfare 0.025)."""
+    game = TableGame(PROMISE_TABLE, ["A", "B"], horizon=2)
+    cands, _ = _plan(game, PROMISE_SPECS, exact_model(game), margin=0.04, config=PlannerConfig(levels=()))
+    assert cands[0].welfare == pytest.approx(0.025)
+
+
+def test_search_rejects_the_top_path_candidate_and_accepts_the_planned_one() -> None:
+    game = TableGame(PROMISE_TABLE, ["A", "B"], horizon=2)
+    paths = high_nash_search(game, PROMISE_SPECS, seed=0, edge_steps=2000, rollouts=200, samples_per_pair=400, candidates="paths")
+    assert paths.candidates[0]["accepted"] is False
+    planned = high_nash_search(game, PROMISE_SPECS, seed=0, samples_per_pair=400, candidates="planned")
+    assert planned.found and planned.candidates[0]["source"] == "planned"
+    assert planned.samples["enumeration"] == 0
+    assert planned.welfare > paths.welfare + 0.1
+    ev = exact_scores(game, PROMISE_SPECS, planned.policy)
+    assert ev.welfare == pytest.approx(0.47, abs=0.03)
+    assert ev.epsilon_min <= 0.05
+
+
+@st.composite
+def random_games(draw: Any) -> tuple[TableGame, dict[str, Any]]:
+    """2-3 agents, 2 actions each, 3-5 states, H = 2-3, probabilities in multiples of 1/4."""
+    n = draw(st.integers(2, 3))
+    num_s = draw(st.integers(3, 5))
+    horizon = draw(st.integers(2, 3))
+    table: dict[int, dict[tuple[int, ...], dict[int, float]]] = {}
+    for s in range(num_s):
+        table[s] = {}
+        for a in itertools.product(range(2), repeat=n):
+            k = draw(st.integers(1, 2))
+            succ = draw(st.lists(st.integers(0, num_s - 1), min_size=k, max_size=k, unique=True))
+            if k == 1:
+                table[s][a] = {succ[0]: 1.0}
+            else:
+                w = draw(st.integers(1, 3)) / 4
+                table[s][a] = {succ[0]: w, succ[1]: 1 - w}
+    agents = [f"p{i}" for i in range(n)]
+    goals = draw(st.lists(st.sets(st.integers(0, num_s - 1), min_size=1, max_size=2), min_size=n, max_size=n))
+    specs = {
+        a: achieve(Atom(f"goal{i}", lambda s, g=frozenset(goal): 1.0 if s in g else -1.0))
+        for i, (a, goal) in enumerate(zip(agents, goals))
+    }
+    return TableGame(table, agents, horizon), specs
+
+
+@settings(max_examples=25, deadline=None)
+@given(random_games(), st.sampled_from([0.0, 0.04, 0.2]))
+def test_planned_candidates_are_equilibria_of_the_model_they_were_planned_on(case: Any, margin: float) -> None:
+    game, specs = case
+    model = exact_model(game, scale=4)
+    cands, games = _plan(game, specs, model, margin=margin)
+    for cand in cands:
+        verdict = _verify(cand, games, margin)
+        assert verdict.accepted
+        assert list(verdict.scores) == pytest.approx(list(cand.scores.values()), abs=1e-9)
+        ev = exact_scores(game, specs, punishment_strategy(verdict, games))
+        assert [ev.scores[a] for a in game.possible_agents] == pytest.approx(list(verdict.scores), abs=1e-9)
+        assert ev.epsilon_min <= margin + 1e-9
