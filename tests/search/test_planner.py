@@ -194,3 +194,16 @@ def test_planned_candidates_are_equilibria_of_the_model_they_were_planned_on(cas
         ev = exact_scores(game, specs, punishment_strategy(verdict, games))
         assert [ev.scores[a] for a in game.possible_agents] == pytest.approx(list(verdict.scores), abs=1e-9)
         assert ev.epsilon_min <= margin + 1e-9
+
+
+def test_intersection_phi2_planned_candidate_beats_the_path_policies() -> None:
+    """§6.8's example: the blue car waits in the crossing for the cars behind it (welfare ≈ 0.75 on M̃),
+    which no path policy does (they reach 0.50)."""
+    import games
+
+    sc = games.scenario("intersection", 2)
+    result = high_nash_search(sc.game, sc.specs, seed=0, candidates="planned", samples_per_pair=100)
+    assert result.found
+    assert result.welfare > 0.6
+    assert result.samples["enumeration"] == 0
+    assert result.samples["total"] == result.samples["estimation"]
