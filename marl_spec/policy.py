@@ -74,6 +74,9 @@ class DeterministicPolicy(Protocol):
     This is what VERIFYNASH runs on the estimated model (``nash.punishment.support_graph``) and
     what π ⋈ τ follows while nobody deviates: π_ρ of §6.4.3 (``learning.policies.PathPolicy``)
     and any other candidate policy with these methods.
+
+    Optional: ``punished_memory(memory) -> Hashable``, the memory π ⋈ τ keeps for π once somebody
+    has deviated (default: π's memory frozen where the deviation happened; see ``NashPolicy``).
     """
 
     agents: list[AgentID]

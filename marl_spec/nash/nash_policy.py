@@ -56,6 +56,7 @@ class NashPolicy:
         self.machines = list(machines)
         self.punishments = [dict(p) for p in punishments]
         self._labeller = JointLabeller(self.machines)
+        self._forget = getattr(path_policy, "punished_memory", None)
         self._qs_memo: dict[tuple[tuple[int, ...], EnvState], tuple[int, ...]] = {}
 
     @property
@@ -134,7 +135,9 @@ class NashPolicy:
             (ties among simultaneous deviators go to the smallest agent index). Once someone
             has deviated, π's own memory stops advancing (it is only consulted, frozen, where
             τ has no entry: states the estimated model never reached), so punishment depends
-            on (t, s, q_j) alone, as in the punishment game of Thm. 6.8.
+            on (t, s, q_j) alone, as in the punishment game of Thm. 6.8. A π with the optional
+            ``punished_memory(memory)`` replaces its frozen memory by that (a time-dependent
+            plan has nothing sensible to say once off its run).
 
         """
         pm, qs_next, dev = self._step(memory, state, joint_action)
@@ -166,6 +169,8 @@ class NashPolicy:
             plan = self.path_policy.action(pm, state)
             actual = as_tuple(self.agents, joint_action)
             dev = next((i for i, (a, b) in enumerate(zip(actual, plan)) if a != b), -1)
+            if dev >= 0 and self._forget is not None:
+                pm = self._forget(pm)
         return pm, self._qs_after(qs, state), dev
 
     def sample(self, memory: Hashable, state: EnvState, t: int, rng: np.random.Generator) -> dict[AgentID, int]:

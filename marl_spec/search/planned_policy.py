@@ -89,6 +89,11 @@ class PlannedPolicy:
             return OFF_PLAN
         return self.nodes[k][3].get(next_state, OFF_PLAN)
 
+    def punished_memory(self, memory: Hashable) -> int:
+        """The memory kept once somebody deviated (π ⋈ τ): ``OFF_PLAN``, since a time-dependent plan's
+        node says nothing about later steps; where τ has no entry the default action is played."""
+        return OFF_PLAN
+
     def next_memory(self, memory: Hashable, state: EnvState, joint_action: Any, next_state: EnvState, t: int) -> Hashable:
         """The memory after (s_t, a_t, s_{t+1}); the joint action is not needed (see ``advance``)."""
         return self.advance(memory, state, next_state)
