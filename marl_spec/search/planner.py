@@ -363,7 +363,8 @@ def _repair(
     cv = child.values[ec]  # (Eb, O, n)
     cw = np.where(child.valid[ec], child.objective[ec], -np.inf)  # (Eb, O)
     dv = (cv - cv[:, :1, :]) * pr[:, None, None]  # gains of each option over option 0
-    dl = (cw[:, :1] - cw) * pr[:, None]  # welfare lost; +inf where invalid
+    with np.errstate(invalid="ignore"):
+        dl = (cw[:, :1] - cw) * pr[:, None]  # welfare lost; +inf where invalid
     dl = np.where(np.isfinite(dl), dl, np.inf)
     num_b = len(bad)
     # (a) one swap that closes every deficit at the least welfare
