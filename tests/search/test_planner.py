@@ -181,11 +181,41 @@ def random_games(draw: Any) -> tuple[TableGame, dict[str, Any]]:
     return TableGame(table, agents, horizon), specs
 
 
+@st.composite
+def race_games(draw: Any) -> tuple[TableGame, dict[str, Any]]:
+    """Races, where deviations pay: in each of 2-3 open states an agent that pushes (action 1) alone
+    wins w.p. q_i; if several push, each wins w.p. c / #pushers; otherwise the race goes on to a drawn
+    open state. Wins are absorbing and exclusive, so whoever the plan makes wait would like to push."""
+    n = draw(st.integers(2, 3))
+    m = draw(st.integers(2, 3))
+    horizon = draw(st.integers(2, 3))
+    win = {i: m + i for i in range(n)}
+    table: dict[int, dict[tuple[int, ...], dict[int, float]]] = {}
+    for s in range(m):
+        table[s] = {}
+        q = [draw(st.integers(1, 3)) / 4 for _ in range(n)]
+        c = draw(st.integers(1, 3)) / 4
+        for a in itertools.product(range(2), repeat=n):
+            pushers = [i for i in range(n) if a[i] == 1]
+            nxt = draw(st.integers(0, m - 1))
+            if not pushers:
+                table[s][a] = {nxt: 1.0}
+            elif len(pushers) == 1:
+                table[s][a] = {win[pushers[0]]: q[pushers[0]], nxt: 1 - q[pushers[0]]}
+            else:
+                table[s][a] = {**{win[i]: c / len(pushers) for i in pushers}, nxt: 1 - c}
+    for w in win.values():
+        table[w] = {a: {w: 1.0} for a in itertools.product(range(2), repeat=n)}
+    agents = [f"p{i}" for i in range(n)]
+    specs = {a: achieve(Atom(f"won{i}", lambda s, w=win[i]: 1.0 if s == w else -1.0)) for i, a in enumerate(agents)}
+    return TableGame(table, agents, horizon), specs
+
+
 @settings(max_examples=25, deadline=None)
-@given(random_games(), st.sampled_from([0.0, 0.04, 0.2]))
+@given(st.one_of(random_games(), race_games()), st.sampled_from([0.0, 0.04, 0.2]))
 def test_planned_candidates_are_equilibria_of_the_model_they_were_planned_on(case: Any, margin: float) -> None:
     game, specs = case
-    model = exact_model(game, scale=4)
+    model = exact_model(game, scale=24)
     cands, games = _plan(game, specs, model, margin=margin)
     for cand in cands:
         verdict = _verify(cand, games, margin)
