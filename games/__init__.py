@@ -19,8 +19,8 @@ from dataclasses import dataclass, field
 from types import ModuleType
 from typing import Any
 
-from marl_spec import parse_spec
 from marl_spec.spectrl.ast import Spec
+from marl_spec.spectrl.parser import parse_spec
 
 from . import gridworld, intersection, single_lane
 from ._base import TabularParallelEnv, UnknownScenarioError

@@ -1,4 +1,4 @@
-"""The vectorized exact DP (marl_spec.exact) against a direct reference DP over (s, memory, q, t).
+"""The vectorized exact DP (marl_spec.evaluation.exact) against a direct reference DP over (s, memory, q, t).
 
 The reference below is the recurrence of the module docstring written out node by node with
 dicts and no sharing: slow, obviously right. It is the oracle for the matrix form, on real
