@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from ..learning.qlearning import QLearningConfig
 from ..learning.vectorized import collision_update as _update
 from ..markov.protocols import game_default
 from ..markov.sampler import Sampler
@@ -112,11 +113,11 @@ def maqrm(
     *,
     seed: int | np.random.Generator | None = 0,
     steps: int | None = None,
-    exploration: float = 0.15,
-    learning_rate: float = 0.1,
-    discount: float = 0.9,
+    exploration: float = QLearningConfig.exploration,
+    learning_rate: float = QLearningConfig.learning_rate,
+    discount: float = QLearningConfig.discount,
     envs: int = 64,
-    rollouts: int = 500,
+    rollouts: int = QLearningConfig.rollouts,
     on_progress: ProgressCallback | None = None,
 ) -> BaselineResult:
     """Multi-agent QRM (Alg. 8): independent ε-greedy Q-learners on the RM product.
@@ -127,7 +128,7 @@ def maqrm(
         seed: the one seed every random choice flows from.
         steps: the simulator-step budget N (default: the game's ``default_maqrm_steps`` if it
             has one, else 2,000,000). Whole episodes of H steps are played: ⌊N / H⌋ of them.
-        exploration, learning_rate, discount: ε of ε-greedy, α, γ (published: 0.15, 0.1, 0.9).
+        exploration, learning_rate, discount: ε of ε-greedy, α, γ (default: the published ones of ``QLearningConfig``).
         envs: episodes run in lockstep on the vectorized simulator (1 = Alg. 8 verbatim). Larger
             batches are faster per step but learn worse: on a one-agent 4×4 reachability task
             (1M steps) 32 and 64 reach the optimum 0.95, 128 reaches 0.91 and 256 only 0.03,

@@ -35,7 +35,7 @@ import numpy.typing as npt
 import scipy.sparse as sp
 
 from ..markov.empirical import EmpiricalGame
-from ..markov.estimate import bfs_estimate
+from ..markov.estimate import DEFAULT_MAX_STATES, bfs_estimate
 from ..markov.protocols import game_default
 from ..markov.sampler import Sampler
 from ..rng import as_generator
@@ -157,7 +157,7 @@ def nash_value_iteration(
     samples_per_pair: int | None = None,
     step_timeout: float = 2.0,
     solver_budget: float | None = None,
-    max_states: int = 100_000,
+    max_states: int = DEFAULT_MAX_STATES,
     regret_tol: float = 1e-6,
     on_progress: ProgressCallback | None = None,
     mixed_solver: MixedSolver | None = None,

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import GameCapabilityError
+from ..learning.qlearning import QLearningConfig
 from ..markov.sampler import Sampler
 from ..rng import as_generator
 from ..spectrl.ast import Spec
@@ -29,8 +30,8 @@ def learned_scores(
     *,
     episodes: int = 500,
     br_steps: int = 300_000,
-    exploration: float = 0.15,
-    learning_rate: float = 0.1,
+    exploration: float = QLearningConfig.exploration,
+    learning_rate: float = QLearningConfig.learning_rate,
     seed: int | np.random.Generator | None = 0,
 ) -> Evaluation:
     """J_i by Monte Carlo and br_i by single-agent Q-learning against the fixed policy (§6.7, the thesis' way).

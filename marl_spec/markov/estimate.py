@@ -27,6 +27,10 @@ from .sampler import Sampler
 __all__ = ["bfs_estimate", "pac_samples_per_pair", "certified_delta"]
 
 
+DEFAULT_MAX_STATES = 100_000
+"""BFS-ESTIMATE stops with ``StateBudgetExceeded`` beyond this many states unless told otherwise."""
+
+
 def pac_samples_per_pair(
     *, delta: float, p: float, num_states: int, memory_states: int, rm_states: int, horizon: int, joint_actions: int
 ) -> int:
@@ -61,7 +65,9 @@ def certified_delta(
     return math.sqrt(2 * s**2 * m**2 * q**2 * h**4 * math.log(2 * s**2 * a / p) / samples_per_pair)
 
 
-def bfs_estimate(sampler: Sampler, *, samples_per_pair: int, horizon: int, max_states: int = 100_000) -> EmpiricalGame:
+def bfs_estimate(
+    sampler: Sampler, *, samples_per_pair: int, horizon: int, max_states: int = DEFAULT_MAX_STATES
+) -> EmpiricalGame:
     """Estimate M̃ by BFS from s₀ with K samples per (state, joint action) (Alg. 5).
 
     Args:

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..learning.qlearning import QLearningConfig
+from ..markov.estimate import DEFAULT_MAX_STATES
 from ..spectrl.ast import Spec
 from ..types import AgentID
 from ..validation import check_game_and_specs, in_range, positive_int
@@ -41,7 +42,7 @@ class SearchConfig:
     learning_rate: float = _opt(_Q.learning_rate, "Q-learning rate")
     discount: float = _opt(_Q.discount, "Q-learning discount")
     episode_cap: int = _opt(_Q.episode_cap, "steps after which an edge episode is cut off")
-    max_states: int = _opt(100_000, "BFS-ESTIMATE stops with StateBudgetExceeded beyond this many states")
+    max_states: int = _opt(DEFAULT_MAX_STATES, "BFS-ESTIMATE stops with StateBudgetExceeded beyond this many states")
     max_pac_samples: float = _opt(1e9, 'samples_per_pair="pac" refuses to spend more simulator steps than this')
     max_candidates: int | None = _opt(None, "verify at most this many candidates (default: all)")
 
