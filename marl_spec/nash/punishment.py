@@ -30,7 +30,7 @@ from .minmax import PunisherValues, solve_deviated_game
 __all__ = ["PunishmentGames", "SupportGraph", "support_graph", "deviation_values", "punishment_tables"]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class PunishmentGames:
     """What every punishment game ℳ̃_j^π shares, whatever the candidate π: the estimated model M̃,
     the reward machines ℛ_j, their labels of M̃'s states, and the deviated-game values V^⊤ of

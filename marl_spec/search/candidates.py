@@ -24,6 +24,7 @@ from ..markov.empirical import EmpiricalGame
 from ..markov.sampler import Sampler
 from ..nash.matrix_game import ZeroSumSolver
 from ..nash.minmax import PunisherValues
+from ..nash.punishment import PunishmentGames
 from ..policy import DeterministicPolicy
 from ..spectrl.ast import Spec
 from ..spectrl.reward_machine import RewardMachine
@@ -71,9 +72,8 @@ class CandidateContext:
         config: the run's settings.
         default_action: the joint-action index played where a learned policy knows nothing.
         on_progress: the run's progress callback (phase, done, total), or None.
-        model: M̃ from BFS-ESTIMATE (``needs_model`` sources only).
-        labels: per agent, ℛ_i's label of every state of M̃ (``needs_model`` sources only).
-        tops: per agent j, V^⊤ and the coalition's min-max strategies on M̃ × ℛ_j.
+        punishment: M̃, the labels and V^⊤ of every agent (``needs_model`` sources only; also
+            readable as ``model``, ``labels`` and ``tops``), what VERIFYNASH will check against.
         solver: the run's zero-sum stage-game solver (shared, so its counters cover every LP).
     """
 
@@ -87,10 +87,23 @@ class CandidateContext:
     config: SearchConfig
     default_action: int = 0
     on_progress: Callable[[str, int, int], None] | None = None
-    model: EmpiricalGame | None = None
-    labels: tuple[np.ndarray, ...] | None = None
-    tops: tuple[PunisherValues, ...] | None = None
+    punishment: PunishmentGames | None = None
     solver: ZeroSumSolver | None = None
+
+    @property
+    def model(self) -> EmpiricalGame | None:
+        """M̃ from BFS-ESTIMATE (None before it)."""
+        return None if self.punishment is None else self.punishment.model
+
+    @property
+    def labels(self) -> tuple[np.ndarray, ...] | None:
+        """Per agent, ℛ_i's label of every state of M̃ (None before BFS-ESTIMATE)."""
+        return None if self.punishment is None else self.punishment.labels
+
+    @property
+    def tops(self) -> tuple[PunisherValues, ...] | None:
+        """Per agent j, V^⊤ and the coalition's min-max strategies on M̃ × ℛ_j (None before BFS-ESTIMATE)."""
+        return None if self.punishment is None else self.punishment.tops
 
 
 @runtime_checkable
@@ -100,7 +113,7 @@ class CandidateSource(Protocol):
     Attributes:
         name: written into each candidate's ``source`` and verification record.
         needs_model: False — runs before BFS-ESTIMATE (``context.model`` is None); True — runs
-            after it, with ``model``, ``labels``, ``tops`` and ``solver`` set.
+            after it, with ``punishment`` (``model``, ``labels``, ``tops``) and ``solver`` set.
     """
 
     name: str

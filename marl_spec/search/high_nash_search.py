@@ -116,7 +116,7 @@ def high_nash_search(
         on_progress("estimation", 1, 1)
     solver = ZeroSumSolver()
     games = PunishmentGames.solve(model, machines, solver)
-    context = dataclasses.replace(context, model=model, labels=games.labels, tops=games.tops, solver=solver)
+    context = dataclasses.replace(context, punishment=games, solver=solver)
     found |= {i: src.candidates(context) for i, src in enumerate(sources) if src.needs_model}
     candidates = merge_candidates([found[i] for i in range(len(sources))])
     verdicts = verify_nash(  # Alg. 6

@@ -124,7 +124,8 @@ def test_verify_candidate_and_punstrat_on_a_policy_that_is_not_a_path_policy(wit
     sc, _, both, source = with_and_without
     ctx = source.context
     assert ctx is not None and ctx.model is not None and ctx.labels is not None and ctx.tops is not None
-    punishment = PunishmentGames(ctx.model, ctx.machines, ctx.labels, ctx.tops)
+    punishment = ctx.punishment
+    assert isinstance(punishment, PunishmentGames) and punishment.machines == ctx.machines
     cand = ConstantSource().candidates(ctx)[0]
     verdict = verify_candidate(cand, punishment, epsilon=0.05, delta=0.01)
     assert verdict.record(list(ctx.agents), 0) == both.candidates[0]
