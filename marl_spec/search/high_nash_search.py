@@ -127,7 +127,7 @@ def high_nash_search(
     rounds: list[dict[str, Any]] = []
     if k == "adaptive":
         def propose(g: PunishmentGames) -> Any:
-            ctx = dataclasses.replace(context, model=g.model, labels=g.labels, tops=g.tops, solver=solver)
+            ctx = dataclasses.replace(context, punishment=g, solver=solver)
             lists = [src.candidates(ctx) for src in sources if src.needs_model] + list(found.values())
             best = merge_candidates(lists)
             return best[0].policy if best else None
@@ -142,10 +142,10 @@ def high_nash_search(
         games = PunishmentGames.solve(model, machines, solver)
     if on_progress is not None:
         on_progress("estimation", 1, 1)
-    context = dataclasses.replace(context, model=model, labels=games.labels, tops=games.tops, solver=solver)
+    context = dataclasses.replace(context, punishment=games, solver=solver)
     found |= {i: src.candidates(context) for i, src in enumerate(sources) if src.needs_model}
     lists = [found[i] for i in range(len(sources))]
-    if any(src.needs_model for src in sources) and not all(src.needs_model for src in sources):
+    if any(getattr(src, "accepted_on_model", False) for src in sources) and not all(src.needs_model for src in sources):
         lists = rank_on_model(lists, sources, games, config)
     candidates = merge_candidates(lists)
     verdicts = verify_nash(  # Alg. 6
@@ -212,7 +212,8 @@ def default_sources(candidates: str) -> list[CandidateSource]:
 
 RANKING_WINDOW = 0.1
 """Path candidates whose Monte-Carlo welfare is this far below the best planned welfare are not
-re-ranked on M̃ (they could only be tried after a planned candidate, which always passes on M̃)."""
+re-ranked on M̃: they would come after a planned candidate, which passes VERIFYNASH on M̃ by
+construction, so they would never be tried."""
 
 
 def rank_on_model(
@@ -221,9 +222,13 @@ def rank_on_model(
     """Give every candidate its welfare on M̃ as its ordering key (``"both"``: one scale for all).
 
     Model sources already estimate on M̃; the others' estimates (Monte Carlo) are replaced by Ĵ on M̃,
-    for the candidates within ``RANKING_WINDOW`` of the best model-source welfare.
+    for the candidates within ``RANKING_WINDOW`` of the best welfare of a source whose candidates
+    pass on M̃ by construction (``accepted_on_model``).
     """
-    best_planned = max((c.welfare for src, cands in zip(sources, lists) if src.needs_model for c in cands), default=None)
+    best_planned = max(
+        (c.welfare for src, cands in zip(sources, lists) if getattr(src, "accepted_on_model", False) for c in cands),
+        default=None,
+    )
     out: list[list[Candidate]] = []
     for src, cands in zip(sources, lists):
         if src.needs_model:

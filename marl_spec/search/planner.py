@@ -558,6 +558,8 @@ class PlannedCandidates:
 
     name = "planned"
     needs_model = True
+    accepted_on_model = True
+    """Every plan keeps h^j ≤ ε − δ at each node it reaches, so it passes VERIFYNASH on M̃."""
 
     def __init__(self, config: PlannerConfig | None = None) -> None:
         self.config = config or PlannerConfig()
