@@ -13,8 +13,10 @@ from typing import Any
 
 __all__ = ["ALGORITHMS", "MAQRM_STEPS", "NVI_SAMPLES", "default_settings", "ThesisFigure", "THESIS_FIGURES"]
 
-ALGORITHMS: tuple[str, ...] = ("high-nash", "nvi", "maqrm")
-"""Algorithm names as the harness, the CLI and the result files spell them (also the plotting order)."""
+ALGORITHMS: tuple[str, ...] = ("high-nash", "high-nash-planned", "nvi", "maqrm")
+"""Algorithm names as the harness, the CLI and the result files spell them (also the plotting order).
+``high-nash`` is HIGHNASHSEARCH with path candidates (the thesis' algorithm); ``high-nash-planned``
+the same search with planned candidates (``search.planner``), which the thesis does not have."""
 
 MAQRM_STEPS: dict[str, dict[int, int]] = {
     "intersection": {1: 2_000_000, 2: 15_000_000, 3: 15_000_000, 4: 2_200_000, 5: 60_000_000},
@@ -35,6 +37,8 @@ def default_settings(game: str, k: int, algorithm: str) -> dict[str, Any]:
     """The keyword arguments the harness passes to ``algorithm`` for (game, φk) by default."""
     if algorithm == "high-nash":
         return {}
+    if algorithm == "high-nash-planned":
+        return {"candidates": "planned"}
     if algorithm == "nvi":
         k_nvi = NVI_SAMPLES.get(game, {}).get(k)
         return {} if k_nvi is None else {"samples_per_pair": k_nvi}

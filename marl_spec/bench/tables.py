@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from ..jsonio import write_json_atomic
-from ..published import ALGORITHMS, THESIS_FIGURES
+from ..published import ALGORITHMS, THESIS_FIGURES, ThesisFigure
 
 __all__ = ["summarize", "render_tables", "write_tables", "GAME_TITLES"]
 
@@ -83,6 +83,10 @@ def summarize(results_dir: str | os.PathLike[str]) -> dict[tuple[str, int, str],
             "evaluation_time": _mean_std([float(r["evaluation_time"]) for r in ok if r.get("evaluation_time") is not None]),
             "samples_by_phase_millions": _phase_means(finished),
             "cpu_time": _mean_std([float(r["cpu_time"]) for r in finished if r.get("cpu_time") is not None]),
+            "planner_time": _mean_std([
+                float(r["stats"]["planner_seconds"]) for r in finished
+                if isinstance(r.get("stats"), Mapping) and r["stats"].get("planner_seconds") is not None
+            ]),
         }
     return out
 
@@ -114,6 +118,32 @@ def _phase_table(summary: Mapping[tuple[str, int, str], Mapping[str, Any]], game
             f"| φ{key[1]} | {ph.get('enumeration', 0.0):.2f} | {ph.get('estimation', 0.0):.2f} | {ph.get('evaluation', 0.0):.2f} | "
             f"{ph.get('enumeration', 0.0) + ph.get('estimation', 0.0):.2f} | "
             f"{f'{fig.samples_millions:.2f}' if fig is not None and fig != 'missing' else '–'} |"
+        )
+    return ["", *lines]
+
+
+def _planned_table(summary: Mapping[tuple[str, int, str], Mapping[str, Any]], game: str, thesis: Any) -> list[str]:
+    """HIGHNASHSEARCH with planned candidates against the thesis' HIGHNASHSEARCH: samples and their ratio,
+    and the planner's share of the algorithm's time."""
+    keys = sorted(k for k in summary if k[0] == game and k[2] == "high-nash-planned")
+    if not keys:
+        return []
+    lines = [
+        "HIGHNASHSEARCH with planned candidates (*high-nash-planned*, not in the thesis): its samples (all",
+        "BFS-ESTIMATE, adaptive) against the thesis' HIGHNASHSEARCH samples, and the planner's share of its time.",
+        "",
+        "| spec | samples (M) | thesis high-nash (M) | ratio | planner (s) | algorithm (s) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for key in keys:
+        cell = summary[key]
+        fig = thesis.get(game, {}).get(key[1], {}).get("high-nash") if isinstance(thesis, Mapping) else None
+        ours = cell["samples_millions"]
+        ratio = f"{ours[0] / fig.samples_millions:.3f}" if ours is not None and isinstance(fig, ThesisFigure) else "–"
+        theirs = f"{fig.samples_millions:.2f}" if isinstance(fig, ThesisFigure) else "–"
+        lines.append(
+            f"| φ{key[1]} | {_fmt(ours)} | {theirs} | {ratio} | {_fmt(cell.get('planner_time'), 1)} | "
+            f"{_fmt(cell.get('algorithm_time'), 1)} |"
         )
     return ["", *lines]
 
@@ -179,6 +209,7 @@ def render_tables(
                 f"{_fmt(cell['algorithm_time'], 1)} | {_fmt(cell['evaluation_time'], 1)} | {statuses} |"
             )
         lines += _phase_table(summary, game, thesis)
+        lines += _planned_table(summary, game, thesis)
         lines.append("")
     return "\n".join(lines)
 

@@ -190,6 +190,7 @@ def high_nash_search(
             "reward_machine_states": {str(a): rm.size for a, rm in zip(agents, machines)},
             "warnings": _warnings(verdicts),
             "candidate_sources": [src.name for src in sources],
+            "planner_seconds": sum(float(getattr(src, "seconds", 0.0)) for src in sources),
             **({"adaptive_estimation": rounds} if rounds else {}),
         },
         specs={str(a): str(s) for a, s in specs.items()},

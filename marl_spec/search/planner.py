@@ -37,7 +37,8 @@ No simulator step is taken here: the planner's only samples are BFS-ESTIMATE's.
 
 from __future__ import annotations
 
-from collections.abc import Hashable, Sequence
+import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -563,6 +564,8 @@ class PlannedCandidates:
 
     def __init__(self, config: PlannerConfig | None = None) -> None:
         self.config = config or PlannerConfig()
+        self.seconds = 0.0
+        """Wall time spent planning, over every call (adaptive estimation plans once per round)."""
         self._memo: tuple[int, float, list[Candidate]] | None = None
 
     def candidates(self, context: CandidateContext) -> list[Candidate]:
@@ -571,9 +574,11 @@ class PlannedCandidates:
         margin = context.config.epsilon - context.config.delta
         if self._memo is not None and self._memo[0] == id(context.model) and self._memo[1] == margin:
             return self._memo[2]
+        start = time.perf_counter()
         plans = plan_candidates(
             context.model, context.machines, context.tops, margin=margin, labels=context.labels, config=self.config
         )
+        self.seconds += time.perf_counter() - start
         out = [
             Candidate(
                 source=self.name, rank=c.rank, policy=c.policy, welfare=c.welfare, scores=c.scores,
