@@ -91,7 +91,9 @@ def occupancy_weights(
 
     Returns ``(d_pi, [d_j])``, arrays of shape (|S̃|, |A|). ``d_j`` holds every one-step deviation
     of j from π (weighted by the occupancy of the node it leaves) and j's best response against
-    τ_j after the deviation that is optimal on M̃ (its stopping rule from the punishment game).
+    τ_j in the punished phase after it: after the deviation that is optimal on M̃ (its stopping
+    rule from the punishment game) and after every other one (weighted by the occupancy of the node
+    it leaves), since the deviation that pays in the real game need not be the one M̃ favours.
     """
     horizon = model.horizon
     num_s, num_a = model.num_states, model.num_joint_actions
@@ -150,13 +152,17 @@ def occupancy_weights(
                 a = graph.actions[t][i]
                 own = (a // stride) % n_j
                 base = a - own * stride
+                q2 = int(top.next_q[qs[j], s])
                 for alt in range(n_j):
                     if alt != own:
-                        d_j[s, base + alt * stride] += m
+                        a_alt = base + alt * stride
+                        d_j[s, a_alt] += m
+                        if a_alt != stop[t][i]:  # the punished phase after any deviation from π's run
+                            lo, hi = mat.indptr[s * num_a + a_alt], mat.indptr[s * num_a + a_alt + 1]
+                            np.add.at(nu_next[:, q2], mat.indices[lo:hi], m * mat.data[lo:hi])
                 w = alive[i]
                 if w <= 0.0:
                     continue
-                q2 = int(top.next_q[qs[j], s])
                 if stop[t][i] >= 0:
                     a_dev = int(stop[t][i])
                     lo, hi = mat.indptr[s * num_a + a_dev], mat.indptr[s * num_a + a_dev + 1]
