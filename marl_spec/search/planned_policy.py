@@ -107,7 +107,25 @@ class PlannedPolicy:
         return f"planned: {self.description} ({self.num_nodes} plan nodes)"
 
     def to_json(self) -> dict[str, Any]:
-        """Plain JSON: the nodes as [t, state, joint-action index, [[next state, node], …]]."""
+        """Plain JSON, compact: the distinct states once, then the nodes as parallel arrays
+        (``t``, ``state`` index, joint-action index) and their successors as flat arrays with offsets."""
+        index: dict[EnvState, int] = {}
+
+        def sid(state: EnvState) -> int:
+            k = index.get(state)
+            if k is None:
+                k = index[state] = len(index)
+            return k
+
+        ts, ss, acts, offsets, succ_state, succ_node = [], [], [], [0], [], []
+        for t, state, a, succ in self.nodes:
+            ts.append(t)
+            ss.append(sid(state))
+            acts.append(a)
+            for s2, k in succ.items():
+                succ_state.append(sid(s2))
+                succ_node.append(k)
+            offsets.append(len(succ_node))
         return {
             "type": self.json_type,
             "format": FORMAT_VERSION,
@@ -115,9 +133,9 @@ class PlannedPolicy:
             "joint_actions": [list(a) for a in self.joint_actions],
             "default": self.default,
             "description": self.description,
-            "nodes": [
-                [t, to_jsonable(s), a, [[to_jsonable(s2), k] for s2, k in succ.items()]] for t, s, a, succ in self.nodes
-            ],
+            "states": [to_jsonable(s) for s in index],
+            "t": ts, "state": ss, "action": acts,
+            "succ_offsets": offsets, "succ_state": succ_state, "succ_node": succ_node,
         }
 
     @classmethod
@@ -125,16 +143,25 @@ class PlannedPolicy:
         """A ``PlannedPolicy`` from ``to_json`` output (``predicates`` is not needed).
 
         Raises:
-            SpecError: a node names an action or a successor node that does not exist.
+            SpecError: the arrays disagree in length, or a node names an action, a state or a
+                successor node that does not exist.
         """
         joint = [tuple(int(x) for x in a) for a in data["joint_actions"]]
-        raw = data["nodes"]
-        nodes = []
-        for k, (t, s, a, succ) in enumerate(raw):
-            if not 0 <= int(a) < len(joint):
-                raise SpecError(f"policy.nodes[{k}]: joint-action index {a} outside 0..{len(joint) - 1}")
-            targets = {from_jsonable(s2): int(n) for s2, n in succ}
-            if any(not 0 <= n < len(raw) for n in targets.values()):
-                raise SpecError(f"policy.nodes[{k}]: a successor node outside 0..{len(raw) - 1}")
-            nodes.append((int(t), from_jsonable(s), int(a), targets))
+        states = [from_jsonable(s) for s in data["states"]]
+        ts, ss, acts = data["t"], data["state"], data["action"]
+        offsets, succ_state, succ_node = data["succ_offsets"], data["succ_state"], data["succ_node"]
+        n = len(ts)
+        if not (len(ss) == len(acts) == n and len(offsets) == n + 1 and len(succ_state) == len(succ_node) == offsets[-1]):
+            raise SpecError("policy: the arrays t, state, action, succ_offsets, succ_state, succ_node disagree in length")
+        if any(not 0 <= int(a) < len(joint) for a in acts):
+            raise SpecError(f"policy.action: a joint-action index outside 0..{len(joint) - 1}")
+        if any(not 0 <= int(x) < len(states) for x in (*ss, *succ_state)):
+            raise SpecError(f"policy: a state index outside 0..{len(states) - 1}")
+        if any(not 0 <= int(k) < n for k in succ_node):
+            raise SpecError(f"policy.succ_node: a node outside 0..{n - 1}")
+        nodes = [
+            (int(ts[k]), states[int(ss[k])], int(acts[k]),
+             {states[int(succ_state[e])]: int(succ_node[e]) for e in range(int(offsets[k]), int(offsets[k + 1]))})
+            for k in range(n)
+        ]
         return cls(data["agents"], joint, nodes, default=int(data["default"]), description=str(data.get("description", "")))
