@@ -237,3 +237,19 @@ def test_intersection_phi2_planned_candidate_beats_the_path_policies() -> None:
     assert result.welfare > 0.6
     assert result.samples["enumeration"] == 0
     assert result.samples["total"] == result.samples["estimation"]
+
+
+def test_planned_policy_json_round_trip_keeps_every_node_and_value() -> None:
+    import json
+
+    from marl_spec import policy_from_json
+    from marl_spec.nash import NashPolicy
+
+    game = TableGame(PROMISE_TABLE, ["A", "B"], horizon=2)
+    model = exact_model(game)
+    cands, games = _plan(game, PROMISE_SPECS, model, margin=0.04)
+    nash = punishment_strategy(_verify(cands[0], games, 0.04), games)
+    back = policy_from_json(json.loads(json.dumps(cands[0].policy.to_json())), None)
+    assert back.nodes == cands[0].policy.nodes
+    rebuilt = NashPolicy(back, nash.machines, nash.punishments)
+    assert exact_scores(game, PROMISE_SPECS, rebuilt).scores == exact_scores(game, PROMISE_SPECS, nash).scores
