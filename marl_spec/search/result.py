@@ -21,9 +21,10 @@ class SearchResult(RunResult):
         policy: π ⋈ τ (a ``NashPolicy``) when found, else None.
         welfare: mean of ``scores`` (the accepted or, if none, the best candidate).
         scores: Ĵ_i(π) per agent, exact on the estimated model.
-        scores_mc: the Monte-Carlo estimates of J_i(π) from the enumeration.
+        scores_mc: the candidate source's estimates of J_i(π) (Monte Carlo for path policies, Alg. 4).
         deviations: dev_j per agent (min-max value of the punishment game).
-        candidates: every verified candidate, in rank order, with its verdict.
+        candidates: every verified candidate in verification order (``CandidateVerdict.record``: its
+            rank, source and the source's fields, Ĵ_j, dev_j, |M| and whether it was accepted).
         samples: simulator steps per phase (enumeration, estimation, evaluation) and total.
         verdict: "PAC-certified", "verified on the estimated model" or "no equilibrium found".
         certified_delta: the δ that the K used certifies at p (Lemma 6.9 / Thm. 6.10 inverted).
