@@ -5,7 +5,7 @@ tabular Q-learning against the fixed policy (its memory tracked), every step cou
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import numpy as np
@@ -15,7 +15,7 @@ from ..learning.qlearning import QLearningConfig
 from ..markov.sampler import Sampler
 from ..rng import as_generator
 from ..spectrl.ast import Spec
-from ..spectrl.reward_machine import reward_machine
+from ..spectrl.reward_machine import RewardMachine, reward_machine
 from ..types import AgentID
 from ..validation import positive_int
 from .result import Evaluation
@@ -58,25 +58,31 @@ def learned_scores(
     machines = [reward_machine(specs[a]) for a in agents]
     s0 = sampler.initial_state
 
-    def rollout() -> list[int]:
-        """One on-policy episode s₀ … s_H; each agent's RM return (1 iff its spec holds)."""
+    def rollout(tracked: list[RewardMachine], response: Callable[[int, Any, Any, int, list[int]], None] | None) -> list[int]:
+        """One episode s₀ … s_H of the policy, the RM return of each machine of ``tracked`` (1 iff
+        its spec holds); ``response(t, s, memory, q, joint)`` may replace one agent's action
+        in ``joint``, q being the first tracked machine's state before reading s."""
         s, mem = s0, policy.initial_memory()
-        qs = [rm.initial for rm in machines]
-        total = [0] * len(machines)
+        qs = [rm.initial for rm in tracked]
+        total = [0] * len(tracked)
         for t in range(horizon + 1):
-            for k, rm in enumerate(machines):
+            q_before = qs[0]
+            for k, rm in enumerate(tracked):
                 qs[k], r = rm.step(qs[k], s)
                 total[k] += r
             if t == horizon:
                 break
-            a = tuple(policy.sample(mem, s, t, rng).values())
+            joint = list(policy.sample(mem, s, t, rng).values())
+            if response is not None:
+                response(t, s, mem, q_before, joint)
+            a = tuple(joint)
             s2 = sampler.sample(s, a)
             mem = policy.next_memory(mem, s, a, s2, t)
             s = s2
         return total
 
     with sampler.phase("evaluation"):
-        on_policy = np.array([rollout() for _ in range(episodes)], dtype=float)
+        on_policy = np.array([rollout(machines, None) for _ in range(episodes)], dtype=float)
     scores = {str(a): float(on_policy[:, i].mean()) for i, a in enumerate(agents)}
     brs: dict[str, float] = {}
     for i, agent in enumerate(agents):
@@ -109,25 +115,14 @@ def learned_scores(
                     s, mem, q = s2, mem2, q_next
                     if steps >= br_steps:
                         break
+
+        def greedy(t: int, s: Any, mem: Any, q: int, joint: list[int], i: int = i, q_table: dict[Any, list[float]] = q_table) -> None:
+            row = q_table.get((t, s, mem, q))
+            if row is not None:
+                joint[i] = row.index(max(row))
+
         with sampler.phase("evaluation"):
-            returns = []
-            for _ in range(episodes):
-                s, mem, q = s0, policy.initial_memory(), rm.initial
-                total = 0
-                for t in range(horizon + 1):
-                    q_next, r = rm.step(q, s)
-                    total += r
-                    if t == horizon:
-                        break
-                    joint = list(policy.sample(mem, s, t, rng).values())
-                    row = q_table.get((t, s, mem, q))
-                    if row is not None:
-                        joint[i] = row.index(max(row))
-                    a = tuple(joint)
-                    s2 = sampler.sample(s, a)
-                    mem = policy.next_memory(mem, s, a, s2, t)
-                    s, q = s2, q_next
-                returns.append(total)
+            returns = [rollout([rm], greedy)[0] for _ in range(episodes)]
         brs[str(agent)] = float(np.mean(returns))
     return Evaluation.of(
         scores, brs, "learned",
