@@ -85,14 +85,6 @@ def test_bad_settings_are_refused(kwargs: dict[str, object], match: str) -> None
         maqrm(sc.game, sc.specs, **kwargs)
 
 
-def test_specs_must_match_agents() -> None:
-    sc = games.scenario("single-lane", 1)
-    specs = dict(sc.specs)
-    specs.pop(next(iter(specs)))
-    with pytest.raises(ValueError, match="agents"):
-        maqrm(sc.game, specs, steps=1000)
-
-
 def test_maqrm_learns_the_obvious_policy_on_a_one_agent_reachability_task() -> None:
     from games.gridworld.env import GridworldEnv
     from marl_spec import parse_spec

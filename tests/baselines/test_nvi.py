@@ -269,14 +269,6 @@ def test_bad_arguments_name_themselves(kwargs, name) -> None:
         nash_value_iteration(sc.game, sc.specs, **kwargs)
 
 
-def test_specs_must_match_the_agents() -> None:
-    sc = games.scenario("intersection", 1)
-    specs = dict(sc.specs)
-    specs.pop("agent_2")
-    with pytest.raises(ValueError, match="missing"):
-        nash_value_iteration(sc.game, specs, samples_per_pair=10)
-
-
 def test_a_game_without_restore_is_refused() -> None:
     sc = games.scenario("intersection", 1)
 

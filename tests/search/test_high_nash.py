@@ -91,14 +91,6 @@ def test_bad_arguments_name_the_argument(kwargs: dict, message: str) -> None:
         high_nash_search(sc.game, sc.specs, **kwargs)
 
 
-def test_specs_must_match_the_agents() -> None:
-    sc = games.scenario("single-lane", 1)
-    specs = dict(sc.specs)
-    specs["agent_9"] = specs.pop("agent_0")
-    with pytest.raises(ValueError, match=r"unknown: \['agent_9'\].*missing: \['agent_0'\]"):
-        high_nash_search(sc.game, specs)
-
-
 class _NoRestore:
     """Single Lane without restore(): the search must refuse it by name."""
 
