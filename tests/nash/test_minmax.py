@@ -45,36 +45,40 @@ def _turn_based() -> dict[int, dict[tuple[int, int], dict[int, float]]]:
     return t
 
 
-def _brute_force(model: EmpiricalGame, rm, horizon: int) -> float:  # noqa: ANN001
-    """min over deterministic coalition policies of max over deterministic deviator policies."""
-    decision_points = [(t, s, q) for t in range(horizon) for s in range(model.num_states) for q in range(rm.size)]
+def _play(model: EmpiricalGame, rm, horizon: int, choice: dict) -> float:  # noqa: ANN001
+    """The deviator's expected total reward from (s0, q0) at t = 0 when (t, s, q) → ``choice``'s
+    joint action (default (0, 0)), by forward DP over distributions."""
+    dist = {(0, rm.initial): 1.0}
+    total = 0.0
+    for t in range(horizon + 1):
+        new: dict[tuple[int, int], float] = {}
+        for (s, q), p in dist.items():
+            total += p * rm.reward(q, s)
+            if t == horizon:
+                continue
+            for s2, ps in model.probabilities(s, choice.get((t, s, q), (0, 0))).items():
+                key = (s2, rm.transition(q, s))
+                new[key] = new.get(key, 0.0) + p * ps
+        dist = new
+    return total
 
-    def value(pun: dict, dev: dict) -> float:
-        # expected total reward from (s0, q0) at t=0 by forward DP over distributions
-        dist = {(0, rm.initial): 1.0}
-        total = 0.0
-        for t in range(horizon + 1):
-            new: dict[tuple[int, int], float] = {}
-            for (s, q), p in dist.items():
-                total += p * rm.reward(q, s)
-                if t == horizon:
-                    continue
-                q2 = rm.transition(q, s)
-                a = (dev[(t, s, q)], pun[(t, s, q)])
-                for s2, ps in model.probabilities(s, a).items():
-                    new[(s2, q2)] = new.get((s2, q2), 0.0) + p * ps
-            dist = new
-        return total
 
+def _min_max(model: EmpiricalGame, rm, horizon: int, points: list) -> float:  # noqa: ANN001
+    """min over the coalition's choices at ``points`` of max over the deviator's (deterministic)."""
     best = np.inf
-    for pun_choice in itertools.product(range(2), repeat=len(decision_points)):
-        pun = dict(zip(decision_points, pun_choice))
+    for pun in itertools.product(range(2), repeat=len(points)):
         worst = max(
-            value(pun, dict(zip(decision_points, dev_choice)))
-            for dev_choice in itertools.product(range(2), repeat=len(decision_points))
+            _play(model, rm, horizon, {pt: (d, c) for pt, d, c in zip(points, dev, pun)})
+            for dev in itertools.product(range(2), repeat=len(points))
         )
         best = min(best, worst)
     return best
+
+
+def _brute_force(model: EmpiricalGame, rm, horizon: int) -> float:  # noqa: ANN001
+    """min over deterministic coalition policies of max over deterministic deviator policies."""
+    points = [(t, s, q) for t in range(horizon) for s in range(model.num_states) for q in range(rm.size)]
+    return _min_max(model, rm, horizon, points)
 
 
 def test_value_iteration_equals_brute_force_on_turn_based_game() -> None:
@@ -94,32 +98,7 @@ def test_value_iteration_equals_brute_force_on_turn_based_game() -> None:
 def _brute_force_small(model: EmpiricalGame, rm, horizon: int) -> float:  # noqa: ANN001
     """Brute force over deterministic Markov policies on the states actually reachable."""
     q0 = rm.initial
-    points = [(0, 0, q0), (1, 1, q0)]  # the only states where a choice matters within H = 2
-
-    def value(choice: dict) -> float:  # noqa: ANN001
-        dist = {(0, q0): 1.0}
-        total = 0.0
-        for t in range(horizon + 1):
-            new: dict[tuple[int, int], float] = {}
-            for (s, q), p in dist.items():
-                total += p * rm.reward(q, s)
-                if t == horizon:
-                    continue
-                a = choice.get((t, s, q), (0, 0))
-                for s2, ps in model.probabilities(s, a).items():
-                    key = (s2, rm.transition(q, s))
-                    new[key] = new.get(key, 0.0) + p * ps
-            dist = new
-        return total
-
-    best = np.inf
-    for pun in itertools.product(range(2), repeat=len(points)):
-        worst = -np.inf
-        for dev in itertools.product(range(2), repeat=len(points)):
-            choice = {pt: (d, c) for pt, d, c in zip(points, dev, pun)}
-            worst = max(worst, value(choice))
-        best = min(best, worst)
-    return best
+    return _min_max(model, rm, horizon, [(0, 0, q0), (1, 1, q0)])  # the only choices that matter within H = 2
 
 
 def test_one_shot_matching_pennies_markov_game_has_value_one_half() -> None:
