@@ -58,7 +58,9 @@ def learned_scores(
     machines = [reward_machine(specs[a]) for a in agents]
     s0 = sampler.initial_state
 
-    def rollout(tracked: list[RewardMachine], response: Callable[[int, Any, Any, int, list[int]], None] | None) -> list[int]:
+    Response = Callable[[int, Any, Any, int, list[int]], None]
+
+    def rollout(tracked: list[RewardMachine], response: Response | None) -> list[int]:
         """One episode s₀ … s_H of the policy, the RM return of each machine of ``tracked`` (1 iff
         its spec holds); ``response(t, s, memory, q, joint)`` may replace one agent's action
         in ``joint``, q being the first tracked machine's state before reading s."""
@@ -116,7 +118,9 @@ def learned_scores(
                     if steps >= br_steps:
                         break
 
-        def greedy(t: int, s: Any, mem: Any, q: int, joint: list[int], i: int = i, q_table: dict[Any, list[float]] = q_table) -> None:
+        def greedy(
+            t: int, s: Any, mem: Any, q: int, joint: list[int], i: int = i, q_table: dict[Any, list[float]] = q_table
+        ) -> None:
             row = q_table.get((t, s, mem, q))
             if row is not None:
                 joint[i] = row.index(max(row))

@@ -101,7 +101,9 @@ class IndexedTransitions:
             self._cum[row, len(ids) - 1 :] = 1.0
             self._built[row] = True
 
-    def sample_indexed(self, states: npt.NDArray[np.int64], joint_actions: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
+    def sample_indexed(
+        self, states: npt.NDArray[np.int64], joint_actions: npt.NDArray[np.int64]
+    ) -> npt.NDArray[np.int64]:
         """One next-state id per (state id, joint-action id) pair, all drawn at once with one
         ``rng().random(n)`` (the caller counts ``n`` simulator steps)."""
         rows = np.asarray(states, dtype=np.int64) * len(self._joint) + np.asarray(joint_actions, dtype=np.int64)
@@ -116,7 +118,9 @@ class IndexedTransitions:
         return self._next[rows, k]
 
 
-def indexed_transitions(game: Any, action_sizes: Sequence[int], rng: Callable[[], np.random.Generator]) -> IndexedTransitions:
+def indexed_transitions(
+    game: Any, action_sizes: Sequence[int], rng: Callable[[], np.random.Generator]
+) -> IndexedTransitions:
     """``IndexedTransitions`` over ``game.transition_distribution`` with joint actions in
     ``itertools.product`` order of ``action_sizes``."""
     return IndexedTransitions(

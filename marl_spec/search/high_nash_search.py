@@ -130,7 +130,10 @@ def high_nash_search(
         samples_per_pair=k, p=config.p, num_states=model.num_states, rm_states=q_max, horizon=context.horizon,
         memory_states=max(verdicts[-1].memory_states if verdicts else 1, 1), joint_actions=model.num_joint_actions,
     )
-    verdict = "no equilibrium found" if accepted is None else ("PAC-certified" if cert <= config.delta else "verified on the estimated model")
+    if accepted is None:
+        verdict = "no equilibrium found"
+    else:
+        verdict = "PAC-certified" if cert <= config.delta else "verified on the estimated model"
     return SearchResult(
         found=accepted is not None,
         policy=policy,
