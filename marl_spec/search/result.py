@@ -24,7 +24,8 @@ class SearchResult(RunResult):
         scores_mc: the source's own estimates of J_i(π) (Monte Carlo for path policies, the
             planner's values on M̃ for planned ones).
         deviations: dev_j per agent (min-max value of the punishment game).
-        candidates: every verified candidate, in rank order, with its verdict.
+        candidates: every verified candidate in verification order (``CandidateVerdict.record``: its
+            rank, source and the source's fields, Ĵ_j, dev_j, |M| and whether it was accepted).
         samples: simulator steps per phase (enumeration, estimation, evaluation) and total.
         verdict: "PAC-certified", "verified on the estimated model" or "no equilibrium found".
         certified_delta: the δ that the K used certifies at p (Lemma 6.9 / Thm. 6.10 inverted).
