@@ -36,7 +36,7 @@ NVI_SAMPLES: dict[str, dict[int, int]] = {
 def default_settings(game: str, k: int, algorithm: str) -> dict[str, Any]:
     """The keyword arguments the harness passes to ``algorithm`` for (game, φk) by default."""
     if algorithm == "high-nash":
-        return {}
+        return {"candidates": "paths"}
     if algorithm == "high-nash-planned":
         return {"candidates": "planned"}
     if algorithm == "nvi":

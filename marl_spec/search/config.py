@@ -50,7 +50,7 @@ class SearchConfig:
         '"adaptive" otherwise',
     )
     candidates: str = _opt(
-        "paths",
+        "planned",
         'candidate source: "paths" (PRIORITIZEDENUMERATION, Alg. 4: the reproduction), "planned" (plans on '
         'M̃ that keep deviations unprofitable, no Q-learning) or "both" (merged by welfare on M̃)',
     )

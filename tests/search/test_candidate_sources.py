@@ -23,7 +23,7 @@ from marl_spec.search import (
 )
 from marl_spec.types import EnvState
 
-SMALL = {"edge_steps": 4000, "rollouts": 200, "samples_per_pair": 400}
+SMALL = {"edge_steps": 4000, "rollouts": 200, "samples_per_pair": 400, "candidates": "paths"}
 
 
 class ConstantPolicy:

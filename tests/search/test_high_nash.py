@@ -13,7 +13,7 @@ from marl_spec.evaluation import exact_scores
 from marl_spec.policy import policy_from_json
 from marl_spec.search import high_nash_search
 
-SMALL = dict(edge_steps=4000, rollouts=200, samples_per_pair=400)
+SMALL = dict(edge_steps=4000, rollouts=200, samples_per_pair=400, candidates="paths")
 
 
 @pytest.fixture(scope="module")
@@ -61,15 +61,17 @@ def test_single_lane_phi1_everyone_reaches() -> None:
     assert result.samples["total"] == sum(result.samples[k] for k in ("enumeration", "estimation", "evaluation"))
 
 
-def test_same_seed_same_result() -> None:
+@pytest.mark.parametrize("candidates", ["paths", "planned"])
+def test_same_seed_same_result(candidates: str) -> None:
     sc = games.scenario("single-lane", 2)
-    settings = dict(edge_steps=1500, rollouts=50, samples_per_pair=100)
+    settings = dict(edge_steps=1500, rollouts=50, samples_per_pair=100, candidates=candidates)
     a = high_nash_search(sc.game, sc.specs, seed=11, **settings).to_json()
     sc2 = games.scenario("single-lane", 2)
     b = high_nash_search(sc2.game, sc2.specs, seed=11, **settings).to_json()
     for d in (a, b):
         d.pop("wall_time")
         d.pop("cpu_time")
+        d["stats"].pop("planner_seconds")  # a time, like the two above
     assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
 
 

@@ -9,7 +9,7 @@ import pytest
 import games
 from marl_spec.search import high_nash_search
 
-SMALL = dict(edge_steps=3000, rollouts=100, samples_per_pair=200)
+SMALL = dict(edge_steps=3000, rollouts=100, samples_per_pair=200, candidates="paths")
 
 
 @pytest.fixture(scope="session")
