@@ -32,8 +32,9 @@ def main() -> None:
     # Budgets: None keeps each algorithm's default (the published settings, or the game's own).
     fast = args.fast
     runs = {
-        "high-nash": lambda g, s: marl_spec.high_nash_search(
-            g, s, seed=args.seed, **(dict(edge_steps=4000, rollouts=200, samples_per_pair=400) if fast else {})
+        "high-nash": lambda g, s: marl_spec.high_nash_search(  # the thesis' algorithm: path candidates
+            g, s, seed=args.seed, candidates="paths",
+            **(dict(edge_steps=4000, rollouts=200, samples_per_pair=400) if fast else {}),
         ),
         "nvi": lambda g, s: baselines.nash_value_iteration(
             g, s, seed=args.seed, **(dict(samples_per_pair=200) if fast else {})

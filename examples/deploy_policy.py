@@ -48,7 +48,7 @@ def main() -> None:
     if args.result is None:  # make a result file first, as `marl-search run` would
         sc = games.scenario(args.game, args.spec)
         budgets = dict(edge_steps=4000, rollouts=200, samples_per_pair=400) if args.fast else {}
-        result = marl_spec.high_nash_search(sc.game, sc.specs, seed=args.seed, **budgets)
+        result = marl_spec.high_nash_search(sc.game, sc.specs, seed=args.seed, candidates="paths", **budgets)
         if not result.found:
             raise SystemExit(f"no equilibrium found for {sc.title}; nothing to deploy")
         path = Path(tempfile.mkdtemp()) / "result.json"
