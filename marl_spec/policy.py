@@ -152,7 +152,8 @@ def policy_from_json(data: Mapping[str, Any], predicates: Any) -> Any:
     """Load any registered policy from its ``to_json`` output (``PathPolicy``, ``NashPolicy``, ``TimedPolicy``, …).
 
     Args:
-        data: the policy's JSON object (``result_json["policy"]`` of a result file).
+        data: the policy's JSON object (``result_json["policy"]`` of a result file), or a whole
+            result record holding one under ``"policy"``.
         predicates: the game, or its predicate registry: stored predicates and specs are text,
             re-resolved by name on load, so the game must be configured as when it was saved.
 
@@ -167,6 +168,10 @@ def policy_from_json(data: Mapping[str, Any], predicates: Any) -> Any:
 
         policy = policy_from_json(result.to_json()["policy"], sc.game)
     """
+    if "type" not in data and "policy" in data:  # a whole result record
+        if not isinstance(data["policy"], Mapping):
+            raise ValueError(f"the result record holds no policy (status {data.get('status', '?')!r})")
+        data = data["policy"]
     kind = data.get("type")
     loader = _REGISTRY.get(kind)  # type: ignore[arg-type]
     if loader is None:

@@ -7,9 +7,11 @@ comes from the result itself.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
-from typing import Any
+from collections.abc import Mapping
+from dataclasses import MISSING, dataclass, field, fields
+from typing import Any, Self
 
+from .policy import policy_from_json
 from .version import __version__
 
 __all__ = ["RunResult", "run_summary"]
@@ -63,6 +65,40 @@ class RunResult:
         data["version"] = __version__
         data["policy"] = self.policy.to_json() if (include_policy and self.policy is not None) else None
         return data
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any], predicates: Any = None) -> Self:
+        """The result back from ``to_json`` output (or a result file ``marl-search`` wrote).
+
+        Args:
+            data: the JSON object; keys that are not fields of the class (``status``, ``version``,
+                and what the CLI and the harness add, e.g. ``exact``) are ignored.
+            predicates: the game, or its predicate registry, to load the policy with
+                (``marl_spec.policy_from_json``); needed only when ``data`` holds a policy.
+
+        Raises:
+            ValueError: a field is missing, or the data hold a policy and ``predicates`` is None.
+
+        Example (``sc`` a scenario)::
+
+            result = SearchResult.from_json(json.loads(path.read_text()), sc.game)
+        """
+        names = [f for f in fields(cls) if f.init]
+        missing = [f.name for f in names if f.name not in data and f.default is MISSING
+                   and f.default_factory is MISSING]
+        if missing:
+            raise ValueError(f"not a {cls.__name__} record: no field(s) {', '.join(missing)}")
+        values = {f.name: data[f.name] for f in names if f.name in data}
+        policy = data.get("policy")
+        if policy is not None:
+            if predicates is None:
+                raise ValueError(
+                    f"the record holds a policy: pass the game (or its predicates) as "
+                    f"{cls.__name__}.from_json(data, game) to load it"
+                )
+            policy = policy_from_json(policy, predicates)
+        values["policy"] = policy
+        return cls(**values)
 
 
 def run_summary(result: RunResult) -> dict[str, Any]:

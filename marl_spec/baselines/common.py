@@ -128,5 +128,7 @@ class BaselineResult(RunResult):
         lines = [f"{self.algorithm}: {self.status}", f"welfare: {self.welfare:.3f}"]
         for agent, v in self.scores.items():
             lines.append(f"  {agent}: J={v:.3f}")
+        if "step_game_solver" in self.stats:
+            lines.append(f"step games: {self.stats['step_game_solver']}; by method {self.stats.get('by_method', {})}")
         lines.append(f"samples: {self.samples.get('total', 0) / 1e6:.3f}M; time: {self.wall_time:.1f}s wall, {self.cpu_time:.1f}s CPU")
         return "\n".join(lines)

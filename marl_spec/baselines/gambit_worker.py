@@ -7,6 +7,7 @@ exceeds its timeout.
 
 from __future__ import annotations
 
+import importlib.util
 import multiprocessing
 import multiprocessing.connection
 from collections.abc import Callable, Sequence
@@ -17,7 +18,9 @@ import numpy as np
 from ..errors import DependencyNotInstalled, SolverError
 from ..nash.normal_form import FloatArray
 
-__all__ = ["MixedSolver", "gambit_all_equilibria", "gambit_logit_equilibrium", "Worker"]
+__all__ = [
+    "MixedSolver", "gambit_all_equilibria", "gambit_logit_equilibrium", "Worker", "pygambit_available", "PYGAMBIT_MISSING",
+]
 
 MixedSolver = Callable[[FloatArray], Sequence[Sequence[Sequence[float]]]]
 """Runs in the worker: payoff array (n, m_1..m_n) → equilibria, each a list of n probability vectors."""
@@ -26,13 +29,22 @@ STARTUP_TIMEOUT = 120.0
 """Seconds a new worker may take to start and import pygambit."""
 
 
+PYGAMBIT_MISSING = (
+    "NVI needs pygambit for step games without a pure equilibrium of the highest welfare "
+    '(mixed equilibria), and it is not installed: pip install "marl-spec[nvi]"'
+)
+
+
+def pygambit_available() -> bool:
+    """Whether pygambit can be imported (checked without importing it, ≈2 s otherwise)."""
+    return importlib.util.find_spec("pygambit") is not None
+
+
 def _require_pygambit() -> Any:
     try:
         import pygambit  # type: ignore[import-untyped]
-    except ImportError as exc:  # pragma: no cover - pygambit is a core dependency
-        raise DependencyNotInstalled(
-            'NVI solves its step games with pygambit, which is not installed: pip install "pygambit>=16.1"'
-        ) from exc
+    except ImportError as exc:  # the nvi extra is not installed
+        raise DependencyNotInstalled(PYGAMBIT_MISSING) from exc
     return pygambit
 
 

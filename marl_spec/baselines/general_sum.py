@@ -71,7 +71,15 @@ from ..nash.normal_form import (
     pure_strategies,
 )
 from ..types import JointActionTuple
-from .gambit_worker import MixedSolver, Worker, gambit_all_equilibria, gambit_logit_equilibrium
+from ..errors import DependencyNotInstalled
+from .gambit_worker import (
+    PYGAMBIT_MISSING,
+    MixedSolver,
+    Worker,
+    gambit_all_equilibria,
+    gambit_logit_equilibrium,
+    pygambit_available,
+)
 
 __all__ = ["StepGameSolver", "StepSolution", "best_nash_general_sum"]
 
@@ -185,6 +193,8 @@ class StepGameSolver:
         self.crashes = 0
         self.errors = 0
         self.max_regret = 0.0
+        self.solvers_used: set[str] = set()
+        """The worker solvers that ran (e.g. "pygambit enummixed/enumpoly"); none: numpy alone."""
 
     # -- public ---------------------------------------------------------------------------------
 
@@ -262,6 +272,7 @@ class StepGameSolver:
 
     def stats(self) -> dict[str, Any]:
         return {
+            "step_game_solver": " + ".join(["numpy constant/IESDS/pure", *sorted(self.solvers_used)]),
             "distinct_step_games_solved": self.solved,
             "by_method": dict(sorted(self.by_method.items())),
             "incomplete_distinct": self.incomplete,
@@ -300,7 +311,15 @@ class StepGameSolver:
         return u
 
     def _call(self, solver: MixedSolver, payoffs: FloatArray) -> tuple[list[Strategies], str]:
-        """Run ``solver`` in the worker; (profiles, "" | failure note)."""
+        """Run ``solver`` in the worker; (profiles, "" | failure note).
+
+        Raises:
+            DependencyNotInstalled: ``solver`` is one of pygambit's and pygambit is missing (the
+                step game needs a mixed equilibrium; the pure / IESDS steps never get here).
+        """
+        if solver in (gambit_all_equilibria, gambit_logit_equilibrium) and not pygambit_available():
+            raise DependencyNotInstalled(PYGAMBIT_MISSING)
+        self.solvers_used.add(_solver_name(solver))
         self.worker_calls += 1
         start = time.perf_counter()
         status, value = self._worker.call(solver, payoffs, self.timeout)
@@ -470,6 +489,14 @@ class StepGameSolver:
             joint = joint_distribution(strategies)
             out.append((float(u.sum(axis=0).reshape(-1) @ joint), tuple(strategies)))
         return out
+
+
+def _solver_name(solver: MixedSolver) -> str:
+    if solver is gambit_all_equilibria:
+        return "pygambit enummixed/enumpoly"
+    if solver is gambit_logit_equilibrium:
+        return "pygambit logit"
+    return getattr(solver, "__name__", repr(solver))
 
 
 def _pick(candidates: Sequence[tuple[Any, ...]]) -> int:

@@ -7,16 +7,18 @@ import json
 import time
 
 import numpy as np
-import pygambit
 import pytest
 
 import games
-from marl_spec import GameCapabilityError
-from marl_spec.baselines import nash_value_iteration
+from marl_spec import DependencyNotInstalled, GameCapabilityError
+from marl_spec.baselines import BaselineResult, nash_value_iteration
+from marl_spec.baselines import general_sum
 from marl_spec.baselines.general_sum import StepGameSolver
 from marl_spec.evaluation import exact_scores
 from marl_spec.nash.normal_form import max_regret, pure_equilibria
 from marl_spec.policy import policy_from_json
+
+pygambit = pytest.importorskip("pygambit")  # the nvi extra; the test command installs it
 
 # -- solvers injected into the worker process (module level so the worker can unpickle them) --
 
@@ -146,6 +148,29 @@ def test_constant_and_dominance_games_need_no_solver(solver) -> None:
     assert solver.solved == solved
 
 
+# -- without pygambit (the nvi extra) -----------------------------------------------------------
+
+
+def test_without_pygambit_pure_and_iesds_games_are_solved_and_mixed_ones_fail_at_once(monkeypatch) -> None:
+    monkeypatch.setattr(general_sum, "pygambit_available", lambda: False)
+    with StepGameSolver(timeout=5.0) as s:
+        coordination = np.array([[1.0, 0.0], [0.0, 2.0]])
+        assert s.solve(np.stack([coordination, coordination])).method == "pure"
+        pd = np.array([[[3.0, 0.0], [5.0, 1.0]], [[3.0, 5.0], [0.0, 1.0]]])
+        assert s.solve(pd).method == "dominance"
+        assert s.stats()["step_game_solver"] == "numpy constant/IESDS/pure"
+        pennies = np.array([[1.0, -1.0], [-1.0, 1.0]])
+        with pytest.raises(DependencyNotInstalled, match=r'pip install "marl-spec\[nvi\]"'):
+            s.solve(np.stack([pennies, -pennies]))
+        assert s.worker_calls == 0 and s.stats()["worker_starts"] == 0  # refused before any worker ran
+
+
+def test_the_result_names_the_step_game_solvers_that_ran(solver) -> None:
+    pennies = np.array([[1.0, -1.0], [-1.0, 1.0]])
+    solver.solve(np.stack([pennies, -pennies]))
+    assert solver.stats()["step_game_solver"] == "numpy constant/IESDS/pure + pygambit enummixed/enumpoly"
+
+
 # -- timeouts and failures -----------------------------------------------------------------------
 
 
@@ -232,6 +257,9 @@ def test_json_round_trip_gives_the_same_action_distributions(intersection_1) -> 
     assert data["algorithm"] == "nvi" and data["stats"]["step_games"] == result.stats["step_games"]
     loaded = policy_from_json(data["policy"], sc.game)
     assert loaded.table == result.policy.table
+    back = BaselineResult.from_json(data, sc.game)
+    assert json.loads(json.dumps(back.to_json())) == data
+    assert policy_from_json(data, sc.game).table == result.policy.table  # a whole record works too
     memory = loaded.initial_memory()
     sc.game.reset(seed=0)
     state = sc.game.snapshot()

@@ -11,7 +11,7 @@ import games
 from marl_spec import GameCapabilityError
 from marl_spec.evaluation import exact_scores
 from marl_spec.policy import policy_from_json
-from marl_spec.search import high_nash_search
+from marl_spec.search import SearchResult, high_nash_search
 
 SMALL = dict(edge_steps=4000, rollouts=200, samples_per_pair=400)
 
@@ -49,6 +49,22 @@ def test_policy_json_round_trip_preserves_exact_values(intersection_1) -> None: 
     a = exact_scores(sc.game, sc.specs, result.policy)
     b = exact_scores(sc.game, sc.specs, policy)
     assert a.scores == pytest.approx(b.scores) and a.best_response == pytest.approx(b.best_response)
+
+
+def test_search_result_from_json_is_the_inverse_of_to_json(intersection_1) -> None:  # noqa: ANN001
+    sc, result = intersection_1
+    data = json.loads(json.dumps(result.to_json()))
+    back = SearchResult.from_json(data, sc.game)
+    assert isinstance(back, SearchResult) and back.verdict == result.verdict and back.welfare == result.welfare
+    assert json.loads(json.dumps(back.to_json())) == data
+    assert exact_scores(sc.game, sc.specs, back.policy).scores == pytest.approx(
+        exact_scores(sc.game, sc.specs, result.policy).scores
+    )
+    assert SearchResult.from_json(data | {"policy": None}).policy is None  # no game needed without a policy
+    with pytest.raises(ValueError, match="pass the game"):
+        SearchResult.from_json(data)
+    with pytest.raises(ValueError, match="no field"):
+        SearchResult.from_json({"algorithm": "high-nash"})
 
 
 def test_single_lane_phi1_everyone_reaches() -> None:
