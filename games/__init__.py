@@ -79,15 +79,31 @@ class Scenario:
     variant: str
 
 
+_BY_ENV_ID: dict[str, str] = {
+    metadata_name.replace("_", "-"): module.__name__.rsplit(".", 1)[-1].replace("_", "-")
+    for metadata_name, module in _BY_METADATA_NAME.items()
+}
+"""An env id (``metadata["name"]`` with ``-`` for ``_``, e.g. ``"single-lane-v0"``) → the game's name."""
+
+
 def _game_module(name: Any) -> tuple[str, ModuleType]:
     key = name.strip().lower().replace("_", "-") if isinstance(name, str) else name
+    key = _BY_ENV_ID.get(key, key)
     if key not in GAMES:
         raise UnknownScenarioError(f"unknown game {name!r}; available: {', '.join(sorted(GAMES))}")
     return key, GAMES[key]
 
 
 def make(name: str, **kwargs: Any) -> TabularParallelEnv:
-    """A bare env of game ``name`` (keyword arguments as for its env class)."""
+    """A bare env of game ``name`` (keyword arguments as for its env class, e.g. ``render_mode="rgb_array"``).
+
+    ``name`` is a game's name (``"single-lane"``) or its env's ``metadata["name"]``
+    (``"single_lane_v0"``, also spelt ``"single-lane-v0"``); case and ``_``/``-`` do not matter.
+
+    Example:
+        >>> make("single_lane_v0").metadata["name"] == make("Single-Lane").metadata["name"]
+        True
+    """
     _, module = _game_module(name)
     return module.make(**kwargs)
 

@@ -128,7 +128,7 @@ class TabularParallelEnv(ParallelEnv):  # type: ignore[misc]
     the marginals out, and ``step`` / ``sample_transition`` sample from that same table.
     """
 
-    metadata: dict[str, Any] = {"name": "tabular_v0", "render_modes": []}
+    metadata: dict[str, Any] = {"name": "tabular_v0", "render_modes": ["rgb_array"]}
 
     possible_agents: list[str]
     agents: list[str]
@@ -143,7 +143,11 @@ class TabularParallelEnv(ParallelEnv):  # type: ignore[misc]
         observation_space: gymnasium.spaces.Space[Any],
         horizon: int,
         initial_state: State,
+        render_mode: str | None = None,
     ) -> None:
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
+        self.render_mode = render_mode
         self.possible_agents = agent_names(n_agents)
         self.agents = []
         self.horizon = check_horizon(horizon)
@@ -168,6 +172,10 @@ class TabularParallelEnv(ParallelEnv):  # type: ignore[misc]
         raise NotImplementedError
 
     def _observe(self, state: Any) -> npt.NDArray[np.int64]:
+        raise NotImplementedError
+
+    def _frame(self, state: Any) -> npt.NDArray[np.uint8]:
+        """The RGB frame of ``state`` (``render``)."""
         raise NotImplementedError
 
     # -- spaces ---------------------------------------------------------------------------
@@ -364,8 +372,21 @@ class TabularParallelEnv(ParallelEnv):  # type: ignore[misc]
         """Steps since the last ``reset``/``restore``."""
         return self._t
 
-    def render(self) -> None:
-        return None
+    def render(self, mode: str | None = None) -> npt.NDArray[np.uint8]:
+        """The current state as an RGB array (height × width × 3, uint8).
+
+        Args:
+            mode: "rgb_array" (the only mode); default: the ``render_mode`` given to the env.
+
+        Raises:
+            ValueError: no mode given here nor at construction, or an unknown one.
+        """
+        mode = self.render_mode if mode is None else mode
+        if mode != "rgb_array":
+            raise ValueError(
+                f"render mode {mode!r} is not supported; use render('rgb_array') or make the env with render_mode='rgb_array'"
+            )
+        return self._frame(self._state)
 
     def close(self) -> None:
         return None

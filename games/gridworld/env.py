@@ -33,6 +33,7 @@ from marl_spec.errors import PredicateArgumentError
 from marl_spec.spectrl.predicates import ListArg, PredicateFactory, predicate
 
 from .._base import TabularParallelEnv, check_probability, resolve_agent
+from .._frames import cell_frame
 
 __all__ = ["GridworldEnv", "make", "STAY", "UP", "RIGHT", "DOWN", "LEFT", "MOVES"]
 
@@ -64,7 +65,7 @@ class GridworldEnv(TabularParallelEnv):
         (0.7728, 0.1104)
     """
 
-    metadata: dict[str, Any] = {"name": "gridworld_v0", "render_modes": []}
+    metadata: dict[str, Any] = {"name": "gridworld_v0", "render_modes": ["rgb_array"]}
     default_edge_steps: int = 600_000
     """Q-learning steps per product edge used for the published Gridworld figures."""
 
@@ -76,6 +77,7 @@ class GridworldEnv(TabularParallelEnv):
         starts: Sequence[Sequence[int]] = ((0, 0), (3, 3)),
         noise: float = 0.2,
         horizon: int = 20,
+        render_mode: str | None = None,
     ) -> None:
         for name, value in (("rows", rows), ("cols", cols)):
             if not _is_int(value) or value < 1:
@@ -87,7 +89,7 @@ class GridworldEnv(TabularParallelEnv):
         if self.n < 1:
             raise ValueError("the gridworld needs at least one agent (starts is empty)")
         space = gymnasium.spaces.MultiDiscrete([self.rows, self.cols] * self.n, dtype=np.int64)
-        self._setup(self.n, len(MOVES), space, horizon, starts)
+        self._setup(self.n, len(MOVES), space, horizon, starts, render_mode)
         self.predicates: dict[str, PredicateFactory] = _make_predicates(self.n, self.rows, self.cols)
 
     def _validate_state(self, state: Any) -> State:
@@ -131,6 +133,13 @@ class GridworldEnv(TabularParallelEnv):
 
     def _observe(self, state: State) -> npt.NDArray[np.int64]:
         return np.array([v for cell in state for v in cell], dtype=np.int64)
+
+    def _frame(self, state: State) -> npt.NDArray[np.uint8]:
+        """The grid with row 0 at the bottom (as in the thesis), red-bordered on a collision."""
+        occupants: dict[tuple[int, int], list[int]] = {}
+        for i, (row, col) in enumerate(state):
+            occupants.setdefault((self.rows - 1 - row, col), []).append(i)
+        return cell_frame((self.rows, self.cols), occupants, collision=self.collision(state))
 
     def collision(self, state: Any) -> bool:
         """Two agents share a cell."""

@@ -27,6 +27,7 @@ Agents are indices (``0``) or names (``agent_0``); L is a list ``[2, 3]`` not co
 
 from __future__ import annotations
 
+import importlib.util
 import math
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -39,6 +40,7 @@ from marl_spec.errors import PredicateArgumentError
 from marl_spec.spectrl.predicates import PredicateFactory, predicate
 
 from .._base import TabularParallelEnv, check_probability, resolve_agent, resolve_agent_list
+from .._frames import cell_frame
 
 __all__ = ["IntersectionEnv", "make", "STAY", "MOVE", "NS", "EW"]
 
@@ -67,7 +69,7 @@ class IntersectionEnv(TabularParallelEnv):
         {(1, 0, 1): 0.95, (2, 0, 1): 0.05}
     """
 
-    metadata: dict[str, Any] = {"name": "intersection_v0", "render_modes": []}
+    metadata: dict[str, Any] = {"name": "intersection_v0", "render_modes": ["rgb_array"]}
 
     def __init__(
         self,
@@ -76,6 +78,7 @@ class IntersectionEnv(TabularParallelEnv):
         ew_starts: Sequence[int] = (2,),
         fail_prob: float = 0.05,
         horizon: int = 20,
+        render_mode: str | None = None,
     ) -> None:
         ns_starts, ew_starts = tuple(ns_starts), tuple(ew_starts)
         starts = ns_starts + ew_starts
@@ -93,7 +96,8 @@ class IntersectionEnv(TabularParallelEnv):
         self.roads = tuple(NS if i in self.ns_agents else EW for i in range(self.n))
         self.fail_prob = check_probability(fail_prob, "fail_prob")
         space = gymnasium.spaces.MultiDiscrete([s + 1 for s in self.starts], dtype=np.int64)
-        self._setup(self.n, 2, space, horizon, self.starts)
+        self._setup(self.n, 2, space, horizon, self.starts, render_mode)
+        self._scene: Any = None  # highway-env's scene of ``render``, made on first use
         self.predicates: dict[str, PredicateFactory] = _make_predicates(self.n, self.ns_agents, self.ew_agents)
 
     def _validate_state(self, state: Any) -> State:
@@ -122,6 +126,25 @@ class IntersectionEnv(TabularParallelEnv):
 
     def _observe(self, state: State) -> npt.NDArray[np.int64]:
         return np.array(state, dtype=np.int64)
+
+    def _frame(self, state: State) -> npt.NDArray[np.uint8]:
+        """highway-env's intersection scene if the scene extra is installed, else a numpy cross of
+        cells: the NS road a column (cars drive up), the EW road a row (cars drive right), the
+        crossing where they meet; red-bordered on a collision."""
+        if importlib.util.find_spec("highway_env") is not None:
+            if self._scene is None:
+                from .render import IntersectionRenderer
+
+                self._scene = IntersectionRenderer(self, {}, "")
+            return self._scene.scene(state)
+        rows, cross_col = max(self.starts) + 1, max((self.starts[j] for j in self.ew_agents), default=1)
+        occupants: dict[tuple[int, int], list[int]] = {}
+        for i, pos in enumerate(state):
+            # position p ≥ 1 is p − 1 cells before the crossing (p = 1), 0 is crossed (one cell beyond)
+            cell = (pos, cross_col) if i in self.ns_agents else (1, cross_col - pos + 1 if pos else cross_col + 1)
+            occupants.setdefault(cell, []).append(i)
+        floor = {(r, cross_col) for r in range(rows)} | {(1, c) for c in range(cross_col + 2)}
+        return cell_frame((rows, cross_col + 2), occupants, floor=floor, collision=self.collision(state))
 
     def collision(self, state: Any) -> bool:
         """Some NS car and some EW car are both in the intersection cell (position 1)."""

@@ -30,6 +30,7 @@ import numpy.typing as npt
 from marl_spec.spectrl.predicates import PredicateFactory, predicate
 
 from .._base import TabularParallelEnv, check_probability, resolve_agent
+from .._frames import cell_frame
 
 __all__ = ["SingleLaneEnv", "make", "STAY", "FORWARD"]
 
@@ -56,7 +57,7 @@ class SingleLaneEnv(TabularParallelEnv):
         {(1, 0, 4): 0.95, (0, 0, 4): 0.05}
     """
 
-    metadata: dict[str, Any] = {"name": "single_lane_v0", "render_modes": []}
+    metadata: dict[str, Any] = {"name": "single_lane_v0", "render_modes": ["rgb_array"]}
 
     def __init__(
         self,
@@ -67,6 +68,7 @@ class SingleLaneEnv(TabularParallelEnv):
         starts: Sequence[int] | None = None,
         fail_prob: float = 0.05,
         horizon: int = 20,
+        render_mode: str | None = None,
     ) -> None:
         if isinstance(n_agents, bool) or not isinstance(n_agents, int) or n_agents < 1:
             raise ValueError(f"n_agents must be a positive integer, got {n_agents!r}")
@@ -81,7 +83,7 @@ class SingleLaneEnv(TabularParallelEnv):
         self.fail_prob = check_probability(fail_prob, "fail_prob")
         starts = (0,) * n_agents if starts is None else tuple(starts)
         space = gymnasium.spaces.MultiDiscrete([length] * n_agents, dtype=np.int64)
-        self._setup(n_agents, 2, space, horizon, starts)
+        self._setup(n_agents, 2, space, horizon, starts, render_mode)
         self.predicates: dict[str, PredicateFactory] = _make_predicates(self.n, self.destination, self.mid)
 
     def _validate_state(self, state: Any) -> State:
@@ -108,6 +110,12 @@ class SingleLaneEnv(TabularParallelEnv):
 
     def _observe(self, state: State) -> npt.NDArray[np.int64]:
         return np.array(state, dtype=np.int64)
+
+    def _frame(self, state: State) -> npt.NDArray[np.uint8]:
+        """The lane left to right, one row per agent (they may share a cell), the destination outlined."""
+        occupants = {(i, pos): [i] for i, pos in enumerate(state)}
+        goals = [(i, self.destination) for i in range(self.n)]
+        return cell_frame((self.n, self.length), occupants, goals=goals)
 
 
 def _make_predicates(n: int, destination: int, mid: int) -> dict[str, PredicateFactory]:

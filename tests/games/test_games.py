@@ -285,6 +285,54 @@ def test_unknown_names_and_numbers() -> None:
     assert isinstance(games.make("single_lane"), SingleLaneEnv)
 
 
+@pytest.mark.parametrize("env_id", ["single_lane_v0", "single-lane-v0", "Single_Lane_V0"])
+def test_make_accepts_the_env_ids_of_the_metadata(env_id: str) -> None:
+    assert isinstance(games.make(env_id), SingleLaneEnv)
+    for cls in (IntersectionEnv, GridworldEnv):
+        assert isinstance(games.make(cls.metadata["name"]), cls)
+    with pytest.raises(games.UnknownScenarioError, match="available: gridworld"):
+        games.make("single_lane_v9")
+
+
+# --- render ---------------------------------------------------------------------------------
+
+
+def test_render_rgb_array_draws_the_state_and_marks_a_collision(monkeypatch: pytest.MonkeyPatch) -> None:
+    from games import _frames
+
+    monkeypatch.setattr("importlib.util.find_spec", lambda name, *a: None)  # the numpy frame, not the scene
+    env = games.make("intersection", render_mode="rgb_array")
+    env.reset(seed=0)
+    start = env.render()
+    assert start.dtype == np.uint8 and start.ndim == 3 and start.shape[2] == 3
+    assert tuple(start[0, 0]) == (255, 255, 255)
+    env.restore((1, 3, 1))  # car 0 (NS) and car 2 (EW) both in the crossing
+    crash = env.render()
+    assert tuple(crash[0, 0]) == _frames.COLLISION_RGB and not np.array_equal(crash, start)
+    assert env.collision((1, 3, 1))
+    grid = games.make("gridworld")
+    grid.reset(seed=0)
+    apart = grid.render("rgb_array")
+    grid.restore(((1, 1), (1, 1)))
+    assert tuple(grid.render("rgb_array")[0, 0]) == _frames.COLLISION_RGB and tuple(apart[0, 0]) == (255, 255, 255)
+    lane = games.make("single-lane", render_mode="rgb_array")
+    lane.reset(seed=0)
+    before = lane.render()
+    lane.restore((4, 0, 0))  # agent 0 at the destination
+    assert not np.array_equal(before, lane.render()) and lane.render().shape == before.shape
+    with pytest.raises(ValueError, match="render_mode='rgb_array'"):
+        games.make("gridworld").render()
+    with pytest.raises(ValueError, match="render_mode must be None or one of"):
+        games.make("gridworld", render_mode="human")
+
+
+def test_intersection_render_uses_highway_envs_scene_when_installed() -> None:
+    pytest.importorskip("highway_env")
+    env = games.make("intersection", render_mode="rgb_array")
+    env.reset(seed=0)
+    assert env.render().shape == (640, 640, 3)
+
+
 def test_module_level_make() -> None:
     assert isinstance(games.single_lane.make(), SingleLaneEnv)
     assert isinstance(games.intersection.make(ew_starts=(2, 2)), IntersectionEnv)
