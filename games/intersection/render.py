@@ -51,8 +51,10 @@ class IntersectionRenderer:
             from highway_env.envs.intersection_env import (  # type: ignore[import-untyped]
                 IntersectionEnv as HighwayIntersection,
             )
-        except ImportError as exc:  # pragma: no cover - highway-env is a core dependency
-            raise DependencyNotInstalled(f"rendering the Intersection needs highway-env ({exc}); pip install highway-env") from exc
+        except ImportError as exc:  # the scene extra is not installed
+            raise DependencyNotInstalled(
+                f'rendering the Intersection needs highway-env ({exc}); pip install "marl-spec[scene]"'
+            ) from exc
         self.pygame = pygame
         self.game = game
         self.specs = specs

@@ -24,7 +24,7 @@ from ._common import agent_color_hex
 from .replay import NOT_SATISFIED, PENDING, SATISFIED, VIOLATED, Rollout
 
 __all__ = [
-    "Frame", "RenderedRollout", "FrameRenderer", "RendererFactory", "register_renderer", "find_renderer",
+    "Frame", "RenderedRollout", "FrameRenderer", "RendererFactory", "register_renderer", "find_renderer", "make_renderer",
     "render_frames", "legend_lines", "STATUS_COLORS", "state_components", "MatplotlibRenderer",
 ]
 
@@ -101,14 +101,27 @@ def state_components(state: Any) -> tuple[Any, ...]:
     return tuple(state)
 
 
-def render_frames(game: Any, specs: Mapping[AgentID, Any], replay: Rollout, *, title: str = "") -> RenderedRollout:
-    """Draw every frame of ``replay`` (one per state) with the game's renderer (``find_renderer``).
+def make_renderer(game: Any, specs: Mapping[AgentID, Any], title: str = "") -> FrameRenderer:
+    """The game's frame renderer (``find_renderer`` by ``metadata["name"]``), created.
+
+    Raises:
+        ValueError: no renderer for this game.
+        DependencyNotInstalled: the renderer's drawing library is missing.
+    """
+    name = str(getattr(game, "metadata", {}).get("name", type(game).__name__))
+    return find_renderer(name)(game, specs, title)
+
+
+def render_frames(
+    game: Any, specs: Mapping[AgentID, Any], replay: Rollout, *, title: str = "", renderer: FrameRenderer | None = None
+) -> RenderedRollout:
+    """Draw every frame of ``replay`` (one per state) with ``renderer`` (default: ``make_renderer``).
 
     Raises:
         ValueError: no renderer for this game.
     """
-    name = str(getattr(game, "metadata", {}).get("name", type(game).__name__))
-    renderer = find_renderer(name)(game, specs, title)
+    if renderer is None:
+        renderer = make_renderer(game, specs, title)
     frames = [renderer.frame(replay, t) for t in range(len(replay.states))]
     return RenderedRollout(frames, replay, renderer.scene_height, None, dict(getattr(renderer, "landmarks", {})))
 

@@ -18,9 +18,9 @@ from ..policy import policy_from_json
 from ..scenarios import find_scenario
 from ..types import AgentID
 from ._common import load_result
-from .frames import FrameRenderer, RenderedRollout, register_renderer, render_frames
+from .frames import FrameRenderer, RenderedRollout, make_renderer, register_renderer, render_frames
 from .replay import NOT_SATISFIED, PENDING, SATISFIED, VIOLATED, Rollout, rollout
-from .video import write_frames
+from .video import check_writer, write_frames
 
 __all__ = [
     "Rollout",
@@ -52,7 +52,8 @@ def _load(result: str | os.PathLike[str] | Mapping[str, Any]) -> _Loaded:
         raise ValueError(f"the result JSON has no {', '.join(missing)} field(s); was it written by marl-search run?")
     if not data.get("policy"):
         raise ValueError(
-            f"the result has no policy (status {data.get('status', '?')!r}); rerun without --no-policy to render it"
+            f"the result has no policy (status {data.get('status', '?')!r}); render a result file of "
+            "`marl-search run` written without --no-policy (benchmark records keep numbers only)"
         )
     scenario = find_scenario(data["game"], int(data["spec"]), data.get("variant"))
     policy = policy_from_json(data["policy"], scenario.game)
@@ -87,15 +88,22 @@ def render_rollout(
     Returns:
         The H + 1 frames, the replay and the file written.
 
+    Raises:
+        DependencyNotInstalled: a drawing library the game or ``out`` needs is missing (checked
+            before the replay).
+
     Example (after ``marl-search run intersection --spec 4 --out res.json``)::
 
         render_rollout("res.json", out="rollout.gif", deviate="agent_1", deviation_step=1)
     """
+    if out is not None:
+        check_writer(out)  # a missing extra fails before the replay, not after it
     loaded = _load(result)
     sc = loaded.scenario
+    renderer = make_renderer(sc.game, sc.specs, _short_title(loaded.data))
     replay = rollout(sc.game, sc.specs, loaded.policy, seed=seed, deviate=deviate,
                      deviation_step=deviation_step, deviation_action=deviation_action)
-    rendered = render_frames(sc.game, sc.specs, replay, title=_short_title(loaded.data))
+    rendered = render_frames(sc.game, sc.specs, replay, renderer=renderer)
     if out is not None:
         rendered.path = write_frames(rendered.frames, out, fps=fps, select=select, columns=columns)
     return rendered

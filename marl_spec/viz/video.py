@@ -27,6 +27,30 @@ def _strip(frames: Sequence[Frame], columns: int) -> Frame:
     return sheet
 
 
+VIDEO_MISSING = 'MP4 output needs ffmpeg: pip install "marl-spec[video]" (or write .gif or .png)'
+PILLOW_MISSING = 'GIF and PNG output need Pillow: pip install "marl-spec[viz]"'
+
+
+def check_writer(out: str | os.PathLike[str]) -> None:
+    """Raise now, before any frame is drawn, if ``write_frames`` could not write ``out``.
+
+    Raises:
+        ValueError: an unknown suffix.
+        DependencyNotInstalled: Pillow (GIF, PNG) or ffmpeg support (MP4, the ``video`` extra) is missing.
+    """
+    import importlib.util
+    import shutil
+
+    suffix = Path(out).suffix.lower()
+    if suffix not in (".gif", ".png", ".mp4"):
+        raise ValueError(f"unknown output format {Path(out).suffix!r}; use .gif, .mp4 or .png")
+    if suffix == ".mp4":
+        if importlib.util.find_spec("imageio_ffmpeg") is None and shutil.which("ffmpeg") is None:
+            raise DependencyNotInstalled(VIDEO_MISSING)
+    elif importlib.util.find_spec("PIL") is None:
+        raise DependencyNotInstalled(PILLOW_MISSING)
+
+
 def write_frames(frames: Sequence[Frame], out: str | os.PathLike[str], *, fps: float = 2.0,
                  select: Sequence[int] | None = None, columns: int = 7) -> Path:
     """Write frames as ``.gif`` (Pillow), ``.mp4`` (imageio or ffmpeg) or ``.png`` (a strip).
@@ -40,8 +64,9 @@ def write_frames(frames: Sequence[Frame], out: str | os.PathLike[str], *, fps: f
 
     Raises:
         ValueError: an unknown suffix or no frames.
-        DependencyNotInstalled: MP4 without imageio-ffmpeg or ffmpeg.
+        DependencyNotInstalled: MP4 without imageio-ffmpeg or ffmpeg (``check_writer``).
     """
+    check_writer(out)
     path = Path(out)
     chosen = [frames[k] for k in select] if select is not None else list(frames)
     if not chosen:
@@ -67,6 +92,7 @@ def write_frames(frames: Sequence[Frame], out: str | os.PathLike[str], *, fps: f
 def _write_mp4(frames: Sequence[Frame], path: Path, fps: float) -> None:
     try:
         import imageio.v2 as imageio  # type: ignore[import-not-found,import-untyped,unused-ignore]
+        import imageio_ffmpeg  # type: ignore[import-not-found,import-untyped,unused-ignore]  # noqa: F401
 
         with imageio.get_writer(path, fps=fps, macro_block_size=1) as writer:
             for f in frames:
@@ -77,7 +103,7 @@ def _write_mp4(frames: Sequence[Frame], path: Path, fps: float) -> None:
     import shutil
 
     if shutil.which("ffmpeg") is None:
-        raise DependencyNotInstalled('MP4 output needs imageio-ffmpeg or ffmpeg: pip install "imageio[ffmpeg]" (or write .gif)')
+        raise DependencyNotInstalled(VIDEO_MISSING)
     import subprocess
 
     h, w = frames[0].shape[:2]

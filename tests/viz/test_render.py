@@ -158,3 +158,23 @@ def test_results_without_a_policy_are_refused_clearly(intersection_result: dict[
     path.write_text(json.dumps(data))
     with pytest.raises(ValueError, match="no policy"):
         render_rollout(path)
+
+
+def test_a_missing_extra_fails_before_the_replay(intersection_result: dict[str, Any], tmp_path: Path,
+                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    import importlib.util
+    import shutil
+
+    from marl_spec.viz import render as render_module
+
+    real_find_spec = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "imageio_ffmpeg" else real_find_spec(name, *a))
+    monkeypatch.setattr(shutil, "which", lambda name: None)
+
+    def no_replay(*args: Any, **kwargs: Any) -> None:
+        raise AssertionError("the replay ran before the dependency check")
+
+    monkeypatch.setattr(render_module, "rollout", no_replay)
+    with pytest.raises(DependencyNotInstalled, match=r'pip install "marl-spec\[video\]"'):
+        render_rollout(intersection_result, out=tmp_path / "a.mp4")
+    assert not (tmp_path / "a.mp4").exists()
