@@ -12,7 +12,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-__all__ = ["AGENT_COLORS", "agent_color", "agent_color_hex", "load_result", "resolve_agent"]
+__all__ = ["AGENT_COLORS", "agent_color", "agent_color_hex", "load_result", "resolve_agent", "save_figure"]
 
 AGENT_COLORS: tuple[tuple[int, int, int], ...] = (
     (31, 119, 180),  # blue
@@ -63,3 +63,11 @@ def resolve_agent(agent: str | int, agents: list[str]) -> str:
     if text.isdigit() and int(text) < len(agents):
         return agents[int(text)]
     raise ValueError(f"unknown agent {agent!r}; agents are {', '.join(agents)}")
+
+
+def save_figure(fig: Any, path: str | os.PathLike[str], **kwargs: Any) -> None:
+    """``fig.savefig`` with SVG text kept as text (``svg.fonttype = 'none'``: searchable, selectable)."""
+    import matplotlib
+
+    with matplotlib.rc_context({"svg.fonttype": "none"}):
+        fig.savefig(path, **kwargs)

@@ -31,7 +31,7 @@ from ..errors import DependencyNotInstalled
 from ..graph.abstract import AbstractGraph, SafeSet
 from ..graph.product import ProductGraph, product_graph
 from ..types import AgentID
-from ._common import agent_color_hex, load_result
+from ._common import agent_color_hex, load_result, save_figure
 
 __all__ = ["GraphPicture", "graph_for", "draw_graph", "graph_layout"]
 
@@ -403,5 +403,5 @@ def draw_graph(
     if out is not None:
         target = Path(out)
         target.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(target, bbox_inches="tight")
+        save_figure(fig, target, bbox_inches="tight")
     return fig

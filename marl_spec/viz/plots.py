@@ -2,7 +2,8 @@
 
 ``plot_results(results_dir, out_dir)`` reads the harness' run files
 ``<results_dir>/runs/<game>/phi<k>/<algorithm>/seed<s>.json`` and writes, for each game,
-``<out_dir>/<game>.png`` and ``.svg``: three panels side by side,
+``<out_dir>/<game>.png`` and ``.svg``: a grid of three panels stacked over the specs, with a
+caption (``CAPTION``) explaining every mark,
 
 - welfare per spec and algorithm (mean over the runs that finished, error bars one standard
   deviation; the count of finished runs above each bar) with the thesis' figure as a ◆ marker;
@@ -26,8 +27,9 @@ from typing import Any
 
 from ..errors import DependencyNotInstalled
 from ..published import ALGORITHMS, THESIS_FIGURES, ThesisFigure
+from ._common import save_figure
 
-__all__ = ["ThesisFigure", "THESIS_FIGURES", "RunRecord", "load_runs", "plot_results", "ALGORITHMS"]
+__all__ = ["ThesisFigure", "THESIS_FIGURES", "RunRecord", "load_runs", "plot_results", "ALGORITHMS", "CAPTION"]
 
 logger = logging.getLogger(__name__)
 
@@ -123,7 +125,20 @@ def _color(algorithm: str, extras: list[str]) -> str:
     return _EXTRA_COLORS[extras.index(algorithm) % len(_EXTRA_COLORS)] if algorithm in extras else "#7f7f7f"
 
 
+CAPTION = (
+    "Bars: mean over our finished runs (status ok); black whiskers: ±1 standard deviation over those runs. "
+    "k/n above a welfare bar: k of the n recorded runs finished (the others timed out, failed or found no equilibrium). "
+    "Dots (samples): one per finished run, log scale. "
+    "◆: the thesis' figure (Tables 6.1-6.3); dotted whiskers: its ±1 sd. "
+    "“thesis t/o”: the thesis reports that this algorithm timed out on this spec (no figure). "
+    "No bar and no ◆: neither we nor the thesis have a finished run."
+)
+"""What every mark of a result plot means (drawn under the panels)."""
+
+
 def _plot_game(game: str, records: list[RunRecord], thesis: Mapping[int, Mapping[str, ThesisFigure | None]]) -> Any:
+    """One figure: a grid of three panels (welfare, ε_min, samples) stacked over the specs, a
+    legend of the algorithms and the ``CAPTION``."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     from matplotlib.lines import Line2D
@@ -135,10 +150,11 @@ def _plot_game(game: str, records: list[RunRecord], thesis: Mapping[int, Mapping
             algorithms.append(alg)
     extras = [a for a in algorithms if a not in _ALGORITHM_COLORS]
     width = 0.8 / max(1, len(algorithms))
-    fig = Figure(figsize=(3 * max(3.8, 0.85 * len(specs) * max(1, len(algorithms)) / 2), 3.8), dpi=100)
+    fig = Figure(figsize=(max(8.0, 1.6 * len(specs) * max(1, len(algorithms)) / 2), 10.5), dpi=100)
     FigureCanvasAgg(fig)
-    axes = fig.subplots(1, 3)
-    panels = (("welfare", "welfare"), ("epsilon_min", "ε_min"), ("samples", "samples per run"))
+    axes = fig.subplots(3, 1, sharex=True)
+    panels = (("welfare", "welfare (mean of the agents' J_i)"), ("epsilon_min", "ε_min (best gain from deviating)"),
+              ("samples", "simulator steps per run"))
     for ax, (field, label) in zip(axes, panels):
         for j, alg in enumerate(algorithms):
             color = _color(alg, extras)
@@ -147,13 +163,14 @@ def _plot_game(game: str, records: list[RunRecord], thesis: Mapping[int, Mapping
                 runs = [r for r in records if r.spec == k and r.algorithm == alg]
                 finished = [r for r in runs if r.status == "ok"]
                 figure = thesis.get(k, {}).get(alg)
+                thesis_timeout = figure is None and alg in thesis.get(k, {})
                 if field == "samples":
                     values = [r.samples for r in finished if r.samples is not None and r.samples > 0]
                     if values:
                         offsets = [((n % 5) - 2) * width * 0.12 for n in range(len(values))]
-                        ax.scatter([x + o for o in offsets], values, s=14, color=color, alpha=0.8, zorder=3)
+                        ax.scatter([x + o for o in offsets], values, s=18, color=color, alpha=0.8, zorder=3)
                     if figure is not None:
-                        ax.scatter([x], [figure.samples_millions * 1e6], marker="D", s=36, facecolor="white",
+                        ax.scatter([x], [figure.samples_millions * 1e6], marker="D", s=40, facecolor="white",
                                    edgecolor="black", zorder=4)
                     continue
                 values = [getattr(r, field) for r in finished if getattr(r, field) is not None]
@@ -163,30 +180,40 @@ def _plot_game(game: str, records: list[RunRecord], thesis: Mapping[int, Mapping
                     if len(values) > 1:
                         ax.errorbar([x], [stats[0]], yerr=[stats[1]], color="black", capsize=3, linewidth=1, zorder=3)
                 if runs and field == "welfare":
-                    ax.text(x, 1.06, f"{len(finished)}/{len(runs)}", ha="center", va="bottom", fontsize=6,
-                            color=color, rotation=90)
+                    ax.text(x, 1.03, f"{len(finished)}/{len(runs)}", ha="center", va="bottom", fontsize=8, color=color)
                 if figure is not None:
                     value = figure.welfare if field == "welfare" else figure.epsilon_min
-                    ax.scatter([x], [value], marker="D", s=30, facecolor="white", edgecolor="black", zorder=4)
+                    ax.scatter([x], [value], marker="D", s=34, facecolor="white", edgecolor="black", zorder=4)
                     if field == "welfare" and figure.welfare_std:
                         ax.errorbar([x], [value], yerr=[figure.welfare_std], color="#555555", capsize=2,
                                     linewidth=0.8, linestyle=":", zorder=4)
-                elif thesis.get(k) and alg in thesis[k]:
-                    ax.text(x, 0.01, "t/o", ha="center", va="bottom", fontsize=6, color="#555555", rotation=90)
-        ax.set_xticks(range(len(specs)), [f"φ{k}" for k in specs])
-        ax.set_title(label, fontsize=10)
+                elif thesis_timeout:
+                    ax.text(x, 0.92, "thesis\nt/o", ha="center", va="top", fontsize=7.5, color="#555555",
+                            transform=ax.get_xaxis_transform())
+        ax.set_ylabel(label, fontsize=10)
+        ax.tick_params(labelsize=10)
         ax.grid(axis="y", alpha=0.3, zorder=0)
         if field == "samples":
             ax.set_yscale("log")
         else:
-            ax.set_ylim(0, 1.2 if field == "welfare" else max(0.1, ax.get_ylim()[1]))
-    handles = [Line2D([], [], color=_color(a, extras), marker="s", linestyle="", markersize=8, label=a) for a in algorithms]
-    handles.append(Line2D([], [], marker="D", linestyle="", markerfacecolor="white", markeredgecolor="black", label="thesis"))
-    fig.legend(handles=handles, loc="upper right", fontsize=8, ncol=len(handles), frameon=False)
-    fig.suptitle(f"{_TITLES.get(game, game)}: ours (bars, dots; error bars ±1 sd; k/n = runs finished) vs thesis (◆)",
-                 fontsize=10, x=0.01, ha="left")
-    fig.tight_layout(rect=(0, 0, 1, 0.92))
+            ax.set_ylim(0, 1.15 if field == "welfare" else max(0.1, ax.get_ylim()[1]))
+    axes[-1].set_xticks(range(len(specs)), [f"φ{k}" for k in specs])
+    axes[-1].set_xlabel("specification", fontsize=10)
+    handles = [Line2D([], [], color=_color(a, extras), marker="s", linestyle="", markersize=9, label=a) for a in algorithms]
+    handles.append(Line2D([], [], marker="D", linestyle="", markerfacecolor="white", markeredgecolor="black",
+                          label="thesis (Tables 6.1-6.3)"))
+    fig.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, 0.965), fontsize=10,
+               ncol=len(handles), frameon=False)
+    fig.suptitle(f"{_TITLES.get(game, game)}: our runs beside the thesis' figures", fontsize=12)
+    fig.text(0.02, 0.01, _wrap(CAPTION, 150), fontsize=8.5, ha="left", va="bottom", color="#333333")
+    fig.tight_layout(rect=(0, 0.1, 1, 0.94))
     return fig
+
+
+def _wrap(text: str, width: int) -> str:
+    import textwrap
+
+    return "\n".join(textwrap.wrap(text, width))
 
 
 def plot_results(
@@ -224,7 +251,7 @@ def plot_results(
         paths = []
         for fmt in formats:
             path = out / f"{game}.{fmt}"
-            fig.savefig(path)
+            save_figure(fig, path)
             paths.append(path)
         written[game] = paths
     return written

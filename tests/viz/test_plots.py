@@ -60,3 +60,21 @@ def test_thesis_figures_cover_tables_6_1_to_6_3() -> None:
     assert len(THESIS_FIGURES["single-lane"]) == 6 and len(THESIS_FIGURES["intersection"]) == 5
     assert THESIS_FIGURES["intersection"][2]["high-nash"].welfare_std == pytest.approx(0.10)
     assert THESIS_FIGURES["gridworld"][1]["maqrm"] is None  # timeout
+
+
+def test_plot_is_a_captioned_grid_with_svg_text_kept_as_text(tmp_path: Path) -> None:
+    from PIL import Image
+
+    from marl_spec.viz.plots import CAPTION
+
+    _write_runs(tmp_path)
+    written = plot_results(tmp_path, tmp_path / "out", formats=("png", "svg"))
+    png, svg = written["intersection"]
+    with Image.open(png) as image:
+        width, height = image.size
+    assert height > 0.8 * width  # panels stacked, not a 1912×380 strip
+    text = svg.read_text(encoding="utf-8")
+    assert "<text" in text and "t/o" in text and "1/1" in text  # text, not glyph paths
+    for mark in ("k/n", "◆", "thesis t/o", "±1 standard deviation"):
+        assert mark in CAPTION
+    assert "finished" in text and "Tables 6.1-6.3" in text
