@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 import networkx as nx
+import numpy as np
 
 from ..errors import DependencyNotInstalled
 from ..graph.abstract import AbstractGraph, SafeSet
@@ -303,10 +304,12 @@ def draw_graph(
     ys = [p[1] for p in pos.values()] or [0.0]
     span_x, span_y = max(xs) - min(xs), max(ys) - min(ys)
     width = 3.4 * (span_x + 1) + 0.8
-    height = 1.9 * (span_y + 1) + (0.6 if title else 0.2)
+    key_height = 1.1  # the legend under the drawing
+    height = 1.9 * (span_y + 1) + (0.6 if title else 0.2) + key_height
     fig = Figure(figsize=(width, height), dpi=100)
     FigureCanvasAgg(fig)
-    ax = fig.add_axes((0.0, 0.0, 1.0, 1.0 if not title else 1 - 0.5 / height))
+    bottom = key_height / height
+    ax = fig.add_axes((0.0, bottom, 1.0, (1.0 if not title else 1 - 0.5 / height) - bottom))
     ax.set_xlim(min(xs) - 0.65, max(xs) + 0.65)
     ax.set_ylim(min(ys) - 0.6, max(ys) + 0.6)
     ax.axis("off")
@@ -376,7 +379,9 @@ def draw_graph(
         if label:
             jobs.append((not highlighted, k, u, v, rad, color, label, highlighted))
     # labels: the path's first, each at the first point along its edge (middle first) where it
-    # overlaps no vertex and no label placed before it
+    # overlaps no vertex and no label placed before it; failing that, a numbered mark and the
+    # text in the key
+    notes: list[str] = []
     for _, _, u, v, rad, color, label, highlighted in sorted(jobs, key=lambda job: job[:2]):
         (x0, y0), (x1, y1) = pos[u], pos[v]
         best = None
@@ -387,21 +392,64 @@ def draw_graph(
                 bend = 2 * f * (1 - f) * rad
                 mx, my = mx + bend * dy / ppu_x, my - bend * dx / ppu_y
             label_box = text_box(mx, my, label, 6.5, 2.0)
-            if best is None:
-                best = (mx, my, label_box)
             if not any(overlaps(label_box, other) for other in occupied):
                 best = (mx, my, label_box)
                 break
-        if best is None:
-            continue
+        if best is None:  # no free place for the text: a numbered mark, the text goes to the key
+            notes.append(label.replace("\n", "; "))
+            label = f"[{len(notes)}]"
+            spots = [(f, shift) for shift in (0, 12, -12, 24, -24, 36, -36, 48, -48, 60, -60)
+                     for f in (0.5, 0.36, 0.64, 0.25, 0.75, 0.15, 0.85)]
+            dx, dy = (x1 - x0) * ppu_x, (y1 - y0) * ppu_y
+            norm = max(float(np.hypot(dx, dy)), 1e-9)
+            for f, shift in spots:  # along the edge, then ever farther beside it (shift in pixels)
+                mx, my = x0 + f * (x1 - x0), y0 + f * (y1 - y0)
+                if rad:
+                    bend = 2 * f * (1 - f) * rad
+                    mx, my = mx + bend * dy / ppu_x, my - bend * dx / ppu_y
+                mx, my = mx + shift * -dy / norm / ppu_x, my + shift * dx / norm / ppu_y
+                label_box = text_box(mx, my, label, 6.5, 2.0)
+                if best is None:
+                    best = (mx, my, label_box)
+                if not any(overlaps(label_box, other) for other in occupied):
+                    best = (mx, my, label_box)
+                    break
         mx, my, label_box = best
         occupied.append(label_box)
         ax.text(mx, my, label, ha="center", va="center", fontsize=6.5, color=color, zorder=4,
                 fontweight="bold" if highlighted else "normal",
                 bbox=dict(boxstyle="round,pad=0.2", facecolor="white", edgecolor="none", alpha=0.85))
     fig.text(0.995, 0.005, f"layout: {used}", ha="right", va="bottom", fontsize=6, color="#999999")
+    _draw_key(fig, key_height / height, color_of, g, bool(path_edges), bool(success), notes)
     if out is not None:
         target = Path(out)
         target.parent.mkdir(parents=True, exist_ok=True)
         save_figure(fig, target, bbox_inches="tight")
     return fig
+
+
+def _draw_key(fig: Any, top: float, color_of: Any, g: nx.DiGraph, has_path: bool, has_success: bool,
+              notes: Sequence[str]) -> None:
+    """The legend under the drawing: what the colours, borders, the bold path and p̂ mean, and the
+    texts of numbered edge marks."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    progress_agents = sorted({str(a) for _, _, d in g.edges(data=True) for a in (d.get("progress") or ())
+                              if len(d.get("progress") or ()) == 1})
+    handles: list[Any] = [Line2D([], [], color=color_of(a), linewidth=1.5, label=f"only {a} progresses")
+                          for a in progress_agents]
+    if any(len(d.get("progress") or ()) > 1 for _, _, d in g.edges(data=True)):
+        handles.append(Line2D([], [], color="#555555", linewidth=1.5, label="several agents progress"))
+    if has_path:
+        handles.append(Line2D([], [], color=_HIGHLIGHT, linewidth=2.6, label="the policy's path (bold)"))
+    handles += [
+        Patch(facecolor="#eef5ff", edgecolor="#666666", label="initial vertex"),
+        Patch(facecolor="#eaf7ea", edgecolor="#666666", label="final vertex (double border)"),
+    ]
+    fig.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, top), ncol=min(len(handles), 4),
+               fontsize=7.5, frameon=False)
+    lines = ["edge text: the safe sets Z_safe of the progressing agents"
+             + ("; p̂: the learned edge policy's estimated success probability" if has_success else "")]
+    lines += [f"[{k}] {text}" for k, text in enumerate(notes, 1)]
+    fig.text(0.01, 0.005, "\n".join(lines), ha="left", va="bottom", fontsize=7, color="#333333")

@@ -89,3 +89,20 @@ def test_graph_for_rejects_bad_selections() -> None:
         graph_for(specs, agent="agent_0", active=["agent_1"])
     with pytest.raises(ValueError, match="unknown agent"):
         graph_for(specs, active=["agent_7"])
+
+
+@pytest.mark.parametrize("name, k", [("intersection", 4), ("intersection", 3), ("single-lane", 4)])
+def test_product_graph_labels_do_not_overlap_and_the_key_explains_the_marks(name: str, k: int) -> None:
+    sc = games.scenario(name, k)
+    fig = draw_graph(graph_for(sc.specs, active=list(sc.specs)))
+    renderer = fig.canvas.get_renderer()
+    ax = fig.axes[0]
+    boxes = [t.get_window_extent(renderer) for t in ax.texts
+             if t.get_text() and not str(t.get_gid() or "").startswith("final-") and t.get_gid() != "start"]
+    assert len(boxes) > 5
+    for i, a in enumerate(boxes):
+        for b in boxes[i + 1:]:
+            assert not a.overlaps(b), (a, b)
+    legend = " ".join(t.get_text() for leg in fig.legends for t in leg.get_texts())
+    assert "several agents progress" in legend and "initial vertex" in legend and "final vertex" in legend
+    assert any("safe sets" in t.get_text() for t in fig.texts)
