@@ -7,10 +7,14 @@ no deviator; as soon as an agent plays something else, the memory records it
 which holds the deviator to at most what it could get by following the plan (+ ε).
 
     marl-search run intersection --spec 1 --out results/i1.json
-    python examples/deploy_policy.py results/i1.json --deviate agent_0 --action 1
+    python examples/deploy_policy.py results/i1.json                               # the plan, followed
+    python examples/deploy_policy.py results/i1.json --deviate agent_1 --action 1  # car 1 rushes
     python examples/deploy_policy.py --fast      # no file: search Intersection φ1 first (smoke test)
 
-Without ``--deviate`` the trace shows the plan being followed.
+Without ``--deviate`` (or with ``--deviate none``) everyone follows the plan. On Intersection φ1
+the plan lets the east-west car 2 cross first; when car 1 rushes instead (MOVE from step 0), the
+memory notices at once, car 2 parks in the crossing, and car 1 drives into it: the trace marks
+the collision, and car 1's spec fails, which is why rushing does not pay.
 """
 
 from __future__ import annotations
@@ -38,7 +42,7 @@ def main() -> None:
     parser.add_argument("result", nargs="?", help="result JSON of `marl-search run` (default: search first)")
     parser.add_argument("--game", default="intersection", help="game, if the JSON does not name it")
     parser.add_argument("--spec", type=int, default=1, help="spec number, if the JSON does not name it")
-    parser.add_argument("--deviate", default="agent_0", help="the deviating agent ('none' to follow the plan)")
+    parser.add_argument("--deviate", default=None, help="the deviating agent (default: none, everyone follows the plan)")
     parser.add_argument("--action", type=int, default=1, help="the deviator's action (1 = MOVE in Intersection)")
     parser.add_argument("--from-step", type=int, default=0, help="first step at which the deviator ignores the plan")
     parser.add_argument("--seed", type=int, default=0)
@@ -63,21 +67,25 @@ def main() -> None:
     print(f"{sc.title}: welfare {data['welfare']:.3f}, verdict: {data['verdict']}")
 
     env = sc.game  # a PettingZoo ParallelEnv
-    deviator = None if args.deviate == "none" else args.deviate
+    deviator = None if args.deviate in (None, "none") else args.deviate
+    collision = getattr(env, "collision", None)  # games that define collisions get them marked
     env.reset(seed=args.seed)
     state = env.snapshot()  # policies read snapshots (the full state), not observations
     memory = policy.initial_memory()
     trajectory = [state]
     rng = np.random.default_rng(args.seed)  # only used if a punishment is mixed
     print(" t  state        plan        played      punishing")
+    crashed = False
     for t in range(env.horizon):
         plan = policy.sample(memory, state, t, rng)  # the joint action π ⋈ τ prescribes now
         actions = dict(plan)
         if deviator is not None and t >= args.from_step:
             actions[deviator] = args.action
         punished = policy.deviator(memory)  # None while nobody has deviated
+        mark = "  COLLISION" if collision is not None and collision(state) else ""
+        crashed = crashed or bool(mark)
         print(f"{t:2d}  {str(state):11s}  {str(tuple(plan.values())):10s}  {str(tuple(actions.values())):10s}  "
-              f"{punished or '-'}")
+              f"{punished or '-'}{mark}")
         env.step(actions)
         next_state = env.snapshot()
         memory = policy.next_memory(memory, state, actions, next_state, t)  # notices a deviation
@@ -87,6 +95,10 @@ def main() -> None:
         trajectory.append(state)
         if not env.agents:  # truncated at the horizon H
             break
+    final = "  COLLISION" if collision is not None and collision(state) else ""
+    print(f"{env.horizon:2d}  {state}{final}")
+    if crashed or final:
+        print("    a collision happened: every spec with `ensuring no_collision` fails")
     for agent, spec in sc.specs.items():  # each spec is judged on the whole trajectory s_0 ... s_H
         print(f"  {agent}: {'satisfied' if spec.holds(trajectory) else 'not satisfied':13s}  {spec}")
 

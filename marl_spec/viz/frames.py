@@ -183,6 +183,11 @@ class MatplotlibRenderer:
         ax = fig.add_axes((0.04, self.legend_in / height, 0.92, (self.scene_in - 0.35) / height))
         self.draw_scene(ax, replay.states[t])
         ax.set_title(self.title, fontsize=10)
+        collision = getattr(self.game, "collision", None)
+        if collision is not None and collision(replay.states[t]):  # a game that defines collisions
+            ax.text(0.01, 0.99, "COLLISION", transform=ax.transAxes, ha="left", va="top", fontsize=10,
+                    fontweight="bold", color="white", zorder=10,
+                    bbox=dict(boxstyle="square,pad=0.3", facecolor="#c81e1e", edgecolor="none"))
         header, rows = legend_lines(replay, self.specs, t)
         line = 0.3 / height
         top = (self.legend_in - 0.1) / height

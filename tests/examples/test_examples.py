@@ -43,19 +43,21 @@ def test_custom_game() -> None:
     assert re.search(r"waited in the bay: \['(left|right)'\]", out)
 
 
-def test_deploy_policy_shows_the_punishment_switch() -> None:
-    out = run_example("deploy_policy.py", "--fast", "--deviate", "agent_0", "--action", "1")
+def test_deploy_policy_shows_the_punishment_switch_and_the_collision() -> None:
+    out = run_example("deploy_policy.py", "--fast", "--deviate", "agent_1", "--action", "1")
     lines = out.splitlines()
     switch = next(i for i, line in enumerate(lines) if "left the plan" in line)
-    assert "agent_0 left the plan at t=0" in lines[switch]
+    assert "agent_1 left the plan at t=0" in lines[switch]
     assert lines[switch - 1].split()[-1] == "-"  # nobody punished before the deviation ...
-    assert lines[switch + 1].split()[-1] == "agent_0"  # ... agent_0 punished right after it
-    assert re.search(r"agent_0: not satisfied", out)  # rushing does not pay
+    assert lines[switch + 1].split()[-1] == "agent_1"  # ... agent_1 punished right after it
+    crash = [line for line in lines if line.endswith("COLLISION")]
+    assert crash and all("agent_1" in line for line in crash)  # car 2 parks in the crossing, car 1 runs into it
+    assert re.search(r"agent_1: not satisfied", out)  # rushing does not pay
 
 
 def test_deploy_policy_without_deviation_follows_the_plan() -> None:
-    out = run_example("deploy_policy.py", "--fast", "--deviate", "none")
-    assert "left the plan" not in out
+    out = run_example("deploy_policy.py", "--fast")  # no --deviate: the plan
+    assert "left the plan" not in out and "COLLISION" not in out
     assert re.search(r"agent_2: satisfied", out)
 
 
