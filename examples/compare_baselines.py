@@ -19,6 +19,7 @@ import time
 import games
 import marl_spec
 from marl_spec import baselines
+from marl_spec.published import default_settings
 
 
 def main() -> None:
@@ -29,19 +30,21 @@ def main() -> None:
     parser.add_argument("--fast", action="store_true", help="small budgets (quick, less accurate)")
     args = parser.parse_args()
 
-    # Budgets: None keeps each algorithm's default (the published settings, or the game's own).
-    fast = args.fast
+    # Budgets: the published settings of this scenario (what `marl-search bench` runs: NVI's K and
+    # MAQRM's steps per spec, marl_spec.published), or small ones with --fast.
+    if args.fast:
+        settings = {"high-nash": dict(edge_steps=4000, rollouts=200, samples_per_pair=400),
+                    "nvi": dict(samples_per_pair=200), "maqrm": dict(steps=100_000)}
+    else:
+        settings = {name: default_settings(args.game, args.spec, name) for name in ("high-nash", "nvi", "maqrm")}
     runs = {
-        "high-nash": lambda g, s: marl_spec.high_nash_search(
-            g, s, seed=args.seed, **(dict(edge_steps=4000, rollouts=200, samples_per_pair=400) if fast else {})
-        ),
-        "nvi": lambda g, s: baselines.nash_value_iteration(
-            g, s, seed=args.seed, **(dict(samples_per_pair=200) if fast else {})
-        ),
-        "maqrm": lambda g, s: baselines.maqrm(g, s, seed=args.seed, **(dict(steps=100_000) if fast else {})),
+        "high-nash": lambda g, s: marl_spec.high_nash_search(g, s, seed=args.seed, **settings["high-nash"]),
+        "nvi": lambda g, s: baselines.nash_value_iteration(g, s, seed=args.seed, **settings["nvi"]),
+        "maqrm": lambda g, s: baselines.maqrm(g, s, seed=args.seed, **settings["maqrm"]),
     }
     title = games.scenario(args.game, args.spec).title
     print(title)
+    print("settings: " + "; ".join(f"{name} {opts or 'defaults'}" for name, opts in settings.items()))
     print(f"{'algorithm':10s} {'status':15s} {'welfare':>8s} {'eps_min':>8s} {'samples':>10s} {'time':>7s}")
     for name, run in runs.items():
         sc = games.scenario(args.game, args.spec)  # a fresh env per algorithm

@@ -63,7 +63,9 @@ def test_deploy_policy_without_deviation_follows_the_plan() -> None:
 
 def test_compare_baselines() -> None:
     out = run_example("compare_baselines.py", "--fast", timeout=300)
-    rows = {line.split()[0]: line.split() for line in out.splitlines()[2:]}
+    lines = out.splitlines()
+    assert lines[1].startswith("settings: high-nash {'edge_steps': 4000")
+    rows = {line.split()[0]: line.split() for line in lines[3:]}
     assert set(rows) == {"high-nash", "nvi", "maqrm"}
     assert all(r[1] in ("ok", "no-equilibrium") for r in rows.values())
     assert float(rows["high-nash"][2]) == pytest.approx(1 / 3, abs=0.01)
