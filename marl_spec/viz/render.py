@@ -96,11 +96,11 @@ def render_rollout(
 
         render_rollout("res.json", out="rollout.gif", deviate="agent_1", deviation_step=1)
     """
-    if out is not None:
-        check_writer(out)  # a missing extra fails before the replay, not after it
     loaded = _load(result)
     sc = loaded.scenario
-    renderer = make_renderer(sc.game, sc.specs, _short_title(loaded.data))
+    renderer = make_renderer(sc.game, sc.specs, _short_title(loaded.data))  # a missing extra fails here ...
+    if out is not None:
+        check_writer(out)  # ... or here, before the replay
     replay = rollout(sc.game, sc.specs, loaded.policy, seed=seed, deviate=deviate,
                      deviation_step=deviation_step, deviation_action=deviation_action)
     rendered = render_frames(sc.game, sc.specs, replay, renderer=renderer)
