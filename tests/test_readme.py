@@ -68,9 +68,10 @@ def test_quick_start_prints_what_the_readme_shows(quick_start: str) -> None:
     printed = quick_start.strip().splitlines()
     assert len(printed) == len(shown)
     for want, got in zip(shown, printed):
-        if "time:" in want or want.startswith("result written to"):
-            assert want.split(":")[0] == got.split(":")[0]
+        if want.startswith("result written to"):
             continue
+        if "time:" in want:  # the numbers before the times still count
+            want, got = want.split("time:")[0], got.split("time:")[0]
         assert len(numbers(want)) == len(numbers(got)), (want, got)
         for a, b in zip(numbers(want), numbers(got)):
             assert same_to_the_digits_shown(a, b), (want, got)
