@@ -76,7 +76,7 @@ def render_rollout(
 
     Args:
         result: a result JSON (path or loaded dict) with ``game``, ``spec``, ``variant`` and ``policy``.
-        out: write the animation here (``.gif``, ``.mp4`` or a ``.png`` strip); None only returns frames.
+        out: write the animation here (``.gif``, ``.mp4`` — the ``video`` extra — or a ``.png`` strip); None only returns frames.
         seed: the replay's seed.
         deviate: an agent (id or index) that deviates (see ``rollout``).
         deviation_step: the step from which it deviates.
