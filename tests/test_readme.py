@@ -80,14 +80,16 @@ def test_quick_start_prints_what_the_readme_shows(quick_start: str) -> None:
 
 def test_certified_delta_and_pac_figures_match_what_is_printed(quick_start: str) -> None:
     delta = re.search(r"certifies δ=(\S+) at", quick_start).group(1)
-    quoted = re.search(r"\((\d\.\d+)·10⁴ on Intersection φ1\)", README).group(1)
-    assert same_to_the_digits_shown(f"{quoted}e+04", delta)
+    quoted = re.search(r"(\d\.\d+)·10([⁰¹²³⁴⁵⁶⁷⁸⁹]+) on Intersection φ1 with the default", README)
+    assert quoted is not None
+    exponent = int(quoted.group(2).translate(str.maketrans("⁰¹²³⁴⁵⁶⁷⁸⁹", "0123456789")))
+    assert same_to_the_digits_shown(f"{quoted.group(1)}e+{exponent:02d}", delta)
     import games
     from marl_spec import high_nash_search
 
     sc = games.scenario("intersection", 1)
     with pytest.raises(ValueError, match="simulator steps") as info:
-        high_nash_search(sc.game, sc.specs, samples_per_pair="pac")
+        high_nash_search(sc.game, sc.specs, samples_per_pair="pac", candidates="paths")
     k, steps = re.search(r"K = (\S+) samples .*?, (\S+) simulator steps", str(info.value)).groups()
     pac = re.search(r"K ≈ (\d\.\d)·10¹⁶, i\.e\. (\d\.\d)·10¹⁸ simulator steps", README)
     assert pac is not None

@@ -222,6 +222,12 @@ def graph_for(
         candidate = accepted[0] if accepted else None
         if candidate is None:
             logger.info("the result has no accepted candidate; drawing without a path")
+        elif "path" not in candidate or "active" not in candidate:
+            logger.info(
+                "the result's policy is a %s candidate, not a product-graph path; drawing without a path "
+                "(a result of --candidates paths has one)", candidate.get("source", "non-path")
+            )
+            candidate = None
     graphs = {a: abstract_graph(s) for a, s in specs.items()}
     if agent is not None:
         g = graphs[str(agent)]
