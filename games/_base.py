@@ -40,7 +40,7 @@ __all__ = [
 State = Hashable
 JointActionTuple = tuple[int, ...]
 
-_AGENT_NAME_RE = re.compile(r"agent_(\d+)\Z")
+_AGENT_NAME_RE = re.compile(r"agent_([0-9]{1,9})\Z")  # ASCII digits only: agent_٠ is no agent
 
 
 class UnknownScenarioError(ValueError, KeyError):

@@ -8,6 +8,7 @@ from .errors import (
     DependencyNotInstalled,
     EstimationError,
     GameCapabilityError,
+    GameModelError,
     MarlSpecError,
     PredicateArgumentError,
     SolverError,
@@ -48,5 +49,5 @@ __all__ = [
     "abstract_graph", "AbstractGraph", "product_graph", "ProductGraph",
     "reward_machine", "RewardMachine",
     "MarlSpecError", "SpecError", "SpecSyntaxError", "UnknownPredicateError", "PredicateArgumentError",
-    "GameCapabilityError", "EstimationError", "StateBudgetExceeded", "SolverError", "DependencyNotInstalled",
+    "GameCapabilityError", "GameModelError", "EstimationError", "StateBudgetExceeded", "SolverError", "DependencyNotInstalled",
 ]

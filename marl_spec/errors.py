@@ -11,6 +11,7 @@ __all__ = [
     "UnknownPredicateError",
     "PredicateArgumentError",
     "GameCapabilityError",
+    "GameModelError",
     "EstimationError",
     "StateBudgetExceeded",
     "SolverError",
@@ -35,12 +36,29 @@ class SpecSyntaxError(SpecError):
         self.column = column
         self.token = token
         self.expected = expected
-        src_line = text.splitlines()[line - 1] if text.splitlines() else ""
-        caret = " " * (column - 1) + "^"
-        shown = repr(token) if token else "end of input"
+        lines = text.split("\n")
+        src_line = lines[line - 1] if 0 < line <= len(lines) else ""
+        src_line, caret_at = _window(src_line, column - 1)
+        shown = "end of input" if not token else repr(token if len(token) <= _TOKEN_SHOWN else token[:_TOKEN_SHOWN] + "…")
         super().__init__(
-            f"line {line}, column {column}: expected {expected}, found {shown}\n  {src_line}\n  {caret}"
+            f"line {line}, column {column}: expected {expected}, found {shown}\n  {src_line}\n  {' ' * caret_at}^"
         )
+
+
+_TOKEN_SHOWN = 40
+_WINDOW = 72
+
+
+def _window(src_line: str, index: int) -> tuple[str, int]:
+    """At most ``_WINDOW`` characters of ``src_line`` around ``index``, and the caret's offset in them
+    (so a message about a huge spec stays a few lines long)."""
+    if len(src_line) <= _WINDOW:
+        return src_line, index
+    start = max(0, min(index - _WINDOW // 2, len(src_line) - _WINDOW))
+    piece = src_line[start : start + _WINDOW]
+    prefix = "…" if start > 0 else ""
+    suffix = "…" if start + _WINDOW < len(src_line) else ""
+    return prefix + piece + suffix, index - start + len(prefix)
 
 
 class UnknownPredicateError(SpecError):
@@ -63,6 +81,10 @@ class PredicateArgumentError(SpecError):
 
 class GameCapabilityError(MarlSpecError, TypeError):
     """The game lacks a capability the algorithm needs (the message names it)."""
+
+
+class GameModelError(MarlSpecError, ValueError):
+    """A game's true model is broken (e.g. a ``transition_distribution`` that does not sum to 1)."""
 
 
 class EstimationError(MarlSpecError):

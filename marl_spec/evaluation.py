@@ -24,7 +24,7 @@ from .exact import BestResponse, exact_best_response, exact_scores
 from .nash.reward_machine import reward_machine
 from .spec.ast import Spec
 from .types import AgentID
-from .validation import positive_int
+from .validation import check_game_and_specs, check_policy, check_specs_on_state, in_range, positive_int
 
 __all__ = ["BestResponse", "Evaluation", "evaluate", "exact_best_response", "exact_scores", "learned_scores"]
 
@@ -83,11 +83,16 @@ def learned_scores(
 
     positive_int("episodes", episodes)
     positive_int("br_steps", br_steps)
+    in_range("exploration", exploration, 0.0, 1.0)
+    in_range("learning_rate", learning_rate, 0.0, 1.0, low_open=True)
     if not hasattr(game, "horizon"):
         raise GameCapabilityError(f"evaluation needs the game's horizon H; {type(game).__name__} has no `horizon`")
+    check_game_and_specs(game, specs, "learned evaluation")
+    check_policy(game, policy, "learned evaluation")
     rng = as_generator(seed)
     sampler = Sampler(game, rng=rng, require_restore=False, who="learned evaluation")
     agents, sizes = sampler.agents, sampler.action_sizes
+    check_specs_on_state(specs, sampler.initial_state)
     horizon = int(game.horizon)
     machines = [reward_machine(specs[a]) for a in agents]
     s0 = sampler.initial_state
@@ -195,6 +200,8 @@ def evaluate(
     Raises:
         GameCapabilityError: ``exact=True`` on a game without a true model.
     """
+    if exact is not None and not isinstance(exact, bool):
+        raise ValueError(f"exact must be True, False or None, got {exact!r}")
     if exact is None:
         exact = callable(getattr(game, "transition_distribution", None))
     if exact:

@@ -41,6 +41,7 @@ from .markov.sampler import joint_actions_of
 from .nash.reward_machine import RewardMachine, reward_machine
 from .spec.ast import Spec
 from .types import AgentID, EnvState
+from .validation import check_distribution, check_game_and_specs, check_policy, check_specs_on_state, positive_int
 
 __all__ = ["BestResponse", "exact_best_response", "exact_scores", "initial_state"]
 
@@ -114,6 +115,7 @@ class _PolicyGraph:
             model = self._model.get(mkey)
             if model is None:
                 model = self._model[mkey] = self.game.transition_distribution(s, joint)
+                check_distribution(model, f"transition_distribution(s, {joint})")
             probs = np.fromiter(model.values(), dtype=np.float64, count=len(model))
             if self._batch is not None:
                 memories = self._batch(m, s, joint, list(model), t)
@@ -293,13 +295,19 @@ def exact_scores(game: Any, specs: Mapping[AgentID, Spec], policy: Any, *, horiz
 
     Raises:
         GameCapabilityError: the game has no true model.
+        ValueError: specs that do not match the game's agents, or a policy for other agents.
+        SpecError: a spec with predicates of another game (or failing on the first state).
+        GameModelError: a ``transition_distribution`` that is not a probability distribution.
     """
     from .evaluation import Evaluation
 
     _require_model(game, "exact evaluation")
+    check_game_and_specs(game, specs, "exact evaluation")
+    check_policy(game, policy, "exact evaluation")
     agents, sizes = joint_actions_of(game)
-    horizon = int(game.horizon if horizon is None else horizon)
+    horizon = int(game.horizon if horizon is None else positive_int("horizon", horizon))
     graph = _PolicyGraph(game, policy)
+    check_specs_on_state(specs, graph.nodes[graph.root][0])
     scores, brs = {}, {}
     for i, agent in enumerate(agents):
         sol = _solve_agent(graph, reward_machine(specs[agent]), i, sizes[i], horizon)
@@ -383,6 +391,7 @@ def exact_best_response(game: Any, spec: Spec, policy: Any, agent: AgentID, *, h
     agents, sizes = joint_actions_of(game)
     if agent not in agents:
         raise ValueError(f"unknown agent {agent!r}; agents are {list(agents)}")
+    check_policy(game, policy, "exact best responses")
     i = list(agents).index(agent)
     rm = reward_machine(spec)
     horizon = int(game.horizon if horizon is None else horizon)

@@ -11,8 +11,9 @@ def as_generator(seed: int | np.random.Generator | None) -> np.random.Generator:
     """Turn ``seed`` (int, Generator or None) into a ``numpy.random.Generator``."""
     if isinstance(seed, np.random.Generator):
         return seed
-    if seed is not None and not isinstance(seed, (int, np.integer)):
-        raise TypeError(f"seed must be an int, a numpy Generator or None, not {type(seed).__name__}")
+    from .validation import check_seed
+
+    check_seed(seed)
     return np.random.default_rng(seed)
 
 

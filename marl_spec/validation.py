@@ -1,7 +1,10 @@
 """Argument checks shared by every algorithm: one wording for every bad setting.
 
 Each check raises ``ValueError`` naming the argument, the range expected and the value given,
-or ``GameCapabilityError`` naming what the game lacks, before any sample is taken.
+or ``GameCapabilityError`` naming what the game lacks, before any sample is taken. Specs are
+checked against the game they are used on: every predicate must come from the game's own
+registry and accept its arguments there (so a spec written for a game with more agents, or
+for another game, is refused by name), and must evaluate on the game's first state.
 """
 
 from __future__ import annotations
@@ -12,11 +15,27 @@ from typing import Any
 
 import numpy as np
 
-from .errors import GameCapabilityError
+from .errors import GameCapabilityError, GameModelError, MarlSpecError, PredicateArgumentError, SpecError
 from .spec.ast import Spec
+from .spec_limits import check_size
 from .types import AgentID
 
-__all__ = ["check_game_and_specs", "in_range", "positive_int"]
+__all__ = [
+    "check_game_and_specs",
+    "in_range",
+    "positive_int",
+    "optional_positive_int",
+    "positive_number",
+    "check_nash_factors",
+    "check_seed",
+    "check_callback",
+    "check_snapshot",
+    "check_specs_on_state",
+    "check_policy",
+    "check_distribution",
+]
+
+_NUMBER = (int, float, np.integer, np.floating)
 
 
 def positive_int(name: str, value: Any, *, what: str = "") -> int:
@@ -40,6 +59,118 @@ def in_range(name: str, value: Any, low: float, high: float, *, low_open: bool =
     return float(value)
 
 
+def optional_positive_int(name: str, value: Any, *, what: str = "") -> int | None:
+    """None, or ``value`` as an int ≥ 1 (``positive_int``)."""
+    return None if value is None else positive_int(name, value, what=what)
+
+
+def positive_number(name: str, value: Any) -> float:
+    """``value`` as a float if it is a finite number > 0 (booleans, NaN and ∞ refused), else ``ValueError``."""
+    if isinstance(value, bool) or not isinstance(value, _NUMBER) or not math.isfinite(value) or value <= 0:
+        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    return float(value)
+
+
+def check_nash_factors(epsilon: Any, delta: Any, p: Any) -> None:
+    """ε ∈ (0, 1], 0 < δ < ε, p ∈ (0, 1] (J_i are probabilities, so no ε above 1 means anything)."""
+    in_range("epsilon", epsilon, 0.0, 1.0, low_open=True)
+    if isinstance(delta, bool) or not isinstance(delta, _NUMBER) or not math.isfinite(delta) or not 0 < delta < epsilon:
+        raise ValueError(f"delta must satisfy 0 < delta < epsilon = {epsilon}, got {delta!r}")
+    in_range("p", p, 0.0, 1.0, low_open=True)
+
+
+def check_seed(seed: Any) -> None:
+    """A seed is None, a ``numpy.random.Generator`` or an int ≥ 0 (booleans refused)."""
+    if seed is None or isinstance(seed, np.random.Generator):
+        return
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be an int >= 0, a numpy Generator or None, got {seed!r}")
+
+
+def check_callback(name: str, value: Any) -> None:
+    """None or a callable."""
+    if value is not None and not callable(value):
+        raise ValueError(f"{name} must be callable (or None), got {type(value).__name__} {value!r}")
+
+
+def check_snapshot(game: Any, state: Any) -> None:
+    """``snapshot()`` must return a hashable value (states key every table)."""
+    try:
+        hash(state)
+    except TypeError as exc:
+        raise GameCapabilityError(
+            f"{type(game).__name__}.snapshot() must return a hashable, immutable state (e.g. a tuple); "
+            f"it returned a {type(state).__name__}: {exc}"
+        ) from None
+
+
+def check_specs_on_state(specs: Mapping[AgentID, Spec], state: Any) -> None:
+    """Every atom of every spec evaluates to a number on ``state`` (the game's first state)."""
+    for agent, spec in specs.items():
+        for atom in spec.atoms():
+            try:
+                value = float(atom.robustness(state))
+                atom.holds(state)
+            except MarlSpecError:
+                raise
+            except Exception as exc:  # noqa: BLE001 - a predicate that cannot read this game's states
+                raise SpecError(
+                    f"spec of {agent!r}: predicate {atom} fails on the game's first state "
+                    f"({type(exc).__name__}: {exc}); was the spec written for another game or another number of agents?"
+                ) from None
+            if math.isnan(value):
+                raise SpecError(f"spec of {agent!r}: predicate {atom} is NaN on the game's first state")
+
+
+def _check_atoms_against_registry(game: Any, agent: AgentID, spec: Spec) -> None:
+    registry = getattr(game, "predicates", None)
+    if not isinstance(registry, Mapping):
+        return
+    for atom in spec.atoms():
+        origin = getattr(atom, "factory", None)
+        if origin is None:  # built by hand, not through a registry
+            continue
+        own = registry.get(atom.name)
+        same = own is not None and getattr(own.build, "__code__", own.build) is getattr(origin.build, "__code__", origin.build)
+        if not same:
+            raise SpecError(
+                f"spec of {agent!r} uses predicate {atom}, which {type(game).__name__} "
+                + ("defines differently" if own is not None else f"does not define (it has {', '.join(sorted(registry))})")
+                + ": parse the spec with this game's registry (parse_spec(text, game))"
+            )
+        try:
+            own(*atom.args)
+        except PredicateArgumentError as exc:
+            raise PredicateArgumentError(f"spec of {agent!r}, predicate {atom}: {exc}") from None
+
+
+def check_policy(game: Any, policy: Any, who: str) -> None:
+    """``policy`` has the ``JointPolicy`` methods and acts for exactly the game's agents, in order."""
+    missing = [m for m in ("initial_memory", "action_distribution", "next_memory") if not callable(getattr(policy, m, None))]
+    if missing:
+        raise ValueError(
+            f"{who} needs a JointPolicy (initial_memory, action_distribution, next_memory); "
+            f"{type(policy).__name__} lacks {', '.join(missing)}"
+        )
+    agents = list(getattr(game, "possible_agents", []))
+    theirs = getattr(policy, "agents", None)
+    if theirs is None or list(theirs) != agents:
+        raise ValueError(f"the policy's agents {theirs!r} are not the game's agents {agents} (in that order)")
+
+
+def check_distribution(dist: Any, what: str, tolerance: float = 1e-6) -> None:
+    """``dist`` is a mapping outcome → probability: non-negative, finite, summing to 1 (±tolerance)."""
+    if not isinstance(dist, Mapping) or not dist:
+        raise GameModelError(f"{what} must be a non-empty mapping outcome -> probability, got {dist!r}"[:300])
+    total = 0.0
+    for outcome, prob in dist.items():
+        if isinstance(prob, bool) or not isinstance(prob, _NUMBER) or not math.isfinite(prob) or prob < 0:
+            raise GameModelError(f"{what}: probability of {outcome!r} must be a finite number >= 0, got {prob!r}"[:300])
+        total += float(prob)
+    if abs(total - 1.0) > tolerance:
+        raise GameModelError(f"{what}: probabilities sum to {total:.6g}, not 1"[:300])
+
+
 def check_game_and_specs(game: Any, specs: Mapping[AgentID, Spec], who: str) -> list[AgentID]:
     """The game's agents, after checking that ``specs`` gives exactly one ``Spec`` per agent and
     that the game has what every algorithm needs (``possible_agents`` and a horizon H).
@@ -52,6 +183,9 @@ def check_game_and_specs(game: Any, specs: Mapping[AgentID, Spec], who: str) -> 
     Raises:
         GameCapabilityError: no ``possible_agents`` or no ``horizon``.
         ValueError: specs not a mapping, unknown or missing agents, or a value that is not a Spec.
+        SpecError: a spec too large to use, or with a predicate the game does not define (or defines
+            differently: a spec parsed for another game).
+        PredicateArgumentError: a predicate argument this game rejects (e.g. agent 3 of 3 agents).
     """
     agents = getattr(game, "possible_agents", None)
     if agents is None:
@@ -69,6 +203,8 @@ def check_game_and_specs(game: Any, specs: Mapping[AgentID, Spec], who: str) -> 
     for agent, spec in specs.items():
         if not isinstance(spec, Spec):
             raise ValueError(f"spec of {agent!r} must be a Spec (use parse_spec), got {type(spec).__name__}")  # noqa: TRY004
+        check_size(spec, f"spec of {agent!r}")
+        _check_atoms_against_registry(game, agent, spec)
     if not hasattr(game, "horizon"):
         raise GameCapabilityError(f"{who} needs a `horizon` attribute H; {type(game).__name__} has none")
     return list(agents)

@@ -37,7 +37,7 @@ from ..nash.reward_machine import RewardMachine, reward_machine
 from ..rng import as_generator
 from ..spec.ast import Spec
 from ..types import AgentID
-from ..validation import check_game_and_specs, in_range, positive_int
+from ..validation import check_game_and_specs, check_seed, check_specs_on_state, in_range, positive_int
 from .common import BaselineResult, TimedPolicy
 
 __all__ = ["maqrm"]
@@ -150,9 +150,11 @@ def maqrm(
     positive_int("envs", envs)
     positive_int("rollouts", rollouts)
     check_game_and_specs(game, specs, "MAQRM")
+    check_seed(seed)
     rng = as_generator(seed)
     sampler = Sampler(game, rng=rng, require_restore=False, who="MAQRM")
     agents = list(sampler.agents)
+    check_specs_on_state(specs, sampler.initial_state)
     horizon = int(game.horizon)
     machines = [reward_machine(specs[a]) for a in agents]
     sizes = sampler.action_sizes

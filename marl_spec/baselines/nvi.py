@@ -41,7 +41,7 @@ from ..nash.reward_machine import RewardMachine, reward_machine
 from ..rng import as_generator
 from ..spec.ast import Spec
 from ..types import AgentID, JointActionTuple
-from ..validation import check_game_and_specs, positive_int
+from ..validation import check_game_and_specs, check_seed, check_specs_on_state, positive_int
 from .common import BaselineResult, TimedPolicy
 from .general_sum import ROUND_DECIMALS, MixedSolver, StepGameSolver, StepSolution
 
@@ -213,6 +213,7 @@ def nash_value_iteration(
     if on_progress is not None and not callable(on_progress):
         raise ValueError(f"on_progress must be callable or None, got {type(on_progress).__name__}")
     check_game_and_specs(game, specs, "NVI")
+    check_seed(seed)
     solver = StepGameSolver(
         timeout=step_timeout, budget=solver_budget, regret_tol=regret_tol,
         mixed_solver=mixed_solver, fallback_solver=fallback_solver, start_method=worker_start_method,
@@ -228,6 +229,7 @@ def nash_value_iteration(
     rng = as_generator(seed)
     sampler = Sampler(game, rng=rng, who="NVI")
     agents = list(sampler.agents)
+    check_specs_on_state(specs, sampler.initial_state)
     horizon = int(game.horizon)
     specs = {a: specs[a] for a in agents}
     machines = [reward_machine(specs[a]) for a in agents]

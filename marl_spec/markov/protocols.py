@@ -85,10 +85,14 @@ _CAPABILITY_HELP = {
 }
 
 
+_ATTRIBUTES = frozenset({"horizon", "predicates", "possible_agents"})
+"""Capabilities that are data, not methods (every other one must be callable)."""
+
+
 def require_capability(game: object, *capabilities: str, who: str = "this algorithm") -> None:
     """Raise ``GameCapabilityError`` naming the first capability ``game`` lacks."""
     for cap in capabilities:
-        if not hasattr(game, cap):
+        if not hasattr(game, cap) or (cap not in _ATTRIBUTES and not callable(getattr(game, cap))):
             raise GameCapabilityError(
                 f"{who} needs {_CAPABILITY_HELP.get(cap, cap)}; {type(game).__name__} has no `{cap}`"
             )

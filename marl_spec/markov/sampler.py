@@ -18,6 +18,7 @@ import numpy as np
 from ..errors import GameCapabilityError
 from ..rng import child_seed
 from ..types import AgentID, EnvState, JointActionTuple
+from ..validation import check_snapshot
 from .protocols import require_capability
 
 __all__ = ["Sampler", "joint_actions_of"]
@@ -70,6 +71,7 @@ class Sampler:
         self._phase = "other"
         self.game.reset(seed=child_seed(rng))
         self.initial_state: EnvState = self.game.snapshot()
+        check_snapshot(game, self.initial_state)
         self._current: EnvState | None = self.initial_state
         self._fast = getattr(game, "sample_transition", None)
         indexed = getattr(game, "sample_indexed", None)

@@ -12,7 +12,6 @@
 from __future__ import annotations
 
 import logging
-import math
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
@@ -33,7 +32,17 @@ from ..nash.verdict import NashPolicy
 from ..rng import as_generator
 from ..spec.ast import Spec
 from ..types import AgentID
-from ..validation import check_game_and_specs, in_range, positive_int
+from ..validation import (
+    check_callback,
+    check_game_and_specs,
+    check_nash_factors,
+    check_seed,
+    check_specs_on_state,
+    in_range,
+    optional_positive_int,
+    positive_int,
+    positive_number,
+)
 from .enumeration import Candidate, enumerate_candidates
 
 __all__ = ["high_nash_search", "SearchResult", "SearchConfig", "validate_search_arguments"]
@@ -150,13 +159,10 @@ class SearchResult:
 
 
 def validate_search_arguments(game: Any, specs: Mapping[AgentID, Spec], config: SearchConfig) -> None:
-    """Raise ``ValueError`` naming the bad argument (ε > 0, 0 < δ < ε, 0 < p ≤ 1, specs per agent)."""
-    if not (isinstance(config.epsilon, (int, float)) and math.isfinite(config.epsilon) and config.epsilon > 0):
-        raise ValueError(f"epsilon must be a number > 0, got {config.epsilon!r}")
-    if not (isinstance(config.delta, (int, float)) and 0 < config.delta < config.epsilon):
-        raise ValueError(f"delta must satisfy 0 < delta < epsilon = {config.epsilon}, got {config.delta!r}")
-    if not (isinstance(config.p, (int, float)) and 0 < config.p <= 1):
-        raise ValueError(f"p must satisfy 0 < p <= 1, got {config.p!r}")
+    """Raise ``ValueError`` naming the bad argument (0 < ε ≤ 1, 0 < δ < ε, 0 < p ≤ 1, specs per agent)."""
+    check_nash_factors(config.epsilon, config.delta, config.p)
+    positive_number("max_pac_samples", config.max_pac_samples)
+    optional_positive_int("max_candidates", config.max_candidates)
     for name in ("edge_steps", "rollouts", "episode_cap", "max_states"):
         positive_int(name, getattr(config, name))
     k = config.samples_per_pair
@@ -186,7 +192,7 @@ def high_nash_search(
     Args:
         game: a game following the protocol (``marl_spec.markov.protocols``), with ``restore``.
         specs: one SPECTRL spec per agent (exactly the game's ``possible_agents``).
-        epsilon: Nash factor ε > 0.
+        epsilon: Nash factor, 0 < ε ≤ 1.
         delta: precision δ, 0 < δ < ε; a candidate is accepted when dev_j ≤ Ĵ_j + ε − δ.
         p: failure probability, 0 < p ≤ 1 (used by ``samples_per_pair="pac"`` and the certificate).
         seed: the one seed every random choice flows from.
@@ -221,10 +227,13 @@ def high_nash_search(
         samples_per_pair=samples_per_pair, **options,
     )
     validate_search_arguments(game, specs, config)
+    check_seed(seed)
+    check_callback("on_progress", on_progress)
     wall0, cpu0 = time.perf_counter(), time.process_time()
     rng = as_generator(seed)
     sampler = Sampler(game, rng=rng, who="HIGHNASHSEARCH")
     agents = list(sampler.agents)
+    check_specs_on_state(specs, sampler.initial_state)
     horizon = int(game.horizon)
     specs = {a: specs[a] for a in agents}
     graphs = {a: abstract_graph(s) for a, s in specs.items()}

@@ -27,12 +27,14 @@ Example:
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from ..errors import PredicateArgumentError, SpecError, SpecSyntaxError, UnknownPredicateError
+from ..errors import MarlSpecError, PredicateArgumentError, SpecError, SpecSyntaxError, UnknownPredicateError
+from ..spec_limits import MAX_INT_DIGITS, MAX_NESTING, MAX_TEXT_LENGTH, check_size
 from .ast import Achieve, Choice, Ensuring, Sequencing, Spec
 from .predicates import Conj, Disj, ListArg, Predicate, PredicateFactory
 
@@ -41,8 +43,8 @@ __all__ = ["parse_spec", "parse_predicate", "resolve_registry"]
 _TOKEN_RE = re.compile(
     r"""
     (?P<ws>[ \t\r\n]+|\#[^\n]*)
-  | (?P<float>-?\d+\.\d*(?:[eE][-+]?\d+)?|-?\d+[eE][-+]?\d+)
-  | (?P<int>-?\d+)
+  | (?P<float>-?[0-9]+\.[0-9]*(?:[eE][-+]?[0-9]+)?|-?[0-9]+[eE][-+]?[0-9]+)
+  | (?P<int>-?[0-9]+)
   | (?P<name>[A-Za-z_][A-Za-z_0-9]*)
   | (?P<string>"(?:[^"\\\n]|\\.)*")
   | (?P<punct>[()\[\],&|;])
@@ -110,6 +112,7 @@ class _Parser:
         self.tokens = _tokenize(text)
         self.pos = 0
         self.registry = registry
+        self.depth = 0
 
     # -- helpers
     @property
@@ -123,6 +126,17 @@ class _Parser:
     def at(self, kind: str, text: str | None = None) -> bool:
         tok = self.tok
         return tok.kind == kind and (text is None or tok.text == text)
+
+    def open(self) -> None:
+        """Consume an opening bracket, refusing more than ``MAX_NESTING`` open at once."""
+        if self.depth >= MAX_NESTING:
+            raise self.error(f"at most {MAX_NESTING} nested brackets (the nesting limit)")
+        self.depth += 1
+        self.pos += 1
+
+    def close(self, text: str, expected: str) -> None:
+        self.expect("punct", text, expected)
+        self.depth -= 1
 
     def expect(self, kind: str, text: str, expected: str) -> _Token:
         if not self.at(kind, text):
@@ -138,6 +152,7 @@ class _Parser:
         spec = self.spec()
         if not self.at("eof"):
             raise self.error("'or', ';', 'ensuring' or end of input")
+        check_size(spec)
         return spec
 
     def spec(self) -> Spec:
@@ -166,9 +181,9 @@ class _Parser:
             self.pos += 1
             return Achieve(self.pred())
         if self.at("punct", "("):
-            self.pos += 1
+            self.open()
             inner = self.spec()
-            self.expect("punct", ")", "')' closing the parenthesised specification")
+            self.close(")", "')' closing the parenthesised specification")
             return inner
         raise self.error("a specification: 'achieve <predicate>' or '(' <spec> ')'")
 
@@ -189,9 +204,9 @@ class _Parser:
 
     def patom(self) -> Predicate:
         if self.at("punct", "("):
-            self.pos += 1
+            self.open()
             inner = self.pred()
-            self.expect("punct", ")", "')' closing the parenthesised predicate")
+            self.close(")", "')' closing the parenthesised predicate")
             return inner
         if not self.at("name"):
             raise self.error("a predicate name or '('")
@@ -199,13 +214,13 @@ class _Parser:
         self.pos += 1
         args: list[Any] = []
         if self.at("punct", "("):
-            self.pos += 1
+            self.open()
             if not self.at("punct", ")"):
                 args.append(self.arg())
                 while self.at("punct", ","):
                     self.pos += 1
                     args.append(self.arg())
-            self.expect("punct", ")", "',' or ')' in the argument list of " + repr(name_tok.text))
+            self.close(")", "',' or ')' in the argument list of " + repr(name_tok.text))
         factory = self.registry.get(name_tok.text)
         if factory is None:
             raise UnknownPredicateError(name_tok.text, self.registry.keys(), name_tok.line, name_tok.column)
@@ -218,15 +233,26 @@ class _Parser:
             return factory(*args)
         except PredicateArgumentError as exc:
             raise PredicateArgumentError(f"{where}{exc}") from None
+        except MarlSpecError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - a game's builder choking on an argument is bad input
+            raise PredicateArgumentError(
+                f"{where}predicate {factory.signature()} rejects the arguments {args!r}: {type(exc).__name__}: {exc}"
+            ) from None
 
     def arg(self) -> Any:
         tok = self.tok
         if tok.kind == "int":
+            if len(tok.text.lstrip("-")) > MAX_INT_DIGITS:
+                raise self.error(f"an integer of at most {MAX_INT_DIGITS} digits (this one has {len(tok.text.lstrip('-'))})")
             self.pos += 1
             return int(tok.text)
         if tok.kind == "float":
+            value = float(tok.text)
+            if not math.isfinite(value) or len(tok.text) > 2 * MAX_INT_DIGITS:
+                raise self.error(f"a finite number of at most {2 * MAX_INT_DIGITS} characters")
             self.pos += 1
-            return float(tok.text)
+            return value
         if tok.kind == "name":
             self.pos += 1
             return tok.text
@@ -234,24 +260,24 @@ class _Parser:
             self.pos += 1
             return re.sub(r"\\(.)", r"\1", tok.text[1:-1])
         if self.at("punct", "["):
-            self.pos += 1
+            self.open()
             items: list[Any] = []
             if not self.at("punct", "]"):
                 items.append(self.arg())
                 while self.at("punct", ","):
                     self.pos += 1
                     items.append(self.arg())
-            self.expect("punct", "]", "',' or ']' in a list argument")
+            self.close("]", "',' or ']' in a list argument")
             return ListArg(items)
         if self.at("punct", "("):
-            self.pos += 1
+            self.open()
             items = [self.arg()]
             while self.at("punct", ","):
                 self.pos += 1
                 if self.at("punct", ")"):
                     break
                 items.append(self.arg())
-            self.expect("punct", ")", "',' or ')' in a tuple argument")
+            self.close(")", "',' or ')' in a tuple argument")
             return tuple(items)
         raise self.error("a predicate argument (number, name, string, [list] or (tuple))")
 
@@ -270,10 +296,18 @@ def parse_spec(text: str, predicates: Any) -> Spec:
         SpecSyntaxError: malformed text (line, column, offending token, what was expected).
         UnknownPredicateError: a name not in the registry (lists the known ones).
         PredicateArgumentError: wrong arity or an argument the predicate rejects.
+        SpecError: ``text`` is not a str, or the spec is too large to use (the message gives its
+            size; limits in ``marl_spec.spec_limits``).
     """
-    if not isinstance(text, str):
-        raise SpecError(f"spec text must be a str, got {type(text).__name__}")
+    _check_text(text, "spec")
     return _Parser(text, resolve_registry(predicates)).parse()
+
+
+def _check_text(text: Any, what: str) -> None:
+    if not isinstance(text, str):
+        raise SpecError(f"{what} text must be a str, got {type(text).__name__}")
+    if len(text) > MAX_TEXT_LENGTH:
+        raise SpecError(f"{what} text too large to use: {len(text)} characters (at most {MAX_TEXT_LENGTH})")
 
 
 def parse_predicate(text: str, predicates: Any) -> Predicate:
@@ -290,11 +324,14 @@ def parse_predicate(text: str, predicates: Any) -> Predicate:
         SpecSyntaxError: malformed text, or text left over after the predicate.
         UnknownPredicateError: a name not in the registry.
         PredicateArgumentError: wrong arity or an argument the predicate rejects.
+        SpecError: ``text`` is not a str, or the predicate is too large to use.
     """
+    _check_text(text, "predicate")
     parser = _Parser(text, resolve_registry(predicates))
     if parser.at("eof"):
         raise parser.error("a predicate")
     pred = parser.pred()
     if not parser.at("eof"):
         raise parser.error("'&', '|' or end of input")
+    check_size(pred, "predicate")
     return pred

@@ -12,6 +12,7 @@ from the same text is equal to itself.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -56,7 +57,7 @@ def format_arg(arg: Any) -> str:
         inner = ", ".join(format_arg(a) for a in arg)
         return "(" + inner + ("," if len(arg) == 1 else "") + ")"
     if isinstance(arg, str):
-        if arg.isidentifier() and arg not in _KEYWORDS:
+        if _NAME_RE.fullmatch(arg) and arg not in _KEYWORDS:
             return arg
         return '"' + arg.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(arg, (int, float)):
@@ -65,6 +66,8 @@ def format_arg(arg: Any) -> str:
 
 
 _KEYWORDS = frozenset({"achieve", "ensuring", "or"})
+_NAME_RE = re.compile(r"[A-Za-z_][A-Za-z_0-9]*")
+"""A bare name of the text syntax (ASCII only, as the parser reads it)."""
 
 
 class Predicate:
@@ -133,6 +136,9 @@ class Atom(Predicate):
     fn: QuantFn = field(compare=False, hash=False)
     args: tuple[Any, ...] = ()
     boolean: Callable[[EnvState], bool] | None = field(default=None, compare=False, hash=False)
+    factory: PredicateFactory | None = field(default=None, compare=False, hash=False)
+    """The registry entry that built the atom (None for a hand-built one): lets an algorithm check
+    that a spec belongs to the game it is run on."""
 
     def robustness(self, state: EnvState) -> float:
         """⟦p⟧_q(s) = ``fn(state)`` as a float; positive exactly when the atom holds."""
@@ -310,7 +316,7 @@ class PredicateFactory:
         args = tuple(_freeze(a) for a in args)
         fn = self.build(*args)
         boolean = self.boolean(*args) if self.boolean is not None else None
-        return Atom(self.name, fn, args, boolean)
+        return Atom(self.name, fn, args, boolean, self)
 
 
 def _freeze(arg: Any) -> Any:
