@@ -9,6 +9,7 @@ from .errors import (
     EstimationError,
     GameCapabilityError,
     GameModelError,
+    PolicyFormatError,
     MarlSpecError,
     PredicateArgumentError,
     SolverError,
@@ -49,5 +50,5 @@ __all__ = [
     "abstract_graph", "AbstractGraph", "product_graph", "ProductGraph",
     "reward_machine", "RewardMachine",
     "MarlSpecError", "SpecError", "SpecSyntaxError", "UnknownPredicateError", "PredicateArgumentError",
-    "GameCapabilityError", "GameModelError", "EstimationError", "StateBudgetExceeded", "SolverError", "DependencyNotInstalled",
+    "GameCapabilityError", "GameModelError", "PolicyFormatError", "EstimationError", "StateBudgetExceeded", "SolverError", "DependencyNotInstalled",
 ]

@@ -12,6 +12,7 @@ __all__ = [
     "PredicateArgumentError",
     "GameCapabilityError",
     "GameModelError",
+    "PolicyFormatError",
     "EstimationError",
     "StateBudgetExceeded",
     "SolverError",
@@ -85,6 +86,15 @@ class GameCapabilityError(MarlSpecError, TypeError):
 
 class GameModelError(MarlSpecError, ValueError):
     """A game's true model is broken (e.g. a ``transition_distribution`` that does not sum to 1)."""
+
+
+class PolicyFormatError(MarlSpecError, ValueError):
+    """A policy's JSON is malformed, of another format version, or altered; ``path`` is the JSON
+    path of the offending entry (e.g. ``policy.punishments[1][7]``)."""
+
+    def __init__(self, path: str, message: str) -> None:
+        self.path = path
+        super().__init__(message)
 
 
 class EstimationError(MarlSpecError):

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from .graph.product import EdgeMonitor, _Track
+from .policy_schema import FORMAT_VERSION, POLICY_TYPES, check_policy_json, seal  # noqa: F401 - FORMAT_VERSION re-exported
 from .learning.policies import EdgePolicy, PathPolicy
 from .spec.parser import parse_predicate, parse_spec
 from .spec.predicates import TRUE, Predicate, Top
@@ -29,9 +30,6 @@ __all__ = [
     "policy_from_json",
     "write_json_atomic",
 ]
-
-FORMAT_VERSION = 1
-
 
 def to_jsonable(obj: Any) -> Any:
     """Tuples → lists, recursively (numpy scalars → Python numbers)."""
@@ -78,10 +76,9 @@ def _monitor_from_json(data: Mapping[str, Any], predicates: Any) -> EdgeMonitor:
 
 
 def path_policy_to_json(policy: PathPolicy) -> dict[str, Any]:
-    """Plain JSON of a ``PathPolicy`` (``"type": "PathPolicy"``)."""
-    return {
+    """Plain JSON of a ``PathPolicy`` (``"type": "PathPolicy"``, sealed with its checksum)."""
+    return seal({
         "type": "PathPolicy",
-        "format": FORMAT_VERSION,
         "agents": list(policy.agents),
         "joint_actions": [list(a) for a in policy.joint_actions],
         "active": list(policy.active),
@@ -95,7 +92,7 @@ def path_policy_to_json(policy: PathPolicy) -> dict[str, Any]:
             }
             for m, e in zip(policy.monitors, policy.edge_policies)
         ],
-    }
+    })
 
 
 def path_policy_from_json(data: Mapping[str, Any], predicates: Any) -> PathPolicy:
@@ -106,9 +103,11 @@ def path_policy_from_json(data: Mapping[str, Any], predicates: Any) -> PathPolic
         predicates: the game, or its predicate registry, to re-resolve the stored predicate text.
 
     Raises:
+        PolicyFormatError: malformed, of another format version or altered (names the JSON path).
         SpecError: a stored predicate does not parse against ``predicates``.
 
     """
+    check_policy_json(data, predicates, expected="PathPolicy")
     monitors, edges = [], []
     for edge in data["edges"]:
         monitors.append(_monitor_from_json(edge["monitor"], predicates))
@@ -127,9 +126,8 @@ def path_policy_from_json(data: Mapping[str, Any], predicates: Any) -> PathPolic
 
 def nash_policy_to_json(policy: Any) -> dict[str, Any]:
     """Plain JSON of a ``NashPolicy`` (``"type": "NashPolicy"``): path policy, specs as text, punishment tables."""
-    return {
+    return seal({
         "type": "NashPolicy",
-        "format": FORMAT_VERSION,
         "path_policy": path_policy_to_json(policy.path_policy),
         "specs": [str(rm.spec) for rm in policy.machines],
         "punishments": [
@@ -137,7 +135,7 @@ def nash_policy_to_json(policy: Any) -> dict[str, Any]:
             for table in policy.punishments
         ],
         "all_pure": policy.all_pure,
-    }
+    })
 
 
 def nash_policy_from_json(data: Mapping[str, Any], predicates: Any) -> Any:
@@ -148,9 +146,11 @@ def nash_policy_from_json(data: Mapping[str, Any], predicates: Any) -> Any:
         predicates: the game, or its predicate registry, to re-resolve specs and predicates.
 
     Raises:
+        PolicyFormatError: malformed, of another format version or altered (names the JSON path).
         SpecError: a stored spec or predicate does not parse against ``predicates``.
 
     """
+    check_policy_json(data, predicates, expected="NashPolicy")
     from .nash.reward_machine import reward_machine
     from .nash.verdict import NashPolicy
 
@@ -175,13 +175,16 @@ def policy_from_json(data: Mapping[str, Any], predicates: Any) -> Any:
         The policy, in the ``JointPolicy`` interface.
 
     Raises:
-        ValueError: an unknown ``"type"``.
+        PolicyFormatError: not a policy, an unknown ``"type"``, another format version, a
+            malformed entry or an altered file; the message names the JSON path.
         SpecError: stored predicate or spec text that does not parse against ``predicates``.
 
     Example (``sc`` a scenario, ``result`` a ``SearchResult``)::
 
         policy = policy_from_json(result.to_json()["policy"], sc.game)
     """
+    if not isinstance(data, Mapping) or data.get("type") not in POLICY_TYPES:
+        check_policy_json(data, predicates)  # raises, naming what is wrong
     kind = data.get("type")
     if kind == "PathPolicy":
         return path_policy_from_json(data, predicates)

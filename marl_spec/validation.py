@@ -124,7 +124,7 @@ def check_specs_on_state(specs: Mapping[AgentID, Spec], state: Any) -> None:
 
 def _check_atoms_against_registry(game: Any, agent: AgentID, spec: Spec) -> None:
     registry = getattr(game, "predicates", None)
-    if not isinstance(registry, Mapping):
+    if not isinstance(registry, Mapping) or not registry:  # no registry to hold the spec against
         return
     for atom in spec.atoms():
         origin = getattr(atom, "factory", None)

@@ -90,9 +90,10 @@ class TimedPolicy:
         return dict(zip(self.agents, sample_from(self.action_distribution(memory, state, t), rng)))
 
     def to_json(self) -> dict[str, Any]:
+        from ..policy_schema import seal
         from ..results import to_jsonable
 
-        return {
+        return seal({
             "type": "TimedPolicy",
             "agents": list(self.agents),
             "specs": [str(rm.spec) for rm in self.machines],
@@ -102,14 +103,16 @@ class TimedPolicy:
                 [t, to_jsonable(s), list(q), [[list(a), float(p)] for a, p in dist.items()]]
                 for (t, s, q), dist in self.table.items()
             ],
-        }
+        })
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any], predicates: Any) -> "TimedPolicy":
         from ..nash.reward_machine import reward_machine
+        from ..policy_schema import check_policy_json
         from ..results import from_jsonable
         from ..spec.parser import parse_spec
 
+        check_policy_json(data, predicates, expected="TimedPolicy")
         machines = [reward_machine(parse_spec(text, predicates)) for text in data["specs"]]
         table = {
             (None if t is None else int(t), from_jsonable(s), tuple(int(x) for x in q)): {

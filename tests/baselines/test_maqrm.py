@@ -63,7 +63,8 @@ def test_maqrm_is_reproducible_and_round_trips_through_json() -> None:
 
 def test_maqrm_without_a_vectorized_simulator_gives_the_same_kind_of_result() -> None:
     sc = games.scenario("single-lane", 1)
-    adapter = DeepCopyAdapter(games.scenario("single-lane", 1).game, horizon=sc.game.horizon)
+    # states keyed by the game's own snapshot, so the specs' predicates can read them
+    adapter = DeepCopyAdapter(games.scenario("single-lane", 1).game, horizon=sc.game.horizon, key=lambda env: env.snapshot())
     result = maqrm(adapter, sc.specs, seed=0, steps=20_000, envs=8, rollouts=20)
     assert result.stats["vectorized_simulator"] is False
     assert result.samples["training"] == (20_000 // sc.game.horizon) * sc.game.horizon

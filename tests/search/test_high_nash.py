@@ -76,11 +76,13 @@ def test_same_seed_same_result() -> None:
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        (dict(epsilon=0.0), "epsilon must be a number > 0"),
+        (dict(epsilon=0.0), r"epsilon must be in \(0.0, 1.0\], got 0.0"),
+        (dict(epsilon=1.5), r"epsilon must be in \(0.0, 1.0\], got 1.5"),
+        (dict(epsilon=True), "epsilon must be in"),
         (dict(delta=0.05), "delta must satisfy 0 < delta < epsilon"),
         (dict(delta=-0.01), "delta must satisfy"),
-        (dict(p=0.0), "p must satisfy 0 < p <= 1"),
-        (dict(p=1.5), "p must satisfy"),
+        (dict(p=0.0), r"p must be in \(0.0, 1.0\], got 0.0"),
+        (dict(p=1.5), "p must be in"),
         (dict(samples_per_pair="lots"), "samples_per_pair"),
         (dict(edge_steps=0), "edge_steps must be a positive integer"),
     ],
