@@ -26,6 +26,7 @@ from collections.abc import Mapping, Sequence
 from importlib.metadata import entry_points
 from typing import Any
 
+from .cli_support import EXIT_USAGE, CliError, Parser, check_output_dir, check_output_file, did_you_mean, run_command, save_json
 from .graph.abstract import abstract_graph
 from .graph.product import product_graph
 from .nash.reward_machine import reward_machine
@@ -51,7 +52,7 @@ def find_scenario(name: str, k: int) -> Any:
         if name in names:
             return catalog.scenario(name, k)
         known.extend(sorted(names))
-    raise SystemExit(f"marl-search: unknown game {name!r}; available: {', '.join(sorted(set(known))) or '(none)'}")
+    raise CliError(f"unknown game {name!r}{did_you_mean(name, known)}; available: {', '.join(sorted(set(known))) or '(none)'}")
 
 
 def graph_summary(specs: Mapping[AgentID, Spec]) -> dict[str, Any]:
@@ -78,6 +79,10 @@ def graph_summary(specs: Mapping[AgentID, Spec]) -> dict[str, Any]:
 
 def _cmd_list(args: argparse.Namespace) -> int:
     rows = []
+    if args.game:
+        known = sorted({n for catalog in load_catalogs() for n, _ in catalog.scenarios()})
+        if args.game not in known:
+            raise CliError(f"unknown game {args.game!r}{did_you_mean(args.game, known)}; available: {', '.join(known)}")
     for catalog in load_catalogs():
         for name, k in catalog.scenarios():
             if args.game and name != args.game:
@@ -151,16 +156,20 @@ def _add_search_flags(parser: argparse.ArgumentParser) -> None:
             kind = _parse_k
         elif f.name == "max_candidates":
             kind = int
-        parser.add_argument(flag, dest=f.name, type=kind, default=None, help=f"{f.metadata.get('help', '')} (default: {f.default})")
+        text = f.metadata.get("help", "")
+        if "(default" not in text:
+            text += f" (default: {f.default})"
+        parser.add_argument(flag, dest=f.name, type=kind, default=None, help=text.replace("%", "%%"))
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from .evaluation import exact_scores
-    from .results import write_json_atomic
     from .search.driver import SearchConfig, high_nash_search
 
     sc = find_scenario(args.game, args.spec) if args.variant is None else _find_variant(args)
     options = {f.name: getattr(args, f.name) for f in dataclasses.fields(SearchConfig) if getattr(args, f.name) is not None}
+    out = Path(args.out) if args.out else default_run_path(args.results, sc.name, sc.k, "high-nash", args.seed)
+    check_output_file(out)  # before the search: a long run must not end in a result it cannot write
     interactive = sys.stderr.isatty() and not args.quiet
     progress = _Progress(interactive)
     try:
@@ -182,8 +191,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         data["exact"] = ev.to_json()
         if not args.quiet:
             print(f"exact evaluation on the true model: welfare {ev.welfare:.3f}, ε_min {ev.epsilon_min:.4f}")
-    out = Path(args.out) if args.out else default_run_path(args.results, sc.name, sc.k, "high-nash", args.seed)
-    write_json_atomic(out, data)
+    save_json(out, data)
     if not args.quiet:
         print(f"result written to {out}")
     return 0
@@ -198,13 +206,23 @@ def _find_variant(args: argparse.Namespace) -> Any:
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
-    from .viz.render import render_rollout
+    from .viz.render import render_rollout, write_frames
 
-    select = [int(k) for k in args.frames.split(",") if k.strip()] if args.frames else None
+    select = _frame_list(args.frames)
+    if not (args.fps > 0 and args.fps < float("inf")):
+        raise CliError(f"--fps must be a number > 0, got {args.fps:g}")
+    if args.columns < 1:
+        raise CliError(f"--columns must be a positive integer, got {args.columns}")
+    if args.seed < 0 or args.deviation_step < 0:
+        raise CliError("--seed and --deviation-step must be >= 0")
+    check_output_file(args.out, suffixes=(".gif", ".mp4", ".png"))
     rendered = render_rollout(
-        args.result, out=args.out, seed=args.seed, deviate=args.deviate, deviation_step=args.deviation_step,
-        deviation_action=args.deviation_action, fps=args.fps, select=select, columns=args.columns,
+        args.result, out=None, seed=args.seed, deviate=args.deviate, deviation_step=args.deviation_step,
+        deviation_action=args.deviation_action,
     )
+    if select is not None and max(select) >= len(rendered.frames):
+        raise CliError(f"--frames {args.frames}: the replay has frames 0..{len(rendered.frames) - 1}")
+    rendered.path = write_frames(rendered.frames, args.out, fps=args.fps, select=select, columns=args.columns)
     replay = rendered.rollout
     count = len(select) if select is not None else len(rendered.frames)
     print(f"{count} of {len(rendered.frames)} frames (H = {replay.horizon}) written to {rendered.path}")
@@ -215,9 +233,23 @@ def _cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
+def _frame_list(text: str | None) -> list[int] | None:
+    """``--frames 0,1,2`` as a list of frame indices ≥ 0."""
+    if not text:
+        return None
+    try:
+        select = [int(k) for k in text.split(",") if k.strip()]
+    except ValueError:
+        raise CliError(f"--frames expects frame numbers such as 0,1,2, got {text!r}") from None
+    if not select or min(select) < 0:
+        raise CliError(f"--frames expects frame numbers >= 0 such as 0,1,2, got {text!r}")
+    return select
+
+
 def _cmd_graph(args: argparse.Namespace) -> int:
     from .viz.graphs import draw_graph, graph_for
 
+    check_output_file(args.out, suffixes=(".svg", ".png", ".pdf"))
     sc = find_scenario(args.game, args.spec) if args.variant is None else _find_variant(args)
     agents = list(sc.specs)
     active = None
@@ -243,11 +275,14 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     from .viz.plots import plot_results
 
     out = args.out if args.out is not None else os.path.join(args.results_dir, "plots")
+    if not os.path.isdir(args.results_dir):
+        raise CliError(f"results folder {args.results_dir!r} does not exist")
+    check_output_dir(out)
     formats = [f.strip().lstrip(".") for f in args.formats.split(",") if f.strip()]
     written = plot_results(args.results_dir, out, formats=formats)
     if not written:
-        print(f"marl-search: no run files under {args.results_dir} (expected runs/<game>/phi<k>/<algorithm>/seed<s>.json)", file=sys.stderr)
-        return 1
+        print(f"marl-search: error: no run files under {args.results_dir} (expected runs/<game>/phi<k>/<algorithm>/seed<s>.json)", file=sys.stderr)
+        return EXIT_USAGE
     for game, paths in written.items():
         print(f"{game}: {', '.join(str(p) for p in paths)}")
     return 0
@@ -292,10 +327,16 @@ def _add_viz_parsers(sub: Any) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="marl-search", description="High-welfare ε-Nash equilibria from SPECTRL specifications (HIGHNASHSEARCH)."
+    from . import __version__
+
+    parser = Parser(
+        prog="marl-search", description="High-welfare ε-Nash equilibria from SPECTRL specifications (HIGHNASHSEARCH).",
+        epilog="Exit codes: 0 success, 1 some bench runs failed, 2 usage or bad input, 3 internal error, "
+        "130 interrupted, 143 terminated.",
     )
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser.add_argument("--version", action="version", version=f"marl-search {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show the traceback of an error")
+    sub = parser.add_subcommands(dest="command", required=True, metavar="COMMAND")
     p_list = sub.add_parser("list", help="list the built-in games and their specifications")
     p_list.add_argument("--game", help="only this game (e.g. intersection)")
     p_list.add_argument("--specs", action="store_true", help="print every agent's specification")
@@ -324,16 +365,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of ``marl-search``."""
+    """Entry point of ``marl-search`` (exit codes: ``marl_spec.cli_support``)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv
+    argv = [a for a in argv if a != "--debug"]
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
-    from .errors import MarlSpecError
-
-    try:
-        return int(args.func(args))
-    except (MarlSpecError, ValueError) as exc:
-        print(f"marl-search: error: {exc}", file=sys.stderr)
-        return 2
+    return run_command(lambda: args.func(args), debug=debug)
 
 
 if __name__ == "__main__":  # pragma: no cover

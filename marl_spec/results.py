@@ -197,6 +197,12 @@ def policy_from_json(data: Mapping[str, Any], predicates: Any) -> Any:
     raise ValueError(f"unknown policy type {kind!r}; expected PathPolicy, NashPolicy or TimedPolicy")
 
 
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def write_json_atomic(path: str | os.PathLike[str], data: Any) -> Path:
     """Write JSON to ``path`` atomically (temporary file in the same folder, then rename).
 
@@ -209,13 +215,17 @@ def write_json_atomic(path: str | os.PathLike[str], data: Any) -> Path:
     Returns:
         ``path`` as a ``Path``.
 
+    The file gets the permissions ``open`` would give it (0666 minus the umask).
+
     Raises:
         TypeError: ``data`` is not JSON-serializable (the target is left untouched).
+        OSError: the folder cannot be created or written (the target is left untouched).
     """
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=target.name, suffix=".tmp")
     try:
+        os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes 0600; the file gets the usual permissions
         with os.fdopen(fd, "w") as fh:
             json.dump(data, fh, indent=1, sort_keys=False)
             fh.write("\n")

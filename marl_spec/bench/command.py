@@ -11,6 +11,7 @@ import sys
 from collections import defaultdict
 from typing import Any
 
+from ..cli_support import EXIT_OK, EXIT_RUN_FAILED, EXIT_SIGINT, EXIT_SIGTERM, CliError, Terminated, check_output_dir, did_you_mean
 from .settings import ALGORITHMS
 
 __all__ = ["add_bench_parser"]
@@ -30,7 +31,8 @@ def _parse_overrides(items: list[str] | None) -> dict[str, dict[str, Any]]:
         head, sep, value = item.partition("=")
         alg, dot, key = head.partition(".")
         if not sep or not dot or alg not in ALGORITHMS or not key:
-            raise ValueError(f"--set expects ALGORITHM.KEY=VALUE with ALGORITHM in {', '.join(ALGORITHMS)}; got {item!r}")
+            hint = did_you_mean(alg, ALGORITHMS) if dot else ""
+            raise CliError(f"--set expects ALGORITHM.KEY=VALUE with ALGORITHM in {', '.join(ALGORITHMS)}; got {item!r}{hint}")
         try:
             parsed = json.loads(value)
         except ValueError:
@@ -48,12 +50,13 @@ def add_bench_parser(sub: Any) -> None:
     )
     p.add_argument("--games", nargs="+", default=None, help="games (default: all built-in), e.g. intersection gridworld")
     p.add_argument("--specs", nargs="+", default=None, help="spec numbers k (default: every spec of each game)")
-    p.add_argument("--algorithms", nargs="+", default=None, help=f"default: {','.join(ALGORITHMS)}")
-    p.add_argument("--runs", type=int, default=10, help="seeds per cell: 0 … runs−1 (default 10)")
-    p.add_argument("--first-seed", type=int, default=0, help="first seed (default 0)")
-    p.add_argument("--timeout", type=float, default=20.0, help="wall-clock minutes per run (default 20)")
+    p.add_argument("--algorithms", nargs="+", default=None, help=f"algorithms (default: {','.join(ALGORITHMS)})")
+    p.add_argument("--runs", type=int, default=10, help="seeds per cell: 0 … runs−1 (default: 10)")
+    p.add_argument("--first-seed", type=int, default=0, help="first seed (default: 0)")
+    p.add_argument("--timeout", type=float, default=20.0, help="wall-clock minutes per run (default: 20)")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="runs in parallel (default: all cores)")
-    p.add_argument("--backend", choices=("process", "ray"), default="process")
+    p.add_argument("--backend", choices=("process", "ray"), default="process",
+                   help="process: local processes, one per run (default); ray: a Ray cluster (the ray extra)")
     p.add_argument("--address", default=None, help="Ray cluster address (ray backend; default: a local cluster)")
     p.add_argument("--out", default="results", help="results folder (default: results)")
     p.add_argument("--set", dest="overrides", action="append", metavar="ALG.KEY=VALUE",
@@ -83,30 +86,72 @@ def _status_line(task: Any, rec: dict[str, Any], done: int, total: int) -> str:
 def _cmd_bench(args: argparse.Namespace) -> int:
     import games as builtin
 
-    from .harness import grid, pending_tasks, run_grid
-    from .tables import summarize, write_tables
+    from .harness import grid
+    from .tables import write_tables
 
     command = "marl-search " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else "marl-search bench"
+    from .lifecycle import BenchLock, BenchLocked
+    from .overrides import check_overrides
+
     known = sorted({name for name, _ in builtin.scenarios()})
     names = _split(args.games) or known
     for name in names:
         if name not in known:
-            raise ValueError(f"unknown game {name!r}; built-in games: {', '.join(known)}")
-    wanted = [int(k) for k in _split(args.specs)] if args.specs else None
+            raise CliError(f"unknown game {name!r}{did_you_mean(name, known)}; built-in games: {', '.join(known)}")
+    try:
+        wanted = [int(k) for k in _split(args.specs)] if args.specs else None
+    except ValueError:
+        raise CliError(f"--specs expects spec numbers such as 1 2 3, got {' '.join(args.specs)!r}") from None
     cells = []
     for name in names:
         specs = sorted({k for n, k in builtin.scenarios() if n == name})
         chosen = [k for k in specs if wanted is None or k in wanted]
         if chosen:
             cells.append((name, chosen))
+    if wanted is not None:
+        unknown = sorted(set(wanted) - {k for _, ks in cells for k in ks})
+        if unknown:
+            have = "; ".join(f"{n} has {', '.join(str(k) for nn, k in builtin.scenarios() if nn == n)}" for n in names)
+            raise CliError(f"--specs {' '.join(map(str, unknown))}: no such spec for {', '.join(names)} ({have})")
     algorithms = _split(args.algorithms) or list(ALGORITHMS)
-    tasks = grid(cells, algorithms, args.runs, args.out, settings=_parse_overrides(args.overrides), first_seed=args.first_seed)
+    for alg in algorithms:
+        if alg not in ALGORITHMS:
+            raise CliError(f"unknown algorithm {alg!r}{did_you_mean(alg, ALGORITHMS)}; choose from {', '.join(ALGORITHMS)}")
+    if args.runs < 1:
+        raise CliError(f"--runs must be a positive integer, got {args.runs}")
+    if args.first_seed < 0:
+        raise CliError(f"--first-seed must be >= 0, got {args.first_seed}")
+    if args.workers < 1:
+        raise CliError(f"--workers must be a positive integer, got {args.workers}")
+    if not 0 < args.timeout < float("inf"):
+        raise CliError(f"--timeout must be a positive number of minutes, got {args.timeout:g}")
+    overrides = _parse_overrides(args.overrides)
+    check_overrides(overrides)
+    check_output_dir(args.out)
+    tasks = grid(cells, algorithms, args.runs, args.out, settings=overrides, first_seed=args.first_seed)
     if args.tables_only:
         path = write_tables(args.out, command=_previous_command(args.out) or command, expected_runs=len(tasks))
         print(f"tables written to {path}")
         return 0
-    todo = pending_tasks(tasks, rerun_errors=args.rerun_errors)
     os.makedirs(args.out, exist_ok=True)
+    try:
+        lock = BenchLock(args.out).__enter__()
+    except BenchLocked as exc:
+        raise CliError(str(exc)) from None
+    try:
+        return _run_bench(args, tasks, cells, algorithms, command)
+    finally:
+        lock.__exit__(None, None, None)
+
+
+def _run_bench(args: argparse.Namespace, tasks: list[Any], cells: list[Any], algorithms: list[str], command: str) -> int:
+    from .harness import pending_tasks, run_grid
+    from .tables import summarize, write_tables
+
+    def on_corrupt(task: Any, problem: str) -> None:
+        print(f"marl-search: corrupt record {task.path} ({problem}); running it again", file=sys.stderr)
+
+    todo = pending_tasks(tasks, rerun_errors=args.rerun_errors, on_corrupt=on_corrupt)
     _record_command(args.out, command)
     interactive = sys.stderr.isatty() and not args.quiet
     if not args.quiet:
@@ -127,15 +172,24 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         elif not args.quiet:
             print(_status_line(task, rec, done[0], len(todo)), flush=True)
 
+    stopped: str | None = None
     try:
         run_grid(
             tasks, workers=args.workers, timeout=args.timeout * 60.0, backend=args.backend, address=args.address,
-            rerun_errors=args.rerun_errors, on_event=on_event,
+            rerun_errors=args.rerun_errors, on_event=on_event, on_corrupt=None,
         )
+    except KeyboardInterrupt:
+        stopped = "SIGINT"
+    except Terminated:
+        stopped = "SIGTERM"
     finally:
         if bar is not None:
             bar.close()
     path = write_tables(args.out, command=_previous_command(args.out) or command, expected_runs=len(tasks))
+    if stopped is not None:
+        print(f"marl-search: interrupted ({stopped}): {done[0]} of {len(todo)} runs finished, the runs in flight were "
+              f"stopped; tables of what finished written to {path}; rerun the same command to resume", file=sys.stderr)
+        return EXIT_SIGINT if stopped == "SIGINT" else EXIT_SIGTERM
     if not args.quiet:
         summary = summarize(args.out)
         print()
@@ -146,7 +200,21 @@ def _cmd_bench(args: argparse.Namespace) -> int:
             w, e, s = cell["welfare"], cell["epsilon_min"], cell["samples_millions"]
             print(f"{game:<13} φ{k:<3} {alg:<9} {_ms(w):>14} {_ms(e, 3):>14} {cell['terminated']:>3}/{cell['runs']:<2} {_ms(s):>11}")
         print(f"\ntables written to {path}")
-    return 0
+    failed = pending_tasks(tasks, on_corrupt=None)  # nothing should be left
+    errors = [t for t in tasks if _status(t) == "error"]
+    if errors or failed:
+        print(f"marl-search: {len(errors)} run(s) recorded as errors"
+              + (f" and {len(failed)} without a record" if failed else "")
+              + f", e.g. {(errors or failed)[0].path}; see their message fields (--rerun-errors retries them)", file=sys.stderr)
+        return EXIT_RUN_FAILED
+    return EXIT_OK
+
+
+def _status(task: Any) -> str | None:
+    from .harness import read_record
+
+    rec = read_record(task.path)
+    return None if rec is None else rec.get("status")
 
 
 def _ms(ms: Any, digits: int = 2) -> str:

@@ -11,7 +11,7 @@ cluster by default, ``address`` for a real one).
 
 from __future__ import annotations
 
-import json
+import logging
 import multiprocessing
 import os
 import signal
@@ -23,12 +23,17 @@ from typing import Any
 from ..errors import DependencyNotInstalled
 from ..results import write_json_atomic
 from ..validation import positive_int
+from .lifecycle import enter_run_process
+from .records import inspect_record
 from .runner import RunTask, error_record, run_task, timeout_record
 from .settings import ALGORITHMS
 
 __all__ = ["grid", "pending_tasks", "run_grid", "read_record"]
 
 EventCallback = Callable[[RunTask, dict[str, Any]], None]
+CorruptCallback = Callable[[RunTask, str], None]
+
+logger = logging.getLogger(__name__)
 
 
 def grid(
@@ -62,20 +67,27 @@ def grid(
 
 
 def read_record(path: str | os.PathLike[str]) -> dict[str, Any] | None:
-    """A run record, or None if it is missing or unreadable (a torn write never happens: writes are atomic)."""
-    try:
-        with open(path) as fh:
-            data = json.load(fh)
-    except (OSError, ValueError):
-        return None
-    return data if isinstance(data, dict) and "status" in data else None
+    """A run record, or None if it is missing, unreadable or corrupt (see ``records.record_problem``)."""
+    return inspect_record(path)[0]
 
 
-def pending_tasks(tasks: Sequence[RunTask], *, rerun_errors: bool = False) -> list[RunTask]:
-    """The tasks without a finished record (``rerun_errors``: "error" records count as unfinished)."""
+def _report_corrupt(task: RunTask, problem: str) -> None:
+    logger.warning("corrupt record %s (%s): the run is done again", task.path, problem)
+
+
+def pending_tasks(
+    tasks: Sequence[RunTask], *, rerun_errors: bool = False, on_corrupt: CorruptCallback | None = _report_corrupt
+) -> list[RunTask]:
+    """The tasks without a finished record (``rerun_errors``: "error" records count as unfinished).
+
+    A corrupt record counts as unfinished and is reported, with its path, to ``on_corrupt``
+    (default: a logged warning).
+    """
     todo = []
     for task in tasks:
-        rec = read_record(task.path)
+        rec, problem = inspect_record(task.path)
+        if problem is not None and on_corrupt is not None:
+            on_corrupt(task, problem)
         if rec is None or (rerun_errors and rec.get("status") == "error"):
             todo.append(task)
     return todo
@@ -84,14 +96,21 @@ def pending_tasks(tasks: Sequence[RunTask], *, rerun_errors: bool = False) -> li
 def _finish(task: RunTask, record: dict[str, Any], on_event: EventCallback | None, *, write: bool = True) -> None:
     """A run is over: write its record atomically (unless the run wrote it) and report it."""
     if write:
-        write_json_atomic(task.path, record)
+        try:
+            write_json_atomic(task.path, record)
+        except OSError as exc:  # one unwritable record must not stop the grid
+            record = {**record, "status": "error", "message": f"the record could not be written to {task.path}: {exc}"}
+            logger.error("%s", record["message"])
     if on_event:
         on_event(task, record)
 
 
-def _child(task: RunTask) -> None:
-    os.setpgrp()  # the harness kills the whole group at the timeout (solver subprocesses too)
-    run_task(task)
+def _child(task: RunTask, harness_pid: int) -> None:
+    enter_run_process(harness_pid)  # own process group, dies with the harness
+    try:
+        run_task(task)
+    except OSError:  # the record could not be written: the harness records the failure
+        os._exit(3)
 
 
 def _kill_group(proc: multiprocessing.process.BaseProcess) -> None:
@@ -111,7 +130,7 @@ def _run_processes(tasks: Sequence[RunTask], workers: int, timeout: float | None
         while queue or running:
             while queue and len(running) < workers:
                 task = queue.pop()
-                proc = ctx.Process(target=_child, args=(task,), name=task.label, daemon=False)
+                proc = ctx.Process(target=_child, args=(task, os.getpid()), name=task.label, daemon=False)
                 proc.start()
                 running[proc] = (task, time.monotonic())
             time.sleep(0.05)
@@ -124,7 +143,8 @@ def _run_processes(tasks: Sequence[RunTask], workers: int, timeout: float | None
                     rec = read_record(task.path)  # the run wrote it, unless its process died
                     died = rec is None
                     if died:
-                        rec = error_record(task, f"the run's process died with exit code {proc.exitcode}", elapsed)
+                        why = "could not write its record" if proc.exitcode == 3 else f"died with exit code {proc.exitcode}"
+                        rec = error_record(task, f"the run's process {why}", elapsed)
                     _finish(task, rec, on_event, write=died)
                 elif timeout is not None and elapsed > timeout:
                     _kill_group(proc)
@@ -185,6 +205,7 @@ def run_grid(
     address: str | None = None,
     rerun_errors: bool = False,
     on_event: EventCallback | None = None,
+    on_corrupt: CorruptCallback | None = _report_corrupt,
 ) -> list[RunTask]:
     """Run every unfinished task; returns the tasks that were run.
 
@@ -197,11 +218,16 @@ def run_grid(
         address: a Ray cluster address (ray backend; default: a local cluster).
         rerun_errors: also rerun tasks whose record says "error".
         on_event: called with (task, record) as each run finishes.
+        on_corrupt: called with (task, problem) for each corrupt record found (it is rerun).
+
+    Runs are processes of their own process group that die with the harness (see
+    ``marl_spec.bench.lifecycle``); an exception here, KeyboardInterrupt included, kills the
+    runs in flight, which leave no record and are run again by the next call.
     """
     workers = positive_int("workers", workers)
     if timeout is not None and not timeout > 0:
         raise ValueError(f"timeout must be positive (seconds), got {timeout!r}")
-    todo = pending_tasks(tasks, rerun_errors=rerun_errors)
+    todo = pending_tasks(tasks, rerun_errors=rerun_errors, on_corrupt=on_corrupt)
     for task in todo:
         Path(task.path).parent.mkdir(parents=True, exist_ok=True)
     if backend == "process":

@@ -8,6 +8,7 @@ time (s, mean) — and the thesis' welfare, ε_min, runs terminated and samples 
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 from collections import defaultdict
@@ -16,24 +17,25 @@ from pathlib import Path
 from typing import Any
 
 from ..results import write_json_atomic
+from .records import inspect_record
 from .settings import ALGORITHMS
 
 __all__ = ["summarize", "render_tables", "write_tables", "GAME_TITLES"]
+
+logger = logging.getLogger(__name__)
 
 GAME_TITLES = {"single-lane": "Single Lane (Table 6.1)", "intersection": "Intersection (Table 6.2)", "gridworld": "Gridworld (Table 6.3)"}
 GAME_ORDER = ("single-lane", "intersection", "gridworld")
 
 
 def _records(results_dir: str | os.PathLike[str]) -> list[dict[str, Any]]:
-    import json
-
+    """The sound run records; a corrupt one is skipped with a warning naming its file."""
     out = []
     for path in sorted(Path(results_dir).glob("runs/*/phi*/*/seed*.json")):
-        try:
-            data = json.loads(path.read_text())
-        except (OSError, ValueError):
-            continue
-        if isinstance(data, dict) and "status" in data:
+        data, problem = inspect_record(path)
+        if problem is not None:
+            logger.warning("skipping corrupt record %s: %s", path, problem)
+        elif data is not None:
             out.append(data)
     return out
 

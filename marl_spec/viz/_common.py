@@ -45,8 +45,11 @@ def load_result(result: str | os.PathLike[str] | Mapping[str, Any]) -> dict[str,
     path = Path(result)
     if not path.is_file():
         raise ValueError(f"result file {str(path)!r} does not exist")
-    with path.open(encoding="utf-8") as handle:
-        data = json.load(handle)
+    try:
+        with path.open(encoding="utf-8") as handle:
+            data = json.load(handle)
+    except ValueError as exc:  # JSONDecodeError and undecodable bytes
+        raise ValueError(f"result file {str(path)!r} is not valid JSON: {exc}") from None
     if not isinstance(data, dict):
         raise ValueError(f"{str(path)!r} is not a result JSON (expected an object, got {type(data).__name__})")
     return data

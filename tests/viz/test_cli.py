@@ -25,7 +25,9 @@ def test_render_graph_plot_subcommands(intersection_result: dict[str, Any], tmp_
     assert main(["graph", "intersection", "--spec", "1", "--active", "0,2", "--no-edge-labels",
                  "--out", str(tmp_path / "b.png")]) == 0
     assert all((tmp_path / name).stat().st_size > 0 for name in ("r.png", "g.svg", "a.png", "b.png"))
-    assert main(["plot", str(tmp_path / "empty")]) == 1
+    assert main(["plot", str(tmp_path / "empty")]) == 2  # bad input: no such results folder
+    (tmp_path / "empty").mkdir()
+    assert main(["plot", str(tmp_path / "empty")]) == 2  # bad input: no run files in it
     assert main(["graph", "intersection", "--spec", "1", "--agent", "9", "--out", str(tmp_path / "x.png")]) == 2
 
 

@@ -1,0 +1,210 @@
+"""What every ``marl-search`` subcommand shares: the argument parser's conventions, exit codes,
+one-line errors, output paths checked before any work, and writes that lose nothing.
+
+Exit codes (one per class of outcome):
+
+====  =====================================================================================
+0     success
+1     the command ran, but some of its runs failed (``bench``: a run recorded as "error")
+2     usage or bad input: a bad flag or value, an unknown game or spec, an unreadable input
+      file, an output path that cannot be written
+3     an internal error (a bug: please report it with the ``--debug`` traceback)
+130   interrupted by SIGINT (Ctrl-C)
+143   terminated by SIGTERM
+====  =====================================================================================
+
+Errors are one line on stderr (``marl-search: error: ...``); ``--debug`` adds the traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import difflib
+import json
+import os
+import signal
+import sys
+import tempfile
+import traceback
+from collections.abc import Callable, Iterable, Sequence
+from pathlib import Path
+from typing import Any, NoReturn
+
+__all__ = [
+    "EXIT_OK", "EXIT_RUN_FAILED", "EXIT_USAGE", "EXIT_INTERNAL", "EXIT_SIGINT", "EXIT_SIGTERM",
+    "Parser", "CliError", "Terminated", "did_you_mean", "check_output_file", "check_output_dir",
+    "save_json", "run_command",
+]
+
+EXIT_OK = 0
+EXIT_RUN_FAILED = 1
+EXIT_USAGE = 2
+EXIT_INTERNAL = 3
+EXIT_SIGINT = 130
+EXIT_SIGTERM = 143
+
+
+class CliError(Exception):
+    """A user-facing error of the command line: printed as one line, exit code 2."""
+
+
+class Terminated(BaseException):
+    """Raised in the main thread when the process receives SIGTERM."""
+
+
+def did_you_mean(word: str, choices: Iterable[str]) -> str:
+    """`` (did you mean 'x'?)`` for the closest of ``choices``, or an empty string."""
+    close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+class Parser(argparse.ArgumentParser):
+    """``argparse.ArgumentParser`` with no abbreviations, the subcommand's usage on its errors,
+    "did you mean" for unknown flags and choices, and exit code 2."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
+        self.subcommands: dict[str, Parser] = {}
+
+    def add_subcommands(self, **kwargs: Any) -> Any:
+        """``add_subparsers`` whose parsers are ``Parser`` too (remembered by name)."""
+        kwargs.setdefault("parser_class", Parser)
+        action = self.add_subparsers(**kwargs)
+        self.subcommands = action.choices  # type: ignore[assignment]
+        return action
+
+    def error(self, message: str) -> NoReturn:
+        """Print this parser's usage and the error (with a suggestion when one is close), exit 2."""
+        self.print_usage(sys.stderr)
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message}{self._suggestion(message)}\n")
+
+    def _suggestion(self, message: str) -> str:
+        if message.startswith("unrecognized arguments:"):
+            words = message.split(":", 1)[1].split()
+            flags = [w for w in words if w.startswith("-")]
+            if flags:
+                return did_you_mean(flags[0].split("=", 1)[0], self._option_strings())
+        if "invalid choice:" in message:
+            start = message.find("'") + 1
+            word = message[start : message.find("'", start)]
+            choices = [c for action in self._actions if action.choices for c in action.choices]
+            return did_you_mean(word, [str(c) for c in choices])
+        return ""
+
+    def _option_strings(self) -> list[str]:
+        return [s for action in self._actions for s in action.option_strings]
+
+    def parse_args(self, args: Sequence[str] | None = None, namespace: Any = None) -> Any:  # type: ignore[override]
+        """Unknown arguments are reported by the subcommand they were given to (with its usage)."""
+        ns, extras = self.parse_known_args(args, namespace)
+        if extras:
+            owner = self.subcommands.get(getattr(ns, "command", None) or "", self)
+            owner.error(f"unrecognized arguments: {' '.join(extras)}")
+        return ns
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def _nearest_existing(path: Path) -> Path:
+    probe = path
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    return probe
+
+
+def check_output_dir(path: str | os.PathLike[str], flag: str = "--out") -> Path:
+    """``path`` is a folder that exists and is writable, or can be created; raises ``CliError``."""
+    target = Path(path)
+    if target.exists() and not target.is_dir():
+        raise CliError(f"{flag} {str(target)!r} is a file, not a folder")
+    base = _nearest_existing(target.absolute())
+    if not base.is_dir():
+        raise CliError(f"{flag} {str(target)!r} cannot be created: {str(base)!r} is not a folder")
+    if not os.access(base, os.W_OK | os.X_OK):
+        raise CliError(f"{flag} {str(target)!r} is not writable (no write permission in {str(base)!r})")
+    return target
+
+
+def check_output_file(path: str | os.PathLike[str], flag: str = "--out", suffixes: Sequence[str] | None = None) -> Path:
+    """``path`` can be written: not a folder, its folder writable or creatable, and (when given) one
+    of ``suffixes``. Checked before any work, so a long computation never ends in a lost result."""
+    target = Path(path)
+    if suffixes is not None and target.suffix.lower() not in suffixes:
+        raise CliError(f"{flag} {str(target)!r}: expected a file ending in {', '.join(suffixes)}")
+    if target.is_dir():
+        raise CliError(f"{flag} {str(target)!r} is a folder; give a file name")
+    if target.exists() and not os.access(target, os.W_OK):
+        raise CliError(f"{flag} {str(target)!r} exists and is not writable")
+    check_output_dir(target.parent if str(target.parent) else Path("."), flag=f"{flag} {str(target)!r}: folder")
+    return target
+
+
+def save_json(path: str | os.PathLike[str], data: Any) -> Path:
+    """Write ``data`` atomically to ``path``; if that fails, keep it in a temporary file and raise
+    ``CliError`` naming both (nothing computed is lost)."""
+    from .results import write_json_atomic
+
+    try:
+        return write_json_atomic(path, data)
+    except OSError as exc:
+        fd, kept = tempfile.mkstemp(prefix="marl-search-", suffix=".json")
+        with os.fdopen(fd, "w") as fh:
+            json.dump(data, fh, indent=1)
+            fh.write("\n")
+        os.chmod(kept, 0o666 & ~_umask())
+        raise CliError(f"could not write {str(path)!r} ({exc.strerror or exc}); the result is kept in {kept}") from exc
+
+
+def _on_sigterm(signum: int, frame: Any) -> None:
+    raise Terminated
+
+
+def run_command(func: Callable[[], int], *, debug: bool, prog: str = "marl-search") -> int:
+    """Run a subcommand: errors become one line and an exit code; tracebacks only with ``debug``."""
+    from .errors import MarlSpecError
+
+    previous = signal.signal(signal.SIGTERM, _on_sigterm) if _in_main_thread() else None
+    try:
+        return int(func())
+    except KeyboardInterrupt:
+        _report(prog, "interrupted (SIGINT)", debug, prefix="")
+        return EXIT_SIGINT
+    except Terminated:
+        _report(prog, "terminated (SIGTERM)", debug, prefix="")
+        return EXIT_SIGTERM
+    except (CliError, MarlSpecError, ValueError, OSError) as exc:
+        _report(prog, _one_line(exc), debug)
+        return EXIT_USAGE
+    except Exception as exc:  # noqa: BLE001 - a bug: one line, the traceback with --debug
+        _report(prog, f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for the traceback)", debug)
+        return EXIT_INTERNAL
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _in_main_thread() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
+
+
+def _one_line(exc: BaseException) -> str:
+    if isinstance(exc, OSError) and exc.filename is not None:
+        text = f"{exc.strerror or type(exc).__name__}: {exc.filename!r}"
+    else:
+        text = str(exc) or type(exc).__name__
+    first, *rest = text.strip().splitlines() or [""]
+    # a located spec error keeps its position on the one line
+    return first if not rest else first + " | " + " ".join(line.strip() for line in rest if line.strip() and set(line.strip()) != {"^"})
+
+
+def _report(prog: str, message: str, debug: bool, prefix: str = "error: ") -> None:
+    if debug:
+        traceback.print_exc()
+    print(f"{prog}: {prefix}{message}", file=sys.stderr)
