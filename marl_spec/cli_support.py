@@ -110,11 +110,16 @@ def _umask() -> int:
     return mask
 
 
-def _nearest_existing(path: Path) -> Path:
-    probe = path
-    while not probe.exists() and probe != probe.parent:
-        probe = probe.parent
-    return probe
+def _probe(folder: Path, what: str) -> None:
+    """Create ``folder`` (and its parents) and a file in it, then remove the file: the only check
+    that also holds for root, read-only mounts and full disks."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(dir=folder, prefix=".marl-search-probe-")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise CliError(f"{what} cannot be written: {exc.strerror or exc} ({str(folder)!r})") from None
 
 
 def check_output_dir(path: str | os.PathLike[str], flag: str = "--out") -> Path:
@@ -122,11 +127,7 @@ def check_output_dir(path: str | os.PathLike[str], flag: str = "--out") -> Path:
     target = Path(path)
     if target.exists() and not target.is_dir():
         raise CliError(f"{flag} {str(target)!r} is a file, not a folder")
-    base = _nearest_existing(target.absolute())
-    if not base.is_dir():
-        raise CliError(f"{flag} {str(target)!r} cannot be created: {str(base)!r} is not a folder")
-    if not os.access(base, os.W_OK | os.X_OK):
-        raise CliError(f"{flag} {str(target)!r} is not writable (no write permission in {str(base)!r})")
+    _probe(target, f"{flag} {str(target)!r}")
     return target
 
 
@@ -140,7 +141,7 @@ def check_output_file(path: str | os.PathLike[str], flag: str = "--out", suffixe
         raise CliError(f"{flag} {str(target)!r} is a folder; give a file name")
     if target.exists() and not os.access(target, os.W_OK):
         raise CliError(f"{flag} {str(target)!r} exists and is not writable")
-    check_output_dir(target.parent if str(target.parent) else Path("."), flag=f"{flag} {str(target)!r}: folder")
+    _probe(target.parent, f"{flag} {str(target)!r}")
     return target
 
 
