@@ -64,7 +64,7 @@ class SearchConfig:
     epsilon: float = _opt(0.05, "Nash factor ε > 0")
     delta: float = _opt(0.01, "precision δ of the deviation estimates, 0 < δ < ε")
     p: float = _opt(0.05, "failure probability p of the PAC guarantee, 0 < p ≤ 1")
-    edge_steps: int = _opt(20_000, "Q-learning steps per product edge (game default if it has one)")
+    edge_steps: int = _opt(20_000, "Q-learning steps per product edge (default: the game's default_edge_steps, else 20000)")
     rollouts: int = _opt(500, "rollouts per edge-success estimate and per candidate welfare estimate")
     samples_per_pair: int | str = _opt(2000, 'K of BFS-ESTIMATE per (state, joint action), or "pac" (Alg. 5, line 2)')
     exploration: float = _opt(0.15, "ε-greedy exploration of edge Q-learning")
