@@ -215,6 +215,8 @@ def _cmd_render(args: argparse.Namespace) -> int:
         raise CliError(f"--columns must be a positive integer, got {args.columns}")
     if args.seed < 0 or args.deviation_step < 0:
         raise CliError("--seed and --deviation-step must be >= 0")
+    if args.deviation_action is not None and args.deviate is None:
+        raise CliError("--deviation-action needs --deviate (the agent that plays it)")
     check_output_file(args.out, suffixes=(".gif", ".mp4", ".png"))
     rendered = render_rollout(
         args.result, out=None, seed=args.seed, deviate=args.deviate, deviation_step=args.deviation_step,

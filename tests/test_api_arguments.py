@@ -182,3 +182,10 @@ def test_a_transition_distribution_that_does_not_sum_to_one_is_refused() -> None
 
 def test_every_refusal_is_a_library_error_or_a_value_error() -> None:
     assert issubclass(GameModelError, MarlSpecError) and issubclass(GameModelError, ValueError)
+
+
+def test_a_registry_that_is_not_one_is_a_library_error() -> None:
+    with pytest.raises(GameCapabilityError, match="predicates must be a mapping"):
+        parse_spec("achieve reached(0)", None)
+    with pytest.raises(GameCapabilityError, match="not a PredicateFactory"):
+        parse_spec("achieve reached(0)", {"reached": len})

@@ -33,7 +33,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from ..errors import MarlSpecError, PredicateArgumentError, SpecError, SpecSyntaxError, UnknownPredicateError
+from ..errors import GameCapabilityError, MarlSpecError, PredicateArgumentError, SpecError, SpecSyntaxError, UnknownPredicateError
 from ..spec_limits import MAX_INT_DIGITS, MAX_NESTING, MAX_TEXT_LENGTH, check_size
 from .ast import Achieve, Choice, Ensuring, Sequencing, Spec
 from .predicates import Conj, Disj, ListArg, Predicate, PredicateFactory
@@ -90,19 +90,23 @@ def _tokenize(text: str) -> list[_Token]:
 
 
 def resolve_registry(predicates: Any) -> Mapping[str, PredicateFactory]:
-    """Accept a registry mapping, or any object (e.g. a game) with a ``predicates`` mapping."""
+    """Accept a registry mapping, or any object (e.g. a game) with a ``predicates`` mapping.
+
+    Raises:
+        GameCapabilityError: (a ``TypeError``) neither, or an entry that is not a ``PredicateFactory``.
+    """
     if isinstance(predicates, Mapping):
         registry = predicates
     elif hasattr(predicates, "predicates") and isinstance(predicates.predicates, Mapping):
         registry = predicates.predicates
     else:
-        raise TypeError(
+        raise GameCapabilityError(
             "predicates must be a mapping name -> PredicateFactory, or an object with a "
             f"`predicates` mapping (such as a game); got {type(predicates).__name__}"
         )
     for name, factory in registry.items():
         if not isinstance(factory, PredicateFactory):
-            raise TypeError(f"registry entry {name!r} is a {type(factory).__name__}, not a PredicateFactory")
+            raise GameCapabilityError(f"registry entry {name!r} is a {type(factory).__name__}, not a PredicateFactory")
     return registry
 
 
