@@ -169,7 +169,11 @@ def run_command(func: Callable[[], int], *, debug: bool, prog: str = "marl-searc
     """Run a subcommand: errors become one line and an exit code; tracebacks only with ``debug``."""
     from .errors import MarlSpecError
 
-    previous = signal.signal(signal.SIGTERM, _on_sigterm) if _in_main_thread() else None
+    previous = previous_int = None
+    if _in_main_thread():
+        previous = signal.signal(signal.SIGTERM, _on_sigterm)
+        # Ctrl-C (or kill -INT) interrupts even when the shell started us with SIGINT ignored
+        previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         return int(func())
     except KeyboardInterrupt:
@@ -187,6 +191,8 @@ def run_command(func: Callable[[], int], *, debug: bool, prog: str = "marl-searc
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+        if previous_int is not None:
+            signal.signal(signal.SIGINT, previous_int)
 
 
 def _in_main_thread() -> bool:
