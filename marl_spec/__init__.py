@@ -9,8 +9,8 @@ from .errors import (
     EstimationError,
     GameCapabilityError,
     GameModelError,
-    PolicyFormatError,
     MarlSpecError,
+    PolicyFormatError,
     PredicateArgumentError,
     SolverError,
     SpecError,
@@ -50,5 +50,6 @@ __all__ = [
     "abstract_graph", "AbstractGraph", "product_graph", "ProductGraph",
     "reward_machine", "RewardMachine",
     "MarlSpecError", "SpecError", "SpecSyntaxError", "UnknownPredicateError", "PredicateArgumentError",
-    "GameCapabilityError", "GameModelError", "PolicyFormatError", "EstimationError", "StateBudgetExceeded", "SolverError", "DependencyNotInstalled",
+    "GameCapabilityError", "GameModelError", "PolicyFormatError", "EstimationError", "StateBudgetExceeded",
+    "SolverError", "DependencyNotInstalled",
 ]

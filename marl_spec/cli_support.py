@@ -31,9 +31,20 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 __all__ = [
-    "EXIT_OK", "EXIT_RUN_FAILED", "EXIT_USAGE", "EXIT_INTERNAL", "EXIT_SIGINT", "EXIT_SIGTERM",
-    "Parser", "CliError", "Terminated", "did_you_mean", "check_output_file", "check_output_dir",
-    "save_json", "run_command",
+    "EXIT_INTERNAL",
+    "EXIT_OK",
+    "EXIT_RUN_FAILED",
+    "EXIT_SIGINT",
+    "EXIT_SIGTERM",
+    "EXIT_USAGE",
+    "CliError",
+    "Parser",
+    "Terminated",
+    "check_output_dir",
+    "check_output_file",
+    "did_you_mean",
+    "run_command",
+    "save_json",
 ]
 
 EXIT_OK = 0

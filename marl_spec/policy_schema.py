@@ -19,7 +19,7 @@ from typing import Any
 
 from .errors import PolicyFormatError
 
-__all__ = ["FORMAT_VERSION", "POLICY_TYPES", "seal", "check_policy_json", "PROBABILITY_TOLERANCE"]
+__all__ = ["FORMAT_VERSION", "POLICY_TYPES", "PROBABILITY_TOLERANCE", "check_policy_json", "seal"]
 
 FORMAT_VERSION = 2
 """Version 2 added the checksum; files of other versions are refused."""
@@ -155,7 +155,7 @@ def _game_facts(predicates: Any) -> tuple[list[str] | None, list[int] | None, in
     space_of = getattr(predicates, "action_space", None)
     if callable(space_of):
         try:
-            sizes = [int(space_of(a).n) for a in getattr(predicates, "possible_agents")]
+            sizes = [int(space_of(a).n) for a in predicates.possible_agents]
         except (AttributeError, TypeError, KeyError, ValueError):
             sizes = None
     horizon = getattr(predicates, "horizon", None)

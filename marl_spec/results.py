@@ -15,8 +15,8 @@ from pathlib import Path
 from typing import Any
 
 from .graph.product import EdgeMonitor, _Track
-from .policy_schema import FORMAT_VERSION, POLICY_TYPES, check_policy_json, seal  # noqa: F401 - FORMAT_VERSION re-exported
 from .learning.policies import EdgePolicy, PathPolicy
+from .policy_schema import FORMAT_VERSION, POLICY_TYPES, check_policy_json, seal  # noqa: F401 - FORMAT_VERSION re-exported
 from .spec.parser import parse_predicate, parse_spec
 from .spec.predicates import TRUE, Predicate, Top
 

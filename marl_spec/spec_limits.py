@@ -15,13 +15,13 @@ from typing import Any
 from .errors import SpecError
 
 __all__ = [
-    "MAX_TEXT_LENGTH",
-    "MAX_NESTING",
     "MAX_DEPTH",
-    "MAX_NODES",
     "MAX_INT_DIGITS",
-    "measure",
+    "MAX_NESTING",
+    "MAX_NODES",
+    "MAX_TEXT_LENGTH",
     "check_size",
+    "measure",
 ]
 
 MAX_TEXT_LENGTH = 100_000

@@ -21,18 +21,18 @@ from .spec_limits import check_size
 from .types import AgentID
 
 __all__ = [
-    "check_game_and_specs",
-    "in_range",
-    "positive_int",
-    "optional_positive_int",
-    "positive_number",
-    "check_nash_factors",
-    "check_seed",
     "check_callback",
+    "check_distribution",
+    "check_game_and_specs",
+    "check_nash_factors",
+    "check_policy",
+    "check_seed",
     "check_snapshot",
     "check_specs_on_state",
-    "check_policy",
-    "check_distribution",
+    "in_range",
+    "optional_positive_int",
+    "positive_int",
+    "positive_number",
 ]
 
 _NUMBER = (int, float, np.integer, np.floating)

@@ -11,7 +11,16 @@ import sys
 from collections import defaultdict
 from typing import Any
 
-from ..cli_support import EXIT_OK, EXIT_RUN_FAILED, EXIT_SIGINT, EXIT_SIGTERM, CliError, Terminated, check_output_dir, did_you_mean
+from ..cli_support import (
+    EXIT_OK,
+    EXIT_RUN_FAILED,
+    EXIT_SIGINT,
+    EXIT_SIGTERM,
+    CliError,
+    Terminated,
+    check_output_dir,
+    did_you_mean,
+)
 from .settings import ALGORITHMS
 
 __all__ = ["add_bench_parser"]

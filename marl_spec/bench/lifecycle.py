@@ -37,7 +37,7 @@ class BenchLock:
         self.path = Path(out) / ".bench.lock"
         self.fd: int | None = None
 
-    def __enter__(self) -> BenchLock:
+    def __enter__(self) -> BenchLock:  # noqa: PYI034 - the class is final
         import fcntl
 
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -81,7 +81,7 @@ def _die_with_parent() -> None:
 def enter_run_process(harness_pid: int) -> None:
     """Set up a freshly forked run process (see the module docstring)."""
     os.setpgrp()
-    for fd in list(_held):
+    for fd in _held:
         try:
             os.close(fd)
         except OSError:

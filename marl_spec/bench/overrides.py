@@ -11,7 +11,7 @@ from typing import Any
 from ..cli_support import did_you_mean
 from ..validation import in_range, positive_int
 
-__all__ = ["settings_of", "check_overrides"]
+__all__ = ["check_overrides", "settings_of"]
 
 _NOT_SETTINGS = {"game", "specs", "seed", "on_progress", "mixed_solver", "fallback_solver"}
 _POSITIVE_INTS = {"steps", "samples_per_pair", "max_states", "envs", "rollouts", "episodes", "edge_steps", "episode_cap"}

@@ -33,7 +33,14 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from ..errors import GameCapabilityError, MarlSpecError, PredicateArgumentError, SpecError, SpecSyntaxError, UnknownPredicateError
+from ..errors import (
+    GameCapabilityError,
+    MarlSpecError,
+    PredicateArgumentError,
+    SpecError,
+    SpecSyntaxError,
+    UnknownPredicateError,
+)
 from ..spec_limits import MAX_INT_DIGITS, MAX_NESTING, MAX_TEXT_LENGTH, check_size
 from .ast import Achieve, Choice, Ensuring, Sequencing, Spec
 from .predicates import Conj, Disj, ListArg, Predicate, PredicateFactory

@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -54,7 +55,7 @@ def _alive(pid: int) -> bool:
     return state not in {"Z", "X"}
 
 
-def _wait_for(condition, seconds: float) -> bool:  # noqa: ANN001
+def _wait_for(condition: Callable[[], bool], seconds: float) -> bool:
     deadline = time.monotonic() + seconds
     while time.monotonic() < deadline:
         if condition():
@@ -63,11 +64,15 @@ def _wait_for(condition, seconds: float) -> bool:  # noqa: ANN001
     return False
 
 
-def _start_and_catch_in_flight(out: Path) -> tuple[subprocess.Popen[str], list[int]]:
-    proc = subprocess.Popen(_bench(out, 300_000, "--quiet"), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    assert _wait_for(lambda: len(_records(out)) >= 1 and len(_children(proc.pid)) >= 1, 60), "no run got going"
-    kids = [k for k in _children(proc.pid) if _alive(k)]
-    assert kids
+def _start_and_catch_in_flight(out: Path, steps: int = 300_000) -> tuple[subprocess.Popen[str], list[int]]:
+    proc = subprocess.Popen(_bench(out, steps, "--quiet"), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    kids: list[int] = []
+
+    def in_flight() -> bool:
+        kids[:] = [k for k in _children(proc.pid) if _alive(k)]
+        return bool(kids) and len(_records(out)) >= 1
+
+    assert _wait_for(in_flight, 60), "no run got going"
     return proc, kids
 
 
@@ -95,10 +100,10 @@ def test_sigkill_leaves_no_orphan_and_a_restart_completes_without_rewriting(tmp_
 @pytest.mark.parametrize(("signum", "code"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
 def test_sigterm_and_sigint_stop_the_runs_write_tables_and_say_so(tmp_path: Path, signum: int, code: int) -> None:
     out = tmp_path / "grid"
-    proc, kids = _start_and_catch_in_flight(out)
+    proc, kids = _start_and_catch_in_flight(out, steps=1_000_000)  # runs long enough to be caught in flight
     proc.send_signal(signum)
-    stdout, stderr = proc.communicate(timeout=30)
-    assert proc.returncode == code
+    _, stderr = proc.communicate(timeout=30)
+    assert proc.returncode == code, (stderr, kids, len(_records(out)))
     lines = [line for line in stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and "interrupted" in lines[0] and "Traceback" not in stderr, stderr
     assert not any(_alive(k) for k in kids)

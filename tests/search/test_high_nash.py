@@ -77,8 +77,8 @@ def test_same_seed_same_result() -> None:
     ("kwargs", "message"),
     [
         (dict(epsilon=0.0), r"epsilon must be in \(0.0, 1.0\], got 0.0"),
-        (dict(epsilon=1.5), r"epsilon must be in \(0.0, 1.0\], got 1.5"),
-        (dict(epsilon=True), "epsilon must be in"),
+        ({"epsilon": 1.5}, r"epsilon must be in \(0.0, 1.0\], got 1.5"),
+        ({"epsilon": True}, "epsilon must be in"),
         (dict(delta=0.05), "delta must satisfy 0 < delta < epsilon"),
         (dict(delta=-0.01), "delta must satisfy"),
         (dict(p=0.0), r"p must be in \(0.0, 1.0\], got 0.0"),

@@ -140,7 +140,7 @@ def test_tracebacks_only_with_debug(monkeypatch: pytest.MonkeyPatch, capsys: pyt
 def test_a_failed_write_keeps_the_result_in_a_named_temp_file(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    import marl_spec.results as results
+    from marl_spec import results
 
     def full_disk(path: Any, data: Any) -> Path:
         raise OSError(28, "No space left on device")
