@@ -37,7 +37,7 @@ from ..nash.reward_machine import RewardMachine, reward_machine
 from ..rng import as_generator
 from ..spec.ast import Spec
 from ..types import AgentID
-from ..validation import check_game_and_specs, check_seed, check_specs_on_state, in_range, positive_int
+from ..validation import check_callback, check_game_and_specs, check_seed, check_specs_on_state, in_range, positive_int
 from .common import BaselineResult, TimedPolicy
 
 __all__ = ["maqrm"]
@@ -151,6 +151,7 @@ def maqrm(
     positive_int("rollouts", rollouts)
     check_game_and_specs(game, specs, "MAQRM")
     check_seed(seed)
+    check_callback("on_progress", on_progress)
     rng = as_generator(seed)
     sampler = Sampler(game, rng=rng, require_restore=False, who="MAQRM")
     agents = list(sampler.agents)
