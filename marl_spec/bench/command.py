@@ -212,9 +212,10 @@ def _run_bench(args: argparse.Namespace, tasks: list[Any], cells: list[Any], alg
     failed = pending_tasks(tasks, on_corrupt=None)  # nothing should be left
     errors = [t for t in tasks if _status(t) == "error"]
     if errors or failed:
-        print(f"marl-search: {len(errors)} run(s) recorded as errors"
-              + (f" and {len(failed)} without a record" if failed else "")
-              + f", e.g. {(errors or failed)[0].path}; see their message fields (--rerun-errors retries them)", file=sys.stderr)
+        parts = ([f"{len(errors)} run(s) recorded as errors"] if errors else []) + (
+            [f"{len(failed)} run(s) without a record"] if failed else [])
+        print(f"marl-search: {' and '.join(parts)}, e.g. {(errors or failed)[0].path}; their messages say why "
+              "(--rerun-errors retries errors)", file=sys.stderr)
         return EXIT_RUN_FAILED
     return EXIT_OK
 

@@ -227,9 +227,14 @@ def run_grid(
     workers = positive_int("workers", workers)
     if timeout is not None and not timeout > 0:
         raise ValueError(f"timeout must be positive (seconds), got {timeout!r}")
-    todo = pending_tasks(tasks, rerun_errors=rerun_errors, on_corrupt=on_corrupt)
-    for task in todo:
-        Path(task.path).parent.mkdir(parents=True, exist_ok=True)
+    todo = []
+    for task in pending_tasks(tasks, rerun_errors=rerun_errors, on_corrupt=on_corrupt):
+        try:
+            Path(task.path).parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:  # this run cannot leave a record; the others go on
+            _finish(task, error_record(task, f"its record folder cannot be created: {exc}"), on_event, write=False)
+            continue
+        todo.append(task)
     if backend == "process":
         _run_processes(todo, workers, timeout, on_event)
     elif backend == "ray":

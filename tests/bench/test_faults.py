@@ -155,3 +155,14 @@ def test_bad_bench_arguments_are_refused_before_anything_is_written(tmp_path: Pa
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and err[0].startswith("marl-search: error: "), (extra, err)
     assert not (tmp_path / "x" / "bench_command.txt").exists()
+
+
+def test_a_run_that_cannot_write_its_record_fails_alone(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / "runs" / "single-lane" / "phi1").mkdir(parents=True)
+    (tmp_path / "runs" / "single-lane" / "phi1" / "maqrm").write_text("a file where the folder should be")
+    code = main(["bench", "--games", "single-lane", "--specs", "1", "--algorithms", "maqrm", "nvi", "--runs", "1",
+                 "--set", "maqrm.steps=2000", "--set", "nvi.samples_per_pair=20", "--out", str(tmp_path), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 1 and "Traceback" not in err
+    assert "1 run(s) without a record" in err and "maqrm/seed0.json" in err
+    assert inspect_record(tmp_path / "runs" / "single-lane" / "phi1" / "nvi" / "seed0.json")[0]["status"] in ("ok", "no-equilibrium")
