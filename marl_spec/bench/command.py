@@ -7,6 +7,7 @@ import argparse
 import json
 import os
 import shlex
+import signal
 import sys
 from collections import defaultdict
 from typing import Any
@@ -155,6 +156,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 def _run_bench(args: argparse.Namespace, tasks: list[Any], cells: list[Any], algorithms: list[str], command: str) -> int:
     from .harness import pending_tasks, run_grid
+    from .lifecycle import Stopped
     from .tables import summarize, write_tables
 
     def on_corrupt(task: Any, problem: str) -> None:
@@ -187,6 +189,8 @@ def _run_bench(args: argparse.Namespace, tasks: list[Any], cells: list[Any], alg
             tasks, workers=args.workers, timeout=args.timeout * 60.0, backend=args.backend, address=args.address,
             rerun_errors=args.rerun_errors, on_event=on_event, on_corrupt=None,
         )
+    except Stopped as exc:
+        stopped = signal.Signals(exc.signum).name
     except KeyboardInterrupt:
         stopped = "SIGINT"
     except Terminated:

@@ -23,7 +23,7 @@ from typing import Any
 from ..errors import DependencyNotInstalled
 from ..results import write_json_atomic
 from ..validation import positive_int
-from .lifecycle import enter_run_process
+from .lifecycle import check_stop, enter_run_process, stop_on_signals
 from .records import inspect_record
 from .runner import RunTask, error_record, run_task, timeout_record
 from .settings import ALGORITHMS
@@ -134,6 +134,7 @@ def _run_processes(tasks: Sequence[RunTask], workers: int, timeout: float | None
                 proc.start()
                 running[proc] = (task, time.monotonic())
             time.sleep(0.05)
+            check_stop()
             for proc in list(running):
                 task, start = running[proc]
                 elapsed = time.monotonic() - start
@@ -222,7 +223,8 @@ def run_grid(
 
     Runs are processes of their own process group that die with the harness (see
     ``marl_spec.bench.lifecycle``); an exception here, KeyboardInterrupt included, kills the
-    runs in flight, which leave no record and are run again by the next call.
+    runs in flight, which leave no record and are run again by the next call; SIGINT and SIGTERM
+    raise ``marl_spec.bench.lifecycle.Stopped`` (with its ``signum``).
     """
     workers = positive_int("workers", workers)
     if timeout is not None and not timeout > 0:
@@ -235,10 +237,11 @@ def run_grid(
             _finish(task, error_record(task, f"its record folder cannot be created: {exc}"), on_event, write=False)
             continue
         todo.append(task)
-    if backend == "process":
-        _run_processes(todo, workers, timeout, on_event)
-    elif backend == "ray":
-        _run_ray(todo, workers, timeout, on_event, address)
-    else:
+    if backend not in ("process", "ray"):
         raise ValueError(f"unknown backend {backend!r}; choose process or ray")
+    with stop_on_signals():  # SIGINT / SIGTERM raise Stopped: the runs in flight are killed
+        if backend == "process":
+            _run_processes(todo, workers, timeout, on_event)
+        else:
+            _run_ray(todo, workers, timeout, on_event, address)
     return todo

@@ -3,6 +3,9 @@
 - ``BenchLock``: an exclusive ``flock`` on ``<out>/.bench.lock`` (the kernel drops it when the
   holder dies, even by SIGKILL, so a restart never finds a stale lock); a second harness on the
   same folder is refused, naming the holder's pid.
+- ``stop_on_signals``: while a grid runs, SIGINT and SIGTERM raise ``Stopped`` in the harness;
+  the signal is also remembered and ``check_stop`` raises it again, because Python may run a
+  signal handler inside a finalizer, where its exception is swallowed.
 - ``enter_run_process``: called first in every run process. It starts a process group of its
   own (so a timeout kills the run's solver subprocesses too), closes the harness' lock, and asks
   the kernel to SIGKILL the run when the harness dies (Linux ``PR_SET_PDEATHSIG``), so neither
@@ -16,10 +19,13 @@ import ctypes.util
 import os
 import signal
 import sys
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from types import TracebackType
 
-__all__ = ["BenchLock", "BenchLocked", "enter_run_process"]
+__all__ = ["BenchLock", "BenchLocked", "Stopped", "check_stop", "enter_run_process", "stop_on_signals"]
 
 _PR_SET_PDEATHSIG = 1
 _held: list[int] = []
@@ -93,3 +99,41 @@ def enter_run_process(harness_pid: int) -> None:
     # the harness handles Ctrl-C and SIGTERM for its runs: a run ends when the harness kills it
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+class Stopped(BaseException):
+    """The harness received SIGINT or SIGTERM (``signum``)."""
+
+    def __init__(self, signum: int) -> None:
+        self.signum = signum
+        super().__init__(signal.Signals(signum).name)
+
+
+_requested: list[int] = []
+
+
+def _request_stop(signum: int, frame: object) -> None:
+    _requested.append(signum)
+    raise Stopped(signum)
+
+
+def check_stop() -> None:
+    """Raise ``Stopped`` if a stop signal arrived (even if its first exception was swallowed)."""
+    if _requested:
+        raise Stopped(_requested[-1])
+
+
+@contextmanager
+def stop_on_signals() -> Iterator[None]:
+    """SIGINT and SIGTERM raise ``Stopped`` inside the block (main thread only; else a no-op)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    _requested.clear()
+    previous = {sig: signal.signal(sig, _request_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        _requested.clear()

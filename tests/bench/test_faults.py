@@ -70,7 +70,7 @@ def _start_and_catch_in_flight(out: Path, steps: int = 300_000) -> tuple[subproc
 
     def in_flight() -> bool:
         kids[:] = [k for k in _children(proc.pid) if _alive(k)]
-        return bool(kids) and len(_records(out)) >= 1
+        return bool(kids) and 1 <= len(_records(out)) <= RUNS - 2  # runs done and runs still to come
 
     assert _wait_for(in_flight, 60), "no run got going"
     return proc, kids
@@ -79,13 +79,13 @@ def _start_and_catch_in_flight(out: Path, steps: int = 300_000) -> tuple[subproc
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_sigkill_leaves_no_orphan_and_a_restart_completes_without_rewriting(tmp_path: Path) -> None:
     out = tmp_path / "grid"
-    proc, kids = _start_and_catch_in_flight(out)
+    proc, kids = _start_and_catch_in_flight(out, steps=600_000)
     proc.kill()
     proc.wait(10)
     assert _wait_for(lambda: not any(_alive(k) for k in kids), 10), "a run outlived its harness"
     before = {p.name: p.stat().st_mtime_ns for p in _records(out)}
     assert 1 <= len(before) < RUNS
-    restart = subprocess.run(_bench(out, 300_000, "--quiet"), capture_output=True, text=True, timeout=120, check=False)
+    restart = subprocess.run(_bench(out, 600_000, "--quiet"), capture_output=True, text=True, timeout=300, check=False)
     assert restart.returncode == 0, restart.stderr
     after = _records(out)
     assert [p.name for p in after] == [f"seed{s}.json" for s in range(RUNS)]
@@ -102,7 +102,7 @@ def test_sigterm_and_sigint_stop_the_runs_write_tables_and_say_so(tmp_path: Path
     out = tmp_path / "grid"
     proc, kids = _start_and_catch_in_flight(out, steps=1_000_000)  # runs long enough to be caught in flight
     proc.send_signal(signum)
-    _, stderr = proc.communicate(timeout=30)
+    _, stderr = proc.communicate(timeout=60)
     assert proc.returncode == code, (stderr, kids, len(_records(out)))
     lines = [line for line in stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and "interrupted" in lines[0] and "Traceback" not in stderr, stderr
