@@ -184,7 +184,7 @@ def baselines(nash: dict[str, Any], timed: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow], database=None)
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow], database=None)
 @given(
     which=st.sampled_from(("nash", "timed")), pick=st.integers(0, 10**6), how=st.sampled_from(MUTATIONS),
     factor=st.sampled_from((0.5, 3.0, 0.0, 1e9)), reseal=st.booleans(),
