@@ -6,9 +6,11 @@ from __future__ import annotations
 import json
 import os
 import re
+import signal
 import stat
 import subprocess
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -175,3 +177,15 @@ def test_sigterm_during_a_run_is_one_line_and_exit_143(tmp_path: Path) -> None:
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False)
     assert proc.returncode == 143, proc.stderr
     assert proc.stderr.strip().splitlines() == ["marl-search: terminated (SIGTERM)"]
+
+
+@pytest.mark.parametrize("delay", [0.2, 0.6])
+def test_ctrl_c_while_the_library_loads_is_one_line_and_exit_130(delay: float) -> None:
+    code = "import sys, marl_search; sys.argv = ['marl-search', 'list', '--graphs']; sys.exit(marl_search.main())"
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(delay)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    if proc.returncode == 0:  # the command finished before the signal: nothing to check
+        pytest.skip("finished before the signal")
+    assert proc.returncode == 130 and err.strip().splitlines() == ["marl-search: interrupted (SIGINT)"], err
