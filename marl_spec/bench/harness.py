@@ -176,6 +176,7 @@ def _run_ray(tasks: Sequence[RunTask], workers: int, timeout: float | None, on_e
                 task = queue.pop()
                 running[remote.remote(task)] = (task, time.monotonic())
             ready, _ = ray.wait(list(running), num_returns=1, timeout=0.2)
+            check_stop()
             for ref in ready:
                 task, start = running.pop(ref)
                 try:
@@ -239,7 +240,7 @@ def run_grid(
         todo.append(task)
     if backend not in ("process", "ray"):
         raise ValueError(f"unknown backend {backend!r}; choose process or ray")
-    with stop_on_signals():  # SIGINT / SIGTERM raise Stopped: the runs in flight are killed
+    with stop_on_signals():  # SIGINT / SIGTERM end in Stopped: the runs in flight are killed
         if backend == "process":
             _run_processes(todo, workers, timeout, on_event)
         else:

@@ -3,9 +3,9 @@
 - ``BenchLock``: an exclusive ``flock`` on ``<out>/.bench.lock`` (the kernel drops it when the
   holder dies, even by SIGKILL, so a restart never finds a stale lock); a second harness on the
   same folder is refused, naming the holder's pid.
-- ``stop_on_signals``: while a grid runs, SIGINT and SIGTERM raise ``Stopped`` in the harness;
-  the signal is also remembered and ``check_stop`` raises it again, because Python may run a
-  signal handler inside a finalizer, where its exception is swallowed.
+- ``stop_on_signals``: while a grid runs, SIGINT and SIGTERM are only remembered, and the
+  harness loop's ``check_stop`` raises ``Stopped`` (a handler that raised could do so inside a
+  finalizer, where Python swallows the exception and prints it).
 - ``enter_run_process``: called first in every run process. It starts a process group of its
   own (so a timeout kills the run's solver subprocesses too), closes the harness' lock, and asks
   the kernel to SIGKILL the run when the harness dies (Linux ``PR_SET_PDEATHSIG``), so neither
@@ -113,8 +113,7 @@ _requested: list[int] = []
 
 
 def _request_stop(signum: int, frame: object) -> None:
-    _requested.append(signum)
-    raise Stopped(signum)
+    _requested.append(signum)  # no exception here: the harness loop raises it at a safe point
 
 
 def check_stop() -> None:
@@ -125,7 +124,7 @@ def check_stop() -> None:
 
 @contextmanager
 def stop_on_signals() -> Iterator[None]:
-    """SIGINT and SIGTERM raise ``Stopped`` inside the block (main thread only; else a no-op)."""
+    """Inside the block SIGINT and SIGTERM make ``check_stop`` raise ``Stopped`` (main thread only)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
