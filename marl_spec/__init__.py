@@ -9,7 +9,9 @@ from .errors import (
     DependencyNotInstalled,
     EstimationError,
     GameCapabilityError,
+    GameModelError,
     MarlSpecError,
+    PolicyFormatError,
     PredicateArgumentError,
     SolverError,
     SpecError,
@@ -50,5 +52,6 @@ __all__ = [
     "abstract_graph", "AbstractGraph", "product_graph", "ProductGraph",
     "reward_machine", "RewardMachine",
     "MarlSpecError", "SpecError", "SpecSyntaxError", "UnknownPredicateError", "PredicateArgumentError",
-    "GameCapabilityError", "EstimationError", "StateBudgetExceeded", "SolverError", "DependencyNotInstalled",
+    "GameCapabilityError", "GameModelError", "PolicyFormatError", "EstimationError", "StateBudgetExceeded",
+    "SolverError", "DependencyNotInstalled",
 ]

@@ -13,8 +13,7 @@ from typing import Any
 
 __all__ = ["FORMAT_VERSION", "to_jsonable", "from_jsonable", "write_json_atomic"]
 
-FORMAT_VERSION = 1
-"""The ``"format"`` number written into serialized policies."""
+from .policy_schema import FORMAT_VERSION  # the ``"format"`` number written into serialized policies
 
 
 def to_jsonable(obj: Any) -> Any:
@@ -33,6 +32,12 @@ def from_jsonable(obj: Any) -> Any:
     return obj
 
 
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def write_json_atomic(path: str | os.PathLike[str], data: Any) -> Path:
     """Write JSON to ``path`` atomically (temporary file in the same folder, then rename).
 
@@ -45,13 +50,17 @@ def write_json_atomic(path: str | os.PathLike[str], data: Any) -> Path:
     Returns:
         ``path`` as a ``Path``.
 
+    The file gets the permissions ``open`` would give it (0666 minus the umask).
+
     Raises:
         TypeError: ``data`` is not JSON-serializable (the target is left untouched).
+        OSError: the folder cannot be created or written (the target is left untouched).
     """
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=target.name, suffix=".tmp")
     try:
+        os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes 0600; the file gets the usual permissions
         with os.fdopen(fd, "w") as fh:
             json.dump(data, fh, indent=1, sort_keys=False)
             fh.write("\n")

@@ -18,6 +18,7 @@ from typing import Any, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
 
+from .errors import PolicyFormatError
 from .types import AgentID, EnvState, JointActionTuple
 
 __all__ = [
@@ -161,19 +162,23 @@ def policy_from_json(data: Mapping[str, Any], predicates: Any) -> Any:
         The policy, in the ``JointPolicy`` interface.
 
     Raises:
-        ValueError: an unknown ``"type"``.
+        PolicyFormatError: not a policy, an unknown ``"type"``, another format version, a
+            malformed entry or an altered file; the message names the JSON path.
         SpecError: stored predicate or spec text that does not parse against ``predicates``.
 
     Example (``sc`` a scenario, ``result`` a ``SearchResult``)::
 
         policy = policy_from_json(result.to_json()["policy"], sc.game)
     """
-    if "type" not in data and "policy" in data:  # a whole result record
+    from .policy_schema import check_policy_json
+
+    if isinstance(data, Mapping) and "type" not in data and "policy" in data:  # a whole result record
         if not isinstance(data["policy"], Mapping):
-            raise ValueError(f"the result record holds no policy (status {data.get('status', '?')!r})")
+            raise PolicyFormatError("policy", f"the result record holds no policy (status {data.get('status', '?')!r})")
         data = data["policy"]
-    kind = data.get("type")
+    kind = data.get("type") if isinstance(data, Mapping) else None
     loader = _REGISTRY.get(kind)  # type: ignore[arg-type]
     if loader is None:
-        raise ValueError(f"unknown policy type {kind!r}; expected one of {', '.join(policy_types())}")
+        check_policy_json(data, predicates)  # raises, naming what is wrong
+        raise PolicyFormatError("policy.type", f"policy.type: unknown policy type {kind!r}; expected one of {', '.join(policy_types())}")
     return loader(data, predicates)

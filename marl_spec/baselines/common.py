@@ -21,6 +21,7 @@ import numpy as np
 
 from ..jsonio import from_jsonable, to_jsonable
 from ..policy import INITIAL_MEMORY, register_policy, sample_from
+from ..policy_schema import check_policy_json, seal
 from ..run_result import RunResult
 from ..spectrl.parser import parse_spec
 from ..spectrl.reward_machine import JointLabeller, RewardMachine, reward_machine
@@ -85,8 +86,8 @@ class TimedPolicy:
         return dict(zip(self.agents, sample_from(self.action_distribution(memory, state, t), rng)))
 
     def to_json(self) -> dict[str, Any]:
-        """Plain JSON (specs as text, the table); see ``marl_spec.policy_from_json``."""
-        return {
+        """Plain JSON (specs as text, the table), sealed; see ``marl_spec.policy_from_json``."""
+        return seal({
             "type": self.json_type,
             "agents": list(self.agents),
             "specs": [str(rm.spec) for rm in self.machines],
@@ -96,11 +97,16 @@ class TimedPolicy:
                 [t, to_jsonable(s), list(q), [[list(a), float(p)] for a, p in dist.items()]]
                 for (t, s, q), dist in self.table.items()
             ],
-        }
+        })
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any], predicates: Any) -> TimedPolicy:
-        """A ``TimedPolicy`` from ``to_json`` output (specs re-parsed against ``predicates``)."""
+        """A ``TimedPolicy`` from ``to_json`` output (specs re-parsed against ``predicates``).
+
+        Raises:
+            PolicyFormatError: malformed, of another format version or altered (names the JSON path).
+        """
+        check_policy_json(data, predicates, expected="TimedPolicy")
         machines = [reward_machine(parse_spec(text, predicates)) for text in data["specs"]]
         table = {
             (None if t is None else int(t), from_jsonable(s), tuple(int(x) for x in q)): {

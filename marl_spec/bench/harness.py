@@ -11,7 +11,7 @@ cluster by default, ``address`` for a real one).
 
 from __future__ import annotations
 
-import json
+import logging
 import multiprocessing
 import os
 import signal
@@ -24,11 +24,16 @@ from ..errors import DependencyNotInstalled
 from ..jsonio import write_json_atomic
 from ..published import ALGORITHMS
 from ..validation import positive_int
+from .lifecycle import check_stop, enter_run_process, stop_on_signals
+from .records import inspect_record
 from .runner import RunTask, error_record, run_task, timeout_record
 
 __all__ = ["grid", "pending_tasks", "run_grid", "read_record"]
 
 EventCallback = Callable[[RunTask, dict[str, Any]], None]
+CorruptCallback = Callable[[RunTask, str], None]
+
+logger = logging.getLogger(__name__)
 
 
 def grid(
@@ -62,20 +67,27 @@ def grid(
 
 
 def read_record(path: str | os.PathLike[str]) -> dict[str, Any] | None:
-    """A run record, or None if it is missing or unreadable (a torn write never happens: writes are atomic)."""
-    try:
-        with open(path) as fh:
-            data = json.load(fh)
-    except (OSError, ValueError):
-        return None
-    return data if isinstance(data, dict) and "status" in data else None
+    """A run record, or None if it is missing, unreadable or corrupt (see ``records.record_problem``)."""
+    return inspect_record(path)[0]
 
 
-def pending_tasks(tasks: Sequence[RunTask], *, rerun_errors: bool = False) -> list[RunTask]:
-    """The tasks without a finished record (``rerun_errors``: "error" records count as unfinished)."""
+def _report_corrupt(task: RunTask, problem: str) -> None:
+    logger.warning("corrupt record %s (%s): the run is done again", task.path, problem)
+
+
+def pending_tasks(
+    tasks: Sequence[RunTask], *, rerun_errors: bool = False, on_corrupt: CorruptCallback | None = _report_corrupt
+) -> list[RunTask]:
+    """The tasks without a finished record (``rerun_errors``: "error" records count as unfinished).
+
+    A corrupt record counts as unfinished and is reported, with its path, to ``on_corrupt``
+    (default: a logged warning).
+    """
     todo = []
     for task in tasks:
-        rec = read_record(task.path)
+        rec, problem = inspect_record(task.path)
+        if problem is not None and on_corrupt is not None:
+            on_corrupt(task, problem)
         if rec is None or (rerun_errors and rec.get("status") == "error"):
             todo.append(task)
     return todo
@@ -84,14 +96,21 @@ def pending_tasks(tasks: Sequence[RunTask], *, rerun_errors: bool = False) -> li
 def _finish(task: RunTask, record: dict[str, Any], on_event: EventCallback | None, *, write: bool = True) -> None:
     """A run is over: write its record atomically (unless the run wrote it) and report it."""
     if write:
-        write_json_atomic(task.path, record)
+        try:
+            write_json_atomic(task.path, record)
+        except OSError as exc:  # one unwritable record must not stop the grid
+            record = {**record, "status": "error", "message": f"the record could not be written to {task.path}: {exc}"}
+            logger.error("%s", record["message"])
     if on_event:
         on_event(task, record)
 
 
-def _child(task: RunTask) -> None:
-    os.setpgrp()  # the harness kills the whole group at the timeout (solver subprocesses too)
-    run_task(task)
+def _child(task: RunTask, harness_pid: int) -> None:
+    enter_run_process(harness_pid)  # own process group, dies with the harness
+    try:
+        run_task(task)
+    except OSError:  # the record could not be written: the harness records the failure
+        os._exit(3)
 
 
 def _kill_group(proc: multiprocessing.process.BaseProcess) -> None:
@@ -111,10 +130,11 @@ def _run_processes(tasks: Sequence[RunTask], workers: int, timeout: float | None
         while queue or running:
             while queue and len(running) < workers:
                 task = queue.pop()
-                proc = ctx.Process(target=_child, args=(task,), name=task.label, daemon=False)
+                proc = ctx.Process(target=_child, args=(task, os.getpid()), name=task.label, daemon=False)
                 proc.start()
                 running[proc] = (task, time.monotonic())
             time.sleep(0.05)
+            check_stop()
             for proc in list(running):
                 task, start = running[proc]
                 elapsed = time.monotonic() - start
@@ -124,7 +144,8 @@ def _run_processes(tasks: Sequence[RunTask], workers: int, timeout: float | None
                     rec = read_record(task.path)  # the run wrote it, unless its process died
                     died = rec is None
                     if died:
-                        rec = error_record(task, f"the run's process died with exit code {proc.exitcode}", elapsed)
+                        why = "could not write its record" if proc.exitcode == 3 else f"died with exit code {proc.exitcode}"
+                        rec = error_record(task, f"the run's process {why}", elapsed)
                     _finish(task, rec, on_event, write=died)
                 elif timeout is not None and elapsed > timeout:
                     _kill_group(proc)
@@ -155,6 +176,7 @@ def _run_ray(tasks: Sequence[RunTask], workers: int, timeout: float | None, on_e
                 task = queue.pop()
                 running[remote.remote(task)] = (task, time.monotonic())
             ready, _ = ray.wait(list(running), num_returns=1, timeout=0.2)
+            check_stop()
             for ref in ready:
                 task, start = running.pop(ref)
                 try:
@@ -185,6 +207,7 @@ def run_grid(
     address: str | None = None,
     rerun_errors: bool = False,
     on_event: EventCallback | None = None,
+    on_corrupt: CorruptCallback | None = _report_corrupt,
 ) -> list[RunTask]:
     """Run every unfinished task; returns the tasks that were run.
 
@@ -197,17 +220,29 @@ def run_grid(
         address: a Ray cluster address (ray backend; default: a local cluster).
         rerun_errors: also rerun tasks whose record says "error".
         on_event: called with (task, record) as each run finishes.
+        on_corrupt: called with (task, problem) for each corrupt record found (it is rerun).
+
+    Runs are processes of their own process group that die with the harness (see
+    ``marl_spec.bench.lifecycle``); an exception here, KeyboardInterrupt included, kills the
+    runs in flight, which leave no record and are run again by the next call; SIGINT and SIGTERM
+    raise ``marl_spec.bench.lifecycle.Stopped`` (with its ``signum``).
     """
     workers = positive_int("workers", workers)
     if timeout is not None and not timeout > 0:
         raise ValueError(f"timeout must be positive (seconds), got {timeout!r}")
-    todo = pending_tasks(tasks, rerun_errors=rerun_errors)
-    for task in todo:
-        Path(task.path).parent.mkdir(parents=True, exist_ok=True)
-    if backend == "process":
-        _run_processes(todo, workers, timeout, on_event)
-    elif backend == "ray":
-        _run_ray(todo, workers, timeout, on_event, address)
-    else:
+    todo = []
+    for task in pending_tasks(tasks, rerun_errors=rerun_errors, on_corrupt=on_corrupt):
+        try:
+            Path(task.path).parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:  # this run cannot leave a record; the others go on
+            _finish(task, error_record(task, f"its record folder cannot be created: {exc}"), on_event, write=False)
+            continue
+        todo.append(task)
+    if backend not in ("process", "ray"):
         raise ValueError(f"unknown backend {backend!r}; choose process or ray")
+    with stop_on_signals():  # SIGINT / SIGTERM end in Stopped: the runs in flight are killed
+        if backend == "process":
+            _run_processes(todo, workers, timeout, on_event)
+        else:
+            _run_ray(todo, workers, timeout, on_event, address)
     return todo

@@ -52,6 +52,8 @@ def evaluate(
     Raises:
         GameCapabilityError: ``exact=True`` on a game without a true model.
     """
+    if exact is not None and not isinstance(exact, bool):
+        raise ValueError(f"exact must be True, False or None, got {exact!r}")
     if exact is None:
         exact = has_transition_model(game)
     if exact:

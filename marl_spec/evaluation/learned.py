@@ -17,7 +17,7 @@ from ..rng import as_generator
 from ..spectrl.ast import Spec
 from ..spectrl.reward_machine import RewardMachine, reward_machine
 from ..types import AgentID
-from ..validation import positive_int
+from ..validation import check_game_and_specs, check_policy, check_specs_on_state, in_range, positive_int
 from .result import Evaluation
 
 __all__ = ["learned_scores"]
@@ -49,11 +49,16 @@ def learned_scores(
     """
     positive_int("episodes", episodes)
     positive_int("br_steps", br_steps)
+    in_range("exploration", exploration, 0.0, 1.0)
+    in_range("learning_rate", learning_rate, 0.0, 1.0, low_open=True)
     if not hasattr(game, "horizon"):
         raise GameCapabilityError(f"evaluation needs the game's horizon H; {type(game).__name__} has no `horizon`")
+    check_game_and_specs(game, specs, "learned evaluation")
+    check_policy(game, policy, "learned evaluation")
     rng = as_generator(seed)
     sampler = Sampler(game, rng=rng, require_restore=False, who="learned evaluation")
     agents, sizes = sampler.agents, sampler.action_sizes
+    check_specs_on_state(specs, sampler.initial_state)
     horizon = int(game.horizon)
     machines = [reward_machine(specs[a]) for a in agents]
     s0 = sampler.initial_state

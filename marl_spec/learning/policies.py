@@ -15,7 +15,8 @@ from typing import Any
 import numpy as np
 
 from ..graph.product import EdgeMonitor, EdgeStatus
-from ..jsonio import FORMAT_VERSION, from_jsonable, to_jsonable
+from ..jsonio import from_jsonable, to_jsonable
+from ..policy_schema import check_policy_json, seal
 from ..policy import INITIAL_MEMORY, register_policy
 from ..types import AgentID, EnvState, JointActionTuple
 
@@ -147,9 +148,8 @@ class PathPolicy:
 
     def to_json(self) -> dict[str, Any]:
         """Plain JSON (monitors with predicates as text, Q-table argmaxes); see ``marl_spec.policy_from_json``."""
-        return {
+        return seal({
             "type": self.json_type,
-            "format": FORMAT_VERSION,
             "agents": list(self.agents),
             "joint_actions": [list(a) for a in self.joint_actions],
             "active": list(self.active),
@@ -163,7 +163,7 @@ class PathPolicy:
                 }
                 for m, e in zip(self.monitors, self.edge_policies)
             ],
-        }
+        })
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any], predicates: Any) -> PathPolicy:
@@ -174,8 +174,10 @@ class PathPolicy:
             predicates: the game, or its predicate registry, to re-resolve the stored predicate text.
 
         Raises:
+            PolicyFormatError: malformed, of another format version or altered (names the JSON path).
             SpecError: a stored predicate does not parse against ``predicates``.
         """
+        check_policy_json(data, predicates, expected="PathPolicy")
         monitors, edges = [], []
         for edge in data["edges"]:
             monitors.append(EdgeMonitor.from_json(edge["monitor"], predicates))

@@ -23,8 +23,9 @@ from typing import Any
 
 import numpy as np
 
-from ..jsonio import FORMAT_VERSION, from_jsonable, to_jsonable
+from ..jsonio import from_jsonable, to_jsonable
 from ..policy import INITIAL_MEMORY, DeterministicPolicy, as_tuple, policy_from_json, register_policy, sample_from
+from ..policy_schema import check_policy_json, seal
 from ..spectrl.parser import parse_spec
 from ..spectrl.reward_machine import JointLabeller, RewardMachine, reward_machine
 from ..types import AgentID, EnvState, JointActionTuple
@@ -184,9 +185,8 @@ class NashPolicy:
 
     def to_json(self) -> dict[str, Any]:
         """Plain JSON (π, specs as text, punishment tables); see ``marl_spec.policy_from_json``."""
-        return {
+        return seal({
             "type": self.json_type,
-            "format": FORMAT_VERSION,
             "path_policy": self.path_policy.to_json(),
             "specs": [str(rm.spec) for rm in self.machines],
             "punishments": [
@@ -194,7 +194,7 @@ class NashPolicy:
                 for table in self.punishments
             ],
             "all_pure": self.all_pure,
-        }
+        })
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any], predicates: Any) -> NashPolicy:
@@ -205,8 +205,10 @@ class NashPolicy:
             predicates: the game, or its predicate registry, to re-resolve specs and predicates.
 
         Raises:
+            PolicyFormatError: malformed, of another format version or altered (names the JSON path).
             SpecError: a stored spec or predicate does not parse against ``predicates``.
         """
+        check_policy_json(data, predicates, expected="NashPolicy")
         path = policy_from_json(data["path_policy"], predicates)
         machines = [reward_machine(parse_spec(text, predicates)) for text in data["specs"]]
         punishments = [

@@ -6,7 +6,6 @@ the edge-learning settings); ``high_nash_search``'s keyword defaults and the CLI
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -15,7 +14,14 @@ from ..learning.qlearning import QLearningConfig
 from ..markov.estimate import DEFAULT_MAX_STATES
 from ..spectrl.ast import Spec
 from ..types import AgentID
-from ..validation import check_game_and_specs, in_range, positive_int
+from ..validation import (
+    check_game_and_specs,
+    check_nash_factors,
+    in_range,
+    optional_positive_int,
+    positive_int,
+    positive_number,
+)
 
 __all__ = ["SearchConfig", "validate_search_arguments"]
 
@@ -38,7 +44,7 @@ class SearchConfig:
     """Every setting of one HIGHNASHSEARCH run (defaults: the published ones, §6.7); the CLI flags are
     generated from these fields."""
 
-    epsilon: float = _opt(0.05, "Nash factor ε > 0")
+    epsilon: float = _opt(0.05, "Nash factor, 0 < ε ≤ 1")
     delta: float = _opt(0.01, "precision δ of the deviation estimates, 0 < δ < ε")
     p: float = _opt(0.05, "failure probability p of the PAC guarantee, 0 < p ≤ 1")
     edge_steps: int = _opt(_Q.edge_steps, "Q-learning steps per product edge (game default if it has one)")
@@ -72,13 +78,10 @@ class SearchConfig:
 
 
 def validate_search_arguments(game: Any, specs: Mapping[AgentID, Spec], config: SearchConfig) -> None:
-    """Raise ``ValueError`` naming the bad argument (ε > 0, 0 < δ < ε, 0 < p ≤ 1, specs per agent)."""
-    if not (isinstance(config.epsilon, (int, float)) and math.isfinite(config.epsilon) and config.epsilon > 0):
-        raise ValueError(f"epsilon must be a number > 0, got {config.epsilon!r}")
-    if not (isinstance(config.delta, (int, float)) and 0 < config.delta < config.epsilon):
-        raise ValueError(f"delta must satisfy 0 < delta < epsilon = {config.epsilon}, got {config.delta!r}")
-    if not (isinstance(config.p, (int, float)) and 0 < config.p <= 1):
-        raise ValueError(f"p must satisfy 0 < p <= 1, got {config.p!r}")
+    """Raise ``ValueError`` naming the bad argument (0 < ε ≤ 1, 0 < δ < ε, 0 < p ≤ 1, specs per agent)."""
+    check_nash_factors(config.epsilon, config.delta, config.p)
+    positive_number("max_pac_samples", config.max_pac_samples)
+    optional_positive_int("max_candidates", config.max_candidates)
     for name in ("edge_steps", "rollouts", "episode_cap", "max_states"):
         positive_int(name, getattr(config, name))
     k = config.samples_per_pair

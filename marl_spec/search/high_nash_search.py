@@ -29,6 +29,7 @@ from ..rng import as_generator
 from ..spectrl.ast import Spec
 from ..spectrl.reward_machine import reward_machine
 from ..types import AgentID, ProgressCallback
+from ..validation import check_callback, check_seed, check_specs_on_state
 from .adaptive_estimation import AdaptiveRule, estimate_adaptively, report_json
 from .candidates import Candidate, CandidateContext, CandidateSource, merge_candidates
 from .config import SearchConfig, resolved_samples_per_pair, validate_search_arguments
@@ -63,7 +64,7 @@ def high_nash_search(
     Args:
         game: a game following the protocol (``marl_spec.markov.protocols``), with ``restore``.
         specs: one SPECTRL spec per agent (exactly the game's ``possible_agents``).
-        epsilon: Nash factor ε > 0.
+        epsilon: Nash factor, 0 < ε ≤ 1.
         delta: precision δ, 0 < δ < ε; a candidate is accepted when dev_j ≤ Ĵ_j + ε − δ.
         p: failure probability, 0 < p ≤ 1 (used by ``samples_per_pair="pac"`` and the certificate).
         seed: the one seed every random choice flows from.
@@ -107,12 +108,15 @@ def high_nash_search(
         samples_per_pair=samples_per_pair, candidates=candidates, **options,
     )
     validate_search_arguments(game, specs, config)
+    check_seed(seed)
+    check_callback("on_progress", on_progress)
     sources_named = sources is None
     sources = list(sources) if sources is not None else default_sources(config.candidates)
     wall0, cpu0 = time.perf_counter(), time.process_time()
     rng = as_generator(seed)
     sampler = Sampler(game, rng=rng, who="HIGHNASHSEARCH")
     agents = tuple(sampler.agents)
+    check_specs_on_state(specs, sampler.initial_state)
     specs = {a: specs[a] for a in agents}
     machines = tuple(reward_machine(specs[a]) for a in agents)
     context = CandidateContext(

@@ -13,9 +13,10 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import SpecError
-from ..jsonio import FORMAT_VERSION, from_jsonable, to_jsonable
+from ..errors import PolicyFormatError
+from ..jsonio import from_jsonable, to_jsonable
 from ..policy import INITIAL_MEMORY, register_policy
+from ..policy_schema import check_policy_json, primitives, register_schema, seal
 from ..types import AgentID, EnvState, JointActionTuple
 
 __all__ = ["PlannedPolicy", "OFF_PLAN"]
@@ -126,9 +127,8 @@ class PlannedPolicy:
                 succ_state.append(sid(s2))
                 succ_node.append(k)
             offsets.append(len(succ_node))
-        return {
+        return seal({
             "type": self.json_type,
-            "format": FORMAT_VERSION,
             "agents": list(self.agents),
             "joint_actions": [list(a) for a in self.joint_actions],
             "default": self.default,
@@ -136,32 +136,66 @@ class PlannedPolicy:
             "states": [to_jsonable(s) for s in index],
             "t": ts, "state": ss, "action": acts,
             "succ_offsets": offsets, "succ_state": succ_state, "succ_node": succ_node,
-        }
+        })
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any], predicates: Any = None) -> PlannedPolicy:
         """A ``PlannedPolicy`` from ``to_json`` output (``predicates`` is not needed).
 
         Raises:
-            SpecError: the arrays disagree in length, or a node names an action, a state or a
-                successor node that does not exist.
+            PolicyFormatError: malformed (the arrays disagree, or name an action, a state or a node
+                that does not exist), of another format version or altered; names the JSON path.
         """
+        check_policy_json(data, predicates, expected="PlannedPolicy")
         joint = [tuple(int(x) for x in a) for a in data["joint_actions"]]
         states = [from_jsonable(s) for s in data["states"]]
         ts, ss, acts = data["t"], data["state"], data["action"]
         offsets, succ_state, succ_node = data["succ_offsets"], data["succ_state"], data["succ_node"]
         n = len(ts)
-        if not (len(ss) == len(acts) == n and len(offsets) == n + 1 and len(succ_state) == len(succ_node) == offsets[-1]):
-            raise SpecError("policy: the arrays t, state, action, succ_offsets, succ_state, succ_node disagree in length")
-        if any(not 0 <= int(a) < len(joint) for a in acts):
-            raise SpecError(f"policy.action: a joint-action index outside 0..{len(joint) - 1}")
-        if any(not 0 <= int(x) < len(states) for x in (*ss, *succ_state)):
-            raise SpecError(f"policy: a state index outside 0..{len(states) - 1}")
-        if any(not 0 <= int(k) < n for k in succ_node):
-            raise SpecError(f"policy.succ_node: a node outside 0..{n - 1}")
         nodes = [
             (int(ts[k]), states[int(ss[k])], int(acts[k]),
              {states[int(succ_state[e])]: int(succ_node[e]) for e in range(int(offsets[k]), int(offsets[k + 1]))})
             for k in range(n)
         ]
         return cls(data["agents"], joint, nodes, default=int(data["default"]), description=str(data.get("description", "")))
+
+
+def _check_planned_policy(data: Any, path: str, facts: tuple[Any, Any, Any]) -> None:
+    """The schema of ``PlannedPolicy.to_json`` (registered with ``policy_schema``)."""
+    c = primitives()
+    d = c.obj(data, path, ("agents", "joint_actions", "default", "description", "states", "t", "state", "action",
+                           "succ_offsets", "succ_state", "succ_node"))
+    agents = c.agents(d["agents"], f"{path}.agents", facts[0])
+    n, sizes, horizon = len(agents), facts[1], facts[2]
+    joint = c.list(d["joint_actions"], f"{path}.joint_actions")
+    if not joint:
+        raise c.fail(f"{path}.joint_actions", "a non-empty list", joint)
+    for i, a in enumerate(joint):
+        c.actions(a, f"{path}.joint_actions[{i}]", sizes, n)
+    c.int(d["default"], f"{path}.default", 0, len(joint))
+    if not isinstance(d["description"], str):
+        raise c.fail(f"{path}.description", "a string", d["description"])
+    states = c.list(d["states"], f"{path}.states")
+    for i, s in enumerate(states):
+        c.state(s, f"{path}.states[{i}]")
+    ts = c.list(d["t"], f"{path}.t")
+    nodes = len(ts)
+    for name, values, high in (("t", ts, None if horizon is None else horizon), ("state", d["state"], len(states)),
+                               ("action", d["action"], len(joint))):
+        c.list(values, f"{path}.{name}", nodes)
+        for i, v in enumerate(values):
+            c.int(v, f"{path}.{name}[{i}]", 0, high)
+    offsets = c.list(d["succ_offsets"], f"{path}.succ_offsets", nodes + 1)
+    last = 0
+    for i, v in enumerate(offsets):
+        c.int(v, f"{path}.succ_offsets[{i}]", last)
+        last = v
+    if offsets[0] != 0:
+        raise c.fail(f"{path}.succ_offsets[0]", "0", offsets[0])
+    for name, values, high in (("succ_state", d["succ_state"], len(states)), ("succ_node", d["succ_node"], nodes)):
+        c.list(values, f"{path}.{name}", offsets[-1])
+        for i, v in enumerate(values):
+            c.int(v, f"{path}.{name}[{i}]", 0, high)
+
+
+register_schema("PlannedPolicy", _check_planned_policy, deterministic=True)
