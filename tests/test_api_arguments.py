@@ -9,6 +9,7 @@ evaluators' specs, policy and true model.
 from __future__ import annotations
 
 import math
+import sys
 
 import pytest
 
@@ -26,8 +27,9 @@ from marl_spec import (
 from marl_spec.baselines.maqrm import maqrm
 from marl_spec.baselines.nvi import nash_value_iteration
 from marl_spec.learning.policies import INITIAL_MEMORY
-from marl_spec.search import driver
 from marl_spec.search import high_nash_search
+
+SEARCH = sys.modules["marl_spec.search.high_nash_search"]
 
 
 @pytest.fixture
@@ -37,7 +39,10 @@ def no_work(monkeypatch: pytest.MonkeyPatch) -> None:
     def boom(*args: object, **kwargs: object) -> None:
         raise AssertionError("enumeration ran before the arguments were checked")
 
-    monkeypatch.setattr(driver, "enumerate_candidates", boom)
+    for name in ("estimate_model", "estimate_adaptively"):
+        monkeypatch.setattr(SEARCH, name, boom)
+    for source in (SEARCH.PathCandidates, SEARCH.PlannedCandidates):
+        monkeypatch.setattr(source, "candidates", boom)
 
 
 @pytest.mark.parametrize(

@@ -19,7 +19,8 @@ import pytest
 import marl_spec
 from marl_spec import cli
 from marl_spec.cli import main
-from marl_spec.search import driver
+
+SEARCH = sys.modules["marl_spec.search.high_nash_search"]
 
 FAST = ["--edge-steps", "3000", "--rollouts", "50", "--samples-per-pair", "200", "--quiet"]
 
@@ -33,7 +34,10 @@ def no_search(monkeypatch: pytest.MonkeyPatch) -> None:
     def boom(*args: object, **kwargs: object) -> None:
         raise AssertionError("the search started although the command was invalid")
 
-    monkeypatch.setattr(driver, "enumerate_candidates", boom)
+    for name in ("estimate_model", "estimate_adaptively"):
+        monkeypatch.setattr(SEARCH, name, boom)
+    for source in (SEARCH.PathCandidates, SEARCH.PlannedCandidates):
+        monkeypatch.setattr(source, "candidates", boom)
 
 
 @pytest.mark.parametrize(
@@ -142,7 +146,7 @@ def test_tracebacks_only_with_debug(monkeypatch: pytest.MonkeyPatch, capsys: pyt
 def test_a_failed_write_keeps_the_result_in_a_named_temp_file(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from marl_spec import results
+    from marl_spec import jsonio as results
 
     def full_disk(path: Any, data: Any) -> Path:
         raise OSError(28, "No space left on device")
