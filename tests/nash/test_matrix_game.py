@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from marl_spec.nash.matrix_game import ZeroSumSolver, _lp, solve_zero_sum
+from marl_spec.nash.matrix_game import ZeroSumSolver, _linprog_lp, _lp, _lp_backend, solve_zero_sum
 
 
 def _check_optimal(m: np.ndarray, sol) -> None:  # noqa: ANN001
@@ -61,6 +61,26 @@ def test_fast_paths_agree_with_lp(shape: tuple[int, int]) -> None:
         sol = solve_zero_sum(m)
         assert sol.value == pytest.approx(_lp(m).value, abs=1e-7)
         _check_optimal(m, sol)
+
+
+@pytest.mark.parametrize("kind", ["uniform", "ties", "sparse"])
+def test_direct_highs_is_linprog_bit_for_bit(kind: str) -> None:
+    # the direct HiGHS call builds linprog's model with linprog's options: same y, duals and v
+    backend = _lp_backend()
+    if backend is None:
+        pytest.skip("this SciPy has no HiGHS binding: linprog itself is used")
+    rng = np.random.default_rng(len(kind))
+    for _ in range(60):
+        rows, cols = rng.integers(2, 8, size=2)
+        m = rng.random((rows, cols))
+        if kind == "ties":
+            m = rng.integers(0, 3, size=(rows, cols)) / 2.0
+        elif kind == "sparse":
+            m = np.round(m, 2) * (rng.random((rows, cols)) < 0.5)
+        x, duals, value, failure = backend.solve(m)
+        x_ref, duals_ref, value_ref, failure_ref = _linprog_lp(m)
+        assert failure == failure_ref == ""
+        assert np.array_equal(x, x_ref) and np.array_equal(duals, duals_ref) and value == value_ref
 
 
 def test_solver_cache_solves_each_distinct_matrix_once() -> None:
