@@ -85,6 +85,7 @@ class _PolicyGraph:
         self.on_store = _BlockStore()
         self.dev_store = _BlockStore()
         self._model: dict[tuple[EnvState, tuple[int, ...]], Mapping[EnvState, float]] = {}
+        self._uniform: dict[tuple[Any, ...], np.ndarray] = {}  # (s, a, m') → successor ids when m' is the same for every s'
         self.root = self.node(initial_state(game), policy.initial_memory())
 
     def node(self, s: EnvState, m: Hashable) -> int:
@@ -121,7 +122,15 @@ class _PolicyGraph:
                 memories = self._batch(m, s, joint, list(model), t)
             else:
                 memories = [self.policy.next_memory(m, s, joint, s2, t) for s2 in model]
-            ids = np.fromiter((self.node(s2, m2) for s2, m2 in zip(model, memories)), dtype=np.int64, count=len(model))
+            first = memories[0] if memories else None
+            if memories and memories.count(first) == len(memories):
+                # one memory for every s' (typical once punishing): the ids depend on (s, a, m') only
+                ukey = (mkey, first)
+                ids = self._uniform.get(ukey)
+                if ids is None:
+                    ids = self._uniform[ukey] = np.fromiter((self.node(s2, first) for s2 in model), dtype=np.int64, count=len(model))
+            else:
+                ids = np.fromiter((self.node(s2, m2) for s2, m2 in zip(model, memories)), dtype=np.int64, count=len(model))
             out = self._succ[key] = (probs, ids)
         return out
 
