@@ -22,21 +22,23 @@ import os
 import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from .graph.abstract import abstract_graph
-from .graph.product import product_graph
-from .markov.protocols import has_transition_model
 from .scenarios import find_scenario, load_catalogs
-from .spectrl.ast import Spec
-from .spectrl.reward_machine import reward_machine
-from .types import AgentID
+
+if TYPE_CHECKING:  # the commands import what they use, so that `-h` starts at once
+    from .spectrl.ast import Spec
+    from .types import AgentID
 
 __all__ = ["main", "graph_summary"]
 
 
 def graph_summary(specs: Mapping[AgentID, Spec]) -> dict[str, Any]:
     """Graph sizes of a scenario: |U_i|, Σ_B |Ū_B| and |Ē_B| (Def. 6.2), Σ_B paths, |Q_i| per agent."""
+    from .graph.abstract import abstract_graph
+    from .graph.product import product_graph
+    from .spectrl.reward_machine import reward_machine
+
     graphs = {a: abstract_graph(s) for a, s in specs.items()}
     agents = list(specs)
     vertices = edges = paths = 0
@@ -123,7 +125,7 @@ def _parse_k(text: str) -> int | str:
 
 def _add_search_flags(parser: argparse.ArgumentParser) -> None:
     """One flag per ``SearchConfig`` field (``--edge-steps`` for ``edge_steps``)."""
-    from .search import SearchConfig
+    from .search.config import SearchConfig
 
     for f in dataclasses.fields(SearchConfig):
         flag = "--" + f.name.replace("_", "-")
@@ -145,6 +147,7 @@ def _add_search_flags(parser: argparse.ArgumentParser) -> None:
 def _cmd_run(args: argparse.Namespace) -> int:
     from .evaluation import exact_scores
     from .jsonio import write_json_atomic
+    from .markov.protocols import has_transition_model
     from .search import SearchConfig, high_nash_search
 
     sc = find_scenario(args.game, args.spec, args.variant)

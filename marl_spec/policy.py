@@ -8,15 +8,19 @@ read s₀ … s_{t+1}. An outside evaluator can therefore compute exact values b
 programming over (state, memory, t).
 
 Serialized policies carry a ``"type"``; every policy class registers its loader under that
-name (``register_policy``), and ``policy_from_json`` is a lookup in that registry.
+name (``register_policy``), and ``policy_from_json`` is a lookup in that registry. A type
+whose module has not been imported yet can be named beforehand (``defer_policy_types``: the
+package face does so for the built-in ones); it is imported when first loaded.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Hashable, Mapping, Sequence
-from typing import Any, Protocol, TypeVar, runtime_checkable
+import importlib
+from typing import TYPE_CHECKING, Any, Protocol, TypeVar, runtime_checkable
 
-import numpy as np
+if TYPE_CHECKING:
+    import numpy as np
 
 from .types import AgentID, EnvState, JointActionTuple
 
@@ -119,6 +123,8 @@ def sample_from(dist: Mapping[JointActionTuple, float], rng: np.random.Generator
     items = list(dist.items())
     if len(items) == 1:
         return items[0][0]
+    import numpy as np
+
     probs = np.array([p for _, p in items])
     k = int(rng.choice(len(items), p=probs / probs.sum()))
     return items[k][0]
@@ -127,6 +133,7 @@ def sample_from(dist: Mapping[JointActionTuple, float], rng: np.random.Generator
 P = TypeVar("P", bound=type)
 
 _REGISTRY: dict[str, Callable[[Mapping[str, Any], Any], Any]] = {}
+_DEFERRED: dict[str, str] = {}
 
 def register_policy(cls: P) -> P:
     """Class decorator: ``policy_from_json`` loads ``{"type": cls.json_type, ...}`` with ``cls.from_json``.
@@ -142,10 +149,16 @@ def register_policy(cls: P) -> P:
     return cls
 
 
+def defer_policy_types(modules: Mapping[str, str]) -> None:
+    """Name policy types before their modules are imported: ``json_type`` → the module (absolute
+    name) whose import registers it. ``policy_from_json`` imports the module on first use."""
+    _DEFERRED.update(modules)
+
+
 def policy_types() -> list[str]:
-    """The registered ``"type"`` names (the package face ``marl_spec`` imports the built-in policy
-    classes, so they are always registered)."""
-    return sorted(_REGISTRY)
+    """The ``"type"`` names ``policy_from_json`` loads: the registered ones and those deferred (the
+    package face ``marl_spec`` defers the built-in policy classes, so they are always known)."""
+    return sorted(set(_REGISTRY) | set(_DEFERRED))
 
 
 def policy_from_json(data: Mapping[str, Any], predicates: Any) -> Any:
@@ -169,6 +182,9 @@ def policy_from_json(data: Mapping[str, Any], predicates: Any) -> Any:
     """
     kind = data.get("type")
     loader = _REGISTRY.get(kind)  # type: ignore[arg-type]
+    if loader is None and kind in _DEFERRED:
+        importlib.import_module(_DEFERRED[kind])  # type: ignore[index]
+        loader = _REGISTRY.get(kind)  # type: ignore[arg-type]
     if loader is None:
         raise ValueError(f"unknown policy type {kind!r}; expected one of {', '.join(policy_types())}")
     return loader(data, predicates)

@@ -9,7 +9,6 @@ package adds games the same way. Catalogues may also offer ``renderer(name)``: a
 
 from __future__ import annotations
 
-from importlib.metadata import entry_points
 from typing import Any
 
 __all__ = ["GROUP", "load_catalogs", "all_scenarios", "find_catalog", "find_scenario"]
@@ -20,6 +19,8 @@ GROUP = "marl_spec.scenarios"
 
 def load_catalogs() -> list[Any]:
     """Every scenario catalogue registered under ``GROUP``."""
+    from importlib.metadata import entry_points  # not needed before a catalogue is read (`-h`)
+
     return [ep.load() for ep in entry_points(group=GROUP)]
 
 

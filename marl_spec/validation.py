@@ -7,10 +7,9 @@ or ``GameCapabilityError`` naming what the game lacks, before any sample is take
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Mapping
 from typing import Any
-
-import numpy as np
 
 from .errors import GameCapabilityError
 from .spectrl.ast import Spec
@@ -21,7 +20,7 @@ __all__ = ["check_game_and_specs", "in_range", "positive_int"]
 
 def positive_int(name: str, value: Any, *, what: str = "") -> int:
     """``value`` as an int if it is an integer ≥ 1 (booleans refused), else ``ValueError``."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
         raise ValueError(f"{name} must be a positive integer{what}, got {value!r}")
     return int(value)
 
@@ -29,7 +28,7 @@ def positive_int(name: str, value: Any, *, what: str = "") -> int:
 def in_range(name: str, value: Any, low: float, high: float, *, low_open: bool = False) -> float:
     """``value`` as a float if it is a finite number in [low, high] (or (low, high]), else ``ValueError``."""
     ok = (
-        isinstance(value, (int, float, np.integer, np.floating))
+        isinstance(value, numbers.Real)  # Python and NumPy numbers
         and not isinstance(value, bool)
         and math.isfinite(value)
         and (value > low if low_open else value >= low)

@@ -18,7 +18,7 @@ import marl_spec
 ROOT = Path(marl_spec.__file__).parent
 
 LAYERS = [
-    {"errors", "types", "version", "jsonio", "rng", "scenarios", "published"},
+    {"errors", "types", "version", "jsonio", "rng", "scenarios", "published", "lazy"},
     {"spectrl", "validation", "policy", "run_result"},
     {"graph", "markov"},
     {"learning", "nash"},

@@ -13,16 +13,19 @@ Imports point one way: ``result`` ← ``exact``, ``learned`` ← this package fa
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
+from ..lazy import lazy_face
 from ..markov.protocols import has_transition_model
-from ..spectrl.ast import Spec
-from ..types import AgentID
-from .exact import BestResponse, exact_best_response, exact_scores
-from .learned import learned_scores
-from .result import Evaluation
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from ..spectrl.ast import Spec
+    from ..types import AgentID
+    from .exact import BestResponse, exact_best_response, exact_scores
+    from .learned import learned_scores
+    from .result import Evaluation
 
 __all__ = ["BestResponse", "Evaluation", "evaluate", "exact_best_response", "exact_scores", "learned_scores"]
 
@@ -55,5 +58,16 @@ def evaluate(
     if exact is None:
         exact = has_transition_model(game)
     if exact:
+        from .exact import exact_scores
+
         return exact_scores(game, specs, policy)
+    from .learned import learned_scores
+
     return learned_scores(game, specs, policy, episodes=episodes, br_steps=br_steps, seed=seed)
+
+
+__getattr__, __dir__ = lazy_face(__name__, {
+    **dict.fromkeys(["BestResponse", "exact_best_response", "exact_scores"], ".exact"),
+    **dict.fromkeys(["learned_scores"], ".learned"),
+    **dict.fromkeys(["Evaluation"], ".result"),
+})

@@ -44,6 +44,7 @@ from ..graph.product import EdgeMonitor, EdgeStatus
 from ..markov.sampler import Sampler
 from ..types import EnvState
 from ..validation import positive_int
+from .config import QLearningConfig
 from .policies import EdgePolicy
 from .vectorized import IndexedMonitor, RowIndex, grow
 
@@ -57,22 +58,6 @@ __all__ = [
 
 _RUNNING, _ACHIEVED = EdgeStatus.RUNNING, EdgeStatus.ACHIEVED
 RUNNING, ACHIEVED = int(_RUNNING), int(_ACHIEVED)  # plain ints to compare numpy status arrays with
-
-
-@dataclass(frozen=True)
-class QLearningConfig:
-    """Settings of LearnEdgePolicy (defaults: the published ones, §6.7)."""
-
-    edge_steps: int = 20_000
-    """Q-learning steps per product edge."""
-    exploration: float = 0.15
-    """ε of ε-greedy."""
-    learning_rate: float = 0.1
-    discount: float = 0.9
-    episode_cap: int = 20
-    """Steps after which an edge episode is cut off."""
-    rollouts: int = 500
-    """Rollouts to estimate each edge's success probability and reach distribution."""
 
 
 class MonitorFeatures:

@@ -21,14 +21,13 @@ from collections import deque
 import numpy as np
 
 from ..errors import StateBudgetExceeded
+from .budget import DEFAULT_MAX_STATES
 from .empirical import EmpiricalGame
 from .sampler import Sampler
 
 __all__ = ["bfs_estimate", "pac_samples_per_pair", "certified_delta"]
 
 
-DEFAULT_MAX_STATES = 100_000
-"""BFS-ESTIMATE stops with ``StateBudgetExceeded`` beyond this many states unless told otherwise."""
 
 
 def pac_samples_per_pair(

@@ -11,8 +11,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from ..learning.qlearning import QLearningConfig
-from ..markov.estimate import DEFAULT_MAX_STATES
+from ..learning.config import QLearningConfig
+from ..markov.budget import DEFAULT_MAX_STATES
 from ..spectrl.ast import Spec
 from ..types import AgentID
 from ..validation import check_game_and_specs, in_range, positive_int
