@@ -301,8 +301,10 @@ def build_parser() -> argparse.ArgumentParser:
     p_run.set_defaults(func=_cmd_run)
     _add_viz_parsers(sub)
     from .bench.command import add_bench_parser
+    from .bench.profile import add_profile_parser
 
     add_bench_parser(sub)
+    add_profile_parser(sub)
     return parser
 
 

@@ -1,0 +1,251 @@
+"""``marl-search profile``: where one run's time goes, against the sampling floor.
+
+A sample-based method cannot be faster than drawing its samples. For one (game, φk, algorithm,
+seed) this runs the algorithm with the harness' settings and prints, per phase, wall and CPU
+time, the simulator steps taken and the **floor**: the CPU time the game's fastest sampler
+takes to draw the same number of samples, measured in the same process right after the run.
+
+Phases are the sampler's (``Sampler.phase``: ``enumeration``, ``evaluation``, ``estimation``,
+``training``, …), timed exclusively (a phase nested in another is not counted twice), plus
+``no sampling``, the rest of the algorithm (planning, min-max value iteration, verification),
+and the exact evaluation of the returned policy on the true model (``exact evaluation``), which
+takes no samples. Start-up is its own line: ``marl-search -h`` and the imports of a run, each in a
+fresh interpreter.
+
+The floor's sampler is the faster per sample of the game's two batch interfaces, both measured:
+lockstep trajectories (``Sampler.sample_batch``: the game's ``sample_indexed`` where it has one,
+uniform random joint actions, H steps from s₀) and K draws per (state, joint action) pair
+(``Sampler.sample_counts`` with K = 2000, the published BFS-ESTIMATE K). Both are measured on
+``min(samples, FLOOR_SAMPLES)`` draws and scaled linearly.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+import resource
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from typing import Any
+
+from ..published import ALGORITHMS
+
+__all__ = ["PhaseTime", "Profile", "profile_run", "sampling_floor", "startup_times", "add_profile_parser"]
+
+FLOOR_SAMPLES = 2_000_000
+"""Draws the floor is measured on (at most; scaled linearly to the phase's sample count)."""
+
+FLOOR_K = 2000
+"""Draws per (state, joint action) pair for the per-pair floor (the published K of BFS-ESTIMATE)."""
+
+
+@dataclass
+class PhaseTime:
+    """Exclusive wall and CPU seconds of one phase, and the simulator steps taken in it."""
+
+    wall: float = 0.0
+    cpu: float = 0.0
+    samples: int = 0
+
+
+@dataclass
+class Profile:
+    """One profiled run: phases in order of first entry, the floor's rates and the start-up times."""
+
+    label: str
+    phases: dict[str, PhaseTime] = field(default_factory=dict)
+    search_wall: float = 0.0
+    search_cpu: float = 0.0
+    total_samples: int = 0
+    floor_rates: dict[str, float] = field(default_factory=dict)  # sampler → CPU seconds per sample
+    floor_measured_on: int = 0
+    startup: dict[str, tuple[float, float]] = field(default_factory=dict)  # what → (wall, CPU)
+    evaluation: PhaseTime | None = None  # the exact evaluation of the returned policy
+
+    @property
+    def floor_per_sample(self) -> float:
+        """CPU seconds per sample of the game's fastest sampler."""
+        return min(self.floor_rates.values()) if self.floor_rates else float("nan")
+
+    def floor(self, samples: int) -> float:
+        """CPU seconds the fastest sampler takes for ``samples`` draws."""
+        return samples * self.floor_per_sample
+
+    def table(self) -> str:
+        """The profile as a Markdown table."""
+        lines = [
+            f"{self.label}",
+            "",
+            "| phase | wall s | CPU s | samples | floor s | CPU / floor |",
+            "|---|---:|---:|---:|---:|---:|",
+        ]
+        for what, (wall, cpu) in self.startup.items():
+            lines.append(f"| start-up: {what} | {wall:.2f} | {cpu:.2f} | 0 | — | — |")
+        for name, ph in self.phases.items():
+            lines.append(_row(name, ph.wall, ph.cpu, ph.samples, self.floor(ph.samples)))
+        lines.append(_row("**search total**", self.search_wall, self.search_cpu, self.total_samples, self.floor(self.total_samples)))
+        if self.evaluation is not None:
+            lines.append(_row("exact evaluation (true model)", self.evaluation.wall, self.evaluation.cpu, 0, 0.0))
+        rates = ", ".join(f"{name} {rate * 1e9:.0f} ns" for name, rate in self.floor_rates.items())
+        lines += ["", f"floor: CPU per sample measured on {self.floor_measured_on:,} draws each: {rates} (the faster is used)"]
+        return "\n".join(lines)
+
+
+def _row(name: str, wall: float, cpu: float, samples: int, floor: float) -> str:
+    ratio = f"{cpu / floor:.1f}" if samples and floor > 0 else "—"
+    floor_text = f"{floor:.3f}" if samples else "—"
+    return f"| {name} | {wall:.2f} | {cpu:.2f} | {samples:,} | {floor_text} | {ratio} |"
+
+
+@contextlib.contextmanager
+def _timed_phases(phases: dict[str, PhaseTime]) -> Iterator[None]:
+    """Time every ``Sampler.phase`` block (exclusive of nested ones) while the block runs."""
+    from ..markov.sampler import Sampler
+
+    original = Sampler.phase
+    stack: list[list[Any]] = []  # [name, wall0, cpu0, nested wall, nested cpu]
+
+    @contextlib.contextmanager
+    def phase(self: Sampler, name: str) -> Iterator[None]:
+        stack.append([name, time.perf_counter(), time.process_time(), 0.0, 0.0])
+        try:
+            with original(self, name):
+                yield
+        finally:
+            _, wall0, cpu0, nested_wall, nested_cpu = stack.pop()
+            wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+            entry = phases.setdefault(name, PhaseTime())
+            entry.wall += wall - nested_wall
+            entry.cpu += cpu - nested_cpu
+            if stack:
+                stack[-1][3] += wall
+                stack[-1][4] += cpu
+
+    Sampler.phase = phase  # type: ignore[method-assign]
+    try:
+        yield
+    finally:
+        Sampler.phase = original  # type: ignore[method-assign]
+
+
+def sampling_floor(game: Any, samples: int, *, seed: int = 0) -> tuple[dict[str, float], int]:
+    """CPU seconds per sample of the game's batch samplers, each measured on ``min(samples,
+    FLOOR_SAMPLES)`` draws: ``{"trajectories": …, "per pair": …}`` and the number of draws."""
+    import numpy as np
+
+    from ..markov.sampler import Sampler
+
+    n = max(1, min(int(samples), FLOOR_SAMPLES))
+    rng = np.random.default_rng(seed)
+    sampler = Sampler(game, rng=rng, who="the sampling floor")
+    horizon = int(game.horizon)
+    n_joint = len(sampler.joint_actions)
+    s0 = sampler.index(sampler.initial_state)
+    batch = max(1, min(4096, n))
+    states = np.full(batch, s0, dtype=np.int64)
+    seen: list[np.ndarray] = []
+    drawn, t = 0, 0
+    cpu0 = time.process_time()
+    while drawn < n:
+        states = sampler.sample_batch(states, rng.integers(0, n_joint, size=batch))
+        drawn += batch
+        t += 1
+        if len(seen) < 64:
+            seen.append(states[:64].copy())
+        if t == horizon:
+            states = np.full(batch, s0, dtype=np.int64)
+            t = 0
+    rates = {"trajectories": (time.process_time() - cpu0) / drawn}
+    pool = np.unique(np.concatenate(seen))
+    pairs = max(1, n // FLOOR_K)
+    picks = rng.integers(0, len(pool), size=pairs)
+    actions = rng.integers(0, n_joint, size=pairs)
+    cpu0 = time.process_time()
+    for sid, aid in zip(picks.tolist(), actions.tolist()):
+        sampler.sample_counts(sampler.state_of(int(pool[sid])), sampler.joint_actions[aid], FLOOR_K)
+    rates["per pair"] = (time.process_time() - cpu0) / (pairs * FLOOR_K)
+    return rates, n
+
+
+def _child(code: str) -> tuple[float, float]:
+    """(wall, CPU) seconds of ``python -c code`` in a fresh interpreter."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    wall0 = time.perf_counter()
+    subprocess.run([sys.executable, "-c", code], check=True, stdout=subprocess.DEVNULL, env={**os.environ, "PYTHONWARNINGS": "ignore"})
+    wall = time.perf_counter() - wall0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+
+
+def startup_times(algorithm: str) -> dict[str, tuple[float, float]]:
+    """Start-up in fresh interpreters: ``marl-search -h``, and the imports a run of ``algorithm`` needs."""
+    module = {"nvi": "marl_spec.baselines.nvi", "maqrm": "marl_spec.baselines.maqrm"}.get(algorithm, "marl_spec.search.high_nash_search")
+    return {
+        "marl-search -h": _child("import sys; from marl_spec.cli import main; sys.argv = ['marl-search', '-h']\ntry:\n    main()\nexcept SystemExit:\n    pass"),
+        "imports of a run": _child(f"import {module}, marl_spec.evaluation.exact, marl_spec.scenarios as s; s.load_catalogs()"),
+    }
+
+
+def profile_run(game: str, k: int, algorithm: str, *, seed: int = 0, variant: str | None = None,
+                evaluate: bool = True, startup: bool = True) -> Profile:
+    """Run ``algorithm`` on (game, φk) with the harness' settings and time its phases (module docstring).
+
+    Raises:
+        ValueError: an unknown algorithm, game or spec.
+    """
+    from ..markov.protocols import has_transition_model
+    from ..scenarios import find_scenario
+    from .runner import RunTask, _run_algorithm
+
+    sc = find_scenario(game, k, variant)
+    prof = Profile(label=f"{sc.name} φ{sc.k} {algorithm} seed {seed}")
+    if startup:
+        prof.startup = startup_times(algorithm)
+    task = RunTask(game=sc.name, spec=sc.k, algorithm=algorithm, seed=seed, out="", variant=variant)
+    with _timed_phases(prof.phases):
+        wall0, cpu0 = time.perf_counter(), time.process_time()
+        result, _ = _run_algorithm(task, sc)
+        prof.search_wall, prof.search_cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+    samples = {name: int(v) for name, v in result.samples.items() if name != "total"}
+    for name, ph in prof.phases.items():
+        ph.samples = samples.get(name, 0)
+    rest = PhaseTime(
+        prof.search_wall - sum(p.wall for p in prof.phases.values()),
+        prof.search_cpu - sum(p.cpu for p in prof.phases.values()),
+        int(result.samples["total"]) - sum(p.samples for p in prof.phases.values()),
+    )
+    prof.phases["no sampling"] = rest
+    prof.total_samples = int(result.samples["total"])
+    if evaluate and result.found and result.policy is not None and has_transition_model(sc.game):
+        from ..evaluation.exact import exact_scores
+
+        wall0, cpu0 = time.perf_counter(), time.process_time()
+        exact_scores(sc.game, sc.specs, result.policy)
+        prof.evaluation = PhaseTime(time.perf_counter() - wall0, time.process_time() - cpu0, 0)
+    prof.floor_rates, prof.floor_measured_on = sampling_floor(find_scenario(game, k, variant).game, prof.total_samples, seed=seed)
+    return prof
+
+
+def _cmd_profile(args: argparse.Namespace) -> int:
+    prof = profile_run(args.game, args.spec, args.algorithm, seed=args.seed, variant=args.variant,
+                       evaluate=not args.no_evaluate, startup=not args.no_startup)
+    print(prof.table())
+    return 0
+
+
+def add_profile_parser(sub: Any) -> None:
+    """The ``profile`` subcommand."""
+    p = sub.add_parser("profile", help="time one run's phases against the sampling floor",
+                       description=__doc__.split("\n\n")[1] if __doc__ else None)
+    p.add_argument("game", help="game name (see `marl-search list`)")
+    p.add_argument("--spec", type=int, required=True, help="the thesis' spec number k (φk)")
+    p.add_argument("--algorithm", choices=ALGORITHMS, default="high-nash", help="default: high-nash")
+    p.add_argument("--seed", type=int, default=0, help="the run's seed (default: 0)")
+    p.add_argument("--variant", default=None, help="spec variant (e.g. prose for single-lane)")
+    p.add_argument("--no-evaluate", action="store_true", help="skip the exact evaluation of the returned policy")
+    p.add_argument("--no-startup", action="store_true", help="skip the start-up measurements")
+    p.set_defaults(func=_cmd_profile)
