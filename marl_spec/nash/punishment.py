@@ -171,8 +171,12 @@ def punishment_tables(
         table: dict[tuple[int, int, int], dict[tuple[int, ...], float]] = {}
         pending: list[set[tuple[int, int]]] = [set() for _ in range(horizon + 1)]
         for t in range(horizon):
+            seen: set[tuple[int, int, int]] = set()  # nodes differing only in memory or q_{-j} add the same entries
             for i, (s, _, qs) in enumerate(graph.layers[t]):
                 a = graph.actions[t][i]
+                if (s, a, qs[j]) in seen:
+                    continue
+                seen.add((s, a, qs[j]))
                 own = (a // stride) % n_j
                 base = a - own * stride
                 q2 = int(top.next_q[qs[j], s])
@@ -185,18 +189,14 @@ def punishment_tables(
             frontier = pending[t]
             if t == horizon:
                 break
+            after = pending[t + 1]
             for s, q in frontier:
                 dist = top.strategy(t, s, q)
                 table[(t, s, q)] = dist
                 q2 = int(top.next_q[q, s])
                 for coalition in dist:
+                    base = sum(c * strides[k] for k, c in zip(others, coalition))  # j's own action 0
                     for alt in range(n_j):
-                        joint = [0] * len(sizes)
-                        joint[j] = alt
-                        for k, c in zip(others, coalition):
-                            joint[k] = c
-                        a = int(sum(x * st for x, st in zip(joint, strides)))
-                        for s2 in model.next_states[s][a].tolist():
-                            pending[t + 1].add((s2, q2))
+                        after.update((s2, q2) for s2 in model.next_states[s][base + alt * stride].tolist())
         tables.append(table)
     return tables
