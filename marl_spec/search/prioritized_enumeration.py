@@ -18,7 +18,7 @@ from __future__ import annotations
 import heapq
 import itertools
 import logging
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Hashable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,7 +29,7 @@ from ..learning.policies import EdgePolicy, PathPolicy
 from ..learning.qlearning import QLearningConfig, learn_edge_policy, reach_distribution
 from ..markov.sampler import Sampler
 from ..spectrl.reward_machine import JointLabeller, RewardMachine
-from ..types import AgentID, EnvState
+from ..types import AgentID, EnvState, JointActionTuple
 from .candidates import Candidate, CandidateContext
 
 __all__ = ["PathCandidate", "PathCandidates", "prioritized_enumeration", "estimate_welfare"]
@@ -108,17 +108,34 @@ def estimate_welfare(
     machines = labeller.machines
     wins = [0] * len(agents)
     joint_actions = sampler.joint_actions
+    # π_ρ and the machines are deterministic: their steps are memoized over the rollouts (the
+    # simulator is still called once per step, in the same order, so the draws are the same)
+    rm_step: dict[tuple[tuple[int, ...], EnvState], tuple[int, ...]] = {}
+    act: dict[tuple[Hashable, EnvState], tuple[Hashable, JointActionTuple]] = {}
+    adv: dict[tuple[Hashable, EnvState, EnvState], Hashable] = {}
     for _ in range(rollouts):
         s = sampler.reset()
         mem = policy.initial_memory()
         qs = tuple(rm.initial for rm in machines)
         for t in range(horizon + 1):
-            qs = labeller.advance(qs, s)
+            key = (qs, s)
+            qs2 = rm_step.get(key)
+            if qs2 is None:
+                qs2 = rm_step[key] = labeller.advance(qs, s)
+            qs = qs2
             if t == horizon:
                 break
-            mem = policy.read_first(mem, s)
-            s2 = sampler.sample(s, joint_actions[policy.action_index(mem, s)])
-            mem = policy.advance(mem, s, s2)
+            played = act.get((mem, s))
+            if played is None:
+                read = policy.read_first(mem, s)
+                played = act[(mem, s)] = (read, joint_actions[policy.action_index(read, s)])
+            mem = played[0]
+            s2 = sampler.sample(s, played[1])
+            step = (mem, s, s2)
+            nxt = adv.get(step)
+            if nxt is None:
+                nxt = adv[step] = policy.advance(mem, s, s2)
+            mem = nxt
             s = s2
         for k, (rm, q) in enumerate(zip(machines, qs)):
             wins[k] += rm.is_accepting(q)
