@@ -29,6 +29,7 @@ per-call input checking (≈ 90% of its time on a 5 × 5 game). Where that bindi
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -237,17 +238,19 @@ def _linprog_lp(m: npt.NDArray[np.float64]) -> tuple[npt.NDArray[np.float64], np
     return res.x, np.asarray(res.ineqlin.marginals), float(res.x[-1]), ""
 
 
-_HIGHS: list[_HighsLP | None] = []
+_HIGHS = threading.local()  # one HiGHS instance per thread (an instance is not thread-safe)
 
 
 def _lp_backend() -> _HighsLP | None:
-    """The shared ``_HighsLP`` (created on first use), or None where SciPy has no HiGHS binding."""
-    if not _HIGHS:
+    """This thread's ``_HighsLP`` (created on first use), or None where SciPy has no HiGHS binding."""
+    backend = getattr(_HIGHS, "backend", False)
+    if backend is False:
         try:
-            _HIGHS.append(_HighsLP())
+            backend = _HighsLP()
         except (ImportError, AttributeError):
-            _HIGHS.append(None)
-    return _HIGHS[0]
+            backend = None
+        _HIGHS.backend = backend
+    return backend
 
 
 def _lp(m: npt.NDArray[np.float64]) -> ZeroSumSolution:
