@@ -22,17 +22,15 @@ import os
 import sys
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from .cli_support import EXIT_USAGE, CliError, Parser, check_output_dir, check_output_file, did_you_mean, run_command, save_json
-from .graph.abstract import abstract_graph
-from .graph.product import product_graph
-from .markov.protocols import has_transition_model
 from .scenarios import find_scenario as _find_scenario
 from .scenarios import load_catalogs
-from .spectrl.ast import Spec
-from .spectrl.reward_machine import reward_machine
-from .types import AgentID
+
+if TYPE_CHECKING:  # the commands import what they use, so that `-h` starts at once
+    from .spectrl.ast import Spec
+    from .types import AgentID
 
 __all__ = ["main", "load_catalogs", "graph_summary"]
 
@@ -51,6 +49,10 @@ def find_scenario(name: str, k: int, variant: str | None = None) -> Any:
 
 def graph_summary(specs: Mapping[AgentID, Spec]) -> dict[str, Any]:
     """Graph sizes of a scenario: |U_i|, Σ_B |Ū_B| and |Ē_B| (Def. 6.2), Σ_B paths, |Q_i| per agent."""
+    from .graph.abstract import abstract_graph
+    from .graph.product import product_graph
+    from .spectrl.reward_machine import reward_machine
+
     graphs = {a: abstract_graph(s) for a, s in specs.items()}
     agents = list(specs)
     vertices = edges = paths = 0
@@ -142,7 +144,7 @@ def _parse_k(text: str) -> int | str:
 
 def _add_search_flags(parser: argparse.ArgumentParser) -> None:
     """One flag per ``SearchConfig`` field (``--edge-steps`` for ``edge_steps``)."""
-    from .search import SearchConfig
+    from .search.config import SearchConfig
 
     for f in dataclasses.fields(SearchConfig):
         flag = "--" + f.name.replace("_", "-")
@@ -164,6 +166,7 @@ def _add_search_flags(parser: argparse.ArgumentParser) -> None:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from .evaluation import exact_scores
+    from .markov.protocols import has_transition_model
     from .search import SearchConfig, high_nash_search
     from .search.high_nash_search import ALGORITHM_NAMES
 
@@ -355,8 +358,10 @@ def build_parser() -> argparse.ArgumentParser:
     p_run.set_defaults(func=_cmd_run)
     _add_viz_parsers(sub)
     from .bench.command import add_bench_parser
+    from .bench.profile import add_profile_parser
 
     add_bench_parser(sub)
+    add_profile_parser(sub)
     return parser
 
 

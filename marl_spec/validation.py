@@ -10,10 +10,9 @@ for another game, is refused by name), and must evaluate on the game's first sta
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Mapping
 from typing import Any
-
-import numpy as np
 
 from .errors import GameCapabilityError, GameModelError, MarlSpecError, PredicateArgumentError, SpecError
 from .spectrl.limits import check_size
@@ -35,12 +34,13 @@ __all__ = [
     "positive_number",
 ]
 
-_NUMBER = (int, float, np.integer, np.floating)
+_NUMBER = (numbers.Real,)
+"""Python and NumPy numbers (booleans are refused separately)."""
 
 
 def positive_int(name: str, value: Any, *, what: str = "") -> int:
     """``value`` as an int if it is an integer ≥ 1 (booleans refused), else ``ValueError``."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
         raise ValueError(f"{name} must be a positive integer{what}, got {value!r}")
     return int(value)
 
@@ -48,7 +48,7 @@ def positive_int(name: str, value: Any, *, what: str = "") -> int:
 def in_range(name: str, value: Any, low: float, high: float, *, low_open: bool = False) -> float:
     """``value`` as a float if it is a finite number in [low, high] (or (low, high]), else ``ValueError``."""
     ok = (
-        isinstance(value, (int, float, np.integer, np.floating))
+        isinstance(value, numbers.Real)  # Python and NumPy numbers
         and not isinstance(value, bool)
         and math.isfinite(value)
         and (value > low if low_open else value >= low)
@@ -81,9 +81,11 @@ def check_nash_factors(epsilon: Any, delta: Any, p: Any) -> None:
 
 def check_seed(seed: Any) -> None:
     """A seed is None, a ``numpy.random.Generator`` or an int ≥ 0 (booleans refused)."""
+    import numpy as np  # here, so that importing this module stays light
+
     if seed is None or isinstance(seed, np.random.Generator):
         return
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
         raise ValueError(f"seed must be an int >= 0, a numpy Generator or None, got {seed!r}")
 
 
