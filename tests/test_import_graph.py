@@ -18,12 +18,12 @@ import marl_spec
 ROOT = Path(marl_spec.__file__).parent
 
 LAYERS = [
-    {"errors", "types", "version", "jsonio", "rng", "scenarios", "published", "lazy"},
-    {"spectrl", "validation", "policy", "run_result"},
+    {"errors", "types", "version", "jsonio", "policy_schema", "scenarios", "published", "lazy"},
+    {"spectrl", "validation", "rng", "policy", "run_result"},
     {"graph", "markov"},
     {"learning", "nash"},
     {"search", "evaluation", "baselines"},
-    {"bench", "viz", "cli"},
+    {"bench", "viz", "cli", "cli_support"},
 ]
 """Bottom to top: a module may import its own layer's or lower layers' modules only (the
 package face ``marl_spec/__init__.py`` sits above them all)."""

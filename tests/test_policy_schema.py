@@ -22,7 +22,7 @@ SC = games.scenario("intersection", 1)
 
 @pytest.fixture(scope="module")
 def nash() -> dict[str, Any]:
-    result = high_nash_search(SC.game, SC.specs, seed=0, edge_steps=3000, rollouts=50, samples_per_pair=200)
+    result = high_nash_search(SC.game, SC.specs, seed=0, edge_steps=3000, rollouts=50, samples_per_pair=200, candidates="paths")
     assert result.found and not result.punishments_pure  # mixed punishments: distributions to tamper with
     return json.loads(json.dumps(result.policy.to_json()))
 
@@ -109,10 +109,12 @@ def test_format_version_and_type_are_checked(nash: dict[str, Any]) -> None:
         data = dict(nash, format=version)
         with pytest.raises(PolicyFormatError, match=r"policy.format: this marl_spec reads policy format 2"):
             policy_from_json(data, SC.game)
-    with pytest.raises(PolicyFormatError, match=r"policy.type: expected PathPolicy or NashPolicy or TimedPolicy, got 'Q'"):
+    with pytest.raises(PolicyFormatError, match=r"policy.type: expected PathPolicy or NashPolicy or TimedPolicy or PlannedPolicy, got 'Q'"):
         policy_from_json(dict(nash, type="Q"), SC.game)
-    with pytest.raises(PolicyFormatError, match="whole result file"):
-        policy_from_json({"algorithm": "high-nash", "policy": nash}, SC.game)
+    # a whole result record is read through its "policy" entry, checked the same way
+    assert type(policy_from_json({"algorithm": "high-nash", "policy": nash}, SC.game)).__name__ == "NashPolicy"
+    with pytest.raises(PolicyFormatError, match=r"policy.format"):
+        policy_from_json({"algorithm": "high-nash", "policy": dict(nash, format=1)}, SC.game)
     with pytest.raises(PolicyFormatError, match="policy: expected a policy JSON object"):
         policy_from_json([nash], SC.game)  # type: ignore[arg-type]
 
