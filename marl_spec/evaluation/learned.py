@@ -12,6 +12,7 @@ import numpy as np
 
 from ..errors import GameCapabilityError
 from ..learning.qlearning import QLearningConfig
+from ..markov.episode import joint_policy_actor, play_episode
 from ..markov.sampler import Sampler
 from ..rng import as_generator
 from ..spectrl.ast import Spec
@@ -53,34 +54,37 @@ def learned_scores(
         raise GameCapabilityError(f"evaluation needs the game's horizon H; {type(game).__name__} has no `horizon`")
     rng = as_generator(seed)
     sampler = Sampler(game, rng=rng, require_restore=False, who="learned evaluation")
-    agents, sizes = sampler.agents, sampler.action_sizes
+    agents = sampler.agents
     horizon = int(game.horizon)
     machines = [reward_machine(specs[a]) for a in agents]
     s0 = sampler.initial_state
 
     Response = Callable[[int, Any, Any, int, list[int]], None]
+    policy_act, next_memory = joint_policy_actor(policy, rng)
 
     def rollout(tracked: list[RewardMachine], response: Response | None) -> list[int]:
         """One episode s₀ … s_H of the policy, the RM return of each machine of ``tracked`` (1 iff
         its spec holds); ``response(t, s, memory, q, joint)`` may replace one agent's action
         in ``joint``, q being the first tracked machine's state before reading s."""
-        s, mem = s0, policy.initial_memory()
         qs = [rm.initial for rm in tracked]
+        q_before = [qs[0]]
         total = [0] * len(tracked)
-        for t in range(horizon + 1):
-            q_before = qs[0]
+
+        def read(t: int, s: Any, mem: Any) -> None:
+            q_before[0] = qs[0]
             for k, rm in enumerate(tracked):
                 qs[k], r = rm.step(qs[k], s)
                 total[k] += r
-            if t == horizon:
-                break
+
+        def act(t: int, s: Any, mem: Any) -> tuple[tuple[int, ...], Any]:
+            if response is None:
+                return policy_act(t, s, mem)
             joint = list(policy.sample(mem, s, t, rng).values())
-            if response is not None:
-                response(t, s, mem, q_before, joint)
-            a = tuple(joint)
-            s2 = sampler.sample(s, a)
-            mem = policy.next_memory(mem, s, a, s2, t)
-            s = s2
+            response(t, s, mem, q_before[0], joint)
+            return tuple(joint), mem
+
+        play_episode(s0, policy.initial_memory(), horizon, act=act, step=sampler.sample,
+                     next_memory=next_memory, read=read)
         return total
 
     with sampler.phase("evaluation"):
@@ -88,35 +92,10 @@ def learned_scores(
     scores = {str(a): float(on_policy[:, i].mean()) for i, a in enumerate(agents)}
     brs: dict[str, float] = {}
     for i, agent in enumerate(agents):
-        rm = machines[i]
-        q_table: dict[Any, list[float]] = {}
-        zeros = [0.0] * sizes[i]
-        with sampler.phase("best-response"):
-            steps = 0
-            while steps < br_steps:
-                s, mem, q = s0, policy.initial_memory(), rm.initial
-                for t in range(horizon):
-                    q_next, r = rm.step(q, s)
-                    key = (t, s, mem, q)
-                    row = q_table.get(key)
-                    if row is None:
-                        row = q_table[key] = list(zeros)
-                    ai = int(rng.integers(sizes[i])) if rng.random() < exploration else row.index(max(row))
-                    joint = list(policy.sample(mem, s, t, rng).values())
-                    joint[i] = ai
-                    a = tuple(joint)
-                    s2 = sampler.sample(s, a)
-                    steps += 1
-                    mem2 = policy.next_memory(mem, s, a, s2, t)
-                    if t == horizon - 1:
-                        target = r + rm.reward(q_next, s2)
-                    else:
-                        nxt = q_table.get((t + 1, s2, mem2, q_next))
-                        target = r + (max(nxt) if nxt is not None else 0.0)
-                    row[ai] += learning_rate * (target - row[ai])
-                    s, mem, q = s2, mem2, q_next
-                    if steps >= br_steps:
-                        break
+        q_table = _learn_best_response(
+            sampler, policy, machines[i], i, horizon=horizon, steps=br_steps, exploration=exploration,
+            learning_rate=learning_rate, rng=rng,
+        )
 
         def greedy(
             t: int, s: Any, mem: Any, q: int, joint: list[int], i: int = i, q_table: dict[Any, list[float]] = q_table
@@ -126,10 +105,80 @@ def learned_scores(
                 joint[i] = row.index(max(row))
 
         with sampler.phase("evaluation"):
-            returns = [rollout([rm], greedy)[0] for _ in range(episodes)]
+            returns = [rollout([machines[i]], greedy)[0] for _ in range(episodes)]
         brs[str(agent)] = float(np.mean(returns))
     return Evaluation.of(
         scores, brs, "learned",
         samples=int(sampler.steps),
         details={"episodes": int(episodes), "br_steps": int(br_steps), "samples_by_phase": dict(sampler.by_phase)},
     )
+
+
+def _learn_best_response(
+    sampler: Sampler,
+    policy: Any,
+    rm: RewardMachine,
+    i: int,
+    *,
+    horizon: int,
+    steps: int,
+    exploration: float,
+    learning_rate: float,
+    rng: np.random.Generator,
+) -> dict[Any, list[float]]:
+    """br_i's Q-table over (t, s, memory, q_i): ε-greedy Q-learning for agent i against the fixed
+    ``policy`` for ``steps`` simulator steps (phase "best-response"), undiscounted, reward from ℛ_i.
+
+    Episodes run on ``play_episode``: reading s_t gives r_t = δ_r(q_t, s_t), and the update of
+    Q(t − 1, ·) towards r_{t−1} + max Q(t, s_t, memory, q_t) (or + r_H at t = H) is made there.
+    """
+    q_table: dict[Any, list[float]] = {}
+    zeros = [0.0] * sampler.action_sizes[i]
+    done = [0]
+    q = [rm.initial]
+    last: list[Any] = []  # [row, action, reward] of the step whose update is pending
+
+    def update(t: int, s: Any, mem: Any, r: int) -> None:
+        """The pending update of the step into (t, s_t, memory, q_t), r = δ_r(q_t, s_t)."""
+        row, ai, r_prev = last
+        if t == horizon:
+            target = r_prev + r
+        else:
+            nxt = q_table.get((t, s, mem, q[0]))
+            target = r_prev + (max(nxt) if nxt is not None else 0.0)
+        row[ai] += learning_rate * (target - row[ai])
+        last.clear()
+
+    def read(t: int, s: Any, mem: Any) -> None:
+        q_next, r = rm.step(q[0], s)
+        if last:
+            update(t, s, mem, r)
+        if t < horizon:
+            key = (t, s, mem, q[0])
+            row = q_table.get(key)
+            if row is None:
+                row = q_table[key] = list(zeros)
+            last[:] = [row, None, r]
+        q[0] = q_next
+
+    def act(t: int, s: Any, mem: Any) -> tuple[tuple[int, ...], Any]:
+        row = last[0]
+        ai = int(rng.integers(len(row))) if rng.random() < exploration else row.index(max(row))
+        last[1] = ai
+        joint = list(policy.sample(mem, s, t, rng).values())
+        joint[i] = ai
+        return tuple(joint), mem
+
+    def step(s: Any, a: tuple[int, ...]) -> Any:
+        done[0] += 1
+        return sampler.sample(s, a)
+
+    with sampler.phase("best-response"):
+        while done[0] < steps:
+            q[0] = rm.initial
+            last.clear()
+            t, s, mem = play_episode(sampler.initial_state, policy.initial_memory(), horizon, act=act, step=step,
+                                     next_memory=policy.next_memory, read=read, stop=lambda: done[0] >= steps)
+            if last:  # the budget ended the episode: the last step's update is still due
+                update(t, s, mem, rm.reward(q[0], s))
+    return q_table

@@ -27,6 +27,7 @@ from ..graph.abstract import AbstractGraph
 from ..graph.product import ProductGraph, ProductVertex, product_graph
 from ..learning.policies import EdgePolicy, PathPolicy
 from ..learning.qlearning import QLearningConfig, learn_edge_policy, reach_distribution
+from ..markov.episode import deterministic_actor, play_episode
 from ..markov.sampler import Sampler
 from ..spectrl.reward_machine import JointLabeller, RewardMachine
 from ..types import AgentID, EnvState
@@ -107,19 +108,17 @@ def estimate_welfare(
     agents = list(rms)
     machines = labeller.machines
     wins = [0] * len(agents)
-    joint_actions = sampler.joint_actions
+    act, next_memory = deterministic_actor(policy, sampler.joint_actions)
+    qs: tuple[int, ...] = ()
+
+    def read(t: int, s: EnvState, mem: object) -> None:
+        nonlocal qs
+        qs = labeller.advance(qs, s)
+
     for _ in range(rollouts):
-        s = sampler.reset()
-        mem = policy.initial_memory()
         qs = tuple(rm.initial for rm in machines)
-        for t in range(horizon + 1):
-            qs = labeller.advance(qs, s)
-            if t == horizon:
-                break
-            mem = policy.read_first(mem, s)
-            s2 = sampler.sample(s, joint_actions[policy.action_index(mem, s)])
-            mem = policy.advance(mem, s, s2)
-            s = s2
+        play_episode(sampler.reset(), policy.initial_memory(), horizon, act=act, step=sampler.sample,
+                     next_memory=next_memory, read=read)
         for k, (rm, q) in enumerate(zip(machines, qs)):
             wins[k] += rm.is_accepting(q)
     return {a: w / rollouts for a, w in zip(agents, wins)}

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from ..evaluation import exact_best_response
+from ..markov.episode import play_episode
 from ..spectrl.reward_machine import reward_machine
 from ..types import AgentID, EnvState
 from ._common import resolve_agent
@@ -114,17 +115,20 @@ def rollout(
             br = exact_best_response(game, specs[deviator], policy, deviator, horizon=horizon)
     rng = np.random.default_rng(seed)
     game.reset(seed=seed)
-    s = game.snapshot()
-    memory = policy.initial_memory()
     qs = {a: machines[a].initial for a in agents}
-    states, actions, planned, status, punished = [s], [], [], [], [None]
+    q_before = dict(qs)  # the machines before reading the current state (what the best response reads)
+    states, actions, planned, status, punished = [game.snapshot()], [], [], [], [None]
     first_dev: int | None = None
-
-    def snapshot_status(final: bool) -> dict[str, str]:
-        return {a: _status(machines[a], qs[a], final) for a in agents}
-
     deviator_of = getattr(policy, "deviator", None)
-    for t in range(horizon):
+
+    def read(t: int, s: EnvState, memory: Any) -> None:
+        q_before.update(qs)
+        for a in agents:
+            qs[a] = machines[a].transition(qs[a], s)  # the status at s_t: after reading s_0 .. s_t
+        status.append({a: _status(machines[a], qs[a], t == horizon) for a in agents})
+
+    def act(t: int, s: EnvState, memory: Any) -> tuple[tuple[int, ...], Any]:
+        nonlocal first_dev
         plan = policy.sample(memory, s, t, rng)
         plan_tuple = tuple(int(plan[a]) for a in agents)
         act = list(plan_tuple)
@@ -133,27 +137,28 @@ def rollout(
             if deviation_action is not None:
                 act[i] = int(deviation_action)
             elif br is not None:
-                q_dev = qs[deviator]
+                q_dev = q_before[deviator]
                 if first_dev is None:
                     act[i] = br.action(t, s, memory, q_dev, exclude=plan_tuple[i])
                 else:
                     act[i] = br.action(t, s, memory, q_dev, prefer=plan_tuple[i])
             if act[i] != plan_tuple[i] and first_dev is None:
                 first_dev = t
-        for a in agents:
-            qs[a] = machines[a].transition(qs[a], s)
-        status.append(snapshot_status(False))
-        game.step(dict(zip(agents, act)))
-        s2 = game.snapshot()
-        memory = policy.next_memory(memory, s, tuple(act), s2, t)
-        states.append(s2)
         actions.append(tuple(act))
         planned.append(plan_tuple)
+        return tuple(act), memory
+
+    def step(s: EnvState, joint: tuple[int, ...]) -> EnvState:
+        game.step(dict(zip(agents, joint)))
+        states.append(game.snapshot())
+        return states[-1]
+
+    def next_memory(memory: Any, s: EnvState, joint: tuple[int, ...], s2: EnvState, t: int) -> Any:
+        memory = policy.next_memory(memory, s, joint, s2, t)
         punished.append(deviator_of(memory) if callable(deviator_of) else None)
-        s = s2
-    # the status at s_t is the machine after reading s_0 .. s_t
-    final_qs = {a: machines[a].transition(qs[a], s) for a in agents}
-    status.append({a: _status(machines[a], final_qs[a], True) for a in agents})
+        return memory
+
+    play_episode(states[0], policy.initial_memory(), horizon, act=act, step=step, next_memory=next_memory, read=read)
     mode = "policy" if deviator is None else ("best-response" if deviation_action is None else f"action {deviation_action}")
     return Rollout(
         agents=tuple(agents),
