@@ -111,45 +111,29 @@ class SingleLaneEnv(TabularParallelEnv):
 
 
 def _make_predicates(n: int, destination: int, mid: int) -> dict[str, PredicateFactory]:
-    def agent(arg: Any) -> int:
-        return resolve_agent(arg, n)
+    def of_agent(test: Callable[[int], Any]) -> Callable[[Any], Callable[[State], Any]]:
+        """A builder ``arg -> (s -> test(s[i]))`` for the agent i that ``arg`` names."""
 
-    def bool_builder(test: Callable[[int], Callable[[State], bool]]) -> Callable[[Any], Callable[[State], bool]]:
-        return lambda arg: test(agent(arg))
+        def build(arg: Any) -> Callable[[State], Any]:
+            i = resolve_agent(arg, n)
+            return lambda s: test(s[i])
 
-    @predicate(
-        "reached", "i", doc="agent i is at the destination",
-        boolean=bool_builder(lambda i: lambda s: s[i] == destination),
-    )
-    def reached(arg: Any) -> Callable[[State], float]:
-        i = agent(arg)
-        return lambda s: float(s[i] - destination + 1)
+        return build
 
-    @predicate(
-        "not_reached", "i", doc="agent i is not yet at the destination",
-        boolean=bool_builder(lambda i: lambda s: s[i] < destination),
-    )
-    def not_reached(arg: Any) -> Callable[[State], float]:
-        i = agent(arg)
-        return lambda s: float(destination - s[i])
+    def position(name: str, doc: str, holds: Callable[[int], bool], margin: Callable[[int], float]) -> PredicateFactory:
+        """A predicate of agent i's position x: boolean ``holds(x)``, quantitative ``margin(x)`` (> 0 iff it holds)."""
+        return predicate(name, "i", doc=doc, boolean=of_agent(holds))(of_agent(margin))
 
-    @predicate(
-        "at_mid", "i", doc="agent i is at the mid-point",
-        boolean=bool_builder(lambda i: lambda s: s[i] == mid),
-    )
-    def at_mid(arg: Any) -> Callable[[State], float]:
-        i = agent(arg)
-        return lambda s: float(1 - abs(s[i] - mid))
-
-    @predicate(
-        "before_mid", "i", doc="agent i has not yet reached the mid-point",
-        boolean=bool_builder(lambda i: lambda s: s[i] < mid),
-    )
-    def before_mid(arg: Any) -> Callable[[State], float]:
-        i = agent(arg)
-        return lambda s: float(mid - s[i])
-
-    return {f.name: f for f in (reached, not_reached, at_mid, before_mid)}
+    dest = destination
+    factories = [
+        position("reached", "agent i is at the destination", lambda x: x == dest, lambda x: float(x - dest + 1)),
+        position("not_reached", "agent i is not yet at the destination", lambda x: x < dest, lambda x: float(dest - x)),
+        position("at_mid", "agent i is at the mid-point", lambda x: x == mid, lambda x: float(1 - abs(x - mid))),
+        position(
+            "before_mid", "agent i has not yet reached the mid-point", lambda x: x < mid, lambda x: float(mid - x)
+        ),
+    ]
+    return {f.name: f for f in factories}
 
 
 def make(**kwargs: Any) -> SingleLaneEnv:

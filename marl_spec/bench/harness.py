@@ -102,18 +102,29 @@ def _kill_group(proc: multiprocessing.process.BaseProcess) -> None:
     proc.join(5)
 
 
+def _start_more(
+    queue: list[RunTask], running: dict[Any, tuple[RunTask, float]], workers: int, launch: Callable[[RunTask], Any]
+) -> None:
+    """Start queued tasks (``queue`` holds them last-first) until ``workers`` run; ``launch(task)``
+    starts one and returns its handle, the key of ``running`` (values: task, start time)."""
+    while queue and len(running) < workers:
+        task = queue.pop()
+        running[launch(task)] = (task, time.monotonic())
+
+
 def _run_processes(tasks: Sequence[RunTask], workers: int, timeout: float | None, on_event: EventCallback | None) -> None:
     ctx = multiprocessing.get_context("fork")
-    queue = list(tasks)
-    queue.reverse()
+    queue = list(reversed(tasks))
     running: dict[Any, tuple[RunTask, float]] = {}
+
+    def launch(task: RunTask) -> Any:
+        proc = ctx.Process(target=_child, args=(task,), name=task.label, daemon=False)
+        proc.start()
+        return proc
+
     try:
         while queue or running:
-            while queue and len(running) < workers:
-                task = queue.pop()
-                proc = ctx.Process(target=_child, args=(task,), name=task.label, daemon=False)
-                proc.start()
-                running[proc] = (task, time.monotonic())
+            _start_more(queue, running, workers, launch)
             time.sleep(0.05)
             for proc in list(running):
                 task, start = running[proc]
@@ -146,14 +157,11 @@ def _run_ray(tasks: Sequence[RunTask], workers: int, timeout: float | None, on_e
         kwargs: dict[str, Any] = {"address": address} if address else {"num_cpus": workers}
         ray.init(include_dashboard=False, log_to_driver=False, ignore_reinit_error=True, **kwargs)
     remote = ray.remote(max_calls=1, num_cpus=1)(lambda task: run_task(task, write=False))
-    queue = list(tasks)
-    queue.reverse()
+    queue = list(reversed(tasks))
     running: dict[Any, tuple[RunTask, float]] = {}
     try:
         while queue or running:
-            while queue and len(running) < workers:
-                task = queue.pop()
-                running[remote.remote(task)] = (task, time.monotonic())
+            _start_more(queue, running, workers, remote.remote)
             ready, _ = ray.wait(list(running), num_returns=1, timeout=0.2)
             for ref in ready:
                 task, start = running.pop(ref)
