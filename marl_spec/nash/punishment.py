@@ -27,7 +27,10 @@ from ..spectrl.reward_machine import RewardMachine
 from .matrix_game import ZeroSumSolver
 from .minmax import PunisherValues, solve_deviated_game
 
-__all__ = ["PunishmentGames", "SupportGraph", "support_graph", "deviation_values", "punishment_tables"]
+__all__ = [
+    "PunishmentGames", "SupportGraph", "support_graph", "deviation_values", "punishment_tables",
+    "unilateral_deviations",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -153,6 +156,13 @@ def deviation_values(
     return devs, scores
 
 
+def unilateral_deviations(a: int, stride: int, n_j: int) -> list[int]:
+    """The joint-action indices that differ from ``a`` in agent j's component only (j's actions
+    at ``stride`` in the mixed-radix joint index, ``n_j`` of them), in increasing order of j's action."""
+    own = (a // stride) % n_j
+    base = a - own * stride
+    return [base + alt * stride for alt in range(n_j) if alt != own]
+
 def punishment_tables(
     graph: SupportGraph, model: EmpiricalGame, tops: Sequence[PunisherValues]
 ) -> list[dict[tuple[int, int, int], dict[tuple[int, ...], float]]]:
@@ -172,14 +182,10 @@ def punishment_tables(
         pending: list[set[tuple[int, int]]] = [set() for _ in range(horizon + 1)]
         for t in range(horizon):
             for i, (s, _, qs) in enumerate(graph.layers[t]):
-                a = graph.actions[t][i]
-                own = (a // stride) % n_j
-                base = a - own * stride
                 q2 = int(top.next_q[qs[j], s])
-                for alt in range(n_j):
-                    if alt != own:
-                        for s2 in model.next_states[s][base + alt * stride].tolist():
-                            pending[t + 1].add((s2, q2))
+                for a_alt in unilateral_deviations(graph.actions[t][i], stride, n_j):
+                    for s2 in model.next_states[s][a_alt].tolist():
+                        pending[t + 1].add((s2, q2))
         others = [k for k in range(len(sizes)) if k != j]
         for t in range(horizon + 1):
             frontier = pending[t]

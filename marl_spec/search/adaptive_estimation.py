@@ -44,7 +44,7 @@ from ..markov.estimate import bfs_estimate
 from ..markov.sampler import Sampler
 from ..nash.matrix_game import ZeroSumSolver
 from ..nash.minmax import PunisherValues
-from ..nash.punishment import PunishmentGames, SupportGraph, support_graph
+from ..nash.punishment import PunishmentGames, SupportGraph, support_graph, unilateral_deviations
 from ..policy import DeterministicPolicy
 from ..spectrl.reward_machine import RewardMachine
 
@@ -149,17 +149,12 @@ def occupancy_weights(
             nu_next = np.zeros((num_s, num_q))
             for i, (s, _, qs) in enumerate(layer):
                 m = mu[t][i]
-                a = graph.actions[t][i]
-                own = (a // stride) % n_j
-                base = a - own * stride
                 q2 = int(top.next_q[qs[j], s])
-                for alt in range(n_j):
-                    if alt != own:
-                        a_alt = base + alt * stride
-                        d_j[s, a_alt] += m
-                        if a_alt != stop[t][i]:  # the punished phase after any deviation from π's run
-                            lo, hi = mat.indptr[s * num_a + a_alt], mat.indptr[s * num_a + a_alt + 1]
-                            np.add.at(nu_next[:, q2], mat.indices[lo:hi], m * mat.data[lo:hi])
+                for a_alt in unilateral_deviations(graph.actions[t][i], stride, n_j):
+                    d_j[s, a_alt] += m
+                    if a_alt != stop[t][i]:  # the punished phase after any deviation from π's run
+                        lo, hi = mat.indptr[s * num_a + a_alt], mat.indptr[s * num_a + a_alt + 1]
+                        np.add.at(nu_next[:, q2], mat.indices[lo:hi], m * mat.data[lo:hi])
                 w = alive[i]
                 if w <= 0.0:
                     continue
