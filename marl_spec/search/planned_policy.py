@@ -13,7 +13,6 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import PolicyFormatError
 from ..jsonio import from_jsonable, to_jsonable
 from ..policy import INITIAL_MEMORY, register_policy
 from ..policy_schema import check_policy_json, primitives, register_schema, seal

@@ -153,7 +153,6 @@ def _forward(model: EmpiricalGame, rms: Sequence[RewardMachine], labels: Sequenc
     layers = [_Layer(s=np.array([0], dtype=np.int64), q=q0, key=(q0 * qstride).sum(axis=1))]
     for _t in range(model.horizon):
         layer = layers[-1]
-        nodes = len(layer.s)
         q2 = np.stack([next_q[j][layer.q[:, j], layer.s] for j in range(n)], axis=1)  # (N, n)
         rows = (layer.s[:, None] * num_a + np.arange(num_a)[None, :]).ravel()  # pair p = i*|A| + a
         starts, ends = indptr[rows], indptr[rows + 1]
@@ -500,7 +499,6 @@ def _plan_nodes(
         pairs = opts_t.pair[cur_i, cur_o]
         acts = pairs % num_a
         k = len(cur_i)
-        ids_here = first_id + np.arange(k)
         if t + 1 == horizon:
             for x in range(k):
                 nodes.append((t, states[int(layer.s[cur_i[x]])], int(acts[x]), {}))
@@ -531,7 +529,7 @@ def _plan_nodes(
         planned_key = plan_x * (len(layers[t + 1].s) + 1) + child
         r_key = rx * (len(layers[t + 1].s) + 1) + r_child
         fresh = ~np.isin(r_key, planned_key) & options[t + 1].valid[r_child, 0]
-        r_key_u, first = np.unique(r_key[fresh], return_index=True)
+        _, first = np.unique(r_key[fresh], return_index=True)
         rx, r_child, r_state = rx[fresh][first], r_child[fresh][first], r_state[fresh][first]
         plan_x = np.concatenate([plan_x, rx])
         child = np.concatenate([child, r_child])
@@ -550,7 +548,6 @@ def _plan_nodes(
         num_o = len(options[t + 1].valid[0])
         cur_i, cur_o = uniq // num_o, uniq % num_o
         first_id = next_first
-        del ids_here
     return nodes
 
 
