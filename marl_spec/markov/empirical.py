@@ -33,6 +33,12 @@ class EmpiricalGame:
         samples_per_pair: K.
         next_states / counts: per (s, a) index pair, the observed successors and their counts.
         num_samples: total simulator steps spent.
+        heldout_next / heldout_counts: per pair, the successors and counts of the *held-out* draws
+            (the last batch drawn for the pair, after its earlier draws fixed the cells of the
+            confidence sets; ``marl_spec.certificate``), or None when the estimate kept no split.
+            ``counts`` always include them: P̃ uses every draw.
+        levels: the per-pair sample totals the estimation may use, fixed before any draw
+            (a pair's total is always one of them when ``heldout_next`` is set).
     """
 
     agents: list[AgentID]
@@ -45,6 +51,9 @@ class EmpiricalGame:
     counts: list[list[npt.NDArray[np.int64]]]
     num_samples: int
     index: dict[EnvState, int] = field(default_factory=dict)
+    heldout_next: list[list[npt.NDArray[np.int64]]] | None = None
+    heldout_counts: list[list[npt.NDArray[np.int64]]] | None = None
+    levels: tuple[int, ...] = ()
     _matrix: sp.csr_matrix | None = None
 
     def __post_init__(self) -> None:

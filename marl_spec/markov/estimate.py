@@ -65,7 +65,8 @@ def certified_delta(
 
 
 def bfs_estimate(
-    sampler: Sampler, *, samples_per_pair: int, horizon: int, max_states: int = DEFAULT_MAX_STATES
+    sampler: Sampler, *, samples_per_pair: int, horizon: int, max_states: int = DEFAULT_MAX_STATES,
+    split: int = 0, levels: tuple[int, ...] | None = None,
 ) -> EmpiricalGame:
     """Estimate M̃ by BFS from s₀ with K samples per (state, joint action) (Alg. 5).
 
@@ -74,6 +75,12 @@ def bfs_estimate(
         samples_per_pair: K.
         horizon: H (stored with the model).
         max_states: stop with ``StateBudgetExceeded`` when more states than this are discovered.
+        split: when > 0, each pair's K draws are taken as ``split`` first draws and K − split
+            held-out ones (kept in ``heldout_next``/``heldout_counts``): the first fix the cells of
+            the pair's confidence set, the held-out ones estimate their masses
+            (``marl_spec.certificate.confidence``). P̃ uses all K either way.
+        levels: the per-pair totals later refinement may reach (default: K alone); recorded in
+            the model for the certificate's failure-probability split.
 
     Returns:
         The estimated game; ``num_samples`` = |S̃| · |A| · K steps.
@@ -83,6 +90,10 @@ def bfs_estimate(
     """
     if samples_per_pair < 1:
         raise ValueError(f"samples_per_pair must be ≥ 1, got {samples_per_pair}")
+    if not 0 <= split < samples_per_pair:
+        raise ValueError(f"split must be in [0, samples_per_pair) = [0, {samples_per_pair}), got {split}")
+    heldout_next: list[list[np.ndarray]] = []
+    heldout_counts: list[list[np.ndarray]] = []
     start_steps = sampler.steps
     s0 = sampler.initial_state
     states = [s0]
@@ -94,8 +105,17 @@ def bfs_estimate(
         s = queue.popleft()
         state = states[s]
         row_next, row_counts = [], []
+        row_hnext: list[np.ndarray] = []
+        row_hcounts: list[np.ndarray] = []
         for a in sampler.joint_actions:
-            observed = sampler.sample_counts(state, a, samples_per_pair)
+            if split:
+                first = sampler.sample_counts(state, a, split)
+                held = sampler.sample_counts(state, a, samples_per_pair - split)
+                observed = dict(first)
+                for succ, c in held.items():
+                    observed[succ] = observed.get(succ, 0) + c
+            else:
+                observed = sampler.sample_counts(state, a, samples_per_pair)
             nxt = []
             for succ in observed:
                 t = index.get(succ)
@@ -113,8 +133,16 @@ def bfs_estimate(
             order = np.argsort(nxt)
             row_next.append(np.asarray(nxt, dtype=np.int64)[order])
             row_counts.append(np.asarray(list(observed.values()), dtype=np.int64)[order])
+            if split:
+                h_ids = np.asarray([index[x] for x in held], dtype=np.int64)
+                h_order = np.argsort(h_ids)
+                row_hnext.append(h_ids[h_order])
+                row_hcounts.append(np.asarray(list(held.values()), dtype=np.int64)[h_order])
         next_states.append(row_next)
         counts.append(row_counts)
+        if split:
+            heldout_next.append(row_hnext)
+            heldout_counts.append(row_hcounts)
     return EmpiricalGame(
         agents=list(sampler.agents),
         action_sizes=sampler.action_sizes,
@@ -126,4 +154,7 @@ def bfs_estimate(
         counts=counts,
         num_samples=sampler.steps - start_steps,
         index=index,
+        heldout_next=heldout_next if split else None,
+        heldout_counts=heldout_counts if split else None,
+        levels=tuple(levels) if levels else (samples_per_pair,),
     )

@@ -1,0 +1,180 @@
+"""Confidence sets for the transitions of M̃ that hold for every estimated pair at once.
+
+Each estimated pair (s, a) of BFS-ESTIMATE (Alg. 5) carries a set C(s, a) of distributions with
+
+    Pr[ P(s, a, ·) ∈ C(s, a) for every pair ever estimated ] ≥ 1 − p.                      (★)
+
+**Cells.** A pair's draws come in two parts: its earlier draws fix the *cells* — one per successor
+they showed, plus one *rest* cell for every successor they did not (states never seen included) —
+and its last batch, the *held-out* draws, is counted per cell. Given the earlier draws, the
+held-out draws are i.i.d. from P(s, a, ·), so the partition is fixed before they are drawn. (With
+cells taken from the same draws that count them, the outcomes seen would be selected by the very
+counts that estimate them, and no per-cell interval would be valid.)
+
+**Per cell.** The held-out count of a cell is Binomial(n_h, P(cell)); its two-sided Clopper-Pearson
+interval [l, u] at level 1 − δ_cell is exact (conservative for every P(cell)), and, unlike a
+Hoeffding or L1 ball, shrinks like log(1/δ)/n on the (many) nearly deterministic pairs rather than
+like sqrt(log(1/δ)/n). C(s, a) = {q : l_c ≤ q_c ≤ u_c for every cell c, Σ_c q_c = 1}.
+
+**Failure split (the union bound).** Pair (s, a) has the label k = s·|A| + a + 1, fixed when state s
+is discovered, i.e. before any draw of the pair. A pair's total sample count is one of the
+``levels`` declared before any draw (K for a fixed K; base·growth^i for adaptive estimation).
+The failure probability of label k at level i, side and cell is
+
+    δ_k      = max( p / (2 · max_pairs),  p / 2 · 1 / (2^j (j+1) (j+2)) ),   j = ⌊log₂ k⌋,
+    δ_cell   = δ_k / |levels| / (2 · number of cells).
+
+Σ_k p/(2·max_pairs) ≤ p/2 over the at most ``max_pairs`` labels BFS-ESTIMATE can assign (its state
+budget times |A|), and Σ_k 1/(2^j (j+1)(j+2)) = Σ_j 1/((j+1)(j+2)) = 1, so Σ_k δ_k ≤ p however
+many pairs a run happens to estimate; summing over levels, cells and sides gives (★). The first
+term suits large games, the second small ones; the maximum keeps the better of the two.
+
+Because (★) is a statement about the samples alone, it holds for every policy simultaneously: a
+policy chosen from the same samples (the search's candidate) is covered as well as one fixed in
+advance.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+from scipy.stats import beta
+
+from ..markov.empirical import EmpiricalGame
+
+__all__ = ["ConfidenceSets", "confidence_sets", "label_failure", "clopper_pearson", "CertificateUnavailable"]
+
+METHOD = "Clopper-Pearson per cell (cells fixed by earlier draws, masses from held-out draws), union bound"
+"""The confidence method, as reported in certificates."""
+
+
+class CertificateUnavailable(ValueError):
+    """The estimate cannot carry a certificate (e.g. it kept no held-out draws)."""
+
+
+def label_failure(label: npt.NDArray[np.int64] | int, p: float, max_pairs: int | None) -> npt.NDArray[np.float64]:
+    """δ_k for pair labels k ≥ 1 (module docstring): Σ_k δ_k ≤ p over all labels."""
+    k = np.asarray(label, dtype=np.float64)
+    j = np.floor(np.log2(k))
+    epoch = p / 2.0 / (np.exp2(j) * (j + 1.0) * (j + 2.0))
+    if max_pairs is None:
+        return np.asarray(2.0 * epoch)  # the epoch split alone: Σ_k p / (2^j (j+1)(j+2)) = p
+    return np.maximum(p / (2.0 * max_pairs), epoch)
+
+
+def clopper_pearson(counts: npt.NDArray[np.int64], n: npt.NDArray[np.int64], alpha: npt.NDArray[np.float64]) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """Exact binomial bounds: Pr[P < lower] ≤ alpha and Pr[P > upper] ≤ alpha, elementwise.
+
+    ``lower = Beta⁻¹(alpha; c, n − c + 1)`` (0 when c = 0), ``upper = Beta⁻¹(1 − alpha; c + 1, n − c)``
+    (1 when c = n).
+    """
+    c = np.asarray(counts, dtype=np.float64)
+    n = np.asarray(n, dtype=np.float64)
+    lower = np.zeros_like(c)
+    upper = np.ones_like(c)
+    lo = c > 0
+    hi = c < n
+    lower[lo] = beta.ppf(alpha[lo], c[lo], n[lo] - c[lo] + 1.0)
+    upper[hi] = beta.isf(alpha[hi], c[hi] + 1.0, n[hi] - c[hi])
+    return lower, upper
+
+
+@dataclass(frozen=True)
+class ConfidenceSets:
+    """C(s, a) for every pair of M̃, flattened (pair index s·|A| + a).
+
+    Attributes:
+        ptr: pair i's cells (observed successors) are ``cells[ptr[i]:ptr[i+1]]``.
+        cells: successor state ids of the observed cells.
+        lower / upper: the Clopper-Pearson bounds of each observed cell.
+        rest_lower / rest_upper: the bounds of each pair's rest cell (every other successor).
+        heldout: held-out draws per pair.
+        p: the failure probability of (★).
+        max_pairs: the label budget of the split (None: the epoch split alone).
+    """
+
+    ptr: npt.NDArray[np.int64]
+    cells: npt.NDArray[np.int64]
+    lower: npt.NDArray[np.float64]
+    upper: npt.NDArray[np.float64]
+    rest_lower: npt.NDArray[np.float64]
+    rest_upper: npt.NDArray[np.float64]
+    heldout: npt.NDArray[np.int64]
+    p: float
+    max_pairs: int | None
+
+    @property
+    def num_pairs(self) -> int:
+        return len(self.ptr) - 1
+
+    def widths(self) -> npt.NDArray[np.float64]:
+        """Per pair, Σ over its cells (rest included) of u − l: how loose C(s, a) is."""
+        w = np.add.reduceat(self.upper - self.lower, self.ptr[:-1]) if len(self.cells) else np.zeros(self.num_pairs)
+        empty = self.ptr[1:] == self.ptr[:-1]
+        w = np.where(empty, 0.0, w)
+        return w + (self.rest_upper - self.rest_lower)
+
+
+def confidence_sets(model: EmpiricalGame, p: float, *, max_pairs: int | None = None) -> ConfidenceSets:
+    """The sets C(s, a) of every pair of M̃ at failure probability ``p`` (module docstring).
+
+    Args:
+        model: an estimate that kept held-out draws (``bfs_estimate(..., split=…)``).
+        p: failure probability of (★), 0 < p < 1.
+        max_pairs: an a-priori bound on the pairs the estimation could ever label (its state
+            budget times |A|), or None.
+
+    Raises:
+        CertificateUnavailable: the estimate has no held-out draws, or a pair's total is not one
+            of its declared levels.
+    """
+    if model.heldout_next is None or model.heldout_counts is None:
+        raise CertificateUnavailable(
+            "this estimate kept no held-out draws (bfs_estimate(..., split=0)), so no confidence set is valid; "
+            "estimate with split > 0"
+        )
+    if not 0.0 < p < 1.0:
+        raise ValueError(f"p must be in (0, 1), got {p}")
+    levels = tuple(model.levels) or (model.samples_per_pair,)
+    num_a = model.num_joint_actions
+    ptr = [0]
+    cells: list[npt.NDArray[np.int64]] = []
+    cell_counts: list[npt.NDArray[np.int64]] = []
+    rest, held, labels = [], [], []
+    for s in range(model.num_states):
+        for a in range(num_a):
+            nxt, cnt = model.next_states[s][a], model.counts[s][a]
+            hn, hc = model.heldout_next[s][a], model.heldout_counts[s][a]
+            total = int(cnt.sum())
+            if total not in levels:
+                raise CertificateUnavailable(f"pair ({s}, {a}) has {total} samples, not one of the declared levels {levels}")
+            held_full = np.zeros(len(nxt), dtype=np.int64)
+            if len(hn):
+                held_full[np.searchsorted(nxt, hn)] = hc
+            prior = cnt - held_full
+            keep = prior > 0
+            cells.append(nxt[keep])
+            cell_counts.append(held_full[keep])
+            rest.append(int(held_full[~keep].sum()))
+            held.append(int(hc.sum()))
+            labels.append(s * num_a + a + 1)
+            ptr.append(ptr[-1] + int(keep.sum()))
+    ptr_a = np.asarray(ptr, dtype=np.int64)
+    n_cells = np.diff(ptr_a) + 1  # observed cells + the rest cell
+    heldout = np.asarray(held, dtype=np.int64)
+    alpha_pair = label_failure(np.asarray(labels, dtype=np.int64), p, max_pairs) / len(levels) / (2.0 * n_cells)
+    cells_a = np.concatenate(cells) if cells else np.zeros(0, dtype=np.int64)
+    counts_a = np.concatenate(cell_counts) if cell_counts else np.zeros(0, dtype=np.int64)
+    pair_of_cell = np.repeat(np.arange(len(heldout)), np.diff(ptr_a))
+    lower, upper = clopper_pearson(counts_a, heldout[pair_of_cell], alpha_pair[pair_of_cell])
+    rest_lower, rest_upper = clopper_pearson(np.asarray(rest, dtype=np.int64), heldout, alpha_pair)
+    return ConfidenceSets(ptr_a, cells_a, lower, upper, rest_lower, rest_upper, heldout, float(p), max_pairs)
+
+
+def samples_needed(width: float, p_cell: float) -> int:
+    """Held-out draws a nearly deterministic cell needs for its rest bound to fall to ``width``:
+    the n with 1 − (p_cell)^(1/n) ≤ width (Clopper-Pearson upper bound at zero count)."""
+    return int(math.ceil(math.log(p_cell) / math.log1p(-width)))

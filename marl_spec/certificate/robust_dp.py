@@ -1,0 +1,294 @@
+"""Robust dynamic programming over the confidence sets: bounds on J_j and on j's best deviation.
+
+Fix a joint policy π (any ``JointPolicy``: for the search's result, π ⋈ τ). On (★) of
+``confidence``, the true P(s, a, ·) lies in C(s, a) for every pair of M̃. Two finite-horizon DPs
+over nodes n = (s, m) (state, policy memory) and q (φ_j's reward-machine state before reading s):
+
+    L_t(n, q)  = Σ_a π(a | n, t) · min_{P ∈ C(s, a)} Σ_{s'} P(s') L_{t+1}(n', δ(q, s))      (J_j from below)
+    U_t(n, q)  = max_{a_j} Σ_{a₋ⱼ} π₋ⱼ(a₋ⱼ | n, t) · max_{P ∈ C(s, (a_j, a₋ⱼ))} Σ_{s'} P(s') U_{t+1}(n', δ(q, s))
+    L_H(n, q) = U_H(n, q) = 1(δ(q, s) ∈ F)
+
+with n' = (s', next_memory(m, s, a, s', t)): the memory reads the joint action actually played, so a
+deviation triggers π's punishments exactly as in play. A cell's value is its successor's; the rest
+cell holds successors the earlier draws never showed (states outside M̃ among them), so it is
+valued at the worst any state could be worth: for L the smallest acceptance probability a run from
+δ(q, s) can have (1 only when every RM state reachable from it accepts, else 0), for U the
+largest (0 only when no accepting RM state is reachable, else 1).
+
+Each inner min/max is a linear program over a box intersected with the simplex; it is solved
+exactly by the greedy rule (all cells at their lower bounds, the remaining mass to the best cells
+first, up to their upper bounds), vectorized over all rows of a step.
+
+On (★): L_0(root, q₀) ≤ J_j(π) and U_0(root, q₀) ≥ sup over j's deviations of J_j, since the true
+model is one of the choices each min/max ranges over (choosing per step and node only widens the
+range: the sets are rectangular). Hence ε̄ = max_j (U_j − L_j) ≥ ε_min(π).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Hashable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from ..markov.empirical import EmpiricalGame
+from ..spectrl.reward_machine import RewardMachine
+from .confidence import ConfidenceSets
+
+__all__ = ["AgentBounds", "robust_bounds", "value_bounds_of_machine"]
+
+
+@dataclass
+class AgentBounds:
+    """Agent j's robust bounds: ``on_policy`` ≤ J_j(π) and ``deviation`` ≥ sup_j-deviations J_j."""
+
+    on_policy: float
+    deviation: float
+    pair_weight: npt.NDArray[np.float64] = field(repr=False, default_factory=lambda: np.zeros(0))
+    """Per pair of M̃, how much its confidence set widens ε̄_j, to first order (the occupancy of
+    the row in the optimistic and pessimistic processes times the gap between the robust and the
+    point-estimate expectation); used to decide where to sample next."""
+
+    @property
+    def gain(self) -> float:
+        """ε̄_j = U_j − L_j, clipped to [0, 1]."""
+        return float(min(1.0, max(0.0, self.deviation - self.on_policy)))
+
+
+def value_bounds_of_machine(rm: RewardMachine) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """(lo, hi) per RM state q': bounds on the acceptance probability of any run read from q'.
+
+    lo(q') = 1 when every state reachable from q' (in ≥ 1 transitions) accepts, else 0;
+    hi(q') = 0 when none does, else 1.
+    """
+    table = np.asarray(rm.table)
+    nq = rm.num_states
+    acc = np.zeros(nq, dtype=bool)
+    acc[list(rm.accepting)] = True
+    reach = np.zeros((nq, nq), dtype=bool)
+    for q in range(nq):
+        reach[q, np.unique(table[q])] = True
+    for _ in range(nq):  # transitive closure (|Q| is small)
+        new = reach | ((reach.astype(np.int64) @ reach.astype(np.int64)) > 0)
+        if np.array_equal(new, reach):
+            break
+        reach = new
+    lo = np.array([1.0 if np.all(acc[reach[q]]) else 0.0 for q in range(nq)])
+    hi = np.array([1.0 if np.any(acc[reach[q]]) else 0.0 for q in range(nq)])
+    return lo, hi
+
+
+class _Graph:
+    """The nodes (s, m) reachable under π and every unilateral deviation, on the cells of C."""
+
+    def __init__(self, model: EmpiricalGame, sets: ConfidenceSets, policy: Any) -> None:
+        self.model, self.sets, self.policy = model, sets, policy
+        self.timeless = bool(getattr(policy, "memory_ignores_time", False))
+        self._batch = getattr(policy, "next_memories", None)
+        self.ids: dict[tuple[int, Hashable], int] = {}
+        self.node_state: list[int] = []
+        self.node_memory: list[Hashable] = []
+        self._succ: dict[tuple[Any, ...], npt.NDArray[np.int64]] = {}
+        self.root = self.node(0, policy.initial_memory())
+        self.num_a = model.num_joint_actions
+
+    def node(self, s: int, m: Hashable) -> int:
+        key = (s, m)
+        nid = self.ids.get(key)
+        if nid is None:
+            nid = self.ids[key] = len(self.node_state)
+            self.node_state.append(s)
+            self.node_memory.append(m)
+        return nid
+
+    def successors(self, nid: int, memory: Hashable, joint: tuple[int, ...], a: int, t: int) -> npt.NDArray[np.int64]:
+        key = (nid, a) if self.timeless else (nid, a, t)
+        out = self._succ.get(key)
+        if out is None:
+            s = self.node_state[nid]
+            pair = s * self.num_a + a
+            cells = self.sets.cells[self.sets.ptr[pair] : self.sets.ptr[pair + 1]]
+            states = self.model.states
+            nexts = [states[int(c)] for c in cells]
+            if self._batch is not None:
+                mems = self._batch(memory, states[s], joint, nexts, t)
+            else:
+                mems = [self.policy.next_memory(memory, states[s], joint, x, t) for x in nexts]
+            out = self._succ[key] = np.fromiter((self.node(int(c), m2) for c, m2 in zip(cells, mems)), dtype=np.int64, count=len(cells))
+        return out
+
+
+@dataclass
+class _Step:
+    """The rows of one step t: one per (node, joint action) that π or a unilateral deviation plays."""
+
+    row_node: npt.NDArray[np.int64]  # node id of each row
+    row_joint: list[tuple[int, ...]]
+    row_pair: npt.NDArray[np.int64]
+    row_prob: npt.NDArray[np.float64]  # π(a | n, t) (0 off π's support)
+    entry_ptr: npt.NDArray[np.int64]
+    entry_node: npt.NDArray[np.int64]  # successor node per observed cell
+    entry_cell: npt.NDArray[np.int64]  # index into the sets' cell arrays
+
+
+def _marginal_others(dist: dict[tuple[int, ...], float], j: int) -> dict[tuple[int, ...], float]:
+    out: dict[tuple[int, ...], float] = {}
+    for a, pr in dist.items():
+        rest = a[:j] + a[j + 1 :]
+        out[rest] = out.get(rest, 0.0) + pr
+    return out
+
+
+def _forward(graph: _Graph, horizon: int) -> tuple[list[npt.NDArray[np.int64]], list[_Step]]:
+    model, policy = graph.model, graph.policy
+    sizes = model.action_sizes
+    n_agents = len(sizes)
+    layers = [np.array([graph.root], dtype=np.int64)]
+    steps: list[_Step] = []
+    for t in range(horizon):
+        row_node, row_joint, row_pair, row_prob = [], [], [], []
+        entries: list[npt.NDArray[np.int64]] = []
+        nxt: set[int] = set()
+        for nid in layers[t].tolist():
+            s = graph.node_state[nid]
+            m = graph.node_memory[nid]
+            dist = {tuple(int(x) for x in a): float(pr) for a, pr in policy.action_distribution(m, model.states[s], t).items() if pr > 0}
+            joints: dict[tuple[int, ...], float] = dict.fromkeys(dist, 0.0)
+            for j in range(n_agents):
+                for rest in _marginal_others(dist, j):
+                    for aj in range(sizes[j]):
+                        joints.setdefault(rest[:j] + (aj,) + rest[j:], 0.0)
+            for joint in joints:
+                a = model.joint_action_index(joint)
+                succ = graph.successors(nid, m, joint, a, t)
+                row_node.append(nid)
+                row_joint.append(joint)
+                row_pair.append(s * graph.num_a + a)
+                row_prob.append(dist.get(joint, 0.0))
+                entries.append(succ)
+                nxt.update(succ.tolist())
+        pairs = np.asarray(row_pair, dtype=np.int64)
+        lens = np.fromiter((len(e) for e in entries), dtype=np.int64, count=len(entries))
+        ptr = np.concatenate([[0], np.cumsum(lens)]).astype(np.int64)
+        starts = graph.sets.ptr[pairs]
+        cell = np.arange(int(ptr[-1]), dtype=np.int64) + np.repeat(starts - ptr[:-1], lens)
+        steps.append(_Step(
+            np.asarray(row_node, dtype=np.int64), row_joint, pairs, np.asarray(row_prob, dtype=np.float64), ptr,
+            np.concatenate(entries) if entries else np.zeros(0, dtype=np.int64), cell,
+        ))
+        layers.append(np.array(sorted(nxt), dtype=np.int64))
+    return layers, steps
+
+
+def _robust_rows(
+    step: _Step, sets: ConfidenceSets, values: npt.NDArray[np.float64], rest_value: npt.NDArray[np.float64], *, maximize: bool,
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """Per row, min/max over C(pair) of Σ P(s') v(s'): (robust, point estimate).
+
+    ``values``: the successor value of every observed cell entry; ``rest_value``: per row.
+    The point estimate uses the cells' centres only to size the robust gap (not for any bound).
+    """
+    nrows = len(step.row_node)
+    lens = np.diff(step.entry_ptr)
+    row_of_entry = np.repeat(np.arange(nrows), lens)
+    lo = np.concatenate([sets.lower[step.entry_cell], sets.rest_lower[step.row_pair]])
+    hi = np.concatenate([sets.upper[step.entry_cell], sets.rest_upper[step.row_pair]])
+    v = np.concatenate([values, rest_value])
+    rows = np.concatenate([row_of_entry, np.arange(nrows)])
+    base = np.bincount(rows, weights=lo * v, minlength=nrows)
+    slack = 1.0 - np.bincount(rows, weights=lo, minlength=nrows)
+    order = np.lexsort((-v if maximize else v, rows))
+    r_sorted = rows[order]
+    cap = (hi - lo)[order]
+    cum = np.cumsum(cap)
+    first = np.searchsorted(r_sorted, np.arange(nrows))
+    before = cum - cap
+    before -= before[first][r_sorted]
+    take = np.clip(slack[r_sorted] - before, 0.0, cap)
+    robust = base + np.bincount(r_sorted, weights=take * v[order], minlength=nrows)
+    mid = 0.5 * (lo + hi)
+    point = np.bincount(rows, weights=mid * v, minlength=nrows) / np.maximum(np.bincount(rows, weights=mid, minlength=nrows), 1e-300)
+    return robust, point
+
+
+def robust_bounds(
+    model: EmpiricalGame, sets: ConfidenceSets, policy: Any, machines: Sequence[RewardMachine], *, horizon: int | None = None,
+    agents: Sequence[int] | None = None,
+) -> list[AgentBounds]:
+    """L_j ≤ J_j(π) and U_j ≥ sup over j's deviations of J_j, for every agent (module docstring).
+
+    Args:
+        model: M̃ (its states and joint actions index the sets).
+        sets: the confidence sets of M̃'s pairs.
+        policy: a ``JointPolicy`` over the model's agents (e.g. the search's π ⋈ τ).
+        machines: ℛ_j per agent, in the model's agent order.
+        horizon: H (default: the model's).
+        agents: which agents to bound (default: all).
+    """
+    horizon = int(model.horizon if horizon is None else horizon)
+    graph = _Graph(model, sets, policy)
+    layers, steps = _forward(graph, horizon)
+    n_nodes = len(graph.node_state)
+    node_state = np.asarray(graph.node_state, dtype=np.int64)
+    sizes = model.action_sizes
+    out: list[AgentBounds] = []
+    for j in range(len(sizes)) if agents is None else agents:
+        rm = machines[j]
+        labels = rm.labels_of(model.states)[node_state]
+        q_next = np.asarray(rm.table, dtype=np.int64)[:, labels].T  # (nodes, |Q|): δ(q, s)
+        acc = np.zeros(rm.num_states)
+        acc[list(rm.accepting)] = 1.0
+        lo_q, hi_q = value_bounds_of_machine(rm)
+        lower = acc[q_next].copy()  # L_H, U_H
+        upper = lower.copy()
+        weight = np.zeros(model.num_states * model.num_joint_actions)
+        gaps: list[tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]] = []
+        for t in range(horizon - 1, -1, -1):
+            st = steps[t]
+            nrows = len(st.row_node)
+            on = st.row_prob > 0
+            # j's deviation rows: the others play within π's support
+            marg = np.zeros(nrows)
+            # marginal of the others under π at each row's node: gather from the on-policy rows
+            node_marg: dict[tuple[int, tuple[int, ...]], float] = {}
+            for r in np.nonzero(on)[0].tolist():
+                joint = st.row_joint[r]
+                key = (int(st.row_node[r]), joint[:j] + joint[j + 1 :])
+                node_marg[key] = node_marg.get(key, 0.0) + float(st.row_prob[r])
+            for r in range(nrows):
+                joint = st.row_joint[r]
+                marg[r] = node_marg.get((int(st.row_node[r]), joint[:j] + joint[j + 1 :]), 0.0)
+            dev = marg > 0
+            new_lower = np.zeros_like(lower)
+            new_upper = np.zeros_like(upper)
+            row_q = q_next[st.row_node]  # (rows, |Q|)
+            entry_row = np.repeat(np.arange(nrows), np.diff(st.entry_ptr))
+            aj = np.fromiter((jt[j] for jt in st.row_joint), dtype=np.int64, count=nrows)
+            layer = layers[t]
+            pos = np.searchsorted(layer, st.row_node)
+            gap_on = np.zeros((nrows, rm.num_states))
+            gap_dev = np.zeros((nrows, rm.num_states))
+            for q in range(rm.num_states):
+                q2 = row_q[:, q]
+                # pessimistic J rows
+                vals = lower[st.entry_node, q2[entry_row]]
+                rob, pt = _robust_rows(st, sets, vals, lo_q[q2], maximize=False)
+                contrib = np.where(on, st.row_prob * rob, 0.0)
+                new_lower[:, q] = 0.0
+                np.add.at(new_lower[:, q], st.row_node, contrib)
+                gap_on[:, q] = np.where(on, pt - rob, 0.0)
+                # optimistic deviation rows
+                vals = upper[st.entry_node, q2[entry_row]]
+                rob, pt = _robust_rows(st, sets, vals, hi_q[q2], maximize=True)
+                qa = np.zeros((len(layer), sizes[j]))
+                np.add.at(qa, (pos[dev], aj[dev]), marg[dev] * rob[dev])
+                best = qa.max(axis=1)
+                new_upper[layer, q] = best
+                gap_dev[:, q] = np.where(dev, rob - pt, 0.0)
+            lower, upper = new_lower, new_upper
+            gaps.append((gap_on, gap_dev, marg))
+        gaps.reverse()
+        out.append(AgentBounds(float(lower[graph.root, rm.initial]), float(upper[graph.root, rm.initial]), weight))
+    return out

@@ -1,0 +1,119 @@
+"""Random small stochastic games with a true model, and random memoryful joint policies.
+
+The games follow the protocol (reset/step/snapshot/restore, Discrete action spaces) and expose
+``transition_distribution`` for exact evaluation and ``sample_transitions`` for fast sampling.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Hashable
+from typing import Any
+
+import gymnasium
+import numpy as np
+
+from marl_spec import achieve
+from marl_spec.spectrl.predicates import Atom
+
+
+class TableGame:
+    """States 0 … n−1, two agents; P(s, a, ·) drawn at random with at most ``branching``
+    successors (some pairs deterministic, some with a rare successor)."""
+
+    possible_agents = ["a0", "a1"]
+
+    def __init__(self, seed: int, *, states: int = 5, actions: int = 2, branching: int = 3, horizon: int = 3,
+                 rare: float = 0.0) -> None:
+        gen = np.random.default_rng(seed)
+        self.horizon = horizon
+        self.initial_state = 0
+        self.n_actions = actions
+        self.table: dict[tuple[int, tuple[int, int]], dict[int, float]] = {}
+        for s in range(states):
+            for a0 in range(actions):
+                for a1 in range(actions):
+                    k = int(gen.integers(1, branching + 1))
+                    succ = gen.choice(states, size=k, replace=False)
+                    w = gen.dirichlet(np.ones(k))
+                    if rare and k > 1 and gen.random() < 0.5:
+                        w = np.full(k, (1.0 - rare) / (k - 1))
+                        w[0] = rare
+                    self.table[(s, (a0, a1))] = {int(x): float(p) for x, p in zip(succ, w)}
+        self.goals = {agent: set(gen.choice(states, size=max(1, states // 3), replace=False).tolist()) for agent in self.possible_agents}
+        self.np_random = np.random.default_rng(seed + 1)
+        self.state = 0
+        self.agents = list(self.possible_agents)
+
+    def action_space(self, agent: str) -> gymnasium.spaces.Discrete:
+        return gymnasium.spaces.Discrete(self.n_actions)
+
+    def transition_distribution(self, s: int, a: tuple[int, int]) -> dict[int, float]:
+        return dict(self.table[(s, tuple(int(x) for x in a))])
+
+    def sample_transitions(self, s: int, a: tuple[int, int], n: int) -> dict[int, int]:
+        dist = self.table[(s, tuple(int(x) for x in a))]
+        keys = list(dist)
+        counts = self.np_random.multinomial(n, [dist[k] for k in keys])
+        return {k: int(c) for k, c in zip(keys, counts) if c}
+
+    def reset(self, seed: int | None = None, options: Any = None) -> tuple[dict[str, Any], dict[str, Any]]:
+        if seed is not None:
+            self.np_random = np.random.default_rng(seed)
+        self.state = 0
+        self.agents = list(self.possible_agents)
+        return {a: self.state for a in self.agents}, {a: {} for a in self.agents}
+
+    def step(self, actions: dict[str, int]) -> Any:
+        dist = self.table[(self.state, (int(actions["a0"]), int(actions["a1"])))]
+        keys = list(dist)
+        self.state = int(keys[int(self.np_random.choice(len(keys), p=[dist[k] for k in keys]))])
+        return {a: self.state for a in self.agents}, {}, {}, {}, {}
+
+    def snapshot(self) -> int:
+        return self.state
+
+    def restore(self, state: int) -> None:
+        self.state = int(state)
+        self.agents = list(self.possible_agents)
+
+    def specs(self) -> dict[str, Any]:
+        """achieve(goal_i) for each agent."""
+        out = {}
+        for agent, goal in self.goals.items():
+            g = frozenset(goal)
+            out[agent] = achieve(Atom(f"goal_{agent}", lambda s, g=g: 1.0 if s in g else -1.0))
+        return out
+
+
+class RandomPolicy:
+    """A joint policy with memory (the last joint action and a counter), mixed at random."""
+
+    agents = ["a0", "a1"]
+    memory_ignores_time = False
+
+    def __init__(self, seed: int, actions: int = 2, mixed: bool = True) -> None:
+        self.seed, self.actions, self.mixed = seed, actions, mixed
+
+    def initial_memory(self) -> Hashable:
+        return (-1, 0)
+
+    def action_distribution(self, memory: Hashable, state: Any, t: int) -> dict[tuple[int, int], float]:
+        gen = np.random.default_rng([self.seed, int(state), t, memory[0] + 1, memory[1]])  # type: ignore[index]
+        joints = [(a, b) for a in range(self.actions) for b in range(self.actions)]
+        if not self.mixed:
+            return {joints[int(gen.integers(len(joints)))]: 1.0}
+        w = gen.dirichlet(np.ones(len(joints)))
+        return {j: float(p) for j, p in zip(joints, w)}
+
+    def next_memory(self, memory: Hashable, state: Any, joint_action: Any, next_state: Any, t: int) -> Hashable:
+        a = tuple(int(x) for x in (joint_action.values() if isinstance(joint_action, dict) else joint_action))
+        return (a[0] * self.actions + a[1], min(memory[1] + 1, 2))  # type: ignore[index]
+
+    def sample(self, memory: Hashable, state: Any, t: int, rng: np.random.Generator) -> dict[str, int]:
+        dist = self.action_distribution(memory, state, t)
+        keys = list(dist)
+        a = keys[int(rng.choice(len(keys), p=[dist[k] for k in keys]))]
+        return dict(zip(self.agents, a))
+
+    def to_json(self) -> dict[str, Any]:
+        return {"type": "random-test-policy", "seed": self.seed}

@@ -1,0 +1,151 @@
+"""Robust DP: exact on degenerate sets, sound on sampled ones (the certificate's oracle tests)."""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from marl_spec.certificate.confidence import ConfidenceSets, confidence_sets
+from marl_spec.certificate.robust_dp import robust_bounds, value_bounds_of_machine
+from marl_spec.evaluation import exact_scores
+from marl_spec.markov.empirical import EmpiricalGame
+from marl_spec.markov.estimate import bfs_estimate
+from marl_spec.markov.sampler import Sampler
+from marl_spec.spectrl.reward_machine import reward_machine
+
+from .random_games import RandomPolicy, TableGame
+
+
+def true_model(game: TableGame) -> tuple[EmpiricalGame, ConfidenceSets]:
+    """M = M̃ and sets that are points (l = u = P): the robust DP must then be the exact DP."""
+    joint = [(a, b) for a in range(game.n_actions) for b in range(game.n_actions)]
+    states, index, queue = [0], {0: 0}, deque([0])
+    rows: dict[int, list[dict[int, float]]] = {}
+    while queue:
+        s = queue.popleft()
+        rows[s] = []
+        for a in joint:
+            dist = game.transition_distribution(states[s], a)
+            out = {}
+            for x, p in dist.items():
+                if x not in index:
+                    index[x] = len(states)
+                    states.append(x)
+                    queue.append(index[x])
+                out[index[x]] = p
+            rows[s].append(out)
+    nxt = [[np.array(sorted(r), dtype=np.int64) for r in rows[s]] for s in range(len(states))]
+    cnt = [[np.array([1] * len(r), dtype=np.int64) for r in rows[s]] for s in range(len(states))]
+    model = EmpiricalGame(list(game.possible_agents), (game.n_actions,) * 2, joint, states, game.horizon, 1, nxt, cnt, 0, index)
+    ptr, cells, probs = [0], [], []
+    for s in range(len(states)):
+        for r in rows[s]:
+            keys = sorted(r)
+            cells += keys
+            probs += [r[k] for k in keys]
+            ptr.append(len(cells))
+    n_pairs = len(ptr) - 1
+    sets = ConfidenceSets(
+        np.array(ptr), np.array(cells, dtype=np.int64), np.array(probs), np.array(probs),
+        np.zeros(n_pairs), np.zeros(n_pairs), np.ones(n_pairs, dtype=np.int64), 0.0, None,
+    )
+    return model, sets
+
+
+def exact_gains(game: TableGame, policy: RandomPolicy) -> tuple[dict[str, float], dict[str, float]]:
+    ev = exact_scores(game, game.specs(), policy)
+    return ev.scores, ev.best_response
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), mixed=st.booleans())
+def test_point_sets_reproduce_the_exact_evaluator(seed: int, mixed: bool) -> None:
+    game = TableGame(seed, states=5, branching=3, horizon=3)
+    policy = RandomPolicy(seed, mixed=mixed)
+    model, sets = true_model(game)
+    machines = [reward_machine(game.specs()[a]) for a in game.possible_agents]
+    bounds = robust_bounds(model, sets, policy, machines)
+    scores, brs = exact_gains(game, policy)
+    for b, agent in zip(bounds, game.possible_agents):
+        assert b.on_policy == pytest.approx(scores[agent], abs=1e-9)
+        assert b.deviation == pytest.approx(brs[agent], abs=1e-9)
+
+
+def sampled_bounds(seed: int, k: int, p: float, *, rare: float = 0.0) -> tuple[TableGame, RandomPolicy, list]:
+    game = TableGame(seed, states=5, branching=3, horizon=3, rare=rare)
+    policy = RandomPolicy(seed)
+    sampler = Sampler(game, rng=np.random.default_rng(seed))
+    model = bfs_estimate(sampler, samples_per_pair=k, horizon=game.horizon, split=max(1, k // 10))
+    sets = confidence_sets(model, p)
+    machines = [reward_machine(game.specs()[a]) for a in game.possible_agents]
+    return game, policy, robust_bounds(model, sets, policy, machines)
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), k=st.sampled_from([20, 100, 400]))
+def test_bounds_contain_the_true_values(seed: int, k: int) -> None:
+    """On random games and policies: L_j ≤ J_j and U_j ≥ br_j (expected: always; allowed: rate ≤ p)."""
+    game, policy, bounds = sampled_bounds(seed, k, 0.05, rare=0.06)
+    scores, brs = exact_gains(game, policy)
+    for b, agent in zip(bounds, game.possible_agents):
+        assert b.on_policy <= scores[agent] + 1e-12
+        assert b.deviation >= brs[agent] - 1e-12
+        assert b.gain >= brs[agent] - scores[agent] - 1e-12
+
+
+def test_point_estimates_are_not_a_bound() -> None:
+    """The mutation 'use P̃ itself as the set' breaks the containment on some of the same games,
+    so the containment test above has teeth."""
+    violated = 0
+    for seed in range(40):
+        game = TableGame(seed, states=5, branching=3, horizon=3, rare=0.06)
+        policy = RandomPolicy(seed)
+        sampler = Sampler(game, rng=np.random.default_rng(seed))
+        model = bfs_estimate(sampler, samples_per_pair=20, horizon=game.horizon, split=2)
+        _, exact_sets = true_model(game)
+        ptr, cells, probs = [0], [], []
+        for s in range(model.num_states):
+            for a in range(model.num_joint_actions):
+                c = model.counts[s][a]
+                cells += model.next_states[s][a].tolist()
+                probs += (c / c.sum()).tolist()
+                ptr.append(len(cells))
+        n = len(ptr) - 1
+        point = ConfidenceSets(np.array(ptr), np.array(cells, dtype=np.int64), np.array(probs), np.array(probs),
+                               np.zeros(n), np.zeros(n), np.ones(n, dtype=np.int64), 0.0, None)
+        machines = [reward_machine(game.specs()[a]) for a in game.possible_agents]
+        bounds = robust_bounds(model, point, policy, machines)
+        scores, brs = exact_gains(game, policy)
+        violated += any(b.deviation < brs[a] - 1e-9 or b.on_policy > scores[a] + 1e-9 for b, a in zip(bounds, game.possible_agents))
+    assert violated > 0
+
+
+def test_bounds_tighten_with_samples_on_a_deterministic_game() -> None:
+    """With deterministic transitions the sets collapse like log(1/δ)/n: ε̄ → exact gain."""
+    gaps = []
+    for k in (50, 500, 5000):
+        game = TableGame(3, states=5, branching=1, horizon=3)
+        policy = RandomPolicy(3)
+        sampler = Sampler(game, rng=np.random.default_rng(0))
+        model = bfs_estimate(sampler, samples_per_pair=k, horizon=game.horizon, split=1)
+        machines = [reward_machine(game.specs()[a]) for a in game.possible_agents]
+        bounds = robust_bounds(model, confidence_sets(model, 0.05), policy, machines)
+        scores, brs = exact_gains(game, policy)
+        gaps.append(max(b.gain - (brs[a] - scores[a]) for b, a in zip(bounds, game.possible_agents)))
+    assert all(g >= -1e-12 for g in gaps)
+    assert gaps[0] > gaps[1] > gaps[2]
+    assert gaps[2] < 0.01
+
+
+def test_machine_value_bounds() -> None:
+    game = TableGame(0)
+    rm = reward_machine(game.specs()["a0"])
+    lo, hi = value_bounds_of_machine(rm)
+    for q in rm.states:
+        if rm.dead == q:
+            assert hi[q] == 0.0
+        assert lo[q] <= hi[q]
