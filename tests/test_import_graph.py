@@ -21,7 +21,7 @@ LAYERS = [
     {"errors", "types", "version", "jsonio", "policy_schema", "scenarios", "published", "lazy"},
     {"spectrl", "validation", "rng", "policy", "run_result"},
     {"graph", "markov"},
-    {"learning", "nash"},
+    {"learning", "nash", "certificate"},
     {"search", "evaluation", "baselines"},
     {"bench", "viz", "cli", "cli_support"},
 ]

@@ -233,33 +233,30 @@ def robust_bounds(
     n_nodes = len(graph.node_state)
     node_state = np.asarray(graph.node_state, dtype=np.int64)
     sizes = model.action_sizes
+    # per entry, P̃'s share among the row's observed cells (to push occupancy forward)
+    mids = []
+    for st in steps:
+        mid = 0.5 * (sets.lower[st.entry_cell] + sets.upper[st.entry_cell])
+        tot = np.add.reduceat(mid, st.entry_ptr[:-1]) if len(mid) else np.zeros(0)
+        tot = np.where(np.diff(st.entry_ptr) > 0, tot, 1.0)
+        mids.append(mid / np.repeat(tot, np.diff(st.entry_ptr)))
     out: list[AgentBounds] = []
     for j in range(len(sizes)) if agents is None else agents:
         rm = machines[j]
+        nq = rm.num_states
         labels = rm.labels_of(model.states)[node_state]
         q_next = np.asarray(rm.table, dtype=np.int64)[:, labels].T  # (nodes, |Q|): δ(q, s)
-        acc = np.zeros(rm.num_states)
+        acc = np.zeros(nq)
         acc[list(rm.accepting)] = 1.0
         lo_q, hi_q = value_bounds_of_machine(rm)
         lower = acc[q_next].copy()  # L_H, U_H
         upper = lower.copy()
-        weight = np.zeros(model.num_states * model.num_joint_actions)
-        gaps: list[tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]] = []
+        kept: list[tuple[npt.NDArray[np.float64], ...]] = [()] * horizon
         for t in range(horizon - 1, -1, -1):
             st = steps[t]
             nrows = len(st.row_node)
             on = st.row_prob > 0
-            # j's deviation rows: the others play within π's support
-            marg = np.zeros(nrows)
-            # marginal of the others under π at each row's node: gather from the on-policy rows
-            node_marg: dict[tuple[int, tuple[int, ...]], float] = {}
-            for r in np.nonzero(on)[0].tolist():
-                joint = st.row_joint[r]
-                key = (int(st.row_node[r]), joint[:j] + joint[j + 1 :])
-                node_marg[key] = node_marg.get(key, 0.0) + float(st.row_prob[r])
-            for r in range(nrows):
-                joint = st.row_joint[r]
-                marg[r] = node_marg.get((int(st.row_node[r]), joint[:j] + joint[j + 1 :]), 0.0)
+            marg = _others_marginal(st, j)  # π₋ⱼ(a₋ⱼ | n, t) on every row j's deviations use
             dev = marg > 0
             new_lower = np.zeros_like(lower)
             new_upper = np.zeros_like(upper)
@@ -268,27 +265,65 @@ def robust_bounds(
             aj = np.fromiter((jt[j] for jt in st.row_joint), dtype=np.int64, count=nrows)
             layer = layers[t]
             pos = np.searchsorted(layer, st.row_node)
-            gap_on = np.zeros((nrows, rm.num_states))
-            gap_dev = np.zeros((nrows, rm.num_states))
-            for q in range(rm.num_states):
+            gap_on = np.zeros((nrows, nq))
+            gap_dev = np.zeros((nrows, nq))
+            choice = np.zeros((len(layer), nq), dtype=np.int64)
+            for q in range(nq):
                 q2 = row_q[:, q]
-                # pessimistic J rows
-                vals = lower[st.entry_node, q2[entry_row]]
-                rob, pt = _robust_rows(st, sets, vals, lo_q[q2], maximize=False)
-                contrib = np.where(on, st.row_prob * rob, 0.0)
-                new_lower[:, q] = 0.0
-                np.add.at(new_lower[:, q], st.row_node, contrib)
+                # J_j from below: π's rows, the worst distribution in each set
+                rob, pt = _robust_rows(st, sets, lower[st.entry_node, q2[entry_row]], lo_q[q2], maximize=False)
+                np.add.at(new_lower[:, q], st.row_node[on], st.row_prob[on] * rob[on])
                 gap_on[:, q] = np.where(on, pt - rob, 0.0)
-                # optimistic deviation rows
-                vals = upper[st.entry_node, q2[entry_row]]
-                rob, pt = _robust_rows(st, sets, vals, hi_q[q2], maximize=True)
+                # j's best deviation from above: the best distribution, the best a_j
+                rob, pt = _robust_rows(st, sets, upper[st.entry_node, q2[entry_row]], hi_q[q2], maximize=True)
                 qa = np.zeros((len(layer), sizes[j]))
                 np.add.at(qa, (pos[dev], aj[dev]), marg[dev] * rob[dev])
-                best = qa.max(axis=1)
-                new_upper[layer, q] = best
+                choice[:, q] = qa.argmax(axis=1)
+                new_upper[layer, q] = qa.max(axis=1)
                 gap_dev[:, q] = np.where(dev, rob - pt, 0.0)
             lower, upper = new_lower, new_upper
-            gaps.append((gap_on, gap_dev, marg))
-        gaps.reverse()
+            kept[t] = (gap_on, gap_dev, marg, choice, pos, aj)
+        weight = _pair_weights(steps, mids, kept, q_next, graph.root, rm.initial, n_nodes, nq, model)
         out.append(AgentBounds(float(lower[graph.root, rm.initial]), float(upper[graph.root, rm.initial]), weight))
     return out
+
+
+def _others_marginal(st: _Step, j: int) -> npt.NDArray[np.float64]:
+    """Per row, π₋ⱼ(a₋ⱼ | n, t) of the row's a₋ⱼ at the row's node (0 off π's support)."""
+    node_marg: dict[tuple[int, tuple[int, ...]], float] = {}
+    for r in np.nonzero(st.row_prob > 0)[0].tolist():
+        joint = st.row_joint[r]
+        key = (int(st.row_node[r]), joint[:j] + joint[j + 1 :])
+        node_marg[key] = node_marg.get(key, 0.0) + float(st.row_prob[r])
+    return np.fromiter(
+        (node_marg.get((int(n), jt[:j] + jt[j + 1 :]), 0.0) for n, jt in zip(st.row_node.tolist(), st.row_joint)),
+        dtype=np.float64, count=len(st.row_joint),
+    )
+
+
+def _pair_weights(
+    steps: list[_Step], mids: list[npt.NDArray[np.float64]], kept: list[tuple[npt.NDArray[np.float64], ...]],
+    q_next: npt.NDArray[np.int64], root: int, q0: int, n_nodes: int, nq: int, model: EmpiricalGame,
+) -> npt.NDArray[np.float64]:
+    """Σ over rows of (occupancy × robust gap), per pair: π's run for L_j, the optimistic best
+    response for U_j, both pushed forward with P̃'s shares of the observed cells."""
+    weight = np.zeros(model.num_states * model.num_joint_actions)
+    occ_on = np.zeros((n_nodes, nq))
+    occ_dev = np.zeros((n_nodes, nq))
+    occ_on[root, q0] = occ_dev[root, q0] = 1.0
+    for t, st in enumerate(steps):
+        gap_on, gap_dev, marg, choice, pos, aj = kept[t]
+        lens = np.diff(st.entry_ptr)
+        entry_row = np.repeat(np.arange(len(st.row_node)), lens)
+        row_q = q_next[st.row_node]
+        new_on = np.zeros_like(occ_on)
+        new_dev = np.zeros_like(occ_dev)
+        for q in range(nq):
+            w_on = occ_on[st.row_node, q] * st.row_prob
+            w_dev = occ_dev[st.row_node, q] * marg * (aj == choice[pos, q])
+            np.add.at(weight, st.row_pair, w_on * gap_on[:, q] + w_dev * gap_dev[:, q])
+            q2 = row_q[:, q][entry_row]
+            np.add.at(new_on, (st.entry_node, q2), w_on[entry_row] * mids[t])
+            np.add.at(new_dev, (st.entry_node, q2), w_dev[entry_row] * mids[t])
+        occ_on, occ_dev = new_on, new_dev
+    return weight

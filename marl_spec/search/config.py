@@ -67,6 +67,11 @@ class SearchConfig:
     max_states: int = _opt(DEFAULT_MAX_STATES, "BFS-ESTIMATE stops with StateBudgetExceeded beyond this many states")
     max_pac_samples: float = _opt(1e9, 'samples_per_pair="pac" refuses to spend more simulator steps than this')
     max_candidates: int | None = _opt(None, "verify at most this many candidates (default: all)")
+    certify: bool = _opt(
+        True,
+        "bound the real game's ε_min from the samples (ε̄, marl_spec.certificate): each pair's first tenth "
+        "of draws fixes the cells of its confidence set, the rest count them",
+    )
 
     @property
     def qlearning(self) -> QLearningConfig:

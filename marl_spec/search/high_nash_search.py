@@ -18,6 +18,7 @@ import time
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from ..certificate.certify import Certificate, certify, verdict_of
 from ..graph.abstract import abstract_graph
 from ..markov.empirical import EmpiricalGame
 from ..markov.estimate import bfs_estimate, certified_delta, pac_samples_per_pair
@@ -134,10 +135,10 @@ def high_nash_search(
             ctx = dataclasses.replace(context, punishment=g, solver=solver)
             lists = [src.candidates(ctx) for src in sources if src.needs_model] + list(found.values())
             best = merge_candidates(lists)
-            return best[0].policy if best else None
+            return best[0] if best else None
 
-        games, reports = estimate_adaptively(  # Alg. 5, sized for the verification
-            sampler, machines, propose, horizon=context.horizon, delta=config.delta, p=config.p,
+        games, reports = estimate_adaptively(  # Alg. 5, sampled where the certificate needs it
+            sampler, machines, propose, horizon=context.horizon, epsilon=config.epsilon, delta=config.delta, p=config.p,
             max_states=config.max_states, solver=solver, rule=AdaptiveRule(),
         )
         model, k, rounds = games.model, AdaptiveRule().base, report_json(reports)
@@ -163,10 +164,8 @@ def high_nash_search(
         samples_per_pair=k, p=config.p, num_states=model.num_states, rm_states=q_max, horizon=context.horizon,
         memory_states=max(verdicts[-1].memory_states if verdicts else 1, 1), joint_actions=model.num_joint_actions,
     )
-    if accepted is None:
-        verdict = "no equilibrium found"
-    else:
-        verdict = "PAC-certified" if cert <= config.delta else "verified on the estimated model"
+    certificate = _certificate(model, policy, machines, config) if policy is not None else None
+    verdict = verdict_of(certificate, config.epsilon, accepted=accepted is not None)
     return SearchResult(
         algorithm=ALGORITHM_NAMES.get(config.candidates, "high-nash") if sources_named else "high-nash",
         found=accepted is not None,
@@ -180,6 +179,8 @@ def high_nash_search(
         wall_time=time.perf_counter() - wall0,
         cpu_time=time.process_time() - cpu0,
         verdict=verdict,
+        epsilon_bound=certificate.epsilon_bound if certificate is not None else None,
+        certificate=certificate.to_json() if certificate is not None else None,
         certified_delta=cert,
         requested_delta=config.delta,
         samples_per_pair=k,
@@ -278,8 +279,21 @@ def estimate_model(
                     f"that exceeds max_pac_samples={config.max_pac_samples:.3g}. Use an integer K (the result "
                     "reports the δ it certifies) or raise max_pac_samples"
                 )
-        model = bfs_estimate(sampler, samples_per_pair=int(k), horizon=horizon, max_states=config.max_states)
+        split = heldout_split(int(k)) if config.certify else 0
+        model = bfs_estimate(sampler, samples_per_pair=int(k), horizon=horizon, max_states=config.max_states, split=split)
     return model, int(k)
+
+
+def heldout_split(k: int) -> int:
+    """Draws per pair that fix the cells of its confidence set (a tenth, at least one; K = 1: none)."""
+    return max(1, k // 10) if k > 1 else 0
+
+
+def _certificate(model: EmpiricalGame, policy: Any, machines: Sequence[Any], config: SearchConfig) -> Certificate | None:
+    """ε̄ of π ⋈ τ from the estimation samples (None when they kept no held-out draws)."""
+    if not config.certify or model.heldout_next is None:
+        return None
+    return certify(model, policy, machines, p=config.p, max_pairs=config.max_states * model.num_joint_actions)
 
 
 def _warnings(verdicts: Sequence[CandidateVerdict]) -> list[str]:

@@ -27,7 +27,13 @@ class SearchResult(RunResult):
         candidates: every verified candidate in verification order (``CandidateVerdict.record``: its
             rank, source and the source's fields, Ĵ_j, dev_j, |M| and whether it was accepted).
         samples: simulator steps per phase (enumeration, estimation, evaluation) and total.
-        verdict: "PAC-certified", "verified on the estimated model" or "no equilibrium found".
+        verdict: "PAC-certified" (ε̄ ≤ ε), "verified on the estimated model (ε̄ = …)" or "no
+            equilibrium found".
+        epsilon_bound: ε̄, an upper bound on the real game's ε_min(π ⋈ τ) that holds with
+            probability ≥ 1 − p over the estimation samples (``marl_spec.certificate``); None when
+            nothing was accepted or the run kept no held-out draws (``certify=False``).
+        certificate: what ε̄ is made of: per agent the bounds L_j ≤ J_j and U_j ≥ the best
+            deviation's value, the confidence method, p and the samples used (or None).
         certified_delta: the δ that the K used certifies at p (Lemma 6.9 / Thm. 6.10 inverted).
         requested_delta: the δ asked for (the acceptance margin is ε − δ).
         samples_per_pair: the K used by BFS-ESTIMATE.
@@ -46,13 +52,15 @@ class SearchResult(RunResult):
     deviations: dict[str, float]
     candidates: list[dict[str, Any]]
     verdict: str
+    epsilon_bound: float | None = None
+    certificate: dict[str, Any] | None = None
     certified_delta: float
     requested_delta: float
     samples_per_pair: int
     punishments_pure: bool | None
 
     def verdict_text(self) -> str:
-        """``verdict``: "PAC-certified", "verified on the estimated model" or "no equilibrium found"."""
+        """``verdict``: "PAC-certified", "verified on the estimated model (ε̄ = …)" or "no equilibrium found"."""
         return self.verdict
 
     def summary(self) -> str:
@@ -62,6 +70,9 @@ class SearchResult(RunResult):
             f"K={self.samples_per_pair} certifies δ={self.certified_delta:.3g} at p={self.config['p']})",
             f"welfare: {self.welfare:.3f}",
         ]
+        if self.certificate is not None:
+            lines.insert(1, f"certificate: ε̄ = {self.epsilon_bound:.3f} with probability ≥ {1 - self.certificate['p']:g} "
+                            f"({self.certificate['heldout_samples'] / 1e6:.3f}M held-out draws over {self.certificate['pairs']} pairs)")
         source = self.candidates[-1].get("source", "path") if self.candidates else "path"
         label = "MC" if source == "path" else "planner"
         for agent in self.scores:

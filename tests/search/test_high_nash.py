@@ -70,10 +70,12 @@ def test_search_result_from_json_is_the_inverse_of_to_json(intersection_1) -> No
 def test_single_lane_phi1_everyone_reaches() -> None:
     sc = games.scenario("single-lane", 1)
     result = high_nash_search(sc.game, sc.specs, seed=0, **SMALL)
-    assert result.found and result.verdict == "verified on the estimated model"
+    assert result.found and result.verdict == f"verified on the estimated model (ε̄ = {result.epsilon_bound:.3g})"
     assert result.welfare == pytest.approx(1.0, abs=0.01)
     ev = exact_scores(sc.game, sc.specs, result.policy)
     assert ev.epsilon_min <= 0.05 and ev.welfare > 0.99
+    assert ev.epsilon_min <= result.epsilon_bound <= 1.0  # ε̄ is an upper bound (with probability ≥ 1 − p)
+    assert result.certificate is not None and result.certificate["p"] == result.config["p"]
     assert result.samples["total"] == sum(result.samples[k] for k in ("enumeration", "estimation", "evaluation"))
 
 
