@@ -20,7 +20,7 @@ from typing import Any
 from ..markov.empirical import EmpiricalGame
 from ..spectrl.reward_machine import RewardMachine
 from .confidence import METHOD, ConfidenceSets, confidence_sets
-from .robust_dp import AgentBounds, robust_bounds
+from .robust_dp import AgentBounds, RobustProblem, robust_bounds
 
 __all__ = ["Certificate", "certify", "verdict_of"]
 
@@ -61,7 +61,7 @@ class Certificate:
 
 def certify(
     model: EmpiricalGame, policy: Any, machines: Sequence[RewardMachine], *, p: float, max_pairs: int | None = None,
-    sets: ConfidenceSets | None = None,
+    sets: ConfidenceSets | None = None, problem: RobustProblem | None = None,
 ) -> Certificate:
     """The certificate of ``policy`` from the samples behind ``model``.
 
@@ -72,12 +72,13 @@ def certify(
         p: failure probability, 0 < p < 1.
         max_pairs: the estimation's label budget (its state budget × |A|), or None.
         sets: confidence sets already built for this model and p.
+        problem: π's nodes and rows on these sets' cells, when already built.
 
     Raises:
         CertificateUnavailable: the model kept no held-out draws.
     """
     sets = sets if sets is not None else confidence_sets(model, p, max_pairs=max_pairs)
-    bounds = robust_bounds(model, sets, policy, machines)
+    bounds = robust_bounds(model, sets, policy, machines, problem=problem)
     agents = {
         str(a): {"J_lower": b.on_policy, "deviation_upper": b.deviation, "gain_upper": b.gain}
         for a, b in zip(model.agents, bounds)

@@ -45,7 +45,7 @@ from scipy.stats import beta
 
 from ..markov.empirical import EmpiricalGame
 
-__all__ = ["ConfidenceSets", "confidence_sets", "label_failure", "clopper_pearson", "CertificateUnavailable"]
+__all__ = ["ConfidenceSets", "confidence_sets", "projected_sets", "label_failure", "clopper_pearson", "CertificateUnavailable"]
 
 METHOD = "Clopper-Pearson per cell (cells fixed by earlier draws, masses from held-out draws), union bound"
 """The confidence method, as reported in certificates."""
@@ -92,6 +92,7 @@ class ConfidenceSets:
         lower / upper: the Clopper-Pearson bounds of each observed cell.
         rest_lower / rest_upper: the bounds of each pair's rest cell (every other successor).
         heldout: held-out draws per pair.
+        alpha: per pair, the failure probability of each side of each of its cells.
         p: the failure probability of (★).
         max_pairs: the label budget of the split (None: the epoch split alone).
     """
@@ -105,6 +106,7 @@ class ConfidenceSets:
     heldout: npt.NDArray[np.int64]
     p: float
     max_pairs: int | None
+    alpha: npt.NDArray[np.float64] | None = None
 
     @property
     def num_pairs(self) -> int:
@@ -171,7 +173,40 @@ def confidence_sets(model: EmpiricalGame, p: float, *, max_pairs: int | None = N
     pair_of_cell = np.repeat(np.arange(len(heldout)), np.diff(ptr_a))
     lower, upper = clopper_pearson(counts_a, heldout[pair_of_cell], alpha_pair[pair_of_cell])
     rest_lower, rest_upper = clopper_pearson(np.asarray(rest, dtype=np.int64), heldout, alpha_pair)
-    return ConfidenceSets(ptr_a, cells_a, lower, upper, rest_lower, rest_upper, heldout, float(p), max_pairs)
+    return ConfidenceSets(ptr_a, cells_a, lower, upper, rest_lower, rest_upper, heldout, float(p), max_pairs, alpha_pair)
+
+
+def projected_sets(sets: ConfidenceSets, model: EmpiricalGame, totals: dict[int, int]) -> ConfidenceSets:
+    """The sets as they would be if pair f had ``totals[f]`` draws with the same frequencies:
+    a forecast for choosing where to sample (never a bound: nothing was drawn).
+
+    The cells stay as they are; the new draws would be held out (the current ones fixing cells),
+    with counts n_new · P̃(cell) and n_new · P̃(rest).
+    """
+    assert sets.alpha is not None
+    lower, upper = sets.lower.copy(), sets.upper.copy()
+    rest_lower, rest_upper = sets.rest_lower.copy(), sets.rest_upper.copy()
+    heldout = sets.heldout.copy()
+    num_a = model.num_joint_actions
+    for f, total in totals.items():
+        s, a = divmod(f, num_a)
+        nxt, cnt = model.next_states[s][a], model.counts[s][a]
+        n_now = int(cnt.sum())
+        n_new = int(total) - n_now
+        if n_new <= 0:
+            continue
+        lo, hi = int(sets.ptr[f]), int(sets.ptr[f + 1])
+        share = np.zeros(hi - lo)
+        pos = np.searchsorted(nxt, sets.cells[lo:hi])
+        share = cnt[pos] / n_now
+        c = np.round(share * n_new).astype(np.int64)
+        rest = max(0, n_new - int(c.sum()))
+        alpha = np.full(hi - lo, sets.alpha[f])
+        lower[lo:hi], upper[lo:hi] = clopper_pearson(c, np.full(hi - lo, n_new), alpha)
+        rl, ru = clopper_pearson(np.array([rest]), np.array([n_new]), np.array([sets.alpha[f]]))
+        rest_lower[f], rest_upper[f] = rl[0], ru[0]
+        heldout[f] = n_new
+    return ConfidenceSets(sets.ptr, sets.cells, lower, upper, rest_lower, rest_upper, heldout, sets.p, sets.max_pairs, sets.alpha)
 
 
 def samples_needed(width: float, p_cell: float) -> int:

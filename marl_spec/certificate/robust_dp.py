@@ -37,7 +37,7 @@ from ..markov.empirical import EmpiricalGame
 from ..spectrl.reward_machine import RewardMachine
 from .confidence import ConfidenceSets
 
-__all__ = ["AgentBounds", "robust_bounds", "value_bounds_of_machine"]
+__all__ = ["AgentBounds", "RobustProblem", "robust_bounds", "value_bounds_of_machine"]
 
 
 @dataclass
@@ -188,7 +188,8 @@ def _robust_rows(
     """Per row, min/max over C(pair) of Σ P(s') v(s'): (robust, point estimate).
 
     ``values``: the successor value of every observed cell entry; ``rest_value``: per row.
-    The point estimate uses the cells' centres only to size the robust gap (not for any bound).
+    The point estimate uses the cells' centres only to size the robust gap (not for any bound);
+    the third array is the minimizing/maximizing distribution on the observed cells.
     """
     nrows = len(step.row_node)
     lens = np.diff(step.entry_ptr)
@@ -210,12 +211,34 @@ def _robust_rows(
     robust = base + np.bincount(r_sorted, weights=take * v[order], minlength=nrows)
     mid = 0.5 * (lo + hi)
     point = np.bincount(rows, weights=mid * v, minlength=nrows) / np.maximum(np.bincount(rows, weights=mid, minlength=nrows), 1e-300)
-    return robust, point
+    chosen = lo.copy()
+    chosen[order] += take
+    return robust, point, chosen[: len(values)]
+
+
+@dataclass
+class RobustProblem:
+    """The part of the robust DP that depends on π and on the cells only (not on the bounds):
+    the reachable nodes per step and their rows. ``robust_bounds`` can reuse it with other bounds
+    on the same cells (e.g. projected ones, to decide where to sample)."""
+
+    model: EmpiricalGame
+    graph: _Graph
+    layers: list[npt.NDArray[np.int64]]
+    steps: list[_Step]
+    horizon: int
+
+    @classmethod
+    def build(cls, model: EmpiricalGame, sets: ConfidenceSets, policy: Any, *, horizon: int | None = None) -> RobustProblem:
+        h = int(model.horizon if horizon is None else horizon)
+        graph = _Graph(model, sets, policy)
+        layers, steps = _forward(graph, h)
+        return cls(model, graph, layers, steps, h)
 
 
 def robust_bounds(
     model: EmpiricalGame, sets: ConfidenceSets, policy: Any, machines: Sequence[RewardMachine], *, horizon: int | None = None,
-    agents: Sequence[int] | None = None,
+    agents: Sequence[int] | None = None, problem: RobustProblem | None = None,
 ) -> list[AgentBounds]:
     """L_j ≤ J_j(π) and U_j ≥ sup over j's deviations of J_j, for every agent (module docstring).
 
@@ -226,20 +249,14 @@ def robust_bounds(
         machines: ℛ_j per agent, in the model's agent order.
         horizon: H (default: the model's).
         agents: which agents to bound (default: all).
+        problem: the nodes and rows of π on these cells, when already built.
     """
-    horizon = int(model.horizon if horizon is None else horizon)
-    graph = _Graph(model, sets, policy)
-    layers, steps = _forward(graph, horizon)
+    if problem is None:
+        problem = RobustProblem.build(model, sets, policy, horizon=horizon)
+    graph, layers, steps, horizon = problem.graph, problem.layers, problem.steps, problem.horizon
     n_nodes = len(graph.node_state)
     node_state = np.asarray(graph.node_state, dtype=np.int64)
     sizes = model.action_sizes
-    # per entry, P̃'s share among the row's observed cells (to push occupancy forward)
-    mids = []
-    for st in steps:
-        mid = 0.5 * (sets.lower[st.entry_cell] + sets.upper[st.entry_cell])
-        tot = np.add.reduceat(mid, st.entry_ptr[:-1]) if len(mid) else np.zeros(0)
-        tot = np.where(np.diff(st.entry_ptr) > 0, tot, 1.0)
-        mids.append(mid / np.repeat(tot, np.diff(st.entry_ptr)))
     out: list[AgentBounds] = []
     for j in range(len(sizes)) if agents is None else agents:
         rm = machines[j]
@@ -251,7 +268,7 @@ def robust_bounds(
         lo_q, hi_q = value_bounds_of_machine(rm)
         lower = acc[q_next].copy()  # L_H, U_H
         upper = lower.copy()
-        kept: list[tuple[npt.NDArray[np.float64], ...]] = [()] * horizon
+        kept: list[tuple[Any, ...]] = [()] * horizon
         for t in range(horizon - 1, -1, -1):
             st = steps[t]
             nrows = len(st.row_node)
@@ -268,22 +285,24 @@ def robust_bounds(
             gap_on = np.zeros((nrows, nq))
             gap_dev = np.zeros((nrows, nq))
             choice = np.zeros((len(layer), nq), dtype=np.int64)
+            p_on: list[npt.NDArray[np.float64]] = [np.zeros(0)] * nq
+            p_dev: list[npt.NDArray[np.float64]] = [np.zeros(0)] * nq
             for q in range(nq):
                 q2 = row_q[:, q]
                 # J_j from below: π's rows, the worst distribution in each set
-                rob, pt = _robust_rows(st, sets, lower[st.entry_node, q2[entry_row]], lo_q[q2], maximize=False)
+                rob, pt, p_on[q] = _robust_rows(st, sets, lower[st.entry_node, q2[entry_row]], lo_q[q2], maximize=False)
                 np.add.at(new_lower[:, q], st.row_node[on], st.row_prob[on] * rob[on])
                 gap_on[:, q] = np.where(on, pt - rob, 0.0)
                 # j's best deviation from above: the best distribution, the best a_j
-                rob, pt = _robust_rows(st, sets, upper[st.entry_node, q2[entry_row]], hi_q[q2], maximize=True)
+                rob, pt, p_dev[q] = _robust_rows(st, sets, upper[st.entry_node, q2[entry_row]], hi_q[q2], maximize=True)
                 qa = np.zeros((len(layer), sizes[j]))
                 np.add.at(qa, (pos[dev], aj[dev]), marg[dev] * rob[dev])
                 choice[:, q] = qa.argmax(axis=1)
                 new_upper[layer, q] = qa.max(axis=1)
                 gap_dev[:, q] = np.where(dev, rob - pt, 0.0)
             lower, upper = new_lower, new_upper
-            kept[t] = (gap_on, gap_dev, marg, choice, pos, aj)
-        weight = _pair_weights(steps, mids, kept, q_next, graph.root, rm.initial, n_nodes, nq, model)
+            kept[t] = (gap_on, gap_dev, marg, choice, pos, aj, p_on, p_dev)
+        weight = _pair_weights(steps, kept, q_next, graph.root, rm.initial, n_nodes, nq, model)
         out.append(AgentBounds(float(lower[graph.root, rm.initial]), float(upper[graph.root, rm.initial]), weight))
     return out
 
@@ -302,17 +321,18 @@ def _others_marginal(st: _Step, j: int) -> npt.NDArray[np.float64]:
 
 
 def _pair_weights(
-    steps: list[_Step], mids: list[npt.NDArray[np.float64]], kept: list[tuple[npt.NDArray[np.float64], ...]],
+    steps: list[_Step], kept: list[tuple[Any, ...]],
     q_next: npt.NDArray[np.int64], root: int, q0: int, n_nodes: int, nq: int, model: EmpiricalGame,
 ) -> npt.NDArray[np.float64]:
-    """Σ over rows of (occupancy × robust gap), per pair: π's run for L_j, the optimistic best
-    response for U_j, both pushed forward with P̃'s shares of the observed cells."""
+    """Σ over rows of (occupancy × robust gap), per pair: π's run under the minimizing distributions
+    for L_j, the optimistic best response under the maximizing ones for U_j (mass a row sends to
+    its rest cell leaves M̃ and is not followed)."""
     weight = np.zeros(model.num_states * model.num_joint_actions)
     occ_on = np.zeros((n_nodes, nq))
     occ_dev = np.zeros((n_nodes, nq))
     occ_on[root, q0] = occ_dev[root, q0] = 1.0
     for t, st in enumerate(steps):
-        gap_on, gap_dev, marg, choice, pos, aj = kept[t]
+        gap_on, gap_dev, marg, choice, pos, aj, p_on, p_dev = kept[t]
         lens = np.diff(st.entry_ptr)
         entry_row = np.repeat(np.arange(len(st.row_node)), lens)
         row_q = q_next[st.row_node]
@@ -323,7 +343,7 @@ def _pair_weights(
             w_dev = occ_dev[st.row_node, q] * marg * (aj == choice[pos, q])
             np.add.at(weight, st.row_pair, w_on * gap_on[:, q] + w_dev * gap_dev[:, q])
             q2 = row_q[:, q][entry_row]
-            np.add.at(new_on, (st.entry_node, q2), w_on[entry_row] * mids[t])
-            np.add.at(new_dev, (st.entry_node, q2), w_dev[entry_row] * mids[t])
+            np.add.at(new_on, (st.entry_node, q2), w_on[entry_row] * p_on[q])
+            np.add.at(new_dev, (st.entry_node, q2), w_dev[entry_row] * p_dev[q])
         occ_on, occ_dev = new_on, new_dev
     return weight

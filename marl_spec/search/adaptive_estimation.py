@@ -32,7 +32,8 @@ from typing import Any
 import numpy as np
 
 from ..certificate.certify import Certificate, certify
-from ..certificate.confidence import confidence_sets
+from ..certificate.confidence import ConfidenceSets, confidence_sets, projected_sets
+from ..certificate.robust_dp import RobustProblem, robust_bounds
 from ..errors import StateBudgetExceeded
 from ..markov.empirical import EmpiricalGame
 from ..markov.estimate import bfs_estimate
@@ -44,7 +45,7 @@ from ..spectrl.reward_machine import RewardMachine
 from .candidates import Candidate
 from .verify import CandidateVerdict, verify_candidate
 
-__all__ = ["AdaptiveRule", "RoundReport", "estimate_adaptively", "refine", "choose_refinements", "nash_policy_of"]
+__all__ = ["AdaptiveRule", "RoundReport", "estimate_adaptively", "refine", "plan_refinements", "nash_policy_of"]
 
 
 @dataclass(frozen=True)
@@ -57,12 +58,20 @@ class AdaptiveRule:
             (40: on average the published K = 2000 per pair, spent where the certificate needs it).
         growth: a refined pair's sample count is multiplied by this factor.
         max_rounds: refinement rounds at most; also the top level (levels base · growth^i, i ≤ max_rounds).
+        switch_margin: a round's new best candidate replaces the one being refined only when its
+            welfare on M̃ is higher by more than this (or the old one no longer passes VERIFYNASH):
+            samples spent certifying a candidate are not thrown away for a statistical tie.
+        forecasts: chunks a round's samples are planned in (``plan_refinements``).
+        aim: a round plans for a forecast ε̄ ≤ aim · ε.
     """
 
     base: int = 50
-    budget_factor: float = 40.0
+    budget_factor: float = 80.0
     growth: int = 4
     max_rounds: int = 6
+    switch_margin: float = 0.02
+    forecasts: int = 6
+    aim: float = 0.8
 
     @property
     def levels(self) -> tuple[int, ...]:
@@ -83,6 +92,8 @@ class RoundReport:
     samples: int
     epsilon_bound: float | None
     accepted: bool
+    welfare: float = 0.0
+    new_candidate: bool = True
     pairs_refined: int = 0
     extra_samples: int = 0
     per_agent: list[float] = field(default_factory=list)
@@ -96,23 +107,12 @@ def nash_policy_of(verdict: CandidateVerdict, games: PunishmentGames) -> NashPol
     return NashPolicy(verdict.candidate.policy, games.machines, punishments)
 
 
-def choose_refinements(
-    certificate: Certificate, model: EmpiricalGame, epsilon: float, *, levels: Sequence[int], growth: int, room: float,
-) -> dict[tuple[int, int], int]:
-    """Extra samples per pair, within ``room``: greedily the step (a pair from its level to the next)
-    with the largest expected drop of ε̄ per sample, a pair possibly several levels at once.
-
-    A pair's share of ε̄ is its ``pair_weight`` summed over the agents whose bound exceeds ε; a step
-    ×``growth`` is taken to cut that share by the factor ``growth`` (its rest cell's bound falls
-    like 1/n), i.e. to save share · (1 − 1/growth) for n · (growth − 1) samples.
-    """
-    loose = [b for b in certificate.bounds if b.gain > epsilon] or list(certificate.bounds)
-    score = np.sum([b.pair_weight for b in loose], axis=0)
-    num_a = model.num_joint_actions
-    counts = np.array([int(c.sum()) for row in model.counts for c in row], dtype=np.int64)
-    top = max(levels)
+def _greedy_steps(score: np.ndarray, n_now: np.ndarray, *, top: int, growth: int, room: float) -> dict[int, int]:
+    """New totals per pair within ``room`` samples: greedily the step ×``growth`` with the largest
+    expected drop of ε̄ per sample (a step is taken to cut the pair's share by the factor growth),
+    a pair possibly several levels at once."""
     heap = [(-sc * (1 - 1 / growth) / (n * (growth - 1)), f, float(sc), int(n))
-            for f, (sc, n) in enumerate(zip(score.tolist(), counts.tolist())) if sc > 1e-12 and n < top]
+            for f, (sc, n) in enumerate(zip(score.tolist(), n_now.tolist())) if sc > 1e-12 and n < top]
     heapq.heapify(heap)
     target: dict[int, int] = {}
     used = 0
@@ -126,7 +126,45 @@ def choose_refinements(
         if n * growth < top:
             sc /= growth
             heapq.heappush(heap, (-sc * (1 - 1 / growth) / (n * growth * (growth - 1)), f, sc, n * growth))
-    return {divmod(f, num_a): int(n - counts[f]) for f, n in target.items()}
+    return target
+
+
+def plan_refinements(
+    problem: RobustProblem, sets: ConfidenceSets, model: EmpiricalGame, policy: Any, machines: Sequence[RewardMachine],
+    certificate: Certificate, epsilon: float, *, rule: AdaptiveRule, room: float,
+) -> dict[tuple[int, int], int]:
+    """Extra samples per pair for one round, within ``room``.
+
+    The round's room is spent in ``rule.forecasts`` chunks. Each chunk goes to the pairs with the
+    largest share of ε̄ per sample (``AgentBounds.pair_weight`` summed over the agents whose bound
+    exceeds ε), and ε̄ is then *forecast* on ``projected_sets`` (the chosen pairs with their
+    frequencies and more draws) so that the next chunk sees the deviation that would bind next, not
+    the one already paid for. Planning stops once the forecast is ≤ ``rule.aim`` · ε. Forecasts
+    only choose pairs; the certificate is always recomputed from what was actually drawn.
+    """
+    num_a = model.num_joint_actions
+    counts = np.array([int(c.sum()) for row in model.counts for c in row], dtype=np.int64)
+    top = max(rule.levels)
+    totals: dict[int, int] = {}
+    used = 0.0
+    bounds = certificate.bounds
+    for it in range(rule.forecasts):
+        if it > 0:
+            bounds = robust_bounds(model, projected_sets(sets, model, totals), policy, machines, problem=problem)
+        if max(b.gain for b in bounds) <= rule.aim * epsilon:
+            break
+        loose = [b for b in bounds if b.gain > rule.aim * epsilon]
+        score = np.sum([b.pair_weight for b in loose], axis=0)
+        n_now = counts.copy()
+        for f, n in totals.items():
+            n_now[f] = n
+        step = _greedy_steps(score, n_now, top=top, growth=rule.growth, room=(room - used) / (rule.forecasts - it))
+        if not step:
+            break
+        for f, n in step.items():
+            used += n - n_now[f]
+            totals[f] = n
+    return {divmod(f, num_a): int(n - counts[f]) for f, n in totals.items()}
 
 
 def refine(
@@ -202,7 +240,7 @@ def estimate_adaptively(
     max_states: int,
     solver: ZeroSumSolver,
     rule: AdaptiveRule | None = None,
-) -> tuple[PunishmentGames, list[RoundReport]]:
+) -> tuple[PunishmentGames, list[RoundReport], Candidate | None]:
     """BFS-ESTIMATE with ``rule.base`` per pair, then refinement rounds until ``propose``'s candidate
     is PAC-certified or the budget is spent (module docstring).
 
@@ -215,7 +253,8 @@ def estimate_adaptively(
         rule: the adaptive rule.
 
     Returns:
-        The punishment games on the final M̃ and one report per round.
+        The punishment games on the final M̃, one report per round, and the candidate the last
+        round certified (or tried to): verify it first on the final M̃.
     """
     rule = rule or AdaptiveRule()
     start = sampler.steps
@@ -227,25 +266,37 @@ def estimate_adaptively(
     reports: list[RoundReport] = []
     games = PunishmentGames.solve(model, machines, solver)
     max_pairs = max_states * model.num_joint_actions
+    incumbent: tuple[Candidate, CandidateVerdict] | None = None
     for r in range(rule.max_rounds + 1):
         candidate = propose(games)
         if candidate is None:
             break
         verdict = verify_candidate(candidate, games, epsilon=epsilon, delta=delta)
-        cert = certify(model, nash_policy_of(verdict, games), machines, p=p, sets=confidence_sets(model, p, max_pairs=max_pairs))
-        report = RoundReport(r, sampler.steps - start, cert.epsilon_bound, verdict.accepted, per_agent=[b.gain for b in cert.bounds])
+        fresh = True
+        if incumbent is not None and incumbent[0] is not candidate:
+            kept = verify_candidate(incumbent[0], games, epsilon=epsilon, delta=delta)
+            if kept.accepted and kept.welfare >= verdict.welfare - rule.switch_margin:
+                candidate, verdict, fresh = incumbent[0], kept, False
+        incumbent = (candidate, verdict)
+        policy = nash_policy_of(verdict, games)
+        sets = confidence_sets(model, p, max_pairs=max_pairs)
+        problem = RobustProblem.build(model, sets, policy)
+        cert = certify(model, policy, machines, p=p, sets=sets, problem=problem)
+        report = RoundReport(
+            r, sampler.steps - start, cert.epsilon_bound, verdict.accepted, verdict.welfare, fresh, per_agent=[b.gain for b in cert.bounds],
+        )
         reports.append(report)
         if (verdict.accepted and cert.certifies(epsilon)) or r == rule.max_rounds:
             break
         room = (start + budget - sampler.steps) / (rule.max_rounds - r)
-        extra = choose_refinements(cert, model, epsilon, levels=rule.levels, growth=rule.growth, room=room)
+        extra = plan_refinements(problem, sets, model, policy, machines, cert, epsilon, rule=rule, room=room)
         if not extra:
             break
         report.pairs_refined, report.extra_samples = len(extra), int(sum(extra.values()))
         with sampler.phase("estimation"):
             model = refine(sampler, model, extra, rule=rule, max_states=max_states)
         games = PunishmentGames.solve(model, machines, solver)
-    return games, reports
+    return games, reports, incumbent[0] if incumbent is not None else None
 
 
 def report_json(reports: Sequence[RoundReport]) -> list[dict[str, Any]]:

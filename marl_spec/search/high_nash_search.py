@@ -130,6 +130,7 @@ def high_nash_search(
     solver = ZeroSumSolver()
     k = resolved_samples_per_pair(config)
     rounds: list[dict[str, Any]] = []
+    refined: Candidate | None = None
     if k == "adaptive":
         def propose(g: PunishmentGames) -> Any:
             ctx = dataclasses.replace(context, punishment=g, solver=solver)
@@ -137,7 +138,7 @@ def high_nash_search(
             best = merge_candidates(lists)
             return best[0] if best else None
 
-        games, reports = estimate_adaptively(  # Alg. 5, sampled where the certificate needs it
+        games, reports, refined = estimate_adaptively(  # Alg. 5, sampled where the certificate needs it
             sampler, machines, propose, horizon=context.horizon, epsilon=config.epsilon, delta=config.delta, p=config.p,
             max_states=config.max_states, solver=solver, rule=AdaptiveRule(),
         )
@@ -153,6 +154,8 @@ def high_nash_search(
     if any(getattr(src, "accepted_on_model", False) for src in sources) and not all(src.needs_model for src in sources):
         lists = rank_on_model(lists, sources, games, config)
     candidates = merge_candidates(lists)
+    if refined is not None:  # the candidate adaptive estimation sampled for comes first
+        candidates = [refined] + [c for c in candidates if c is not refined]
     verdicts = verify_nash(  # Alg. 6
         candidates, games, epsilon=config.epsilon, delta=config.delta, max_candidates=config.max_candidates,
         on_progress=on_progress,
