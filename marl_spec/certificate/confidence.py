@@ -21,7 +21,8 @@ is discovered, i.e. before any draw of the pair. A pair's total sample count is 
 ``levels`` declared before any draw (K for a fixed K; base·growth^i for adaptive estimation).
 The failure probability of label k at level i, side and cell is
 
-    δ_k      = max( p / (2 · max_pairs),  p / 2 · 1 / (2^j (j+1) (j+2)) ),   j = ⌊log₂ k⌋,
+    δ_k      = max( p / (2 · max_pairs),  p / 2 · 1 / (2^j (j+1) (j+2)) ),   j = ⌊log₂ k⌋
+               (the second term alone for k > max_pairs),
     δ_cell   = δ_k / |levels| / (2 · number of cells).
 
 Σ_k p/(2·max_pairs) ≤ p/2 over the at most ``max_pairs`` labels BFS-ESTIMATE can assign (its state
@@ -62,7 +63,7 @@ def label_failure(label: npt.NDArray[np.int64] | int, p: float, max_pairs: int |
     epoch = p / 2.0 / (np.exp2(j) * (j + 1.0) * (j + 2.0))
     if max_pairs is None:
         return np.asarray(2.0 * epoch)  # the epoch split alone: Σ_k p / (2^j (j+1)(j+2)) = p
-    return np.maximum(p / (2.0 * max_pairs), epoch)
+    return np.where(k <= max_pairs, np.maximum(p / (2.0 * max_pairs), epoch), epoch)
 
 
 def clopper_pearson(counts: npt.NDArray[np.int64], n: npt.NDArray[np.int64], alpha: npt.NDArray[np.float64]) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:

@@ -61,6 +61,9 @@ class AdaptiveRule:
         switch_margin: a round's new best candidate replaces the one being refined only when its
             welfare on M̃ is higher by more than this (or the old one no longer passes VERIFYNASH):
             samples spent certifying a candidate are not thrown away for a statistical tie.
+        keep_gain: ... unless, on the refined M̃, its largest gain dev_j − Ĵ_j exceeds keep_gain · ε:
+            ε̄ cannot fall below the real gain, so a candidate the better model shows to sit near ε
+            is not worth certifying (the planner keeps new ones at ≤ (ε − δ)/2 on M̃).
         forecasts: chunks a round's samples are planned in (``plan_refinements``).
         aim: a round plans for a forecast ε̄ ≤ aim · ε.
     """
@@ -70,6 +73,7 @@ class AdaptiveRule:
     growth: int = 4
     max_rounds: int = 6
     switch_margin: float = 0.02
+    keep_gain: float = 0.6
     forecasts: int = 6
     aim: float = 0.8
 
@@ -170,8 +174,12 @@ def plan_refinements(
 def refine(
     sampler: Sampler, model: EmpiricalGame, extra: dict[tuple[int, int], int], *, rule: AdaptiveRule, max_states: int
 ) -> EmpiricalGame:
-    """M̃ with ``extra[(s, a)]`` more draws of each pair, held out (new states get ``rule.base`` per
-    action with ``rule.split`` cell-fixing draws, BFS)."""
+    """M̃ with ``extra[(s, a)]`` more draws of each pair (new states get ``rule.base`` per action with
+    ``rule.split`` cell-fixing draws, BFS).
+
+    A pair refined to the total N keeps its draws up to the level N / growth as cell-fixing ones and
+    holds out the last N − N / growth (drawn after them); both totals are declared levels.
+    """
     states = list(model.states)
     index = dict(model.index)
     nxt_rows = [list(r) for r in model.next_states]
@@ -210,9 +218,15 @@ def refine(
         hc_rows[s][a] = np.array([held[k] for k in hk], dtype=np.int64)
 
     for (s, a), n in sorted(extra.items()):
-        if n > 0:
-            prior = {int(k): int(v) for k, v in zip(nxt_rows[s][a].tolist(), cnt_rows[s][a].tolist())}
-            store(s, a, prior, ids_of(sampler.sample_counts(states[s], joint[a], n)))
+        if n <= 0:
+            continue
+        prior = {int(k): int(v) for k, v in zip(nxt_rows[s][a].tolist(), cnt_rows[s][a].tolist())}
+        now = sum(prior.values())
+        stage = (now + n) // rule.growth  # a jump of several levels first draws up to the level below the target,
+        if stage > now:  # so that the held-out last batch is counted on cells that many draws fixed
+            for k, c in ids_of(sampler.sample_counts(states[s], joint[a], stage - now)).items():
+                prior[k] = prior.get(k, 0) + c
+        store(s, a, prior, ids_of(sampler.sample_counts(states[s], joint[a], now + n - max(stage, now))))
     while queue:
         s = queue.popleft()
         for rows in (nxt_rows, cnt_rows, hn_rows, hc_rows):
@@ -275,7 +289,8 @@ def estimate_adaptively(
         fresh = True
         if incumbent is not None and incumbent[0] is not candidate:
             kept = verify_candidate(incumbent[0], games, epsilon=epsilon, delta=delta)
-            if kept.accepted and kept.welfare >= verdict.welfare - rule.switch_margin:
+            gain = max(d - j for d, j in zip(kept.deviations, kept.scores))
+            if kept.accepted and kept.welfare >= verdict.welfare - rule.switch_margin and gain <= rule.keep_gain * epsilon:
                 candidate, verdict, fresh = incumbent[0], kept, False
         incumbent = (candidate, verdict)
         policy = nash_policy_of(verdict, games)

@@ -1,0 +1,145 @@
+"""The certificate by hand, its failure budget, and its place in search results."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+import numpy as np
+import pytest
+
+import games
+from marl_spec import achieve, high_nash_search
+from marl_spec.certificate.certify import certify, verdict_of
+from marl_spec.certificate.confidence import CertificateUnavailable, confidence_sets, label_failure
+from marl_spec.markov.estimate import bfs_estimate
+from marl_spec.markov.sampler import Sampler
+from marl_spec.search import SearchResult
+from marl_spec.search.adaptive_estimation import AdaptiveRule, _greedy_steps
+from marl_spec.spectrl.predicates import Atom
+from marl_spec.spectrl.reward_machine import reward_machine
+
+
+class OneStep:
+    """State 0 → goal state 1 for sure under joint action (0, 0); under (1, 0) w.p. 1/2. H = 1;
+    agent a1 has a single action."""
+
+    possible_agents = ["a0", "a1"]
+    horizon = 1
+
+    def __init__(self) -> None:
+        self.np_random = np.random.default_rng(0)
+        self.state = 0
+        self.agents = list(self.possible_agents)
+
+    def action_space(self, agent: str) -> gymnasium.spaces.Discrete:
+        return gymnasium.spaces.Discrete(2 if agent == "a0" else 1)
+
+    def transition_distribution(self, s: int, a: tuple[int, int]) -> dict[int, float]:
+        if s == 1:
+            return {1: 1.0}
+        return {1: 1.0} if a[0] == 0 else {1: 0.5, 0: 0.5}
+
+    def sample_transitions(self, s: int, a: tuple[int, int], n: int) -> dict[int, int]:
+        dist = self.transition_distribution(s, a)
+        counts = self.np_random.multinomial(n, list(dist.values()))
+        return {k: int(c) for k, c in zip(dist, counts) if c}
+
+    def reset(self, seed: int | None = None, options: Any = None) -> Any:
+        self.state = 0
+        return {a: 0 for a in self.agents}, {a: {} for a in self.agents}
+
+    def step(self, actions: dict[str, int]) -> Any:
+        raise AssertionError("only sample_transitions is used")
+
+    def snapshot(self) -> int:
+        return self.state
+
+    def restore(self, state: int) -> None:
+        self.state = state
+
+
+class Stay:
+    """Always the joint action (0, 0), no memory."""
+
+    agents = ["a0", "a1"]
+    memory_ignores_time = True
+
+    def initial_memory(self) -> Any:
+        return 0
+
+    def action_distribution(self, memory: Any, state: Any, t: int) -> dict[tuple[int, int], float]:
+        return {(0, 0): 1.0}
+
+    def next_memory(self, memory: Any, state: Any, joint_action: Any, next_state: Any, t: int) -> Any:
+        return 0
+
+
+def test_one_step_bound_by_hand() -> None:
+    """Under (0, 0) all n_h held-out draws land in the goal: its Clopper-Pearson lower bound is
+    α^(1/n_h), so L = α^(1/n_h); the optimistic value of playing (0, 0) is 1. With the epoch split
+    alone, label 1 has δ₁ = p/2 and α = δ₁ / 1 level / (2 sides · 2 cells) = p / 8, hence
+    ε̄ = 1 − (p/8)^(1/n_h) for both agents."""
+    game = OneStep()
+    goal = Atom("goal", lambda s: 1.0 if s == 1 else -1.0)
+    machines = [reward_machine(achieve(goal))] * 2
+    k, split, p = 400, 40, 0.05
+    model = bfs_estimate(Sampler(game, rng=np.random.default_rng(1)), samples_per_pair=k, horizon=1, split=split)
+    cert = certify(model, Stay(), machines, p=p)
+    n_h = k - split
+    expected = 1 - (p / 8) ** (1 / n_h)
+    assert cert.epsilon_bound == pytest.approx(expected, rel=1e-9)
+    for agent in ("a0", "a1"):
+        assert cert.agents[agent]["J_lower"] == pytest.approx((p / 8) ** (1 / n_h), rel=1e-9)
+        assert cert.agents[agent]["deviation_upper"] == pytest.approx(1.0)
+    assert cert.heldout_samples == model.num_states * model.num_joint_actions * n_h
+
+
+def test_failure_budget_adds_up_to_at_most_p() -> None:
+    """(★) by the union bound: Σ over pairs, levels, cells and sides of α ≤ p (dropping the split
+    over pairs or cells breaks this)."""
+    for max_pairs in (None, 50, 10**6):
+        k = np.arange(1, 2**18)
+        assert label_failure(k, 0.05, max_pairs).sum() <= 0.05 * (1 + 1e-12)
+    sc = games.scenario("single-lane", 1)
+    model = bfs_estimate(Sampler(sc.game, rng=np.random.default_rng(0)), samples_per_pair=40, horizon=sc.game.horizon,
+                         split=4, levels=(40, 160, 640))
+    sets = confidence_sets(model, 0.05, max_pairs=10**5 * model.num_joint_actions)
+    cells = np.diff(sets.ptr) + 1
+    assert sets.alpha is not None
+    assert float((sets.alpha * 2 * cells * len(model.levels)).sum()) <= 0.05
+
+
+def test_no_heldout_draws_no_certificate() -> None:
+    sc = games.scenario("single-lane", 1)
+    model = bfs_estimate(Sampler(sc.game, rng=np.random.default_rng(0)), samples_per_pair=20, horizon=sc.game.horizon)
+    with pytest.raises(CertificateUnavailable, match="held-out"):
+        confidence_sets(model, 0.05)
+
+
+def test_verdicts() -> None:
+    assert verdict_of(None, 0.05, accepted=False) == "no equilibrium found"
+    assert verdict_of(None, 0.05, accepted=True) == "verified on the estimated model"
+
+
+def test_refinement_steps_stay_on_levels_and_within_room() -> None:
+    rule = AdaptiveRule(base=50, growth=4, max_rounds=3)
+    score = np.array([1.0, 0.5, 0.0, 0.2])
+    n_now = np.array([50, 200, 50, 3200])
+    out = _greedy_steps(score, n_now, top=max(rule.levels), growth=4, room=2000)
+    assert sum(n - n_now[f] for f, n in out.items()) <= 2000
+    assert all(n in rule.levels for n in out.values())
+    assert 2 not in out and 3 not in out  # no share, or already at the top level
+    assert out[0] >= 200
+
+
+def test_search_reports_the_certificate_and_it_round_trips() -> None:
+    sc = games.scenario("single-lane", 1)
+    result = high_nash_search(sc.game, sc.specs, seed=0, candidates="paths", samples_per_pair=400, edge_steps=4000, rollouts=200)
+    assert result.certificate is not None and 0.0 <= result.epsilon_bound <= 1.0
+    assert set(result.certificate["agents"]) == set(sc.specs)
+    back = SearchResult.from_json(result.to_json(include_policy=False))
+    assert back.epsilon_bound == result.epsilon_bound and back.certificate == result.certificate
+    off = high_nash_search(sc.game, sc.specs, seed=0, candidates="paths", samples_per_pair=400, edge_steps=4000, rollouts=200,
+                           certify=False)
+    assert off.epsilon_bound is None and off.verdict == "verified on the estimated model"
