@@ -14,7 +14,11 @@ counts that estimate them, and no per-cell interval would be valid.)
 **Per cell.** The held-out count of a cell is Binomial(n_h, P(cell)); its two-sided Clopper-Pearson
 interval [l, u] at level 1 − δ_cell is exact (conservative for every P(cell)), and, unlike a
 Hoeffding or L1 ball, shrinks like log(1/δ)/n on the (many) nearly deterministic pairs rather than
-like sqrt(log(1/δ)/n). C(s, a) = {q : l_c ≤ q_c ≤ u_c for every cell c, Σ_c q_c = 1}.
+like sqrt(log(1/δ)/n). On pairs with many cells the union over cells makes boxes loose, so each pair
+also gets the L1 ball of Weissman et al. (2003) around the held-out frequencies p̂ on the same cells,
+‖q − p̂‖₁ ≤ r with Pr[‖p̂ − P‖₁ ≥ r] ≤ (2^k − 2) e^{−n r²/2} (k cells, the rest included). Both hold
+at once (each gets half of the pair's failure probability), so the robust DP may use whichever is
+tighter row by row: C(s, a) = box ∩ simplex, or L1 ball ∩ simplex.
 
 **Failure split (the union bound).** Pair (s, a) has the label k = s·|A| + a + 1, fixed when state s
 is discovered, i.e. before any draw of the pair. A pair's total sample count is one of the
@@ -23,7 +27,7 @@ The failure probability of label k at level i, side and cell is
 
     δ_k      = max( p / (2 · max_pairs),  p / 2 · 1 / (2^j (j+1) (j+2)) ),   j = ⌊log₂ k⌋
                (the second term alone for k > max_pairs),
-    δ_cell   = δ_k / |levels| / (2 · number of cells).
+    δ_cell   = δ_k / |levels| / 2 / (2 · number of cells),     δ_L1 = δ_k / |levels| / 2.
 
 Σ_k p/(2·max_pairs) ≤ p/2 over the at most ``max_pairs`` labels BFS-ESTIMATE can assign (its state
 budget times |A|), and Σ_k 1/(2^j (j+1)(j+2)) = Σ_j 1/((j+1)(j+2)) = 1, so Σ_k δ_k ≤ p however
@@ -48,7 +52,10 @@ from ..markov.empirical import EmpiricalGame
 
 __all__ = ["ConfidenceSets", "confidence_sets", "projected_sets", "label_failure", "clopper_pearson", "CertificateUnavailable"]
 
-METHOD = "Clopper-Pearson per cell (cells fixed by earlier draws, masses from held-out draws), union bound"
+METHOD = (
+    "cells fixed by earlier draws, masses from held-out draws; per pair the tighter of a Clopper-Pearson box "
+    "and a Weissman L1 ball; union bound over pairs, levels, cells and sides"
+)
 """The confidence method, as reported in certificates."""
 
 
@@ -94,6 +101,8 @@ class ConfidenceSets:
         rest_lower / rest_upper: the bounds of each pair's rest cell (every other successor).
         heldout: held-out draws per pair.
         alpha: per pair, the failure probability of each side of each of its cells.
+        freq / rest_freq: the held-out frequencies of the observed cells and of the rest cell.
+        radius: per pair, the L1 radius r of the second set, {q : ‖q − p̂‖₁ ≤ r}.
         p: the failure probability of (★).
         max_pairs: the label budget of the split (None: the epoch split alone).
     """
@@ -108,6 +117,9 @@ class ConfidenceSets:
     p: float
     max_pairs: int | None
     alpha: npt.NDArray[np.float64] | None = None
+    freq: npt.NDArray[np.float64] | None = None
+    rest_freq: npt.NDArray[np.float64] | None = None
+    radius: npt.NDArray[np.float64] | None = None
 
     @property
     def num_pairs(self) -> int:
@@ -168,13 +180,30 @@ def confidence_sets(model: EmpiricalGame, p: float, *, max_pairs: int | None = N
     ptr_a = np.asarray(ptr, dtype=np.int64)
     n_cells = np.diff(ptr_a) + 1  # observed cells + the rest cell
     heldout = np.asarray(held, dtype=np.int64)
-    alpha_pair = label_failure(np.asarray(labels, dtype=np.int64), p, max_pairs) / len(levels) / (2.0 * n_cells)
+    delta_pair = label_failure(np.asarray(labels, dtype=np.int64), p, max_pairs) / len(levels)
+    alpha_pair = delta_pair / 2.0 / (2.0 * n_cells)  # half of δ to the boxes: per cell and side
     cells_a = np.concatenate(cells) if cells else np.zeros(0, dtype=np.int64)
     counts_a = np.concatenate(cell_counts) if cell_counts else np.zeros(0, dtype=np.int64)
     pair_of_cell = np.repeat(np.arange(len(heldout)), np.diff(ptr_a))
     lower, upper = clopper_pearson(counts_a, heldout[pair_of_cell], alpha_pair[pair_of_cell])
-    rest_lower, rest_upper = clopper_pearson(np.asarray(rest, dtype=np.int64), heldout, alpha_pair)
-    return ConfidenceSets(ptr_a, cells_a, lower, upper, rest_lower, rest_upper, heldout, float(p), max_pairs, alpha_pair)
+    rest_counts = np.asarray(rest, dtype=np.int64)
+    rest_lower, rest_upper = clopper_pearson(rest_counts, heldout, alpha_pair)
+    n_safe = np.maximum(heldout, 1)
+    return ConfidenceSets(
+        ptr_a, cells_a, lower, upper, rest_lower, rest_upper, heldout, float(p), max_pairs, alpha_pair,
+        freq=counts_a / n_safe[pair_of_cell], rest_freq=rest_counts / n_safe,
+        radius=weissman_radius(n_cells, heldout, delta_pair / 2.0),  # the other half to the L1 balls
+    )
+
+
+def weissman_radius(cells: npt.NDArray[np.int64], n: npt.NDArray[np.int64], delta: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """r with Pr[‖p̂ − P‖₁ ≥ r] ≤ δ for n draws on ``cells`` outcomes (Weissman et al. 2003:
+    the probability is at most (2^k − 2) e^{−n r² / 2}); inf when n = 0."""
+    k = np.asarray(cells, dtype=np.float64)
+    log_events = np.log(np.maximum(np.exp2(np.minimum(k, 60.0)) - 2.0, 1.0)) + np.maximum(k - 60.0, 0.0) * math.log(2.0)
+    n_f = np.asarray(n, dtype=np.float64)
+    with np.errstate(divide="ignore"):
+        return np.where(n_f > 0, np.sqrt(2.0 * (log_events - np.log(delta)) / np.maximum(n_f, 1.0)), np.inf)
 
 
 def projected_sets(sets: ConfidenceSets, model: EmpiricalGame, totals: dict[int, int]) -> ConfidenceSets:
@@ -188,6 +217,9 @@ def projected_sets(sets: ConfidenceSets, model: EmpiricalGame, totals: dict[int,
     lower, upper = sets.lower.copy(), sets.upper.copy()
     rest_lower, rest_upper = sets.rest_lower.copy(), sets.rest_upper.copy()
     heldout = sets.heldout.copy()
+    freq = None if sets.freq is None else sets.freq.copy()
+    rest_freq = None if sets.rest_freq is None else sets.rest_freq.copy()
+    radius = None if sets.radius is None else sets.radius.copy()
     num_a = model.num_joint_actions
     for f, total in totals.items():
         s, a = divmod(f, num_a)
@@ -207,7 +239,12 @@ def projected_sets(sets: ConfidenceSets, model: EmpiricalGame, totals: dict[int,
         rl, ru = clopper_pearson(np.array([rest]), np.array([n_new]), np.array([sets.alpha[f]]))
         rest_lower[f], rest_upper[f] = rl[0], ru[0]
         heldout[f] = n_new
-    return ConfidenceSets(sets.ptr, sets.cells, lower, upper, rest_lower, rest_upper, heldout, sets.p, sets.max_pairs, sets.alpha)
+        if freq is not None and radius is not None and rest_freq is not None:
+            freq[lo:hi], rest_freq[f] = c / n_new, rest / n_new
+            # the L1 radius scales as 1/sqrt(n) at a fixed level
+            radius[f] = sets.radius[f] * math.sqrt(max(int(sets.heldout[f]), 1) / n_new) if sets.radius is not None else np.inf
+    return ConfidenceSets(sets.ptr, sets.cells, lower, upper, rest_lower, rest_upper, heldout, sets.p, sets.max_pairs, sets.alpha,
+                          freq=freq, rest_freq=rest_freq, radius=radius)
 
 
 def samples_needed(width: float, p_cell: float) -> int:

@@ -213,7 +213,36 @@ def _robust_rows(
     point = np.bincount(rows, weights=mid * v, minlength=nrows) / np.maximum(np.bincount(rows, weights=mid, minlength=nrows), 1e-300)
     chosen = lo.copy()
     chosen[order] += take
+    if sets.freq is not None and sets.rest_freq is not None and sets.radius is not None:
+        freq = np.concatenate([sets.freq[step.entry_cell], sets.rest_freq[step.row_pair]])
+        l1 = _l1_rows(rows, v, freq, sets.radius[step.row_pair] / 2.0, nrows, maximize=maximize)
+        robust = np.minimum(robust, l1) if maximize else np.maximum(robust, l1)
     return robust, point, chosen[: len(values)]
+
+
+def _l1_rows(
+    rows: npt.NDArray[np.int64], v: npt.NDArray[np.float64], freq: npt.NDArray[np.float64], mass: npt.NDArray[np.float64],
+    nrows: int, *, maximize: bool,
+) -> npt.NDArray[np.float64]:
+    """Per row, max (min) of Σ q v over {q in the simplex : ‖q − p̂‖₁ ≤ 2·mass}: move up to ``mass``
+    from the worst (best) cells, in order, to the single best (worst) cell."""
+    sign = 1.0 if maximize else -1.0
+    base = np.bincount(rows, weights=freq * v, minlength=nrows)
+    order = np.lexsort((sign * v, rows))  # per row: worst first, the best last
+    r_sorted = rows[order]
+    last = np.r_[r_sorted[1:] != r_sorted[:-1], True]
+    cap = np.where(last, 0.0, freq[order])  # the best cell gives nothing
+    cum = np.cumsum(cap)
+    first = np.searchsorted(r_sorted, np.arange(nrows))
+    before = cum - cap
+    before -= before[first][r_sorted]
+    m = np.minimum(mass, 1.0)
+    take = np.clip(m[r_sorted] - before, 0.0, cap)
+    moved = np.bincount(r_sorted, weights=take, minlength=nrows)
+    best = np.zeros(nrows)
+    best[r_sorted[last]] = v[order][last]
+    out = base + moved * best - np.bincount(r_sorted, weights=take * v[order], minlength=nrows)
+    return np.where(np.isfinite(mass), out, np.inf if maximize else -np.inf)
 
 
 @dataclass

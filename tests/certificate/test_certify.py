@@ -78,8 +78,9 @@ class Stay:
 def test_one_step_bound_by_hand() -> None:
     """Under (0, 0) all n_h held-out draws land in the goal: its Clopper-Pearson lower bound is
     α^(1/n_h), so L = α^(1/n_h); the optimistic value of playing (0, 0) is 1. With the epoch split
-    alone, label 1 has δ₁ = p/2 and α = δ₁ / 1 level / (2 sides · 2 cells) = p / 8, hence
-    ε̄ = 1 − (p/8)^(1/n_h) for both agents."""
+    alone, label 1 has δ₁ = p/2, half of it for the box: α = δ₁ / 1 level / 2 / (2 sides · 2 cells)
+    = p / 16, hence ε̄ = 1 − (p/16)^(1/n_h) for both agents (the L1 ball, radius
+    sqrt(2 (ln 2 + ln(4/p)) / n_h), is looser on a deterministic pair)."""
     game = OneStep()
     goal = Atom("goal", lambda s: 1.0 if s == 1 else -1.0)
     machines = [reward_machine(achieve(goal))] * 2
@@ -87,10 +88,10 @@ def test_one_step_bound_by_hand() -> None:
     model = bfs_estimate(Sampler(game, rng=np.random.default_rng(1)), samples_per_pair=k, horizon=1, split=split)
     cert = certify(model, Stay(), machines, p=p)
     n_h = k - split
-    expected = 1 - (p / 8) ** (1 / n_h)
+    expected = 1 - (p / 16) ** (1 / n_h)
     assert cert.epsilon_bound == pytest.approx(expected, rel=1e-9)
     for agent in ("a0", "a1"):
-        assert cert.agents[agent]["J_lower"] == pytest.approx((p / 8) ** (1 / n_h), rel=1e-9)
+        assert cert.agents[agent]["J_lower"] == pytest.approx((p / 16) ** (1 / n_h), rel=1e-9)
         assert cert.agents[agent]["deviation_upper"] == pytest.approx(1.0)
     assert cert.heldout_samples == model.num_states * model.num_joint_actions * n_h
 

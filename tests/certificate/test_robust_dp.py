@@ -149,3 +149,40 @@ def test_machine_value_bounds() -> None:
         if rm.dead == q:
             assert hi[q] == 0.0
         assert lo[q] <= hi[q]
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 10_000), maximize=st.booleans())
+def test_inner_problems_match_linear_programming(seed: int, maximize: bool) -> None:
+    """The greedy inner min/max over box ∩ simplex and over L1 ball ∩ simplex equal the LP optimum."""
+    from scipy.optimize import linprog
+
+    from marl_spec.certificate.robust_dp import _l1_rows
+
+    gen = np.random.default_rng(seed)
+    k = int(gen.integers(1, 7))
+    v = gen.random(k)
+    freq = gen.dirichlet(np.ones(k))
+    lo = np.clip(freq - gen.random(k) * 0.2, 0, 1)
+    hi = np.clip(freq + gen.random(k) * 0.2, 0, 1)
+    sign = -1.0 if maximize else 1.0
+    # box ∩ simplex: the greedy of _robust_rows, through a one-row step
+    from marl_spec.certificate.robust_dp import _robust_rows, _Step
+
+    step = _Step(np.zeros(1, dtype=np.int64), [(0,)], np.zeros(1, dtype=np.int64), np.ones(1), np.array([0, k - 1]),
+                 np.zeros(k - 1, dtype=np.int64), np.arange(k - 1))
+    sets = ConfidenceSets(np.array([0, k - 1]), np.arange(k - 1), lo[:-1], hi[:-1], lo[-1:], hi[-1:], np.ones(1, dtype=np.int64), 0.05, None)
+    got, _, _ = _robust_rows(step, sets, v[:-1], v[-1:], maximize=maximize)
+    lp = linprog(sign * v, A_eq=np.ones((1, k)), b_eq=[1.0], bounds=list(zip(lo, hi)), method="highs")
+    assert lp.status == 0
+    assert got[0] == pytest.approx(sign * lp.fun, abs=1e-9)
+    # L1 ball ∩ simplex: variables q and d ≥ |q − p̂|
+    r = float(gen.random() * 0.5)
+    c = np.concatenate([sign * v, np.zeros(k)])
+    a_ub = np.block([[np.eye(k), -np.eye(k)], [-np.eye(k), -np.eye(k)], [np.zeros((1, k)), np.ones((1, k))]])
+    b_ub = np.concatenate([freq, -freq, [r]])
+    a_eq = np.concatenate([np.ones(k), np.zeros(k)])[None, :]
+    lp = linprog(c, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=[1.0], bounds=[(0, 1)] * k + [(0, None)] * k, method="highs")
+    assert lp.status == 0
+    l1 = _l1_rows(np.zeros(k, dtype=np.int64), v, freq, np.array([r / 2]), 1, maximize=maximize)
+    assert l1[0] == pytest.approx(sign * lp.fun, abs=1e-9)
