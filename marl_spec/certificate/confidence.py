@@ -211,7 +211,9 @@ def projected_sets(sets: ConfidenceSets, model: EmpiricalGame, totals: dict[int,
     a forecast for choosing where to sample (never a bound: nothing was drawn).
 
     The cells stay as they are; the new draws would be held out (the current ones fixing cells),
-    with counts n_new · P̃(cell) and n_new · P̃(rest).
+    with counts n_new · P̃(cell | observed cells) and none in the rest cell: after a refinement the
+    cells are the successors of all earlier draws, so what the rest cell holds now would mostly
+    become cells (an optimistic forecast, as a test of whether a budget could suffice should be).
     """
     assert sets.alpha is not None
     lower, upper = sets.lower.copy(), sets.upper.copy()
@@ -229,11 +231,10 @@ def projected_sets(sets: ConfidenceSets, model: EmpiricalGame, totals: dict[int,
         if n_new <= 0:
             continue
         lo, hi = int(sets.ptr[f]), int(sets.ptr[f + 1])
-        share = np.zeros(hi - lo)
         pos = np.searchsorted(nxt, sets.cells[lo:hi])
-        share = cnt[pos] / n_now
+        share = cnt[pos] / max(int(cnt[pos].sum()), 1)
         c = np.round(share * n_new).astype(np.int64)
-        rest = max(0, n_new - int(c.sum()))
+        rest = 0
         alpha = np.full(hi - lo, sets.alpha[f])
         lower[lo:hi], upper[lo:hi] = clopper_pearson(c, np.full(hi - lo, n_new), alpha)
         rl, ru = clopper_pearson(np.array([rest]), np.array([n_new]), np.array([sets.alpha[f]]))

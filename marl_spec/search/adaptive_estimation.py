@@ -9,7 +9,9 @@ its confidence set is. The rule, the same for every game:
    of each pair's draws fixing its cells and the rest held out (``bfs_estimate(split=…)``).
 2. Propose the best candidate on M̃, verify it (Alg. 6), build π ⋈ τ (PUNSTRAT) and certify it.
 3. Stop when ε̄ ≤ ε (PAC-certified) or the budget (``budget_factor`` × the first BFS-ESTIMATE's
-   samples) is spent.
+   samples) is spent. When, from round ``judge_after`` on, even the whole remaining budget is
+   forecast (``plan_refinements``) to leave ε̄ > ε, the budget shrinks to ``estimate_factor`` × the first BFS-ESTIMATE: a game that
+   cannot be certified at a practical budget does not spend one.
 4. Otherwise refine the pairs with the largest first-order share of ε̄ per sample
    (``AgentBounds.pair_weight``: occupancy × the gap between the robust and the point expectation,
    summed over the agents whose bound exceeds ε), each ×``growth``, within this round's share of
@@ -54,8 +56,11 @@ class AdaptiveRule:
 
     Attributes:
         base: samples per (state, joint action) of the first BFS-ESTIMATE.
-        budget_factor: the total may grow to this multiple of the first BFS-ESTIMATE's samples
-            (40: on average the published K = 2000 per pair, spent where the certificate needs it).
+        budget_factor: the total may grow to this multiple of the first BFS-ESTIMATE's samples while
+            certification is in reach (120: on average 3 × the published K = 2000 per pair, spent
+            where the certificate needs it).
+        estimate_factor: the budget once a forecast with the whole certification budget left still
+            exceeds ε: the rounds then only improve M̃ where the candidate's values depend on it.
         growth: a refined pair's sample count is multiplied by this factor.
         max_rounds: refinement rounds at most; also the top level (levels base · growth^i, i ≤ max_rounds).
         switch_margin: a round's new best candidate replaces the one being refined only when its
@@ -66,16 +71,20 @@ class AdaptiveRule:
             is not worth certifying (the planner keeps new ones at ≤ (ε − δ)/2 on M̃).
         forecasts: chunks a round's samples are planned in (``plan_refinements``).
         aim: a round plans for a forecast ε̄ ≤ aim · ε.
+        judge_after: from this round on, a forecast with the whole remaining budget decides whether
+            certification is in reach (earlier models are too coarse to forecast from).
     """
 
     base: int = 50
-    budget_factor: float = 80.0
+    budget_factor: float = 120.0
+    estimate_factor: float = 4.0
     growth: int = 4
     max_rounds: int = 6
     switch_margin: float = 0.02
     keep_gain: float = 0.6
     forecasts: int = 6
     aim: float = 0.8
+    judge_after: int = 2
 
     @property
     def levels(self) -> tuple[int, ...]:
@@ -98,6 +107,7 @@ class RoundReport:
     accepted: bool
     welfare: float = 0.0
     new_candidate: bool = True
+    forecast: float | None = None
     pairs_refined: int = 0
     extra_samples: int = 0
     per_agent: list[float] = field(default_factory=list)
@@ -136,8 +146,8 @@ def _greedy_steps(score: np.ndarray, n_now: np.ndarray, *, top: int, growth: int
 def plan_refinements(
     problem: RobustProblem, sets: ConfidenceSets, model: EmpiricalGame, policy: Any, machines: Sequence[RewardMachine],
     certificate: Certificate, epsilon: float, *, rule: AdaptiveRule, room: float,
-) -> dict[tuple[int, int], int]:
-    """Extra samples per pair for one round, within ``room``.
+) -> tuple[dict[tuple[int, int], int], float]:
+    """Extra samples per pair for one round, within ``room``, and the forecast ε̄ after them.
 
     The round's room is spent in ``rule.forecasts`` chunks. Each chunk goes to the pairs with the
     largest share of ε̄ per sample (``AgentBounds.pair_weight`` summed over the agents whose bound
@@ -152,10 +162,12 @@ def plan_refinements(
     totals: dict[int, int] = {}
     used = 0.0
     bounds = certificate.bounds
-    for it in range(rule.forecasts):
+    forecast = certificate.epsilon_bound
+    for it in range(rule.forecasts + 1):
         if it > 0:
             bounds = robust_bounds(model, projected_sets(sets, model, totals), policy, machines, problem=problem)
-        if max(b.gain for b in bounds) <= rule.aim * epsilon:
+            forecast = max(b.gain for b in bounds)
+        if forecast <= rule.aim * epsilon or it == rule.forecasts:
             break
         loose = [b for b in bounds if b.gain > rule.aim * epsilon]
         score = np.sum([b.pair_weight for b in loose], axis=0)
@@ -168,7 +180,7 @@ def plan_refinements(
         for f, n in step.items():
             used += n - n_now[f]
             totals[f] = n
-    return {divmod(f, num_a): int(n - counts[f]) for f, n in totals.items()}
+    return {divmod(f, num_a): int(n - counts[f]) for f, n in totals.items()}, float(forecast)
 
 
 def refine(
@@ -276,7 +288,9 @@ def estimate_adaptively(
         model = bfs_estimate(
             sampler, samples_per_pair=rule.base, horizon=horizon, max_states=max_states, split=rule.split, levels=rule.levels,
         )
-    budget = rule.budget_factor * (sampler.steps - start)
+    first = sampler.steps - start
+    budget = rule.budget_factor * first
+    fallback = min(budget, rule.estimate_factor * first)
     reports: list[RoundReport] = []
     games = PunishmentGames.solve(model, machines, solver)
     max_pairs = max_states * model.num_joint_actions
@@ -303,8 +317,16 @@ def estimate_adaptively(
         reports.append(report)
         if (verdict.accepted and cert.certifies(epsilon)) or r == rule.max_rounds:
             break
+        if budget > fallback and r >= rule.judge_after:  # can the whole remaining budget certify it?
+            _, whole = plan_refinements(problem, sets, model, policy, machines, cert, epsilon, rule=rule,
+                                        room=start + budget - sampler.steps)
+            report.forecast = whole
+            if whole > epsilon:
+                budget = fallback  # no: sample only as much as a good estimate needs
         room = (start + budget - sampler.steps) / (rule.max_rounds - r)
-        extra = plan_refinements(problem, sets, model, policy, machines, cert, epsilon, rule=rule, room=room)
+        if room <= 0:
+            break
+        extra, _ = plan_refinements(problem, sets, model, policy, machines, cert, epsilon, rule=rule, room=room)
         if not extra:
             break
         report.pairs_refined, report.extra_samples = len(extra), int(sum(extra.values()))
