@@ -24,7 +24,18 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from .cli_support import EXIT_USAGE, CliError, Parser, check_output_dir, check_output_file, did_you_mean, run_command, save_json
+from .cli_support import (
+    EXIT_USAGE,
+    CliError,
+    Parser,
+    add_output_flags,
+    check_output_dir,
+    check_output_file,
+    did_you_mean,
+    output,
+    run_command,
+    save_json,
+)
 from .scenarios import find_scenario as _find_scenario
 from .scenarios import load_catalogs
 
@@ -109,30 +120,6 @@ def default_run_path(root: str | os.PathLike[str], game: str, k: int, algorithm:
     return Path(root) / "policies" / game / f"phi{k}" / algorithm / f"seed{seed}.json"
 
 
-class _Progress:
-    """Per-phase progress bars on a terminal (tqdm); silent otherwise."""
-
-    def __init__(self, enabled: bool) -> None:
-        self.enabled = enabled
-        self.bars: dict[str, Any] = {}
-
-    def __call__(self, phase: str, done: int, total: int) -> None:
-        if not self.enabled:
-            return
-        from tqdm import tqdm
-
-        bar = self.bars.get(phase)
-        if bar is None:
-            bar = self.bars[phase] = tqdm(total=total, desc=phase, leave=False, dynamic_ncols=True)
-        bar.total = total
-        bar.n = done
-        bar.refresh()
-
-    def close(self) -> None:
-        for bar in self.bars.values():
-            bar.close()
-
-
 def _parse_k(text: str) -> int | str:
     if text in ("pac", "adaptive"):
         return text
@@ -175,30 +162,24 @@ def _cmd_run(args: argparse.Namespace) -> int:
     algorithm = ALGORITHM_NAMES.get(options.get("candidates", SearchConfig.candidates), "high-nash")
     out = Path(args.out) if args.out else default_run_path(args.results, sc.name, sc.k, algorithm, args.seed)
     check_output_file(out)  # before the search: a long run must not end in a result it cannot write
-    interactive = sys.stderr.isatty() and not args.quiet
-    progress = _Progress(interactive)
-    try:
+    with output(args) as progress:
         result = high_nash_search(sc.game, sc.specs, seed=args.seed, on_progress=progress, **options)
-    finally:
-        progress.close()
     data = result.to_json(include_policy=not args.no_policy)
     data.update(game=sc.name, spec=sc.k, variant=sc.variant, seed=args.seed)
     data["status"] = result.status
     data["epsilon_min"] = None
     data["epsilon_min_method"] = None
-    if not args.quiet:
-        print(f"{sc.title}  [seed {args.seed}]")
-        print(result.summary())
+    print(f"{sc.title}  [seed {args.seed}]")
+    print(result.summary(), flush=True)
     if result.found and not args.no_evaluate and has_transition_model(sc.game):
-        ev = exact_scores(sc.game, sc.specs, result.policy)
+        with output(args) as progress:
+            ev = exact_scores(sc.game, sc.specs, result.policy, on_progress=progress)
         data["epsilon_min"] = ev.epsilon_min
         data["epsilon_min_method"] = "exact"
         data["exact"] = ev.to_json()
-        if not args.quiet:
-            print(f"exact evaluation on the true model: welfare {ev.welfare:.3f}, ε_min {ev.epsilon_min:.4f}")
+        print(f"exact evaluation on the true model: welfare {ev.welfare:.3f}, ε_min {ev.epsilon_min:.4f}")
     save_json(out, data)
-    if not args.quiet:
-        print(f"result written to {out}")
+    print(f"result written to {out}")
     return 0
 
 
@@ -354,7 +335,6 @@ def build_parser() -> argparse.ArgumentParser:
     p_run.add_argument("--results", default="results", help="results folder for the default path")
     p_run.add_argument("--no-policy", action="store_true", help="leave the policy out of the JSON")
     p_run.add_argument("--no-evaluate", action="store_true", help="skip exact evaluation on the true model")
-    p_run.add_argument("--quiet", action="store_true", help="no summary and no progress bars")
     p_run.set_defaults(func=_cmd_run)
     _add_viz_parsers(sub)
     from .bench.command import add_bench_parser
@@ -362,6 +342,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_bench_parser(sub)
     add_profile_parser(sub)
+    for command in parser.subcommands.values():
+        add_output_flags(command)
     return parser
 
 
@@ -370,9 +352,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
     argv = [a for a in argv if a != "--debug"]
-    args = build_parser().parse_args(argv)
-    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
-    return run_command(lambda: args.func(args), debug=debug)
+
+    def command() -> int:  # parsing too runs inside run_command: a Ctrl-C while it loads is one line
+        args = build_parser().parse_args(argv)
+        timed = "%(asctime)s " if getattr(args, "verbose", 0) else ""
+        logging.basicConfig(level=logging.WARNING, format=timed + "%(levelname)s %(name)s: %(message)s", datefmt="%H:%M:%S")
+        return int(args.func(args))
+
+    return run_command(command, debug=debug)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -14,21 +14,30 @@ Exit codes (one per class of outcome):
 ====  =====================================================================================
 
 Errors are one line on stderr (``marl-search: error: ...``); ``--debug`` adds the traceback.
+
+Output: every subcommand takes ``-v/--verbose`` (log each phase's start and end through
+``logging``; ``-vv`` also debug messages) and ``-q/--quiet`` (no progress bars and no log lines
+below warnings: only the result). Progress bars (tqdm, one per open phase of
+``marl_spec.progress``) are drawn only when stderr is a terminal.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import difflib
 import json
+import logging
 import os
 import signal
 import sys
 import tempfile
 import traceback
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
+
+from .progress import UNITS, PhaseLog
 
 __all__ = [
     "EXIT_INTERNAL",
@@ -39,10 +48,13 @@ __all__ = [
     "EXIT_USAGE",
     "CliError",
     "Parser",
+    "ProgressBars",
     "Terminated",
+    "add_output_flags",
     "check_output_dir",
     "check_output_file",
     "did_you_mean",
+    "output",
     "run_command",
     "save_json",
 ]
@@ -113,6 +125,88 @@ class Parser(argparse.ArgumentParser):
             owner = self.subcommands.get(getattr(ns, "command", None) or "", self)
             owner.error(f"unrecognized arguments: {' '.join(extras)}")
         return ns
+
+
+def add_output_flags(parser: argparse.ArgumentParser) -> None:
+    """``-v/--verbose`` (repeatable) and ``-q/--quiet``, which exclude each other."""
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("-v", "--verbose", action="count", default=0,
+                       help="log each phase's start and end (-vv: debug messages too)")
+    group.add_argument("-q", "--quiet", action="store_true", help="no progress bars and no log lines: only the result")
+
+
+_BAR = "{desc}: {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} {unit} [{elapsed}<{remaining}]"
+
+
+class ProgressBars(PhaseLog):
+    """The command line's progress reporter: one tqdm bar per open phase (nested phases below their
+    parent) when ``bars`` is true, and ``PhaseLog``'s lines for ``-v``.
+
+    Bars are redrawn at most every 0.2 s, so a report per state or step costs nothing measurable.
+    """
+
+    def __init__(self, bars: bool) -> None:
+        super().__init__(logging.getLogger("marl_spec.progress"))
+        self.bars_enabled = bars
+        self.bars: dict[str, Any] = {}
+
+    def opened(self, phase: str, total: int) -> None:
+        super().opened(phase, total)
+        if self.bars_enabled:
+            from tqdm import tqdm
+
+            self.bars[phase] = tqdm(
+                total=total, desc=phase, unit=UNITS.get(phase, "units"), position=self.depth - 1, leave=False,
+                dynamic_ncols=True, mininterval=0.2, bar_format=_BAR,
+            )
+
+    def updated(self, phase: str, done: int, total: int) -> None:
+        bar = self.bars.get(phase)
+        if bar is not None:
+            bar.total = total
+            bar.update(done - bar.n)
+
+    def closed(self, phase: str, done: int, total: int, seconds: float) -> None:
+        bar = self.bars.pop(phase, None)
+        if bar is not None:
+            bar.close()
+        super().closed(phase, done, total, seconds)
+
+    def write(self, line: str) -> None:
+        """Print ``line`` on stdout without breaking the bars."""
+        if self.bars:
+            from tqdm import tqdm
+
+            tqdm.write(line, file=sys.stdout)
+        else:
+            print(line, flush=True)
+
+
+@contextlib.contextmanager
+def output(args: argparse.Namespace) -> Iterator[ProgressBars]:
+    """The subcommand's log level (``-v``, ``-q``) and its progress reporter, bars on a terminal only;
+    every phase still open is closed when the block ends."""
+    verbose, quiet = int(getattr(args, "verbose", 0) or 0), bool(getattr(args, "quiet", False))
+    level = logging.DEBUG if verbose > 1 else logging.INFO if verbose else logging.WARNING
+    loggers = [logging.getLogger(name) for name in ("marl_spec", "games")]  # ours only: -vv adds no other library's
+    previous = [lg.level for lg in loggers]
+    for lg in loggers:
+        lg.setLevel(level)
+    reporter = ProgressBars(bars=sys.stderr.isatty() and not quiet)
+    redirect: Any = contextlib.nullcontext()
+    if reporter.bars_enabled and verbose:
+        from tqdm.contrib.logging import logging_redirect_tqdm
+
+        redirect = logging_redirect_tqdm()
+    try:
+        with redirect:
+            try:
+                yield reporter
+            finally:
+                reporter.close()
+    finally:
+        for lg, lvl in zip(loggers, previous):
+            lg.setLevel(lvl)
 
 
 def _umask() -> int:

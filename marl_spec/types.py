@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable, Hashable, Mapping
+from collections.abc import Hashable, Mapping
 from typing import TypeVar
+
+from .progress import ProgressCallback
 
 __all__ = ["AgentID", "EnvState", "JointAction", "JointActionTuple", "Distribution", "ProgressCallback"]
 
@@ -18,5 +20,3 @@ JointActionTuple = tuple[int, ...]
 T = TypeVar("T", bound=Hashable)
 Distribution = Mapping[T, float]
 """A finite distribution: outcome -> probability."""
-ProgressCallback = Callable[[str, int, int], None]
-"""Called by long runs with (phase, done, total)."""

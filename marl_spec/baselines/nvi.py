@@ -178,8 +178,8 @@ def nash_value_iteration(
             step games after that keep the best pure equilibrium (counted as incomplete).
         max_states: BFS-ESTIMATE stops with ``StateBudgetExceeded`` beyond this many states.
         regret_tol: a solver's profile counts as an equilibrium when its max regret is below this.
-        on_progress: called with (phase, done, total): ("estimation", 1, 1), then
-            ("backward-induction", k, H) after each layer.
+        on_progress: called with (phase, done, total) (``marl_spec.progress``): ("estimation", states
+            expanded, states discovered), then ("backward-induction", k, H) after each layer.
         mixed_solver / fallback_solver: replace the pygambit enumeration / logit fallback (they
             run in the worker process: module-level functions, see ``general_sum.MixedSolver``).
         worker_start_method: multiprocessing start method of the step-game worker (default: "fork"
@@ -220,7 +220,7 @@ def nash_value_iteration(
     }
     wall0, cpu0, children0 = time.perf_counter(), time.process_time(), _children_cpu()
     rng = as_generator(seed)
-    sampler = Sampler(game, rng=rng, who="NVI")
+    sampler = Sampler(game, rng=rng, who="NVI", on_progress=on_progress)
     agents = list(sampler.agents)
     check_specs_on_state(specs, sampler.initial_state)
     horizon = int(game.horizon)
@@ -228,8 +228,6 @@ def nash_value_iteration(
     machines = [reward_machine(specs[a]) for a in agents]
     with sampler.phase("estimation"):
         model = bfs_estimate(sampler, samples_per_pair=k, horizon=horizon, max_states=max_states)
-    if on_progress is not None:
-        on_progress("estimation", 1, 1)
     estimation_time = time.perf_counter() - wall0
     try:
         t0 = time.perf_counter()

@@ -21,6 +21,7 @@ from ..cli_support import (
     Terminated,
     check_output_dir,
     did_you_mean,
+    output,
 )
 from ..published import ALGORITHMS
 from ..scenarios import all_scenarios
@@ -74,7 +75,6 @@ def add_bench_parser(sub: Any) -> None:
                    help="override a setting for every run of one algorithm, e.g. maqrm.steps=100000 (repeatable)")
     p.add_argument("--rerun-errors", action="store_true", help="also rerun runs recorded as errors")
     p.add_argument("--tables-only", action="store_true", help="only (re)write OUT/tables.md from the records there")
-    p.add_argument("--quiet", action="store_true", help="no progress bar and no status lines")
     p.set_defaults(func=_cmd_bench)
 
 
@@ -164,55 +164,46 @@ def _run_bench(args: argparse.Namespace, tasks: list[Any], cells: list[Any], alg
 
     todo = pending_tasks(tasks, rerun_errors=args.rerun_errors, on_corrupt=on_corrupt)
     _record_command(args.out, command)
-    interactive = sys.stderr.isatty() and not args.quiet
     if not args.quiet:
         print(f"{len(tasks)} runs in the grid, {len(tasks) - len(todo)} already finished in {args.out}/runs, "
               f"{len(todo)} to run on {args.workers} worker(s), timeout {args.timeout:g} min", flush=True)
-    bar = None
-    if interactive:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(todo), unit="run", dynamic_ncols=True)
     done = [0]
-
-    def on_event(task: Any, rec: dict[str, Any]) -> None:
-        done[0] += 1
-        if bar is not None:
-            bar.update(1)
-            bar.write(_status_line(task, rec, done[0], len(todo)))
-        elif not args.quiet:
-            print(_status_line(task, rec, done[0], len(todo)), flush=True)
-
     stopped: str | None = None
-    try:
-        run_grid(
-            tasks, workers=args.workers, timeout=args.timeout * 60.0, backend=args.backend, address=args.address,
-            rerun_errors=args.rerun_errors, on_event=on_event, on_corrupt=None,
-        )
-    except Stopped as exc:
-        stopped = signal.Signals(exc.signum).name
-    except KeyboardInterrupt:
-        stopped = "SIGINT"
-    except Terminated:
-        stopped = "SIGTERM"
-    finally:
-        if bar is not None:
-            bar.close()
+    with output(args) as progress:
+
+        def on_event(task: Any, rec: dict[str, Any]) -> None:
+            done[0] += 1
+            if not args.quiet:
+                progress.write(_status_line(task, rec, done[0], len(todo)))
+            progress("bench", done[0], len(todo))
+
+        progress("bench", 0, len(todo))
+        try:
+            run_grid(
+                tasks, workers=args.workers, timeout=args.timeout * 60.0, backend=args.backend, address=args.address,
+                rerun_errors=args.rerun_errors, on_event=on_event, on_corrupt=None,
+            )
+        except Stopped as exc:
+            stopped = signal.Signals(exc.signum).name
+        except KeyboardInterrupt:
+            stopped = "SIGINT"
+        except Terminated:
+            stopped = "SIGTERM"
     path = write_tables(args.out, command=_previous_command(args.out) or command, expected_runs=len(tasks))
     if stopped is not None:
         print(f"marl-search: interrupted ({stopped}): {done[0]} of {len(todo)} runs finished, the runs in flight were "
               f"stopped; tables of what finished written to {path}; rerun the same command to resume", file=sys.stderr)
         return EXIT_SIGINT if stopped == "SIGINT" else EXIT_SIGTERM
-    if not args.quiet:
-        summary = summarize(args.out)
-        print()
-        print(f"{'game':<13} {'spec':<4} {'algorithm':<9} {'welfare':>14} {'ε_min':>14} {'runs':>6} {'samples(M)':>11}")
-        for (game, k, alg), cell in sorted(summary.items(), key=lambda kv: (kv[0][0], kv[0][1], kv[0][2])):
-            if (game, k) not in {(g, s) for g, ss in cells for s in ss} or alg not in algorithms:
-                continue
-            w, e, s = cell["welfare"], cell["epsilon_min"], cell["samples_millions"]
-            print(f"{game:<13} φ{k:<3} {alg:<9} {_ms(w):>14} {_ms(e, 3):>14} {cell['terminated']:>3}/{cell['runs']:<2} {_ms(s):>11}")
-        print(f"\ntables written to {path}")
+    # the result (printed with --quiet too)
+    summary = summarize(args.out)
+    print()
+    print(f"{'game':<13} {'spec':<4} {'algorithm':<9} {'welfare':>14} {'ε_min':>14} {'runs':>6} {'samples(M)':>11}")
+    for (game, k, alg), cell in sorted(summary.items(), key=lambda kv: (kv[0][0], kv[0][1], kv[0][2])):
+        if (game, k) not in {(g, s) for g, ss in cells for s in ss} or alg not in algorithms:
+            continue
+        w, e, s = cell["welfare"], cell["epsilon_min"], cell["samples_millions"]
+        print(f"{game:<13} φ{k:<3} {alg:<9} {_ms(w):>14} {_ms(e, 3):>14} {cell['terminated']:>3}/{cell['runs']:<2} {_ms(s):>11}")
+    print(f"\ntables written to {path}")
     failed = pending_tasks(tasks, on_corrupt=None)  # nothing should be left
     errors = [t for t in tasks if _status(t) == "error"]
     if errors or failed:

@@ -29,7 +29,7 @@ algorithms never do.
 
 from __future__ import annotations
 
-from collections.abc import Hashable, Mapping
+from collections.abc import Callable, Hashable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -39,6 +39,7 @@ from scipy import sparse
 from ..errors import GameCapabilityError
 from ..markov.protocols import has_transition_model
 from ..markov.sampler import joint_actions_of
+from ..progress import ProgressCallback, Steps
 from ..spectrl.ast import Spec
 from ..spectrl.reward_machine import RewardMachine, reward_machine
 from ..types import AgentID, EnvState
@@ -243,7 +244,8 @@ class _AgentSolution:
 
 
 def _solve_agent(
-    graph: _PolicyGraph, rm: RewardMachine, i: int, n_actions: int, horizon: int, *, keep_q_values: bool = False
+    graph: _PolicyGraph, rm: RewardMachine, i: int, n_actions: int, horizon: int, *, keep_q_values: bool = False,
+    tick: Callable[[], None] = lambda: None,
 ) -> _AgentSolution:
     """J_i(π) and J_i(π₋ᵢ, br_i(π)) by the two-pass DP of the module docstring.
 
@@ -258,6 +260,7 @@ def _solve_agent(
         blocks = np.fromiter((graph.deviation_block(i, n_actions, nid, t) for nid in layers[t].tolist()), dtype=np.int64)
         dev_blocks.append(blocks)
         layers.append(np.unique(graph.dev_store.columns(blocks)))
+        tick()
 
     n = len(graph.nodes)
     labels: dict[EnvState, int] = {}
@@ -288,10 +291,14 @@ def _solve_agent(
         v_br = qv.max(axis=1)
         if q_values is not None:
             q_values[t] = qv[layers[t]]
+        tick()
     return _AgentSolution(float(v_on[graph.root, rm.initial]), float(v_br[graph.root, rm.initial]), layers, q_values)
 
 
-def exact_scores(game: Any, specs: Mapping[AgentID, Spec], policy: Any, *, horizon: int | None = None) -> Evaluation:
+def exact_scores(
+    game: Any, specs: Mapping[AgentID, Spec], policy: Any, *, horizon: int | None = None,
+    on_progress: ProgressCallback | None = None,
+) -> Evaluation:
     """Exact J_i, best-response values and ε_min of ``policy`` with the game's true model.
 
     Args:
@@ -299,6 +306,7 @@ def exact_scores(game: Any, specs: Mapping[AgentID, Spec], policy: Any, *, horiz
         specs: one spec per agent.
         policy: any ``JointPolicy``.
         horizon: H (default ``game.horizon``).
+        on_progress: called with ("exact evaluation", steps done, 2·n·H) (``marl_spec.progress``).
 
     Returns:
         An ``Evaluation`` with ``method="exact"`` and ``details["nodes"]``, the number of
@@ -318,8 +326,9 @@ def exact_scores(game: Any, specs: Mapping[AgentID, Spec], policy: Any, *, horiz
     graph = _PolicyGraph(game, policy)
     check_specs_on_state(specs, graph.nodes[graph.root][0])
     scores, brs = {}, {}
+    tick = Steps(on_progress, "exact evaluation", 2 * len(agents) * horizon)
     for i, agent in enumerate(agents):
-        sol = _solve_agent(graph, reward_machine(specs[agent]), i, sizes[i], horizon)
+        sol = _solve_agent(graph, reward_machine(specs[agent]), i, sizes[i], horizon, tick=tick)
         scores[str(agent)], brs[str(agent)] = sol.on_policy, sol.best_response
     return Evaluation.of(scores, brs, "exact", details={"nodes": len(graph.nodes)})
 

@@ -115,6 +115,7 @@ def bfs_estimate(
             row_counts.append(np.asarray(list(observed.values()), dtype=np.int64)[order])
         next_states.append(row_next)
         counts.append(row_counts)
+        sampler.report("estimation", s + 1, len(states))
     return EmpiricalGame(
         agents=list(sampler.agents),
         action_sizes=sampler.action_sizes,

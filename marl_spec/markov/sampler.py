@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import GameCapabilityError
+from ..progress import ProgressCallback, silent
 from ..rng import child_seed
 from ..types import AgentID, EnvState, JointActionTuple
 from ..validation import check_snapshot
@@ -49,6 +50,8 @@ class Sampler:
         game: a game following ``marl_spec.markov.protocols.RestorableGame``.
         rng: the generator every reset seed is drawn from.
         require_restore: check ``snapshot``/``restore`` up front (Assumption 6.1).
+        on_progress: the run's progress callback (``marl_spec.progress``); phases that sample report
+            through ``report``.
 
     Attributes:
         agents: the agent order used for joint-action tuples.
@@ -56,9 +59,13 @@ class Sampler:
         joint_actions: all joint actions as tuples, in lexicographic order.
         initial_state: s₀, the snapshot after ``reset``.
         steps: simulator steps taken so far.
+        report: the run's progress callback (silent when none was given).
     """
 
-    def __init__(self, game: Any, *, rng: np.random.Generator, require_restore: bool = True, who: str = "this algorithm") -> None:
+    def __init__(
+        self, game: Any, *, rng: np.random.Generator, require_restore: bool = True, who: str = "this algorithm",
+        on_progress: ProgressCallback | None = None,
+    ) -> None:
         require_capability(game, "reset", "step", "possible_agents", "action_space", "snapshot", who=who)
         if require_restore:
             require_capability(game, "restore", who=who)
@@ -67,6 +74,7 @@ class Sampler:
         self.joint_actions: list[JointActionTuple] = list(itertools.product(*(range(n) for n in self.action_sizes)))
         self.rng = rng
         self.steps = 0
+        self.report: ProgressCallback = on_progress if on_progress is not None else silent
         self.by_phase: Counter[str] = Counter()
         self._phase = "other"
         self.game.reset(seed=child_seed(rng))

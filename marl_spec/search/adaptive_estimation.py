@@ -306,6 +306,7 @@ def estimate_adaptively(
     reports: list[RoundReport] = []
     games = PunishmentGames.solve(model, machines, solver)
     for r in range(rule.max_rounds + 1):
+        sampler.report("adaptive estimation", r, rule.max_rounds + 1)
         policy = propose(games)
         if policy is None:
             break
@@ -326,6 +327,7 @@ def estimate_adaptively(
         with sampler.phase("estimation"):
             model = refine(sampler, model, top, base=rule.base, max_states=max_states)
         games = PunishmentGames.solve(model, machines, solver)
+    sampler.report("adaptive estimation", len(reports), len(reports))
     return games, reports
 
 

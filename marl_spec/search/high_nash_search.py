@@ -114,7 +114,7 @@ def high_nash_search(
     sources = list(sources) if sources is not None else default_sources(config.candidates)
     wall0, cpu0 = time.perf_counter(), time.process_time()
     rng = as_generator(seed)
-    sampler = Sampler(game, rng=rng, who="HIGHNASHSEARCH")
+    sampler = Sampler(game, rng=rng, who="HIGHNASHSEARCH", on_progress=on_progress)
     agents = tuple(sampler.agents)
     check_specs_on_state(specs, sampler.initial_state)
     specs = {a: specs[a] for a in agents}
@@ -144,8 +144,6 @@ def high_nash_search(
     else:
         model, k = estimate_model(sampler, config, context.horizon, memory_states=max_memory, rm_states=q_max)  # Alg. 5
         games = PunishmentGames.solve(model, machines, solver)
-    if on_progress is not None:
-        on_progress("estimation", 1, 1)
     context = dataclasses.replace(context, punishment=games, solver=solver)
     found |= {i: src.candidates(context) for i, src in enumerate(sources) if src.needs_model}
     lists = [found[i] for i in range(len(sources))]

@@ -48,7 +48,7 @@ import numpy.typing as npt
 from ..markov.empirical import EmpiricalGame
 from ..nash.minmax import PunisherValues
 from ..spectrl.reward_machine import RewardMachine
-from ..types import AgentID, EnvState
+from ..types import AgentID, EnvState, ProgressCallback
 from .candidates import Candidate, CandidateContext
 from .planned_policy import PlannedPolicy
 
@@ -196,6 +196,7 @@ def plan_candidates(
     margin: float,
     labels: Sequence[npt.NDArray[np.int64]] | None = None,
     config: PlannerConfig | None = None,
+    on_progress: ProgressCallback | None = None,
 ) -> list[PlannedCandidate]:
     """Plan welfare-maximizing joint policies on M̃ × ℛ⃗ whose every node keeps h^j ≤ margin.
 
@@ -206,6 +207,7 @@ def plan_candidates(
         margin: ε − δ, the acceptance margin of VERIFYNASH.
         labels: per agent, the reward-machine label of every model state (computed if omitted).
         config: planner settings.
+        on_progress: called with ("planning", steps done, H) (``marl_spec.progress``).
 
     Returns:
         Up to ``config.max_candidates`` distinct plans, best welfare on M̃ first (possibly empty
@@ -245,6 +247,8 @@ def plan_candidates(
         child = options[t + 1]
         stats["edges"] += int(len(layer.edge_pair))
         options[t] = _backup(layer, child, t, n, num_a, reward, dev_best, targets, m, gamma, config, stats)
+        if on_progress is not None:
+            on_progress("planning", horizon - t, horizon)
     return _extract(model, agents, layers, options, targets, config, stats)
 
 
@@ -573,7 +577,8 @@ class PlannedCandidates:
             return self._memo[2]
         start = time.perf_counter()
         plans = plan_candidates(
-            context.model, context.machines, context.tops, margin=margin, labels=context.labels, config=self.config
+            context.model, context.machines, context.tops, margin=margin, labels=context.labels, config=self.config,
+            on_progress=context.sampler.report,
         )
         self.seconds += time.perf_counter() - start
         out = [

@@ -165,10 +165,13 @@ def prioritized_enumeration(
     labeller = JointLabeller([rms[a] for a in agents])
     counter = itertools.count()
     for b_index, active in enumerate(subsets):
+        sampler.report("enumeration", b_index, len(subsets))
         pg = product_graph(graphs, active=active)
         with sampler.phase("enumeration"):
             edge_policies = _learn_product(sampler, pg, config=config, default_action=default_action, rng=rng)
-        for path in pg.paths():
+        num_paths = pg.count_paths()
+        for k, path in enumerate(pg.paths(), 1):
+            sampler.report("paths", k, num_paths)
             edges = list(zip(path, path[1:]))
             if any(e not in edge_policies for e in edges):
                 continue
@@ -224,6 +227,7 @@ def _learn_product(
             policy.success = success
             policy.feature_cache = cache
             policies[(u, v)] = policy
+            sampler.report("edges", len(policies), pg.graph.number_of_edges())
             if reached:
                 gamma[v].append(reached)
     return policies

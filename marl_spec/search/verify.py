@@ -103,6 +103,8 @@ def verify_nash(
         At most ``max_candidates`` candidates are verified (None: all).
     """
     verdicts: list[CandidateVerdict] = []
+    if on_progress is not None:
+        on_progress("verification", 0, len(candidates))
     for cand in candidates:
         if max_candidates is not None and len(verdicts) >= max_candidates:
             break

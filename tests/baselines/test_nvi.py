@@ -238,7 +238,11 @@ def test_intersection_phi1_is_an_equilibrium_on_the_true_model(intersection_1) -
     model_states = result.stats["model_states"]
     assert model_states == 48
     assert result.samples == {"estimation": 48 * 8 * 200, "total": 48 * 8 * 200}
-    assert events[0] == ("estimation", 1, 1) and events[-1] == ("backward-induction", 20, 20)
+    # progress: one report per state BFS-ESTIMATE expands (total: the states discovered so far), then per layer
+    estimation = [e for e in events if e[0] == "estimation"]
+    assert [d for _, d, _ in estimation] == list(range(1, model_states + 1)) and estimation[-1][2] == model_states
+    assert all(d <= t <= model_states for _, d, t in estimation)
+    assert [e for e in events if e[0] != "estimation"][-1] == ("backward-induction", 20, 20)
     assert result.stats["incomplete_step_games"] == 0
     assert result.stats["step_games"] == sum(result.stats["step_games_by_method"].values())
 
