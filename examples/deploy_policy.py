@@ -28,6 +28,7 @@ import numpy as np
 
 import games
 import marl_spec
+from marl_spec.run_result import run_record
 
 
 def load(path: Path, game_name: str, k: int) -> tuple[games.Scenario, dict]:
@@ -56,7 +57,9 @@ def main() -> None:
         if not result.found:
             raise SystemExit(f"no equilibrium found for {sc.title}; nothing to deploy")
         path = Path(tempfile.mkdtemp()) / "result.json"
-        marl_spec.write_json_atomic(path, {**result.to_json(), "game": sc.name, "spec": sc.k})
+        record = run_record(result, game=sc.name, spec=sc.k, variant=sc.variant, seed=args.seed, settings=budgets,
+                            include_policy=True)
+        marl_spec.write_json_atomic(path, record)
     else:
         path = Path(args.result)
     sc, data = load(path, args.game, args.spec)
@@ -64,7 +67,7 @@ def main() -> None:
         raise SystemExit(f"{path} holds no policy (no equilibrium found, or written with --no-policy)")
     # Predicates are stored as text and re-resolved through the game's registry.
     policy = marl_spec.policy_from_json(data["policy"], sc.game)
-    print(f"{sc.title}: welfare {data['welfare']:.3f}, verdict: {data['verdict']}")
+    print(f"{sc.title}: welfare {data.get('welfare_estimate', data.get('welfare')):.3f}, verdict: {data['verdict']}")
 
     env = sc.game  # a PettingZoo ParallelEnv
     deviator = None if args.deviate in (None, "none") else args.deviate

@@ -20,6 +20,7 @@ import itertools
 import logging
 import os
 import sys
+import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -154,6 +155,7 @@ def _add_search_flags(parser: argparse.ArgumentParser) -> None:
 def _cmd_run(args: argparse.Namespace) -> int:
     from .evaluation import exact_scores
     from .markov.protocols import has_transition_model
+    from .run_result import run_record
     from .search import SearchConfig, high_nash_search
     from .search.high_nash_search import ALGORITHM_NAMES
 
@@ -162,22 +164,23 @@ def _cmd_run(args: argparse.Namespace) -> int:
     algorithm = ALGORITHM_NAMES.get(options.get("candidates", SearchConfig.candidates), "high-nash")
     out = Path(args.out) if args.out else default_run_path(args.results, sc.name, sc.k, algorithm, args.seed)
     check_output_file(out)  # before the search: a long run must not end in a result it cannot write
+    wall0, cpu0 = time.perf_counter(), time.process_time()
     with output(args) as progress:
         result = high_nash_search(sc.game, sc.specs, seed=args.seed, on_progress=progress, **options)
-    data = result.to_json(include_policy=not args.no_policy)
-    data.update(game=sc.name, spec=sc.k, variant=sc.variant, seed=args.seed)
-    data["status"] = result.status
-    data["epsilon_min"] = None
-    data["epsilon_min_method"] = None
     print(f"{sc.title}  [seed {args.seed}]")
     print(result.summary(), flush=True)
+    ev = seconds = None
     if result.found and not args.no_evaluate and has_transition_model(sc.game):
+        t_eval = time.perf_counter()
         with output(args) as progress:
             ev = exact_scores(sc.game, sc.specs, result.policy, on_progress=progress)
-        data["epsilon_min"] = ev.epsilon_min
-        data["epsilon_min_method"] = "exact"
-        data["exact"] = ev.to_json()
+        seconds = time.perf_counter() - t_eval
         print(f"exact evaluation on the true model: welfare {ev.welfare:.3f}, ε_min {ev.epsilon_min:.4f}")
+    data = run_record(
+        result, game=sc.name, spec=sc.k, variant=args.variant, seed=args.seed, settings=options, evaluation=ev,
+        evaluation_time=seconds, wall_time=time.perf_counter() - wall0, cpu_time=time.process_time() - cpu0,
+        include_policy=not args.no_policy,
+    )
     save_json(out, data)
     print(f"result written to {out}")
     return 0

@@ -1,20 +1,49 @@
-"""The shape every algorithm's result shares, and the run record built from it.
+"""The shape every algorithm's result shares, and the one run record built from it.
 
-``SearchResult`` (HIGHNASHSEARCH) and ``BaselineResult`` (NVI, MAQRM) extend ``RunResult``;
-``run_summary`` is the part of a run record (the CLI's result file, the harness' record) that
-comes from the result itself.
+``SearchResult`` (HIGHNASHSEARCH) and ``BaselineResult`` (NVI, MAQRM) extend ``RunResult``.
+``run_record`` builds the JSON record of one run, the same for ``marl-search run`` (its result
+file, with the policy) and for the benchmark harness (``results/runs/``, without it):
+
+- who: ``game``, ``spec``, ``variant``, ``algorithm``, ``seed``, ``version``, ``host``,
+  ``settings`` (the keyword arguments the algorithm was given);
+- what the algorithm says (``run_summary``): ``status``, ``welfare_estimate``,
+  ``scores_estimate``, ``samples`` (the total), ``samples_by_phase``, ``algorithm_wall_time``,
+  ``algorithm_cpu_time``, ``stats``, ``verdict``, and ``specs``;
+- what the evaluator measured: ``welfare``, ``scores``, ``epsilon_min``, ``epsilon_min_method``
+  (None without an evaluation), ``best_response``, ``evaluation_time``, ``evaluation_samples``
+  and, where it applies, ``evaluation_note``; ``welfare_estimate_of_best_candidate`` when no
+  equilibrium was found;
+- ``wall_time`` and ``cpu_time`` of the whole run (algorithm and evaluation);
+- the rest of the result's fields (``config``; for HIGHNASHSEARCH ``deviations``, ``candidates``,
+  ``certified_delta``, …) and ``policy`` (None unless asked for).
+
+``RunResult.from_json`` reads both this record and ``RunResult.to_json`` output.
 """
 
 from __future__ import annotations
 
+import platform
 from collections.abc import Mapping
 from dataclasses import MISSING, dataclass, field, fields
-from typing import Any, Self
+from typing import TYPE_CHECKING, Any, Self
 
 from .policy import policy_from_json
 from .version import __version__
 
-__all__ = ["RunResult", "run_summary"]
+if TYPE_CHECKING:
+    from .evaluation.result import Evaluation
+
+__all__ = ["RunResult", "record_identity", "run_record", "run_summary"]
+
+_IN_RECORD_AS = {
+    "welfare": "welfare_estimate",
+    "scores": "scores_estimate",
+    "samples": "samples_by_phase",
+    "wall_time": "algorithm_wall_time",
+    "cpu_time": "algorithm_cpu_time",
+}
+"""Result fields that a run record keeps under another name (its own ``welfare``, ``scores``,
+``samples``, ``wall_time`` and ``cpu_time`` are the evaluator's and the whole run's)."""
 
 
 @dataclass(kw_only=True)
@@ -71,18 +100,22 @@ class RunResult:
         """The result back from ``to_json`` output (or a result file ``marl-search`` wrote).
 
         Args:
-            data: the JSON object; keys that are not fields of the class (``status``, ``version``,
-                and what the CLI and the harness add, e.g. ``exact``) are ignored.
+            data: the JSON object: ``to_json`` output, or a run record (``run_record``: a result
+                file of ``marl-search run`` or a benchmark record); keys that are not fields of the
+                class are ignored.
             predicates: the game, or its predicate registry, to load the policy with
                 (``marl_spec.policy_from_json``); needed only when ``data`` holds a policy.
 
         Raises:
-            ValueError: a field is missing, or the data hold a policy and ``predicates`` is None.
+            ValueError: a field is missing (e.g. the record of a run that timed out), or the data
+                hold a policy and ``predicates`` is None.
 
         Example (``sc`` a scenario)::
 
             result = SearchResult.from_json(json.loads(path.read_text()), sc.game)
         """
+        if "samples_by_phase" in data:  # a run record (``run_record``)
+            data = _result_fields(data)
         names = [f for f in fields(cls) if f.init]
         missing = [f.name for f in names if f.name not in data and f.default is MISSING
                    and f.default_factory is MISSING]
@@ -115,3 +148,79 @@ def run_summary(result: RunResult) -> dict[str, Any]:
         "stats": result.stats,
         "verdict": result.verdict_text(),
     }
+
+
+def _result_fields(record: Mapping[str, Any]) -> dict[str, Any]:
+    """The result's fields back from a run record (the inverse of ``run_record``'s renaming)."""
+    if record.get("status") not in ("ok", "no-equilibrium"):
+        raise ValueError(f"the record of a run with status {record.get('status')!r} holds no result")
+    data = {k: v for k, v in record.items() if k not in _IN_RECORD_AS}
+    for name, key in _IN_RECORD_AS.items():
+        if key in record:
+            data[name] = record[key]
+    data["found"] = record["status"] == "ok"
+    return data
+
+
+def record_identity(
+    *, game: str, spec: int, variant: str | None, algorithm: str, seed: int, settings: Mapping[str, Any]
+) -> dict[str, Any]:
+    """The fields that say which run a record is of (every record has them, also "timeout" and
+    "error" ones): the scenario (game, φk, variant), algorithm, seed, version, host and settings."""
+    return {
+        "game": game, "spec": spec, "variant": variant, "algorithm": algorithm, "seed": seed,
+        "version": __version__, "host": platform.node(), "settings": dict(settings),
+    }
+
+
+def run_record(
+    result: RunResult,
+    *,
+    game: str,
+    spec: int,
+    variant: str | None,
+    seed: int,
+    settings: Mapping[str, Any],
+    algorithm: str | None = None,
+    evaluation: Evaluation | None = None,
+    evaluation_time: float | None = None,
+    evaluation_note: str | None = None,
+    wall_time: float | None = None,
+    cpu_time: float | None = None,
+    include_policy: bool = False,
+) -> dict[str, Any]:
+    """The JSON record of one run (the module docstring lists its fields).
+
+    Args:
+        result: what the algorithm returned.
+        game, spec, variant: the scenario (its catalogue name, e.g. "intersection", and φk).
+        seed: the run's seed.
+        settings: the keyword arguments the algorithm was called with.
+        algorithm: the record's algorithm name (default: ``result.algorithm``).
+        evaluation: the returned policy's evaluation (``marl_spec.evaluation.Evaluation``), or None.
+        evaluation_time: its seconds; evaluation_note: why it is not the exact one, if it is not.
+        wall_time, cpu_time: seconds of the whole run (default: the algorithm's alone).
+        include_policy: keep the policy (``marl-search run``: yes; benchmark records: no).
+    """
+    record = record_identity(
+        game=game, spec=spec, variant=variant, algorithm=algorithm or result.algorithm, seed=seed, settings=settings
+    )
+    record.update(run_summary(result))
+    record["specs"] = dict(result.specs)
+    record.update(welfare=None, scores=None, epsilon_min=None, epsilon_min_method=None)
+    if evaluation is not None:
+        if evaluation_note:
+            record["evaluation_note"] = evaluation_note
+        record.update(
+            welfare=evaluation.welfare, scores=evaluation.scores, best_response=evaluation.best_response,
+            epsilon_min=evaluation.epsilon_min, epsilon_min_method=evaluation.method, evaluation_time=evaluation_time,
+            evaluation_samples=evaluation.samples,
+        )
+    elif not result.found:
+        record["welfare_estimate_of_best_candidate"] = float(result.welfare)
+    record["wall_time"] = float(result.wall_time if wall_time is None else wall_time)
+    record["cpu_time"] = float(result.cpu_time if cpu_time is None else cpu_time)
+    own = result.to_json(include_policy=include_policy)
+    shared = {"found", "status", "version", "game", "specs", "seed", "algorithm", "stats", *_IN_RECORD_AS}
+    record.update({k: v for k, v in own.items() if k not in shared and k not in record})
+    return record

@@ -1,18 +1,19 @@
 """One benchmark run: (game, φk, algorithm, seed) → one JSON record, written atomically.
 
-The record has at least these fields: ``game``, ``spec``, ``algorithm``,
-``seed``, ``status`` ("ok" | "timeout" | "error" | "no-equilibrium"), ``welfare``, ``scores``,
-``epsilon_min``, ``epsilon_min_method`` ("exact" | "learned"), ``samples`` (simulator steps
-of the algorithm; evaluation takes none from it), ``wall_time``, ``cpu_time`` and
-``settings``. ``welfare`` and ``scores`` are those of the returned policy measured by the
-evaluator (exact on the true model where the game has one); the algorithm's own estimates
-are kept as ``welfare_estimate`` / ``scores_estimate``.
+The record is ``marl_spec.run_result.run_record``'s (the shape of ``marl-search run``'s result
+files, without the policy): ``game``, ``spec``, ``algorithm``, ``seed``, ``settings``, ``status``
+("ok" | "timeout" | "error" | "no-equilibrium"), ``welfare``, ``scores``, ``epsilon_min``,
+``epsilon_min_method`` ("exact" | "learned"), ``samples`` (simulator steps of the algorithm;
+evaluation takes none from it), ``wall_time``, ``cpu_time``, …. ``welfare`` and ``scores`` are
+those of the returned policy measured by the evaluator (exact on the true model where the game
+has one); the algorithm's own estimates are kept as ``welfare_estimate`` / ``scores_estimate``.
+A run killed at the timeout or failing gets a record of the same identity fields, with
+``message`` saying why.
 """
 
 from __future__ import annotations
 
 import os
-import platform
 import signal
 import threading
 import time
@@ -24,9 +25,8 @@ from typing import Any
 from ..jsonio import write_json_atomic
 from ..markov.protocols import has_transition_model
 from ..published import default_settings
-from ..run_result import run_summary
+from ..run_result import record_identity, run_record
 from ..scenarios import find_scenario
-from ..version import __version__
 
 __all__ = ["RunTask", "run_task", "record_path", "timeout_record", "error_record"]
 
@@ -60,11 +60,10 @@ def record_path(out: str | os.PathLike[str], game: str, spec: int, algorithm: st
 
 
 def _base(task: RunTask) -> dict[str, Any]:
-    return {
-        "game": task.game, "spec": task.spec, "variant": task.variant, "algorithm": task.algorithm,
-        "seed": task.seed, "version": __version__, "host": platform.node(),
-        "settings": dict(task.settings),
-    }
+    return record_identity(
+        game=task.game, spec=task.spec, variant=task.variant, algorithm=task.algorithm, seed=task.seed,
+        settings=task.settings,
+    )
 
 
 def timeout_record(task: RunTask, seconds: float) -> dict[str, Any]:
@@ -148,27 +147,16 @@ def run_task(task: RunTask, *, write: bool = True) -> dict[str, Any]:
     try:
         scenario = find_scenario(task.game, task.spec, task.variant or None)
         result, settings = _run_algorithm(task, scenario)
-        record = _base(task)
-        record["settings"] = {k: v for k, v in settings.items()}
-        found = bool(result.found)
-        record.update(run_summary(result))
-        record["specs"] = {str(a): str(s) for a, s in scenario.specs.items()}
-        record["welfare"], record["scores"] = None, None
-        record["epsilon_min"], record["epsilon_min_method"] = None, None
-        if found and result.policy is not None and task.evaluate:
+        ev = note = seconds = None
+        if result.found and result.policy is not None and task.evaluate:
             t_eval = time.perf_counter()
             ev, note = _evaluate(scenario, result.policy, task)
-            if note:
-                record["evaluation_note"] = note
-            record.update(
-                welfare=ev.welfare, scores=ev.scores, best_response=ev.best_response,
-                epsilon_min=ev.epsilon_min, epsilon_min_method=ev.method, evaluation_time=time.perf_counter() - t_eval,
-                evaluation_samples=ev.samples,
-            )
-        elif not found:
-            record["welfare_estimate_of_best_candidate"] = float(result.welfare)
-        record["wall_time"] = time.perf_counter() - wall0
-        record["cpu_time"] = time.process_time() - cpu0
+            seconds = time.perf_counter() - t_eval
+        record = run_record(
+            result, game=task.game, spec=task.spec, variant=task.variant, seed=task.seed, settings=settings,
+            algorithm=task.algorithm, evaluation=ev, evaluation_time=seconds, evaluation_note=note,
+            wall_time=time.perf_counter() - wall0, cpu_time=time.process_time() - cpu0,
+        )
     except Exception as exc:  # noqa: BLE001 - recorded, the grid goes on
         record = error_record(task, f"{type(exc).__name__}: {exc}\n{traceback.format_exc()}", time.perf_counter() - wall0)
         record["cpu_time"] = time.process_time() - cpu0

@@ -7,6 +7,7 @@ from typing import Any
 import pytest
 
 import games
+from marl_spec.run_result import run_record
 from marl_spec.search import high_nash_search
 
 SMALL = dict(edge_steps=3000, rollouts=100, samples_per_pair=200, candidates="paths")
@@ -14,13 +15,11 @@ SMALL = dict(edge_steps=3000, rollouts=100, samples_per_pair=200, candidates="pa
 
 @pytest.fixture(scope="session")
 def intersection_result() -> dict[str, Any]:
-    """A result JSON (as a dict, the shape `marl-search run` writes) with its policy."""
+    """A result JSON (as a dict, the record `marl-search run` writes) with its policy."""
     sc = games.scenario("intersection", 1)
     result = high_nash_search(sc.game, sc.specs, seed=0, **SMALL)
     assert result.found
-    data = result.to_json(include_policy=True)
-    data.update(game=sc.name, spec=sc.k, variant=sc.variant, seed=0, status="ok")
-    return data
+    return run_record(result, game=sc.name, spec=sc.k, variant=sc.variant, seed=0, settings=SMALL, include_policy=True)
 
 
 @pytest.fixture(autouse=True)
