@@ -23,6 +23,7 @@ would replay action 0 until a reward is first seen); the returned policy takes t
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from collections.abc import Mapping
@@ -31,21 +32,17 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from ..learning.qlearning import QLearningConfig
 from ..learning.vectorized import collision_update as _update
-from ..markov.protocols import game_default
 from ..markov.sampler import Sampler
 from ..rng import as_generator
 from ..spectrl.ast import Spec
 from ..spectrl.reward_machine import RewardMachine, reward_machine
 from ..types import AgentID, ProgressCallback
-from ..validation import check_callback, check_game_and_specs, check_seed, check_specs_on_state, in_range, positive_int
+from ..validation import check_callback, check_game_and_specs, check_seed, check_specs_on_state
 from .common import BaselineResult, TimedPolicy
+from .config import DEFAULT_MAQRM_STEPS, MAQRMConfig
 
 __all__ = ["DEFAULT_MAQRM_STEPS", "maqrm"]
-
-DEFAULT_MAQRM_STEPS = 2_000_000
-"""N when neither the caller nor the game (``default_maqrm_steps``) sets one."""
 
 
 
@@ -112,15 +109,17 @@ def maqrm(
     specs: Mapping[AgentID, Spec],
     *,
     seed: int | np.random.Generator | None = 0,
-    steps: int | None = None,
-    exploration: float = QLearningConfig.exploration,
-    learning_rate: float = QLearningConfig.learning_rate,
-    discount: float = QLearningConfig.discount,
-    envs: int = 64,
-    rollouts: int = QLearningConfig.rollouts,
+    steps: int | None = MAQRMConfig.steps,
+    exploration: float = MAQRMConfig.exploration,
+    learning_rate: float = MAQRMConfig.learning_rate,
+    discount: float = MAQRMConfig.discount,
+    envs: int = MAQRMConfig.envs,
+    rollouts: int = MAQRMConfig.rollouts,
     on_progress: ProgressCallback | None = None,
 ) -> BaselineResult:
     """Multi-agent QRM (Alg. 8): independent ε-greedy Q-learners on the RM product.
+
+    The settings are the fields of ``baselines.config.MAQRMConfig`` (their defaults are written there).
 
     Args:
         game: a game following the protocol (resets and steps only; no ``restore`` needed).
@@ -145,14 +144,13 @@ def maqrm(
         GameCapabilityError: the game lacks ``reset``/``step``/``snapshot`` or Discrete actions.
     """
     wall0, cpu0 = time.perf_counter(), time.process_time()
-    if steps is None:
-        steps = int(game_default(game, "default_maqrm_steps", DEFAULT_MAQRM_STEPS))
-    steps = positive_int("steps", steps, what=" (the simulator-step budget N)")
-    exploration = in_range("exploration", exploration, 0.0, 1.0)
-    learning_rate = in_range("learning_rate", learning_rate, 0.0, 1.0, low_open=True)
-    discount = in_range("discount", discount, 0.0, 1.0, low_open=True)
-    positive_int("envs", envs)
-    positive_int("rollouts", rollouts)
+    settings = MAQRMConfig(
+        steps=steps, exploration=exploration, learning_rate=learning_rate, discount=discount, envs=envs,
+        rollouts=rollouts,
+    ).checked(game)
+    steps = int(settings.steps)  # type: ignore[arg-type]  # resolved by checked()
+    exploration, learning_rate, discount = settings.exploration, settings.learning_rate, settings.discount
+    envs, rollouts = settings.envs, settings.rollouts
     check_game_and_specs(game, specs, "MAQRM")
     check_seed(seed)
     check_callback("on_progress", on_progress)
@@ -252,10 +250,7 @@ def maqrm(
         samples=samples,
         wall_time=time.perf_counter() - wall0,
         cpu_time=time.process_time() - cpu0,
-        config={
-            "steps": int(steps), "exploration": exploration, "learning_rate": learning_rate,
-            "discount": discount, "envs": int(envs), "rollouts": int(rollouts), "episodes": int(episodes),
-        },
+        config={**dataclasses.asdict(settings), "episodes": int(episodes)},
         seed=seed if isinstance(seed, int) else None,
         stats={
             "q_rows": n_rows,

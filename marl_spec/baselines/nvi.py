@@ -35,24 +35,20 @@ import numpy.typing as npt
 import scipy.sparse as sp
 
 from ..markov.empirical import EmpiricalGame
-from ..markov.estimate import DEFAULT_MAX_STATES, bfs_estimate
-from ..markov.protocols import game_default
+from ..markov.estimate import bfs_estimate
 from ..markov.sampler import Sampler
 from ..rng import as_generator
 from ..spectrl.ast import Spec
 from ..spectrl.reward_machine import RewardMachine, reward_machine
 from ..types import AgentID, JointActionTuple, ProgressCallback
-from ..validation import check_game_and_specs, check_seed, check_specs_on_state, positive_int
+from ..validation import check_callback, check_game_and_specs, check_seed, check_specs_on_state
 from .common import BaselineResult, TimedPolicy
+from .config import DEFAULT_NVI_SAMPLES, NVIConfig
 from .general_sum import ROUND_DECIMALS, MixedSolver, StepGameSolver, StepSolution
 
 __all__ = ["DEFAULT_NVI_SAMPLES", "nash_value_iteration"]
 
 logger = logging.getLogger(__name__)
-
-
-DEFAULT_NVI_SAMPLES = 2000
-"""K when neither the caller nor the game (``default_nvi_samples``) sets one."""
 
 
 _CONSTANT_TOL = 1e-9
@@ -154,17 +150,19 @@ def nash_value_iteration(
     specs: Mapping[AgentID, Spec],
     *,
     seed: int | None = 0,
-    samples_per_pair: int | None = None,
-    step_timeout: float = 2.0,
-    solver_budget: float | None = None,
-    max_states: int = DEFAULT_MAX_STATES,
-    regret_tol: float = 1e-6,
+    samples_per_pair: int | None = NVIConfig.samples_per_pair,
+    step_timeout: float = NVIConfig.step_timeout,
+    solver_budget: float | None = NVIConfig.solver_budget,
+    max_states: int = NVIConfig.max_states,
+    regret_tol: float = NVIConfig.regret_tol,
     on_progress: ProgressCallback | None = None,
     mixed_solver: MixedSolver | None = None,
     fallback_solver: MixedSolver | None = None,
-    worker_start_method: str | None = None,
+    worker_start_method: str | None = NVIConfig.worker_start_method,
 ) -> BaselineResult:
     """Nash value iteration on the estimated model × the agents' reward machines (Alg. 7).
+
+    The settings are the fields of ``baselines.config.NVIConfig`` (their defaults are written there).
 
     Args:
         game: a game following ``marl_spec.markov.protocols`` with ``snapshot``/``restore`` and
@@ -199,21 +197,21 @@ def nash_value_iteration(
         GameCapabilityError: the game lacks ``snapshot``/``restore``/``horizon`` or has non-Discrete actions.
         StateBudgetExceeded: BFS-ESTIMATE found more than ``max_states`` states.
     """
-    if samples_per_pair is None:
-        samples_per_pair = game_default(game, "default_nvi_samples", DEFAULT_NVI_SAMPLES)
-    k = positive_int("samples_per_pair", samples_per_pair)
-    max_states = positive_int("max_states", max_states)
-    if on_progress is not None and not callable(on_progress):
-        raise ValueError(f"on_progress must be callable or None, got {type(on_progress).__name__}")
+    settings = NVIConfig(
+        samples_per_pair=samples_per_pair, step_timeout=step_timeout, solver_budget=solver_budget,
+        max_states=max_states, regret_tol=regret_tol, worker_start_method=worker_start_method,
+    ).checked(game)
+    k, max_states = int(settings.samples_per_pair), settings.max_states  # type: ignore[arg-type]  # resolved
+    check_callback("on_progress", on_progress)
     check_game_and_specs(game, specs, "NVI")
     check_seed(seed)
     solver = StepGameSolver(
-        timeout=step_timeout, budget=solver_budget, regret_tol=regret_tol,
-        mixed_solver=mixed_solver, fallback_solver=fallback_solver, start_method=worker_start_method,
+        timeout=settings.step_timeout, budget=settings.solver_budget, regret_tol=settings.regret_tol,
+        mixed_solver=mixed_solver, fallback_solver=fallback_solver, start_method=settings.worker_start_method,
     )
     config = {
-        "samples_per_pair": k, "step_timeout": float(step_timeout), "solver_budget": solver_budget,
-        "max_states": max_states, "regret_tol": float(regret_tol), "round_decimals": ROUND_DECIMALS,
+        "samples_per_pair": k, "step_timeout": settings.step_timeout, "solver_budget": solver_budget,
+        "max_states": max_states, "regret_tol": settings.regret_tol, "round_decimals": ROUND_DECIMALS,
         "horizon": int(game.horizon) if hasattr(game, "horizon") else None,
         "mixed_solver": getattr(solver.mixed_solver, "__name__", repr(solver.mixed_solver)),
         "fallback_solver": getattr(solver.fallback_solver, "__name__", repr(solver.fallback_solver)),

@@ -3,7 +3,7 @@ any run starts, so a typo is one error instead of a grid of "error" records."""
 
 from __future__ import annotations
 
-import inspect
+import dataclasses
 import math
 from collections.abc import Mapping
 from typing import Any
@@ -13,35 +13,24 @@ from ..validation import in_range, positive_int
 
 __all__ = ["check_overrides", "settings_of"]
 
-_NOT_SETTINGS = {"game", "specs", "seed", "on_progress", "mixed_solver", "fallback_solver"}
 _POSITIVE_INTS = {"steps", "samples_per_pair", "max_states", "envs", "rollouts", "episodes", "edge_steps", "episode_cap"}
 _UNIT = {"exploration", "learning_rate", "discount"}
 
 
-def _function(algorithm: str) -> Any:
+def _config(algorithm: str) -> Any:
+    """The settings dataclass of ``algorithm`` (its fields are the settings, with their defaults)."""
     if algorithm in ("high-nash", "high-nash-planned"):
-        from ..search import high_nash_search
+        from ..search import SearchConfig
 
-        return high_nash_search
-    if algorithm == "nvi":
-        from ..baselines.nvi import nash_value_iteration
+        return SearchConfig
+    from ..baselines.config import MAQRMConfig, NVIConfig
 
-        return nash_value_iteration
-    from ..baselines.maqrm import maqrm
-
-    return maqrm
+    return NVIConfig if algorithm == "nvi" else MAQRMConfig
 
 
 def settings_of(algorithm: str) -> dict[str, Any]:
     """The settings an algorithm takes (name → default) as the harness passes them."""
-    if algorithm in ("high-nash", "high-nash-planned"):
-        import dataclasses
-
-        from ..search import SearchConfig
-
-        return {f.name: f.default for f in dataclasses.fields(SearchConfig)}
-    params = inspect.signature(_function(algorithm)).parameters
-    return {name: p.default for name, p in params.items() if name not in _NOT_SETTINGS and p.kind is p.KEYWORD_ONLY}
+    return {f.name: f.default for f in dataclasses.fields(_config(algorithm))}
 
 
 def _check_value(algorithm: str, key: str, value: Any, default: Any) -> None:
@@ -74,6 +63,8 @@ def check_overrides(overrides: Mapping[str, Mapping[str, Any]]) -> None:
                     f"its settings: {', '.join(sorted(known))}"
                 )
             _check_value(algorithm, key, value, known[key])
+        if algorithm in ("nvi", "maqrm") and values:
+            _config(algorithm)(**values).checked(None)  # the algorithm's own checks, before any run
         if algorithm in ("high-nash", "high-nash-planned") and values:
             from ..search import SearchConfig
             from ..validation import check_nash_factors, optional_positive_int, positive_number
