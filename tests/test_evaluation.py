@@ -14,8 +14,10 @@ from marl_spec import achieve
 from marl_spec.evaluation import evaluate, exact_scores, learned_scores
 from marl_spec.spectrl.predicates import Atom
 
+from .toy_games import ResetToInitial
 
-class TwoBits:
+
+class TwoBits(ResetToInitial):
     """Two agents, state (b0, b1) ∈ {0,1}²; action 1 = try to set one's own bit (succeeds w.p. 0.8);
     if both try while both bits are 0 they collide and nothing changes. H = 2."""
 
@@ -47,12 +49,6 @@ class TwoBits:
         dist = self.transition_distribution(s, tuple(a))
         keys = list(dist)
         return keys[int(self.np_random.choice(len(keys), p=[dist[k] for k in keys]))]
-
-    def reset(self, seed: int | None = None, options: Any = None) -> tuple[dict[str, Any], dict[str, Any]]:
-        if seed is not None:
-            self.np_random = np.random.default_rng(seed)
-        self.state = self.initial_state
-        return {a: self.state for a in self.agents}, {a: {} for a in self.agents}
 
     def step(self, actions: dict[str, int]) -> Any:
         self.state = self.sample_transition(self.state, (actions["a0"], actions["a1"]))

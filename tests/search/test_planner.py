@@ -26,8 +26,10 @@ from marl_spec.search.planner import PlannerConfig, plan_candidates
 from marl_spec.spectrl.predicates import Atom
 from marl_spec.spectrl.reward_machine import reward_machine
 
+from ..toy_games import ResetToInitial
 
-class TableGame:
+
+class TableGame(ResetToInitial):
     """A game given by a transition table {state: {joint action: {next state: probability}}}."""
 
     def __init__(self, table: dict[int, dict[tuple[int, ...], dict[int, float]]], agents: list[str], horizon: int, actions: int = 2) -> None:
@@ -46,12 +48,6 @@ class TableGame:
 
     def transition_distribution(self, s: int, a: tuple[int, ...]) -> dict[int, float]:
         return dict(self.table[s][tuple(int(x) for x in a)])
-
-    def reset(self, seed: int | None = None, options: Any = None) -> tuple[dict[str, Any], dict[str, Any]]:
-        if seed is not None:
-            self.np_random = np.random.default_rng(seed)
-        self.state = self.initial_state
-        return {a: self.state for a in self.agents}, {a: {} for a in self.agents}
 
     def step(self, actions: dict[str, int]) -> Any:
         dist = self.transition_distribution(self.state, tuple(actions[a] for a in self.possible_agents))
