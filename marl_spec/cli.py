@@ -334,7 +334,8 @@ def build_parser() -> argparse.ArgumentParser:
     p_run.add_argument("--variant", default=None, help="spec variant (e.g. prose for single-lane)")
     p_run.add_argument("--seed", type=int, default=0, help="the one seed of the run (default: 0)")
     _add_search_flags(p_run)
-    p_run.add_argument("--out", default=None, help="result JSON path (default: results/policies/<game>/phi<k>/<algorithm>/seed<s>.json)")
+    p_run.add_argument("--out", default=None,
+                       help="result JSON path (default: results/policies/<game>/phi<k>/<algorithm>/seed<s>.json)")
     p_run.add_argument("--results", default="results", help="results folder for the default path")
     p_run.add_argument("--no-policy", action="store_true", help="leave the policy out of the JSON")
     p_run.add_argument("--no-evaluate", action="store_true", help="skip exact evaluation on the true model")
@@ -359,7 +360,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     def command() -> int:  # parsing too runs inside run_command: a Ctrl-C while it loads is one line
         args = build_parser().parse_args(argv)
         timed = "%(asctime)s " if getattr(args, "verbose", 0) else ""
-        logging.basicConfig(level=logging.WARNING, format=timed + "%(levelname)s %(name)s: %(message)s", datefmt="%H:%M:%S")
+        logging.basicConfig(
+            level=logging.WARNING, format=timed + "%(levelname)s %(name)s: %(message)s", datefmt="%H:%M:%S"
+        )
         return int(args.func(args))
 
     return run_command(command, debug=debug)

@@ -17,6 +17,7 @@ paths                  path policies of the current 𝒢_B evaluated / its paths
 estimation             states of M̃ expanded / states discovered so far (Alg. 5's BFS)
 adaptive estimation    refinement rounds / the rule's rounds
 planning               steps t planned / H (planned candidates)
+punishment games       steps of the min-max value iteration V^⊤ / n·H (§6.5.4, every agent j)
 verification           candidates verified / candidates (Alg. 6; stops at the first accepted)
 exact evaluation       steps of the dynamic programme / 2·n·H (a forward and a backward pass per agent)
 backward-induction     layers / H (NVI, Alg. 7)
@@ -24,8 +25,8 @@ training               episodes / episodes (MAQRM, Alg. 8)
 bench                  runs finished / runs to run
 =====================  ==================================================================
 
-Phases nest: ``edges`` and ``paths`` run inside ``enumeration``, ``planning`` inside
-``adaptive estimation`` (``PARENTS``). A phase is over when ``done >= total``, when it is
+Phases nest: ``edges`` and ``paths`` run inside ``enumeration``, ``planning`` and ``punishment
+games`` inside ``adaptive estimation`` (``PARENTS``). A phase is over when ``done >= total``, when it is
 reported again with a smaller ``done`` (it began anew: the edges of the next 𝒢_B), when its
 parent is reported again, or when a phase starts that is neither its child nor its ancestor
 (verification after an estimation that stopped early). ``PhaseTracker.close()`` ends the rest.
@@ -38,7 +39,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-__all__ = ["PARENTS", "ProgressCallback", "PhaseLog", "PhaseTracker", "Steps", "UNITS", "silent"]
+__all__ = ["PARENTS", "UNITS", "PhaseLog", "PhaseTracker", "ProgressCallback", "Steps", "silent"]
 
 ProgressCallback = Callable[[str, int, int], None]
 """Called by long runs with (phase, done, total)."""
@@ -50,6 +51,7 @@ UNITS: dict[str, str] = {
     "estimation": "states",
     "adaptive estimation": "rounds",
     "planning": "steps",
+    "punishment games": "steps",
     "verification": "candidates",
     "exact evaluation": "steps",
     "backward-induction": "layers",
@@ -62,6 +64,7 @@ PARENTS: dict[str, tuple[str, ...]] = {
     "edges": ("enumeration",),
     "paths": ("enumeration",),
     "planning": ("adaptive estimation",),
+    "punishment games": ("adaptive estimation",),
     "estimation": ("adaptive estimation",),
 }
 """The phases a phase may run inside (when one of them is open); any other phase is top-level."""
@@ -190,4 +193,5 @@ class PhaseLog(PhaseTracker):
 
     def closed(self, phase: str, done: int, total: int, seconds: float) -> None:
         ended = f"done, {_units(phase, total)}" if done >= total else f"stopped at {done:,} of {_units(phase, total)}"
-        self.log.log(logging.DEBUG if self.depth else logging.INFO, "%s%s: %s in %.1f s", "  " * self.depth, phase, ended, seconds)
+        level = logging.DEBUG if self.depth else logging.INFO
+        self.log.log(level, "%s%s: %s in %.1f s", "  " * self.depth, phase, ended, seconds)

@@ -61,7 +61,7 @@ def path_run():
 
 
 def test_enumeration_reports_every_coalition_and_each_product_graphs_edges_and_paths(path_run) -> None:
-    sc, result, rec = path_run
+    sc, _, rec = path_run
     agents = list(sc.specs)
     coalitions = [c for r in range(len(agents), -1, -1) for c in itertools.combinations(agents, r)]
     assert {t for _, t in rec.of("enumeration")} == {len(coalitions)} == {2 ** len(agents)}
@@ -79,7 +79,7 @@ def test_enumeration_reports_every_coalition_and_each_product_graphs_edges_and_p
 
 
 def test_estimation_reports_each_state_and_verification_each_candidate(path_run) -> None:
-    sc, result, rec = path_run
+    _, result, rec = path_run
     states = result.stats["model_states"]
     est = rec.of("estimation")
     assert [d for d, _ in est] == list(range(1, states + 1)) and est[-1] == (states, states)
@@ -95,6 +95,9 @@ def test_planned_search_reports_rounds_and_planning_steps() -> None:
     result = high_nash_search(sc.game, sc.specs, seed=0, on_progress=rec)
     rounds = result.stats["adaptive_estimation"]
     assert rec.of("adaptive estimation")[-1] == (len(rounds), len(rounds))
+    n_h = len(sc.specs) * sc.game.horizon  # min-max value iteration: H steps per agent, once per model
+    solves = 1 + sum(r["pairs_refined"] > 0 for r in rounds)
+    assert rec.of("punishment games") == [(k, n_h) for k in range(n_h + 1)] * solves
     planning = rec.of("planning")
     assert planning and {t for _, t in planning} == {sc.game.horizon}
     assert planning[-1] == (sc.game.horizon, sc.game.horizon)
@@ -126,7 +129,9 @@ def test_phases_nest_restart_and_end() -> None:
     book("adaptive estimation", 1, 3)
     book("planning", 4, 20)
     book("verification", 0, 2)
-    assert book.log == ["+adaptive estimation", "+planning", "-planning 4/20", "-adaptive estimation 1/3", "+verification"]
+    assert book.log == [
+        "+adaptive estimation", "+planning", "-planning 4/20", "-adaptive estimation 1/3", "+verification",
+    ]
     steps = Recorder()
     tick = Steps(steps, "exact evaluation", 2)
     tick()
@@ -167,13 +172,14 @@ def test_verbose_logs_a_line_when_each_phase_starts_and_ends(tmp_path: Path, cap
     lines = [r.getMessage() for r in caplog.records if r.name == "marl_spec.progress" and r.levelno == logging.INFO]
     for phase in ("enumeration", "estimation", "verification", "exact evaluation"):
         assert f"{phase}: started" in lines
-        assert any(line.startswith(f"{phase}: done") or line.startswith(f"{phase}: stopped at") for line in lines)
+        assert any(line.startswith((f"{phase}: done", f"{phase}: stopped at")) for line in lines)
     coalitions = 2 ** len(games.scenario("single-lane", 1).specs)
     assert any(line.startswith(f"enumeration: done, {coalitions} coalitions in ") for line in lines)
     assert not any("edges" in line for line in lines)  # nested phases only with -vv
     caplog.clear()
     assert main([*args, "-vv"]) == 0
-    assert any(r.getMessage().strip().startswith("edges: started") for r in caplog.records if r.levelno == logging.DEBUG)
+    debug = [r.getMessage().strip() for r in caplog.records if r.levelno == logging.DEBUG]
+    assert "edges: started" in debug
     caplog.clear()
     assert main([*args, "--quiet"]) == 0
     assert not [r for r in caplog.records if r.name == "marl_spec.progress"]

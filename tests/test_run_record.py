@@ -26,7 +26,8 @@ MACHINE = {"host", "wall_time", "cpu_time", "algorithm_wall_time", "algorithm_cp
 def both(tmp_path_factory: pytest.TempPathFactory) -> tuple[dict, dict]:
     out = tmp_path_factory.mktemp("records")
     flags = [f"--{k.replace('_', '-')}={v}" for k, v in SETTINGS.items()]
-    assert main(["run", "single-lane", "--spec", "1", "--seed", "2", *flags, "--quiet", "--out", str(out / "cli.json")]) == 0
+    args = ["run", "single-lane", "--spec", "1", "--seed", "2", *flags, "--quiet", "--out", str(out / "cli.json")]
+    assert main(args) == 0
     cli = json.loads((out / "cli.json").read_text())
     task = RunTask(game="single-lane", spec=1, algorithm="high-nash", seed=2, out=str(out),
                    settings={k: v for k, v in SETTINGS.items() if k != "candidates"})
@@ -77,4 +78,4 @@ def test_committed_records_still_load_and_are_a_subset_of_todays_shape(both: tup
         if record["status"] == "ok":
             assert set(record) - {"evaluation_note"} <= set(bench), path  # today's record only adds fields
     cells = summarize(ROOT / "results")
-    assert {(r["game"], r["spec"], r["algorithm"]) for r in map(lambda p: json.loads(p.read_text()), paths)} <= set(cells)
+    assert {(r["game"], r["spec"], r["algorithm"]) for r in (json.loads(p.read_text()) for p in paths)} <= set(cells)

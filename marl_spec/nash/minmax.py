@@ -22,6 +22,7 @@ matrix solved once).
 from __future__ import annotations
 
 import itertools
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -72,9 +73,11 @@ class PunisherValues:
 
 
 def solve_deviated_game(
-    model: EmpiricalGame, rm: RewardMachine, agent: int, *, solver: ZeroSumSolver | None = None
+    model: EmpiricalGame, rm: RewardMachine, agent: int, *, solver: ZeroSumSolver | None = None,
+    tick: Callable[[], None] | None = None,
 ) -> PunisherValues:
-    """Min-max value iteration over t = H … 0 for the ⊤ states of deviator ``agent``."""
+    """Min-max value iteration over t = H … 0 for the ⊤ states of deviator ``agent`` (``tick()``
+    after each step t, for progress reports)."""
     solver = solver or ZeroSumSolver()
     horizon = model.horizon
     num_s, num_a, num_q = model.num_states, model.num_joint_actions, rm.size
@@ -114,6 +117,8 @@ def solve_deviated_game(
             else:
                 mixed[(t, int(s), int(q))] = sol.col_strategy
         values[t] = reward + val
+        if tick is not None:
+            tick()
     return PunisherValues(
         agent=agent,
         values=values,

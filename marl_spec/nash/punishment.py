@@ -23,6 +23,7 @@ import numpy as np
 
 from ..markov.empirical import EmpiricalGame
 from ..policy import INITIAL_MEMORY, DeterministicPolicy
+from ..progress import ProgressCallback, Steps
 from ..spectrl.reward_machine import RewardMachine
 from .matrix_game import ZeroSumSolver
 from .minmax import PunisherValues, solve_deviated_game
@@ -52,10 +53,15 @@ class PunishmentGames:
     tops: tuple[PunisherValues, ...]
 
     @classmethod
-    def solve(cls, model: EmpiricalGame, machines: Sequence[RewardMachine], solver: ZeroSumSolver) -> PunishmentGames:
-        """Min-max value iteration on M̃ × ℛ_j for every agent j (once per search)."""
+    def solve(
+        cls, model: EmpiricalGame, machines: Sequence[RewardMachine], solver: ZeroSumSolver,
+        on_progress: ProgressCallback | None = None,
+    ) -> PunishmentGames:
+        """Min-max value iteration on M̃ × ℛ_j for every agent j (once per search); ``on_progress``
+        gets ("punishment games", steps done, n·H)."""
         machines = tuple(machines)
-        tops = tuple(solve_deviated_game(model, machines[j], j, solver=solver) for j in range(len(machines)))
+        tick = Steps(on_progress, "punishment games", len(machines) * model.horizon)
+        tops = tuple(solve_deviated_game(model, machines[j], j, solver=solver, tick=tick) for j in range(len(machines)))
         return cls(model, machines, tuple(rm.labels_of(model.states) for rm in machines), tops)
 
 

@@ -304,7 +304,7 @@ def estimate_adaptively(
         model = bfs_estimate(sampler, samples_per_pair=rule.base, horizon=horizon, max_states=max_states)
     budget = rule.budget_factor * (sampler.steps - start)
     reports: list[RoundReport] = []
-    games = PunishmentGames.solve(model, machines, solver)
+    games = PunishmentGames.solve(model, machines, solver, sampler.report)
     for r in range(rule.max_rounds + 1):
         sampler.report("adaptive estimation", r, rule.max_rounds + 1)
         policy = propose(games)
@@ -326,7 +326,7 @@ def estimate_adaptively(
         report.pairs_refined, report.extra_samples = len(top), int(sum(top.values()))
         with sampler.phase("estimation"):
             model = refine(sampler, model, top, base=rule.base, max_states=max_states)
-        games = PunishmentGames.solve(model, machines, solver)
+        games = PunishmentGames.solve(model, machines, solver, sampler.report)
     sampler.report("adaptive estimation", len(reports), len(reports))
     return games, reports
 

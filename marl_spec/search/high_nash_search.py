@@ -143,7 +143,7 @@ def high_nash_search(
         model, k, rounds = games.model, AdaptiveRule().base, report_json(reports)
     else:
         model, k = estimate_model(sampler, config, context.horizon, memory_states=max_memory, rm_states=q_max)  # Alg. 5
-        games = PunishmentGames.solve(model, machines, solver)
+        games = PunishmentGames.solve(model, machines, solver, sampler.report)
     context = dataclasses.replace(context, punishment=games, solver=solver)
     found |= {i: src.candidates(context) for i, src in enumerate(sources) if src.needs_model}
     lists = [found[i] for i in range(len(sources))]

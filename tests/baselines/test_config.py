@@ -16,7 +16,7 @@ from marl_spec.bench.overrides import check_overrides, settings_of
 
 
 @pytest.mark.parametrize(("function", "config"), [(nash_value_iteration, NVIConfig), (maqrm, MAQRMConfig)])
-def test_the_keyword_defaults_are_the_dataclass_defaults(function, config) -> None:  # noqa: ANN001
+def test_the_keyword_defaults_are_the_dataclass_defaults(function, config) -> None:
     params = inspect.signature(function).parameters
     for f in dataclasses.fields(config):
         assert f.name in params and params[f.name].default == f.default, f.name
@@ -50,7 +50,7 @@ def test_budgets_resolve_from_the_game_or_the_default() -> None:
         (MAQRMConfig(envs=2.5), "envs must be a positive integer, got 2.5"),
     ],
 )
-def test_bad_settings_are_refused_by_name(config, message: str) -> None:  # noqa: ANN001
+def test_bad_settings_are_refused_by_name(config, message: str) -> None:
     with pytest.raises(ValueError, match=message):
         config.checked(None)
 
