@@ -143,6 +143,7 @@ def bfs_estimate(
         if split:
             heldout_next.append(row_hnext)
             heldout_counts.append(row_hcounts)
+        sampler.report("estimation", s + 1, len(states))
     return EmpiricalGame(
         agents=list(sampler.agents),
         action_sizes=sampler.action_sizes,

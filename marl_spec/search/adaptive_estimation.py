@@ -292,10 +292,11 @@ def estimate_adaptively(
     budget = rule.budget_factor * first
     fallback = min(budget, rule.estimate_factor * first)
     reports: list[RoundReport] = []
-    games = PunishmentGames.solve(model, machines, solver)
+    games = PunishmentGames.solve(model, machines, solver, sampler.report)
     max_pairs = max_states * model.num_joint_actions
     incumbent: tuple[Candidate, CandidateVerdict] | None = None
     for r in range(rule.max_rounds + 1):
+        sampler.report("adaptive estimation", r, rule.max_rounds + 1)
         candidate = propose(games)
         if candidate is None:
             break
@@ -332,7 +333,8 @@ def estimate_adaptively(
         report.pairs_refined, report.extra_samples = len(extra), int(sum(extra.values()))
         with sampler.phase("estimation"):
             model = refine(sampler, model, extra, rule=rule, max_states=max_states)
-        games = PunishmentGames.solve(model, machines, solver)
+        games = PunishmentGames.solve(model, machines, solver, sampler.report)
+    sampler.report("adaptive estimation", len(reports), len(reports))
     return games, reports, incumbent[0] if incumbent is not None else None
 
 
