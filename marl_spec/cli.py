@@ -145,6 +145,10 @@ def _add_search_flags(parser: argparse.ArgumentParser) -> None:
         if "(default" not in text:
             text += f" (default: {f.default})"
         extra: dict[str, Any] = {}
+        if str(f.type) == "bool":  # --certify / --no-certify
+            parser.add_argument(flag, dest=f.name, action=argparse.BooleanOptionalAction, default=None,
+                                help=text.replace("%", "%%"))
+            continue
         if f.name == "candidates":
             from .search.config import CANDIDATE_SOURCES
 

@@ -65,14 +65,17 @@ class SearchResult(RunResult):
 
     def summary(self) -> str:
         """A few lines for a terminal: verdict, welfare, J/dev/gain per agent, samples, candidates and time."""
-        lines = [
-            f"verdict: {self.verdict} (ε={self.config['epsilon']}, δ={self.requested_delta}; "
-            f"K={self.samples_per_pair} certifies δ={self.certified_delta:.3g} at p={self.config['p']})",
-            f"welfare: {self.welfare:.3f}",
-        ]
-        if self.certificate is not None:
-            lines.insert(1, f"certificate: ε̄ = {self.epsilon_bound:.3f} with probability ≥ {1 - self.certificate['p']:g} "
-                            f"({self.certificate['heldout_samples'] / 1e6:.3f}M held-out draws over {self.certificate['pairs']} pairs)")
+        thesis = f"K={self.samples_per_pair} certifies δ={self.certified_delta:.3g} at p={self.config['p']} (Thm. 6.10)"
+        lines = [f"verdict: {self.verdict} (ε={self.config['epsilon']}, δ={self.requested_delta})"]
+        if self.certificate is not None and self.epsilon_bound is not None:
+            c = self.certificate
+            lines.append(
+                f"certificate: ε̄ = {self.epsilon_bound:.3f} with probability ≥ {1 - c['p']:g} "
+                f"({c['heldout_samples'] / 1e6:.3f}M held-out draws, {c['pairs']} pairs); {thesis}"
+            )
+        else:
+            lines.append(f"certificate: none; {thesis}")
+        lines.append(f"welfare: {self.welfare:.3f}")
         source = self.candidates[-1].get("source", "path") if self.candidates else "path"
         label = "MC" if source == "path" else "planner"
         for agent in self.scores:
