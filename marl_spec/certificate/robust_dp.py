@@ -184,40 +184,50 @@ def _forward(graph: _Graph, horizon: int) -> tuple[list[npt.NDArray[np.int64]], 
 
 def _robust_rows(
     step: _Step, sets: ConfidenceSets, values: npt.NDArray[np.float64], rest_value: npt.NDArray[np.float64], *, maximize: bool,
-) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
-    """Per row, min/max over C(pair) of Σ P(s') v(s'): (robust, point estimate).
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """Per row and column q, min/max over C(pair) of Σ P(s') v(s', q): (robust, point estimate, chosen).
 
-    ``values``: the successor value of every observed cell entry; ``rest_value``: per row.
-    The point estimate uses the cells' centres only to size the robust gap (not for any bound);
-    the third array is the minimizing/maximizing distribution on the observed cells.
+    ``values``: (entries, |Q|), the successor value of every observed cell entry; ``rest_value``:
+    (rows, |Q|). The point estimate uses the cells' centres only to size the robust gap (not for
+    any bound); ``chosen`` (entries, |Q|) is the minimizing/maximizing distribution on the
+    observed cells (the box's).
     """
     nrows = len(step.row_node)
+    nq = values.shape[1]
     lens = np.diff(step.entry_ptr)
     row_of_entry = np.repeat(np.arange(nrows), lens)
-    lo = np.concatenate([sets.lower[step.entry_cell], sets.rest_lower[step.row_pair]])
-    hi = np.concatenate([sets.upper[step.entry_cell], sets.rest_upper[step.row_pair]])
-    v = np.concatenate([values, rest_value])
-    rows = np.concatenate([row_of_entry, np.arange(nrows)])
-    base = np.bincount(rows, weights=lo * v, minlength=nrows)
-    slack = 1.0 - np.bincount(rows, weights=lo, minlength=nrows)
+    lo1 = np.concatenate([sets.lower[step.entry_cell], sets.rest_lower[step.row_pair]])
+    hi1 = np.concatenate([sets.upper[step.entry_cell], sets.rest_upper[step.row_pair]])
+    rows1 = np.concatenate([row_of_entry, np.arange(nrows)])
+    n_e = len(lo1)
+    # flatten (entry, q) → one problem per (row, q): id row·|Q| + q
+    v = np.concatenate([values, rest_value]).ravel()
+    rows = (rows1[:, None] * nq + np.arange(nq)[None, :]).ravel()
+    lo = np.repeat(lo1, nq)
+    hi = np.repeat(hi1, nq)
+    n = nrows * nq
+    base = np.bincount(rows, weights=lo * v, minlength=n)
+    slack = np.repeat(1.0 - np.bincount(rows1, weights=lo1, minlength=nrows), nq)
     order = np.lexsort((-v if maximize else v, rows))
     r_sorted = rows[order]
     cap = (hi - lo)[order]
     cum = np.cumsum(cap)
-    first = np.searchsorted(r_sorted, np.arange(nrows))
+    first = np.searchsorted(r_sorted, np.arange(n))
     before = cum - cap
     before -= before[first][r_sorted]
     take = np.clip(slack[r_sorted] - before, 0.0, cap)
-    robust = base + np.bincount(r_sorted, weights=take * v[order], minlength=nrows)
-    mid = 0.5 * (lo + hi)
-    point = np.bincount(rows, weights=mid * v, minlength=nrows) / np.maximum(np.bincount(rows, weights=mid, minlength=nrows), 1e-300)
+    robust = base + np.bincount(r_sorted, weights=take * v[order], minlength=n)
+    mid1 = 0.5 * (lo1 + hi1)
+    mid = np.repeat(mid1, nq)
+    point = np.bincount(rows, weights=mid * v, minlength=n) / np.repeat(
+        np.maximum(np.bincount(rows1, weights=mid1, minlength=nrows), 1e-300), nq)
     chosen = lo.copy()
     chosen[order] += take
     if sets.freq is not None and sets.rest_freq is not None and sets.radius is not None:
-        freq = np.concatenate([sets.freq[step.entry_cell], sets.rest_freq[step.row_pair]])
-        l1 = _l1_rows(rows, v, freq, sets.radius[step.row_pair] / 2.0, nrows, maximize=maximize)
+        freq = np.repeat(np.concatenate([sets.freq[step.entry_cell], sets.rest_freq[step.row_pair]]), nq)
+        l1 = _l1_rows(rows, v, freq, np.repeat(sets.radius[step.row_pair] / 2.0, nq), n, maximize=maximize)
         robust = np.minimum(robust, l1) if maximize else np.maximum(robust, l1)
-    return robust, point, chosen[: len(values)]
+    return robust.reshape(nrows, nq), point.reshape(nrows, nq), chosen.reshape(n_e, nq)[: len(values)]
 
 
 def _l1_rows(
@@ -256,6 +266,25 @@ class RobustProblem:
     layers: list[npt.NDArray[np.int64]]
     steps: list[_Step]
     horizon: int
+
+    _agent: dict[tuple[int, int], tuple[npt.NDArray[Any], ...]] = field(default_factory=dict, repr=False)
+
+    def agent_arrays(self, j: int, t: int) -> tuple[npt.NDArray[Any], ...]:
+        """(π₋ⱼ marginal per row, a_j per row, the row's node position in layer t, the row of each
+        entry) for agent j at step t, computed once."""
+        key = (j, t)
+        out = self._agent.get(key)
+        if out is None:
+            st = self.steps[t]
+            sizes = self.model.action_sizes
+            num_a = self.model.num_joint_actions
+            stride = int(np.prod(sizes[j + 1 :], dtype=np.int64))
+            aj = ((st.row_pair % num_a) // stride) % sizes[j]
+            out = self._agent[key] = (
+                _others_marginal(st, j, sizes, num_a), aj, np.searchsorted(self.layers[t], st.row_node),
+                np.repeat(np.arange(len(st.row_node)), np.diff(st.entry_ptr)),
+            )
+        return out
 
     @classmethod
     def build(cls, model: EmpiricalGame, sets: ConfidenceSets, policy: Any, *, horizon: int | None = None) -> RobustProblem:
@@ -300,35 +329,25 @@ def robust_bounds(
         kept: list[tuple[Any, ...]] = [()] * horizon
         for t in range(horizon - 1, -1, -1):
             st = steps[t]
-            nrows = len(st.row_node)
             on = st.row_prob > 0
-            marg = _others_marginal(st, j)  # π₋ⱼ(a₋ⱼ | n, t) on every row j's deviations use
+            marg, aj, pos, entry_row = problem.agent_arrays(j, t)  # π₋ⱼ(a₋ⱼ | n, t) on j's deviation rows, …
             dev = marg > 0
-            new_lower = np.zeros_like(lower)
-            new_upper = np.zeros_like(upper)
-            row_q = q_next[st.row_node]  # (rows, |Q|)
-            entry_row = np.repeat(np.arange(nrows), np.diff(st.entry_ptr))
-            aj = np.fromiter((jt[j] for jt in st.row_joint), dtype=np.int64, count=nrows)
             layer = layers[t]
-            pos = np.searchsorted(layer, st.row_node)
-            gap_on = np.zeros((nrows, nq))
-            gap_dev = np.zeros((nrows, nq))
-            choice = np.zeros((len(layer), nq), dtype=np.int64)
-            p_on: list[npt.NDArray[np.float64]] = [np.zeros(0)] * nq
-            p_dev: list[npt.NDArray[np.float64]] = [np.zeros(0)] * nq
-            for q in range(nq):
-                q2 = row_q[:, q]
-                # J_j from below: π's rows, the worst distribution in each set
-                rob, pt, p_on[q] = _robust_rows(st, sets, lower[st.entry_node, q2[entry_row]], lo_q[q2], maximize=False)
-                np.add.at(new_lower[:, q], st.row_node[on], st.row_prob[on] * rob[on])
-                gap_on[:, q] = np.where(on, pt - rob, 0.0)
-                # j's best deviation from above: the best distribution, the best a_j
-                rob, pt, p_dev[q] = _robust_rows(st, sets, upper[st.entry_node, q2[entry_row]], hi_q[q2], maximize=True)
-                qa = np.zeros((len(layer), sizes[j]))
-                np.add.at(qa, (pos[dev], aj[dev]), marg[dev] * rob[dev])
-                choice[:, q] = qa.argmax(axis=1)
-                new_upper[layer, q] = qa.max(axis=1)
-                gap_dev[:, q] = np.where(dev, rob - pt, 0.0)
+            row_q = q_next[st.row_node]  # (rows, |Q|): δ(q, s)
+            succ_q = row_q[entry_row]  # (entries, |Q|)
+            # J_j from below: π's rows, the worst distribution in each set
+            rob, pt, p_on = _robust_rows(st, sets, lower[st.entry_node[:, None], succ_q], lo_q[row_q], maximize=False)
+            new_lower = np.zeros_like(lower)
+            np.add.at(new_lower, st.row_node[on], st.row_prob[on, None] * rob[on])
+            gap_on = np.where(on[:, None], pt - rob, 0.0)
+            # j's best deviation from above: the best distribution, the best a_j
+            rob, pt, p_dev = _robust_rows(st, sets, upper[st.entry_node[:, None], succ_q], hi_q[row_q], maximize=True)
+            qa = np.zeros((len(layer), sizes[j], nq))
+            np.add.at(qa, (pos[dev], aj[dev]), marg[dev, None] * rob[dev])
+            choice = qa.argmax(axis=1)  # (layer, |Q|)
+            new_upper = np.zeros_like(upper)
+            new_upper[layer] = qa.max(axis=1)
+            gap_dev = np.where(dev[:, None], rob - pt, 0.0)
             lower, upper = new_lower, new_upper
             kept[t] = (gap_on, gap_dev, marg, choice, pos, aj, p_on, p_dev)
         weight = _pair_weights(steps, kept, q_next, graph.root, rm.initial, n_nodes, nq, model)
@@ -336,17 +355,18 @@ def robust_bounds(
     return out
 
 
-def _others_marginal(st: _Step, j: int) -> npt.NDArray[np.float64]:
+def _others_marginal(st: _Step, j: int, sizes: Sequence[int], num_a: int) -> npt.NDArray[np.float64]:
     """Per row, π₋ⱼ(a₋ⱼ | n, t) of the row's a₋ⱼ at the row's node (0 off π's support)."""
-    node_marg: dict[tuple[int, tuple[int, ...]], float] = {}
-    for r in np.nonzero(st.row_prob > 0)[0].tolist():
-        joint = st.row_joint[r]
-        key = (int(st.row_node[r]), joint[:j] + joint[j + 1 :])
-        node_marg[key] = node_marg.get(key, 0.0) + float(st.row_prob[r])
-    return np.fromiter(
-        (node_marg.get((int(n), jt[:j] + jt[j + 1 :]), 0.0) for n, jt in zip(st.row_node.tolist(), st.row_joint)),
-        dtype=np.float64, count=len(st.row_joint),
-    )
+    stride = int(np.prod(sizes[j + 1 :], dtype=np.int64))
+    a = st.row_pair % num_a
+    others = a - ((a // stride) % sizes[j]) * stride  # the joint action index with j's digit zeroed
+    key = st.row_node * num_a + others
+    on = st.row_prob > 0
+    uniq, inv = np.unique(key[on], return_inverse=True)
+    sums = np.bincount(inv, weights=st.row_prob[on], minlength=len(uniq))
+    pos = np.searchsorted(uniq, key)
+    hit = (pos < len(uniq)) & (uniq[np.minimum(pos, len(uniq) - 1)] == key)
+    return np.where(hit, sums[np.minimum(pos, len(uniq) - 1)], 0.0)
 
 
 def _pair_weights(
@@ -372,7 +392,7 @@ def _pair_weights(
             w_dev = occ_dev[st.row_node, q] * marg * (aj == choice[pos, q])
             np.add.at(weight, st.row_pair, w_on * gap_on[:, q] + w_dev * gap_dev[:, q])
             q2 = row_q[:, q][entry_row]
-            np.add.at(new_on, (st.entry_node, q2), w_on[entry_row] * p_on[q])
-            np.add.at(new_dev, (st.entry_node, q2), w_dev[entry_row] * p_dev[q])
+            np.add.at(new_on, (st.entry_node, q2), w_on[entry_row] * p_on[:, q])
+            np.add.at(new_dev, (st.entry_node, q2), w_dev[entry_row] * p_dev[:, q])
         occ_on, occ_dev = new_on, new_dev
     return weight

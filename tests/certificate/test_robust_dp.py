@@ -172,10 +172,10 @@ def test_inner_problems_match_linear_programming(seed: int, maximize: bool) -> N
     step = _Step(np.zeros(1, dtype=np.int64), [(0,)], np.zeros(1, dtype=np.int64), np.ones(1), np.array([0, k - 1]),
                  np.zeros(k - 1, dtype=np.int64), np.arange(k - 1))
     sets = ConfidenceSets(np.array([0, k - 1]), np.arange(k - 1), lo[:-1], hi[:-1], lo[-1:], hi[-1:], np.ones(1, dtype=np.int64), 0.05, None)
-    got, _, _ = _robust_rows(step, sets, v[:-1], v[-1:], maximize=maximize)
+    got, _, _ = _robust_rows(step, sets, v[:-1, None], v[-1:, None], maximize=maximize)
     lp = linprog(sign * v, A_eq=np.ones((1, k)), b_eq=[1.0], bounds=list(zip(lo, hi)), method="highs")
     assert lp.status == 0
-    assert got[0] == pytest.approx(sign * lp.fun, abs=1e-9)
+    assert got[0, 0] == pytest.approx(sign * lp.fun, abs=1e-9)
     # L1 ball ∩ simplex: variables q and d ≥ |q − p̂|
     r = float(gen.random() * 0.5)
     c = np.concatenate([sign * v, np.zeros(k)])
