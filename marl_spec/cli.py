@@ -10,6 +10,7 @@ Subcommands:
     marl-search render RESULT.json --out F      replay a result's policy as a GIF / MP4 / PNG strip
     marl-search graph GAME --spec K --out F     draw an abstract graph or a product graph G_B
     marl-search plot RESULTS_DIR [--out DIR]    welfare / ε_min / samples plots beside the thesis' figures
+    marl-search check RESULT.json [--samples N] re-certify a result's policy from fresh samples (ε̄; exit 0 certified, 1 not)
 """
 
 from __future__ import annotations
@@ -287,6 +288,64 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_check(args: argparse.Namespace) -> int:
+    from .certificate.check import check_result
+    from .markov.budget import DEFAULT_MAX_STATES
+    from .markov.protocols import has_transition_model
+    from .viz._common import load_policy_record
+
+    if args.samples < 2:
+        raise CliError(f"--samples must be an integer >= 2, got {args.samples}")
+    if args.seed < 0:
+        raise CliError(f"--seed must be >= 0, got {args.seed}")
+    if args.out is not None:
+        check_output_file(args.out, suffixes=(".json",))
+    data, sc, policy = load_policy_record(args.result, use="check")
+    config = data.get("config") if isinstance(data.get("config"), dict) else {}
+    epsilon = args.epsilon if args.epsilon is not None else config.get("epsilon")
+    if epsilon is None:
+        raise CliError(f"{args.result} records no ε (config.epsilon); give --epsilon")
+    p = args.p if args.p is not None else config.get("p", 0.05)
+    if args.exact and not has_transition_model(sc.game):
+        raise CliError(f"--exact needs a game with transition_distribution; {sc.name} has none")
+    report = check_result(
+        sc.game, sc.specs, policy, samples_per_pair=args.samples, p=p, seed=args.seed, epsilon=epsilon,
+        max_states=int(config.get("max_states") or DEFAULT_MAX_STATES),
+    )
+    if args.exact:
+        from .evaluation import exact_scores
+
+        ev = exact_scores(sc.game, sc.specs, policy)
+        report.exact_epsilon_min, report.exact = float(ev.epsilon_min), ev.to_json()
+    print(f"{sc.title}  [{data.get('algorithm', '?')} seed {data.get('seed', '?')}; check seed {args.seed}]")
+    print(report.summary())
+    if args.out is not None:
+        save_json(args.out, {"result": str(args.result), "game": sc.name, "spec": sc.k, "variant": sc.variant, **report.to_json()})
+        print(f"report written to {args.out}")
+    return 0 if report.certified else EXIT_NOT_CERTIFIED
+
+
+EXIT_NOT_CERTIFIED = 1
+"""``marl-search check``: the policy ran through the check but ε̄ > ε."""
+
+
+def _add_check_parser(sub: Any) -> None:
+    p_check = sub.add_parser(
+        "check", help="re-certify a result's policy from fresh samples: ε̄, J_j lower and dev_j upper bounds",
+        description="Draw a fresh BFS-ESTIMATE of the result's game (K samples per pair, a tenth of them fixing the "
+        "cells of the confidence sets), bound ε_min of the saved policy from it, and compare ε̄ with ε. "
+        "Exit codes: 0 certified (ε̄ ≤ ε), 1 not certified, 2 bad input.",
+    )
+    p_check.add_argument("result", help="a result JSON written by `marl-search run` (with its policy)")
+    p_check.add_argument("--samples", type=int, default=2000, help="K, fresh samples per (state, joint action) (default: 2000)")
+    p_check.add_argument("--p", type=float, default=None, help="failure probability of the bound (default: the record's p)")
+    p_check.add_argument("--epsilon", type=float, default=None, help="certify at this ε (default: the record's ε)")
+    p_check.add_argument("--seed", type=int, default=0, help="seed of the check's own sample stream (default: 0)")
+    p_check.add_argument("--exact", action="store_true", help="also print the exact ε_min on the game's true model")
+    p_check.add_argument("--out", default=None, help="also write the report as JSON here")
+    p_check.set_defaults(func=_cmd_check)
+
+
 def _add_viz_parsers(sub: Any) -> None:
     """The ``render``, ``graph`` and ``plot`` subcommands (``marl_spec.viz``)."""
     p_render = sub.add_parser("render", help="replay a result's policy in its game and write an animation")
@@ -357,6 +416,7 @@ def build_parser() -> argparse.ArgumentParser:
     p_run.add_argument("--quiet", action="store_true", help="no summary and no progress bars")
     p_run.set_defaults(func=_cmd_run)
     _add_viz_parsers(sub)
+    _add_check_parser(sub)
     from .bench.command import add_bench_parser
     from .bench.profile import add_profile_parser
 

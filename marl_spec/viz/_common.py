@@ -12,7 +12,9 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-__all__ = ["AGENT_COLORS", "agent_color", "agent_color_hex", "load_result", "resolve_agent", "save_figure"]
+__all__ = [
+    "AGENT_COLORS", "agent_color", "agent_color_hex", "load_result", "load_policy_record", "resolve_agent", "save_figure",
+]
 
 AGENT_COLORS: tuple[tuple[int, int, int], ...] = (
     (31, 119, 180),  # blue
@@ -52,6 +54,31 @@ def load_result(result: str | os.PathLike[str] | Mapping[str, Any]) -> dict[str,
     if not isinstance(data, dict):
         raise ValueError(f"{str(path)!r} is not a result JSON (expected an object, got {type(data).__name__})")
     return data
+
+
+def load_policy_record(result: str | os.PathLike[str] | Mapping[str, Any], *, use: str) -> tuple[dict[str, Any], Any, Any]:
+    """(the record, its scenario, its policy) of a result JSON written by ``marl-search run``.
+
+    ``use`` names the command in the messages (e.g. "render").
+
+    Raises:
+        ValueError: the file is no result JSON, has no game/spec or no policy, or names an
+            unknown scenario; PolicyFormatError: the policy does not fit the game.
+    """
+    from ..policy import policy_from_json
+    from ..scenarios import find_scenario
+
+    data = load_result(result)
+    missing = [k for k in ("game", "spec") if k not in data]
+    if missing:
+        raise ValueError(f"the result JSON has no {', '.join(missing)} field(s); was it written by marl-search run?")
+    if not data.get("policy"):
+        raise ValueError(
+            f"the result has no policy (status {data.get('status', '?')!r}); {use} a result file of "
+            "`marl-search run` written without --no-policy (benchmark records keep numbers only)"
+        )
+    scenario = find_scenario(data["game"], int(data["spec"]), data.get("variant"))
+    return data, scenario, policy_from_json(data["policy"], scenario.game)
 
 
 def resolve_agent(agent: str | int, agents: list[str]) -> str:

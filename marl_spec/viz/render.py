@@ -14,10 +14,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from ..policy import policy_from_json
-from ..scenarios import find_scenario
 from ..types import AgentID
-from ._common import load_result
+from ._common import load_policy_record
 from .frames import FrameRenderer, RenderedRollout, make_renderer, register_renderer, render_frames
 from .replay import NOT_SATISFIED, PENDING, SATISFIED, VIOLATED, Rollout, rollout
 from .video import check_writer, write_frames
@@ -46,17 +44,7 @@ class _Loaded:
 
 
 def _load(result: str | os.PathLike[str] | Mapping[str, Any]) -> _Loaded:
-    data = load_result(result)
-    missing = [k for k in ("game", "spec") if k not in data]
-    if missing:
-        raise ValueError(f"the result JSON has no {', '.join(missing)} field(s); was it written by marl-search run?")
-    if not data.get("policy"):
-        raise ValueError(
-            f"the result has no policy (status {data.get('status', '?')!r}); render a result file of "
-            "`marl-search run` written without --no-policy (benchmark records keep numbers only)"
-        )
-    scenario = find_scenario(data["game"], int(data["spec"]), data.get("variant"))
-    policy = policy_from_json(data["policy"], scenario.game)
+    data, scenario, policy = load_policy_record(result, use="render")
     return _Loaded(scenario, policy, data)
 
 
