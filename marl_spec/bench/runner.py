@@ -6,7 +6,8 @@ The record has at least these fields: ``game``, ``spec``, ``algorithm``,
 of the algorithm; evaluation takes none from it), ``wall_time``, ``cpu_time`` and
 ``settings``. ``welfare`` and ``scores`` are those of the returned policy measured by the
 evaluator (exact on the true model where the game has one); the algorithm's own estimates
-are kept as ``welfare_estimate`` / ``scores_estimate``.
+are kept as ``welfare_estimate`` / ``scores_estimate``; HIGHNASHSEARCH's bound ε̄ on ε_min and what
+it is made of as ``epsilon_bound`` / ``certificate`` (None for the baselines).
 """
 
 from __future__ import annotations
@@ -152,6 +153,9 @@ def run_task(task: RunTask, *, write: bool = True) -> dict[str, Any]:
         record["settings"] = {k: v for k, v in settings.items()}
         found = bool(result.found)
         record.update(run_summary(result))
+        # ε̄ (marl_spec.certificate) where the algorithm bounds ε_min from its samples
+        record["epsilon_bound"] = getattr(result, "epsilon_bound", None)
+        record["certificate"] = getattr(result, "certificate", None)
         record["specs"] = {str(a): str(s) for a, s in scenario.specs.items()}
         record["welfare"], record["scores"] = None, None
         record["epsilon_min"], record["epsilon_min_method"] = None, None
