@@ -32,7 +32,8 @@ from typing import Any
 import numpy as np
 
 from ..certificate.certify import Certificate, certify
-from ..certificate.confidence import confidence_sets
+from ..certificate.confidence import ConfidenceSets, confidence_sets, projected_sets
+from ..certificate.robust_dp import RobustProblem, robust_bounds
 from ..errors import StateBudgetExceeded
 from ..markov.empirical import EmpiricalGame
 from ..markov.estimate import bfs_estimate
@@ -44,7 +45,7 @@ from ..spectrl.reward_machine import RewardMachine
 from .candidates import Candidate
 from .verify import CandidateVerdict, verify_candidate
 
-__all__ = ["AdaptiveRule", "RoundReport", "estimate_adaptively", "refine", "choose_refinements", "nash_policy_of"]
+__all__ = ["AdaptiveRule", "RoundReport", "estimate_adaptively", "refine", "plan_refinements", "nash_policy_of"]
 
 
 @dataclass(frozen=True)
@@ -57,12 +58,24 @@ class AdaptiveRule:
             (40: on average the published K = 2000 per pair, spent where the certificate needs it).
         growth: a refined pair's sample count is multiplied by this factor.
         max_rounds: refinement rounds at most; also the top level (levels base · growth^i, i ≤ max_rounds).
+        switch_margin: a round's new best candidate replaces the one being refined only when its
+            welfare on M̃ is higher by more than this (or the old one no longer passes VERIFYNASH):
+            samples spent certifying a candidate are not thrown away for a statistical tie.
+        keep_gain: ... unless, on the refined M̃, its largest gain dev_j − Ĵ_j exceeds keep_gain · ε:
+            ε̄ cannot fall below the real gain, so a candidate the better model shows to sit near ε
+            is not worth certifying (the planner keeps new ones at ≤ (ε − δ)/2 on M̃).
+        forecasts: chunks a round's samples are planned in (``plan_refinements``).
+        aim: a round plans for a forecast ε̄ ≤ aim · ε.
     """
 
     base: int = 50
-    budget_factor: float = 40.0
+    budget_factor: float = 80.0
     growth: int = 4
     max_rounds: int = 6
+    switch_margin: float = 0.02
+    keep_gain: float = 0.6
+    forecasts: int = 6
+    aim: float = 0.8
 
     @property
     def levels(self) -> tuple[int, ...]:
@@ -83,6 +96,8 @@ class RoundReport:
     samples: int
     epsilon_bound: float | None
     accepted: bool
+    welfare: float = 0.0
+    new_candidate: bool = True
     pairs_refined: int = 0
     extra_samples: int = 0
     per_agent: list[float] = field(default_factory=list)
@@ -96,23 +111,12 @@ def nash_policy_of(verdict: CandidateVerdict, games: PunishmentGames) -> NashPol
     return NashPolicy(verdict.candidate.policy, games.machines, punishments)
 
 
-def choose_refinements(
-    certificate: Certificate, model: EmpiricalGame, epsilon: float, *, levels: Sequence[int], growth: int, room: float,
-) -> dict[tuple[int, int], int]:
-    """Extra samples per pair, within ``room``: greedily the step (a pair from its level to the next)
-    with the largest expected drop of ε̄ per sample, a pair possibly several levels at once.
-
-    A pair's share of ε̄ is its ``pair_weight`` summed over the agents whose bound exceeds ε; a step
-    ×``growth`` is taken to cut that share by the factor ``growth`` (its rest cell's bound falls
-    like 1/n), i.e. to save share · (1 − 1/growth) for n · (growth − 1) samples.
-    """
-    loose = [b for b in certificate.bounds if b.gain > epsilon] or list(certificate.bounds)
-    score = np.sum([b.pair_weight for b in loose], axis=0)
-    num_a = model.num_joint_actions
-    counts = np.array([int(c.sum()) for row in model.counts for c in row], dtype=np.int64)
-    top = max(levels)
+def _greedy_steps(score: np.ndarray, n_now: np.ndarray, *, top: int, growth: int, room: float) -> dict[int, int]:
+    """New totals per pair within ``room`` samples: greedily the step ×``growth`` with the largest
+    expected drop of ε̄ per sample (a step is taken to cut the pair's share by the factor growth),
+    a pair possibly several levels at once."""
     heap = [(-sc * (1 - 1 / growth) / (n * (growth - 1)), f, float(sc), int(n))
-            for f, (sc, n) in enumerate(zip(score.tolist(), counts.tolist())) if sc > 1e-12 and n < top]
+            for f, (sc, n) in enumerate(zip(score.tolist(), n_now.tolist())) if sc > 1e-12 and n < top]
     heapq.heapify(heap)
     target: dict[int, int] = {}
     used = 0
@@ -126,14 +130,56 @@ def choose_refinements(
         if n * growth < top:
             sc /= growth
             heapq.heappush(heap, (-sc * (1 - 1 / growth) / (n * growth * (growth - 1)), f, sc, n * growth))
-    return {divmod(f, num_a): int(n - counts[f]) for f, n in target.items()}
+    return target
+
+
+def plan_refinements(
+    problem: RobustProblem, sets: ConfidenceSets, model: EmpiricalGame, policy: Any, machines: Sequence[RewardMachine],
+    certificate: Certificate, epsilon: float, *, rule: AdaptiveRule, room: float,
+) -> dict[tuple[int, int], int]:
+    """Extra samples per pair for one round, within ``room``.
+
+    The round's room is spent in ``rule.forecasts`` chunks. Each chunk goes to the pairs with the
+    largest share of ε̄ per sample (``AgentBounds.pair_weight`` summed over the agents whose bound
+    exceeds ε), and ε̄ is then *forecast* on ``projected_sets`` (the chosen pairs with their
+    frequencies and more draws) so that the next chunk sees the deviation that would bind next, not
+    the one already paid for. Planning stops once the forecast is ≤ ``rule.aim`` · ε. Forecasts
+    only choose pairs; the certificate is always recomputed from what was actually drawn.
+    """
+    num_a = model.num_joint_actions
+    counts = np.array([int(c.sum()) for row in model.counts for c in row], dtype=np.int64)
+    top = max(rule.levels)
+    totals: dict[int, int] = {}
+    used = 0.0
+    bounds = certificate.bounds
+    for it in range(rule.forecasts):
+        if it > 0:
+            bounds = robust_bounds(model, projected_sets(sets, model, totals), policy, machines, problem=problem)
+        if max(b.gain for b in bounds) <= rule.aim * epsilon:
+            break
+        loose = [b for b in bounds if b.gain > rule.aim * epsilon]
+        score = np.sum([b.pair_weight for b in loose], axis=0)
+        n_now = counts.copy()
+        for f, n in totals.items():
+            n_now[f] = n
+        step = _greedy_steps(score, n_now, top=top, growth=rule.growth, room=(room - used) / (rule.forecasts - it))
+        if not step:
+            break
+        for f, n in step.items():
+            used += n - n_now[f]
+            totals[f] = n
+    return {divmod(f, num_a): int(n - counts[f]) for f, n in totals.items()}
 
 
 def refine(
     sampler: Sampler, model: EmpiricalGame, extra: dict[tuple[int, int], int], *, rule: AdaptiveRule, max_states: int
 ) -> EmpiricalGame:
-    """M̃ with ``extra[(s, a)]`` more draws of each pair, held out (new states get ``rule.base`` per
-    action with ``rule.split`` cell-fixing draws, BFS)."""
+    """M̃ with ``extra[(s, a)]`` more draws of each pair (new states get ``rule.base`` per action with
+    ``rule.split`` cell-fixing draws, BFS).
+
+    A pair refined to the total N keeps its draws up to the level N / growth as cell-fixing ones and
+    holds out the last N − N / growth (drawn after them); both totals are declared levels.
+    """
     states = list(model.states)
     index = dict(model.index)
     nxt_rows = [list(r) for r in model.next_states]
@@ -172,9 +218,15 @@ def refine(
         hc_rows[s][a] = np.array([held[k] for k in hk], dtype=np.int64)
 
     for (s, a), n in sorted(extra.items()):
-        if n > 0:
-            prior = {int(k): int(v) for k, v in zip(nxt_rows[s][a].tolist(), cnt_rows[s][a].tolist())}
-            store(s, a, prior, ids_of(sampler.sample_counts(states[s], joint[a], n)))
+        if n <= 0:
+            continue
+        prior = {int(k): int(v) for k, v in zip(nxt_rows[s][a].tolist(), cnt_rows[s][a].tolist())}
+        now = sum(prior.values())
+        stage = (now + n) // rule.growth  # a jump of several levels first draws up to the level below the target,
+        if stage > now:  # so that the held-out last batch is counted on cells that many draws fixed
+            for k, c in ids_of(sampler.sample_counts(states[s], joint[a], stage - now)).items():
+                prior[k] = prior.get(k, 0) + c
+        store(s, a, prior, ids_of(sampler.sample_counts(states[s], joint[a], now + n - max(stage, now))))
     while queue:
         s = queue.popleft()
         for rows in (nxt_rows, cnt_rows, hn_rows, hc_rows):
@@ -202,7 +254,7 @@ def estimate_adaptively(
     max_states: int,
     solver: ZeroSumSolver,
     rule: AdaptiveRule | None = None,
-) -> tuple[PunishmentGames, list[RoundReport]]:
+) -> tuple[PunishmentGames, list[RoundReport], Candidate | None]:
     """BFS-ESTIMATE with ``rule.base`` per pair, then refinement rounds until ``propose``'s candidate
     is PAC-certified or the budget is spent (module docstring).
 
@@ -215,7 +267,8 @@ def estimate_adaptively(
         rule: the adaptive rule.
 
     Returns:
-        The punishment games on the final M̃ and one report per round.
+        The punishment games on the final M̃, one report per round, and the candidate the last
+        round certified (or tried to): verify it first on the final M̃.
     """
     rule = rule or AdaptiveRule()
     start = sampler.steps
@@ -227,25 +280,38 @@ def estimate_adaptively(
     reports: list[RoundReport] = []
     games = PunishmentGames.solve(model, machines, solver)
     max_pairs = max_states * model.num_joint_actions
+    incumbent: tuple[Candidate, CandidateVerdict] | None = None
     for r in range(rule.max_rounds + 1):
         candidate = propose(games)
         if candidate is None:
             break
         verdict = verify_candidate(candidate, games, epsilon=epsilon, delta=delta)
-        cert = certify(model, nash_policy_of(verdict, games), machines, p=p, sets=confidence_sets(model, p, max_pairs=max_pairs))
-        report = RoundReport(r, sampler.steps - start, cert.epsilon_bound, verdict.accepted, per_agent=[b.gain for b in cert.bounds])
+        fresh = True
+        if incumbent is not None and incumbent[0] is not candidate:
+            kept = verify_candidate(incumbent[0], games, epsilon=epsilon, delta=delta)
+            gain = max(d - j for d, j in zip(kept.deviations, kept.scores))
+            if kept.accepted and kept.welfare >= verdict.welfare - rule.switch_margin and gain <= rule.keep_gain * epsilon:
+                candidate, verdict, fresh = incumbent[0], kept, False
+        incumbent = (candidate, verdict)
+        policy = nash_policy_of(verdict, games)
+        sets = confidence_sets(model, p, max_pairs=max_pairs)
+        problem = RobustProblem.build(model, sets, policy)
+        cert = certify(model, policy, machines, p=p, sets=sets, problem=problem)
+        report = RoundReport(
+            r, sampler.steps - start, cert.epsilon_bound, verdict.accepted, verdict.welfare, fresh, per_agent=[b.gain for b in cert.bounds],
+        )
         reports.append(report)
         if (verdict.accepted and cert.certifies(epsilon)) or r == rule.max_rounds:
             break
         room = (start + budget - sampler.steps) / (rule.max_rounds - r)
-        extra = choose_refinements(cert, model, epsilon, levels=rule.levels, growth=rule.growth, room=room)
+        extra = plan_refinements(problem, sets, model, policy, machines, cert, epsilon, rule=rule, room=room)
         if not extra:
             break
         report.pairs_refined, report.extra_samples = len(extra), int(sum(extra.values()))
         with sampler.phase("estimation"):
             model = refine(sampler, model, extra, rule=rule, max_states=max_states)
         games = PunishmentGames.solve(model, machines, solver)
-    return games, reports
+    return games, reports, incumbent[0] if incumbent is not None else None
 
 
 def report_json(reports: Sequence[RoundReport]) -> list[dict[str, Any]]:
