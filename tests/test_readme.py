@@ -134,3 +134,30 @@ def test_python_snippets_print_what_their_comments_say(index: int, tmp_path: Pat
         got = numbers(shown[str(n)])
         assert len(got) == len(want), (lines[n], shown[str(n)])
         assert all(same_to_the_digits_shown(a, b) for a, b in zip(want, got)), (PYTHON_BLOCKS[index].splitlines()[n], got)
+
+
+def test_the_check_section_prints_what_the_readme_shows(tmp_path: Path) -> None:
+    marker = "## Checking a saved policy from fresh samples"
+    commands = block_after(marker, "bash").strip().splitlines()
+    assert commands == ["marl-search run single-lane --spec 1 --quiet --out sl1.json",
+                        "marl-search check sl1.json --samples 6000 --exact"]
+    cli("run", "single-lane", "--spec", "1", "--quiet", "--out", "sl1.json", cwd=tmp_path)
+    printed = cli("check", "sl1.json", "--samples", "6000", "--exact", cwd=tmp_path).strip().splitlines()
+    shown = block_after(marker).strip().splitlines()
+    assert len(printed) == len(shown)
+    for want, got in zip(shown, printed):
+        assert re.sub(NUMBER, "#", want) == re.sub(NUMBER, "#", got), (want, got)
+        assert all(same_to_the_digits_shown(a, b) for a, b in zip(numbers(want), numbers(got))), (want, got)
+    # the prose after the block: the default K's ε̄ (exit 1: not certified) and the search's own ε̄ and samples
+    prose = re.search(r"--samples 2000` the same check gives ε̄ = ([0-9.]+) and exits 1.*?reached ε̄ = ([0-9.]+)\s+with ([0-9.]+M) samples",
+                      README, re.S)
+    assert prose is not None
+    proc = subprocess.run([sys.executable, "-m", "marl_spec.cli", "check", "sl1.json"], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=600, check=False)
+    assert proc.returncode == 1, proc.stderr
+    assert same_to_the_digits_shown(prose.group(1), re.search(r"ε̄ = ([0-9.]+)", proc.stdout).group(1))
+    import json
+
+    record = json.loads((tmp_path / "sl1.json").read_text())
+    assert same_to_the_digits_shown(prose.group(2), str(record["epsilon_bound"]))
+    assert same_to_the_digits_shown(prose.group(3), f"{record['samples']['total'] / 1e6:.3f}M")
