@@ -258,16 +258,31 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.seeds < 1 or args.workers < 1 or not args.timeout > 0:
         parser.error("--seeds and --workers must be >= 1, --timeout > 0")
-    pairs = [(g, k) for g, k in all_scenarios() if args.games is None or g in args.games]
+    known = all_scenarios()
+    # the runs (and rows) go in the order of --games, so cheap games can be run first
+    pairs = known if args.games is None else [(g, k) for name in args.games for g, k in known if g == name]
     if not pairs:
         parser.error(f"no scenario of {args.games}")
     seeds = list(range(args.seeds))
     command = " ".join(["python -m marl_spec.bench.certificate", *(argv if argv is not None else sys.argv[1:])])
     if args.tables_only:
         command = _previous_command(args.out) or command
+    stopped = None
     if not args.tables_only:
-        run_certificate_grid(args.out, seeds, timeout_minutes=args.timeout, workers=args.workers, scenarios=pairs)
+        from .lifecycle import BenchLocked, Stopped
+
+        try:
+            run_certificate_grid(args.out, seeds, timeout_minutes=args.timeout, workers=args.workers, scenarios=pairs)
+        except BenchLocked as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        except (Stopped, KeyboardInterrupt) as exc:
+            stopped = getattr(exc, "signum", 2)
     paths = write_outputs(args.out, seeds, pairs, command=command)
+    if stopped is not None:
+        print(f"interrupted: the runs in flight were stopped; {paths[1]} shows what finished; rerun the same command to resume",
+              file=sys.stderr)
+        return 128 + int(stopped)
     rows = summarize(args.out, seeds, pairs)
     bad = [r for r in rows if r.get("sound") is False]
     for r in bad:
