@@ -161,6 +161,41 @@ def _thesis_samples(game: str, k: int) -> float | None:
     return None if fig is None else fig.samples_millions * 1e6
 
 
+def _by_scenario(done: list[dict[str, Any]]) -> list[str]:
+    """One line per scenario: both settings side by side."""
+    import statistics
+
+    lines = []
+    order = list(dict.fromkeys((r["game"], r["spec"]) for r in done))
+    for game, k in order:
+        cells: list[str] = []
+        eps_exact: list[float] = []
+        needs: list[str] = []
+        for alg in ALGORITHMS:
+            rs = [r for r in done if (r["game"], r["spec"], r["algorithm"]) == (game, k, alg)]
+            bounds = [r["epsilon_bound"] for r in rs if r.get("epsilon_bound") is not None]
+            samples = [r["samples"] for r in rs if r.get("samples") is not None]
+            eps_exact += [r["epsilon_min"] for r in rs if r.get("epsilon_min_method") == "exact" and r.get("epsilon_min") is not None]
+            other = sorted({r["status"] for r in rs if r.get("epsilon_bound") is None})
+            if bounds:
+                text = f"{statistics.mean(bounds):.3f}" + (f" ({min(bounds):.3f}-{max(bounds):.3f})" if len(bounds) > 1 else "")
+            else:
+                text = "–"
+            if other:
+                text += f" [{', '.join(other)}: {sum(r.get('epsilon_bound') is None for r in rs)}]"
+            cells += [text, f"{sum(bool(r.get('certified')) for r in rs)}/{len(rs)}",
+                      _millions(statistics.mean(samples)) if samples else "–"]
+            proj = [r["projection"]["total_rest"] for r in rs if r.get("projection") and r["projection"].get("total_rest")]
+            needs.append(_millions(max(proj)) if proj else "–")
+            if alg == ALGORITHMS[-1]:
+                thesis = _thesis_samples(game, k)
+                cells.append("–" if thesis is None or not samples else f"{statistics.mean(samples) / thesis:.2f}")
+        cells.append(f"{max(eps_exact):.4f}" if eps_exact else "–")
+        cells.append(" · ".join(needs))
+        lines.append(f"| {game} φ{k} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def markdown(rows: list[dict[str, Any]], seeds: Sequence[int], command: str) -> str:
     """``certificate.md``: the command, the soundness summary, one table row per run."""
     done = [r for r in rows if r["status"] not in ("missing",)]
@@ -194,15 +229,24 @@ def markdown(rows: list[dict[str, Any]], seeds: Sequence[int], command: str) -> 
                        f"{r['epsilon_min']:.4f})" for r in violations)
            if violations else "no violation: ε̄ ≥ exact ε_min in every one") + ".**",
         "",
-        "*needs (M)*, for runs not certified: the samples the bound would need by its own formula at the same "
-        "allocation over the pairs it estimated — first if ε̄ is made of zero-count rest cells (width 1 − α^{1/n}, "
+        "*needs (M)*, for runs not certified: the BFS-ESTIMATE samples the bound would need by its own formula, "
+        "spread like the run's held-out draws over the pairs it estimated (uniformly for K = 2000; for adaptive runs the "
+        "mean per pair) — first if ε̄ is made of zero-count rest cells (width 1 − α^{1/n}, "
         "α = p / (2 · max_pairs) / |levels| / 4), then if it shrinks like 1/√n "
         "(`marl_spec.bench.certificate.projection`; a projection, not a measurement).",
+        "",
+        "By scenario (over the seeds recorded; ε̄ as mean and range; *needs*: the largest rest-cell projection):",
+        "",
+        "| scenario | ε̄ K = 2000 (paths) | certified | samples (M) | ε̄ adaptive (planned) | certified | samples (M) | × thesis | max exact ε_min | needs (M), K = 2000 · adaptive |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+        *_by_scenario(done),
+        "",
+        "Every run:",
         "",
         "| scenario | algorithm | seed | status | ε̄ | certified | samples (M) | × thesis | ε_min | by | ε̄ ≥ ε_min | needs (M): rest · 1/√n |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for r in rows:
+    for r in done:
         thesis = _thesis_samples(r["game"], r["spec"])
         ratio = "–" if thesis is None or r.get("samples") is None else f"{r['samples'] / thesis:.2f}"
         proj = r.get("projection")
@@ -217,6 +261,10 @@ def markdown(rows: list[dict[str, Any]], seeds: Sequence[int], command: str) -> 
             f"{_millions(r.get('samples'))} | {ratio} | {_fmt(r.get('epsilon_min'), '.4f')} | {r.get('epsilon_min_method') or '–'} | "
             f"{sound} | {needs} |"
         )
+    missing = [r for r in rows if r["status"] == "missing"]
+    if missing:
+        lines += ["", f"Not run yet ({len(missing)}): " + "; ".join(
+            f"{r['game']} φ{r['spec']} {r['algorithm']} seed {r['seed']}" for r in missing) + "."]
     certified = {(r["game"], r["spec"], r["algorithm"]) for r in with_bound if r["certified"]}
     lines += ["", "Scenarios certified at ε = 0.05 (in at least one seed):", ""]
     for alg in ALGORITHMS:

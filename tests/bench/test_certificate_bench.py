@@ -77,7 +77,8 @@ def test_tables_flag_a_violation_loudly_and_say_what_is_missing(tmp_path: Path, 
     assert "SOUNDNESS VIOLATION: single-lane φ2 high-nash seed 0" in capsys.readouterr().err
     data = json.loads((tmp_path / "certificate.json").read_text())
     assert len(data["runs"]) == 12 and sum(r["status"] == "missing" for r in data["runs"]) == 8
-    assert "Runs recorded: 4 of 12" in (tmp_path / "certificate.md").read_text()
+    md = (tmp_path / "certificate.md").read_text()
+    assert "Runs recorded: 4 of 12" in md and "Not run yet (8): single-lane φ3 high-nash seed 0;" in md
 
 
 def test_tables_only_keeps_the_command_that_made_the_records(tmp_path: Path) -> None:
