@@ -310,7 +310,7 @@ def _cmd_check(args: argparse.Namespace) -> int:
         raise CliError(f"--exact needs a game with transition_distribution; {sc.name} has none")
     report = check_result(
         sc.game, sc.specs, policy, samples_per_pair=args.samples, p=p, seed=args.seed, epsilon=epsilon,
-        max_states=int(config.get("max_states") or DEFAULT_MAX_STATES),
+        max_states=int(config.get("max_states") or DEFAULT_MAX_STATES), reachable=args.reachable,
     )
     if args.exact:
         from .evaluation import exact_scores
@@ -341,6 +341,8 @@ def _add_check_parser(sub: Any) -> None:
     p_check.add_argument("--p", type=float, default=None, help="failure probability of the bound (default: the record's p)")
     p_check.add_argument("--epsilon", type=float, default=None, help="certify at this ε (default: the record's ε)")
     p_check.add_argument("--seed", type=int, default=0, help="seed of the check's own sample stream (default: 0)")
+    p_check.add_argument("--reachable", action="store_true",
+                         help="sample only the pairs the policy and its one-agent deviations play (fewer samples)")
     p_check.add_argument("--exact", action="store_true", help="also print the exact ε_min on the game's true model")
     p_check.add_argument("--out", default=None, help="also write the report as JSON here")
     p_check.set_defaults(func=_cmd_check)

@@ -7,6 +7,10 @@ sound, but a user who receives a policy may want the bound from draws of their o
          cells, the rest count them)
     ε̄  ← certify(M̃', π, ℛ⃗, p)                     # ``certify``: max_j (U_j − L_j)
 
+With ``reachable=True`` the estimate is restricted to the pairs the bound can use: those that π, or
+a unilateral deviation from π, plays at a (state, memory, t) node reachable that way
+(``reachable_estimate``); every other pair keeps zero draws and the whole simplex as its set.
+
 The fresh draws come from a generator of their own (``check_generator``), never from the stream a
 search with the same seed used, so the check is a second, independent look at the game. With
 probability ≥ 1 − p over these draws, ε̄ ≥ ε_min(π): "certified" (ε̄ ≤ ε) then means π is an
@@ -21,7 +25,9 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import StateBudgetExceeded
 from ..markov.budget import DEFAULT_MAX_STATES
+from ..markov.empirical import EmpiricalGame
 from ..markov.estimate import bfs_estimate
 from ..markov.sampler import Sampler
 from ..spectrl.ast import Spec
@@ -30,7 +36,7 @@ from ..types import AgentID
 from ..validation import check_game_and_specs, check_policy, check_seed, check_specs_on_state, in_range, positive_int
 from .certify import Certificate, certify
 
-__all__ = ["CheckReport", "check_result", "check_generator", "check_split", "CHECK_STREAM"]
+__all__ = ["CheckReport", "check_result", "check_generator", "check_split", "reachable_estimate", "CHECK_STREAM"]
 
 CHECK_STREAM = 0x636865636B
 """The spawn key of the check's generator ("check" in ASCII): seed S of a check and seed S of a
@@ -49,6 +55,77 @@ def check_split(samples_per_pair: int) -> int:
     return max(1, samples_per_pair // 10)
 
 
+def reachable_estimate(
+    sampler: Sampler, policy: Any, *, samples_per_pair: int, split: int, horizon: int, max_states: int = DEFAULT_MAX_STATES,
+) -> EmpiricalGame:
+    """BFS-ESTIMATE (Alg. 5) on the pairs π and its unilateral deviations play, K draws each.
+
+    Forward over the layers t = 0 … H − 1 of nodes (s, m) reached from (s₀, m₀): at each node the
+    joint actions of π's support and every one-agent change of them (the rows ``robust_dp`` reads),
+    each pair sampled once (``split`` draws fixing its cells, then K − split held out), the memory
+    advanced on each successor seen. A pair never played keeps no draw: its set is the whole
+    simplex, which holds with probability 1, so the estimate declares the levels (0, K) and (★)
+    of ``confidence`` splits its failure budget over both.
+
+    Raises:
+        StateBudgetExceeded: more than ``max_states`` states were discovered.
+    """
+    k = samples_per_pair
+    sizes = sampler.action_sizes
+    joints = sampler.joint_actions
+    index = {j: i for i, j in enumerate(joints)}
+    start = sampler.steps
+    states = [sampler.initial_state]
+    ids = {states[0]: 0}
+    drawn: dict[tuple[int, int], tuple[dict[int, int], dict[int, int]]] = {}
+
+    def sample(s: int, a: int) -> dict[int, int]:
+        if (s, a) not in drawn:
+            first = sampler.sample_counts(states[s], joints[a], split)
+            held = sampler.sample_counts(states[s], joints[a], k - split)
+            for succ in (*first, *held):
+                if succ not in ids:
+                    if len(states) >= max_states:
+                        raise StateBudgetExceeded(
+                            f"the check discovered more than max_states={max_states} states; raise max_states"
+                        )
+                    ids[succ] = len(states)
+                    states.append(succ)
+            total: dict[int, int] = {}
+            for succ, c in (*first.items(), *held.items()):
+                total[ids[succ]] = total.get(ids[succ], 0) + c
+            drawn[(s, a)] = (total, {ids[x]: c for x, c in held.items()})
+        return drawn[(s, a)][0]
+
+    layer = {(0, policy.initial_memory())}
+    for t in range(horizon):
+        following: set[tuple[int, Any]] = set()
+        for s, m in layer:
+            played: set[tuple[int, ...]] = set()
+            for joint, pr in policy.action_distribution(m, states[s], t).items():
+                if pr > 0:
+                    joint = tuple(int(x) for x in joint)
+                    played.update(joint[:j] + (alt,) + joint[j + 1 :] for j in range(len(sizes)) for alt in range(sizes[j]))
+            for joint in played:
+                for s2 in sample(s, index[joint]):
+                    following.add((s2, policy.next_memory(m, states[s], joint, states[s2], t)))
+        layer = following
+    empty = np.zeros(0, dtype=np.int64)
+
+    def arrays(counts: dict[int, int]) -> tuple[np.ndarray, np.ndarray]:
+        keys = np.asarray(sorted(counts), dtype=np.int64)
+        return keys, np.asarray([counts[int(x)] for x in keys], dtype=np.int64)
+
+    rows = [[arrays(drawn[(s, a)][0]) if (s, a) in drawn else (empty, empty) for a in range(len(joints))] for s in range(len(states))]
+    held_rows = [[arrays(drawn[(s, a)][1]) if (s, a) in drawn else (empty, empty) for a in range(len(joints))] for s in range(len(states))]
+    return EmpiricalGame(
+        agents=list(sampler.agents), action_sizes=sizes, joint_actions=list(joints), states=states, horizon=horizon,
+        samples_per_pair=k, next_states=[[r[0] for r in row] for row in rows], counts=[[r[1] for r in row] for row in rows],
+        num_samples=sampler.steps - start, index=ids, heldout_next=[[r[0] for r in row] for row in held_rows],
+        heldout_counts=[[r[1] for r in row] for row in held_rows], levels=(0, k),
+    )
+
+
 @dataclass
 class CheckReport:
     """What ``check_result`` measured (JSON: ``to_json``).
@@ -60,6 +137,7 @@ class CheckReport:
         samples_per_pair: K of that estimate; ``split``: draws per pair that fixed the cells.
         states: states the estimate discovered.
         seed: the check's seed (its draws: ``check_generator(seed)``).
+        reachable: whether only the pairs π and its unilateral deviations play were sampled.
         exact_epsilon_min: the exact ε_min(π) on the true model, when the caller computed it
             (``marl_spec.evaluation.exact_scores``); None otherwise.
     """
@@ -71,6 +149,7 @@ class CheckReport:
     split: int
     states: int
     seed: int
+    reachable: bool = False
     exact_epsilon_min: float | None = None
     exact: dict[str, Any] | None = field(default=None, repr=False)
 
@@ -78,6 +157,11 @@ class CheckReport:
     def epsilon_bound(self) -> float:
         """ε̄ ≥ ε_min(π) with probability ≥ 1 − p."""
         return self.certificate.epsilon_bound
+
+    @property
+    def pairs_sampled(self) -> int:
+        """Pairs with K fresh draws."""
+        return self.samples // self.samples_per_pair
 
     @property
     def certified(self) -> bool:
@@ -112,7 +196,8 @@ class CheckReport:
                 f"  {agent}: J ≥ {b['J_lower']:.4f}  dev ≤ {b['deviation_upper']:.4f}  gain ≤ {b['gain_upper']:.4f}"
             )
         lines.append(
-            f"samples: {self.samples / 1e6:.3f}M fresh (K={self.samples_per_pair} per pair over {c.pairs} pairs "
+            f"samples: {self.samples / 1e6:.3f}M fresh (K={self.samples_per_pair} per pair over {self.pairs_sampled} "
+            f"{'reachable ' if self.reachable else ''}pairs "
             f"of {self.states} states, {c.heldout_samples / 1e6:.3f}M held out; seed {self.seed})"
         )
         if self.exact_epsilon_min is not None:
@@ -135,7 +220,7 @@ class CheckReport:
 
 def check_result(
     game: Any, specs: Mapping[AgentID, Spec], policy: Any, *, samples_per_pair: int = 2000, p: float = 0.05,
-    seed: int = 0, epsilon: float | None = None, max_states: int = DEFAULT_MAX_STATES,
+    seed: int = 0, epsilon: float | None = None, max_states: int = DEFAULT_MAX_STATES, reachable: bool = False,
 ) -> CheckReport:
     """ε̄ of ``policy`` from a fresh BFS-ESTIMATE of ``game`` (module docstring).
 
@@ -150,6 +235,8 @@ def check_result(
         epsilon: the Nash factor of the verdict (None: report ε̄ only).
         max_states: BFS-ESTIMATE's state budget; the union bound is split over its
             ``max_states · |A|`` labels.
+        reachable: sample only the pairs π and its unilateral deviations play
+            (``reachable_estimate``) instead of every pair BFS-ESTIMATE reaches.
 
     Returns:
         A ``CheckReport`` (``exact_epsilon_min`` left None: exact evaluation is the caller's).
@@ -174,9 +261,12 @@ def check_result(
     machines = [reward_machine(specs[a]) for a in sampler.agents]
     split = check_split(k)
     with sampler.phase("check"):
-        model = bfs_estimate(sampler, samples_per_pair=k, horizon=int(game.horizon), max_states=max_states, split=split)
+        if reachable:
+            model = reachable_estimate(sampler, policy, samples_per_pair=k, split=split, horizon=int(game.horizon), max_states=max_states)
+        else:
+            model = bfs_estimate(sampler, samples_per_pair=k, horizon=int(game.horizon), max_states=max_states, split=split)
     certificate = certify(model, policy, machines, p=p, max_pairs=max_states * model.num_joint_actions)
     return CheckReport(
         certificate=certificate, epsilon=None if epsilon is None else float(epsilon), samples=int(sampler.steps),
-        samples_per_pair=k, split=split, states=model.num_states, seed=int(seed),
+        samples_per_pair=k, split=split, states=model.num_states, seed=int(seed), reachable=bool(reachable),
     )

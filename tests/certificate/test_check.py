@@ -34,6 +34,31 @@ def test_the_fresh_bound_covers_the_exact_epsilon_min(seed: int) -> None:
     assert report.certified == (report.epsilon_bound <= 0.05)
 
 
+class StationaryPolicy(RandomPolicy):
+    """A pure joint action per state (no memory, no clock): 1 + 2 + 2 of the 9 joint actions played or
+    deviated to in each state."""
+
+    def action_distribution(self, memory: Any, state: Any, t: int) -> dict[tuple[int, int], float]:
+        return super().action_distribution((-1, 0), state, 0)
+
+    def next_memory(self, memory: Any, state: Any, joint_action: Any, next_state: Any, t: int) -> Any:
+        return (-1, 0)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_sampling_only_what_the_policy_and_its_deviations_play_stays_sound(seed: int) -> None:
+    game = TableGame(seed, states=8, actions=3, rare=0.05)
+    policy = StationaryPolicy(seed, actions=3, mixed=False)
+    full = check_result(game, game.specs(), policy, samples_per_pair=200, seed=seed)
+    part = check_result(game, game.specs(), policy, samples_per_pair=200, seed=seed, reachable=True)
+    exact = exact_scores(game, game.specs(), policy)
+    assert part.reachable and part.samples == part.pairs_sampled * 200
+    assert part.samples <= full.samples * 5 // 9  # 5 of 9 joint actions where the full BFS samples all
+    assert part.epsilon_bound >= exact.epsilon_min - 1e-9
+    for agent, b in part.certificate.agents.items():
+        assert b["J_lower"] <= exact.scores[agent] + 1e-9 and b["deviation_upper"] >= exact.best_response[agent] - 1e-9
+
+
 def test_the_check_draws_from_a_stream_of_its_own() -> None:
     game = TableGame(3)
     policy = RandomPolicy(3)
