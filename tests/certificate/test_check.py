@@ -156,3 +156,11 @@ def test_bad_input_exits_2(single_lane_record: Path, tmp_path: Path, capsys: pyt
     ]:
         assert main(["check", *argv]) == 2, argv
         assert says in capsys.readouterr().err, argv
+
+
+def test_check_reachable_prints_the_pairs_it_sampled(single_lane_record: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["check", str(single_lane_record), "--samples", "200", "--reachable", "--exact"]) == 1
+    printed = capsys.readouterr().out
+    assert "reachable pairs of 125 states" in printed
+    bound = float(printed.split("ε̄ = ", 1)[1].split()[0])
+    assert bound >= float(printed.split("exact ε_min on the true model: ", 1)[1].split()[0])
