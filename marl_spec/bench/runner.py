@@ -6,7 +6,8 @@ files, without the policy): ``game``, ``spec``, ``algorithm``, ``seed``, ``setti
 ``epsilon_min_method`` ("exact" | "learned"), ``samples`` (simulator steps of the algorithm;
 evaluation takes none from it), ``wall_time``, ``cpu_time``, …. ``welfare`` and ``scores`` are
 those of the returned policy measured by the evaluator (exact on the true model where the game
-has one); the algorithm's own estimates are kept as ``welfare_estimate`` / ``scores_estimate``.
+has one); the algorithm's own estimates are kept as ``welfare_estimate`` / ``scores_estimate``;
+HIGHNASHSEARCH's bound ε̄ on ε_min and what it is made of as ``epsilon_bound`` / ``certificate``.
 A run killed at the timeout or failing gets a record of the same identity fields, with
 ``message`` saying why.
 """
