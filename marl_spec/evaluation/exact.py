@@ -3,25 +3,33 @@
     J_i(π)   = Pr_{ζ ~ D_π}[ζ₀:H ⊨ φ_i]
     ε_min(π) = max_i  J_i(π₋ᵢ, br_i(π)) − J_i(π)
 
-The DP runs over nodes (s, m) — state and policy memory, integer-indexed — per step t, with the
-values of every reward-machine state q of φ_i held side by side in one row (a node's array
-``V_t[n, q]``), so the RM state never multiplies the node count:
+The DP for agent i runs over the *reachable* product nodes x = (s, m, q) — state, policy memory
+and the reward-machine state q of φ_i having read s₀ … s_{t−1} — per step t:
 
-    V_t(n, q)      = r(q, s) + Σ_a π(a | n, t) Σ_{s'} P(s' | s, a) V_{t+1}(n', δ(q, s))
-    Q^br_t(n, q, a_i) = r(q, s) + Σ_{a₋ᵢ} π₋ᵢ(a₋ᵢ | n, t) Σ_{s'} P(s' | s, (a_i, a₋ᵢ)) V^br_{t+1}(n', δ(q, s))
-    V^br_t(n, q)   = max_{a_i} Q^br_t(n, q, a_i),        V_H(n, q) = V^br_H(n, q) = r(q, s_H)
+    W_t(x, a)          = Σ_{s'} P(s' | s, a) V_{t+1}(x'),       x' = (s', next_memory(m, s, a, s', t), δ(q, s))
+    V_t(x)             = r(q, s) + Σ_a π(a | m, s, t) W_t(x, a)
+    Q^br_t(x, a_i)     = r(q, s) + Σ_{a₋ᵢ} π₋ᵢ(a₋ᵢ | m, s, t) W^br_t(x, (a_i, a₋ᵢ))
+    V^br_t(x)          = max_{a_i} Q^br_t(x, a_i),             V_H(x) = V^br_H(x) = r(q, s_H)
 
-with n' = (s', next_memory(m, s, a, s', t)), r the RM's reward (+1 entering, −1 leaving
-acceptance, Thm. 6.7) and δ its transition. The best response of i maximizes over i's action at
-every node while the others draw from the marginal of the policy's joint action distribution;
-the policy's memory reads the actual joint action, so deviations trigger its punishments exactly
-as in play.
+with r the RM's reward (+1 entering, −1 leaving acceptance, Thm. 6.7) and δ its transition. The
+best response of i maximizes over i's action at every node while the others draw from the
+marginal of the policy's joint action distribution; the policy's memory reads the actual joint
+action, so deviations trigger its punishments exactly as in play.
 
-Two passes per agent: forward, the nodes reachable at each t under every action of i and π's
-support for the others (π's own joint actions are among them); backward, the values, one sparse
-matrix product per step. The policy is queried once per (node, t) and its memory updates once
-per (node, joint action) — across t too when the policy declares ``memory_ignores_time`` —
-and those answers are shared by all agents.
+Only reachable (s, m, q) are built: a policy whose memory already tracks the machines (π ⋈ τ
+does) has one q per (s, m), so the product costs nothing over the (s, m) nodes.
+
+Two passes per agent. Forward: the product nodes reachable at each t under every action of i
+and π's support for the others, and the rows (x, a) of a sparse step matrix T (row (x, a),
+column x', entry P(s' | s, a)). Backward: W_t = T V_{t+1} for the on-policy and best-response
+values at once (one sparse product per step), then π's weights per node — gathered from the
+distinct action distributions, not stored per node. For a policy whose memory ignores t
+(``memory_ignores_time``) T serves every step; otherwise each step has its own.
+
+Shared by the agents of one evaluation (``_Graph``): the policy's action distributions per
+(s, m, t) (an id per distinct distribution), its memory updates per (s, m, joint action), the
+model's distributions per (s, joint action). Everything is held in flat integer arrays, never
+per node in Python objects.
 
 No sampler is involved and no simulator step is taken: this reads the true model, which
 algorithms never do.
@@ -31,6 +39,7 @@ from __future__ import annotations
 
 from collections.abc import Hashable, Mapping
 from dataclasses import dataclass
+import itertools
 from typing import Any
 
 import numpy as np
@@ -46,6 +55,9 @@ from ..validation import check_distribution, check_game_and_specs, check_policy,
 from .result import Evaluation
 
 __all__ = ["BestResponse", "exact_best_response", "exact_scores", "initial_state"]
+
+_STRIDE = 1 << 32
+"""Node key = memory id · 2³² + state id."""
 
 
 def initial_state(game: Any) -> EnvState:
@@ -65,230 +77,409 @@ def _require_model(game: Any, what: str) -> None:
         )
 
 
-class _PolicyGraph:
+class _Buffer:
+    """A growable 1-d array (amortized O(1) per appended entry)."""
+
+    def __init__(self, dtype: Any) -> None:
+        self._data = np.empty(256, dtype=dtype)
+        self.size = 0
+
+    def extend(self, values: Any) -> None:
+        values = np.asarray(values, dtype=self._data.dtype)
+        end = self.size + len(values)
+        if end > len(self._data):
+            grown = np.empty(max(end, 2 * len(self._data)), dtype=self._data.dtype)
+            grown[: self.size] = self._data[: self.size]
+            self._data = grown
+        self._data[self.size : end] = values
+        self.size = end
+
+    @property
+    def array(self) -> np.ndarray:
+        return self._data[: self.size]
+
+
+class _Table:
+    """A 2-d integer table whose row count grows on demand; −1 marks an empty cell."""
+
+    def __init__(self, columns: int, dtype: Any = np.int32) -> None:
+        self.array = np.full((256, columns), -1, dtype=dtype)
+
+    def ensure(self, rows: int) -> np.ndarray:
+        if rows > len(self.array):
+            grown = np.full((max(rows, 2 * len(self.array)), self.array.shape[1]), -1, dtype=self.array.dtype)
+            grown[: len(self.array)] = self.array
+            self.array = grown
+        return self.array
+
+
+def _ranges(starts: np.ndarray, lens: np.ndarray) -> np.ndarray:
+    """The concatenated index ranges starts[k] … starts[k] + lens[k] − 1."""
+    total = int(lens.sum())
+    offsets = np.cumsum(lens) - lens
+    return np.arange(total, dtype=np.int64) + np.repeat(starts - offsets, lens)
+
+
+class _Graph:
     """Integer-indexed nodes (s, m) of a policy on the true model, with memoized answers.
 
-    Shared by the agents of one evaluation: the policy's action distributions per (node, t),
-    its successor arrays per (node, joint action[, t]) and the model's distributions per
-    (s, joint action) are computed once each.
+    Shared by the agents of one evaluation: the policy's action distributions per (node, t)
+    (``signatures``: one id per distinct distribution), the successor nodes per (node, joint
+    action[, t]) (``pairs``), the model's distributions per (s, joint action).
     """
 
-    def __init__(self, game: Any, policy: Any) -> None:
+    def __init__(self, game: Any, policy: Any, horizon: int) -> None:
         self.game = game
         self.policy = policy
+        self.horizon = horizon
+        _, sizes = joint_actions_of(game)
+        self.sizes = tuple(int(n) for n in sizes)
+        self.joints: list[tuple[int, ...]] = list(itertools.product(*(range(n) for n in self.sizes)))
+        self.joint_ids = {a: j for j, a in enumerate(self.joints)}
+        self.n_joints = len(self.joints)
         self.timeless = bool(getattr(policy, "memory_ignores_time", False))
         self._batch = getattr(policy, "next_memories", None)  # optional batch form of next_memory
-        self.ids: dict[tuple[EnvState, Hashable], int] = {}
-        self.nodes: list[tuple[EnvState, Hashable]] = []
-        self._succ: dict[tuple[Any, ...], tuple[np.ndarray, np.ndarray]] = {}
-        self._dist: dict[tuple[int, int], tuple[int, dict[tuple[int, ...], float]]] = {}
-        self._sigs: dict[tuple[Any, ...], int] = {}
-        self.on_store = _BlockStore()
-        self.dev_store = _BlockStore()
-        self._model: dict[tuple[EnvState, tuple[int, ...]], Mapping[EnvState, float]] = {}
-        self._uniform: dict[tuple[Any, ...], np.ndarray] = {}  # (s, a, m') → successor ids when m' is the same for every s'
-        self.root = self.node(initial_state(game), policy.initial_memory())
+        self.states: list[EnvState] = []
+        self._state_ids: dict[EnvState, int] = {}
+        self.memories: list[Hashable] = []
+        self._memory_ids: dict[Hashable, int] = {}
+        self._node_ids: dict[int, int] = {}
+        self._node_state: list[int] = []
+        self._node_memory: list[int] = []
+        self._node_arrays = (np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64))
+        # the model: per (s, a) a block of successor state ids and probabilities
+        self._models = _Table(self.n_joints, np.int64)  # (state id, joint id) → block start
+        self._model_states: dict[int, list[EnvState]] = {}
+        self.model_sids = _Buffer(np.int64)
+        self.model_probs = _Buffer(np.float64)
+        # pairs (node, joint[, t]): the successor node ids, aligned with the model block of (s, a)
+        self._pairs: dict[int, _Table] = {}
+        self.pair_sa = _Buffer(np.int64)  # model block start of the pair's (s, a)
+        self.pair_start = _Buffer(np.int64)
+        self.pair_len = _Buffer(np.int64)
+        self.succ = _Buffer(np.int32)
+        # action distributions: an id per (node, t), the distinct distributions
+        self._sig = _Table(horizon)
+        self._sig_ids: dict[Any, int] = {}
+        self.dists: list[tuple[list[int], list[float]]] = []  # (joint ids, probabilities)
+        self.root = self._node(self._memory_id(policy.initial_memory()) * _STRIDE + self._state_id(initial_state(game)))
+        self._sync_nodes()
 
-    def node(self, s: EnvState, m: Hashable) -> int:
-        key = (s, m)
-        nid = self.ids.get(key)
+    @property
+    def num_nodes(self) -> int:
+        return len(self._node_state)
+
+    def node_id(self, state: EnvState, memory: Hashable) -> int | None:
+        """The id of node (state, memory), None if it was never reached."""
+        sid, mid = self._state_ids.get(state), self._memory_ids.get(memory)
+        if sid is None or mid is None:
+            return None
+        return self._node_ids.get(mid * _STRIDE + sid)
+
+    def node_states(self) -> np.ndarray:
+        return self._node_arrays[0]
+
+    def _state_id(self, s: EnvState) -> int:
+        sid = self._state_ids.get(s)
+        if sid is None:
+            sid = self._state_ids[s] = len(self.states)
+            self.states.append(s)
+        return sid
+
+    def _memory_id(self, m: Hashable) -> int:
+        mid = self._memory_ids.get(m)
+        if mid is None:
+            mid = self._memory_ids[m] = len(self.memories)
+            self.memories.append(m)
+        return mid
+
+    def _node(self, key: int) -> int:
+        nid = self._node_ids.get(key)
         if nid is None:
-            nid = self.ids[key] = len(self.nodes)
-            self.nodes.append(key)
+            nid = self._node_ids[key] = len(self._node_state)
+            mid, sid = divmod(key, _STRIDE)
+            self._node_state.append(sid)
+            self._node_memory.append(mid)
         return nid
 
-    def dist(self, nid: int, t: int) -> tuple[int, dict[tuple[int, ...], float]]:
-        """π(· | m, s, t) at node ``nid``, with an id shared by equal distributions (its signature)."""
-        key = (nid, t)
-        out = self._dist.get(key)
-        if out is None:
-            s, m = self.nodes[nid]
-            d = {tuple(a): float(p) for a, p in self.policy.action_distribution(m, s, t).items() if p > 0}
-            sig = self._sigs.setdefault(tuple(d.items()), len(self._sigs))
-            out = self._dist[key] = (sig, d)
-        return out
+    def _sync_nodes(self) -> None:
+        states, memories = self._node_arrays
+        if len(states) < len(self._node_state):
+            self._node_arrays = (np.asarray(self._node_state, dtype=np.int64), np.asarray(self._node_memory, dtype=np.int64))
 
-    def successors(self, nid: int, joint: tuple[int, ...], t: int) -> tuple[np.ndarray, np.ndarray]:
-        """(P(s' | s, a) as an array, the successor node ids) after playing ``joint`` at ``nid``."""
-        key = (nid, joint) if self.timeless else (nid, joint, t)
-        out = self._succ.get(key)
-        if out is None:
-            s, m = self.nodes[nid]
-            mkey = (s, joint)
-            model = self._model.get(mkey)
-            if model is None:
-                model = self._model[mkey] = self.game.transition_distribution(s, joint)
-                check_distribution(model, f"transition_distribution(s, {joint})")
-            probs = np.fromiter(model.values(), dtype=np.float64, count=len(model))
-            if self._batch is not None:
-                memories = self._batch(m, s, joint, list(model), t)
+    def signatures(self, nids: np.ndarray, t: int) -> np.ndarray:
+        """The id of π(· | m, s, t) at each node of ``nids`` (equal distributions share an id)."""
+        table = self._sig.ensure(self.num_nodes)
+        sig = table[nids, t]
+        missing = nids[sig < 0]
+        if len(missing):
+            distribution, ids = self.policy.action_distribution, self._sig_ids
+            joint_ids, states, memories = self.joint_ids, self.states, self.memories
+            node_state, node_memory = self._node_state, self._node_memory
+            for n in np.unique(missing).tolist():
+                d = distribution(memories[node_memory[n]], states[node_state[n]], t)
+                key = tuple((tuple(a), p) for a, p in d.items() if p > 0)
+                k = ids.get(key)
+                if k is None:
+                    k = ids[key] = len(self.dists)
+                    self.dists.append(([joint_ids[a] for a, _ in key], [float(p) for _, p in key]))
+                table[n, t] = k
+            sig = table[nids, t]
+        return sig
+
+    def pairs(self, nids: np.ndarray, js: np.ndarray, t: int) -> np.ndarray:
+        """The pair id of (node, joint action[, t]) for each entry, built on first use."""
+        table = self._pairs.get(0 if self.timeless else t)
+        if table is None:
+            table = self._pairs[0 if self.timeless else t] = _Table(self.n_joints)
+        pid = table.ensure(self.num_nodes)[nids, js]
+        missing = pid < 0
+        if missing.any():
+            keys = np.unique(nids[missing] * self.n_joints + js[missing])
+            self._build_pairs(table, keys.tolist(), t)
+            pid = table.array[nids, js]
+        return pid
+
+    def _model(self, sid: int, j: int) -> int:
+        """The model block start of (s, a), read from ``transition_distribution`` on first use."""
+        starts = self._models.ensure(len(self.states))
+        start = int(starts[sid, j])
+        if start < 0:
+            joint = self.joints[j]
+            model = self.game.transition_distribution(self.states[sid], joint)
+            check_distribution(model, f"transition_distribution(s, {joint})")
+            succ = list(model)
+            start = self.model_sids.size
+            self.model_sids.extend([self._state_id(s2) for s2 in succ])
+            self.model_probs.extend(np.fromiter(model.values(), dtype=np.float64, count=len(model)))
+            self._models.ensure(len(self.states))[sid, j] = start
+            self._model_states[start] = succ
+        return start
+
+    def _build_pairs(self, table: _Table, keys: list[int], t: int) -> None:
+        batch, next_memory = self._batch, self.policy.next_memory
+        node_state, node_memory, states, memories = self._node_state, self._node_memory, self.states, self.memories
+        n_joints, node, memory_id = self.n_joints, self._node, self._memory_id
+        first_id = self.pair_len.size
+        sas, lens, ids = [], [], []
+        for key in keys:
+            n, j = divmod(key, n_joints)
+            sid, m = node_state[n], memories[node_memory[n]]
+            s, joint = states[sid], self.joints[j]
+            start = self._model(sid, j)
+            succ = self._model_states[start]
+            sids = self.model_sids.array[start : start + len(succ)].tolist()
+            nexts = batch(m, s, joint, succ, t) if batch is not None else [next_memory(m, s, joint, s2, t) for s2 in succ]
+            first = nexts[0]
+            if nexts.count(first) == len(nexts):  # one memory for every s' (typical once punishing)
+                base = memory_id(first) * _STRIDE
+                ids.extend([node(base + s2) for s2 in sids])
             else:
-                memories = [self.policy.next_memory(m, s, joint, s2, t) for s2 in model]
-            first = memories[0] if memories else None
-            if memories and memories.count(first) == len(memories):
-                # one memory for every s' (typical once punishing): the ids depend on (s, a, m') only
-                ukey = (mkey, first)
-                ids = self._uniform.get(ukey)
-                if ids is None:
-                    ids = self._uniform[ukey] = np.fromiter((self.node(s2, first) for s2 in model), dtype=np.int64, count=len(model))
-            else:
-                ids = np.fromiter((self.node(s2, m2) for s2, m2 in zip(model, memories)), dtype=np.int64, count=len(model))
-            out = self._succ[key] = (probs, ids)
-        return out
-
-    def on_policy_block(self, nid: int, t: int) -> int:
-        """Row ``nid`` of the on-policy step matrix at t, Σ_a π(a | n, t) P(n' | n, a): its id in ``on_store``."""
-        sig, d = self.dist(nid, t)
-        key = (nid, sig) if self.timeless else (nid, sig, t)
-        block = self.on_store.ids.get(key)
-        if block is None:
-            parts = [self.successors(nid, a, t) for a in d]
-            ids = np.concatenate([c for _, c in parts])
-            weights = np.concatenate([p * pa for (p, _), pa in zip(parts, d.values())])
-            block = self.on_store.add(key, np.full(len(ids), nid, dtype=np.int64), ids, weights)
-        return block
-
-    def deviation_block(self, i: int, n_actions: int, nid: int, t: int) -> int:
-        """Rows ``nid·|A_i| + a_i`` of i's best-response step matrix at t,
-        Σ_{a₋ᵢ} π₋ᵢ(a₋ᵢ | n, t) P(n' | n, (a_i, a₋ᵢ)) for every action a_i: its id in ``dev_store``."""
-        sig, d = self.dist(nid, t)
-        key = (i, nid, sig) if self.timeless else (i, nid, sig, t)
-        block = self.dev_store.ids.get(key)
-        if block is None:
-            rows, ids, weights = [], [], []
-            for rest, pr in _others(d, i).items():
-                for ai in range(n_actions):
-                    p, c = self.successors(nid, rest[:i] + (ai,) + rest[i:], t)
-                    rows.append(np.full(len(c), nid * n_actions + ai, dtype=np.int64))
-                    ids.append(c)
-                    weights.append(p * pr)
-            block = self.dev_store.add(key, np.concatenate(rows), np.concatenate(ids), np.concatenate(weights))
-        return block
+                ids.extend([node(memory_id(m2) * _STRIDE + s2) for m2, s2 in zip(nexts, sids)])
+            sas.append(start)
+            lens.append(len(succ))
+        self.pair_start.extend(self.succ.size + np.cumsum(lens) - np.asarray(lens))
+        self.pair_len.extend(lens)
+        self.pair_sa.extend(sas)
+        self.succ.extend(ids)
+        self._sync_nodes()
+        keys_array = np.asarray(keys, dtype=np.int64)
+        table.ensure(self.num_nodes)[keys_array // n_joints, keys_array % n_joints] = np.arange(
+            first_id, first_id + len(keys), dtype=np.int32
+        )
 
 
-class _BlockStore:
-    """Memoized per-node blocks (rows, columns, weights) of sparse step matrices, stored end to end
-    so that a step's matrix is gathered from its nodes' block ids with a few numpy operations."""
+class _Patterns:
+    """Per distribution id, agent i's entries of a step: (a_i, joint id, weight) for the best
+    response (weights from the marginal π₋ᵢ), (joint id, π(a)) on policy; flat arrays with a
+    start and a length per id, extended as distributions appear."""
 
-    def __init__(self) -> None:
-        self.ids: dict[tuple[Any, ...], int] = {}
-        self._pending: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-        self._rows = np.empty(1024, dtype=np.int64)
-        self._cols = np.empty(1024, dtype=np.int64)
-        self._weights = np.empty(1024, dtype=np.float64)
-        self._starts: list[int] = []
-        self._lens: list[int] = []
-        self._start_array = self._len_array = np.empty(0, dtype=np.int64)  # the lists as of the last flush
-        self._size = 0  # entries added
-        self._stored = 0  # entries written to the arrays
+    def __init__(self, graph: _Graph, i: int) -> None:
+        self.graph, self.i = graph, i
+        self.br_ai, self.br_joint, self.br_weight = _Buffer(np.int64), _Buffer(np.int64), _Buffer(np.float64)
+        self.br_start, self.br_len = _Buffer(np.int64), _Buffer(np.int64)
+        self.on_joint, self.on_weight = _Buffer(np.int64), _Buffer(np.float64)
+        self.on_start, self.on_len = _Buffer(np.int64), _Buffer(np.int64)
 
-    def add(self, key: tuple[Any, ...], rows: np.ndarray, cols: np.ndarray, weights: np.ndarray) -> int:
-        block = self.ids[key] = len(self._lens)
-        self._starts.append(self._size)
-        self._lens.append(len(rows))
-        self._size += len(rows)
-        self._pending.append((rows, cols, weights))
-        return block
-
-    def _flush(self) -> None:
-        if not self._pending:
+    def update(self) -> None:
+        """Add the entries of the distributions met since the last update."""
+        dists = self.graph.dists
+        if self.br_len.size == len(dists):
             return
-        if self._size > len(self._rows):  # grow geometrically: amortized O(1) per entry
-            capacity = max(self._size, 2 * len(self._rows))
-            for name in ("_rows", "_cols", "_weights"):
-                old = getattr(self, name)
-                grown = np.empty(capacity, dtype=old.dtype)
-                grown[: self._stored] = old[: self._stored]
-                setattr(self, name, grown)
-        rows, cols, weights = (np.concatenate(parts) for parts in zip(*self._pending))
-        end = self._stored + len(rows)
-        self._rows[self._stored : end], self._cols[self._stored : end], self._weights[self._stored : end] = rows, cols, weights
-        self._stored, self._pending = end, []
-        self._start_array = np.asarray(self._starts, dtype=np.int64)
-        self._len_array = np.asarray(self._lens, dtype=np.int64)
-
-    def _entries(self, blocks: np.ndarray) -> np.ndarray:
-        lens = self._len_array[blocks]
-        starts = self._start_array[blocks]
-        offsets = np.cumsum(lens) - lens
-        return np.arange(int(lens.sum()), dtype=np.int64) + np.repeat(starts - offsets, lens)
-
-    def columns(self, blocks: np.ndarray) -> np.ndarray:
-        """The column (successor node) ids of the given blocks, end to end."""
-        self._flush()
-        return self._cols[self._entries(blocks)]
-
-    def matrix(self, blocks: np.ndarray, shape: tuple[int, int]) -> sparse.csr_matrix:
-        """The sparse matrix holding the given blocks (duplicate entries summed)."""
-        self._flush()
-        idx = self._entries(blocks)
-        return sparse.csr_matrix((self._weights[idx], (self._rows[idx], self._cols[idx])), shape=shape)
+        i, n_actions, joints, ids = self.i, self.graph.sizes[self.i], self.graph.joints, self.graph.joint_ids
+        br_ai, br_joint, br_weight, br_len, on_joint, on_weight, on_len = [], [], [], [], [], [], []
+        for js, ps in dists[self.br_len.size :]:
+            others: dict[tuple[int, ...], float] = {}
+            for j, p in zip(js, ps):
+                a = joints[j]
+                rest = a[:i] + a[i + 1 :]
+                others[rest] = others.get(rest, 0.0) + p
+            for ai in range(n_actions):
+                for rest, pr in others.items():
+                    br_ai.append(ai)
+                    br_joint.append(ids[rest[:i] + (ai,) + rest[i:]])
+                    br_weight.append(pr)
+            br_len.append(n_actions * len(others))
+            on_joint.extend(js)
+            on_weight.extend(ps)
+            on_len.append(len(js))
+        self.br_start.extend(self.br_ai.size + np.cumsum(br_len) - np.asarray(br_len))
+        self.on_start.extend(self.on_joint.size + np.cumsum(on_len) - np.asarray(on_len))
+        for buffer, values in ((self.br_ai, br_ai), (self.br_joint, br_joint), (self.br_weight, br_weight),
+                               (self.br_len, br_len), (self.on_joint, on_joint), (self.on_weight, on_weight),
+                               (self.on_len, on_len)):
+            buffer.extend(values)
 
 
-def _others(dist: Mapping[tuple[int, ...], float], i: int) -> dict[tuple[int, ...], float]:
-    """The marginal of π's joint action over the agents other than i."""
-    out: dict[tuple[int, ...], float] = {}
-    for a, p in dist.items():
-        rest = a[:i] + a[i + 1 :]
-        out[rest] = out.get(rest, 0.0) + p
-    return out
+class _Rows:
+    """The rows (x, a) of one step matrix T: their successor product nodes and probabilities."""
+
+    def __init__(self, n_joints: int) -> None:
+        self.ids = _Table(n_joints)  # (product node, joint id) → row
+        self.start = _Buffer(np.int64)
+        self.length = _Buffer(np.int64)
+        self.cols = _Buffer(np.int32)
+        self.probs = _Buffer(np.float64)
+
+    @property
+    def count(self) -> int:
+        return self.length.size
+
+    def matrix(self, n_cols: int) -> sparse.csr_matrix:
+        """T: row (x, a), column x', entry P(s' | s, a) (int32 indices while they fit)."""
+        small = self.cols.size < 2**31 and n_cols < 2**31
+        indptr = np.zeros(self.count + 1, dtype=np.int32 if small else np.int64)
+        np.cumsum(self.length.array, out=indptr[1:])
+        cols = self.cols.array if small else self.cols.array.astype(np.int64)
+        return sparse.csr_matrix((self.probs.array, cols, indptr), shape=(self.count, n_cols), copy=False)
 
 
 @dataclass
 class _AgentSolution:
     on_policy: float
     best_response: float
-    layers: list[np.ndarray]  # node ids reachable at t (sorted)
-    q_values: list[np.ndarray] | None  # per t: (nodes of layers[t], |A_i|, |Q_i|)
+    layers: list[np.ndarray]  # product node ids reachable at t (sorted)
+    q_values: list[np.ndarray] | None  # per t: (product nodes of layers[t], |A_i|), rewards included
+    product: np.ndarray  # (node id, q) → product node id (−1: unreachable)
 
 
-def _solve_agent(
-    graph: _PolicyGraph, rm: RewardMachine, i: int, n_actions: int, horizon: int, *, keep_q_values: bool = False
-) -> _AgentSolution:
-    """J_i(π) and J_i(π₋ᵢ, br_i(π)) by the two-pass DP of the module docstring.
+class _AgentDP:
+    """The two-pass DP of the module docstring for one agent i."""
 
-    Values are held for every node id (rows of nodes unreachable at t are never read); the step
-    matrices are gathered from per-node blocks memoized across t, and reused as they are when a
-    step's blocks equal the next step's.
-    """
-    # forward: the nodes reachable at each t under every action of i (π's support for the others)
-    layers = [np.array([graph.root], dtype=np.int64)]
-    dev_blocks: list[np.ndarray] = []
-    for t in range(horizon):
-        blocks = np.fromiter((graph.deviation_block(i, n_actions, nid, t) for nid in layers[t].tolist()), dtype=np.int64)
-        dev_blocks.append(blocks)
-        layers.append(np.unique(graph.dev_store.columns(blocks)))
+    def __init__(self, graph: _Graph, rm: RewardMachine, i: int) -> None:
+        self.graph, self.rm, self.i = graph, rm, i
+        self.n_actions = graph.sizes[i]
+        self.n_q = rm.num_states
+        self.delta = np.asarray(rm.table, dtype=np.int64)
+        self.product = _Table(self.n_q)  # (node id, q) → product node id
+        self.x_node = _Buffer(np.int64)
+        self.x_q = _Buffer(np.int64)
+        self._labels = _Buffer(np.int64)  # L(s) per state id
+        self._patterns = _Patterns(graph, i)
+        self._epochs: dict[int, _Rows] = {}
+        root = self._product_ids(np.array([graph.root]), np.array([rm.initial]))
+        self.root = int(root[0])
 
-    n = len(graph.nodes)
-    labels: dict[EnvState, int] = {}
-    lab = np.empty(n, dtype=np.int64)
-    for nid, (s, _) in enumerate(graph.nodes[:n]):
-        value = labels.get(s)
-        if value is None:
-            value = labels[s] = rm.label(s)
-        lab[nid] = value
-    q_next = np.asarray(rm.table, dtype=np.int64)[:, lab].T  # (n, |Q|): δ(q, s)
-    reward = np.asarray(rm.reward_table, dtype=np.float64)[:, lab].T  # (n, |Q|): r(q, s)
+    def labels(self) -> np.ndarray:
+        states = self.graph.states
+        if self._labels.size < len(states):
+            self._labels.extend([self.rm.label(s) for s in states[self._labels.size :]])
+        return self._labels.array
 
-    v_on = reward.copy()  # V_H
-    v_br = reward.copy()
-    q_values: list[np.ndarray] | None = [np.empty(0)] * horizon if keep_q_values else None
-    previous: tuple[np.ndarray, np.ndarray, Any, Any] | None = None
-    for t in range(horizon - 1, -1, -1):
-        on_blocks = np.fromiter((graph.on_policy_block(nid, t) for nid in layers[t].tolist()), dtype=np.int64)
-        if previous is not None and np.array_equal(previous[0], on_blocks) and np.array_equal(previous[1], dev_blocks[t]):
-            on, dev = previous[2], previous[3]  # the same step matrices as at t + 1 (typical once layers saturate)
-        else:
-            on = graph.on_store.matrix(on_blocks, (n, n))
-            dev = graph.dev_store.matrix(dev_blocks[t], (n * n_actions, n))
-            previous = (on_blocks, dev_blocks[t], on, dev)
-        v_on = reward + np.take_along_axis(on @ v_on, q_next, axis=1)
-        w = (dev @ v_br).reshape(n, n_actions, -1)
-        qv = reward[:, None, :] + np.take_along_axis(w, np.broadcast_to(q_next[:, None, :], w.shape), axis=2)
-        v_br = qv.max(axis=1)
-        if q_values is not None:
-            q_values[t] = qv[layers[t]]
-    return _AgentSolution(float(v_on[graph.root, rm.initial]), float(v_br[graph.root, rm.initial]), layers, q_values)
+    def _product_ids(self, nodes: np.ndarray, qs: np.ndarray) -> np.ndarray:
+        table = self.product.ensure(self.graph.num_nodes)
+        xid = table[nodes, qs].astype(np.int64)
+        new = xid < 0
+        if new.any():
+            keys, inverse = np.unique(nodes[new] * self.n_q + qs[new], return_inverse=True)
+            ids = np.arange(self.x_node.size, self.x_node.size + len(keys), dtype=np.int64)
+            table[keys // self.n_q, keys % self.n_q] = ids
+            self.x_node.extend(keys // self.n_q)
+            self.x_q.extend(keys % self.n_q)
+            xid[new] = ids[inverse]
+        return xid
+
+    def step_entries(self, t: int, layer: np.ndarray) -> tuple[np.ndarray, ...]:
+        """π's entries at the nodes of ``layer``: (owner, a_i, weight, joint) for the best response and
+        (owner, joint, weight) on policy, ``owner`` the position in ``layer``."""
+        sig = self.graph.signatures(self.x_node.array[layer], t)
+        pat = self._patterns
+        pat.update()
+        lens = pat.br_len.array[sig]
+        owner = np.repeat(np.arange(len(layer), dtype=np.int64), lens)
+        idx = _ranges(pat.br_start.array[sig], lens)
+        on_lens = pat.on_len.array[sig]
+        on_owner = np.repeat(np.arange(len(layer), dtype=np.int64), on_lens)
+        on_idx = _ranges(pat.on_start.array[sig], on_lens)
+        return (owner, pat.br_ai.array[idx], pat.br_weight.array[idx], pat.br_joint.array[idx],
+                on_owner, pat.on_joint.array[on_idx], pat.on_weight.array[on_idx])
+
+    def rows(self, t: int, xs: np.ndarray, js: np.ndarray) -> np.ndarray:
+        """The row of (x, a) in step t's matrix for each entry, built (with its successors) on first use."""
+        graph = self.graph
+        epoch = self._epochs.get(0 if graph.timeless else t)
+        if epoch is None:
+            epoch = self._epochs[0 if graph.timeless else t] = _Rows(graph.n_joints)
+        row = epoch.ids.ensure(self.x_node.size)[xs, js]
+        missing = row < 0
+        if missing.any():
+            keys = np.unique(xs[missing] * graph.n_joints + js[missing])
+            new_x, new_j = keys // graph.n_joints, keys % graph.n_joints
+            nodes = self.x_node.array[new_x]
+            pids = graph.pairs(nodes, new_j, t)
+            lens = graph.pair_len.array[pids]
+            succ_nodes = graph.succ.array[_ranges(graph.pair_start.array[pids], lens)].astype(np.int64)
+            probs = graph.model_probs.array[_ranges(graph.pair_sa.array[pids], lens)]
+            q_next = self.delta[self.x_q.array[new_x], self.labels()[graph.node_states()[nodes]]]
+            cols = self._product_ids(succ_nodes, np.repeat(q_next, lens))
+            first = epoch.count
+            epoch.start.extend(epoch.cols.size + np.cumsum(lens) - lens)
+            epoch.length.extend(lens)
+            epoch.cols.extend(cols)
+            epoch.probs.extend(probs)
+            epoch.ids.ensure(self.x_node.size)[new_x, new_j] = np.arange(first, first + len(keys), dtype=np.int32)
+            row = epoch.ids.array[xs, js]
+        return row.astype(np.int64)
+
+    def solve(self, horizon: int, *, keep_q_values: bool = False) -> _AgentSolution:
+        graph, n_actions = self.graph, self.n_actions
+        # forward: the product nodes reachable at each t, and the rows they use
+        layers = [np.array([self.root], dtype=np.int64)]
+        for t in range(horizon):
+            layer = layers[t]
+            owner, _, _, joint, _, _, _ = self.step_entries(t, layer)
+            rows = self.rows(t, layer[owner], joint)
+            epoch = self._epochs[0 if graph.timeless else t]
+            succ = epoch.cols.array[_ranges(epoch.start.array[rows], epoch.length.array[rows])]
+            mark = np.zeros(self.x_node.size, dtype=bool)
+            mark[succ] = True
+            layers.append(np.flatnonzero(mark))
+        # backward: W_t = T V_{t+1} for both values at once, then π's weights per node
+        n_x = self.x_node.size
+        labels = self.labels()[graph.node_states()[self.x_node.array]]
+        reward = np.asarray(self.rm.reward_table, dtype=np.float64)[self.x_q.array, labels]
+        values = np.repeat(reward[:, None], 2, axis=1)  # V_H: [on policy, best response]
+        q_values: list[np.ndarray] | None = [np.empty(0)] * horizon if keep_q_values else None
+        matrices: dict[int, sparse.csr_matrix] = {}
+        for t in range(horizon - 1, -1, -1):
+            key = 0 if graph.timeless else t
+            if key not in matrices:
+                matrices = {key: self._epochs[key].matrix(n_x)}  # one step matrix held at a time
+            w = matrices[key] @ values
+            layer = layers[t]
+            owner, ai, weight, joint, on_owner, on_joint, on_weight = self.step_entries(t, layer)
+            rows = self.rows(t, layer[owner], joint)
+            on_rows = self.rows(t, layer[on_owner], on_joint)
+            size = len(layer)
+            qv = np.bincount(owner * n_actions + ai, weights=weight * w[rows, 1], minlength=size * n_actions)
+            qv = reward[layer, None] + qv.reshape(size, n_actions)
+            values[layer, 1] = qv.max(axis=1)
+            values[layer, 0] = reward[layer] + np.bincount(on_owner, weights=on_weight * w[on_rows, 0], minlength=size)
+            if q_values is not None:
+                q_values[t] = qv
+        return _AgentSolution(
+            float(values[self.root, 0]), float(values[self.root, 1]), layers, q_values, self.product.ensure(graph.num_nodes)[: graph.num_nodes]
+        )
 
 
 def exact_scores(game: Any, specs: Mapping[AgentID, Spec], policy: Any, *, horizon: int | None = None) -> Evaluation:
@@ -313,15 +504,15 @@ def exact_scores(game: Any, specs: Mapping[AgentID, Spec], policy: Any, *, horiz
     _require_model(game, "exact evaluation")
     check_game_and_specs(game, specs, "exact evaluation")
     check_policy(game, policy, "exact evaluation")
-    agents, sizes = joint_actions_of(game)
+    agents, _ = joint_actions_of(game)
     horizon = int(game.horizon if horizon is None else positive_int("horizon", horizon))
-    graph = _PolicyGraph(game, policy)
-    check_specs_on_state(specs, graph.nodes[graph.root][0])
+    graph = _Graph(game, policy, horizon)
+    check_specs_on_state(specs, graph.states[0])
     scores, brs = {}, {}
     for i, agent in enumerate(agents):
-        sol = _solve_agent(graph, reward_machine(specs[agent]), i, sizes[i], horizon)
+        sol = _AgentDP(graph, reward_machine(specs[agent]), i).solve(horizon)
         scores[str(agent)], brs[str(agent)] = sol.on_policy, sol.best_response
-    return Evaluation.of(scores, brs, "exact", details={"nodes": len(graph.nodes)})
+    return Evaluation.of(scores, brs, "exact", details={"nodes": graph.num_nodes})
 
 
 # --- exact best-response *actions* (used by ``marl_spec.viz`` to replay a deviation) ---------
@@ -348,7 +539,8 @@ class BestResponse:
     index: int
     value: float
     machine: RewardMachine
-    _ids: dict[tuple[EnvState, Hashable], int]
+    _graph: _Graph
+    _product: np.ndarray
     _layers: list[np.ndarray]
     _q_values: list[np.ndarray]
 
@@ -358,12 +550,13 @@ class BestResponse:
         Raises:
             KeyError: the node was not reachable (in the forward pass) under any deviation.
         """
-        nid = self._ids.get((state, memory))
+        nid = self._graph.node_id(state, memory)
+        x = int(self._product[nid, q]) if nid is not None and 0 <= q < self._product.shape[1] else -1
         layer = self._layers[t] if 0 <= t < len(self._q_values) else np.empty(0, dtype=np.int64)
-        pos = int(np.searchsorted(layer, nid)) if nid is not None else len(layer)
-        if pos >= len(layer) or layer[pos] != nid:
+        pos = int(np.searchsorted(layer, x))
+        if x < 0 or pos >= len(layer) or layer[pos] != x:
             raise KeyError((t, state, memory, q))
-        return tuple(float(v) for v in self._q_values[t][pos, :, q])
+        return tuple(float(v) for v in self._q_values[t][pos])
 
     def action(self, t: int, state: EnvState, memory: Hashable, q: int, *, prefer: int | None = None,
                exclude: int | None = None, tolerance: float = 1e-12) -> int:
@@ -397,14 +590,14 @@ def exact_best_response(game: Any, spec: Spec, policy: Any, agent: AgentID, *, h
         ValueError: ``agent`` is not one of the game's agents.
     """
     _require_model(game, "exact best responses")
-    agents, sizes = joint_actions_of(game)
+    agents, _ = joint_actions_of(game)
     if agent not in agents:
         raise ValueError(f"unknown agent {agent!r}; agents are {list(agents)}")
     check_policy(game, policy, "exact best responses")
     i = list(agents).index(agent)
     rm = reward_machine(spec)
     horizon = int(game.horizon if horizon is None else horizon)
-    graph = _PolicyGraph(game, policy)
-    sol = _solve_agent(graph, rm, i, sizes[i], horizon, keep_q_values=True)
+    graph = _Graph(game, policy, horizon)
+    sol = _AgentDP(graph, rm, i).solve(horizon, keep_q_values=True)
     assert sol.q_values is not None
-    return BestResponse(str(agent), i, sol.best_response, rm, graph.ids, sol.layers, sol.q_values)
+    return BestResponse(str(agent), i, sol.best_response, rm, graph, sol.product, sol.layers, sol.q_values)
