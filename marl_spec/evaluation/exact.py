@@ -149,7 +149,7 @@ class _Graph:
         self._node_arrays = (np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64))
         # the model: per (s, a) a block of successor state ids and probabilities
         self._models = _Table(self.n_joints, np.int64)  # (state id, joint id) → block start
-        self._model_states: dict[int, list[EnvState]] = {}
+        self._model_succ: dict[int, tuple[list[EnvState], list[int]]] = {}
         self.model_sids = _Buffer(np.int64)
         self.model_probs = _Buffer(np.float64)
         # pairs (node, joint[, t]): the successor node ids, aligned with the model block of (s, a)
@@ -211,21 +211,33 @@ class _Graph:
         """The id of π(· | m, s, t) at each node of ``nids`` (equal distributions share an id)."""
         table = self._sig.ensure(self.num_nodes)
         sig = table[nids, t]
-        missing = nids[sig < 0]
-        if len(missing):
+        missing = sig < 0
+        if missing.any():
+            todo = np.unique(nids[missing])
             distribution, ids = self.policy.action_distribution, self._sig_ids
-            joint_ids, states, memories = self.joint_ids, self.states, self.memories
-            node_state, node_memory = self._node_state, self._node_memory
-            for n in np.unique(missing).tolist():
-                d = distribution(memories[node_memory[n]], states[node_state[n]], t)
-                key = tuple((tuple(a), p) for a, p in d.items() if p > 0)
+            states, memories, node_state, node_memory = self.states, self.memories, self._node_state, self._node_memory
+            found = []
+            for n in todo.tolist():
+                key = tuple(distribution(memories[node_memory[n]], states[node_state[n]], t).items())
                 k = ids.get(key)
                 if k is None:
-                    k = ids[key] = len(self.dists)
-                    self.dists.append(([joint_ids[a] for a, _ in key], [float(p) for _, p in key]))
-                table[n, t] = k
+                    k = ids[key] = self._new_distribution(key)
+                found.append(k)
+            table[todo, t] = found
             sig = table[nids, t]
         return sig
+
+    def _new_distribution(self, items: tuple[tuple[Any, float], ...]) -> int:
+        joints, probs = [], []
+        for a, p in items:
+            if p > 0:
+                j = self.joint_ids.get(tuple(a))
+                if j is None:
+                    raise ValueError(f"the policy's action_distribution gave {a!r}, not a joint action of the game (sizes {self.sizes})")
+                joints.append(j)
+                probs.append(float(p))
+        self.dists.append((joints, probs))
+        return len(self.dists) - 1
 
     def pairs(self, nids: np.ndarray, js: np.ndarray, t: int) -> np.ndarray:
         """The pair id of (node, joint action[, t]) for each entry, built on first use."""
@@ -240,42 +252,44 @@ class _Graph:
             pid = table.array[nids, js]
         return pid
 
-    def _model(self, sid: int, j: int) -> int:
-        """The model block start of (s, a), read from ``transition_distribution`` on first use."""
-        starts = self._models.ensure(len(self.states))
-        start = int(starts[sid, j])
+    def _model(self, sid: int, j: int) -> tuple[int, list[EnvState], list[int]]:
+        """(block start, successor states, their ids) of (s, a), read from ``transition_distribution`` once."""
+        start = int(self._models.ensure(len(self.states))[sid, j])
         if start < 0:
             joint = self.joints[j]
             model = self.game.transition_distribution(self.states[sid], joint)
             check_distribution(model, f"transition_distribution(s, {joint})")
             succ = list(model)
+            sids = [self._state_id(s2) for s2 in succ]
             start = self.model_sids.size
-            self.model_sids.extend([self._state_id(s2) for s2 in succ])
+            self.model_sids.extend(sids)
             self.model_probs.extend(np.fromiter(model.values(), dtype=np.float64, count=len(model)))
             self._models.ensure(len(self.states))[sid, j] = start
-            self._model_states[start] = succ
-        return start
+            self._model_succ[start] = (succ, sids)
+        return start, *self._model_succ[start]
 
     def _build_pairs(self, table: _Table, keys: list[int], t: int) -> None:
         batch, next_memory = self._batch, self.policy.next_memory
         node_state, node_memory, states, memories = self._node_state, self._node_memory, self.states, self.memories
-        n_joints, node, memory_id = self.n_joints, self._node, self._memory_id
+        n_joints, joints, node, memory_id, get = self.n_joints, self.joints, self._node, self._memory_id, self._node_ids.get
+        model_of = self._model
         first_id = self.pair_len.size
         sas, lens, ids = [], [], []
         for key in keys:
             n, j = divmod(key, n_joints)
             sid, m = node_state[n], memories[node_memory[n]]
-            s, joint = states[sid], self.joints[j]
-            start = self._model(sid, j)
-            succ = self._model_states[start]
-            sids = self.model_sids.array[start : start + len(succ)].tolist()
+            s, joint = states[sid], joints[j]
+            start, succ, sids = model_of(sid, j)
             nexts = batch(m, s, joint, succ, t) if batch is not None else [next_memory(m, s, joint, s2, t) for s2 in succ]
             first = nexts[0]
             if nexts.count(first) == len(nexts):  # one memory for every s' (typical once punishing)
                 base = memory_id(first) * _STRIDE
-                ids.extend([node(base + s2) for s2 in sids])
+                found = [get(base + s2) for s2 in sids]
+                if None in found:
+                    found = [node(base + s2) for s2 in sids]
             else:
-                ids.extend([node(memory_id(m2) * _STRIDE + s2) for m2, s2 in zip(nexts, sids)])
+                found = [node(memory_id(m2) * _STRIDE + s2) for m2, s2 in zip(nexts, sids)]
+            ids.extend(found)
             sas.append(start)
             lens.append(len(succ))
         self.pair_start.extend(self.succ.size + np.cumsum(lens) - np.asarray(lens))
@@ -332,7 +346,8 @@ class _Patterns:
 
 
 class _Rows:
-    """The rows (x, a) of one step matrix T: their successor product nodes and probabilities."""
+    """The rows (x, a) of one step matrix T: their successor product nodes and probabilities,
+    and which rows π's own joint actions use (``on``: the rows of the on-policy values)."""
 
     def __init__(self, n_joints: int) -> None:
         self.ids = _Table(n_joints)  # (product node, joint id) → row
@@ -340,18 +355,33 @@ class _Rows:
         self.length = _Buffer(np.int64)
         self.cols = _Buffer(np.int32)
         self.probs = _Buffer(np.float64)
+        self.on = np.zeros(0, dtype=bool)
 
     @property
     def count(self) -> int:
         return self.length.size
 
-    def matrix(self, n_cols: int) -> sparse.csr_matrix:
-        """T: row (x, a), column x', entry P(s' | s, a) (int32 indices while they fit)."""
+    def successors(self, rows: np.ndarray) -> np.ndarray:
+        """The successor product nodes of ``rows``, end to end."""
+        return self.cols.array[_ranges(self.start.array[rows], self.length.array[rows])]
+
+    def mark_on(self, rows: np.ndarray) -> None:
+        if len(self.on) < self.count:
+            self.on = np.concatenate([self.on, np.zeros(self.count - len(self.on), dtype=bool)])
+        self.on[rows] = True
+
+    def matrices(self, n_cols: int) -> tuple[sparse.csr_matrix, sparse.csr_matrix, np.ndarray]:
+        """T (row (x, a), column x', entry P(s' | s, a)), its on-policy rows T_on, and each row's
+        position in T_on (−1: none)."""
         small = self.cols.size < 2**31 and n_cols < 2**31
         indptr = np.zeros(self.count + 1, dtype=np.int32 if small else np.int64)
         np.cumsum(self.length.array, out=indptr[1:])
         cols = self.cols.array if small else self.cols.array.astype(np.int64)
-        return sparse.csr_matrix((self.probs.array, cols, indptr), shape=(self.count, n_cols), copy=False)
+        full = sparse.csr_matrix((self.probs.array, cols, indptr), shape=(self.count, n_cols), copy=False)
+        on_rows = np.flatnonzero(self.on)
+        position = np.full(self.count, -1, dtype=np.int64)
+        position[on_rows] = np.arange(len(on_rows))
+        return full, full[on_rows], position
 
 
 @dataclass
@@ -364,13 +394,18 @@ class _AgentSolution:
 
 
 class _AgentDP:
-    """The two-pass DP of the module docstring for one agent i."""
+    """The two-pass DP of the module docstring for one agent i.
+
+    Product nodes whose q is absorbing (δ(q, ·) = q, e.g. the rejecting sink) are reached but never
+    expanded: their reward and every later one is 0 (r = acc[δ(q, s)] − acc[q]), so V = V^br = 0.
+    """
 
     def __init__(self, graph: _Graph, rm: RewardMachine, i: int) -> None:
         self.graph, self.rm, self.i = graph, rm, i
         self.n_actions = graph.sizes[i]
         self.n_q = rm.num_states
         self.delta = np.asarray(rm.table, dtype=np.int64)
+        self.absorbing = np.all(self.delta == np.arange(self.n_q)[:, None], axis=1)
         self.product = _Table(self.n_q)  # (node id, q) → product node id
         self.x_node = _Buffer(np.int64)
         self.x_q = _Buffer(np.int64)
@@ -399,27 +434,38 @@ class _AgentDP:
             xid[new] = ids[inverse]
         return xid
 
-    def step_entries(self, t: int, layer: np.ndarray) -> tuple[np.ndarray, ...]:
-        """π's entries at the nodes of ``layer``: (owner, a_i, weight, joint) for the best response and
-        (owner, joint, weight) on policy, ``owner`` the position in ``layer``."""
-        sig = self.graph.signatures(self.x_node.array[layer], t)
+    def live(self, layer: np.ndarray) -> np.ndarray:
+        """The product nodes of ``layer`` that are expanded (q not absorbing)."""
+        return layer[~self.absorbing[self.x_q.array[layer]]]
+
+    def step_entries(self, t: int, live: np.ndarray) -> tuple[np.ndarray, ...]:
+        """π's entries at the nodes ``live``: (owner, a_i, weight, row) for the best response and
+        (owner, weight, row) on policy, ``owner`` a position in ``live``, ``row`` one of T_t."""
+        sig = self.graph.signatures(self.x_node.array[live], t)
         pat = self._patterns
         pat.update()
+        positions = np.arange(len(live), dtype=np.int64)
         lens = pat.br_len.array[sig]
-        owner = np.repeat(np.arange(len(layer), dtype=np.int64), lens)
+        owner = np.repeat(positions, lens)
         idx = _ranges(pat.br_start.array[sig], lens)
         on_lens = pat.on_len.array[sig]
-        on_owner = np.repeat(np.arange(len(layer), dtype=np.int64), on_lens)
+        on_owner = np.repeat(positions, on_lens)
         on_idx = _ranges(pat.on_start.array[sig], on_lens)
-        return (owner, pat.br_ai.array[idx], pat.br_weight.array[idx], pat.br_joint.array[idx],
-                on_owner, pat.on_joint.array[on_idx], pat.on_weight.array[on_idx])
+        rows = self.rows(t, live[owner], pat.br_joint.array[idx])
+        on_rows = self.rows(t, live[on_owner], pat.on_joint.array[on_idx])
+        return owner, pat.br_ai.array[idx], pat.br_weight.array[idx], rows, on_owner, pat.on_weight.array[on_idx], on_rows
+
+    def epoch(self, t: int) -> _Rows:
+        """The rows of step t's matrix (one matrix for every t when the memory ignores t)."""
+        key = 0 if self.graph.timeless else t
+        epoch = self._epochs.get(key)
+        if epoch is None:
+            epoch = self._epochs[key] = _Rows(self.graph.n_joints)
+        return epoch
 
     def rows(self, t: int, xs: np.ndarray, js: np.ndarray) -> np.ndarray:
         """The row of (x, a) in step t's matrix for each entry, built (with its successors) on first use."""
-        graph = self.graph
-        epoch = self._epochs.get(0 if graph.timeless else t)
-        if epoch is None:
-            epoch = self._epochs[0 if graph.timeless else t] = _Rows(graph.n_joints)
+        graph, epoch = self.graph, self.epoch(t)
         row = epoch.ids.ensure(self.x_node.size)[xs, js]
         missing = row < 0
         if missing.any():
@@ -441,44 +487,65 @@ class _AgentDP:
             row = epoch.ids.array[xs, js]
         return row.astype(np.int64)
 
-    def solve(self, horizon: int, *, keep_q_values: bool = False) -> _AgentSolution:
-        graph, n_actions = self.graph, self.n_actions
-        # forward: the product nodes reachable at each t, and the rows they use
+    def forward(self, horizon: int) -> list[np.ndarray]:
+        """The product nodes reachable at t = 0 … H under every action of i and π's support for the
+        others; builds the rows they use. With one matrix for all t, layer t + 1 is kept as a count
+        of the entries of the rows in use, updated by the rows that enter or leave use."""
         layers = [np.array([self.root], dtype=np.int64)]
+        count = np.zeros(0, dtype=np.int64)
+        in_use = np.zeros(0, dtype=bool)
         for t in range(horizon):
-            layer = layers[t]
-            owner, _, _, joint, _, _, _ = self.step_entries(t, layer)
-            rows = self.rows(t, layer[owner], joint)
-            epoch = self._epochs[0 if graph.timeless else t]
-            succ = epoch.cols.array[_ranges(epoch.start.array[rows], epoch.length.array[rows])]
-            mark = np.zeros(self.x_node.size, dtype=bool)
-            mark[succ] = True
-            layers.append(np.flatnonzero(mark))
-        # backward: W_t = T V_{t+1} for both values at once, then π's weights per node
+            _, _, _, rows, _, _, on_rows = self.step_entries(t, self.live(layers[t]))
+            epoch = self.epoch(t)
+            epoch.mark_on(on_rows)
+            if not self.graph.timeless:
+                mark = np.zeros(self.x_node.size, dtype=bool)
+                mark[epoch.successors(rows)] = True
+                layers.append(np.flatnonzero(mark))
+                continue
+            now = np.zeros(epoch.count, dtype=bool)
+            now[rows] = True
+            in_use = np.concatenate([in_use, np.zeros(epoch.count - len(in_use), dtype=bool)])
+            count = np.concatenate([count, np.zeros(self.x_node.size - len(count), dtype=np.int64)])
+            entered, left = np.flatnonzero(now & ~in_use), np.flatnonzero(in_use & ~now)
+            if len(entered):
+                count += np.bincount(epoch.successors(entered), minlength=len(count))
+            if len(left):
+                count -= np.bincount(epoch.successors(left), minlength=len(count))
+            in_use = now
+            layers.append(np.flatnonzero(count))
+        return layers
+
+    def solve(self, horizon: int, *, keep_q_values: bool = False) -> _AgentSolution:
+        n_actions = self.n_actions
+        layers = self.forward(horizon)
+        # backward: W_t = T V_{t+1} (best response) and T_on V_{t+1} (on policy), then π's weights per node
         n_x = self.x_node.size
-        labels = self.labels()[graph.node_states()[self.x_node.array]]
+        labels = self.labels()[self.graph.node_states()[self.x_node.array]]
         reward = np.asarray(self.rm.reward_table, dtype=np.float64)[self.x_q.array, labels]
-        values = np.repeat(reward[:, None], 2, axis=1)  # V_H: [on policy, best response]
+        v_on, v_br = reward.copy(), reward.copy()  # V_H
         q_values: list[np.ndarray] | None = [np.empty(0)] * horizon if keep_q_values else None
-        matrices: dict[int, sparse.csr_matrix] = {}
+        matrices: dict[int, tuple[sparse.csr_matrix, sparse.csr_matrix, np.ndarray]] = {}
         for t in range(horizon - 1, -1, -1):
-            key = 0 if graph.timeless else t
+            key = 0 if self.graph.timeless else t
             if key not in matrices:
-                matrices = {key: self._epochs[key].matrix(n_x)}  # one step matrix held at a time
-            w = matrices[key] @ values
-            layer = layers[t]
-            owner, ai, weight, joint, on_owner, on_joint, on_weight = self.step_entries(t, layer)
-            rows = self.rows(t, layer[owner], joint)
-            on_rows = self.rows(t, layer[on_owner], on_joint)
-            size = len(layer)
-            qv = np.bincount(owner * n_actions + ai, weights=weight * w[rows, 1], minlength=size * n_actions)
-            qv = reward[layer, None] + qv.reshape(size, n_actions)
-            values[layer, 1] = qv.max(axis=1)
-            values[layer, 0] = reward[layer] + np.bincount(on_owner, weights=on_weight * w[on_rows, 0], minlength=size)
+                matrices = {key: self.epoch(t).matrices(n_x)}  # one step's matrices held at a time
+            full, on_policy, position = matrices[key]
+            w_br, w_on = full @ v_br, on_policy @ v_on
+            live = self.live(layers[t])
+            owner, ai, weight, rows, on_owner, on_weight, on_rows = self.step_entries(t, live)
+            size = len(live)
+            qv = np.bincount(owner * n_actions + ai, weights=weight * w_br[rows], minlength=size * n_actions)
+            qv = reward[live, None] + qv.reshape(size, n_actions)
+            v_br[live] = qv.max(axis=1)
+            v_on[live] = reward[live] + np.bincount(on_owner, weights=on_weight * w_on[position[on_rows]], minlength=size)
             if q_values is not None:
-                q_values[t] = qv
+                layer = layers[t]
+                full_qv = np.zeros((len(layer), n_actions))  # absorbing q: every value is 0
+                full_qv[np.searchsorted(layer, live)] = qv
+                q_values[t] = full_qv
         return _AgentSolution(
-            float(values[self.root, 0]), float(values[self.root, 1]), layers, q_values, self.product.ensure(graph.num_nodes)[: graph.num_nodes]
+            float(v_on[self.root]), float(v_br[self.root]), layers, q_values, self.product.ensure(self.graph.num_nodes)[: self.graph.num_nodes]
         )
 
 
