@@ -120,6 +120,42 @@ def _ranges(starts: np.ndarray, lens: np.ndarray) -> np.ndarray:
     return np.arange(total, dtype=np.int64) + np.repeat(starts - offsets, lens)
 
 
+class _NodeIndex:
+    """Node ids by integer key (memory id · 2³² + state id): vectorized lookup and creation."""
+
+    def __init__(self) -> None:
+        self._keys = np.empty(0, dtype=np.int64)  # sorted
+        self._ids = np.empty(0, dtype=np.int64)
+        self.state = _Buffer(np.int64)  # per node id: its state id
+        self.memory = _Buffer(np.int64)  # and memory id
+
+    @property
+    def size(self) -> int:
+        return self.state.size
+
+    def find(self, keys: np.ndarray) -> np.ndarray:
+        """The node id of each key (−1 where unknown)."""
+        if not len(self._keys):
+            return np.full(len(keys), -1, dtype=np.int64)
+        pos = np.minimum(np.searchsorted(self._keys, keys), len(self._keys) - 1)
+        return np.where(self._keys[pos] == keys, self._ids[pos], -1)
+
+    def ids(self, keys: np.ndarray) -> np.ndarray:
+        """The node id of each key, new nodes numbered in the order of their keys."""
+        out = self.find(keys)
+        new = out < 0
+        if new.any():
+            fresh, inverse = np.unique(keys[new], return_inverse=True)
+            ids = np.arange(self.size, self.size + len(fresh), dtype=np.int64)
+            self.state.extend(fresh % _STRIDE)
+            self.memory.extend(fresh // _STRIDE)
+            keys_all, ids_all = np.concatenate([self._keys, fresh]), np.concatenate([self._ids, ids])
+            order = np.argsort(keys_all, kind="stable")
+            self._keys, self._ids = keys_all[order], ids_all[order]
+            out[new] = ids[inverse]
+        return out
+
+
 class _Graph:
     """Integer-indexed nodes (s, m) of a policy on the true model, with memoized answers.
 
@@ -143,13 +179,10 @@ class _Graph:
         self._state_ids: dict[EnvState, int] = {}
         self.memories: list[Hashable] = []
         self._memory_ids: dict[Hashable, int] = {}
-        self._node_ids: dict[int, int] = {}
-        self._node_state: list[int] = []
-        self._node_memory: list[int] = []
-        self._node_arrays = (np.empty(0, dtype=np.int64), np.empty(0, dtype=np.int64))
+        self.nodes = _NodeIndex()
         # the model: per (s, a) a block of successor state ids and probabilities
         self._models = _Table(self.n_joints, np.int64)  # (state id, joint id) → block start
-        self._model_succ: dict[int, tuple[list[EnvState], list[int]]] = {}
+        self._model_succ: dict[int, list[EnvState]] = {}
         self.model_sids = _Buffer(np.int64)
         self.model_probs = _Buffer(np.float64)
         # pairs (node, joint[, t]): the successor node ids, aligned with the model block of (s, a)
@@ -162,22 +195,23 @@ class _Graph:
         self._sig = _Table(horizon)
         self._sig_ids: dict[Any, int] = {}
         self.dists: list[tuple[list[int], list[float]]] = []  # (joint ids, probabilities)
-        self.root = self._node(self._memory_id(policy.initial_memory()) * _STRIDE + self._state_id(initial_state(game)))
-        self._sync_nodes()
+        root_key = self._memory_id(policy.initial_memory()) * _STRIDE + self._state_id(initial_state(game))
+        self.root = int(self.nodes.ids(np.array([root_key], dtype=np.int64))[0])
 
     @property
     def num_nodes(self) -> int:
-        return len(self._node_state)
+        return self.nodes.size
 
     def node_id(self, state: EnvState, memory: Hashable) -> int | None:
         """The id of node (state, memory), None if it was never reached."""
         sid, mid = self._state_ids.get(state), self._memory_ids.get(memory)
         if sid is None or mid is None:
             return None
-        return self._node_ids.get(mid * _STRIDE + sid)
+        nid = int(self.nodes.find(np.array([mid * _STRIDE + sid], dtype=np.int64))[0])
+        return None if nid < 0 else nid
 
     def node_states(self) -> np.ndarray:
-        return self._node_arrays[0]
+        return self.nodes.state.array
 
     def _state_id(self, s: EnvState) -> int:
         sid = self._state_ids.get(s)
@@ -193,20 +227,6 @@ class _Graph:
             self.memories.append(m)
         return mid
 
-    def _node(self, key: int) -> int:
-        nid = self._node_ids.get(key)
-        if nid is None:
-            nid = self._node_ids[key] = len(self._node_state)
-            mid, sid = divmod(key, _STRIDE)
-            self._node_state.append(sid)
-            self._node_memory.append(mid)
-        return nid
-
-    def _sync_nodes(self) -> None:
-        states, memories = self._node_arrays
-        if len(states) < len(self._node_state):
-            self._node_arrays = (np.asarray(self._node_state, dtype=np.int64), np.asarray(self._node_memory, dtype=np.int64))
-
     def signatures(self, nids: np.ndarray, t: int) -> np.ndarray:
         """The id of π(· | m, s, t) at each node of ``nids`` (equal distributions share an id)."""
         table = self._sig.ensure(self.num_nodes)
@@ -214,11 +234,10 @@ class _Graph:
         missing = sig < 0
         if missing.any():
             todo = np.unique(nids[missing])
-            distribution, ids = self.policy.action_distribution, self._sig_ids
-            states, memories, node_state, node_memory = self.states, self.memories, self._node_state, self._node_memory
+            distribution, ids, states, memories = self.policy.action_distribution, self._sig_ids, self.states, self.memories
             found = []
-            for n in todo.tolist():
-                key = tuple(distribution(memories[node_memory[n]], states[node_state[n]], t).items())
+            for sid, mid in zip(self.nodes.state.array[todo].tolist(), self.nodes.memory.array[todo].tolist()):
+                key = tuple(distribution(memories[mid], states[sid], t).items())
                 k = ids.get(key)
                 if k is None:
                     k = ids[key] = self._new_distribution(key)
@@ -248,59 +267,52 @@ class _Graph:
         missing = pid < 0
         if missing.any():
             keys = np.unique(nids[missing] * self.n_joints + js[missing])
-            self._build_pairs(table, keys.tolist(), t)
+            self._build_pairs(table, keys // self.n_joints, keys % self.n_joints, t)
             pid = table.array[nids, js]
         return pid
 
-    def _model(self, sid: int, j: int) -> tuple[int, list[EnvState], list[int]]:
-        """(block start, successor states, their ids) of (s, a), read from ``transition_distribution`` once."""
+    def _model(self, sid: int, j: int) -> tuple[int, list[EnvState]]:
+        """(block start, successor states) of (s, a), read from ``transition_distribution`` once."""
         start = int(self._models.ensure(len(self.states))[sid, j])
         if start < 0:
             joint = self.joints[j]
             model = self.game.transition_distribution(self.states[sid], joint)
             check_distribution(model, f"transition_distribution(s, {joint})")
             succ = list(model)
-            sids = [self._state_id(s2) for s2 in succ]
             start = self.model_sids.size
-            self.model_sids.extend(sids)
+            self.model_sids.extend([self._state_id(s2) for s2 in succ])
             self.model_probs.extend(np.fromiter(model.values(), dtype=np.float64, count=len(model)))
             self._models.ensure(len(self.states))[sid, j] = start
-            self._model_succ[start] = (succ, sids)
-        return start, *self._model_succ[start]
+            self._model_succ[start] = succ
+        return start, self._model_succ[start]
 
-    def _build_pairs(self, table: _Table, keys: list[int], t: int) -> None:
-        batch, next_memory = self._batch, self.policy.next_memory
-        node_state, node_memory, states, memories = self._node_state, self._node_memory, self.states, self.memories
-        n_joints, joints, node, memory_id, get = self.n_joints, self.joints, self._node, self._memory_id, self._node_ids.get
-        model_of = self._model
-        first_id = self.pair_len.size
-        sas, lens, ids = [], [], []
-        for key in keys:
-            n, j = divmod(key, n_joints)
-            sid, m = node_state[n], memories[node_memory[n]]
-            s, joint = states[sid], joints[j]
-            start, succ, sids = model_of(sid, j)
+    def _build_pairs(self, table: _Table, nids: np.ndarray, js: np.ndarray, t: int) -> None:
+        """The successor nodes of the new pairs (nids[k], js[k]): one ``next_memories`` call each."""
+        batch, next_memory, states, memories = self._batch, self.policy.next_memory, self.states, self.memories
+        joints, memory_id, model_of = self.joints, self._memory_id, self._model
+        starts, lens, uniform, varied = [], [], [], []  # uniform: the one next memory id, or −1 (then in varied)
+        for sid, mid, j in zip(self.nodes.state.array[nids].tolist(), self.nodes.memory.array[nids].tolist(), js.tolist()):
+            m, s, joint = memories[mid], states[sid], joints[j]
+            start, succ = model_of(sid, j)
             nexts = batch(m, s, joint, succ, t) if batch is not None else [next_memory(m, s, joint, s2, t) for s2 in succ]
             first = nexts[0]
             if nexts.count(first) == len(nexts):  # one memory for every s' (typical once punishing)
-                base = memory_id(first) * _STRIDE
-                found = [get(base + s2) for s2 in sids]
-                if None in found:
-                    found = [node(base + s2) for s2 in sids]
+                uniform.append(memory_id(first))
             else:
-                found = [node(memory_id(m2) * _STRIDE + s2) for m2, s2 in zip(nexts, sids)]
-            ids.extend(found)
-            sas.append(start)
+                uniform.append(-1)
+                varied.extend([memory_id(m2) for m2 in nexts])
+            starts.append(start)
             lens.append(len(succ))
-        self.pair_start.extend(self.succ.size + np.cumsum(lens) - np.asarray(lens))
-        self.pair_len.extend(lens)
-        self.pair_sa.extend(sas)
-        self.succ.extend(ids)
-        self._sync_nodes()
-        keys_array = np.asarray(keys, dtype=np.int64)
-        table.ensure(self.num_nodes)[keys_array // n_joints, keys_array % n_joints] = np.arange(
-            first_id, first_id + len(keys), dtype=np.int32
-        )
+        lens_a, starts_a, uniform_a = (np.asarray(v, dtype=np.int64) for v in (lens, starts, uniform))
+        entry_memory = np.repeat(uniform_a, lens_a)
+        entry_memory[entry_memory < 0] = varied
+        keys = entry_memory * _STRIDE + self.model_sids.array[_ranges(starts_a, lens_a)]
+        first_id = self.pair_len.size
+        self.pair_start.extend(self.succ.size + np.cumsum(lens_a) - lens_a)
+        self.pair_len.extend(lens_a)
+        self.pair_sa.extend(starts_a)
+        self.succ.extend(self.nodes.ids(keys))
+        table.ensure(self.num_nodes)[nids, js] = np.arange(first_id, first_id + len(nids), dtype=np.int32)
 
 
 class _Patterns:
