@@ -59,6 +59,9 @@ __all__ = ["BestResponse", "exact_best_response", "exact_scores", "initial_state
 _STRIDE = 1 << 32
 """Node key = memory id · 2³² + state id."""
 
+_CHUNK = 50_000
+"""Rows built per batch (bounds the temporaries of a batch)."""
+
 
 def initial_state(game: Any) -> EnvState:
     """s₀: the game's ``initial_state`` or, failing that, the snapshot after a reset."""
@@ -159,9 +162,10 @@ class _NodeIndex:
 class _Graph:
     """Integer-indexed nodes (s, m) of a policy on the true model, with memoized answers.
 
-    Shared by the agents of one evaluation: the policy's action distributions per (node, t)
-    (``signatures``: one id per distinct distribution), the successor nodes per (node, joint
-    action[, t]) (``pairs``), the model's distributions per (s, joint action).
+    Shared by the agents of one evaluation: the node ids, the policy's action distributions per
+    (node, t) (``signatures``: one id per distinct distribution) and the model's distributions
+    per (s, joint action). Successors (``successors``) are not kept: the agents hardly share
+    any, as one agent's deviations lead to nodes the others never reach.
     """
 
     def __init__(self, game: Any, policy: Any, horizon: int) -> None:
@@ -185,12 +189,6 @@ class _Graph:
         self._model_succ: dict[int, list[EnvState]] = {}
         self.model_sids = _Buffer(np.int64)
         self.model_probs = _Buffer(np.float64)
-        # pairs (node, joint[, t]): the successor node ids, aligned with the model block of (s, a)
-        self._pairs: dict[int, _Table] = {}
-        self.pair_sa = _Buffer(np.int64)  # model block start of the pair's (s, a)
-        self.pair_start = _Buffer(np.int64)
-        self.pair_len = _Buffer(np.int64)
-        self.succ = _Buffer(np.int32)
         # action distributions: an id per (node, t), the distinct distributions
         self._sig = _Table(horizon)
         self._sig_ids: dict[Any, int] = {}
@@ -258,19 +256,6 @@ class _Graph:
         self.dists.append((joints, probs))
         return len(self.dists) - 1
 
-    def pairs(self, nids: np.ndarray, js: np.ndarray, t: int) -> np.ndarray:
-        """The pair id of (node, joint action[, t]) for each entry, built on first use."""
-        table = self._pairs.get(0 if self.timeless else t)
-        if table is None:
-            table = self._pairs[0 if self.timeless else t] = _Table(self.n_joints)
-        pid = table.ensure(self.num_nodes)[nids, js]
-        missing = pid < 0
-        if missing.any():
-            keys = np.unique(nids[missing] * self.n_joints + js[missing])
-            self._build_pairs(table, keys // self.n_joints, keys % self.n_joints, t)
-            pid = table.array[nids, js]
-        return pid
-
     def _model(self, sid: int, j: int) -> tuple[int, list[EnvState]]:
         """(block start, successor states) of (s, a), read from ``transition_distribution`` once."""
         start = int(self._models.ensure(len(self.states))[sid, j])
@@ -286,8 +271,9 @@ class _Graph:
             self._model_succ[start] = succ
         return start, self._model_succ[start]
 
-    def _build_pairs(self, table: _Table, nids: np.ndarray, js: np.ndarray, t: int) -> None:
-        """The successor nodes of the new pairs (nids[k], js[k]): one ``next_memories`` call each."""
+    def successors(self, nids: np.ndarray, js: np.ndarray, t: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(count, successor node ids end to end, P(s' | s, a) end to end) after playing joint
+        action js[k] at node nids[k] at step t: one ``next_memories`` call per entry."""
         batch, next_memory, states, memories = self._batch, self.policy.next_memory, self.states, self.memories
         joints, memory_id, model_of = self.joints, self._memory_id, self._model
         starts, lens, uniform, varied = [], [], [], []  # uniform: the one next memory id, or −1 (then in varied)
@@ -303,16 +289,11 @@ class _Graph:
                 varied.extend([memory_id(m2) for m2 in nexts])
             starts.append(start)
             lens.append(len(succ))
-        lens_a, starts_a, uniform_a = (np.asarray(v, dtype=np.int64) for v in (lens, starts, uniform))
-        entry_memory = np.repeat(uniform_a, lens_a)
+        lens_a, starts_a = np.asarray(lens, dtype=np.int64), np.asarray(starts, dtype=np.int64)
+        entry_memory = np.repeat(np.asarray(uniform, dtype=np.int64), lens_a)
         entry_memory[entry_memory < 0] = varied
-        keys = entry_memory * _STRIDE + self.model_sids.array[_ranges(starts_a, lens_a)]
-        first_id = self.pair_len.size
-        self.pair_start.extend(self.succ.size + np.cumsum(lens_a) - lens_a)
-        self.pair_len.extend(lens_a)
-        self.pair_sa.extend(starts_a)
-        self.succ.extend(self.nodes.ids(keys))
-        table.ensure(self.num_nodes)[nids, js] = np.arange(first_id, first_id + len(nids), dtype=np.int32)
+        entries = _ranges(starts_a, lens_a)
+        return lens_a, self.nodes.ids(entry_memory * _STRIDE + self.model_sids.array[entries]), self.model_probs.array[entries]
 
 
 class _Patterns:
@@ -482,22 +463,25 @@ class _AgentDP:
         missing = row < 0
         if missing.any():
             keys = np.unique(xs[missing] * graph.n_joints + js[missing])
-            new_x, new_j = keys // graph.n_joints, keys % graph.n_joints
-            nodes = self.x_node.array[new_x]
-            pids = graph.pairs(nodes, new_j, t)
-            lens = graph.pair_len.array[pids]
-            succ_nodes = graph.succ.array[_ranges(graph.pair_start.array[pids], lens)].astype(np.int64)
-            probs = graph.model_probs.array[_ranges(graph.pair_sa.array[pids], lens)]
-            q_next = self.delta[self.x_q.array[new_x], self.labels()[graph.node_states()[nodes]]]
-            cols = self._product_ids(succ_nodes, np.repeat(q_next, lens))
-            first = epoch.count
-            epoch.start.extend(epoch.cols.size + np.cumsum(lens) - lens)
-            epoch.length.extend(lens)
-            epoch.cols.extend(cols)
-            epoch.probs.extend(probs)
-            epoch.ids.ensure(self.x_node.size)[new_x, new_j] = np.arange(first, first + len(keys), dtype=np.int32)
+            for chunk in range(0, len(keys), _CHUNK):  # bounded temporaries
+                self._add_rows(epoch, t, keys[chunk : chunk + _CHUNK])
             row = epoch.ids.array[xs, js]
         return row.astype(np.int64)
+
+    def _add_rows(self, epoch: _Rows, t: int, keys: np.ndarray) -> None:
+        """Rows (x, a) for keys x · |A| + a: successors x' = (n', δ(q, s)) and P(s' | s, a)."""
+        graph = self.graph
+        new_x, new_j = keys // graph.n_joints, keys % graph.n_joints
+        nodes = self.x_node.array[new_x]
+        lens, succ_nodes, probs = graph.successors(nodes, new_j, t)
+        q_next = self.delta[self.x_q.array[new_x], self.labels()[graph.node_states()[nodes]]]
+        cols = self._product_ids(succ_nodes, np.repeat(q_next, lens))
+        first = epoch.count
+        epoch.start.extend(epoch.cols.size + np.cumsum(lens) - lens)
+        epoch.length.extend(lens)
+        epoch.cols.extend(cols)
+        epoch.probs.extend(probs)
+        epoch.ids.ensure(self.x_node.size)[new_x, new_j] = np.arange(first, first + len(keys), dtype=np.int32)
 
     def forward(self, horizon: int) -> list[np.ndarray]:
         """The product nodes reachable at t = 0 … H under every action of i and π's support for the
