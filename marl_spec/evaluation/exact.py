@@ -189,6 +189,7 @@ class _Graph:
         self._model_succ: dict[int, list[EnvState]] = {}
         self.model_sids = _Buffer(np.int64)
         self.model_probs = _Buffer(np.float64)
+        self.model_len = _Buffer(np.int64)  # at a block's start: its length
         # action distributions: an id per (node, t), the distinct distributions
         self._sig = _Table(horizon)
         self._sig_ids: dict[Any, int] = {}
@@ -256,44 +257,50 @@ class _Graph:
         self.dists.append((joints, probs))
         return len(self.dists) - 1
 
-    def _model(self, sid: int, j: int) -> tuple[int, list[EnvState]]:
-        """(block start, successor states) of (s, a), read from ``transition_distribution`` once."""
-        start = int(self._models.ensure(len(self.states))[sid, j])
-        if start < 0:
-            joint = self.joints[j]
-            model = self.game.transition_distribution(self.states[sid], joint)
-            check_distribution(model, f"transition_distribution(s, {joint})")
-            succ = list(model)
-            start = self.model_sids.size
-            self.model_sids.extend([self._state_id(s2) for s2 in succ])
-            self.model_probs.extend(np.fromiter(model.values(), dtype=np.float64, count=len(model)))
-            self._models.ensure(len(self.states))[sid, j] = start
-            self._model_succ[start] = succ
-        return start, self._model_succ[start]
+    def _model_blocks(self, sids: np.ndarray, js: np.ndarray) -> np.ndarray:
+        """The model block start of each (s, a), read from ``transition_distribution`` on first use."""
+        starts = self._models.ensure(len(self.states))[sids, js]
+        missing = starts < 0
+        if missing.any():
+            for key in np.unique(sids[missing] * self.n_joints + js[missing]).tolist():
+                sid, j = divmod(key, self.n_joints)
+                joint = self.joints[j]
+                model = self.game.transition_distribution(self.states[sid], joint)
+                check_distribution(model, f"transition_distribution(s, {joint})")
+                succ = list(model)
+                start = self.model_sids.size
+                self.model_sids.extend([self._state_id(s2) for s2 in succ])
+                self.model_probs.extend(np.fromiter(model.values(), dtype=np.float64, count=len(model)))
+                self.model_len.extend([len(succ)] + [0] * (len(succ) - 1))
+                self._models.ensure(len(self.states))[sid, j] = start
+                self._model_succ[start] = succ
+            starts = self._models.array[sids, js]
+        return starts
 
     def successors(self, nids: np.ndarray, js: np.ndarray, t: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(count, successor node ids end to end, P(s' | s, a) end to end) after playing joint
-        action js[k] at node nids[k] at step t: one ``next_memories`` call per entry."""
+        action js[k] at node nids[k] at step t: one ``next_memories`` call each."""
         batch, next_memory, states, memories = self._batch, self.policy.next_memory, self.states, self.memories
-        joints, memory_id, model_of = self.joints, self._memory_id, self._model
-        starts, lens, uniform, varied = [], [], [], []  # uniform: the one next memory id, or −1 (then in varied)
-        for sid, mid, j in zip(self.nodes.state.array[nids].tolist(), self.nodes.memory.array[nids].tolist(), js.tolist()):
-            m, s, joint = memories[mid], states[sid], joints[j]
-            start, succ = model_of(sid, j)
+        joints, memory_id, known, succ_of = self.joints, self._memory_id, self._memory_ids.get, self._model_succ
+        sids = self.nodes.state.array[nids]
+        starts = self._model_blocks(sids, js)
+        uniform, varied = [], []  # uniform: the one next memory id, or −1 (then in varied)
+        for sid, mid, j, start in zip(sids.tolist(), self.nodes.memory.array[nids].tolist(), js.tolist(), starts.tolist()):
+            m, s, joint, succ = memories[mid], states[sid], joints[j], succ_of[start]
             nexts = batch(m, s, joint, succ, t) if batch is not None else [next_memory(m, s, joint, s2, t) for s2 in succ]
             first = nexts[0]
             if nexts.count(first) == len(nexts):  # one memory for every s' (typical once punishing)
-                uniform.append(memory_id(first))
+                k = known(first)
+                uniform.append(memory_id(first) if k is None else k)
             else:
                 uniform.append(-1)
-                varied.extend([memory_id(m2) for m2 in nexts])
-            starts.append(start)
-            lens.append(len(succ))
-        lens_a, starts_a = np.asarray(lens, dtype=np.int64), np.asarray(starts, dtype=np.int64)
-        entry_memory = np.repeat(np.asarray(uniform, dtype=np.int64), lens_a)
+                ks = [known(m2) for m2 in nexts]
+                varied.extend([memory_id(m2) for m2 in nexts] if None in ks else ks)
+        lens = self.model_len.array[starts]
+        entry_memory = np.repeat(np.asarray(uniform, dtype=np.int64), lens)
         entry_memory[entry_memory < 0] = varied
-        entries = _ranges(starts_a, lens_a)
-        return lens_a, self.nodes.ids(entry_memory * _STRIDE + self.model_sids.array[entries]), self.model_probs.array[entries]
+        entries = _ranges(starts, lens)
+        return lens, self.nodes.ids(entry_memory * _STRIDE + self.model_sids.array[entries]), self.model_probs.array[entries]
 
 
 class _Patterns:
