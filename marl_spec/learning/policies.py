@@ -124,7 +124,13 @@ class PathPolicy:
 
     def advance(self, memory: Hashable, state: EnvState, next_state: EnvState) -> tuple[int, tuple[int, ...]]:
         """α: the memory after reading ``next_state`` (the action does not matter to π_ρ)."""
-        z, m = self.read_first(memory, state)
+        return self.read_next(self.read_first(memory, state), next_state)
+
+    def read_next(self, memory: Hashable, next_state: EnvState) -> tuple[int, tuple[int, ...]]:
+        """α once s_t has been read (``memory`` is not the initial memory): the memory after
+        reading s_{t+1} = ``next_state``, which is all α depends on then (so a rollout can
+        tabulate it per (memory, s_{t+1}))."""
+        z, m = memory  # type: ignore[misc]
         if z >= self.num_edges:
             return z, ()
         m = self.monitors[z].step_bits(m, self._bits(z, next_state))

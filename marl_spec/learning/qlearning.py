@@ -46,7 +46,7 @@ from ..types import EnvState
 from ..validation import positive_int
 from .config import QLearningConfig
 from .policies import EdgePolicy
-from .vectorized import IndexedMonitor, RowIndex, grow
+from .vectorized import IndexedMonitor, PairTable, RowIndex
 
 __all__ = [
     "DEFAULT_ENVS",
@@ -190,7 +190,7 @@ def learn_edge_policy(
         steps += k
         mid2 = mon.step(mid, nxt)
         status = mon.status[mid2]
-        row2 = q.rows(nxt, mid2)  # (rows of decided pairs stay 0 forever: never a current state)
+        row2 = q.rows(nxt, mid2)  # (Q of a decided pair stays 0 forever: never a current state)
         running = status == RUNNING
         target = np.where(running, gamma * q.best_value[row2], status == ACHIEVED)
         q.update(row, acts, target, lr)
@@ -206,7 +206,7 @@ def learn_edge_policy(
 
 
 def _greedy_table(sampler: Sampler, mon: IndexedMonitor, q: RowIndex) -> dict[tuple[EnvState, tuple[int, ...]], int]:
-    """{(state, monitor state): argmax_a Q} over the rows with max Q > 0 (row 0 is unused)."""
+    """{(state, monitor state): argmax_a Q} over the rows with max Q > 0."""
     keep = np.flatnonzero(q.best_value[: len(q.state)] > 0.0)
     state_of, states = sampler.state_of, mon.table.states
     keys = [(state_of(q.state[r]), states[q.monitor[r]]) for r in keep.tolist()]
@@ -237,21 +237,15 @@ def reach_distribution(
     start_ids = np.array([sampler.index(s) for s in starts], dtype=np.int64)
     sid = start_ids[rng.integers(0, len(start_ids), size=rollouts)]
     mid = mon.start(sid)
-    acts_of = np.full((0, 0), -1, dtype=np.int64)  # (state id, monitor id) → π_e's joint-action index
-    table, default, states = policy.table, policy.default, mon.table.states
+    table, default, states, state_of = policy.table, policy.default, mon.table.states, sampler.state_of
+    # (state id, monitor id) → π_e's joint-action index
+    acts_of = PairTable(lambda s, m: [table.get((state_of(i), states[j]), default) for i, j in zip(s.tolist(), m.tolist())])
     live = np.flatnonzero(mon.status[mid] == RUNNING)
     for _ in range(cap):
         if not len(live):
             break
         s, m = sid[live], mid[live]
-        if int(s.max()) >= acts_of.shape[0] or int(m.max()) >= acts_of.shape[1]:
-            acts_of = grow(acts_of, int(s.max()) + 1, -1, axis=0)
-            acts_of = grow(acts_of, int(m.max()) + 1, -1, axis=1)
-        acts = acts_of[s, m]
-        for j in np.flatnonzero(acts < 0).tolist():
-            if acts_of[s[j], m[j]] < 0:
-                acts_of[s[j], m[j]] = table.get((sampler.state_of(int(s[j])), states[int(m[j])]), default)
-            acts[j] = acts_of[s[j], m[j]]
+        acts = acts_of(s, m)
         nxt = sampler.sample_batch(s, acts)
         m2 = mon.step(m, nxt)
         sid[live], mid[live] = nxt, m2

@@ -9,13 +9,15 @@
   (through the caller's feature cache, which keeps a ``{state: bits}`` dict for ``PathPolicy``),
   (monitor id, state id) → next monitor id a dense, lazily filled table.
 * ``RowIndex``: (state id, monitor id) → Q-table row, rows allocated on first visit.
+* ``PairTable``: any deterministic function of two ids (e.g. (memory id, state id) → joint
+  action), a dense table filled lazily, a batch of missing pairs at a time.
 
 None of these draws random numbers; they only replace dict look-ups by array indexing.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -23,7 +25,7 @@ import numpy.typing as npt
 from ..graph.product import EdgeMonitor
 from ..types import EnvState
 
-__all__ = ["IndexedMonitor", "MonitorTable", "RowIndex", "collision_update"]
+__all__ = ["IndexedMonitor", "MonitorTable", "PairTable", "RowIndex", "collision_update", "grow"]
 
 IntArray = npt.NDArray[np.int64]
 
@@ -68,6 +70,37 @@ def grow(array: np.ndarray, size: int, fill: float, axis: int = 0) -> np.ndarray
     return out
 
 
+class PairTable:
+    """f(i, j) ≥ 0 of two non-negative ids, tabulated: a dense int64 table (−1 = not yet known,
+    capacity doubling) whose missing cells are filled by ``fill(i_ids, j_ids)`` — one call per
+    batch, on the distinct missing pairs in ascending order of (i, j) — and never again.
+
+    Args:
+        fill: the values of f on arrays of distinct pairs (any sequence of ints ≥ 0).
+    """
+
+    def __init__(self, fill: Callable[[IntArray, IntArray], Sequence[int] | IntArray]) -> None:
+        self.fill = fill
+        self.table = np.full((0, 0), -1, dtype=np.int64)
+
+    def __call__(self, rows: IntArray, cols: IntArray) -> IntArray:
+        """f(rows[k], cols[k]) for every k."""
+        try:  # (ids are ≥ 0: only a new id beyond the table raises; cheaper than checking max)
+            out = self.table[rows, cols]
+        except IndexError:
+            table = grow(self.table, int(rows.max()) + 1, -1, axis=0)
+            self.table = grow(table, int(cols.max()) + 1, -1, axis=1)
+            out = self.table[rows, cols]
+        missing = out < 0
+        if missing.any():
+            table = self.table
+            width = table.shape[1]
+            new_rows, new_cols = np.divmod(np.unique(rows[missing] * width + cols[missing]), width)
+            table[new_rows, new_cols] = np.asarray(self.fill(new_rows, new_cols), dtype=np.int64)
+            out = table[rows, cols]
+        return out
+
+
 class MonitorTable:
     """An ``EdgeMonitor`` over integer ids (pure: it depends on the monitor only).
 
@@ -86,7 +119,7 @@ class MonitorTable:
         self._bits_ids: dict[int, int] = {}
         self.status = np.zeros(0, dtype=np.int8)
         self.start = np.zeros(0, dtype=np.int64)
-        self._next = np.full((0, 0), -1, dtype=np.int64)  # (monitor id, bits id) → monitor id
+        self._next = PairTable(self._step_pairs)  # (monitor id, bits id) → monitor id
 
     def monitor_id(self, m: tuple[int, ...]) -> int:
         """The id of monitor state ``m`` (interned on first sight)."""
@@ -110,19 +143,11 @@ class MonitorTable:
 
     def step(self, mids: IntArray, bids: IntArray) -> IntArray:
         """Next monitor ids after reading states with bits ids ``bids`` from monitor ids ``mids``."""
-        table = self._next
-        if len(mids) and (int(mids.max()) >= table.shape[0] or int(bids.max()) >= table.shape[1]):
-            table = grow(table, int(mids.max()) + 1, -1, axis=0)
-            table = self._next = grow(table, int(bids.max()) + 1, -1, axis=1)
-        out = table[mids, bids]
-        missing = out < 0
-        if missing.any():
-            width = table.shape[1]
-            for key in np.unique(mids[missing] * width + bids[missing]).tolist():
-                mid, bid = divmod(key, width)
-                table[mid, bid] = self.monitor_id(self.monitor.step_bits(self.states[mid], self.bits[bid]))
-            out = table[mids, bids]
-        return out
+        return self._next(mids, bids)
+
+    def _step_pairs(self, mids: IntArray, bids: IntArray) -> list[int]:
+        step_bits, states, bits = self.monitor.step_bits, self.states, self.bits
+        return [self.monitor_id(step_bits(states[m], bits[b])) for m, b in zip(mids.tolist(), bids.tolist())]
 
 
 class IndexedMonitor:
@@ -141,7 +166,7 @@ class IndexedMonitor:
         self.state_of = state_of
         self.features = features
         self._bits = np.full(0, -1, dtype=np.int64)  # state id → bits id
-        self._next = np.full((0, 0), -1, dtype=np.int64)  # (monitor id, state id) → monitor id
+        self._next = PairTable(lambda m, s: self.table.step(m, self.bits_ids(s)))  # (monitor id, state id) → monitor id
 
     @property
     def status(self) -> npt.NDArray[np.int8]:
@@ -170,24 +195,12 @@ class IndexedMonitor:
 
     def step(self, mids: IntArray, sids: IntArray) -> IntArray:
         """Monitor ids after reading the states ``sids`` from monitor ids ``mids``."""
-        try:  # (ids are ≥ 0: only a new id beyond the table raises; cheaper than checking max)
-            out = self._next[mids, sids]
-        except IndexError:
-            nxt = grow(self._next, int(mids.max()) + 1, -1, axis=0)
-            self._next = grow(nxt, int(sids.max()) + 1, -1, axis=1)
-            out = self._next[mids, sids]
-        nxt = self._next
-        missing = out < 0
-        if missing.any():
-            m, s = mids[missing], sids[missing]
-            nxt[m, s] = self.table.step(m, self.bits_ids(s))
-            out = nxt[mids, sids]
-        return out
+        return self._next(mids, sids)
 
 
 class RowIndex:
     """(state id, monitor id) → row of the Q-table ``q`` (``width`` columns), allocated on first
-    sight with Q = 0 (as a missing dict entry reads). Row 0 is unused (0 marks "no row yet").
+    sight with Q = 0 (as a missing dict entry reads).
 
     Attributes:
         q: the Q-table (may be reallocated by ``rows``: read it after calling).
@@ -198,36 +211,22 @@ class RowIndex:
     """
 
     def __init__(self, width: int) -> None:
-        self.of = np.zeros((0, 0), dtype=np.int64)
+        self.rows = PairTable(self._allocate)
+        """``rows(sids, mids)``: the rows of the pairs (sids[j], mids[j]), new ones allocated."""
         self.q = np.zeros((1024, width))
         self.best = np.zeros(1024, dtype=np.int64)
         self.best_value = np.zeros(1024)
-        self.state: list[int] = [-1]
-        self.monitor: list[int] = [-1]
+        self.state: list[int] = []
+        self.monitor: list[int] = []
 
-    def rows(self, sids: IntArray, mids: IntArray) -> IntArray:
-        """The rows of the pairs (sids[j], mids[j]), new ones allocated."""
-        try:  # (ids are ≥ 0: only a new id beyond the table raises; cheaper than checking max)
-            out = self.of[sids, mids]
-        except IndexError:
-            of = grow(self.of, int(sids.max()) + 1, 0, axis=0)
-            self.of = grow(of, int(mids.max()) + 1, 0, axis=1)
-            out = self.of[sids, mids]
-        of = self.of
-        missing = out == 0
-        if missing.any():
-            width = of.shape[1]
-            keys = np.unique(sids[missing] * width + mids[missing])
-            first = len(self.state)
-            new_s, new_m = np.divmod(keys, width)
-            of[new_s, new_m] = np.arange(first, first + len(keys))
-            self.state.extend(new_s.tolist())
-            self.monitor.extend(new_m.tolist())
-            self.q = grow(self.q, len(self.state), 0.0)
-            self.best = grow(self.best, len(self.state), 0)
-            self.best_value = grow(self.best_value, len(self.state), 0.0)
-            out = of[sids, mids]
-        return out
+    def _allocate(self, sids: IntArray, mids: IntArray) -> IntArray:
+        first = len(self.state)
+        self.state.extend(sids.tolist())
+        self.monitor.extend(mids.tolist())
+        self.q = grow(self.q, len(self.state), 0.0)
+        self.best = grow(self.best, len(self.state), 0)
+        self.best_value = grow(self.best_value, len(self.state), 0.0)
+        return np.arange(first, len(self.state))
 
     def update(self, rows: IntArray, actions: IntArray, targets: npt.NDArray[np.float64], alpha: float) -> None:
         """``collision_update`` of Q, then ``best``/``best_value`` of the rows it touched."""

@@ -22,17 +22,19 @@ from collections.abc import Callable, Hashable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from ..graph.abstract import AbstractGraph
 from ..graph.product import ProductGraph, ProductVertex, product_graph
 from ..learning.policies import EdgePolicy, PathPolicy
 from ..learning.qlearning import QLearningConfig, learn_edge_policy, reach_distribution
+from ..learning.vectorized import PairTable
 from ..markov.sampler import Sampler
 from ..spectrl.reward_machine import JointLabeller, RewardMachine
-from ..types import AgentID, EnvState, JointActionTuple
+from ..types import AgentID, EnvState
 from .candidates import Candidate, CandidateContext
 
-__all__ = ["PathCandidate", "PathCandidates", "prioritized_enumeration", "estimate_welfare"]
+__all__ = ["PathCandidate", "PathCandidates", "prioritized_enumeration", "estimate_welfare", "WelfareRollouts", "JointMachines"]
 
 logger = logging.getLogger(__name__)
 
@@ -93,6 +95,94 @@ def _average_distribution(dists: list[list[EnvState]], size: int, rng: np.random
     return [dists[w][int(rng.integers(0, len(dists[w])))] for w in which]
 
 
+class JointMachines:
+    """ℛ₁ … ℛ_n read on state ids: joint machine states (q₁ … q_n) interned as ids (0 = the
+    initial one), (joint id, state id) → joint id after reading the state tabulated once per pair
+    (``PairTable``), and which machines accept in each joint state.
+
+    Args:
+        labeller: the machines, in agent order, with their labels per state.
+        state_of: the state of a state id (``Sampler.state_of``).
+    """
+
+    def __init__(self, labeller: JointLabeller, state_of: Callable[[int], EnvState]) -> None:
+        self.labeller = labeller
+        self.states: list[tuple[int, ...]] = [tuple(rm.initial for rm in labeller.machines)]
+        self._ids = {self.states[0]: 0}
+        self.step = PairTable(self._advance)
+        """``step(joint ids, state ids)``: the joint ids after reading the states."""
+        self._state_of = state_of
+
+    def _advance(self, qids: npt.NDArray[np.int64], sids: npt.NDArray[np.int64]) -> list[int]:
+        out = []
+        for q, s in zip(qids.tolist(), sids.tolist()):
+            qs = self.labeller.advance(self.states[q], self._state_of(s))
+            qid = self._ids.get(qs)
+            if qid is None:
+                qid = self._ids[qs] = len(self.states)
+                self.states.append(qs)
+            out.append(qid)
+        return out
+
+    def accepting(self, qids: npt.NDArray[np.int64]) -> npt.NDArray[np.bool_]:
+        """(len(qids), n): whether machine i accepts in joint state qids[k]."""
+        flags = np.array([[rm.is_accepting(q) for rm, q in zip(self.labeller.machines, qs)] for qs in self.states], dtype=bool)
+        return flags[qids]
+
+
+class WelfareRollouts:
+    """EstimatePolicyWelfare (Alg. 4): J_i(π_ρ) by Monte Carlo over ``rollouts`` runs s₀ … s_H.
+
+    The runs advance in lockstep on the sampler's vectorized simulator (``Sampler.sample_batch``,
+    ``rollouts`` steps counted per batch step, H batch steps per policy). π_ρ and the machines are
+    deterministic, so their steps are tables over ids filled the first time a pair is seen:
+    (memory, s_t) → a_t and (memory, s_{t+1}) → memory for the policy (one table pair per policy),
+    (q₁ … q_n, s_t) → (q₁' … q_n') for the machines (``JointMachines``, shared by every policy
+    this object estimates). Each run is the same process as one played alone; only the order of
+    the simulator's draws differs (one batch of ``rollouts`` draws per time step).
+
+    Args:
+        sampler: the counting sampler.
+        labeller: the machines of the agents whose J_i are estimated, in that order.
+        horizon: H.
+        rollouts: runs per estimate.
+    """
+
+    def __init__(self, sampler: Sampler, labeller: JointLabeller, *, horizon: int, rollouts: int) -> None:
+        self.sampler = sampler
+        self.machines = JointMachines(labeller, sampler.state_of)
+        self.horizon = horizon
+        self.rollouts = rollouts
+
+    def __call__(self, policy: PathPolicy) -> list[float]:
+        """Ĵ_i(π_ρ) per machine, in the labeller's order."""
+        sampler, state_of = self.sampler, self.sampler.state_of
+        start = sampler.reset()
+        memories = [policy.read_first(policy.initial_memory(), start)]
+        ids = {memories[0]: 0}
+
+        def memory_id(memory: Hashable) -> int:
+            mid = ids.get(memory)
+            if mid is None:
+                mid = ids[memory] = len(memories)
+                memories.append(memory)
+            return mid
+
+        act = PairTable(lambda m, s: [policy.action_index(memories[i], state_of(j)) for i, j in zip(m.tolist(), s.tolist())])
+        read = PairTable(lambda m, s: [memory_id(policy.read_next(memories[i], state_of(j))) for i, j in zip(m.tolist(), s.tolist())])
+        sid = np.full(self.rollouts, sampler.index(start), dtype=np.int64)
+        mid = np.zeros(self.rollouts, dtype=np.int64)
+        qid = np.zeros(self.rollouts, dtype=np.int64)
+        for t in range(self.horizon + 1):
+            qid = self.machines.step(qid, sid)  # the machines read s_t
+            if t == self.horizon:
+                break
+            nxt = sampler.sample_batch(sid, act(mid, sid))
+            mid, sid = read(mid, nxt), nxt
+        wins = self.machines.accepting(qid).sum(axis=0)
+        return [int(w) / self.rollouts for w in wins.tolist()]
+
+
 def estimate_welfare(
     sampler: Sampler,
     policy: PathPolicy,
@@ -100,46 +190,14 @@ def estimate_welfare(
     *,
     horizon: int,
     rollouts: int,
-    labeller: JointLabeller,
+    labeller: JointLabeller | None = None,
 ) -> dict[AgentID, float]:
-    """EstimatePolicyWelfare: J_i(π) by Monte Carlo over ``rollouts`` runs s₀ … s_H (``labeller``:
-    the machines of ``rms``, in that order, with the labels read so far)."""
-    agents = list(rms)
-    machines = labeller.machines
-    wins = [0] * len(agents)
-    joint_actions = sampler.joint_actions
-    # π_ρ and the machines are deterministic: their steps are memoized over the rollouts (the
-    # simulator is still called once per step, in the same order, so the draws are the same)
-    rm_step: dict[tuple[tuple[int, ...], EnvState], tuple[int, ...]] = {}
-    act: dict[tuple[Hashable, EnvState], tuple[Hashable, JointActionTuple]] = {}
-    adv: dict[tuple[Hashable, EnvState, EnvState], Hashable] = {}
-    for _ in range(rollouts):
-        s = sampler.reset()
-        mem = policy.initial_memory()
-        qs = tuple(rm.initial for rm in machines)
-        for t in range(horizon + 1):
-            key = (qs, s)
-            qs2 = rm_step.get(key)
-            if qs2 is None:
-                qs2 = rm_step[key] = labeller.advance(qs, s)
-            qs = qs2
-            if t == horizon:
-                break
-            played = act.get((mem, s))
-            if played is None:
-                read = policy.read_first(mem, s)
-                played = act[(mem, s)] = (read, joint_actions[policy.action_index(read, s)])
-            mem = played[0]
-            s2 = sampler.sample(s, played[1])
-            step = (mem, s, s2)
-            nxt = adv.get(step)
-            if nxt is None:
-                nxt = adv[step] = policy.advance(mem, s, s2)
-            mem = nxt
-            s = s2
-        for k, (rm, q) in enumerate(zip(machines, qs)):
-            wins[k] += rm.is_accepting(q)
-    return {a: w / rollouts for a, w in zip(agents, wins)}
+    """EstimatePolicyWelfare: J_i(π) by Monte Carlo over ``rollouts`` runs s₀ … s_H (``WelfareRollouts``;
+    ``labeller``: the machines of ``rms``, in that order, with the labels read so far)."""
+    if labeller is None:
+        labeller = JointLabeller(list(rms.values()))
+    scores = WelfareRollouts(sampler, labeller, horizon=horizon, rollouts=rollouts)(policy)
+    return dict(zip(rms, scores))
 
 
 def prioritized_enumeration(
@@ -162,7 +220,7 @@ def prioritized_enumeration(
     agents = list(graphs)
     subsets = [tuple(c) for r in range(len(agents), -1, -1) for c in itertools.combinations(agents, r)]
     heap: list[tuple[float, int, PathCandidate]] = []
-    labeller = JointLabeller([rms[a] for a in agents])
+    welfare_of = WelfareRollouts(sampler, JointLabeller([rms[a] for a in agents]), horizon=horizon, rollouts=welfare_rollouts)
     counter = itertools.count()
     for b_index, active in enumerate(subsets):
         pg = product_graph(graphs, active=active)
@@ -183,9 +241,7 @@ def prioritized_enumeration(
                 feature_cache=[edge_policies[e].feature_cache for e in edges],
             )
             with sampler.phase("evaluation"):
-                scores = estimate_welfare(
-                    sampler, policy, rms, horizon=horizon, rollouts=welfare_rollouts, labeller=labeller
-                )
+                scores = dict(zip(agents, welfare_of(policy)))
             welfare = float(np.mean(list(scores.values())))
             cand = PathCandidate(active, list(path), policy, welfare, scores, [edge_policies[e].success for e in edges])
             heapq.heappush(heap, (-welfare, next(counter), cand))
