@@ -10,7 +10,7 @@ Phases are the sampler's (``Sampler.phase``: ``enumeration``, ``evaluation``, ``
 ``no sampling``, the rest of the algorithm (planning, min-max value iteration, verification),
 and the exact evaluation of the returned policy on the true model (``exact evaluation``), which
 takes no samples. Start-up is its own line: ``marl-search -h`` and the imports of a run, each in a
-fresh interpreter.
+fresh interpreter; the run itself is timed after those imports.
 
 The floor's sampler is the faster per sample of the game's two batch interfaces, both measured:
 lockstep trajectories (``Sampler.sample_batch``: the game's ``sample_indexed`` where it has one,
@@ -181,12 +181,24 @@ def _child(code: str) -> tuple[float, float]:
     return wall, (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
 
 
+def _run_imports(algorithm: str) -> str:
+    """The imports a run of ``algorithm`` needs (its start-up, apart from the run), as code.
+
+    The search is imported through its package face (``from marl_spec.search import …``):
+    importing the submodule by its dotted name would shadow the face's function.
+    """
+    entry = {
+        "nvi": "from marl_spec.baselines.nvi import nash_value_iteration",
+        "maqrm": "from marl_spec.baselines.maqrm import maqrm",
+    }.get(algorithm, "from marl_spec.search import high_nash_search")
+    return f"{entry}; import marl_spec.evaluation.exact, marl_spec.scenarios as s; s.load_catalogs()"
+
+
 def startup_times(algorithm: str) -> dict[str, tuple[float, float]]:
     """Start-up in fresh interpreters: ``marl-search -h``, and the imports a run of ``algorithm`` needs."""
-    module = {"nvi": "marl_spec.baselines.nvi", "maqrm": "marl_spec.baselines.maqrm"}.get(algorithm, "marl_spec.search.high_nash_search")
     return {
         "marl-search -h": _child("import sys; from marl_spec.cli import main; sys.argv = ['marl-search', '-h']\ntry:\n    main()\nexcept SystemExit:\n    pass"),
-        "imports of a run": _child(f"import {module}, marl_spec.evaluation.exact, marl_spec.scenarios as s; s.load_catalogs()"),
+        "imports of a run": _child(_run_imports(algorithm)),
     }
 
 
@@ -206,6 +218,7 @@ def profile_run(game: str, k: int, algorithm: str, *, seed: int = 0, variant: st
     if startup:
         prof.startup = startup_times(algorithm)
     task = RunTask(game=sc.name, spec=sc.k, algorithm=algorithm, seed=seed, out="", variant=variant)
+    exec(_run_imports(algorithm), {})  # the start-up line's imports, so that the run is timed without them
     with _timed_phases(prof.phases):
         wall0, cpu0 = time.perf_counter(), time.process_time()
         result, _ = _run_algorithm(task, sc)

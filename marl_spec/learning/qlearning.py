@@ -1,4 +1,4 @@
-"""LearnEdgePolicy and ReachDistribution (§6.4.4) for one product edge.
+"""LearnEdgePolicy and ReachDistribution (§6.4.4) for product edges.
 
 Cooperative tabular Q-learning over joint actions (all agents as one). The Q-learning
 state is (game state, edge-monitor state), so the reward 1(ζ ⊨_B e) is Markov in it.
@@ -10,7 +10,10 @@ Vectorization (``learn_edge_policy``, ``reach_distribution``). ``envs`` episodes
 lockstep slots on the sampler's integer-indexed simulator (``Sampler.sample_batch``): one
 batch step advances every slot by one simulator step; a slot whose episode ended (achieved,
 violated, or at the cap) restarts at once from a fresh start drawn uniformly from η_ū.
-Exactly ``config.edge_steps`` steps are taken (the last batch is truncated). Game states
+Exactly ``config.edge_steps`` steps are taken (the last batch is truncated). Several edges
+can learn in one batch (``learn_edge_policies``: each its own slots, Q-table and budget, their
+monitors on one id space, ``vectorized.MonitorBank``), which changes only the order of the
+random draws. Game states
 are integer ids, monitor states and feature bitmasks are interned into a tabulated monitor
 (``vectorized.IndexedMonitor``: (monitor id, state id) → next monitor id, filled by the
 Python monitor the first time a pair is seen), and Q is a numpy array with one row per
@@ -46,14 +49,17 @@ from ..types import EnvState
 from ..validation import positive_int
 from .config import QLearningConfig
 from .policies import EdgePolicy
-from .vectorized import IndexedMonitor, PairTable, RowIndex
+from .vectorized import IndexedMonitor, MonitorBank, PairTable, RowIndex
 
 __all__ = [
     "DEFAULT_ENVS",
     "QLearningConfig",
     "MonitorFeatures",
+    "EdgeTask",
     "learn_edge_policy",
+    "learn_edge_policies",
     "reach_distribution",
+    "reach_distributions",
 ]
 
 _RUNNING, _ACHIEVED = EdgeStatus.RUNNING, EdgeStatus.ACHIEVED
@@ -134,6 +140,28 @@ class _StartDraws:
         return np.concatenate(out) if out else np.zeros(0, dtype=np.int64)
 
 
+@dataclass(frozen=True)
+class EdgeTask:
+    """One edge to learn (LearnEdgePolicy) or to roll out (ReachDistribution).
+
+    Attributes:
+        monitor: the edge's monitor.
+        starts: η_ū, the states episodes start from (drawn uniformly).
+        feature_cache: the ``{state: bits}`` cache of the monitor's features (shared with the
+            path policies that run the edge).
+        policy: π_e, for ReachDistribution.
+    """
+
+    monitor: EdgeMonitor
+    starts: Sequence[EnvState]
+    feature_cache: dict[EnvState, int] | None = None
+    policy: EdgePolicy | None = None
+
+
+def _bank(sampler: Sampler, tasks: Sequence[EdgeTask]) -> MonitorBank:
+    return MonitorBank([IndexedMonitor(t.monitor, sampler.state_of, MonitorFeatures(t.monitor, t.feature_cache)) for t in tasks])
+
+
 def learn_edge_policy(
     sampler: Sampler,
     monitor: EdgeMonitor,
@@ -156,28 +184,65 @@ def learn_edge_policy(
         The greedy edge policy (default action where unvisited) with ``steps`` = simulator
         steps used (``config.edge_steps``, fewer only when every start decides the edge).
     """
+    task = EdgeTask(monitor, starts, feature_cache)
+    return learn_edge_policies(sampler, [task], config=config, default=default, rng=rng, envs=envs)[0]
+
+
+def learn_edge_policies(
+    sampler: Sampler,
+    tasks: Sequence[EdgeTask],
+    *,
+    config: QLearningConfig,
+    default: int,
+    rng: np.random.Generator,
+    envs: int | None = None,
+) -> list[EdgePolicy]:
+    """``learn_edge_policy`` for several edges at once, each with its own Q-table and budget.
+
+    The edges' slots step together (one ``Sampler.sample_batch`` per batch step for all of them:
+    edge after edge, each edge's ``envs`` slots in order), so each edge learns as it would alone;
+    only the order of the random draws differs. With one task it is ``learn_edge_policy``, draw
+    for draw.
+    """
     budget = config.edge_steps
     num_envs = _num_envs(envs, budget)
     eps, lr, gamma, cap = config.exploration, config.learning_rate, config.discount, config.episode_cap
-    mon = IndexedMonitor(monitor, sampler.state_of, MonitorFeatures(monitor, feature_cache))
     num_actions = len(sampler.joint_actions)
-    start_ids = np.array([sampler.index(s) for s in starts], dtype=np.int64)
-    start_mid = mon.start(start_ids)
-    draws = _StartDraws(start_ids, mon.status[start_mid] == RUNNING, rng)
-    if not draws.running.any() or budget <= 0:
-        return EdgePolicy(table={}, default=default, steps=0)
+    bank = _bank(sampler, tasks)
     q = RowIndex(num_actions)
-    start_row = q.rows(start_ids, start_mid)
-
-    # slot state: game state id, monitor id, Q row of (state, monitor state), steps into the episode
-    first = draws.draw(num_envs)
-    sid, mid, row = start_ids[first], start_mid[first], start_row[first]
-    age = np.zeros(len(sid), dtype=np.int64)
-    steps = 0
-    while steps < budget and len(sid):
-        if len(sid) > budget - steps:  # the last batch: only as many steps as the budget has left
-            keep = budget - steps
-            sid, mid, row, age = sid[:keep], mid[:keep], row[:keep], age[:keep]
+    draws: dict[int, _StartDraws] = {}  # the edges that learn, by task index
+    start_sid, start_gid, start_row, start_at = [], [], [], {}  # every edge's starts, concatenated
+    slots = []  # (edge, start indices) of the first episodes
+    offset = 0
+    for edge, task in enumerate(tasks):
+        ids = np.array([sampler.index(s) for s in task.starts], dtype=np.int64)
+        gid = bank.start(np.full(len(ids), edge, dtype=np.int64), ids)
+        d = _StartDraws(ids, bank.status[gid] == RUNNING, rng)
+        if not d.running.any() or budget <= 0:
+            continue
+        draws[edge] = d
+        start_sid.append(ids), start_gid.append(gid), start_row.append(q.rows(ids, gid))
+        start_at[edge] = offset
+        offset += len(ids)
+        first = d.draw(num_envs)
+        slots.append((edge, first + start_at[edge]))
+    steps = np.zeros(len(tasks), dtype=np.int64)
+    if slots:
+        starts_sid, starts_gid, starts_row = (np.concatenate(x) for x in (start_sid, start_gid, start_row))
+        picks = np.concatenate([p for _, p in slots])
+        owner = np.concatenate([np.full(len(p), e, dtype=np.int64) for e, p in slots])
+        rank = np.concatenate([np.arange(len(p)) for _, p in slots])  # slot index within its edge
+        # slot state: game state id, monitor (global) id, Q row of (state, monitor state), steps into the episode
+        sid, gid, row = starts_sid[picks], starts_gid[picks], starts_row[picks]
+        age = np.zeros(len(sid), dtype=np.int64)
+        width = np.bincount(owner, minlength=len(tasks))
+    else:
+        sid = np.zeros(0, dtype=np.int64)
+    while len(sid):
+        left = budget - steps
+        if (left < width).any():  # an edge's last batch: only as many steps as its budget has left
+            keep = rank < left[owner]
+            sid, gid, row, age, owner, rank = sid[keep], gid[keep], row[keep], age[keep], owner[keep], rank[keep]
         k = len(sid)
         acts = q.best[row]  # greedy: ties → lowest index, as row.index(max(row))
         # ε-greedy from one uniform u per slot: explore iff u < ε, and then u/ε is again
@@ -187,30 +252,50 @@ def learn_edge_policy(
         if len(explore):
             acts[explore] = np.minimum((u[explore] * (num_actions / eps)).astype(np.int64), num_actions - 1)
         nxt = sampler.sample_batch(sid, acts)
-        steps += k
-        mid2 = mon.step(mid, nxt)
-        status = mon.status[mid2]
-        row2 = q.rows(nxt, mid2)  # (Q of a decided pair stays 0 forever: never a current state)
+        width = np.bincount(owner, minlength=len(tasks))
+        steps += width
+        gid2 = bank.step(gid, nxt)
+        status = bank.status[gid2]
+        row2 = q.rows(nxt, gid2)  # (Q of a decided pair stays 0 forever: never a current state)
         running = status == RUNNING
         target = np.where(running, gamma * q.best_value[row2], status == ACHIEVED)
         q.update(row, acts, target, lr)
         age += 1
         done = np.flatnonzero(~running | (age >= cap))
-        sid, mid, row = nxt, mid2, row2
+        sid, gid, row = nxt, gid2, row2
+        ended = steps >= budget  # (an edge's episodes restart even then, as the sequential learner's do)
         if len(done):
-            fresh = draws.draw(len(done))
-            if len(fresh) < len(done):  # nothing left to learn: stop as the sequential learner does
-                break
-            sid[done], mid[done], row[done], age[done] = start_ids[fresh], start_mid[fresh], start_row[fresh], 0
-    return EdgePolicy(table=_greedy_table(sampler, mon, q), default=default, steps=steps)
+            done_owner = owner[done]
+            fresh = []
+            for edge in np.unique(done_owner).tolist():
+                need = done[done_owner == edge]
+                got = draws[edge].draw(len(need))
+                if len(got) < len(need):  # nothing left to learn: stop as the sequential learner does
+                    ended[edge] = True
+                    continue
+                fresh.append((need, got + start_at[edge]))
+            if fresh:
+                at = np.concatenate([n for n, _ in fresh])
+                picks = np.concatenate([g for _, g in fresh])
+                sid[at], gid[at], row[at], age[at] = starts_sid[picks], starts_gid[picks], starts_row[picks], 0
+        if ended[owner].any():
+            keep = ~ended[owner]
+            sid, gid, row, age, owner, rank = sid[keep], gid[keep], row[keep], age[keep], owner[keep], rank[keep]
+            width = np.bincount(owner, minlength=len(tasks))
+    tables = _greedy_tables(sampler, bank, q, len(tasks))
+    return [EdgePolicy(table=tables[e], default=default, steps=int(steps[e])) for e in range(len(tasks))]
 
 
-def _greedy_table(sampler: Sampler, mon: IndexedMonitor, q: RowIndex) -> dict[tuple[EnvState, tuple[int, ...]], int]:
-    """{(state, monitor state): argmax_a Q} over the rows with max Q > 0."""
+def _greedy_tables(sampler: Sampler, bank: MonitorBank, q: RowIndex, n: int) -> list[dict[tuple[EnvState, tuple[int, ...]], int]]:
+    """Per edge, {(state, monitor state): argmax_a Q} over its rows with max Q > 0."""
     keep = np.flatnonzero(q.best_value[: len(q.state)] > 0.0)
-    state_of, states = sampler.state_of, mon.table.states
-    keys = [(state_of(q.state[r]), states[q.monitor[r]]) for r in keep.tolist()]
-    return dict(zip(keys, q.best[keep].tolist()))
+    gids = np.asarray(q.monitor, dtype=np.int64)[keep]
+    owner, local = bank.owner[gids], bank.local[gids]
+    tables: list[dict[tuple[EnvState, tuple[int, ...]], int]] = [{} for _ in range(n)]
+    state_of = sampler.state_of
+    for r, e, m, a in zip(keep.tolist(), owner.tolist(), local.tolist(), q.best[keep].tolist()):
+        tables[e][(state_of(q.state[r]), bank.monitors[e].table.states[m])] = a
+    return tables
 
 
 def reach_distribution(
@@ -231,25 +316,49 @@ def reach_distribution(
     ``cap`` steps). The reach states — the first states at which a trajectory achieves e, a
     sample of η_{v̄,e} that ``restore`` can resume from — are listed in rollout order.
     """
+    task = EdgeTask(monitor, starts, feature_cache, policy)
+    return reach_distributions(sampler, [task], rollouts=rollouts, cap=cap, rng=rng)[0]
+
+
+def reach_distributions(
+    sampler: Sampler, tasks: Sequence[EdgeTask], *, rollouts: int, cap: int, rng: np.random.Generator
+) -> list[tuple[float, list[EnvState]]]:
+    """``reach_distribution`` for several edges (``EdgeTask`` with its ``policy``) at once: their
+    rollouts step together, edge after edge in every batch; with one task it is
+    ``reach_distribution``, draw for draw."""
     if rollouts <= 0:
-        return 0.0, []
-    mon = IndexedMonitor(monitor, sampler.state_of, MonitorFeatures(monitor, feature_cache))
-    start_ids = np.array([sampler.index(s) for s in starts], dtype=np.int64)
-    sid = start_ids[rng.integers(0, len(start_ids), size=rollouts)]
-    mid = mon.start(sid)
-    table, default, states, state_of = policy.table, policy.default, mon.table.states, sampler.state_of
-    # (state id, monitor id) → π_e's joint-action index
-    acts_of = PairTable(lambda s, m: [table.get((state_of(i), states[j]), default) for i, j in zip(s.tolist(), m.tolist())])
-    live = np.flatnonzero(mon.status[mid] == RUNNING)
+        return [(0.0, []) for _ in tasks]
+    bank = _bank(sampler, tasks)
+    picks = []
+    for task in tasks:
+        start_ids = np.array([sampler.index(s) for s in task.starts], dtype=np.int64)
+        picks.append(start_ids[rng.integers(0, len(start_ids), size=rollouts)])
+    sid = np.concatenate(picks)
+    gid = bank.start(np.repeat(np.arange(len(tasks), dtype=np.int64), rollouts), sid)
+    state_of = sampler.state_of
+
+    def acts(gids: npt.NDArray[np.int64], sids: npt.NDArray[np.int64]) -> list[int]:
+        out = []
+        for g, s in zip(gids.tolist(), sids.tolist()):
+            e = int(bank.owner[g])
+            pol = tasks[e].policy
+            assert pol is not None, "reach_distributions needs every task's policy"
+            out.append(pol.table.get((state_of(s), bank.monitors[e].table.states[int(bank.local[g])]), pol.default))
+        return out
+
+    acts_of = PairTable(acts)  # (monitor id, state id) → π_e's joint-action index
+    live = np.flatnonzero(bank.status[gid] == RUNNING)
     for _ in range(cap):
         if not len(live):
             break
-        s, m = sid[live], mid[live]
-        acts = acts_of(s, m)
-        nxt = sampler.sample_batch(s, acts)
-        m2 = mon.step(m, nxt)
-        sid[live], mid[live] = nxt, m2
-        live = live[mon.status[m2] == RUNNING]
-    achieved = np.flatnonzero(mon.status[mid] == ACHIEVED)
-    reached = [sampler.state_of(int(s)) for s in sid[achieved]]
-    return len(reached) / rollouts, reached
+        s, g = sid[live], gid[live]
+        nxt = sampler.sample_batch(s, acts_of(g, s))
+        g2 = bank.step(g, nxt)
+        sid[live], gid[live] = nxt, g2
+        live = live[bank.status[g2] == RUNNING]
+    achieved = (bank.status[gid] == ACHIEVED).reshape(len(tasks), rollouts)
+    out = []
+    for e in range(len(tasks)):
+        reached = [state_of(int(x)) for x in sid[e * rollouts : (e + 1) * rollouts][achieved[e]]]
+        out.append((len(reached) / rollouts, reached))
+    return out

@@ -8,6 +8,8 @@
 * ``IndexedMonitor``: the same on simulator state ids — each state's features computed once
   (through the caller's feature cache, which keeps a ``{state: bits}`` dict for ``PathPolicy``),
   (monitor id, state id) → next monitor id a dense, lazily filled table.
+* ``MonitorBank``: the ``IndexedMonitor``s of several edges on one id space (a global id per
+  (edge, monitor state)), so that episodes of several edges step in one array operation.
 * ``RowIndex``: (state id, monitor id) → Q-table row, rows allocated on first visit.
 * ``PairTable``: any deterministic function of two ids (e.g. (memory id, state id) → joint
   action), a dense table filled lazily, a batch of missing pairs at a time.
@@ -25,7 +27,7 @@ import numpy.typing as npt
 from ..graph.product import EdgeMonitor
 from ..types import EnvState
 
-__all__ = ["IndexedMonitor", "MonitorTable", "PairTable", "RowIndex", "collision_update", "grow"]
+__all__ = ["IndexedMonitor", "MonitorBank", "MonitorTable", "PairTable", "RowIndex", "collision_update", "grow"]
 
 IntArray = npt.NDArray[np.int64]
 
@@ -196,6 +198,68 @@ class IndexedMonitor:
     def step(self, mids: IntArray, sids: IntArray) -> IntArray:
         """Monitor ids after reading the states ``sids`` from monitor ids ``mids``."""
         return self._next(mids, sids)
+
+
+class MonitorBank:
+    """The monitors of several edges (one ``IndexedMonitor`` each) on one id space: every (edge,
+    monitor id) gets a global id on first sight, so slots of different edges start and step in
+    one look-up (``PairTable``s over (edge, state id) and (global id, state id)).
+
+    Attributes:
+        monitors: the edges' monitors, by edge index.
+        owner, local: edge index and the edge's own monitor id of every global id.
+        status: ``EdgeStatus`` value per global id (read it after ``start``/``step``).
+    """
+
+    def __init__(self, monitors: Sequence[IndexedMonitor]) -> None:
+        self.monitors = list(monitors)
+        self.owner = np.zeros(0, dtype=np.int64)
+        self.local = np.zeros(0, dtype=np.int64)
+        self.status = np.zeros(0, dtype=np.int8)
+        self._count = 0
+        self._ids = [np.full(0, -1, dtype=np.int64) for _ in self.monitors]  # edge → local id → global id
+        self._start = PairTable(self._start_pairs)
+        self._next = PairTable(self._step_pairs)
+
+    def start(self, edges: IntArray, sids: IntArray) -> IntArray:
+        """Global ids after reading the first state of a segment of edge ``edges[k]`` at ``sids[k]``."""
+        return self._start(edges, sids)
+
+    def step(self, gids: IntArray, sids: IntArray) -> IntArray:
+        """Global ids after reading the states ``sids`` from global ids ``gids``."""
+        return self._next(gids, sids)
+
+    def _global(self, edge: int, local: IntArray) -> IntArray:
+        ids = self._ids[edge]
+        if len(local) and int(local.max()) >= len(ids):
+            ids = self._ids[edge] = grow(ids, int(local.max()) + 1, -1)
+        fresh = np.unique(local[ids[local] < 0])
+        if len(fresh):
+            first = self._count
+            self._count += len(fresh)
+            ids[fresh] = np.arange(first, self._count)
+            self.owner = grow(self.owner, self._count, -1)
+            self.local = grow(self.local, self._count, -1)
+            self.status = grow(self.status, self._count, 0)
+            self.owner[first : self._count] = edge
+            self.local[first : self._count] = fresh
+            self.status[first : self._count] = self.monitors[edge].status[fresh]
+        return ids[local]
+
+    def _start_pairs(self, edges: IntArray, sids: IntArray) -> IntArray:
+        out = np.empty(len(sids), dtype=np.int64)
+        for edge in np.unique(edges).tolist():
+            at = edges == edge
+            out[at] = self._global(edge, self.monitors[edge].start(sids[at]))
+        return out
+
+    def _step_pairs(self, gids: IntArray, sids: IntArray) -> IntArray:
+        out = np.empty(len(sids), dtype=np.int64)
+        owner = self.owner[gids]
+        for edge in np.unique(owner).tolist():
+            at = owner == edge
+            out[at] = self._global(edge, self.monitors[edge].step(self.local[gids[at]], sids[at]))
+        return out
 
 
 class RowIndex:

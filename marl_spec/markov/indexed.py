@@ -21,6 +21,12 @@ from ..types import EnvState, JointActionTuple
 __all__ = ["IndexedTransitions", "indexed_transitions"]
 
 
+GUIDE = 128
+"""Buckets of the guide table of ``IndexedTransitions.sample_indexed`` (a power of two)."""
+
+_BUCKETS = np.arange(GUIDE) / GUIDE
+
+
 def _same(state: EnvState) -> EnvState:
     return state
 
@@ -49,9 +55,9 @@ class IndexedTransitions:
         self._canonical = canonical
         self._ids: dict[Any, int] = {}
         self._states: list[EnvState] = []
-        self._built = np.zeros(0, dtype=bool)
         self._next = np.zeros((0, 1), dtype=np.int64)
-        self._cum = np.ones((0, 1), dtype=np.float64)
+        self._cum = np.ones((0, 1), dtype=np.float64)  # row s·|A| + a, column k → P(outcomes 0 … k)
+        self._guide = np.full((0, GUIDE), -1, dtype=np.int16)  # (row, bucket j) → first k with cum_k > j/G; −1: not built
 
     def state_index(self, state: Any) -> int:
         """The id of ``state`` (ids are assigned in order of first sight, from 0)."""
@@ -78,14 +84,13 @@ class IndexedTransitions:
     def _build_rows(self, rows: npt.NDArray[np.int64]) -> None:
         n_joint = len(self._joint)
         need = int(rows.max()) + 1
-        if need > len(self._built):
-            cap = max(need, 2 * len(self._built), 64 * n_joint)
-            grow = cap - len(self._built)
-            self._built = np.concatenate([self._built, np.zeros(grow, dtype=bool)])
+        if need > len(self._guide):
+            grow = max(need, 2 * len(self._guide), 64 * n_joint) - len(self._guide)
             width = self._next.shape[1]
             self._next = np.concatenate([self._next, np.zeros((grow, width), dtype=np.int64)])
             self._cum = np.concatenate([self._cum, np.ones((grow, width))])
-        for row in np.unique(rows[~self._built[rows]]).tolist():
+            self._guide = np.concatenate([self._guide, np.full((grow, GUIDE), -1, dtype=self._guide.dtype)])
+        for row in np.unique(rows[self._guide[rows, 0] < 0]).tolist():
             sid, aid = divmod(row, n_joint)
             outcomes, cumulative = self._table(self._states[sid], self._joint[aid])
             width = self._next.shape[1]
@@ -94,28 +99,46 @@ class IndexedTransitions:
                 self._next = np.concatenate([self._next, np.repeat(self._next[:, -1:], extra, axis=1)], axis=1)
                 self._cum = np.concatenate([self._cum, np.ones((len(self._cum), extra))], axis=1)
                 width = len(outcomes)
+                if width > np.iinfo(self._guide.dtype).max:
+                    self._guide = self._guide.astype(np.int64)
             ids = [self.state_index(o) for o in outcomes]
             self._next[row, : len(ids)] = ids
             self._next[row, len(ids) :] = ids[-1]
             self._cum[row, : len(ids)] = cumulative
             self._cum[row, len(ids) - 1 :] = 1.0
-            self._built[row] = True
+            self._guide[row] = np.searchsorted(self._cum[row, : len(ids)], _BUCKETS, side="right")
 
     def sample_indexed(
         self, states: npt.NDArray[np.int64], joint_actions: npt.NDArray[np.int64]
     ) -> npt.NDArray[np.int64]:
         """One next-state id per (state id, joint-action id) pair, all drawn at once with one
-        ``rng().random(n)`` (the caller counts ``n`` simulator steps)."""
+        ``rng().random(n)`` (the caller counts ``n`` simulator steps).
+
+        Outcome k of a row is drawn when u falls in [cum_{k−1}, cum_k): the first k whose
+        cumulative probability exceeds u (the last one is 1 > u). The search for it starts at
+        the row's guide entry for the bucket of u (the first k with cum_k > ⌊u·G⌋/G, exact:
+        G is a power of two) and moves on while cum_k ≤ u, a step or two for any row.
+        """
         rows = np.asarray(states, dtype=np.int64) * len(self._joint) + np.asarray(joint_actions, dtype=np.int64)
         if len(rows) == 0:
             return rows
-        if int(rows.max()) >= len(self._built) or not self._built[rows].all():
-            self._build_rows(rows)
         u = self._rng().random(len(rows))
-        cum = self._cum[rows]
-        k = (u[:, None] >= cum).sum(axis=1)
-        np.minimum(k, cum.shape[1] - 1, out=k)
-        return self._next[rows, k]
+        buckets = (u * GUIDE).astype(np.int64)
+        try:  # (``take`` raises for a row beyond the table; rows not built yet have guide −1)
+            k = self._guide.take(rows * GUIDE + buckets)
+            ready = k.min() >= 0
+        except IndexError:
+            ready = False
+        if not ready:
+            self._build_rows(rows)
+            k = self._guide.take(rows * GUIDE + buckets)
+        cum = self._cum.reshape(-1)
+        pos = rows * self._cum.shape[1] + k
+        while True:
+            on = cum.take(pos) <= u
+            if not on.any():
+                return self._next.reshape(-1).take(pos)
+            pos += on
 
 
 def indexed_transitions(

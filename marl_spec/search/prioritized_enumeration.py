@@ -9,16 +9,24 @@ max-heap. Edge policies are learned once per edge and shared by all paths throug
 vertices no incoming edge ever reached get no outgoing policies (paths through them
 cannot start).
 
+The learning runs in waves: a vertex needs only the reach distributions of its incoming
+edges, so the vertices of every 𝒢_B at the same depth have their outgoing edges learned (and
+then rolled out) together, in one lockstep batch on the vectorized sampler; the welfare
+rollouts of all path policies run in lockstep too (``WelfareRollouts``). Each edge learns and
+each rollout runs as it would alone; what the batching changes is the order of the random
+draws (results/perf.md compares the two orders over 10 seeds).
+
 ``PathCandidates`` is this algorithm as a candidate source of HIGHNASHSEARCH
 (``search.candidates``): it runs before BFS-ESTIMATE, with the run's generator.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import heapq
 import itertools
 import logging
-from collections.abc import Callable, Hashable, Mapping
+from collections.abc import Callable, Hashable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,7 +35,7 @@ import numpy.typing as npt
 from ..graph.abstract import AbstractGraph
 from ..graph.product import ProductGraph, ProductVertex, product_graph
 from ..learning.policies import EdgePolicy, PathPolicy
-from ..learning.qlearning import QLearningConfig, learn_edge_policy, reach_distribution
+from ..learning.qlearning import EdgeTask, QLearningConfig, learn_edge_policies, reach_distributions
 from ..learning.vectorized import PairTable
 from ..markov.sampler import Sampler
 from ..spectrl.reward_machine import JointLabeller, RewardMachine
@@ -133,13 +141,14 @@ class JointMachines:
 class WelfareRollouts:
     """EstimatePolicyWelfare (Alg. 4): J_i(π_ρ) by Monte Carlo over ``rollouts`` runs s₀ … s_H.
 
-    The runs advance in lockstep on the sampler's vectorized simulator (``Sampler.sample_batch``,
-    ``rollouts`` steps counted per batch step, H batch steps per policy). π_ρ and the machines are
-    deterministic, so their steps are tables over ids filled the first time a pair is seen:
-    (memory, s_t) → a_t and (memory, s_{t+1}) → memory for the policy (one table pair per policy),
-    (q₁ … q_n, s_t) → (q₁' … q_n') for the machines (``JointMachines``, shared by every policy
-    this object estimates). Each run is the same process as one played alone; only the order of
-    the simulator's draws differs (one batch of ``rollouts`` draws per time step).
+    The runs advance in lockstep on the sampler's vectorized simulator (``Sampler.sample_batch``):
+    the runs of several policies at once (``estimate``: policy after policy, ``rollouts`` slots
+    each, at most ``MAX_SLOTS`` slots per batch), H batch steps, every slot's step counted. π_ρ
+    and the machines are deterministic, so their steps are tables over ids filled the first time
+    a pair is seen: (memory, s_t) → a_t and (memory, s_{t+1}) → memory for the policies (memories
+    interned per policy), (q₁ … q_n, s_t) → (q₁' … q_n') for the machines (``JointMachines``,
+    shared by every estimate). Each run is the same process as one played alone; only the order
+    of the simulator's draws differs (one batch of draws per time step).
 
     Args:
         sampler: the counting sampler.
@@ -147,6 +156,9 @@ class WelfareRollouts:
         horizon: H.
         rollouts: runs per estimate.
     """
+
+    MAX_SLOTS = 1 << 15
+    """Runs advanced together (at most; a policy's runs are never split)."""
 
     def __init__(self, sampler: Sampler, labeller: JointLabeller, *, horizon: int, rollouts: int) -> None:
         self.sampler = sampler
@@ -156,31 +168,50 @@ class WelfareRollouts:
 
     def __call__(self, policy: PathPolicy) -> list[float]:
         """Ĵ_i(π_ρ) per machine, in the labeller's order."""
-        sampler, state_of = self.sampler, self.sampler.state_of
-        start = sampler.reset()
-        memories = [policy.read_first(policy.initial_memory(), start)]
-        ids = {memories[0]: 0}
+        return self.estimate([policy])[0]
 
-        def memory_id(memory: Hashable) -> int:
-            mid = ids.get(memory)
+    def estimate(self, policies: Sequence[PathPolicy]) -> list[list[float]]:
+        """Ĵ_i per machine for every policy, in order."""
+        per_batch = max(1, self.MAX_SLOTS // max(self.rollouts, 1))
+        out: list[list[float]] = []
+        for first in range(0, len(policies), per_batch):
+            out += self._lockstep(policies[first : first + per_batch])
+        return out
+
+    def _lockstep(self, policies: Sequence[PathPolicy]) -> list[list[float]]:
+        sampler, state_of, n = self.sampler, self.sampler.state_of, self.rollouts
+        start = sampler.reset()
+        owner: list[int] = []  # memory id → its policy
+        memories: list[Hashable] = []
+        ids: dict[tuple[int, Hashable], int] = {}
+
+        def memory_id(p: int, memory: Hashable) -> int:
+            mid = ids.get((p, memory))
             if mid is None:
-                mid = ids[memory] = len(memories)
+                mid = ids[(p, memory)] = len(memories)
                 memories.append(memory)
+                owner.append(p)
             return mid
 
-        act = PairTable(lambda m, s: [policy.action_index(memories[i], state_of(j)) for i, j in zip(m.tolist(), s.tolist())])
-        read = PairTable(lambda m, s: [memory_id(policy.read_next(memories[i], state_of(j))) for i, j in zip(m.tolist(), s.tolist())])
-        sid = np.full(self.rollouts, sampler.index(start), dtype=np.int64)
-        mid = np.zeros(self.rollouts, dtype=np.int64)
-        qid = np.zeros(self.rollouts, dtype=np.int64)
+        def act(m: npt.NDArray[np.int64], s: npt.NDArray[np.int64]) -> list[int]:
+            return [policies[owner[i]].action_index(memories[i], state_of(j)) for i, j in zip(m.tolist(), s.tolist())]
+
+        def read(m: npt.NDArray[np.int64], s: npt.NDArray[np.int64]) -> list[int]:
+            return [memory_id(owner[i], policies[owner[i]].read_next(memories[i], state_of(j))) for i, j in zip(m.tolist(), s.tolist())]
+
+        first = [memory_id(p, pol.read_first(pol.initial_memory(), start)) for p, pol in enumerate(policies)]
+        actions, reads = PairTable(act), PairTable(read)
+        sid = np.full(n * len(policies), sampler.index(start), dtype=np.int64)
+        mid = np.repeat(np.array(first, dtype=np.int64), n)
+        qid = np.zeros(len(sid), dtype=np.int64)
         for t in range(self.horizon + 1):
             qid = self.machines.step(qid, sid)  # the machines read s_t
             if t == self.horizon:
                 break
-            nxt = sampler.sample_batch(sid, act(mid, sid))
-            mid, sid = read(mid, nxt), nxt
-        wins = self.machines.accepting(qid).sum(axis=0)
-        return [int(w) / self.rollouts for w in wins.tolist()]
+            nxt = sampler.sample_batch(sid, actions(mid, sid))
+            mid, sid = reads(mid, nxt), nxt
+        wins = self.machines.accepting(qid).reshape(len(policies), n, -1).sum(axis=1)
+        return [[int(w) / n for w in row] for row in wins.tolist()]
 
 
 def estimate_welfare(
@@ -219,13 +250,11 @@ def prioritized_enumeration(
     """
     agents = list(graphs)
     subsets = [tuple(c) for r in range(len(agents), -1, -1) for c in itertools.combinations(agents, r)]
-    heap: list[tuple[float, int, PathCandidate]] = []
-    welfare_of = WelfareRollouts(sampler, JointLabeller([rms[a] for a in agents]), horizon=horizon, rollouts=welfare_rollouts)
-    counter = itertools.count()
-    for b_index, active in enumerate(subsets):
-        pg = product_graph(graphs, active=active)
-        with sampler.phase("enumeration"):
-            edge_policies = _learn_product(sampler, pg, config=config, default_action=default_action, rng=rng)
+    pgs = [product_graph(graphs, active=active) for active in subsets]
+    with sampler.phase("enumeration"):
+        learned = _learn_products(sampler, pgs, config=config, default_action=default_action, rng=rng, on_progress=on_progress)
+    found: list[tuple[tuple[AgentID, ...], list[ProductVertex], PathPolicy, list[float]]] = []
+    for active, pg, edge_policies in zip(subsets, pgs, learned):
         for path in pg.paths():
             edges = list(zip(path, path[1:]))
             if any(e not in edge_policies for e in edges):
@@ -240,14 +269,16 @@ def prioritized_enumeration(
                 active=active,
                 feature_cache=[edge_policies[e].feature_cache for e in edges],
             )
-            with sampler.phase("evaluation"):
-                scores = dict(zip(agents, welfare_of(policy)))
-            welfare = float(np.mean(list(scores.values())))
-            cand = PathCandidate(active, list(path), policy, welfare, scores, [edge_policies[e].success for e in edges])
-            heapq.heappush(heap, (-welfare, next(counter), cand))
-        if on_progress is not None:
-            on_progress("enumeration", b_index + 1, len(subsets))
-        logger.debug("B=%s: %d edges learned, heap size %d", active, len(edge_policies), len(heap))
+            found.append((active, list(path), policy, [edge_policies[e].success for e in edges]))
+        logger.debug("B=%s: %d edges learned", active, len(edge_policies))
+    welfare_of = WelfareRollouts(sampler, JointLabeller([rms[a] for a in agents]), horizon=horizon, rollouts=welfare_rollouts)
+    with sampler.phase("evaluation"):
+        estimates = welfare_of.estimate([policy for _, _, policy, _ in found])
+    heap: list[tuple[float, int, PathCandidate]] = []
+    for counter, ((active, path, policy, success), values) in enumerate(zip(found, estimates)):
+        scores = dict(zip(agents, values))
+        welfare = float(np.mean(values))
+        heapq.heappush(heap, (-welfare, counter, PathCandidate(active, path, policy, welfare, scores, success)))
     ranked = []
     while heap:
         _, _, cand = heapq.heappop(heap)
@@ -256,31 +287,53 @@ def prioritized_enumeration(
     return ranked
 
 
-def _learn_product(
-    sampler: Sampler, pg: ProductGraph, *, config: QLearningConfig, default_action: int, rng: np.random.Generator
-) -> dict[tuple[ProductVertex, ProductVertex], EdgePolicy]:
-    """Lines 5-16 of Alg. 4 for one product graph: edge policies in topological order."""
-    gamma: dict[ProductVertex, list[list[EnvState]]] = {v: [] for v in pg.graph.nodes}
-    gamma[pg.initial].append([sampler.initial_state])
-    policies: dict[tuple[ProductVertex, ProductVertex], EdgePolicy] = {}
-    for u in pg.topological_order():
-        if not gamma[u]:
-            continue
-        eta = _average_distribution(gamma[u], max(config.rollouts, 1), rng)
-        for v in sorted(pg.graph.successors(u)):
-            monitor = pg.monitor((u, v))
-            cache: dict[EnvState, int] = {}
-            policy = learn_edge_policy(
-                sampler, monitor, eta, config=config, default=default_action, rng=rng, feature_cache=cache
-            )
-            success, reached = reach_distribution(
-                sampler, monitor, policy, eta, rollouts=config.rollouts, cap=config.episode_cap, rng=rng,
-                feature_cache=cache,
-            )
-            policy.success = success
-            policy.feature_cache = cache
-            policies[(u, v)] = policy
-            if reached:
-                gamma[v].append(reached)
-    return policies
+MAX_EDGES_PER_BATCH = 64
+"""Edges learned together (at most): their Q-tables share one table of rows per (state, monitor)."""
 
+
+def _learn_products(
+    sampler: Sampler, pgs: Sequence[ProductGraph], *, config: QLearningConfig, default_action: int,
+    rng: np.random.Generator, on_progress: Callable[[str, int, int], None] | None = None,
+) -> list[dict[tuple[ProductVertex, ProductVertex], EdgePolicy]]:
+    """Lines 5-16 of Alg. 4 for every product graph: edge policies in topological order.
+
+    A vertex's outgoing edges need only its reach distributions, i.e. the policies of its
+    incoming edges; so the vertices of all graphs are taken in waves by depth (the longest path
+    from ū₀), and the edges of a wave are learned together (``learn_edge_policies``, at most
+    ``MAX_EDGES_PER_BATCH`` at a time), then rolled out together (``reach_distributions``).
+    """
+    gammas: list[dict[ProductVertex, list[list[EnvState]]]] = [{v: [] for v in pg.graph.nodes} for pg in pgs]
+    waves: dict[int, list[tuple[int, ProductVertex]]] = {}
+    for b, pg in enumerate(pgs):
+        gammas[b][pg.initial].append([sampler.initial_state])
+        depth: dict[ProductVertex, int] = {}
+        for u in pg.topological_order():
+            depth[u] = 1 + max((depth[p] for p in pg.graph.predecessors(u)), default=-1)
+            waves.setdefault(depth[u], []).append((b, u))
+    policies: list[dict[tuple[ProductVertex, ProductVertex], EdgePolicy]] = [{} for _ in pgs]
+    for w in sorted(waves):
+        tasks: list[EdgeTask] = []
+        keys: list[tuple[int, ProductVertex, ProductVertex]] = []
+        for b, u in waves[w]:
+            if not gammas[b][u]:
+                continue
+            eta = _average_distribution(gammas[b][u], max(config.rollouts, 1), rng)
+            for v in sorted(pgs[b].graph.successors(u)):
+                tasks.append(EdgeTask(pgs[b].monitor((u, v)), eta, {}))
+                keys.append((b, u, v))
+        for first in range(0, len(tasks), MAX_EDGES_PER_BATCH):
+            batch = tasks[first : first + MAX_EDGES_PER_BATCH]
+            learned = learn_edge_policies(sampler, batch, config=config, default=default_action, rng=rng)
+            reach = reach_distributions(
+                sampler, [dataclasses.replace(t, policy=p) for t, p in zip(batch, learned)],
+                rollouts=config.rollouts, cap=config.episode_cap, rng=rng,
+            )
+            for (b, u, v), task, policy, (success, reached) in zip(keys[first:], batch, learned, reach):
+                policy.success = success
+                policy.feature_cache = task.feature_cache or {}
+                policies[b][(u, v)] = policy
+                if reached:
+                    gammas[b][v].append(reached)
+        if on_progress is not None:
+            on_progress("enumeration", w + 1, len(waves))
+    return policies

@@ -142,10 +142,17 @@ def test_without_promise_levels_backward_induction_loses_the_equilibrium() -> No
     assert cands[0].welfare == pytest.approx(0.025)
 
 
-def test_search_rejects_the_top_path_candidate_and_accepts_the_planned_one() -> None:
+def test_search_rejects_the_rushing_path_candidates_and_accepts_the_planned_one() -> None:
     game = TableGame(PROMISE_TABLE, ["A", "B"], horizon=2)
-    paths = high_nash_search(game, PROMISE_SPECS, seed=0, edge_steps=2000, rollouts=200, samples_per_pair=400, candidates="paths")
-    assert paths.candidates[0]["accepted"] is False
+    rushing = 0
+    for seed in range(4):  # (whether Q-learning finds A's rush within 2000 steps depends on the seed)
+        paths = high_nash_search(game, PROMISE_SPECS, seed=seed, edge_steps=2000, rollouts=200, samples_per_pair=400,
+                                 candidates="paths")
+        high = [c for c in paths.candidates if c["welfare"] > 0.1]
+        rushing += len(high)
+        assert not any(c["accepted"] for c in high)  # A's rush: B could do better, not an equilibrium
+        assert paths.welfare < 0.1
+    assert rushing > 0
     planned = high_nash_search(game, PROMISE_SPECS, seed=0, samples_per_pair=400, candidates="planned")
     assert planned.found and planned.candidates[0]["source"] == "planned"
     assert planned.samples["enumeration"] == 0
