@@ -8,6 +8,7 @@
 * ``IndexedMonitor``: the same on simulator state ids — each state's features computed once
   (through the caller's feature cache, which keeps a ``{state: bits}`` dict for ``PathPolicy``),
   (monitor id, state id) → next monitor id a dense, lazily filled table.
+* ``KeyTable``: the same for one int64 key of any size (sorted arrays of the keys seen).
 * ``MonitorBank``: the ``IndexedMonitor``s of several edges on one id space (a global id per
   (edge, monitor state)), so that episodes of several edges step in one array operation.
 * ``RowIndex``: (state id, monitor id) → Q-table row, rows allocated on first visit.
@@ -27,7 +28,7 @@ import numpy.typing as npt
 from ..graph.product import EdgeMonitor
 from ..types import EnvState
 
-__all__ = ["IndexedMonitor", "MonitorBank", "MonitorTable", "PairTable", "RowIndex", "collision_update", "grow"]
+__all__ = ["IndexedMonitor", "KeyTable", "MonitorBank", "MonitorTable", "PairTable", "RowIndex", "collision_update", "grow"]
 
 IntArray = npt.NDArray[np.int64]
 
@@ -101,6 +102,32 @@ class PairTable:
             table[new_rows, new_cols] = np.asarray(self.fill(new_rows, new_cols), dtype=np.int64)
             out = table[rows, cols]
         return out
+
+
+class KeyTable:
+    """f(key) of int64 keys, tabulated: the keys seen so far and their values in sorted arrays;
+    missing keys are filled by ``fill(keys)`` (distinct, ascending; one call per batch).
+
+    For keys too sparse for a dense ``PairTable`` (e.g. (memory, s, s') in mixed radix).
+    """
+
+    def __init__(self, fill: Callable[[IntArray], Sequence[int] | IntArray]) -> None:
+        self.fill = fill
+        self.keys = np.zeros(0, dtype=np.int64)
+        self.values = np.zeros(0, dtype=np.int64)
+
+    def __call__(self, keys: IntArray) -> IntArray:
+        """f(keys[k]) for every k."""
+        at = np.searchsorted(self.keys, keys)
+        found = self.keys.take(at, mode="clip") == keys if len(self.keys) else np.zeros(len(keys), dtype=bool)
+        if not found.all():
+            new = np.unique(keys[~found])
+            values = np.asarray(self.fill(new), dtype=np.int64)
+            keys_all = np.concatenate([self.keys, new])
+            order = np.argsort(keys_all, kind="stable")
+            self.keys, self.values = keys_all[order], np.concatenate([self.values, values])[order]
+            at = np.searchsorted(self.keys, keys)
+        return self.values[at]
 
 
 class MonitorTable:

@@ -46,6 +46,7 @@ class EmpiricalGame:
     num_samples: int
     index: dict[EnvState, int] = field(default_factory=dict)
     _matrix: sp.csr_matrix | None = None
+    _flat: tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.float64]] | None = None
 
     def __post_init__(self) -> None:
         if not self.index:
@@ -80,6 +81,25 @@ class EmpiricalGame:
         nxt, cnt = self.next_states[s][a], self.counts[s][a]
         total = cnt.sum()
         return {self.states[int(t)]: float(c) / total for t, c in zip(nxt, cnt)}
+
+    def successors(
+        self, rows: npt.NDArray[np.int64]
+    ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.float64]]:
+        """Every observed successor of the pairs ``rows`` (row s·|A| + a), row after row and each
+        row's successors in increasing state order: (position in ``rows``, successor, P̃(s, a, s'))."""
+        if self._flat is None:
+            na = self.num_joint_actions
+            nxt = [self.next_states[s][a] for s in range(self.num_states) for a in range(na)]
+            cnt = [self.counts[s][a] for s in range(self.num_states) for a in range(na)]
+            ptr = np.zeros(len(nxt) + 1, dtype=np.int64)
+            ptr[1:] = np.cumsum([len(x) for x in nxt])
+            self._flat = (ptr, np.concatenate(nxt).astype(np.int64), np.concatenate([c / c.sum() for c in cnt]))
+        ptr, nxt_all, prob_all = self._flat
+        lo = ptr[rows]
+        sizes = ptr[rows + 1] - lo
+        src = np.repeat(np.arange(len(rows), dtype=np.int64), sizes)
+        at = lo[src] + np.arange(len(src), dtype=np.int64) - np.repeat(np.cumsum(sizes) - sizes, sizes)
+        return src, nxt_all[at], prob_all[at]
 
     @property
     def matrix(self) -> sp.csr_matrix:

@@ -16,11 +16,15 @@ on the same estimated model.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Hashable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
+from ..learning.vectorized import KeyTable, PairTable
 from ..markov.empirical import EmpiricalGame
 from ..policy import INITIAL_MEMORY, DeterministicPolicy
 from ..spectrl.reward_machine import RewardMachine
@@ -59,98 +63,166 @@ class PunishmentGames:
         return cls(model, machines, tuple(rm.labels_of(model.states) for rm in machines), tops)
 
 
-@dataclass
+@dataclass(eq=False)
 class SupportGraph:
-    """π's run in M̃ as a layered DAG: per t, nodes (s, m, q⃗) and their successors."""
+    """π's run in M̃ as a layered DAG: per t, nodes (s, m, q⃗) and their successors.
 
-    layers: list[list[tuple[int, Hashable, tuple[int, ...]]]]
-    actions: list[list[int]]  # σ(s, m) as a joint-action index, per node
-    succ: list[list[tuple[np.ndarray, np.ndarray]]]  # per node: (successor node indices, probabilities)
+    Stored as arrays per layer t (node k of layer t is (``state[t][k]``, ``memory[t][k]``,
+    ``machine[t][:, k]``)); for t < H, σ's joint action per node and the successors as flat
+    arrays: edge e leaves node ``source[t][e]`` for node ``target[t][e]`` of layer t + 1 with
+    probability ``prob[t][e]`` (a node's edges together, in increasing order of the successor
+    state). ``layers``, ``actions`` and ``succ`` give the same graph as Python lists.
+    """
+
+    state: list[npt.NDArray[np.int64]]
+    memory: list[npt.NDArray[np.int64]]  # ids into ``memory_values``
+    machine: list[npt.NDArray[np.int64]]  # (agents, nodes): every agent's reward-machine state
+    action: list[npt.NDArray[np.int64]]  # σ(s, m) as a joint-action index, per node (t < H)
+    source: list[npt.NDArray[np.int64]]
+    target: list[npt.NDArray[np.int64]]
+    prob: list[npt.NDArray[np.float64]]
+    memory_values: list[Hashable]
+    _lists: tuple[list[Any], list[Any], list[Any]] | None = field(default=None, repr=False)
 
     @property
     def num_nodes(self) -> int:
         """Total number of (t, s, m, q⃗) nodes over all layers."""
-        return sum(len(layer) for layer in self.layers)
+        return sum(len(layer) for layer in self.state)
 
     def memories(self) -> int:
         """Number of distinct policy memories reached in M̃ (|M| in the PAC bound of Alg. 5)."""
-        return len({node[1] for layer in self.layers for node in layer})
+        return len(np.unique(np.concatenate(self.memory)))
+
+    def _as_lists(self) -> tuple[list[Any], list[Any], list[Any]]:
+        if self._lists is None:
+            layers = [
+                [(s, self.memory_values[m], tuple(q)) for s, m, q in zip(st.tolist(), mem.tolist(), mac.T.tolist())]
+                for st, mem, mac in zip(self.state, self.memory, self.machine)
+            ]
+            actions = [a.tolist() for a in self.action]
+            succ = []
+            for t, src in enumerate(self.source):
+                bounds = np.searchsorted(src, np.arange(len(self.state[t]) + 1))
+                succ.append([(self.target[t][lo:hi], self.prob[t][lo:hi]) for lo, hi in zip(bounds[:-1], bounds[1:])])
+            self._lists = (layers, actions, succ)
+        return self._lists
+
+    @property
+    def layers(self) -> list[list[tuple[int, Hashable, tuple[int, ...]]]]:
+        """Per t, the nodes (s, m, q⃗) in order."""
+        return self._as_lists()[0]
+
+    @property
+    def actions(self) -> list[list[int]]:
+        """Per t < H, σ(s, m) of every node as a joint-action index."""
+        return self._as_lists()[1]
+
+    @property
+    def succ(self) -> list[list[tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]]]:
+        """Per t < H, per node: (successor node indices in layer t + 1, probabilities)."""
+        return self._as_lists()[2]
+
+
+def _ids_by_first_sight(keys: npt.NDArray[np.int64]) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    """(the position of each distinct key's first occurrence, in order of first occurrence; each
+    key's rank in that order)."""
+    _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
+    order = np.argsort(first, kind="stable")
+    rank = np.empty(len(order), dtype=np.int64)
+    rank[order] = np.arange(len(order))
+    return first[order], rank[np.asarray(inverse).reshape(-1)]
+
+
+def _combined(columns: Sequence[npt.NDArray[np.int64]], bounds: Sequence[int]) -> npt.NDArray[np.int64]:
+    """One int64 key per row of non-negative ``columns`` (each below its bound), in mixed radix;
+    where the radix does not fit in 63 bits, the rows' ranks among the distinct rows."""
+    if math.prod(max(int(b), 1) for b in bounds) < 2**62:
+        key = np.zeros(len(columns[0]), dtype=np.int64)
+        for col, b in zip(columns, bounds):
+            key = key * max(int(b), 1) + col
+        return key
+    _, inverse = np.unique(np.stack(columns, axis=1), axis=0, return_inverse=True)
+    return np.asarray(inverse, dtype=np.int64).reshape(-1)
 
 
 def support_graph(model: EmpiricalGame, policy: DeterministicPolicy, rms: Sequence[RewardMachine], labels: Sequence[np.ndarray]) -> SupportGraph:
-    """Forward pass over the support of π in M̃ for t = 0 … H."""
-    horizon = model.horizon
-    states = model.states
-    s0 = 0
-    root = (s0, policy.read_first(INITIAL_MEMORY, states[s0]), tuple(rm.initial for rm in rms))
-    layers = [[root]]
-    actions: list[list[int]] = []
-    succ: list[list[tuple[np.ndarray, np.ndarray]]] = []
-    advance_cache: dict[tuple[Hashable, int, int], Hashable] = {}
-    for t in range(horizon):
-        index: dict[tuple[int, Hashable, tuple[int, ...]], int] = {}
-        nxt_layer: list[tuple[int, Hashable, tuple[int, ...]]] = []
-        layer_actions, layer_succ = [], []
-        for s, m, qs in layers[t]:
-            a = policy.action_index(m, states[s])
-            layer_actions.append(a)
-            nxt, cnt = model.next_states[s][a], model.counts[s][a]
-            probs = cnt / cnt.sum()
-            qs2 = tuple(int(rm.table[q, lab[s]]) for rm, q, lab in zip(rms, qs, labels))
-            ids = np.empty(len(nxt), dtype=np.int64)
-            for k, s2 in enumerate(nxt.tolist()):
-                key = (m, s, s2)
-                m2 = advance_cache.get(key)
-                if m2 is None:
-                    m2 = policy.advance(m, states[s], states[s2])
-                    advance_cache[key] = m2
-                node = (s2, m2, qs2)
-                i = index.get(node)
-                if i is None:
-                    i = index[node] = len(nxt_layer)
-                    nxt_layer.append(node)
-                ids[k] = i
-            layer_succ.append((ids, probs))
-        actions.append(layer_actions)
-        succ.append(layer_succ)
-        layers.append(nxt_layer)
-    return SupportGraph(layers, actions, succ)
+    """Forward pass over the support of π in M̃ for t = 0 … H.
+
+    Layer by layer in array operations: σ and α are called once per distinct (memory, s) and
+    (memory, s, s'), the machines step by table look-ups, and the nodes of layer t + 1 are the
+    distinct (s', m', q⃗') in order of first sight. A policy with ``read_next(memory, s')`` (α
+    once s has been read, as ``PathPolicy`` has) is asked once per distinct (memory, s') instead.
+    """
+    horizon, states, num_s = model.horizon, model.states, model.num_states
+    memories: list[Hashable] = []
+    ids: dict[Hashable, int] = {}
+
+    def memory_id(memory: Hashable) -> int:
+        mid = ids.get(memory)
+        if mid is None:
+            mid = ids[memory] = len(memories)
+            memories.append(memory)
+        return mid
+
+    sigma = PairTable(lambda m, s: [policy.action_index(memories[i], states[j]) for i, j in zip(m.tolist(), s.tolist())])
+    def alpha_of(keys: npt.NDArray[np.int64]) -> list[int]:  # (memory id, s, s') in mixed radix → memory id
+        out = []
+        for key in keys.tolist():
+            mem_s, j2 = divmod(key, num_s)
+            i, j = divmod(mem_s, num_s)
+            out.append(memory_id(policy.advance(memories[i], states[j], states[j2])))
+        return out
+
+    alpha = KeyTable(alpha_of)
+    read_next = getattr(policy, "read_next", None)  # α without s, for memories that have read s (PathPolicy)
+    if read_next is not None:
+        alpha_next = PairTable(lambda m, s2: [memory_id(read_next(memories[i], states[j])) for i, j in zip(m.tolist(), s2.tolist())])
+
+    tables = [rm.table for rm in rms]
+    sizes = [rm.size for rm in rms]
+    label_arrays = [np.asarray(lab, dtype=np.int64) for lab in labels]
+    state = [np.zeros(1, dtype=np.int64)]
+    memory = [np.array([memory_id(policy.read_first(INITIAL_MEMORY, states[0]))], dtype=np.int64)]
+    machine = [np.array([[rm.initial] for rm in rms], dtype=np.int64).reshape(len(rms), 1)]
+    action, source, target, prob = [], [], [], []
+    for _ in range(horizon):
+        s, m, q = state[-1], memory[-1], machine[-1]
+        a = sigma(m, s)
+        src, s2, p = model.successors(s * model.num_joint_actions + a)
+        q2 = np.stack([tab[qj, lab[s]] for tab, qj, lab in zip(tables, q, label_arrays)])[:, src] if len(rms) else q[:, src]
+        m2 = alpha_next(m[src], s2) if read_next is not None else alpha((m[src] * num_s + s[src]) * num_s + s2)
+        pick, node = _ids_by_first_sight(_combined([m2, *q2, s2], [len(memories), *sizes, num_s]))
+        action.append(a), source.append(src), target.append(node), prob.append(p)
+        state.append(s2[pick]), memory.append(m2[pick]), machine.append(q2[:, pick])
+    return SupportGraph(state, memory, machine, action, source, target, prob, memories)
 
 
 def deviation_values(
     graph: SupportGraph, model: EmpiricalGame, tops: Sequence[PunisherValues]
 ) -> tuple[list[float], list[float]]:
-    """(dev_j, Ĵ_j) for every agent j by backward induction over the support graph."""
+    """(dev_j, Ĵ_j) for every agent j by backward induction over the support graph (the
+    expectations as sums over each node's edges, in edge order)."""
     horizon = model.horizon
     sizes = model.action_sizes
     strides = [int(np.prod(sizes[k + 1 :])) for k in range(len(sizes))]
     devs, scores = [], []
     for j, top in enumerate(tops):
         stride, n_j = strides[j], sizes[j]
-        last = graph.layers[horizon]
-        jv = np.array([top.reward[s, qs[j]] for s, _, qs in last], dtype=np.float64)
+        jv = top.reward[graph.state[horizon], graph.machine[horizon][j]].astype(np.float64)
         dv = jv.copy()
         for t in range(horizon - 1, -1, -1):
-            layer = graph.layers[t]
-            new_j = np.empty(len(layer))
-            new_d = np.empty(len(layer))
+            s, qj, a = graph.state[t], graph.machine[t][j], graph.action[t]
+            src, dst, p = graph.source[t], graph.target[t], graph.prob[t]
+            r = top.reward[s, qj]
+            new_j = r + np.bincount(src, weights=p * jv[dst], minlength=len(s))
+            best = np.bincount(src, weights=p * dv[dst], minlength=len(s))  # following σ
+            own = (a // stride) % n_j
+            base = a - own * stride
             after = top.after[t]
-            for i, (s, _, qs) in enumerate(layer):
-                ids, probs = graph.succ[t][i]
-                r = top.reward[s, qs[j]]
-                new_j[i] = r + probs @ jv[ids]
-                follow = probs @ dv[ids]
-                a = graph.actions[t][i]
-                own = (a // stride) % n_j
-                base = a - own * stride
-                best = follow
-                for alt in range(n_j):
-                    if alt != own:
-                        v = after[s, base + alt * stride, qs[j]]
-                        if v > best:
-                            best = v
-                new_d[i] = r + best
-            jv, dv = new_j, new_d
+            for alt in range(n_j):  # deviating to alt (then punished): W^j_t(s, (alt, σ_{−j}), q_j)
+                value = after[s, base + alt * stride, qj]
+                np.maximum(best, np.where(own == alt, -np.inf, value), out=best)
+            jv, dv = new_j, r + best
         devs.append(float(dv[0]))
         scores.append(float(jv[0]))
     return devs, scores
@@ -169,41 +241,51 @@ def punishment_tables(
     """PUNSTRAT: τ[j] on every ⊤ state (t, s, q_j) reachable after a deviation of j from π.
 
     Entry points are the successors of every deviation from the support; the closure runs
-    forward under every action of j and the support of the coalition's strategy.
+    forward under every action of j and the support of the coalition's strategy. The ⊤
+    states of each t are a mask over (s, q_j), advanced in array operations.
     """
     horizon = model.horizon
     sizes = model.action_sizes
+    n_a, num_s = model.num_joint_actions, model.num_states
     strides = [int(np.prod(sizes[k + 1 :])) for k in range(len(sizes))]
     tables = []
     for j, top in enumerate(tops):
-        stride, n_j = strides[j], sizes[j]
-        frontier: set[tuple[int, int]] = set()
-        table: dict[tuple[int, int, int], dict[tuple[int, ...], float]] = {}
-        pending: list[set[tuple[int, int]]] = [set() for _ in range(horizon + 1)]
-        for t in range(horizon):
-            seen: set[tuple[int, int, int]] = set()  # nodes differing only in memory or q_{-j} add the same entries
-            for i, (s, _, qs) in enumerate(graph.layers[t]):
-                a = graph.actions[t][i]
-                if (s, a, qs[j]) in seen:
-                    continue
-                seen.add((s, a, qs[j]))
-                q2 = int(top.next_q[qs[j], s])
-                for a_alt in unilateral_deviations(graph.actions[t][i], stride, n_j):
-                    for s2 in model.next_states[s][a_alt].tolist():
-                        pending[t + 1].add((s2, q2))
+        stride, n_j, num_q = strides[j], sizes[j], top.next_q.shape[0]
         others = [k for k in range(len(sizes)) if k != j]
-        for t in range(horizon + 1):
-            frontier = pending[t]
-            if t == horizon:
-                break
-            after = pending[t + 1]
-            for s, q in frontier:
-                dist = top.strategy(t, s, q)
-                table[(t, s, q)] = dist
-                q2 = int(top.next_q[q, s])
-                for coalition in dist:
-                    base = sum(c * strides[k] for k, c in zip(others, coalition))  # j's own action 0
-                    for alt in range(n_j):
-                        after.update((s2, q2) for s2 in model.next_states[s][base + alt * stride].tolist())
+        coalition_base = np.array([sum(c * strides[k] for k, c in zip(others, co)) for co in top.coalition_actions], dtype=np.int64)
+        index = {co: k for k, co in enumerate(top.coalition_actions)}
+        reached = np.zeros((horizon + 1, num_s, num_q), dtype=bool)
+
+        def mark(t: int, s: npt.NDArray[np.int64], joint: npt.NDArray[np.int64], q2: npt.NDArray[np.int64]) -> None:
+            src, s2, _ = model.successors(s * n_a + joint)
+            reached[t, s2, q2[src]] = True
+
+        for t in range(horizon):  # the entry points: j's deviations from the support at t
+            s, qj, a = graph.state[t], graph.machine[t][j], graph.action[t]
+            pick, _ = _ids_by_first_sight(_combined([s, a, qj], [num_s, n_a, num_q]))
+            s, qj, a = s[pick], qj[pick], a[pick]
+            own = (a // stride) % n_j
+            base = a - own * stride
+            for alt in range(n_j):
+                dev = own != alt
+                mark(t + 1, s[dev], base[dev] + alt * stride, top.next_q[qj[dev], s[dev]])
+        table: dict[tuple[int, int, int], dict[tuple[int, ...], float]] = {}
+        for t in range(horizon):  # the closure under j's actions and the coalition's strategy
+            s, q = np.nonzero(reached[t])
+            q2 = top.next_q[q, s]
+            mixed = np.zeros(len(s), dtype=bool)
+            extra_s, extra_q, extra_joint = [], [], []  # the support of mixed strategies
+            for k, (si, qi) in enumerate(zip(s.tolist(), q.tolist())):
+                table[(t, si, qi)] = dist = top.strategy(t, si, qi)
+                if (t, si, qi) in top.mixed:
+                    mixed[k] = True
+                    for co in dist:
+                        extra_s.append(si), extra_q.append(int(q2[k])), extra_joint.append(coalition_base[index[co]])
+            joint = coalition_base[top.pure[t, s, q]]
+            s_all = np.concatenate([s[~mixed], np.array(extra_s, dtype=np.int64)])
+            q_all = np.concatenate([q2[~mixed], np.array(extra_q, dtype=np.int64)])
+            joint_all = np.concatenate([joint[~mixed], np.array(extra_joint, dtype=np.int64)])
+            for alt in range(n_j):
+                mark(t + 1, s_all, joint_all + alt * stride, q_all)
         tables.append(table)
     return tables
