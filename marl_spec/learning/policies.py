@@ -138,6 +138,14 @@ class PathPolicy:
             return self._enter(z + 1, next_state)
         return z, m
 
+    def behaviour_key(self, memory: Hashable) -> Hashable:
+        """A key equal for two memories (of this or another ``PathPolicy``) from which the two
+        policies act alike: the same edge policies and monitors left on the path, the same
+        monitor state and the same default action (``memory`` has read its state)."""
+        z, m = memory  # type: ignore[misc]
+        rest = tuple(map(id, self.edge_policies[z:])) + tuple(map(id, self.monitors[z:]))
+        return rest, m, self.default
+
     def next_memory(
         self, memory: Hashable, state: EnvState, joint_action: Any, next_state: EnvState, t: int
     ) -> Hashable:

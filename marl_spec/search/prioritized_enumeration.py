@@ -145,9 +145,9 @@ class WelfareRollouts:
     the runs of several policies at once (``estimate``: policy after policy, ``rollouts`` slots
     each, at most ``MAX_SLOTS`` slots per batch), H batch steps, every slot's step counted. π_ρ
     and the machines are deterministic, so their steps are tables over ids filled the first time
-    a pair is seen: (memory, s_t) → a_t and (memory, s_{t+1}) → memory for the policies (memories
-    interned per policy), (q₁ … q_n, s_t) → (q₁' … q_n') for the machines (``JointMachines``,
-    shared by every estimate). Each run is the same process as one played alone; only the order
+    a pair is seen: (memory, s_t) → a_t and (memory, s_{t+1}) → memory for the policies (one id
+    for the memories of all the policies that act alike from there: paths share edges), and
+    (q₁ … q_n, s_t) → (q₁' … q_n') for the machines (``JointMachines``, shared by every estimate). Each run is the same process as one played alone; only the order
     of the simulator's draws differs (one batch of draws per time step).
 
     Args:
@@ -173,45 +173,58 @@ class WelfareRollouts:
     def estimate(self, policies: Sequence[PathPolicy]) -> list[list[float]]:
         """Ĵ_i per machine for every policy, in order."""
         per_batch = max(1, self.MAX_SLOTS // max(self.rollouts, 1))
+        memo = _PolicySteps(policies, self.sampler.state_of)
         out: list[list[float]] = []
         for first in range(0, len(policies), per_batch):
-            out += self._lockstep(policies[first : first + per_batch])
+            out += self._lockstep(memo, range(first, min(first + per_batch, len(policies))))
         return out
 
-    def _lockstep(self, policies: Sequence[PathPolicy]) -> list[list[float]]:
-        sampler, state_of, n = self.sampler, self.sampler.state_of, self.rollouts
+    def _lockstep(self, memo: _PolicySteps, which: range) -> list[list[float]]:
+        sampler, n = self.sampler, self.rollouts
         start = sampler.reset()
-        owner: list[int] = []  # memory id → its policy
-        memories: list[Hashable] = []
-        ids: dict[tuple[int, Hashable], int] = {}
-
-        def memory_id(p: int, memory: Hashable) -> int:
-            mid = ids.get((p, memory))
-            if mid is None:
-                mid = ids[(p, memory)] = len(memories)
-                memories.append(memory)
-                owner.append(p)
-            return mid
-
-        def act(m: npt.NDArray[np.int64], s: npt.NDArray[np.int64]) -> list[int]:
-            return [policies[owner[i]].action_index(memories[i], state_of(j)) for i, j in zip(m.tolist(), s.tolist())]
-
-        def read(m: npt.NDArray[np.int64], s: npt.NDArray[np.int64]) -> list[int]:
-            return [memory_id(owner[i], policies[owner[i]].read_next(memories[i], state_of(j))) for i, j in zip(m.tolist(), s.tolist())]
-
-        first = [memory_id(p, pol.read_first(pol.initial_memory(), start)) for p, pol in enumerate(policies)]
-        actions, reads = PairTable(act), PairTable(read)
-        sid = np.full(n * len(policies), sampler.index(start), dtype=np.int64)
-        mid = np.repeat(np.array(first, dtype=np.int64), n)
+        sid = np.full(n * len(which), sampler.index(start), dtype=np.int64)
+        mid = np.repeat(np.array([memo.start(p, start) for p in which], dtype=np.int64), n)
         qid = np.zeros(len(sid), dtype=np.int64)
         for t in range(self.horizon + 1):
             qid = self.machines.step(qid, sid)  # the machines read s_t
             if t == self.horizon:
                 break
-            nxt = sampler.sample_batch(sid, actions(mid, sid))
-            mid, sid = reads(mid, nxt), nxt
-        wins = self.machines.accepting(qid).reshape(len(policies), n, -1).sum(axis=1)
+            nxt = sampler.sample_batch(sid, memo.actions(mid, sid))
+            mid, sid = memo.reads(mid, nxt), nxt
+        wins = self.machines.accepting(qid).reshape(len(which), n, -1).sum(axis=1)
         return [[int(w) / n for w in row] for row in wins.tolist()]
+
+
+class _PolicySteps:
+    """The steps of several path policies on ids: memories that act alike (``behaviour_key``)
+    share one id, whichever policy they belong to, and (memory, s_t) → a_t, (memory, s_{t+1}) →
+    memory are ``PairTable``s over those ids."""
+
+    def __init__(self, policies: Sequence[PathPolicy], state_of: Callable[[int], EnvState]) -> None:
+        self.policies = policies
+        self.owner: list[int] = []  # memory id → a policy it belongs to
+        self.memories: list[Hashable] = []
+        self._ids: dict[Hashable, int] = {}
+        self.actions = PairTable(lambda m, s: [self._policy(i).action_index(self.memories[i], state_of(j)) for i, j in zip(m.tolist(), s.tolist())])
+        self.reads = PairTable(lambda m, s: [self.id(self.owner[i], self._policy(i).read_next(self.memories[i], state_of(j))) for i, j in zip(m.tolist(), s.tolist())])
+
+    def _policy(self, mid: int) -> PathPolicy:
+        return self.policies[self.owner[mid]]
+
+    def id(self, p: int, memory: Hashable) -> int:
+        """The id of policy ``p``'s ``memory``."""
+        key = self.policies[p].behaviour_key(memory)
+        mid = self._ids.get(key)
+        if mid is None:
+            mid = self._ids[key] = len(self.memories)
+            self.memories.append(memory)
+            self.owner.append(p)
+        return mid
+
+    def start(self, p: int, state: EnvState) -> int:
+        """The id of policy ``p``'s memory after reading s₀ = ``state``."""
+        policy = self.policies[p]
+        return self.id(p, policy.read_first(policy.initial_memory(), state))
 
 
 def estimate_welfare(
