@@ -265,15 +265,16 @@ def learn_edge_policies(
         sid, gid, row = nxt, gid2, row2
         ended = steps >= budget  # (an edge's episodes restart even then, as the sequential learner's do)
         if len(done):
-            done_owner = owner[done]
+            done_owner = owner[done]  # (ascending: slots are edge after edge)
+            cuts = np.flatnonzero(done_owner[1:] != done_owner[:-1]) + 1
             fresh = []
-            for edge in np.unique(done_owner).tolist():
-                need = done[done_owner == edge]
-                got = draws[edge].draw(len(need))
-                if len(got) < len(need):  # nothing left to learn: stop as the sequential learner does
+            for lo, hi in zip([0, *cuts.tolist()], [*cuts.tolist(), len(done)]):
+                edge = int(done_owner[lo])
+                got = draws[edge].draw(hi - lo)
+                if len(got) < hi - lo:  # nothing left to learn: stop as the sequential learner does
                     ended[edge] = True
                     continue
-                fresh.append((need, got + start_at[edge]))
+                fresh.append((done[lo:hi], got + start_at[edge]))
             if fresh:
                 at = np.concatenate([n for n, _ in fresh])
                 picks = np.concatenate([g for _, g in fresh])

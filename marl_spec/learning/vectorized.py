@@ -34,20 +34,24 @@ IntArray = npt.NDArray[np.int64]
 
 
 def collision_update(table: npt.NDArray[np.float64], rows: IntArray, actions: IntArray,
-                     targets: npt.NDArray[np.float64], alpha: float) -> None:
+                     targets: npt.NDArray[np.float64], alpha: float, scratch: IntArray | None = None) -> None:
     """Q(row, a) ←α target for a batch; colliding entries get c sequential updates towards their mean.
 
     c updates Q ← Q + α(T_j − Q) applied one after the other give
     Q ← (1 − α)^c Q + α Σ_j (1 − α)^{c−j} T_j, which depends on their order; averaged over a
     uniformly random order every T_j has the same weight, i.e. Q ← Q + (1 − (1 − α)^c)(T̄ − Q),
     the rule applied here (exact when the targets agree).
+
+    ``scratch``: an int array of at least ``table.size`` entries to work in (its contents do not
+    matter; one is allocated when it is missing or too small).
     """
     n = len(rows)
     flat = table.reshape(-1)
     keys = rows * table.shape[1] + actions
     # group equal keys without sorting: every key's representative is the last batch position
     # that wrote it into a scratch array (only positions written are read back)
-    scratch = np.empty(flat.size, dtype=np.intp)
+    if scratch is None or len(scratch) < flat.size:
+        scratch = np.empty(flat.size, dtype=np.intp)
     scratch[keys] = np.arange(n)
     rep = scratch[keys]
     counts = np.bincount(rep, minlength=n)
@@ -307,6 +311,7 @@ class RowIndex:
         self.q = np.zeros((1024, width))
         self.best = np.zeros(1024, dtype=np.int64)
         self.best_value = np.zeros(1024)
+        self._scratch = np.empty(self.q.size, dtype=np.intp)
         self.state: list[int] = []
         self.monitor: list[int] = []
 
@@ -314,15 +319,20 @@ class RowIndex:
         first = len(self.state)
         self.state.extend(sids.tolist())
         self.monitor.extend(mids.tolist())
-        self.q = grow(self.q, len(self.state), 0.0)
-        self.best = grow(self.best, len(self.state), 0)
-        self.best_value = grow(self.best_value, len(self.state), 0.0)
+        if len(self.state) > len(self.q):
+            self.q = grow(self.q, len(self.state), 0.0)
+            self.best = grow(self.best, len(self.state), 0)
+            self.best_value = grow(self.best_value, len(self.state), 0.0)
+            self._scratch = np.empty(self.q.size, dtype=np.intp)
         return np.arange(first, len(self.state))
 
     def update(self, rows: IntArray, actions: IntArray, targets: npt.NDArray[np.float64], alpha: float) -> None:
-        """``collision_update`` of Q, then ``best``/``best_value`` of the rows it touched."""
-        collision_update(self.q, rows, actions, targets, alpha)
-        values = self.q[rows]
+        """``collision_update`` of Q, then ``best``/``best_value`` of the rows it touched (each once)."""
+        collision_update(self.q, rows, actions, targets, alpha, self._scratch)
+        at = self._scratch[: len(self.q)]  # (the same trick: one representative position per row)
+        at[rows] = np.arange(len(rows))
+        touched = rows[at[rows] == np.arange(len(rows))]
+        values = self.q.take(touched, axis=0)
         best = values.argmax(axis=1)
-        self.best[rows] = best
-        self.best_value[rows] = values[np.arange(len(rows)), best]
+        self.best[touched] = best
+        self.best_value[touched] = values.reshape(-1).take(np.arange(0, values.size, values.shape[1]) + best)

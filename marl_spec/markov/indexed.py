@@ -55,9 +55,9 @@ class IndexedTransitions:
         self._canonical = canonical
         self._ids: dict[Any, int] = {}
         self._states: list[EnvState] = []
-        self._next = np.zeros((0, 1), dtype=np.int64)
+        self._next = np.zeros((0, 1), dtype=np.int32)
         self._cum = np.ones((0, 1), dtype=np.float64)  # row s·|A| + a, column k → P(outcomes 0 … k)
-        self._guide = np.full((0, GUIDE), -1, dtype=np.int16)  # (row, bucket j) → first k with cum_k > j/G; −1: not built
+        self._guide = np.full((0, GUIDE), -1, dtype=np.int8)  # (row, bucket j) → first k with cum_k > j/G; −1: not built
 
     def state_index(self, state: Any) -> int:
         """The id of ``state`` (ids are assigned in order of first sight, from 0)."""
@@ -87,7 +87,7 @@ class IndexedTransitions:
         if need > len(self._guide):
             grow = max(need, 2 * len(self._guide), 64 * n_joint) - len(self._guide)
             width = self._next.shape[1]
-            self._next = np.concatenate([self._next, np.zeros((grow, width), dtype=np.int64)])
+            self._next = np.concatenate([self._next, np.zeros((grow, width), dtype=self._next.dtype)])
             self._cum = np.concatenate([self._cum, np.ones((grow, width))])
             self._guide = np.concatenate([self._guide, np.full((grow, GUIDE), -1, dtype=self._guide.dtype)])
         for row in np.unique(rows[self._guide[rows, 0] < 0]).tolist():
@@ -102,6 +102,8 @@ class IndexedTransitions:
                 if width > np.iinfo(self._guide.dtype).max:
                     self._guide = self._guide.astype(np.int64)
             ids = [self.state_index(o) for o in outcomes]
+            if len(self._states) > np.iinfo(self._next.dtype).max:
+                self._next = self._next.astype(np.int64)
             self._next[row, : len(ids)] = ids
             self._next[row, len(ids) :] = ids[-1]
             self._cum[row, : len(ids)] = cumulative
@@ -137,7 +139,7 @@ class IndexedTransitions:
         while True:
             on = cum.take(pos) <= u
             if not on.any():
-                return self._next.reshape(-1).take(pos)
+                return self._next.reshape(-1).take(pos).astype(np.int64)
             pos += on
 
 
