@@ -23,18 +23,21 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
+import json
 import os
 import resource
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from ..published import ALGORITHMS
 
-__all__ = ["PhaseTime", "Profile", "profile_run", "sampling_floor", "startup_times", "add_profile_parser"]
+__all__ = ["PhaseTime", "Profile", "profile_run", "profile_all", "sampling_floor", "startup_times", "add_profile_parser"]
 
 FLOOR_SAMPLES = 2_000_000
 """Draws the floor is measured on (at most; scaled linearly to the phase's sample count)."""
@@ -74,6 +77,35 @@ class Profile:
     def floor(self, samples: int) -> float:
         """CPU seconds the fastest sampler takes for ``samples`` draws."""
         return samples * self.floor_per_sample
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain JSON (``from_json`` reads it back)."""
+        return {
+            "label": self.label,
+            "phases": {name: dataclasses.asdict(ph) for name, ph in self.phases.items()},
+            "search_wall": self.search_wall, "search_cpu": self.search_cpu, "total_samples": self.total_samples,
+            "floor_rates": self.floor_rates, "floor_measured_on": self.floor_measured_on,
+            "startup": {what: list(v) for what, v in self.startup.items()},
+            "evaluation": dataclasses.asdict(self.evaluation) if self.evaluation is not None else None,
+        }
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> Profile:
+        """The profile ``to_json`` wrote."""
+        ev = data.get("evaluation")
+        return cls(
+            label=data["label"], phases={name: PhaseTime(**ph) for name, ph in data["phases"].items()},
+            search_wall=data["search_wall"], search_cpu=data["search_cpu"], total_samples=data["total_samples"],
+            floor_rates=dict(data["floor_rates"]), floor_measured_on=data["floor_measured_on"],
+            startup={what: (v[0], v[1]) for what, v in data.get("startup", {}).items()},
+            evaluation=PhaseTime(**ev) if ev else None,
+        )
+
+    def ratio(self, phase: str | None = None) -> float:
+        """CPU / floor of ``phase`` (None: the whole search); NaN without samples."""
+        cpu, samples = (self.search_cpu, self.total_samples) if phase is None else (self.phases[phase].cpu, self.phases[phase].samples)
+        floor = self.floor(samples)
+        return cpu / floor if samples and floor > 0 else float("nan")
 
     def table(self) -> str:
         """The profile as a Markdown table."""
@@ -244,21 +276,126 @@ def profile_run(game: str, k: int, algorithm: str, *, seed: int = 0, variant: st
 
 
 def _cmd_profile(args: argparse.Namespace) -> int:
-    prof = profile_run(args.game, args.spec, args.algorithm, seed=args.seed, variant=args.variant,
+    if args.all:
+        if args.game is not None or args.spec is not None:
+            raise SystemExit("marl-search profile: --all profiles every scenario; give no GAME and no --spec")
+        print(profile_all(args.out, args.algorithms, seed=args.seed, evaluate=not args.no_evaluate,
+                          timeout=args.timeout * 60.0, games=args.games))
+        return 0
+    if args.game is None or args.spec is None:
+        raise SystemExit("marl-search profile: give GAME and --spec K (or --all)")
+    algorithm = args.algorithm or "high-nash"
+    prof = profile_run(args.game, args.spec, algorithm, seed=args.seed, variant=args.variant,
                        evaluate=not args.no_evaluate, startup=not args.no_startup)
-    print(prof.table())
+    if args.json is not None:
+        from ..jsonio import write_json_atomic
+
+        write_json_atomic(args.json, prof.to_json())
+    else:
+        print(prof.table())
     return 0
+
+
+ALL_ALGORITHMS = ("high-nash", "high-nash-planned", "nvi", "maqrm")
+"""What ``profile --all`` runs by default: the harness' four algorithms."""
+
+
+def profile_all(out: str | os.PathLike[str], algorithms: Sequence[str] | None = None, *, seed: int = 0,
+                evaluate: bool = False, timeout: float = 3600.0, games: Sequence[str] | None = None) -> str:
+    """Profile every scenario of every catalogue (of ``games`` only, if given) with every algorithm,
+    one fresh process per run.
+
+    Each run's profile is written to ``<out>/<game>/phi<k>/<algorithm>.json`` (atomically; runs
+    already there are not rerun, so an interrupted sweep resumes), start-up once per algorithm to
+    ``<out>/startup.json``. A run that fails or exceeds ``timeout`` seconds is recorded as such.
+
+    Returns:
+        The Markdown tables: start-up, then one row per (scenario, algorithm).
+    """
+    from ..jsonio import write_json_atomic
+    from ..scenarios import all_scenarios
+
+    root = Path(out)
+    algorithms = list(algorithms or ALL_ALGORITHMS)
+    startup_path = root / "startup.json"
+    startup = json.loads(startup_path.read_text()) if startup_path.exists() else {}
+    for algorithm in algorithms:
+        if algorithm not in startup:
+            startup[algorithm] = {what: list(v) for what, v in startup_times(algorithm).items()}
+            write_json_atomic(startup_path, startup)
+    rows = []
+    for game, k in all_scenarios():
+        if games and game not in games:
+            continue
+        for algorithm in algorithms:
+            path = root / game / f"phi{k}" / f"{algorithm}.json"
+            if not path.exists():
+                cmd = [sys.executable, "-m", "marl_spec.cli", "profile", game, "--spec", str(k), "--algorithm", algorithm,
+                       "--seed", str(seed), "--no-startup", "--json", str(path)]
+                if not evaluate:
+                    cmd.append("--no-evaluate")
+                try:
+                    done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+                    failure = None if done.returncode == 0 else (done.stderr.strip().splitlines() or ["failed"])[-1]
+                except subprocess.TimeoutExpired:
+                    failure = f"stopped after {timeout / 60:.0f} min"
+                if failure is not None:
+                    write_json_atomic(path, {"label": f"{game} φ{k} {algorithm} seed {seed}", "failure": failure})
+            rows.append((game, k, algorithm, json.loads(path.read_text())))
+    return _all_tables(startup, rows)
+
+
+def _all_tables(startup: dict[str, dict[str, list[float]]], rows: list[tuple[str, int, str, dict[str, Any]]]) -> str:
+    lines = ["| start-up (fresh interpreter) | wall s | CPU s |", "|---|---:|---:|"]
+    seen: set[str] = set()
+    for algorithm, times in startup.items():
+        for what, (wall, cpu) in times.items():
+            label = what if what == "marl-search -h" else f"{what}: {algorithm}"
+            if label not in seen:
+                seen.add(label)
+                lines.append(f"| {label} | {wall:.2f} | {cpu:.2f} |")
+    phases = ("enumeration", "evaluation", "estimation", "training")
+    lines += [
+        "",
+        "| scenario | algorithm | search CPU s | samples | floor s | CPU / floor | "
+        + " | ".join(f"{p}: CPU s (× floor)" for p in phases) + " | no sampling CPU s | exact evaluation CPU s |",
+        "|---|---|---:|---:|---:|---:|" + "---:|" * (len(phases) + 2),
+    ]
+    for game, k, algorithm, data in rows:
+        if "failure" in data:
+            lines.append(f"| {game} φ{k} | {algorithm} | {data['failure']} |" + " |" * (len(phases) + 5))
+            continue
+        prof = Profile.from_json(data)
+        cells = []
+        for name in phases:
+            ph = prof.phases.get(name)
+            cells.append("—" if ph is None or not ph.samples else f"{ph.cpu:.2f} ({prof.ratio(name):.1f})")
+        rest = prof.phases.get("no sampling", PhaseTime())
+        ev = f"{prof.evaluation.cpu:.2f}" if prof.evaluation is not None else "—"
+        lines.append(
+            f"| {game} φ{k} | {algorithm} | {prof.search_cpu:.2f} | {prof.total_samples:,} | "
+            f"{prof.floor(prof.total_samples):.3f} | {prof.ratio():.1f} | " + " | ".join(cells) + f" | {rest.cpu:.2f} | {ev} |"
+        )
+    return "\n".join(lines)
 
 
 def add_profile_parser(sub: Any) -> None:
     """The ``profile`` subcommand."""
     p = sub.add_parser("profile", help="time one run's phases against the sampling floor",
                        description=__doc__.split("\n\n")[1] if __doc__ else None)
-    p.add_argument("game", help="game name (see `marl-search list`)")
-    p.add_argument("--spec", type=int, required=True, help="the thesis' spec number k (φk)")
-    p.add_argument("--algorithm", choices=ALGORITHMS, default="high-nash", help="default: high-nash")
+    p.add_argument("game", nargs="?", default=None, help="game name (see `marl-search list`)")
+    p.add_argument("--spec", type=int, default=None, help="the thesis' spec number k (φk)")
+    p.add_argument("--algorithm", choices=ALGORITHMS, default=None, help="default: high-nash")
     p.add_argument("--seed", type=int, default=0, help="the run's seed (default: 0)")
     p.add_argument("--variant", default=None, help="spec variant (e.g. prose for single-lane)")
     p.add_argument("--no-evaluate", action="store_true", help="skip the exact evaluation of the returned policy")
     p.add_argument("--no-startup", action="store_true", help="skip the start-up measurements")
+    p.add_argument("--json", default=None, metavar="FILE", help="write the profile as JSON to FILE instead of printing it")
+    p.add_argument("--all", action="store_true",
+                   help="every scenario with every algorithm of --algorithms, one process each; prints one table")
+    p.add_argument("--algorithms", nargs="+", choices=ALGORITHMS, default=None,
+                   help=f"with --all (default: {' '.join(ALL_ALGORITHMS)})")
+    p.add_argument("--out", default="results/profile", help="with --all: the folder of the runs' JSON (resumes; default: results/profile)")
+    p.add_argument("--games", nargs="+", default=None, help="with --all: only these games")
+    p.add_argument("--timeout", type=float, default=60.0, help="with --all: minutes per run (default: 60)")
     p.set_defaults(func=_cmd_profile)

@@ -98,7 +98,11 @@ def _num_envs(envs: int | None, budget: int) -> int:
 class _StartDraws:
     """Uniform draws from η_ū that start an episode, with the sequential learner's early exit:
     draws whose monitor status is already decided are skipped (idle episodes), and once more
-    than 1000 of them make up more than 10/11 of all draws there is nothing to learn."""
+    than 1000 of them make up more than 10/11 of all draws there is nothing to learn.
+
+    The draws come from a buffer (one generator call per 4096 draws or more) and are used in
+    order, so the idle and episode counts at every buffered draw, hence where the early exit
+    happens, are known when the buffer is filled."""
 
     def __init__(self, start_ids: npt.NDArray[np.int64], running: npt.NDArray[np.bool_], rng: np.random.Generator) -> None:
         self.ids = start_ids
@@ -109,35 +113,42 @@ class _StartDraws:
         self.idle = 0
         self.stopped = False
         self._buffer = np.zeros(0, dtype=np.int64)
+        self._lives = np.zeros(0, dtype=np.int64)  # live draws in the buffer up to each position (inclusive)
+        self._stop = 0  # the buffer position of the early exit (len(buffer) if none)
+
+    def _fill(self, k: int) -> None:
+        """At least ``k`` more draws in the buffer (the unused ones first)."""
+        self._buffer = np.concatenate([self._buffer, self.rng.integers(0, len(self.ids), size=max(k, 4096))])
+        if not self.all_run:
+            live = self.running[self._buffer]
+            idle = self.idle + np.cumsum(~live)
+            episodes = self.episodes + np.arange(1, len(live) + 1)
+            stop = np.flatnonzero(~live & (idle > 1000) & (idle > 10 * episodes // 11))
+            self._stop = int(stop[0]) if len(stop) else len(live)
+            self._lives = np.cumsum(live)
 
     def draw(self, k: int) -> npt.NDArray[np.int64]:
         """Up to ``k`` start indices (into ``ids``) whose edge is still undecided; fewer once stopped."""
-        n = len(self.ids)
-        if self.all_run:  # from a buffer of draws (one generator call per 4096 episodes)
+        if self.all_run:
             self.episodes += k
             if len(self._buffer) < k:
-                self._buffer = np.concatenate([self._buffer, self.rng.integers(0, n, size=max(k, 4096))])
+                self._fill(k)
             drawn, self._buffer = self._buffer[:k], self._buffer[k:]
             return drawn
-        out: list[npt.NDArray[np.int64]] = []
-        need = k
-        while need > 0 and not self.stopped:
-            chunk = self.rng.integers(0, n, size=max(2 * need, 64))
-            live = self.running[chunk]
-            idle = self.idle + np.cumsum(~live)
-            episodes = self.episodes + np.arange(1, len(chunk) + 1)
-            stop = np.flatnonzero(~live & (idle > 1000) & (idle > 10 * episodes // 11))
-            live_pos = np.flatnonzero(live)
-            end = len(chunk) if len(live_pos) < need else int(live_pos[need - 1]) + 1  # draws used
-            if len(stop) and stop[0] < end:
-                end = int(stop[0]) + 1
-                self.stopped = True
-            taken = chunk[:end][live[:end]]
-            out.append(taken)
-            need -= len(taken)
-            self.episodes += end
-            self.idle += int((~live[:end]).sum())
-        return np.concatenate(out) if out else np.zeros(0, dtype=np.int64)
+        if self.stopped or k <= 0:
+            return np.zeros(0, dtype=np.int64)
+        while self._stop == len(self._buffer) and (not len(self._lives) or self._lives[-1] < k):
+            self._fill(2 * k)  # (not enough undecided draws buffered, and no early exit among them)
+        end = int(np.searchsorted(self._lives, k)) + 1 if len(self._lives) and self._lives[-1] >= k else len(self._buffer)
+        if self._stop < end:
+            end = self._stop + 1
+            self.stopped = True
+        drawn = self._buffer[:end]
+        taken = drawn[self.running[drawn]]
+        self.episodes += end
+        self.idle += end - len(taken)
+        self._buffer, self._lives, self._stop = self._buffer[end:], self._lives[end:] - len(taken), self._stop - end
+        return taken
 
 
 @dataclass(frozen=True)

@@ -98,8 +98,8 @@ class PairTable:
             table = grow(self.table, int(rows.max()) + 1, -1, axis=0)
             self.table = grow(table, int(cols.max()) + 1, -1, axis=1)
             out = self.table[rows, cols]
-        missing = out < 0
-        if missing.any():
+        if len(out) and out.min() < 0:
+            missing = out < 0
             table = self.table
             width = table.shape[1]
             new_rows, new_cols = np.divmod(np.unique(rows[missing] * width + cols[missing]), width)
