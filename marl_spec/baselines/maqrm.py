@@ -32,6 +32,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ..learning.qlearning import QLearningConfig
+from ..learning.vectorized import PairTable, first_argmax
 from ..learning.vectorized import collision_update as _update
 from ..markov.protocols import game_default
 from ..markov.sampler import Sampler
@@ -59,48 +60,40 @@ class _Product:
         self.q_strides = np.array([math.prod(self.rm_sizes[i + 1 :]) for i in range(len(machines))], dtype=np.int64)
         self.num_q = math.prod(self.rm_sizes)
         self.labels = np.zeros((len(machines), 0), dtype=np.int64)
-        self.row_of = np.full((0, self.num_q), -1, dtype=np.int64)  # (state id, q index) → row
+        self.rows = PairTable(self._allocate)
+        """``rows(state ids, q indices)``: the Q-table rows of (s, q₁ … q_n), allocated on first sight."""
         self.row_state: list[int] = []
         self.row_q: list[int] = []
         self.q_tables = [np.zeros((0, n)) for n in action_sizes]
+        self.scratch = np.empty(0, dtype=np.intp)  # (``collision_update``'s work space)
         self.labelled = 0
 
     def ensure(self, sids: npt.NDArray[np.int64]) -> None:
-        """Make room for and label every state id up to ``max(sids)``."""
+        """Label every state id up to ``max(sids)``."""
         top = int(sids.max())
         have = self.labels.shape[1]
         if top >= have:
-            cap = max(top + 1, 2 * have, 256)
-            labels = np.zeros((len(self.machines), cap), dtype=np.int64)
+            labels = np.zeros((len(self.machines), max(top + 1, 2 * have, 256)), dtype=np.int64)
             labels[:, :have] = self.labels
             self.labels = labels
-            rows = np.full((cap, self.num_q), -1, dtype=np.int64)
-            rows[:have] = self.row_of
-            self.row_of = rows
         for sid in range(self.labelled, top + 1):
             state = self.sampler.state_of(sid)
             for i, rm in enumerate(self.machines):
                 self.labels[i, sid] = rm.label(state)
         self.labelled = max(self.labelled, top + 1)
 
-    def rows(self, sids: npt.NDArray[np.int64], qidx: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
-        rows = self.row_of[sids, qidx]
-        missing = rows < 0
-        if missing.any():
-            keys = np.unique(sids[missing] * self.num_q + qidx[missing])
-            start = len(self.row_state)
-            new_s, new_q = np.divmod(keys, self.num_q)
-            self.row_of[new_s, new_q] = np.arange(start, start + len(keys))
-            self.row_state.extend(new_s.tolist())
-            self.row_q.extend(new_q.tolist())
-            total = len(self.row_state)
-            for i, table in enumerate(self.q_tables):
-                if total > len(table):
-                    grown = np.zeros((max(total, 2 * len(table), 1024), table.shape[1]))
-                    grown[: len(table)] = table
-                    self.q_tables[i] = grown
-            rows = self.row_of[sids, qidx]
-        return rows
+    def _allocate(self, sids: npt.NDArray[np.int64], qidx: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
+        start = len(self.row_state)
+        self.row_state.extend(sids.tolist())
+        self.row_q.extend(qidx.tolist())
+        total = len(self.row_state)
+        for i, table in enumerate(self.q_tables):
+            if total > len(table):
+                grown = np.zeros((max(total, 2 * len(table), 1024), table.shape[1]))
+                grown[: len(table)] = table
+                self.q_tables[i] = grown
+        self.scratch = np.empty(max(t.size for t in self.q_tables), dtype=np.intp)
+        return np.arange(start, total)
 
     def q_index(self, qs: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
         """qs: (n agents, E) RM states → one combined index per episode."""
@@ -181,12 +174,12 @@ def maqrm(
         for t in range(horizon):
             acts = np.empty((n, n_episodes), dtype=np.int64)
             for i in range(n):
-                q_rows = prod.q_tables[i][rows]
+                q_rows = prod.q_tables[i].take(rows, axis=0)
                 if learn:  # while learning, ties among the greedy actions are broken at random
-                    ties = q_rows >= q_rows.max(axis=1, keepdims=True)
-                    acts[i] = (rng.random(q_rows.shape) * ties).argmax(axis=1)
+                    ties = q_rows >= first_argmax(q_rows)[1][:, None]
+                    acts[i] = first_argmax(rng.random(q_rows.shape) * ties)[0]
                 else:  # the returned policy: the lowest greedy action (deterministic)
-                    acts[i] = q_rows.argmax(axis=1)
+                    acts[i] = first_argmax(q_rows)[0]
                 if explore > 0.0:
                     mask = rng.random(n_episodes) < explore
                     k = int(mask.sum())
@@ -213,8 +206,8 @@ def maqrm(
             if learn:
                 for i in range(n):
                     table = prod.q_tables[i]
-                    target = r[i] if last else r[i] + discount * table[rows2].max(axis=1)
-                    _update(table, rows, acts[i], target, learning_rate)
+                    target = r[i] if last else r[i] + discount * first_argmax(table.take(rows2, axis=0))[1]
+                    _update(table, rows, acts[i], target, learning_rate, prod.scratch)
             sids, qs, rows = nxt, q_next, rows2
         return returns
 

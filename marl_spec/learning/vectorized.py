@@ -8,6 +8,8 @@
 * ``IndexedMonitor``: the same on simulator state ids — each state's features computed once
   (through the caller's feature cache, which keeps a ``{state: bits}`` dict for ``PathPolicy``),
   (monitor id, state id) → next monitor id a dense, lazily filled table.
+* ``first_argmax``: argmax over each row (lowest index on ties) and the row maxima, column by
+  column for narrow rows (numpy's reductions along a short last axis cost per row).
 * ``KeyTable``: the same for one int64 key of any size (sorted arrays of the keys seen).
 * ``MonitorBank``: the ``IndexedMonitor``s of several edges on one id space (a global id per
   (edge, monitor state)), so that episodes of several edges step in one array operation.
@@ -28,7 +30,7 @@ import numpy.typing as npt
 from ..graph.product import EdgeMonitor
 from ..types import EnvState
 
-__all__ = ["IndexedMonitor", "KeyTable", "MonitorBank", "MonitorTable", "PairTable", "RowIndex", "collision_update", "grow"]
+__all__ = ["IndexedMonitor", "KeyTable", "first_argmax", "MonitorBank", "MonitorTable", "PairTable", "RowIndex", "collision_update", "grow"]
 
 IntArray = npt.NDArray[np.int64]
 
@@ -63,6 +65,26 @@ def collision_update(table: npt.NDArray[np.float64], rows: IntArray, actions: In
     rate = 1.0 - (1.0 - alpha) ** counts[lead]
     uniq = keys[lead]
     flat[uniq] += rate * (mean - flat[uniq])
+
+
+NARROW = 8
+"""Rows up to this wide are reduced column by column in ``first_argmax``."""
+
+
+def first_argmax(values: npt.NDArray[np.float64]) -> tuple[IntArray, npt.NDArray[np.float64]]:
+    """(argmax of each row, lowest index on ties; max of each row) of a 2-D array, as
+    ``values.argmax(axis=1)`` and ``values.max(axis=1)`` give them."""
+    if values.shape[1] > NARROW or values.shape[1] == 0:
+        best = values.argmax(axis=1)
+        return best, values.reshape(-1).take(np.arange(0, values.size, values.shape[1]) + best)
+    top = values[:, 0].copy()
+    best = np.zeros(len(values), dtype=np.int64)
+    for c in range(1, values.shape[1]):
+        col = values[:, c]
+        better = col > top
+        best[better] = c
+        np.maximum(top, col, out=top)
+    return best, top
 
 
 def grow(array: np.ndarray, size: int, fill: float, axis: int = 0) -> np.ndarray:
@@ -332,7 +354,4 @@ class RowIndex:
         at = self._scratch[: len(self.q)]  # (the same trick: one representative position per row)
         at[rows] = np.arange(len(rows))
         touched = rows[at[rows] == np.arange(len(rows))]
-        values = self.q.take(touched, axis=0)
-        best = values.argmax(axis=1)
-        self.best[touched] = best
-        self.best_value[touched] = values.reshape(-1).take(np.arange(0, values.size, values.shape[1]) + best)
+        self.best[touched], self.best_value[touched] = first_argmax(self.q.take(touched, axis=0))
