@@ -8,8 +8,7 @@
 * ``IndexedMonitor``: the same on simulator state ids — each state's features computed once
   (through the caller's feature cache, which keeps a ``{state: bits}`` dict for ``PathPolicy``),
   (monitor id, state id) → next monitor id a dense, lazily filled table.
-* ``first_argmax``: argmax over each row (lowest index on ties) and the row maxima, column by
-  column for narrow rows (numpy's reductions along a short last axis cost per row).
+* ``first_argmax``: argmax over each row (lowest index on ties) and the row maxima in one reduction.
 * ``KeyTable``: the same for one int64 key of any size (sorted arrays of the keys seen).
 * ``MonitorBank``: the ``IndexedMonitor``s of several edges on one id space (a global id per
   (edge, monitor state)), so that episodes of several edges step in one array operation.
@@ -67,24 +66,11 @@ def collision_update(table: npt.NDArray[np.float64], rows: IntArray, actions: In
     flat[uniq] += rate * (mean - flat[uniq])
 
 
-NARROW = 8
-"""Rows up to this wide are reduced column by column in ``first_argmax``."""
-
-
 def first_argmax(values: npt.NDArray[np.float64]) -> tuple[IntArray, npt.NDArray[np.float64]]:
-    """(argmax of each row, lowest index on ties; max of each row) of a 2-D array, as
-    ``values.argmax(axis=1)`` and ``values.max(axis=1)`` give them."""
-    if values.shape[1] > NARROW or values.shape[1] == 0:
-        best = values.argmax(axis=1)
-        return best, values.reshape(-1).take(np.arange(0, values.size, values.shape[1]) + best)
-    top = values[:, 0].copy()
-    best = np.zeros(len(values), dtype=np.int64)
-    for c in range(1, values.shape[1]):
-        col = values[:, c]
-        better = col > top
-        best[better] = c
-        np.maximum(top, col, out=top)
-    return best, top
+    """(argmax of each row, lowest index on ties; max of each row) of a 2-D array: one reduction,
+    the maxima read back at the argmaxes."""
+    best = values.argmax(axis=1)
+    return best, values.reshape(-1).take(np.arange(0, values.size, values.shape[1]) + best)
 
 
 def grow(array: np.ndarray, size: int, fill: float, axis: int = 0) -> np.ndarray:
