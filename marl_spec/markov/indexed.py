@@ -136,11 +136,11 @@ class IndexedTransitions:
             k = self._guide.take(rows * GUIDE + buckets)
         cum = self._cum.reshape(-1)
         pos = rows * self._cum.shape[1] + k
-        while True:
-            on = cum.take(pos) <= u
-            if not on.any():
-                return self._next.reshape(-1).take(pos).astype(np.int64)
-            pos += on
+        on = np.flatnonzero(cum.take(pos) <= u)  # the draws past their guide entry, moved on one by one
+        while len(on):
+            pos[on] += 1
+            on = on[cum.take(pos[on]) <= u[on]]
+        return self._next.reshape(-1).take(pos).astype(np.int64)
 
 
 def indexed_transitions(

@@ -34,3 +34,33 @@ def test_floor_is_measured_on_at_most_its_budget() -> None:
     rates, drawn = sampling_floor(scenario("single-lane", 1).game, 10 * FLOOR_SAMPLES, seed=1)
     assert drawn == FLOOR_SAMPLES and set(rates) == {"trajectories", "per pair"}
     assert all(r > 0 for r in rates.values())
+
+
+def test_profile_json_round_trips_to_the_same_table() -> None:
+    from marl_spec.bench.profile import Profile
+
+    prof = profile_run("single-lane", 1, "nvi", seed=0, startup=False, evaluate=False)
+    back = Profile.from_json(prof.to_json())
+    assert back.table() == prof.table()
+    assert back.ratio() == pytest.approx(prof.search_cpu / prof.floor(prof.total_samples))
+
+
+def test_profile_all_resumes_and_records_a_run_that_overran(tmp_path) -> None:  # noqa: ANN001
+    import json
+
+    from marl_spec.bench.profile import Profile, profile_all
+    from marl_spec.scenarios import all_scenarios
+
+    done = profile_run("single-lane", 1, "nvi", seed=0, startup=False, evaluate=False).to_json()
+    specs = [k for game, k in all_scenarios() if game == "single-lane"]
+    for k in specs[1:]:  # every cell but the first is already there: only that one runs
+        path = tmp_path / "single-lane" / f"phi{k}" / "nvi.json"
+        path.parent.mkdir(parents=True)
+        path.write_text(json.dumps(done))
+    (tmp_path / "startup.json").write_text(json.dumps({"nvi": {"marl-search -h": [0.5, 0.1], "imports of a run": [1.0, 0.6]}}))
+    table = profile_all(tmp_path, ["nvi"], games=["single-lane"], timeout=0.01)
+    first = json.loads((tmp_path / "single-lane" / f"phi{specs[0]}" / "nvi.json").read_text())
+    assert first["failure"].startswith("stopped after")
+    assert table.count("| single-lane φ") == len(specs) and "| imports of a run: nvi | 1.00 | 0.60 |" in table
+    row = f"| single-lane φ{specs[-1]} | nvi | {Profile.from_json(done).search_cpu:.2f} |"
+    assert row in table
