@@ -124,13 +124,27 @@ class PathPolicy:
 
     def advance(self, memory: Hashable, state: EnvState, next_state: EnvState) -> tuple[int, tuple[int, ...]]:
         """α: the memory after reading ``next_state`` (the action does not matter to π_ρ)."""
-        z, m = self.read_first(memory, state)
+        return self.read_next(self.read_first(memory, state), next_state)
+
+    def read_next(self, memory: Hashable, next_state: EnvState) -> tuple[int, tuple[int, ...]]:
+        """α once s_t has been read (``memory`` is not the initial memory): the memory after
+        reading s_{t+1} = ``next_state``, which is all α depends on then (so a rollout can
+        tabulate it per (memory, s_{t+1}))."""
+        z, m = memory  # type: ignore[misc]
         if z >= self.num_edges:
             return z, ()
         m = self.monitors[z].step_bits(m, self._bits(z, next_state))
         if self.monitors[z].status(m) is EdgeStatus.ACHIEVED:
             return self._enter(z + 1, next_state)
         return z, m
+
+    def behaviour_key(self, memory: Hashable) -> Hashable:
+        """A key equal for two memories (of this or another ``PathPolicy``) from which the two
+        policies act alike: the same edge policies and monitors left on the path, the same
+        monitor state and the same default action (``memory`` has read its state)."""
+        z, m = memory  # type: ignore[misc]
+        rest = tuple(map(id, self.edge_policies[z:])) + tuple(map(id, self.monitors[z:]))
+        return rest, m, self.default
 
     def next_memory(
         self, memory: Hashable, state: EnvState, joint_action: Any, next_state: EnvState, t: int

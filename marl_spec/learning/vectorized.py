@@ -8,14 +8,20 @@
 * ``IndexedMonitor``: the same on simulator state ids — each state's features computed once
   (through the caller's feature cache, which keeps a ``{state: bits}`` dict for ``PathPolicy``),
   (monitor id, state id) → next monitor id a dense, lazily filled table.
+* ``first_argmax``: argmax over each row (lowest index on ties) and the row maxima in one reduction.
+* ``KeyTable``: the same for one int64 key of any size (sorted arrays of the keys seen).
+* ``MonitorBank``: the ``IndexedMonitor``s of several edges on one id space (a global id per
+  (edge, monitor state)), so that episodes of several edges step in one array operation.
 * ``RowIndex``: (state id, monitor id) → Q-table row, rows allocated on first visit.
+* ``PairTable``: any deterministic function of two ids (e.g. (memory id, state id) → joint
+  action), a dense table filled lazily, a batch of missing pairs at a time.
 
 None of these draws random numbers; they only replace dict look-ups by array indexing.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -23,26 +29,30 @@ import numpy.typing as npt
 from ..graph.product import EdgeMonitor
 from ..types import EnvState
 
-__all__ = ["IndexedMonitor", "MonitorTable", "RowIndex", "collision_update"]
+__all__ = ["IndexedMonitor", "KeyTable", "first_argmax", "MonitorBank", "MonitorTable", "PairTable", "RowIndex", "collision_update", "grow"]
 
 IntArray = npt.NDArray[np.int64]
 
 
 def collision_update(table: npt.NDArray[np.float64], rows: IntArray, actions: IntArray,
-                     targets: npt.NDArray[np.float64], alpha: float) -> None:
+                     targets: npt.NDArray[np.float64], alpha: float, scratch: IntArray | None = None) -> None:
     """Q(row, a) ←α target for a batch; colliding entries get c sequential updates towards their mean.
 
     c updates Q ← Q + α(T_j − Q) applied one after the other give
     Q ← (1 − α)^c Q + α Σ_j (1 − α)^{c−j} T_j, which depends on their order; averaged over a
     uniformly random order every T_j has the same weight, i.e. Q ← Q + (1 − (1 − α)^c)(T̄ − Q),
     the rule applied here (exact when the targets agree).
+
+    ``scratch``: an int array of at least ``table.size`` entries to work in (its contents do not
+    matter; one is allocated when it is missing or too small).
     """
     n = len(rows)
     flat = table.reshape(-1)
     keys = rows * table.shape[1] + actions
     # group equal keys without sorting: every key's representative is the last batch position
     # that wrote it into a scratch array (only positions written are read back)
-    scratch = np.empty(flat.size, dtype=np.intp)
+    if scratch is None or len(scratch) < flat.size:
+        scratch = np.empty(flat.size, dtype=np.intp)
     scratch[keys] = np.arange(n)
     rep = scratch[keys]
     counts = np.bincount(rep, minlength=n)
@@ -56,6 +66,13 @@ def collision_update(table: npt.NDArray[np.float64], rows: IntArray, actions: In
     flat[uniq] += rate * (mean - flat[uniq])
 
 
+def first_argmax(values: npt.NDArray[np.float64]) -> tuple[IntArray, npt.NDArray[np.float64]]:
+    """(argmax of each row, lowest index on ties; max of each row) of a 2-D array: one reduction,
+    the maxima read back at the argmaxes."""
+    best = values.argmax(axis=1)
+    return best, values.reshape(-1).take(np.arange(0, values.size, values.shape[1]) + best)
+
+
 def grow(array: np.ndarray, size: int, fill: float, axis: int = 0) -> np.ndarray:
     """``array`` enlarged along ``axis`` to at least ``size`` (capacity doubling), new cells = ``fill``."""
     have = array.shape[axis]
@@ -66,6 +83,63 @@ def grow(array: np.ndarray, size: int, fill: float, axis: int = 0) -> np.ndarray
     out = np.full(shape, fill, dtype=array.dtype)
     out[tuple(slice(0, n) for n in array.shape)] = array
     return out
+
+
+class PairTable:
+    """f(i, j) ≥ 0 of two non-negative ids, tabulated: a dense int64 table (−1 = not yet known,
+    capacity doubling) whose missing cells are filled by ``fill(i_ids, j_ids)`` — one call per
+    batch, on the distinct missing pairs in ascending order of (i, j) — and never again.
+
+    Args:
+        fill: the values of f on arrays of distinct pairs (any sequence of ints ≥ 0).
+    """
+
+    def __init__(self, fill: Callable[[IntArray, IntArray], Sequence[int] | IntArray]) -> None:
+        self.fill = fill
+        self.table = np.full((0, 0), -1, dtype=np.int64)
+
+    def __call__(self, rows: IntArray, cols: IntArray) -> IntArray:
+        """f(rows[k], cols[k]) for every k."""
+        try:  # (ids are ≥ 0: only a new id beyond the table raises; cheaper than checking max)
+            out = self.table[rows, cols]
+        except IndexError:
+            table = grow(self.table, int(rows.max()) + 1, -1, axis=0)
+            self.table = grow(table, int(cols.max()) + 1, -1, axis=1)
+            out = self.table[rows, cols]
+        if len(out) and out.min() < 0:
+            missing = out < 0
+            table = self.table
+            width = table.shape[1]
+            new_rows, new_cols = np.divmod(np.unique(rows[missing] * width + cols[missing]), width)
+            table[new_rows, new_cols] = np.asarray(self.fill(new_rows, new_cols), dtype=np.int64)
+            out = table[rows, cols]
+        return out
+
+
+class KeyTable:
+    """f(key) of int64 keys, tabulated: the keys seen so far and their values in sorted arrays;
+    missing keys are filled by ``fill(keys)`` (distinct, ascending; one call per batch).
+
+    For keys too sparse for a dense ``PairTable`` (e.g. (memory, s, s') in mixed radix).
+    """
+
+    def __init__(self, fill: Callable[[IntArray], Sequence[int] | IntArray]) -> None:
+        self.fill = fill
+        self.keys = np.zeros(0, dtype=np.int64)
+        self.values = np.zeros(0, dtype=np.int64)
+
+    def __call__(self, keys: IntArray) -> IntArray:
+        """f(keys[k]) for every k."""
+        at = np.searchsorted(self.keys, keys)
+        found = self.keys.take(at, mode="clip") == keys if len(self.keys) else np.zeros(len(keys), dtype=bool)
+        if not found.all():
+            new = np.unique(keys[~found])
+            values = np.asarray(self.fill(new), dtype=np.int64)
+            keys_all = np.concatenate([self.keys, new])
+            order = np.argsort(keys_all, kind="stable")
+            self.keys, self.values = keys_all[order], np.concatenate([self.values, values])[order]
+            at = np.searchsorted(self.keys, keys)
+        return self.values[at]
 
 
 class MonitorTable:
@@ -86,7 +160,7 @@ class MonitorTable:
         self._bits_ids: dict[int, int] = {}
         self.status = np.zeros(0, dtype=np.int8)
         self.start = np.zeros(0, dtype=np.int64)
-        self._next = np.full((0, 0), -1, dtype=np.int64)  # (monitor id, bits id) → monitor id
+        self._next = PairTable(self._step_pairs)  # (monitor id, bits id) → monitor id
 
     def monitor_id(self, m: tuple[int, ...]) -> int:
         """The id of monitor state ``m`` (interned on first sight)."""
@@ -110,19 +184,11 @@ class MonitorTable:
 
     def step(self, mids: IntArray, bids: IntArray) -> IntArray:
         """Next monitor ids after reading states with bits ids ``bids`` from monitor ids ``mids``."""
-        table = self._next
-        if len(mids) and (int(mids.max()) >= table.shape[0] or int(bids.max()) >= table.shape[1]):
-            table = grow(table, int(mids.max()) + 1, -1, axis=0)
-            table = self._next = grow(table, int(bids.max()) + 1, -1, axis=1)
-        out = table[mids, bids]
-        missing = out < 0
-        if missing.any():
-            width = table.shape[1]
-            for key in np.unique(mids[missing] * width + bids[missing]).tolist():
-                mid, bid = divmod(key, width)
-                table[mid, bid] = self.monitor_id(self.monitor.step_bits(self.states[mid], self.bits[bid]))
-            out = table[mids, bids]
-        return out
+        return self._next(mids, bids)
+
+    def _step_pairs(self, mids: IntArray, bids: IntArray) -> list[int]:
+        step_bits, states, bits = self.monitor.step_bits, self.states, self.bits
+        return [self.monitor_id(step_bits(states[m], bits[b])) for m, b in zip(mids.tolist(), bids.tolist())]
 
 
 class IndexedMonitor:
@@ -141,7 +207,7 @@ class IndexedMonitor:
         self.state_of = state_of
         self.features = features
         self._bits = np.full(0, -1, dtype=np.int64)  # state id → bits id
-        self._next = np.full((0, 0), -1, dtype=np.int64)  # (monitor id, state id) → monitor id
+        self._next = PairTable(lambda m, s: self.table.step(m, self.bits_ids(s)))  # (monitor id, state id) → monitor id
 
     @property
     def status(self) -> npt.NDArray[np.int8]:
@@ -170,24 +236,74 @@ class IndexedMonitor:
 
     def step(self, mids: IntArray, sids: IntArray) -> IntArray:
         """Monitor ids after reading the states ``sids`` from monitor ids ``mids``."""
-        try:  # (ids are ≥ 0: only a new id beyond the table raises; cheaper than checking max)
-            out = self._next[mids, sids]
-        except IndexError:
-            nxt = grow(self._next, int(mids.max()) + 1, -1, axis=0)
-            self._next = grow(nxt, int(sids.max()) + 1, -1, axis=1)
-            out = self._next[mids, sids]
-        nxt = self._next
-        missing = out < 0
-        if missing.any():
-            m, s = mids[missing], sids[missing]
-            nxt[m, s] = self.table.step(m, self.bits_ids(s))
-            out = nxt[mids, sids]
+        return self._next(mids, sids)
+
+
+class MonitorBank:
+    """The monitors of several edges (one ``IndexedMonitor`` each) on one id space: every (edge,
+    monitor id) gets a global id on first sight, so slots of different edges start and step in
+    one look-up (``PairTable``s over (edge, state id) and (global id, state id)).
+
+    Attributes:
+        monitors: the edges' monitors, by edge index.
+        owner, local: edge index and the edge's own monitor id of every global id.
+        status: ``EdgeStatus`` value per global id (read it after ``start``/``step``).
+    """
+
+    def __init__(self, monitors: Sequence[IndexedMonitor]) -> None:
+        self.monitors = list(monitors)
+        self.owner = np.zeros(0, dtype=np.int64)
+        self.local = np.zeros(0, dtype=np.int64)
+        self.status = np.zeros(0, dtype=np.int8)
+        self._count = 0
+        self._ids = [np.full(0, -1, dtype=np.int64) for _ in self.monitors]  # edge → local id → global id
+        self._start = PairTable(self._start_pairs)
+        self._next = PairTable(self._step_pairs)
+
+    def start(self, edges: IntArray, sids: IntArray) -> IntArray:
+        """Global ids after reading the first state of a segment of edge ``edges[k]`` at ``sids[k]``."""
+        return self._start(edges, sids)
+
+    def step(self, gids: IntArray, sids: IntArray) -> IntArray:
+        """Global ids after reading the states ``sids`` from global ids ``gids``."""
+        return self._next(gids, sids)
+
+    def _global(self, edge: int, local: IntArray) -> IntArray:
+        ids = self._ids[edge]
+        if len(local) and int(local.max()) >= len(ids):
+            ids = self._ids[edge] = grow(ids, int(local.max()) + 1, -1)
+        fresh = np.unique(local[ids[local] < 0])
+        if len(fresh):
+            first = self._count
+            self._count += len(fresh)
+            ids[fresh] = np.arange(first, self._count)
+            self.owner = grow(self.owner, self._count, -1)
+            self.local = grow(self.local, self._count, -1)
+            self.status = grow(self.status, self._count, 0)
+            self.owner[first : self._count] = edge
+            self.local[first : self._count] = fresh
+            self.status[first : self._count] = self.monitors[edge].status[fresh]
+        return ids[local]
+
+    def _start_pairs(self, edges: IntArray, sids: IntArray) -> IntArray:
+        out = np.empty(len(sids), dtype=np.int64)
+        for edge in np.unique(edges).tolist():
+            at = edges == edge
+            out[at] = self._global(edge, self.monitors[edge].start(sids[at]))
+        return out
+
+    def _step_pairs(self, gids: IntArray, sids: IntArray) -> IntArray:
+        out = np.empty(len(sids), dtype=np.int64)
+        owner = self.owner[gids]
+        for edge in np.unique(owner).tolist():
+            at = owner == edge
+            out[at] = self._global(edge, self.monitors[edge].step(self.local[gids[at]], sids[at]))
         return out
 
 
 class RowIndex:
     """(state id, monitor id) → row of the Q-table ``q`` (``width`` columns), allocated on first
-    sight with Q = 0 (as a missing dict entry reads). Row 0 is unused (0 marks "no row yet").
+    sight with Q = 0 (as a missing dict entry reads).
 
     Attributes:
         q: the Q-table (may be reallocated by ``rows``: read it after calling).
@@ -198,41 +314,30 @@ class RowIndex:
     """
 
     def __init__(self, width: int) -> None:
-        self.of = np.zeros((0, 0), dtype=np.int64)
+        self.rows = PairTable(self._allocate)
+        """``rows(sids, mids)``: the rows of the pairs (sids[j], mids[j]), new ones allocated."""
         self.q = np.zeros((1024, width))
         self.best = np.zeros(1024, dtype=np.int64)
         self.best_value = np.zeros(1024)
-        self.state: list[int] = [-1]
-        self.monitor: list[int] = [-1]
+        self._scratch = np.empty(self.q.size, dtype=np.intp)
+        self.state: list[int] = []
+        self.monitor: list[int] = []
 
-    def rows(self, sids: IntArray, mids: IntArray) -> IntArray:
-        """The rows of the pairs (sids[j], mids[j]), new ones allocated."""
-        try:  # (ids are ≥ 0: only a new id beyond the table raises; cheaper than checking max)
-            out = self.of[sids, mids]
-        except IndexError:
-            of = grow(self.of, int(sids.max()) + 1, 0, axis=0)
-            self.of = grow(of, int(mids.max()) + 1, 0, axis=1)
-            out = self.of[sids, mids]
-        of = self.of
-        missing = out == 0
-        if missing.any():
-            width = of.shape[1]
-            keys = np.unique(sids[missing] * width + mids[missing])
-            first = len(self.state)
-            new_s, new_m = np.divmod(keys, width)
-            of[new_s, new_m] = np.arange(first, first + len(keys))
-            self.state.extend(new_s.tolist())
-            self.monitor.extend(new_m.tolist())
+    def _allocate(self, sids: IntArray, mids: IntArray) -> IntArray:
+        first = len(self.state)
+        self.state.extend(sids.tolist())
+        self.monitor.extend(mids.tolist())
+        if len(self.state) > len(self.q):
             self.q = grow(self.q, len(self.state), 0.0)
             self.best = grow(self.best, len(self.state), 0)
             self.best_value = grow(self.best_value, len(self.state), 0.0)
-            out = of[sids, mids]
-        return out
+            self._scratch = np.empty(self.q.size, dtype=np.intp)
+        return np.arange(first, len(self.state))
 
     def update(self, rows: IntArray, actions: IntArray, targets: npt.NDArray[np.float64], alpha: float) -> None:
-        """``collision_update`` of Q, then ``best``/``best_value`` of the rows it touched."""
-        collision_update(self.q, rows, actions, targets, alpha)
-        values = self.q[rows]
-        best = values.argmax(axis=1)
-        self.best[rows] = best
-        self.best_value[rows] = values[np.arange(len(rows)), best]
+        """``collision_update`` of Q, then ``best``/``best_value`` of the rows it touched (each once)."""
+        collision_update(self.q, rows, actions, targets, alpha, self._scratch)
+        at = self._scratch[: len(self.q)]  # (the same trick: one representative position per row)
+        at[rows] = np.arange(len(rows))
+        touched = rows[at[rows] == np.arange(len(rows))]
+        self.best[touched], self.best_value[touched] = first_argmax(self.q.take(touched, axis=0))
