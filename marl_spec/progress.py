@@ -11,9 +11,9 @@ sample, so a reporter costs nothing measurable. The phases and their units:
 =====================  ==================================================================
 phase                  done / total
 =====================  ==================================================================
-enumeration            coalitions B whose product graph 𝒢_B is done / 2ⁿ (Alg. 4)
-edges                  edges of the current 𝒢_B learned / its edges (Alg. 4, line 9)
-paths                  path policies of the current 𝒢_B evaluated / its paths
+enumeration            waves done / waves (Alg. 4 over every 𝒢_B at once: wave d holds the vertices at depth d)
+edges                  edges of the current wave learned / its edges (Alg. 4, line 9)
+paths                  path policies built / the paths of every 𝒢_B
 estimation             states of M̃ expanded / states discovered so far (Alg. 5's BFS)
 adaptive estimation    refinement rounds / the rule's rounds
 planning               steps t planned / H (planned candidates)
@@ -45,7 +45,7 @@ ProgressCallback = Callable[[str, int, int], None]
 """Called by long runs with (phase, done, total)."""
 
 UNITS: dict[str, str] = {
-    "enumeration": "coalitions",
+    "enumeration": "waves",
     "edges": "edges",
     "paths": "paths",
     "estimation": "states",

@@ -7,10 +7,12 @@ from __future__ import annotations
 import io
 import itertools
 import logging
+import re
 import sys
 from collections import defaultdict
 from pathlib import Path
 
+import networkx as nx
 import pytest
 
 import games
@@ -60,21 +62,27 @@ def path_run():
     return sc, result, rec
 
 
-def test_enumeration_reports_every_coalition_and_each_product_graphs_edges_and_paths(path_run) -> None:
+def test_enumeration_reports_waves_their_edges_and_every_path(path_run) -> None:
+    """Alg. 4 runs in waves: the vertices of every G_B at one depth, their out-edges learned together.
+    enumeration counts waves (the deepest vertex over all G_B, plus one); under each wave, edges
+    count that wave's learned edges; paths count every path of every G_B."""
     sc, _, rec = path_run
     agents = list(sc.specs)
     coalitions = [c for r in range(len(agents), -1, -1) for c in itertools.combinations(agents, r)]
-    assert {t for _, t in rec.of("enumeration")} == {len(coalitions)} == {2 ** len(agents)}
-    assert rec.of("enumeration")[-1] == (len(coalitions), len(coalitions))
     graphs = {a: abstract_graph(s) for a, s in sc.specs.items()}
     pgs = [product_graph(graphs, active=c) for c in coalitions]
-    # per coalition, in order: its edges' total is |E(G_B)|, its paths' total the number of paths of G_B
-    runs: dict[str, list[int]] = defaultdict(list)
-    for phase, done, total in rec.events:
-        if phase in ("edges", "paths") and done <= 1:
-            runs[phase].append(total)
-    assert runs["edges"] == [pg.graph.number_of_edges() for pg in pgs if pg.graph.number_of_edges()]
-    assert runs["paths"] == [pg.count_paths() for pg in pgs if pg.count_paths()]
+    depth = max(nx.dag_longest_path_length(pg.graph) for pg in pgs) + 1
+    assert {t for _, t in rec.of("enumeration")} == {depth}
+    assert rec.of("enumeration")[0] == (0, depth) and rec.of("enumeration")[-1] == (depth, depth)
+    edges = rec.of("edges")
+    learned = 0
+    for i, (done, total) in enumerate(edges):
+        if i + 1 == len(edges) or edges[i + 1][0] <= done:  # the last report of a wave
+            assert done == total
+            learned += total
+    assert 0 < learned <= sum(pg.graph.number_of_edges() for pg in pgs)
+    total_paths = sum(pg.count_paths() for pg in pgs)
+    assert rec.of("paths") == [(k, total_paths) for k in range(1, total_paths + 1)]
     assert all(d <= t for p, d, t in rec.events)
 
 
@@ -158,7 +166,7 @@ def test_bars_on_a_terminal_and_quiet_prints_only_the_result(tmp_path: Path, mon
     args = ["run", "single-lane", "--spec", "1", "--candidates", "paths", *FAST, "--out", str(tmp_path / "r.json")]
     code, out, err = _run(args, monkeypatch, capsys)
     assert code == 0
-    assert "enumeration:" in err and "coalitions" in err and "verification:" in err and "exact evaluation:" in err
+    assert "enumeration:" in err and "waves" in err and "verification:" in err and "exact evaluation:" in err
     code, quiet_out, quiet_err = _run([*args, "--quiet"], monkeypatch, capsys)
     assert code == 0 and quiet_err == ""
     assert quiet_out.splitlines()[0] == out.splitlines()[0] and "welfare" in quiet_out  # the result is printed
@@ -173,8 +181,7 @@ def test_verbose_logs_a_line_when_each_phase_starts_and_ends(tmp_path: Path, cap
     for phase in ("enumeration", "estimation", "verification", "exact evaluation"):
         assert f"{phase}: started" in lines
         assert any(line.startswith((f"{phase}: done", f"{phase}: stopped at")) for line in lines)
-    coalitions = 2 ** len(games.scenario("single-lane", 1).specs)
-    assert any(line.startswith(f"enumeration: done, {coalitions} coalitions in ") for line in lines)
+    assert any(re.match(r"enumeration: done, \d+ waves in ", line) for line in lines)
     assert not any("edges" in line for line in lines)  # nested phases only with -vv
     caplog.clear()
     assert main([*args, "-vv"]) == 0

@@ -267,8 +267,11 @@ def prioritized_enumeration(
     with sampler.phase("enumeration"):
         learned = _learn_products(sampler, pgs, config=config, default_action=default_action, rng=rng, on_progress=on_progress)
     found: list[tuple[tuple[AgentID, ...], list[ProductVertex], PathPolicy, list[float]]] = []
+    num_paths, k = sum(pg.count_paths() for pg in pgs), 0
     for active, pg, edge_policies in zip(subsets, pgs, learned):
         for path in pg.paths():
+            k += 1
+            sampler.report("paths", k, num_paths)
             edges = list(zip(path, path[1:]))
             if any(e not in edge_policies for e in edges):
                 continue
@@ -325,6 +328,7 @@ def _learn_products(
             waves.setdefault(depth[u], []).append((b, u))
     policies: list[dict[tuple[ProductVertex, ProductVertex], EdgePolicy]] = [{} for _ in pgs]
     for w in sorted(waves):
+        sampler.report("enumeration", w, len(waves))
         tasks: list[EdgeTask] = []
         keys: list[tuple[int, ProductVertex, ProductVertex]] = []
         for b, u in waves[w]:
@@ -347,6 +351,6 @@ def _learn_products(
                 policies[b][(u, v)] = policy
                 if reached:
                     gammas[b][v].append(reached)
-        if on_progress is not None:
-            on_progress("enumeration", w + 1, len(waves))
+            sampler.report("edges", min(first + MAX_EDGES_PER_BATCH, len(tasks)), len(tasks))
+    sampler.report("enumeration", len(waves), len(waves))
     return policies
