@@ -1,14 +1,28 @@
 """The planned joint policy: a deterministic, finite-state, time-dependent plan over M̃ × ℛ⃗.
 
 A plan node is (t, s, q⃗, option) of the promise-keeping planner (``search.planner``); the policy's
-memory is the index of the current node, so the memory has read s₀ … s_t and the plan may depend
-on t and on every agent's reward-machine state. Successors M̃ never produced lead to ``OFF_PLAN``,
-where the default joint action is played.
+memory is the plan node's id, so the memory has read s₀ … s_t and the plan may depend on t and on
+every agent's reward-machine state.
+
+The plan is stored as tables, not as one successor map per node. A plan node's successors all
+share the machine states q⃗' = δ(q⃗, L(s)) (stored as ``next_q``), so after reading s' the plan is
+at the node (t + 1, s', q⃗') with option 0, unless the plan node lists an *exception* s' → option
+(where the planner's knapsack promised a child more). Nodes: one row per (t, s, q⃗) of the plan
+(its option 0's joint action, or −1 if it has none), plus the few plan nodes with another option.
+Successors outside the plan's nodes lead to ``OFF_PLAN``, where the default joint action is played.
+
+JSON (``plan_version`` 2; version 1 stored every node's successor map): ``states`` (the distinct
+snapshots), ``root``, the node rows ``node_offsets`` (rows of layer t: ``node_offsets[t]`` …
+``node_offsets[t+1] − 1``), ``node_state``, ``node_q``, ``node_next_q``, ``node_action``; the other
+options ``extra_node``, ``extra_option``, ``extra_action``; the exceptions ``exception_plan``,
+``exception_state``, ``exception_option``. Plan ids: node rows first, then the extras.
 """
 
 from __future__ import annotations
 
+import json
 from collections.abc import Hashable, Mapping, Sequence
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -18,44 +32,86 @@ from ..policy import INITIAL_MEMORY, register_policy
 from ..policy_schema import check_policy_json, primitives, register_schema, seal
 from ..types import AgentID, EnvState, JointActionTuple
 
-__all__ = ["PlannedPolicy", "OFF_PLAN"]
+__all__ = ["PlannedPolicy", "PlanTables", "OFF_PLAN", "PLAN_VERSION"]
 
 OFF_PLAN = -1
-"""Memory of a planned policy that has left its plan (a successor M̃ never produced)."""
+"""Memory of a planned policy that has left its plan (a successor outside the plan's nodes)."""
+PLAN_VERSION = 2
+"""Version of the PlannedPolicy tables (1: one successor map per node)."""
+
+
+@dataclass
+class PlanTables:
+    """The plan's tables (see the module docstring); plain lists of ints, as in the JSON."""
+
+    states: list[EnvState]
+    root: int
+    node_offsets: list[int]
+    node_state: list[int]
+    node_q: list[int]
+    node_next_q: list[int]
+    node_action: list[int]
+    extra_node: list[int] = field(default_factory=list)
+    extra_option: list[int] = field(default_factory=list)
+    extra_action: list[int] = field(default_factory=list)
+    exception_plan: list[int] = field(default_factory=list)
+    exception_state: list[int] = field(default_factory=list)
+    exception_option: list[int] = field(default_factory=list)
+
+    @classmethod
+    def arrays(cls) -> list[str]:
+        """The names of the integer arrays."""
+        return [f.name for f in fields(cls) if f.name not in ("states", "root")]
 
 
 @register_policy
 class PlannedPolicy:
     """A deterministic, finite-state, time-dependent joint policy: a plan over nodes of M̃ × ℛ⃗.
 
-    Memory: the index of the current plan node (after reading s_t), or ``OFF_PLAN`` once a
-    successor outside the plan was read, after which the default joint action is played.
-    Node k holds (t, s, joint-action index, successors {s' → node}).
+    Memory: the id of the current plan node (after reading s_t), or ``OFF_PLAN`` once a successor
+    outside the plan was read, after which the default joint action is played.
     """
 
     json_type = "PlannedPolicy"
     memory_ignores_time = True
-    """``next_memory`` does not read t (the node index already encodes it)."""
+    """``next_memory`` does not read t (the plan node already encodes it)."""
 
     def __init__(
         self,
         agents: Sequence[AgentID],
         joint_actions: Sequence[JointActionTuple],
-        nodes: Sequence[tuple[int, EnvState, int, dict[EnvState, int]]],
+        tables: PlanTables,
         default: int = 0,
         description: str = "",
     ) -> None:
         self.agents = list(agents)
         self.joint_actions = [tuple(a) for a in joint_actions]
-        self.nodes = [(int(t), s, int(a), dict(succ)) for t, s, a, succ in nodes]
+        self.tables = tables
         self.default = int(default)
         self.description = description
         self.active: list[AgentID] = []
+        tb = tables
+        rows = len(tb.node_state)
+        layer = np.repeat(np.arange(len(tb.node_offsets) - 1), np.diff(np.asarray(tb.node_offsets, dtype=np.int64))).tolist()
+        # the nodes of each (layer, q) by state, shared by every plan node whose successors are there
+        by_layer_q: dict[tuple[int, int], dict[EnvState, int]] = {}
+        for k, (t, s, q) in enumerate(zip(layer, tb.node_state, tb.node_q)):
+            by_layer_q.setdefault((t, q), {})[tb.states[s]] = k
+        self._extra = {(node, o): rows + k for k, (node, o) in enumerate(zip(tb.extra_node, tb.extra_option))}
+        node_of = list(range(rows)) + list(tb.extra_node)
+        empty: dict[EnvState, int] = {}
+        self._successors = [by_layer_q.get((layer[i] + 1, tb.node_next_q[i]), empty) for i in node_of]
+        self._state = [tb.node_state[i] for i in node_of]
+        self._action = list(tb.node_action) + list(tb.extra_action)
+        self._exceptions: dict[int, dict[EnvState, int]] = {}
+        for k, s, o in zip(tb.exception_plan, tb.exception_state, tb.exception_option):
+            self._exceptions.setdefault(k, {})[tb.states[s]] = o
+        self._root_state = tb.states[self._state[tb.root]] if self._action[tb.root] >= 0 else None
 
     @property
     def num_nodes(self) -> int:
-        """Number of plan nodes (t, s, q⃗, option) reached by the plan in M̃."""
-        return len(self.nodes)
+        """Number of plan nodes (t, s, q⃗, option)."""
+        return sum(1 for a in self._action if a >= 0)
 
     def initial_memory(self) -> Hashable:
         """The memory before s₀ has been read."""
@@ -64,7 +120,7 @@ class PlannedPolicy:
     def read_first(self, memory: Hashable, state: EnvState) -> int:
         """The memory after reading ``state`` when ``memory`` is the initial memory."""
         if memory == INITIAL_MEMORY:
-            return 0 if self.nodes and self.nodes[0][1] == state else OFF_PLAN
+            return self.tables.root if self._root_state is not None and state == self._root_state else OFF_PLAN
         return memory  # type: ignore[return-value]
 
     def action_index(self, memory: Hashable, state: EnvState) -> int:
@@ -72,7 +128,7 @@ class PlannedPolicy:
         k = self.read_first(memory, state)
         if k == OFF_PLAN:
             return self.default
-        return self.nodes[k][2]
+        return self._action[k]
 
     def action(self, memory: Hashable, state: EnvState) -> JointActionTuple:
         """The joint action played at (memory, state)."""
@@ -83,11 +139,18 @@ class PlannedPolicy:
         return {self.action(memory, state): 1.0}
 
     def advance(self, memory: Hashable, state: EnvState, next_state: EnvState) -> int:
-        """The memory after reading ``next_state`` (the plan node's successor, or ``OFF_PLAN``)."""
+        """The memory after reading ``next_state``: the plan node (t + 1, s', q⃗', option), or ``OFF_PLAN``."""
         k = self.read_first(memory, state)
         if k == OFF_PLAN:
             return OFF_PLAN
-        return self.nodes[k][3].get(next_state, OFF_PLAN)
+        node = self._successors[k].get(next_state)
+        if node is None:
+            return OFF_PLAN
+        exceptions = self._exceptions.get(k)
+        option = 0 if exceptions is None else exceptions.get(next_state, 0)
+        if option == 0:
+            return node if self._action[node] >= 0 else OFF_PLAN
+        return self._extra.get((node, option), OFF_PLAN)
 
     def punished_memory(self, memory: Hashable) -> int:
         """The memory kept once somebody deviated (π ⋈ τ): ``OFF_PLAN``, since a time-dependent plan's
@@ -107,34 +170,18 @@ class PlannedPolicy:
         return f"planned: {self.description} ({self.num_nodes} plan nodes)"
 
     def to_json(self) -> dict[str, Any]:
-        """Plain JSON, compact: the distinct states once, then the nodes as parallel arrays
-        (``t``, ``state`` index, joint-action index) and their successors as flat arrays with offsets."""
-        index: dict[EnvState, int] = {}
-
-        def sid(state: EnvState) -> int:
-            k = index.get(state)
-            if k is None:
-                k = index[state] = len(index)
-            return k
-
-        ts, ss, acts, offsets, succ_state, succ_node = [], [], [], [0], [], []
-        for t, state, a, succ in self.nodes:
-            ts.append(t)
-            ss.append(sid(state))
-            acts.append(a)
-            for s2, k in succ.items():
-                succ_state.append(sid(s2))
-                succ_node.append(k)
-            offsets.append(len(succ_node))
+        """Plain JSON: the tables as integer arrays (module docstring), sealed."""
+        tb = self.tables
         return seal({
             "type": self.json_type,
+            "plan_version": PLAN_VERSION,
             "agents": list(self.agents),
             "joint_actions": [list(a) for a in self.joint_actions],
             "default": self.default,
             "description": self.description,
-            "states": [to_jsonable(s) for s in index],
-            "t": ts, "state": ss, "action": acts,
-            "succ_offsets": offsets, "succ_state": succ_state, "succ_node": succ_node,
+            "states": [to_jsonable(s) for s in tb.states],
+            "root": tb.root,
+            **{name: list(getattr(tb, name)) for name in PlanTables.arrays()},
         })
 
     @classmethod
@@ -143,27 +190,45 @@ class PlannedPolicy:
 
         Raises:
             PolicyFormatError: malformed (the arrays disagree, or name an action, a state or a node
-                that does not exist), of another format version or altered; names the JSON path.
+                that does not exist), of another format or plan version, or altered; names the JSON path.
         """
         check_policy_json(data, predicates, expected="PlannedPolicy")
         joint = [tuple(int(x) for x in a) for a in data["joint_actions"]]
-        states = [from_jsonable(s) for s in data["states"]]
-        ts, ss, acts = data["t"], data["state"], data["action"]
-        offsets, succ_state, succ_node = data["succ_offsets"], data["succ_state"], data["succ_node"]
-        n = len(ts)
-        nodes = [
-            (int(ts[k]), states[int(ss[k])], int(acts[k]),
-             {states[int(succ_state[e])]: int(succ_node[e]) for e in range(int(offsets[k]), int(offsets[k + 1]))})
-            for k in range(n)
-        ]
-        return cls(data["agents"], joint, nodes, default=int(data["default"]), description=str(data.get("description", "")))
+        tables = PlanTables(
+            states=[from_jsonable(s) for s in data["states"]], root=int(data["root"]),
+            **{name: [int(v) for v in data[name]] for name in PlanTables.arrays()},
+        )
+        return cls(data["agents"], joint, tables, default=int(data["default"]), description=str(data.get("description", "")))
+
+
+def _ints(c: Any, values: Any, path: str, length: int | None, low: int, high: int | None) -> list[int]:
+    """A list of ints in [low, high) (booleans refused), checked in bulk; the first bad entry is named."""
+    c.list(values, path, length)
+    if all(type(v) is int for v in values) and (not values or (min(values) >= low and (high is None or max(values) < high))):
+        return values  # type: ignore[no-any-return]
+    for i, v in enumerate(values):
+        c.int(v, f"{path}[{i}]", low, high)
+    return values  # type: ignore[no-any-return]
+
+
+def _unique_rows(c: Any, columns: Sequence[Sequence[int]], path: str, what: str) -> None:
+    """Each row of the parallel ``columns`` once (a repeated row would make a successor ambiguous)."""
+    seen: set[tuple[int, ...]] = set()
+    for k, row in enumerate(zip(*columns)):
+        if row in seen:
+            raise c.fail(f"{path}[{k}]", f"each {what} once", list(row))
+        seen.add(row)
 
 
 def _check_planned_policy(data: Any, path: str, facts: tuple[Any, Any, Any]) -> None:
     """The schema of ``PlannedPolicy.to_json`` (registered with ``policy_schema``)."""
     c = primitives()
-    d = c.obj(data, path, ("agents", "joint_actions", "default", "description", "states", "t", "state", "action",
-                           "succ_offsets", "succ_state", "succ_node"))
+    if isinstance(data, Mapping) and data.get("plan_version") != PLAN_VERSION:
+        got = data.get("plan_version", 1 if "succ_node" in data else None)
+        raise c.fail(
+            f"{path}.plan_version", f"PlannedPolicy tables of version {PLAN_VERSION} (rerun the search to write them)", got
+        )
+    d = c.obj(data, path, ("agents", "joint_actions", "default", "description", "states", "root", *PlanTables.arrays()))
     agents = c.agents(d["agents"], f"{path}.agents", facts[0])
     n, sizes, horizon = len(agents), facts[1], facts[2]
     joint = c.list(d["joint_actions"], f"{path}.joint_actions")
@@ -175,26 +240,38 @@ def _check_planned_policy(data: Any, path: str, facts: tuple[Any, Any, Any]) -> 
     if not isinstance(d["description"], str):
         raise c.fail(f"{path}.description", "a string", d["description"])
     states = c.list(d["states"], f"{path}.states")
+    seen: set[str] = set()
     for i, s in enumerate(states):
         c.state(s, f"{path}.states[{i}]")
-    ts = c.list(d["t"], f"{path}.t")
-    nodes = len(ts)
-    for name, values, high in (("t", ts, None if horizon is None else horizon), ("state", d["state"], len(states)),
-                               ("action", d["action"], len(joint))):
-        c.list(values, f"{path}.{name}", nodes)
-        for i, v in enumerate(values):
-            c.int(v, f"{path}.{name}[{i}]", 0, high)
-    offsets = c.list(d["succ_offsets"], f"{path}.succ_offsets", nodes + 1)
-    last = 0
-    for i, v in enumerate(offsets):
-        c.int(v, f"{path}.succ_offsets[{i}]", last)
-        last = v
-    if offsets[0] != 0:
-        raise c.fail(f"{path}.succ_offsets[0]", "0", offsets[0])
-    for name, values, high in (("succ_state", d["succ_state"], len(states)), ("succ_node", d["succ_node"], nodes)):
-        c.list(values, f"{path}.{name}", offsets[-1])
-        for i, v in enumerate(values):
-            c.int(v, f"{path}.{name}[{i}]", 0, high)
+        text = json.dumps(s)
+        if text in seen:
+            raise c.fail(f"{path}.states[{i}]", "each state once", s)
+        seen.add(text)
+    offsets = _ints(c, d["node_offsets"], f"{path}.node_offsets", None, 0, None)
+    if not offsets or offsets[0] != 0 or any(b < a for a, b in zip(offsets, offsets[1:])):
+        raise c.fail(f"{path}.node_offsets", "non-decreasing row offsets from 0", offsets)
+    if horizon is not None and len(offsets) - 1 > horizon:
+        raise c.fail(f"{path}.node_offsets", f"at most H + 1 = {horizon + 1} offsets", len(offsets))
+    rows = offsets[-1]
+    _ints(c, d["node_state"], f"{path}.node_state", rows, 0, len(states))
+    _ints(c, d["node_q"], f"{path}.node_q", rows, 0, None)
+    _ints(c, d["node_next_q"], f"{path}.node_next_q", rows, 0, None)
+    _ints(c, d["node_action"], f"{path}.node_action", rows, -1, len(joint))
+    layer = np.repeat(np.arange(len(offsets) - 1), np.diff(offsets)).tolist()
+    _unique_rows(c, (layer, d["node_state"], d["node_q"]), f"{path}.node_state", "(t, state, q) node")
+    extra = len(_ints(c, d["extra_node"], f"{path}.extra_node", None, 0, rows))
+    _ints(c, d["extra_option"], f"{path}.extra_option", extra, 1, None)
+    _ints(c, d["extra_action"], f"{path}.extra_action", extra, 0, len(joint))
+    _unique_rows(c, (d["extra_node"], d["extra_option"]), f"{path}.extra_node", "(node, option)")
+    ids = rows + extra
+    root = c.int(d["root"], f"{path}.root", 0, ids)
+    root_layer = layer[root] if root < rows else layer[d["extra_node"][root - rows]]
+    if root_layer != 0:
+        raise c.fail(f"{path}.root", "a plan node of layer 0", root)
+    exceptions = len(_ints(c, d["exception_plan"], f"{path}.exception_plan", None, 0, ids))
+    _ints(c, d["exception_state"], f"{path}.exception_state", exceptions, 0, len(states))
+    _ints(c, d["exception_option"], f"{path}.exception_option", exceptions, 1, None)
+    _unique_rows(c, (d["exception_plan"], d["exception_state"]), f"{path}.exception_plan", "(plan node, successor)")
 
 
 register_schema("PlannedPolicy", _check_planned_policy, deterministic=True)

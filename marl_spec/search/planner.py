@@ -30,8 +30,13 @@ reduction per welfare lost). The promise grid is a heuristic; soundness does not
 every option is a concrete plan whose constraints were checked exactly, and VERIFYNASH
 decides anyway.
 
-Everything is vectorized per layer t over the (node, joint action) pairs and their successor
-edges; the node set is the (s, q⃗) reachable from (s₀, q⃗₀) in M̃ under any joint action.
+**Layout.** The node set of layer t is the (s, q⃗) reachable from (s₀, q⃗₀) in M̃ under any joint
+actions. Every successor of a node x shares the machine states q⃗' = δ(q⃗, L(s)), so the
+successors of a (node, joint action) pair are M̃'s row of (s, a) mapped into layer t + 1: one
+sparse pair → child matrix per layer, and every expectation the backup needs is a sparse product
+(no Python loop per state or action). A child keeps its option 0 unless the knapsack swapped it,
+so a chosen plan is stored as its joint action and its few *exceptions* (successor → option);
+options whose plans coincide are merged (``_canonical``), which is what the policy stores.
 No simulator step is taken here: the planner's only samples are BFS-ESTIMATE's.
 """
 
@@ -44,17 +49,19 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+import scipy.sparse as sp
 
 from ..markov.empirical import EmpiricalGame
 from ..nash.minmax import PunisherValues
 from ..spectrl.reward_machine import RewardMachine
-from ..types import AgentID, EnvState
+from ..types import AgentID
 from .candidates import Candidate, CandidateContext
-from .planned_policy import PlannedPolicy
+from .planned_policy import PlannedPolicy, PlanTables
 
 __all__ = ["PlannedCandidate", "PlannedCandidates", "PlannerConfig", "plan_candidates", "best_deviation_values"]
 
 _TOL = 1e-9
+_MAX_CODE = 2**62
 
 
 @dataclass(frozen=True)
@@ -99,23 +106,23 @@ def best_deviation_values(top: PunisherValues, action_sizes: Sequence[int]) -> n
 
     −∞ when agent j has a single action (it cannot deviate).
     """
-    j = top.agent
-    after = top.after  # (H, S, A, Q)
-    h, num_s, _, num_q = after.shape
+    after = np.moveaxis(top.after, 2, -1)  # (H, S, Q, A)
+    return np.moveaxis(_best_other(after, action_sizes, top.agent), -1, 2)
+
+
+def _best_other(w: npt.NDArray[np.float64], action_sizes: Sequence[int], j: int) -> npt.NDArray[np.float64]:
+    """max_{a'_j ≠ a_j} w[..., (a'_j, a_−j)] for every joint action a of the last axis (−∞ if |A_j| = 1)."""
     sizes = tuple(int(x) for x in action_sizes)
-    n_j = sizes[j]
-    if n_j < 2:
-        return np.full(after.shape, -np.inf)
-    w = after.reshape(h, num_s, *sizes, num_q)
-    axis = 2 + j
-    top1 = np.max(w, axis=axis, keepdims=True)
-    arg1 = np.argmax(w, axis=axis)
-    # second-best along the agent's own action axis
-    masked = np.where(np.expand_dims(arg1, axis) == _own_index(w.shape, axis), -np.inf, w)
-    top2 = np.max(masked, axis=axis, keepdims=True)
-    own = _own_index(w.shape, axis)
-    best_other = np.where(own == np.expand_dims(arg1, axis), top2, top1)
-    return best_other.reshape(after.shape)
+    if sizes[j] < 2:
+        return np.full(w.shape, -np.inf)
+    lead = w.shape[:-1]
+    v = w.reshape(*lead, *sizes)
+    axis = len(lead) + j
+    own = _own_index(v.shape, axis)
+    arg1 = np.expand_dims(np.argmax(v, axis=axis), axis)
+    top1 = np.max(v, axis=axis, keepdims=True)
+    top2 = np.max(np.where(arg1 == own, -np.inf, v), axis=axis, keepdims=True)  # second best
+    return np.where(own == arg1, top2, top1).reshape(w.shape)
 
 
 def _own_index(shape: tuple[int, ...], axis: int) -> npt.NDArray[np.int64]:
@@ -126,66 +133,80 @@ def _own_index(shape: tuple[int, ...], axis: int) -> npt.NDArray[np.int64]:
 
 @dataclass
 class _Layer:
-    """Nodes (s, q⃗) of one layer t and the successor edges of all their (node, action) pairs."""
+    """Nodes (s, q⃗) of one layer t, with code(q⃗) and where their successors sit in layer t + 1."""
 
-    s: npt.NDArray[np.int64]  # (N,)
-    q: npt.NDArray[np.int64]  # (N, n)
-    edge_pair: npt.NDArray[np.int64] | None = None  # (E,) pair = node * |A| + a
-    edge_child: npt.NDArray[np.int64] | None = None  # (E,) node index in layer t+1
-    edge_state: npt.NDArray[np.int64] | None = None  # (E,) s'
-    edge_prob: npt.NDArray[np.float64] | None = None  # (E,)
-    pair_start: npt.NDArray[np.int64] | None = None  # (P + 1,) edge offsets per pair
-    key: npt.NDArray[np.int64] | None = None  # (N,) sorted codes s · Π|Q_j| + code(q⃗)
-    next_code: npt.NDArray[np.int64] | None = None  # (N,) code(q⃗') of every successor of node i
+    s: npt.NDArray[np.int64]  # (N,) model state
+    q: npt.NDArray[np.int64]  # (N, n) machine states
+    code: npt.NDArray[np.int64]  # (N,) code(q⃗), mixed radix over |Q_j|
+    next_code: npt.NDArray[np.int64] | None = None  # (N,) code(δ(q⃗, L(s))), shared by every successor
+    group: npt.NDArray[np.int64] | None = None  # (N,) index of next_code among the layer's distinct ones
+    child_of: npt.NDArray[np.int64] | None = None  # (G, |S̃|) node of (s', next code g) in layer t + 1, −1 if none
 
 
 def _forward(model: EmpiricalGame, rms: Sequence[RewardMachine], labels: Sequence[npt.NDArray[np.int64]]) -> list[_Layer]:
     """Every (s, q⃗) reachable from (s₀, q⃗₀) in M̃ under any joint actions, per t = 0 … H."""
     n = len(rms)
-    num_a = model.num_joint_actions
-    mat = model.matrix
-    indptr, indices, data = mat.indptr, mat.indices, mat.data
-    next_q = [rm.table[:, lab] for rm, lab in zip(rms, labels)]  # (Q_j, S)
+    num_s, num_a = model.num_states, model.num_joint_actions
     radix = np.array([rm.size for rm in rms], dtype=np.int64)
+    qprod = int(np.prod([int(x) for x in radix], dtype=object))
+    if qprod * num_s >= _MAX_CODE:
+        raise ValueError(f"too many (state, reward-machine states) combinations to index: {num_s} × {qprod}")
     qstride = np.array([int(np.prod(radix[k + 1 :])) for k in range(n)], dtype=np.int64)
-    qprod = int(np.prod(radix))
+    next_q = [rm.table[:, lab] for rm, lab in zip(rms, labels)]  # (Q_j, S)
+    coo = model.matrix.tocoo()
+    adj = sp.csr_matrix(
+        (np.ones(coo.nnz, dtype=np.int8), (coo.row // num_a, coo.col)), shape=(num_s, num_s)
+    )  # s → s' under some joint action (duplicates summed; only the pattern is used)
+    adj.sum_duplicates()
     q0 = np.array([[rm.initial for rm in rms]], dtype=np.int64)
-    layers = [_Layer(s=np.array([0], dtype=np.int64), q=q0, key=(q0 * qstride).sum(axis=1))]
+    layers = [_Layer(s=np.array([0], dtype=np.int64), q=q0, code=(q0 * qstride).sum(axis=1))]
     for _t in range(model.horizon):
         layer = layers[-1]
         q2 = np.stack([next_q[j][layer.q[:, j], layer.s] for j in range(n)], axis=1)  # (N, n)
-        rows = (layer.s[:, None] * num_a + np.arange(num_a)[None, :]).ravel()  # pair p = i*|A| + a
-        starts, ends = indptr[rows], indptr[rows + 1]
-        lens = ends - starts
-        pair_start = np.concatenate([[0], np.cumsum(lens)])
-        total = int(pair_start[-1])
-        pair_of_edge = np.repeat(np.arange(len(rows)), lens)
-        pos = np.arange(total) - pair_start[pair_of_edge] + starts[pair_of_edge]
-        child_s = indices[pos].astype(np.int64)
-        prob = data[pos].astype(np.float64)
-        node_of_edge = pair_of_edge // num_a
         layer.next_code = (q2 * qstride).sum(axis=1)
-        child_key = child_s * qprod + layer.next_code[node_of_edge]
-        keys, child = np.unique(child_key, return_inverse=True)
-        layer.edge_pair, layer.edge_child, layer.edge_state, layer.edge_prob = pair_of_edge, child.ravel(), child_s, prob
-        layer.pair_start = pair_start
+        codes, layer.group = np.unique(layer.next_code, return_inverse=True)
+        layer.group = layer.group.ravel()
+        lo, hi = adj.indptr[layer.s], adj.indptr[layer.s + 1]
+        lens = hi - lo
+        node_of_edge = np.repeat(np.arange(len(layer.s)), lens)
+        succ = adj.indices[np.arange(int(lens.sum())) - np.repeat(np.cumsum(lens) - lens, lens) + np.repeat(lo, lens)]
+        key = succ.astype(np.int64) * qprod + layer.next_code[node_of_edge]
+        keys, child = np.unique(key, return_inverse=True)
+        layer.child_of = np.full((len(codes), num_s), -1, dtype=np.int64)
+        layer.child_of[layer.group[node_of_edge], succ] = child.ravel()
         nxt_s = keys // qprod
         rem = keys % qprod
         nxt_q = np.stack([(rem // qstride[j]) % radix[j] for j in range(n)], axis=1)
-        layers.append(_Layer(s=nxt_s.astype(np.int64), q=nxt_q.astype(np.int64), key=keys.astype(np.int64)))
+        layers.append(_Layer(s=nxt_s.astype(np.int64), q=nxt_q.astype(np.int64), code=rem.astype(np.int64)))
     return layers
+
+
+def _transitions(model: EmpiricalGame, layer: _Layer, num_next: int) -> sp.csr_matrix:
+    """The pair → child matrix of one layer: row i·|A| + a is P̃(s_i, a, ·) over the nodes of layer t + 1."""
+    num_a = model.num_joint_actions
+    rows = (layer.s[:, None] * num_a + np.arange(num_a)[None, :]).ravel()
+    sub = model.matrix[rows]
+    assert layer.group is not None and layer.child_of is not None
+    node_of_entry = np.repeat(np.arange(len(rows)) // num_a, np.diff(sub.indptr))
+    cols = layer.child_of[layer.group[node_of_entry], sub.indices]
+    return sp.csr_matrix((sub.data.astype(np.float64), cols, sub.indptr), shape=(len(rows), num_next))
 
 
 @dataclass
 class _Options:
-    """Per node of one layer: for every option o, J^j (N, O, n), validity, and the plan behind it."""
+    """Per node of one layer and option o: the plan's values and, for t < H, the plan itself.
 
-    values: npt.NDArray[np.float64]  # (N, O, n)
-    valid: npt.NDArray[np.bool_]  # (N, O)
-    objective: npt.NDArray[np.float64]  # (N, O) the discounted welfare the planner maximizes
-    pair: npt.NDArray[np.int64] | None = None  # (N, O) chosen pair index (node*|A| + a), −1 at t = H
-    assign: list[tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]] = field(default_factory=list)
-    """per option o: (offsets (N + 1,), child options of the chosen pair's edges, node after node)"""
+    values/valid/objective are dropped once the layer above has been backed up.
+    """
+
+    values: npt.NDArray[np.float64] | None  # (N, O, n) J^j of the option's plan
+    valid: npt.NDArray[np.bool_]  # (N, O) the option exists (its constraints and promise hold)
+    objective: npt.NDArray[np.float64] | None  # (N, O) the discounted welfare the planner maximizes
+    action: npt.NDArray[np.int64] | None = None  # (N, O) joint action of the option's plan (t < H)
+    canon: npt.NDArray[np.int64] | None = None  # (N, O) the smallest option with the same plan, −1 invalid
+    exc_owner: npt.NDArray[np.int64] | None = None  # (X,) node · O + option, sorted
+    exc_child: npt.NDArray[np.int64] | None = None  # (X,) child node in layer t + 1
+    exc_option: npt.NDArray[np.int64] | None = None  # (X,) its canonical option (never 0)
 
 
 def plan_candidates(
@@ -217,149 +238,229 @@ def plan_candidates(
     if labels is None:
         labels = [np.array([rm.label(s) for s in model.states], dtype=np.int64) for rm in rms]
     m = float(margin) * float(config.margin_fraction) - _TOL
-    gamma = float(config.discount)
     horizon = model.horizon
     num_a = model.num_joint_actions
     layers = _forward(model, rms, labels)
     reward = [top.reward for top in tops]  # (S, Q_j)
-    dev_best = [best_deviation_values(top, model.action_sizes) for top in tops]  # (H, S, A, Q_j)
-    binding = [j for j in range(n) if _can_bind(layers, dev_best[j], j, num_a, m)]
+    # incentive thresholds A^j_t(x, a) − m on E[J^j_{t+1}], per layer and (node, joint action) pair
+    theta = [
+        np.stack(
+            [_best_other(tops[j].after[t][layer.s, :, layer.q[:, j]], model.action_sizes, j).ravel() for j in range(n)],
+            axis=1,
+        ) - m
+        for t, layer in enumerate(layers[:-1])
+    ]
+    binding = [j for j in range(n) if any(bool(np.any(th[:, j] > 0.0)) for th in theta)]
     targets: list[tuple[int, float] | None] = [None] + [(j, w) for j in binding for w in config.levels]
     num_o = len(targets)
-    # t = H: the last reward only
+    # t = H: the last reward only; every option of a node is the same (empty) plan
     last = layers[horizon]
     r_h = np.stack([reward[j][last.s, last.q[:, j]] for j in range(n)], axis=1).astype(np.float64)
-    values = np.repeat(r_h[:, None, :], num_o, axis=1)
     valid = np.ones((len(last.s), num_o), dtype=bool)
     for o, tgt in enumerate(targets):
         if tgt is not None:
             valid[:, o] = r_h[:, tgt[0]] >= tgt[1] - _TOL
     options: list[_Options] = [None] * (horizon + 1)  # type: ignore[list-item]
-    options[horizon] = _Options(values=values, valid=valid, objective=np.repeat(r_h.sum(axis=1)[:, None], num_o, axis=1))
-    stats = {
+    options[horizon] = _Options(
+        values=np.repeat(r_h[:, None, :], num_o, axis=1), valid=valid,
+        objective=np.repeat(r_h.sum(axis=1)[:, None], num_o, axis=1), canon=np.where(valid, 0, -1),
+    )
+    stats: dict[str, Any] = {
         "nodes": int(sum(len(layer.s) for layer in layers)), "edges": 0, "infeasible_pairs": 0,
         "binding_agents": [str(agents[j]) for j in binding], "options": num_o,
     }
+    backup = _Backup(n, num_a, reward, targets, binding, tuple(config.levels), float(config.discount), config, stats)
     for t in range(horizon - 1, -1, -1):
-        layer = layers[t]
-        child = options[t + 1]
-        stats["edges"] += int(len(layer.edge_pair))
-        options[t] = _backup(layer, child, t, n, num_a, reward, dev_best, targets, m, gamma, config, stats)
+        trans = _transitions(model, layers[t], len(layers[t + 1].s))
+        stats["edges"] += int(trans.nnz)
+        options[t] = backup(layers[t], options[t + 1], trans, theta[t])
+        theta[t] = None  # type: ignore[call-overload]
+        if t > 0:
+            options[t + 1].values = options[t + 1].objective = None  # no longer needed
     return _extract(model, agents, layers, options, targets, config, stats)
 
 
-def _can_bind(layers: Sequence[_Layer], dev_best: npt.NDArray[np.float64], j: int, num_a: int, m: float) -> bool:
-    """Whether A^j_t(s, a, q_j) > margin at some node of some layer (else j never needs promises)."""
-    for t, layer in enumerate(layers[:-1]):
-        if np.any(dev_best[t][layer.s, :, layer.q[:, j]] > m):
-            return True
-    return False
+@dataclass
+class _Backup:
+    """One backward step: the options of layer t from those of layer t + 1.
+
+    Option o > 0 is the target (j, w) "J^j ≥ w". A pair (x, a) with option 0 on every child
+    (E[J_{t+1}] = e0) meets the promises w with w − r^j ≤ e0^j: since the levels are sorted,
+    those are the first ``count`` levels, so the pairs × options feasibility is a comparison with
+    a count per (pair, agent), and the pairs to repair are generated from counts too.
+    """
+
+    n: int
+    num_a: int
+    reward: Sequence[npt.NDArray[np.int64]]
+    targets: Sequence[tuple[int, float] | None]
+    binding: Sequence[int]
+    levels: tuple[float, ...]
+    gamma: float
+    config: PlannerConfig
+    stats: dict[str, Any]
+
+    def __post_init__(self) -> None:
+        order = np.argsort(np.asarray(self.levels, dtype=np.float64), kind="stable")
+        self.sorted_levels = np.asarray(self.levels, dtype=np.float64)[order]
+        rank = np.empty(len(order), dtype=np.int64)
+        rank[order] = np.arange(len(order))
+        k = len(self.levels)
+        # option o = 1 + b·k + i is (binding[b], levels[i]); its sorted level position rank[i]
+        self.opt_agent = np.repeat(np.arange(len(self.binding)), k)  # b per option o ≥ 1
+        self.opt_rank = np.tile(rank, len(self.binding))
+        self.option_at = np.empty((len(self.binding), k), dtype=np.int64)  # (b, sorted position) → o
+        self.option_at[self.opt_agent, self.opt_rank] = 1 + np.arange(len(self.binding) * k)
+
+    def _counts(self, x: npt.NDArray[np.float64], r: npt.NDArray[np.float64]) -> npt.NDArray[np.int64]:
+        """How many sorted levels w satisfy w − r − tol ≤ x, per entry."""
+        out = np.empty(len(x), dtype=np.int64)
+        for v in np.unique(r).tolist():
+            sel = r == v
+            out[sel] = np.searchsorted(self.sorted_levels - v - _TOL, x[sel], side="right")
+        return out
+
+    def __call__(self, layer: _Layer, child: _Options, trans: sp.csr_matrix, theta: npt.NDArray[np.float64]) -> _Options:
+        n, num_a, targets = self.n, self.num_a, self.targets
+        assert child.values is not None and child.objective is not None and child.canon is not None
+        num_n = len(layer.s)
+        num_p = num_n * num_a
+        num_o = len(targets)
+        node_of_pair = np.repeat(np.arange(num_n), num_a)
+        r = np.stack([self.reward[j][layer.s, layer.q[:, j]] for j in range(n)], axis=1).astype(np.float64)  # (N, n)
+        valid0 = child.valid[:, 0]
+        pair_ok = trans @ (~valid0).astype(np.float64) == 0  # every child has an option
+        e0 = trans @ child.values[:, 0, :]  # (P, n) E[J_{t+1}] with option 0 everywhere
+        w0 = trans @ np.where(valid0, child.objective[:, 0], 0.0)
+        # the most E[J^j_{t+1}] any assignment of child options can give (pairs beyond it are hopeless)
+        cmax = np.where(child.valid[:, :, None], child.values, -np.inf).max(axis=1)
+        upper = trans @ np.where(np.isfinite(cmax), cmax, 0.0)
+        inc_ok = pair_ok & np.all(theta <= e0, axis=1)
+        inc_hope = pair_ok & np.all(theta <= upper + 1e-12, axis=1)
+        # promise levels met with option 0 everywhere (count) and with the best options (count_up)
+        nb = len(self.binding)
+        count = np.zeros((num_p, nb), dtype=np.int64)
+        count_up = np.zeros((num_p, nb), dtype=np.int64)
+        for b, j in enumerate(self.binding):
+            rj = r[node_of_pair, j]
+            count[:, b] = self._counts(e0[:, j], rj)
+            count_up[:, b] = self._counts(upper[:, j] + 1e-12, rj)
+        feasible = np.empty((num_p, num_o), dtype=bool)
+        feasible[:, 0] = inc_ok
+        feasible[:, 1:] = inc_ok[:, None] & (count[:, self.opt_agent] > self.opt_rank[None, :])
+        # pairs to repair: not feasible but not hopeless, per option
+        bad_p = [np.nonzero(inc_hope & ~inc_ok)[0]]
+        bad_o = [np.zeros(len(bad_p[0]), dtype=np.int64)]
+        for b in range(nb):
+            lo = np.where(inc_ok, count[:, b], 0)
+            hi = np.where(inc_hope, count_up[:, b], 0)
+            reps = np.maximum(hi - lo, 0)
+            p = np.repeat(np.arange(num_p), reps)
+            pos = np.arange(len(p)) - np.repeat(np.cumsum(reps) - reps, reps) + np.repeat(lo, reps)
+            bad_p.append(p)
+            bad_o.append(self.option_at[b, pos])
+        bad_p_a, bad_o_a = np.concatenate(bad_p), np.concatenate(bad_o)
+        wel_pair = self.gamma * np.where(inc_ok, w0, -np.inf) + r.sum(axis=1)[node_of_pair]
+        welfare = np.where(feasible, wel_pair[:, None], -np.inf)  # (P, O) discounted, plus r
+        item = edge = opt = np.zeros(0, dtype=np.int64)
+        if len(bad_p_a):
+            self.stats["infeasible_pairs"] += int(len(bad_p_a))
+            need = theta[bad_p_a] - e0[bad_p_a]
+            k = np.nonzero(bad_o_a > 0)[0]
+            jb = np.asarray(self.binding, dtype=np.int64)[self.opt_agent[bad_o_a[k] - 1]]
+            tw = np.asarray([tgt[1] for tgt in targets[1:]], dtype=np.float64)  # type: ignore[index]
+            promise = tw[bad_o_a[k] - 1] - r[node_of_pair[bad_p_a[k]], jb] - _TOL
+            need[k, jb] = np.maximum(theta[bad_p_a[k], jb], promise) - e0[bad_p_a[k], jb]
+            loss, item, edge, opt = _repair(bad_p_a, need, trans, child, self.config)
+            ok = np.isfinite(loss)
+            welfare[bad_p_a[ok], bad_o_a[ok]] = self.gamma * (w0[bad_p_a[ok]] - loss[ok]) + r.sum(axis=1)[node_of_pair[bad_p_a[ok]]]
+        # the best action per (node, option) (ties: the lowest joint-action index)
+        wel_na = welfare.reshape(num_n, num_a, num_o)
+        best = wel_na.max(axis=1)  # (N, O)
+        ok_node = np.isfinite(best)
+        choose = np.argmax(wel_na >= best[:, None, :] - 1e-12, axis=1)  # (N, O)
+        pairs = np.arange(num_n)[:, None] * num_a + choose
+        # the chosen plans' values: option 0 on every child, plus the swaps of repaired pairs
+        values = r[:, None, :] + e0[pairs]  # (N, O, n)
+        exc_owner = exc_child = exc_opt = np.zeros(0, dtype=np.int64)
+        if len(item):
+            own_p, own_o = bad_p_a[item], bad_o_a[item]
+            chosen = ok_node[own_p // num_a, own_o] & (pairs[own_p // num_a, own_o] == own_p)
+            owner = (own_p // num_a) * num_o + own_o
+            owner, edge, opt = owner[chosen], edge[chosen], opt[chosen]
+            exc_child = trans.indices[edge].astype(np.int64)
+            gain = trans.data[edge, None] * (child.values[exc_child, opt, :] - child.values[exc_child, 0, :])
+            flat = values.reshape(num_n * num_o, n)
+            for j in range(n):
+                flat[:, j] += np.bincount(owner, weights=gain[:, j], minlength=num_n * num_o)
+            # exceptions keep their canonical child option; a swap to a copy of option 0 is none
+            copt = child.canon[exc_child, opt]
+            keep = copt != 0
+            order = np.lexsort((exc_child[keep], owner[keep]))
+            exc_owner, exc_child, exc_opt = owner[keep][order], exc_child[keep][order], copt[keep][order]
+        out_valid = ok_node.copy()
+        for o, tgt in enumerate(targets):
+            if tgt is not None:
+                out_valid[:, o] &= values[:, o, tgt[0]] >= tgt[1] - 1e-6
+        action = np.where(ok_node, choose, -1)
+        canon = _canonical(action, out_valid, exc_owner, exc_child, exc_opt)
+        return _Options(
+            values=values, valid=out_valid, objective=np.where(ok_node, best, -np.inf), action=action,
+            canon=canon, exc_owner=exc_owner, exc_child=exc_child, exc_option=exc_opt,
+        )
 
 
-def _backup(
-    layer: _Layer,
-    child: _Options,
-    t: int,
-    n: int,
-    num_a: int,
-    reward: Sequence[npt.NDArray[np.int64]],
-    dev_best: Sequence[npt.NDArray[np.float64]],
-    targets: Sequence[tuple[int, float] | None],
-    m: float,
-    gamma: float,
-    config: PlannerConfig,
-    stats: dict[str, Any],
-) -> _Options:
-    """Options of layer t from the options of layer t + 1 (one vectorized pass per target)."""
-    num_n = len(layer.s)
-    num_p = num_n * num_a
-    num_o = len(targets)
-    ep, ec, pr = layer.edge_pair, layer.edge_child, layer.edge_prob
-    assert ep is not None and ec is not None and pr is not None
-    r = np.stack([reward[j][layer.s, layer.q[:, j]] for j in range(n)], axis=1).astype(np.float64)  # (N, n)
-    node_of_pair = np.arange(num_p) // num_a
-    act_of_pair = np.arange(num_p) % num_a
-    # incentive thresholds on E[J^j_{t+1}]: A^j_t(x, a) − m
-    theta_inc = np.stack(
-        [dev_best[j][t, layer.s[node_of_pair], act_of_pair, layer.q[node_of_pair, j]] for j in range(n)], axis=1
-    ) - m  # (P, n)
-    valid_e0 = child.valid[ec, 0]  # option 0 of every child (if invalid, the child is infeasible)
-    cval0 = child.values[ec, 0, :]  # (E, n)
-    pair_ok = np.bincount(ep, weights=(~valid_e0).astype(np.float64), minlength=num_p) == 0
-    e0 = np.stack([np.bincount(ep, weights=pr * cval0[:, j], minlength=num_p) for j in range(n)], axis=1)  # (P, n)
-    w0 = np.bincount(ep, weights=pr * np.where(valid_e0, child.objective[ec, 0], 0.0), minlength=num_p)
-    # the most E[J^j_{t+1}] any assignment of child options can give (pairs beyond it are hopeless)
-    cmax = np.where(child.valid[:, :, None], child.values, -np.inf).max(axis=1)  # (N', n)
-    upper = np.stack([np.bincount(ep, weights=pr * cmax[ec, j], minlength=num_p) for j in range(n)], axis=1)
-    # thresholds per (pair, target): the incentive constraints, and the target's promise
-    theta = np.repeat(theta_inc[:, None, :], num_o, axis=1)  # (P, O, n)
-    for o, tgt in enumerate(targets):
-        if tgt is not None:
-            j, w = tgt
-            theta[:, o, j] = np.maximum(theta[:, o, j], w - r[node_of_pair, j] - _TOL)
-    deficit = theta - e0[:, None, :]
-    feasible = pair_ok[:, None] & np.all(deficit <= 0.0, axis=2)  # (P, O)
-    welfare = np.where(feasible, w0[:, None], -np.inf)
-    asg = np.zeros((len(ep), num_o), dtype=np.int16)
-    bad_p, bad_o = np.nonzero(pair_ok[:, None] & ~feasible & np.all(theta <= upper[:, None, :] + 1e-12, axis=2))
-    if len(bad_p):
-        stats["infeasible_pairs"] += int(len(bad_p))
-        loss, item, edge, opt = _repair(bad_p, deficit[bad_p, bad_o], layer, child, config)
-        ok = np.isfinite(loss)
-        welfare[bad_p[ok], bad_o[ok]] = w0[bad_p[ok]] - loss[ok]
-        asg[edge, bad_o[item]] = opt
-    # the best action per (node, target) (ties: the lowest joint-action index)
-    wel_na = gamma * welfare.reshape(num_n, num_a, num_o) + r.sum(axis=1)[:, None, None]
-    best = wel_na.max(axis=1)  # (N, O)
-    ok_node = np.isfinite(best)
-    choose = np.argmax(wel_na >= best[:, None, :] - 1e-12, axis=1)  # (N, O)
-    pairs = np.arange(num_n)[:, None] * num_a + choose  # (N, O)
-    # values of the chosen plans: the chosen pair's edges with their assigned options
-    flat_p = pairs.ravel()
-    lo, hi = layer.pair_start[flat_p], layer.pair_start[flat_p + 1]
-    lens = np.where(ok_node.ravel(), hi - lo, 0)
-    owner = np.repeat(np.arange(num_n * num_o), lens)
-    edges = np.arange(int(lens.sum())) - np.repeat(np.cumsum(lens) - lens, lens) + np.repeat(lo, lens)
-    o_of = owner % num_o
-    opts = asg[edges, o_of].astype(np.int64)
-    contrib = pr[edges, None] * child.values[ec[edges], opts, :]
-    sums = np.stack([np.bincount(owner, weights=contrib[:, j], minlength=num_n * num_o) for j in range(n)], axis=1)
-    out_values = r[:, None, :] + sums.reshape(num_n, num_o, n)
-    out_valid = ok_node.copy()
-    for o, tgt in enumerate(targets):
-        if tgt is not None:
-            out_valid[:, o] &= out_values[:, o, tgt[0]] >= tgt[1] - 1e-6
-    out_obj = np.where(ok_node, best, -np.inf)
-    out_pair = np.where(ok_node, pairs, -1)
-    # per target: offsets of each node's edges (node order) and their options
-    assigns: list[tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]] = []
-    node_of_owner = owner // num_o
-    for o in range(num_o):
-        sel = o_of == o
-        counts = np.bincount(node_of_owner[sel], minlength=num_n)
-        assigns.append((np.concatenate([[0], np.cumsum(counts)]), opts[sel]))
-    return _Options(values=out_values, valid=out_valid, objective=out_obj, pair=out_pair, assign=assigns)
+def _canonical(
+    action: npt.NDArray[np.int64], valid: npt.NDArray[np.bool_], exc_owner: npt.NDArray[np.int64],
+    exc_child: npt.NDArray[np.int64], exc_opt: npt.NDArray[np.int64],
+) -> npt.NDArray[np.int64]:
+    """Per (node, option): the smallest option of the node whose plan is the same (−1: invalid).
+
+    Two plans are the same when they play the same joint action and send every successor to the
+    same (canonical) child option; successors without an exception go to option 0.
+    """
+    num_n, num_o = valid.shape
+    num_a = int(action.max()) + 1 if action.size else 1
+    canon = np.full((num_n, num_o), -1, dtype=np.int64)
+    has = np.zeros(num_n * num_o, dtype=bool)
+    has[exc_owner] = True
+    has = has.reshape(num_n, num_o)
+    ii, oo = np.nonzero(valid & ~has)  # row-major: by node, then option
+    if len(ii):
+        _, first, inv = np.unique(ii * num_a + action[ii, oo], return_index=True, return_inverse=True)
+        canon[ii, oo] = oo[first][inv.ravel()]
+    ii, oo = np.nonzero(valid & has)
+    if len(ii):
+        owners = ii * num_o + oo
+        lo = np.searchsorted(exc_owner, owners, side="left")
+        hi = np.searchsorted(exc_owner, owners, side="right")
+        seen: dict[tuple[int, ...], int] = {}
+        child_l, opt_l = exc_child.tolist(), exc_opt.tolist()
+        for i, o, a, b in zip(ii.tolist(), oo.tolist(), lo.tolist(), hi.tolist()):
+            key = (i, int(action[i, o]), *child_l[a:b], -1, *opt_l[a:b])
+            canon[i, o] = seen.setdefault(key, o)
+    return canon
 
 
 def _repair(
     bad: npt.NDArray[np.int64],
     need: npt.NDArray[np.float64],
-    layer: _Layer,
+    trans: sp.csr_matrix,
     child: _Options,
     config: PlannerConfig,
-) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]]:
     """Close the deficits ``need`` (B, n) of infeasible pairs ``bad`` (B,) by reassigning child options.
 
     Returns the welfare lost per item (inf where not repaired) and the (item, edge, option)
-    reassignments of the repaired items (edges not listed keep option 0).
+    reassignments of the repaired items (edges not listed keep option 0; an edge is an entry of
+    ``trans``).
     """
-    starts = layer.pair_start
-    assert starts is not None
-    lo, hi = starts[bad], starts[bad + 1]
+    assert child.values is not None and child.objective is not None
+    lo, hi = trans.indptr[bad], trans.indptr[bad + 1]
     lens = hi - lo
     owner = np.repeat(np.arange(len(bad)), lens)  # bad-pair position of each edge
     edges = np.arange(int(lens.sum())) - np.repeat(np.cumsum(lens) - lens, lens) + np.repeat(lo, lens)
-    ec, pr = layer.edge_child[edges], layer.edge_prob[edges]
+    ec, pr = trans.indices[edges], trans.data[edges]
     cv = child.values[ec]  # (Eb, O, n)
     cw = np.where(child.valid[ec], child.objective[ec], -np.inf)  # (Eb, O)
     dv = (cv - cv[:, :1, :]) * pr[:, None, None]  # gains of each option over option 0
@@ -446,17 +547,12 @@ def _extract(
     config: PlannerConfig,
     stats: dict[str, Any],
 ) -> list[PlannedCandidate]:
-    """Distinct root options as PlannedPolicy objects, best welfare first.
-
-    Each plan also re-enters the DP where M̃ showed a successor (s', q⃗') of the node under *another*
-    joint action but not under the planned one: should the real game produce it, the plan goes on
-    with the best-welfare option of that node instead of falling back to the default action. M̃
-    gives these successors probability 0 under the plan, so VERIFYNASH on M̃ is unaffected.
-    """
+    """Distinct root options as PlannedPolicy objects, best welfare first."""
     root = options[0]
+    assert root.values is not None and root.canon is not None
     order = sorted(
         (o for o in range(len(targets)) if root.valid[0, o]),
-        key=lambda o: (-round(float(root.values[0, o].sum()), 12), o),
+        key=lambda o: (-round(float(root.values[0, o].sum()), 12), o),  # type: ignore[index]
     )
     out: list[PlannedCandidate] = []
     seen: set[tuple[float, ...]] = set()
@@ -465,10 +561,9 @@ def _extract(
         if key in seen:
             continue
         seen.add(key)
-        nodes = _plan_nodes(model, layers, options, o)
         tgt = targets[o]
         desc = "best welfare" if tgt is None else f"best welfare with J[{agents[tgt[0]]}] ≥ {tgt[1]:g}"
-        policy = PlannedPolicy(agents, model.joint_actions, nodes, default=0, description=desc)
+        policy = PlannedPolicy(agents, model.joint_actions, _plan_tables(model, layers, options, int(root.canon[0, o])), default=0, description=desc)
         scores = {str(a): float(v) for a, v in zip(agents, root.values[0, o])}
         out.append(
             PlannedCandidate(
@@ -481,74 +576,74 @@ def _extract(
     return out
 
 
-def _plan_nodes(
-    model: EmpiricalGame, layers: list[_Layer], options: list[_Options], root_option: int
-) -> list[tuple[int, EnvState, int, dict[EnvState, int]]]:
-    """The plan of one root option as nodes (t, s, action, {s' → node}), built layer by layer."""
-    num_a = model.num_joint_actions
+def _plan_tables(model: EmpiricalGame, layers: list[_Layer], options: list[_Options], root_option: int) -> PlanTables:
+    """The plan of one (canonical) root option as the policy's tables.
+
+    Plan nodes: the root, option 0 of every node of layers 1 … H − 1 that has one (should the real
+    game produce a successor the plan's joint action never produced in M̃, the plan goes on at that
+    node's option 0 if M̃ knows the node), and every other option an exception leads to.
+    """
     horizon = model.horizon
-    states = model.states
-    # plan nodes of the current layer: DP node index and option
-    cur_i = np.array([0], dtype=np.int64)
-    cur_o = np.array([root_option], dtype=np.int64)
-    first_id = 0
-    nodes: list[tuple[int, EnvState, int, dict[EnvState, int]]] = []
+    num_o = options[0].valid.shape[1]
+    empty = np.zeros(0, dtype=np.int64)
+    # pass 1: per layer, the nodes of the node table and the extra (node, option ≠ 0) plan nodes
+    nodes_t: list[npt.NDArray[np.int64]] = []
+    extras_t: list[npt.NDArray[np.int64]] = []  # sorted codes node · O + option
+    act0_t: list[npt.NDArray[np.int64]] = []
+    exc_t: list[npt.NDArray[np.bool_]] = []  # which exceptions of the layer belong to plan nodes
+    extras = np.array([root_option], dtype=np.int64) if root_option != 0 else empty
     for t in range(horizon):
-        layer = layers[t]
-        opts_t = options[t]
-        pairs = opts_t.pair[cur_i, cur_o]
-        acts = pairs % num_a
-        k = len(cur_i)
-        if t + 1 == horizon:
-            for x in range(k):
-                nodes.append((t, states[int(layer.s[cur_i[x]])], int(acts[x]), {}))
-            break
-        # planned children: the chosen pair's edges with their assigned options
-        pc_plan, pc_child, pc_opt, pc_state = [], [], [], []
-        for o in np.unique(cur_o).tolist():
-            sel = np.nonzero(cur_o == o)[0]
-            offsets, assigned = opts_t.assign[o]
-            for x in sel.tolist():
-                i = int(cur_i[x])
-                lo, hi = int(layer.pair_start[pairs[x]]), int(layer.pair_start[pairs[x] + 1])
-                pc_plan.append(np.full(hi - lo, x))
-                pc_child.append(layer.edge_child[lo:hi])
-                pc_state.append(layer.edge_state[lo:hi])
-                pc_opt.append(assigned[offsets[i] : offsets[i + 1]])
-        plan_x = np.concatenate(pc_plan)
-        child = np.concatenate(pc_child)
-        state = np.concatenate(pc_state)
-        copt = np.concatenate(pc_opt).astype(np.int64)
-        # re-entry: children of the node under any joint action, not produced by the planned one
-        node_lo = layer.pair_start[cur_i * num_a]
-        node_hi = layer.pair_start[cur_i * num_a + num_a]
-        lens = node_hi - node_lo
-        rx = np.repeat(np.arange(k), lens)
-        re = np.arange(int(lens.sum())) - np.repeat(np.cumsum(lens) - lens, lens) + np.repeat(node_lo, lens)
-        r_child, r_state = layer.edge_child[re], layer.edge_state[re]
-        planned_key = plan_x * (len(layers[t + 1].s) + 1) + child
-        r_key = rx * (len(layers[t + 1].s) + 1) + r_child
-        fresh = ~np.isin(r_key, planned_key) & options[t + 1].valid[r_child, 0]
-        _, first = np.unique(r_key[fresh], return_index=True)
-        rx, r_child, r_state = rx[fresh][first], r_child[fresh][first], r_state[fresh][first]
-        plan_x = np.concatenate([plan_x, rx])
-        child = np.concatenate([child, r_child])
-        state = np.concatenate([state, r_state])
-        copt = np.concatenate([copt, np.zeros(len(rx), dtype=np.int64)])
-        # next layer's plan nodes: unique (child, option)
-        code = child * len(options[t + 1].valid[0]) + copt
-        uniq, inv = np.unique(code, return_inverse=True)
-        next_first = first_id + k
-        target_ids = next_first + inv.ravel()
-        succ: list[dict[EnvState, int]] = [{} for _ in range(k)]
-        for x, s2, nid in zip(plan_x.tolist(), state.tolist(), target_ids.tolist()):
-            succ[x][states[s2]] = nid
-        for x in range(k):
-            nodes.append((t, states[int(layer.s[cur_i[x]])], int(acts[x]), succ[x]))
-        num_o = len(options[t + 1].valid[0])
-        cur_i, cur_o = uniq // num_o, uniq % num_o
-        first_id = next_first
-    return nodes
+        opt = options[t]
+        assert opt.action is not None and opt.exc_owner is not None and opt.exc_child is not None
+        assert opt.exc_option is not None
+        nodes = np.array([0], dtype=np.int64) if t == 0 else np.nonzero(opt.valid[:, 0])[0]
+        nodes = np.union1d(nodes, extras // num_o) if len(extras) else nodes
+        act0 = np.where(opt.valid[nodes, 0], opt.action[nodes, 0], -1)
+        owners = np.concatenate([nodes[act0 >= 0] * num_o, extras])
+        sel = np.isin(opt.exc_owner, owners) if t + 1 < horizon else np.zeros(len(opt.exc_owner), dtype=bool)
+        nodes_t.append(nodes)
+        extras_t.append(extras)
+        act0_t.append(act0)
+        exc_t.append(sel)
+        extras = np.unique(opt.exc_child[sel] * num_o + opt.exc_option[sel])
+    # pass 2: plan ids (the node table's rows, then the extras) and the exceptions by plan id
+    offsets = np.concatenate([[0], np.cumsum([len(x) for x in nodes_t])]).astype(np.int64)
+    ext_start = int(offsets[-1]) + np.concatenate([[0], np.cumsum([len(x) for x in extras_t])]).astype(np.int64)
+    extra_node, extra_option, extra_action, e_plan, e_state, e_opt = [], [], [], [], [], []
+    for t in range(horizon):
+        opt = options[t]
+        nodes, extras = nodes_t[t], extras_t[t]
+        ext_i, ext_o = extras // num_o, extras % num_o
+        extra_node.append(offsets[t] + np.searchsorted(nodes, ext_i))
+        extra_option.append(ext_o)
+        extra_action.append(opt.action[ext_i, ext_o])  # type: ignore[index]
+        sel = exc_t[t]
+        owner = opt.exc_owner[sel]  # type: ignore[index]
+        i, o = owner // num_o, owner % num_o
+        e_plan.append(np.where(o == 0, offsets[t] + np.searchsorted(nodes, i), ext_start[t] + np.searchsorted(extras, owner)))
+        e_state.append(layers[t + 1].s[opt.exc_child[sel]])  # type: ignore[index]
+        e_opt.append(opt.exc_option[sel])  # type: ignore[index]
+    cat = np.concatenate
+    node_state = cat([layers[t].s[nodes_t[t]] for t in range(horizon)])
+    exc_plan, exc_state, exc_opt = cat(e_plan).astype(np.int64), cat(e_state).astype(np.int64), cat(e_opt)
+    order = np.lexsort((exc_state, exc_plan))
+    used = np.unique(np.concatenate([node_state, exc_state]))
+    remap = np.full(model.num_states, -1, dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    root = 0 if root_option == 0 else int(ext_start[0])
+    return PlanTables(
+        states=[model.states[s] for s in used.tolist()],
+        root=root,
+        node_offsets=offsets.tolist(),
+        node_state=remap[node_state].tolist(),
+        node_q=cat([layers[t].code[nodes_t[t]] for t in range(horizon)]).tolist(),
+        node_next_q=cat([layers[t].next_code[nodes_t[t]] for t in range(horizon)]).tolist(),  # type: ignore[index]
+        node_action=cat(act0_t).tolist(),
+        extra_node=cat(extra_node).tolist(), extra_option=cat(extra_option).tolist(),
+        extra_action=cat(extra_action).tolist(),
+        exception_plan=exc_plan[order].tolist(), exception_state=remap[exc_state[order]].tolist(),
+        exception_option=exc_opt[order].tolist(),
+    )
 
 
 class PlannedCandidates:

@@ -250,6 +250,6 @@ def test_planned_policy_json_round_trip_keeps_every_node_and_value() -> None:
     cands, games = _plan(game, PROMISE_SPECS, model, margin=0.04)
     nash = punishment_strategy(_verify(cands[0], games, 0.04), games)
     back = policy_from_json(json.loads(json.dumps(cands[0].policy.to_json())), None)
-    assert back.nodes == cands[0].policy.nodes
+    assert back.tables == cands[0].policy.tables
     rebuilt = NashPolicy(back, nash.machines, nash.punishments)
     assert exact_scores(game, PROMISE_SPECS, rebuilt).scores == exact_scores(game, PROMISE_SPECS, nash).scores
