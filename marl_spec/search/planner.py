@@ -192,6 +192,16 @@ def _transitions(model: EmpiricalGame, layer: _Layer, num_next: int) -> sp.csr_m
     return sp.csr_matrix((sub.data.astype(np.float64), cols, sub.indptr), shape=(len(rows), num_next))
 
 
+def _same_transitions(layer: _Layer, nxt: _Layer) -> bool:
+    """Whether layer t's pair → child matrix is layer t + 1's (the same nodes, and the same successor
+    nodes by index): typical once the reachable (s, q⃗) have saturated."""
+    return (
+        len(layer.s) == len(nxt.s) and nxt.child_of is not None and layer.child_of is not None
+        and np.array_equal(layer.s, nxt.s) and np.array_equal(layer.group, nxt.group)
+        and np.array_equal(layer.child_of, nxt.child_of)
+    )
+
+
 @dataclass
 class _Options:
     """Per node of one layer and option o: the plan's values and, for t < H, the plan itself.
@@ -270,8 +280,10 @@ def plan_candidates(
         "binding_agents": [str(agents[j]) for j in binding], "options": num_o,
     }
     backup = _Backup(n, num_a, reward, targets, binding, tuple(config.levels), float(config.discount), config, stats)
+    trans: sp.csr_matrix | None = None
     for t in range(horizon - 1, -1, -1):
-        trans = _transitions(model, layers[t], len(layers[t + 1].s))
+        if trans is None or not _same_transitions(layers[t], layers[t + 1]):
+            trans = _transitions(model, layers[t], len(layers[t + 1].s))
         stats["edges"] += int(trans.nnz)
         options[t] = backup(layers[t], options[t + 1], trans, theta[t])
         theta[t] = None  # type: ignore[call-overload]
@@ -442,6 +454,19 @@ def _canonical(
     return canon
 
 
+def _segments(keys: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
+    """Start positions of the runs of equal values in the sorted array ``keys`` (non-empty)."""
+    return np.concatenate([[0], np.nonzero(np.diff(keys))[0] + 1])
+
+
+def _first_max(values: npt.NDArray[np.float64], starts: npt.NDArray[np.int64]) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
+    """Per segment (``starts``): the maximum and the position of its first occurrence (argmax's rule)."""
+    best = np.maximum.reduceat(values, starts)
+    seg = np.repeat(np.arange(len(starts)), np.diff(np.append(starts, len(values))))
+    pos = np.where(values == best[seg], np.arange(len(values)), len(values))
+    return best, np.minimum.reduceat(pos, starts)
+
+
 def _repair(
     bad: npt.NDArray[np.int64],
     need: npt.NDArray[np.float64],
@@ -453,63 +478,61 @@ def _repair(
 
     Returns the welfare lost per item (inf where not repaired) and the (item, edge, option)
     reassignments of the repaired items (edges not listed keep option 0; an edge is an entry of
-    ``trans``).
+    ``trans``). The candidates of an edge are its child's canonical options (a copy of a smaller
+    option has the same values and welfare, and would lose every tie to it); an item's edges, and
+    an edge's candidates, are contiguous, so every per-item choice is a segment reduction.
     """
-    assert child.values is not None and child.objective is not None
+    assert child.values is not None and child.objective is not None and child.canon is not None
     lo, hi = trans.indptr[bad], trans.indptr[bad + 1]
     lens = hi - lo
+    assert np.all(lens > 0)  # every (s, a) of M̃ has a successor
     owner = np.repeat(np.arange(len(bad)), lens)  # bad-pair position of each edge
-    edges = np.arange(int(lens.sum())) - np.repeat(np.cumsum(lens) - lens, lens) + np.repeat(lo, lens)
+    starts = np.cumsum(lens) - lens  # first edge of each item
+    edges = np.arange(int(lens.sum())) - np.repeat(starts, lens) + np.repeat(lo, lens)
     ec, pr = trans.indices[edges], trans.data[edges]
-    cv = child.values[ec]  # (Eb, O, n)
-    cw = np.where(child.valid[ec], child.objective[ec], -np.inf)  # (Eb, O)
-    dv = (cv - cv[:, :1, :]) * pr[:, None, None]  # gains of each option over option 0
-    with np.errstate(invalid="ignore"):
-        dl = (cw[:, :1] - cw) * pr[:, None]  # welfare lost; +inf where invalid
-    dl = np.where(np.isfinite(dl), dl, np.inf)
+    num_o = child.valid.shape[1]
+    ce, co = np.nonzero(child.canon[ec] == np.arange(num_o)[None, :])  # candidates (edge, option), by edge
+    cc = ec[ce]
+    dv = (child.values[cc, co, :] - child.values[cc, :1, :][:, 0, :]) * pr[ce, None]  # gain over option 0
+    dl = (child.objective[cc, 0] - child.objective[cc, co]) * pr[ce]  # welfare lost
+    edge_start = _segments(ce)  # every edge has option 0 among its candidates
     num_b = len(bad)
     # (a) one swap that closes every deficit at the least welfare
-    closes = np.all(dv >= need[owner][:, None, :] - 1e-15, axis=2) & np.isfinite(dl)
+    closes = np.all(dv >= need[owner[ce]] - 1e-15, axis=1) & np.isfinite(dl)
     single = np.where(closes, dl, np.inf)
-    e_best = single.min(axis=1)
-    e_arg = single.argmin(axis=1)
-    best_single = np.full(num_b, np.inf)
-    np.minimum.at(best_single, owner, e_best)
-    # (b) greedy rounds over the current assignment
-    cur = np.zeros(len(edges), dtype=np.int64)
+    e_best, e_first = _first_max(-single, edge_start)
+    e_best = -e_best
+    e_arg = co[e_first]
+    best_single = np.minimum.reduceat(e_best, starts)
+    # (b) greedy rounds over the current assignment, on the edges of the items still short
+    cur = edge_start.copy()  # the current candidate of every edge (option 0)
     rem = need.copy()
     lost = np.zeros(num_b)
-    ar = np.arange(len(edges))
     for _ in range(config.swap_rounds):
         active = np.any(rem > 1e-15, axis=1)
         if not active.any():
             break
-        cur_v = dv[ar, cur]  # (Eb, n)
-        cur_l = dl[ar, cur]
-        gain = dv - cur_v[:, None, :]  # (Eb, O, n)
-        pos_need = np.maximum(rem[owner], 0.0)[:, None, :]
-        new_rem = rem[owner][:, None, :] - gain
-        reduction = pos_need.sum(axis=2) - np.maximum(new_rem, 0.0).sum(axis=2)
-        extra = dl - cur_l[:, None]
-        score = np.where((reduction > 1e-15) & np.isfinite(dl) & active[owner][:, None], reduction / (np.maximum(extra, 0.0) + 1e-9), -np.inf)
-        e_score = score.max(axis=1)
-        e_opt = score.argmax(axis=1)
-        best_score = np.full(num_b, -np.inf)
-        np.maximum.at(best_score, owner, e_score)
-        winner = (e_score == best_score[owner]) & np.isfinite(e_score)
-        # one edge per pair: the first winner
-        first = np.full(num_b, -1)
-        idx = np.nonzero(winner)[0]
-        first_idx = idx[np.unique(owner[idx], return_index=True)[1]]
-        first[owner[first_idx]] = first_idx
-        chosen = first[first >= 0]
-        if len(chosen) == 0:
+        sub = np.nonzero(active[owner[ce]])[0]  # candidates of the active items' edges
+        se = ce[sub]
+        rem_c = rem[owner[se]]
+        new_rem = rem_c - (dv[sub] - dv[cur[se]])
+        reduction = np.maximum(rem_c, 0.0).sum(axis=1) - np.maximum(new_rem, 0.0).sum(axis=1)
+        extra = dl[sub] - dl[cur[se]]
+        score = np.where((reduction > 1e-15) & np.isfinite(dl[sub]), reduction / (np.maximum(extra, 0.0) + 1e-9), -np.inf)
+        seg = _segments(se)
+        e_score, e_pos = _first_max(score, seg)  # per active edge
+        act_edges = se[seg]
+        best_score, first = _first_max(e_score, _segments(owner[act_edges]))  # per active item: the first best edge
+        keep = np.isfinite(best_score)
+        if not keep.any():
             break
+        first = first[keep]
+        chosen = act_edges[first]
+        k_new = sub[e_pos[first]]
         b = owner[chosen]
-        o_new = e_opt[chosen]
-        rem[b] -= dv[chosen, o_new] - dv[chosen, cur[chosen]]
-        lost[b] += dl[chosen, o_new] - dl[chosen, cur[chosen]]
-        cur[chosen] = o_new
+        rem[b] -= dv[k_new] - dv[cur[chosen]]
+        lost[b] += dl[k_new] - dl[cur[chosen]]
+        cur[chosen] = k_new
     greedy_ok = np.all(rem <= 1e-12, axis=1)
     greedy_loss = np.where(greedy_ok, lost, np.inf)
     use_single = best_single <= greedy_loss
@@ -518,20 +541,21 @@ def _repair(
     asg_items: list[npt.NDArray[np.int64]] = []
     asg_edges: list[npt.NDArray[np.int64]] = []
     asg_opts: list[npt.NDArray[np.int64]] = []
-    if np.any(use_single & np.isfinite(best_single)):
-        sel = use_single & np.isfinite(best_single)
-        # the edge achieving the single best for each selected pair (first one)
-        cand = np.nonzero(sel[owner] & (e_best == best_single[owner]) & np.isfinite(e_best))[0]
-        firsts = cand[np.unique(owner[cand], return_index=True)[1]]
+    sel = use_single & np.isfinite(best_single)
+    if np.any(sel):
+        # the edge achieving the single best for each selected item (the first one)
+        _, firsts = _first_max(-e_best, starts)
+        firsts = firsts[sel]
         asg_items.append(owner[firsts])
         asg_edges.append(edges[firsts])
         asg_opts.append(e_arg[firsts])
     gsel = ~use_single & np.isfinite(greedy_loss)
     if np.any(gsel):
-        ge = np.nonzero(gsel[owner] & (cur > 0))[0]
+        cur_o = co[cur]
+        ge = np.nonzero(gsel[owner] & (cur_o > 0))[0]
         asg_items.append(owner[ge])
         asg_edges.append(edges[ge])
-        asg_opts.append(cur[ge])
+        asg_opts.append(cur_o[ge])
     if asg_edges:
         return result, np.concatenate(asg_items), np.concatenate(asg_edges), np.concatenate(asg_opts)
     empty = np.zeros(0, dtype=np.int64)
