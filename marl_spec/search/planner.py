@@ -80,6 +80,17 @@ class PlannerConfig:
             A tie-breaker: among plans of (nearly) equal welfare on M̃ it prefers those finishing
             sooner. A plan that waits because M̃ happens to show a move as certain (all K samples
             succeeded) loses in the real game, where the move can still fail.
+        confidence: β of the planner's *pessimistic* values: every one-step expectation E_P̃[V] it
+            plans with (the incentive constraints, the promises and the objective) is lowered by
+            β standard errors sqrt(Var_P̃(V) / n(s, a)), n(s, a) the pair's samples. A promise then
+            holds with that confidence, not only on the estimate (0: plan on M̃ as estimated).
+        smoothing: whether the planner's values also move each pair's Good–Turing unseen mass
+            (outcomes seen once / n(s, a)) from P̃(s, a, ·) to a uniform distribution over the
+            node's successors under any joint action (their values; 0 where a successor has no
+            plan): successors a pair's samples happened to miss count in proportion to how often
+            that pair's samples met something new.
+        The values VERIFYNASH checks are never pessimistic: every plan keeps its local constraints
+        with the pessimistic values, which lie below the values on M̃, so it passes on M̃.
     """
 
     levels: tuple[float, ...] = (0.01, 0.03, 0.1, 0.3, 0.6, 0.9)
@@ -87,6 +98,8 @@ class PlannerConfig:
     max_candidates: int = 1
     margin_fraction: float = 0.5
     discount: float = 0.999
+    confidence: float = 0.0
+    smoothing: bool = False
 
 
 @dataclass
@@ -141,6 +154,8 @@ class _Layer:
     next_code: npt.NDArray[np.int64] | None = None  # (N,) code(δ(q⃗, L(s))), shared by every successor
     group: npt.NDArray[np.int64] | None = None  # (N,) index of next_code among the layer's distinct ones
     child_of: npt.NDArray[np.int64] | None = None  # (G, |S̃|) node of (s', next code g) in layer t + 1, −1 if none
+    nbr_start: npt.NDArray[np.int64] | None = None  # (N + 1,) offsets of each node's successors under any action
+    nbr_child: npt.NDArray[np.int64] | None = None  # (E,) those successors (nodes of layer t + 1)
 
 
 def _forward(model: EmpiricalGame, rms: Sequence[RewardMachine], labels: Sequence[npt.NDArray[np.int64]]) -> list[_Layer]:
@@ -174,6 +189,8 @@ def _forward(model: EmpiricalGame, rms: Sequence[RewardMachine], labels: Sequenc
         keys, child = np.unique(key, return_inverse=True)
         layer.child_of = np.full((len(codes), num_s), -1, dtype=np.int64)
         layer.child_of[layer.group[node_of_edge], succ] = child.ravel()
+        layer.nbr_start = np.concatenate([[0], np.cumsum(lens)]).astype(np.int64)
+        layer.nbr_child = child.ravel().astype(np.int64)
         nxt_s = keys // qprod
         rem = keys % qprod
         nxt_q = np.stack([(rem // qstride[j]) % radix[j] for j in range(n)], axis=1)
@@ -206,12 +223,13 @@ def _same_transitions(layer: _Layer, nxt: _Layer) -> bool:
 class _Options:
     """Per node of one layer and option o: the plan's values and, for t < H, the plan itself.
 
-    values/valid/objective are dropped once the layer above has been backed up.
+    values/low/objective are dropped once the layer above has been backed up.
     """
 
-    values: npt.NDArray[np.float64] | None  # (N, O, n) J^j of the option's plan
+    values: npt.NDArray[np.float64] | None  # (N, O, n) J^j of the option's plan on M̃
+    low: npt.NDArray[np.float64] | None  # (N, O, n) its pessimistic J^j (PlannerConfig.confidence, smoothing)
     valid: npt.NDArray[np.bool_]  # (N, O) the option exists (its constraints and promise hold)
-    objective: npt.NDArray[np.float64] | None  # (N, O) the discounted welfare the planner maximizes
+    objective: npt.NDArray[np.float64] | None  # (N, O) the pessimistic discounted welfare the planner maximizes
     action: npt.NDArray[np.int64] | None = None  # (N, O) joint action of the option's plan (t < H)
     canon: npt.NDArray[np.int64] | None = None  # (N, O) the smallest option with the same plan, −1 invalid
     exc_owner: npt.NDArray[np.int64] | None = None  # (X,) node · O + option, sorted
@@ -271,15 +289,21 @@ def plan_candidates(
         if tgt is not None:
             valid[:, o] = r_h[:, tgt[0]] >= tgt[1] - _TOL
     options: list[_Options] = [None] * (horizon + 1)  # type: ignore[list-item]
+    values_h = np.repeat(r_h[:, None, :], num_o, axis=1)
     options[horizon] = _Options(
-        values=np.repeat(r_h[:, None, :], num_o, axis=1), valid=valid,
+        values=values_h, low=values_h, valid=valid,
         objective=np.repeat(r_h.sum(axis=1)[:, None], num_o, axis=1), canon=np.where(valid, 0, -1),
     )
     stats: dict[str, Any] = {
         "nodes": int(sum(len(layer.s) for layer in layers)), "edges": 0, "infeasible_pairs": 0,
         "binding_agents": [str(agents[j]) for j in binding], "options": num_o,
     }
-    backup = _Backup(n, num_a, reward, targets, binding, tuple(config.levels), float(config.discount), config, stats)
+    samples, unseen = _pair_samples(model)
+    if not config.smoothing:
+        unseen = np.zeros_like(unseen)
+    backup = _Backup(
+        n, num_a, reward, targets, binding, tuple(config.levels), float(config.discount), config, stats, samples, unseen
+    )
     trans: sp.csr_matrix | None = None
     for t in range(horizon - 1, -1, -1):
         if trans is None or not _same_transitions(layers[t], layers[t + 1]):
@@ -288,18 +312,33 @@ def plan_candidates(
         options[t] = backup(layers[t], options[t + 1], trans, theta[t])
         theta[t] = None  # type: ignore[call-overload]
         if t > 0:
-            options[t + 1].values = options[t + 1].objective = None  # no longer needed
+            options[t + 1].values = options[t + 1].low = options[t + 1].objective = None  # no longer needed
     return _extract(model, agents, layers, options, targets, config, stats)
+
+
+def _pair_samples(model: EmpiricalGame) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """Per model row s·|A| + a: the samples n(s, a) and the Good–Turing unseen mass (outcomes seen once / n)."""
+    counts = [c for row in model.counts for c in row]
+    total = np.array([float(c.sum()) for c in counts])
+    once = np.array([float(np.count_nonzero(c == 1)) for c in counts])
+    return total, np.minimum(once / np.maximum(total, 1.0), 1.0)
 
 
 @dataclass
 class _Backup:
     """One backward step: the options of layer t from those of layer t + 1.
 
-    Option o > 0 is the target (j, w) "J^j ≥ w". A pair (x, a) with option 0 on every child
-    (E[J_{t+1}] = e0) meets the promises w with w − r^j ≤ e0^j: since the levels are sorted,
-    those are the first ``count`` levels, so the pairs × options feasibility is a comparison with
-    a count per (pair, agent), and the pairs to repair are generated from counts too.
+    Option o > 0 is the target (j, w) "J^j ≥ w". The constraints, the promises and the objective
+    use the pessimistic one-step expectation (``PlannerConfig.confidence`` and ``smoothing``)
+
+        Ê[V] = (1 − λ) E_P̃[V] + λ · mean_{x' ∈ N(x)} V(x') − β sqrt(Var_P̃(V) / n(s, a)),
+
+    with λ the pair's unseen mass and N(x) the node's successors under any joint action; the
+    standard error is the one of option 0 on every child (the knapsack's swaps move the mean
+    only). A pair with option 0 on every child meets the promises w with w − r^j ≤ Ê[J^j]:
+    since the levels are sorted, those are the first ``count`` levels, so the pairs × options
+    feasibility is a comparison with a count per (pair, agent), and the pairs to repair are
+    generated from counts too.
     """
 
     n: int
@@ -311,6 +350,8 @@ class _Backup:
     gamma: float
     config: PlannerConfig
     stats: dict[str, Any]
+    samples: npt.NDArray[np.float64]  # n(s, a) per model row
+    unseen: npt.NDArray[np.float64]  # λ(s, a) per model row
 
     def __post_init__(self) -> None:
         order = np.argsort(np.asarray(self.levels, dtype=np.float64), kind="stable")
@@ -327,27 +368,52 @@ class _Backup:
     def _counts(self, x: npt.NDArray[np.float64], r: npt.NDArray[np.float64]) -> npt.NDArray[np.int64]:
         """How many sorted levels w satisfy w − r − tol ≤ x, per entry."""
         out = np.empty(len(x), dtype=np.int64)
-        for v in np.unique(r).tolist():
+        values = np.unique(r)
+        if len(values) == 1:
+            return np.searchsorted(self.sorted_levels - values[0] - _TOL, x, side="right")
+        for v in values.tolist():
             sel = r == v
             out[sel] = np.searchsorted(self.sorted_levels - v - _TOL, x[sel], side="right")
         return out
 
+    def _pessimistic(
+        self, trans: sp.csr_matrix, layer: _Layer, v: npt.NDArray[np.float64], lam: npt.NDArray[np.float64],
+        se_scale: npt.NDArray[np.float64], node_of_pair: npt.NDArray[np.int64],
+    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+        """Per pair, for child values v (N', k): Ê[v] and its part that no swap of child options moves
+        (λ · the neighbourhood mean − the standard error)."""
+        mean_sq = trans @ np.concatenate([v, v * v], axis=1)
+        k = v.shape[1]
+        mean, sq = mean_sq[:, :k], mean_sq[:, k:]
+        assert layer.nbr_start is not None and layer.nbr_child is not None
+        nbr = np.add.reduceat(v[layer.nbr_child], layer.nbr_start[:-1], axis=0) / np.diff(layer.nbr_start)[:, None]
+        fixed = lam[:, None] * nbr[node_of_pair] - np.sqrt(np.maximum(sq - mean * mean, 0.0)) * se_scale[:, None]
+        return (1.0 - lam)[:, None] * mean + fixed, fixed
+
     def __call__(self, layer: _Layer, child: _Options, trans: sp.csr_matrix, theta: npt.NDArray[np.float64]) -> _Options:
         n, num_a, targets = self.n, self.num_a, self.targets
-        assert child.values is not None and child.objective is not None and child.canon is not None
+        assert child.values is not None and child.low is not None and child.objective is not None
+        assert child.canon is not None
         num_n = len(layer.s)
         num_p = num_n * num_a
         num_o = len(targets)
         node_of_pair = np.repeat(np.arange(num_n), num_a)
+        rows = (layer.s[:, None] * num_a + np.arange(num_a)[None, :]).ravel()
+        lam = self.unseen[rows]
+        se_scale = float(self.config.confidence) / np.sqrt(np.maximum(self.samples[rows], 1.0))
         r = np.stack([self.reward[j][layer.s, layer.q[:, j]] for j in range(n)], axis=1).astype(np.float64)  # (N, n)
         valid0 = child.valid[:, 0]
         pair_ok = trans @ (~valid0).astype(np.float64) == 0  # every child has an option
-        e0 = trans @ child.values[:, 0, :]  # (P, n) E[J_{t+1}] with option 0 everywhere
-        w0 = trans @ np.where(valid0, child.objective[:, 0], 0.0)
-        # the most E[J^j_{t+1}] any assignment of child options can give (pairs beyond it are hopeless)
-        cmax = np.where(child.valid[:, :, None], child.values, -np.inf).max(axis=1)
-        upper = trans @ np.where(np.isfinite(cmax), cmax, 0.0)
-        inc_ok = pair_ok & np.all(theta <= e0, axis=1)
+        e0 = trans @ child.values[:, 0, :]  # (P, n) E_P̃[J_{t+1}] with option 0 everywhere
+        # pessimistic J and objective with option 0 everywhere (a child without a plan counts 0)
+        low0 = np.where(valid0[:, None], child.low[:, 0, :], 0.0)
+        obj0 = np.where(valid0, child.objective[:, 0], 0.0)[:, None]
+        pe0, fixed = self._pessimistic(trans, layer, low0, lam, se_scale, node_of_pair)  # (P, n)
+        pw0 = self._pessimistic(trans, layer, obj0, lam, se_scale, node_of_pair)[0][:, 0]
+        # the most Ê[J^j_{t+1}] any assignment of child options can give (pairs beyond it are hopeless)
+        cmax = np.where(child.valid[:, :, None], child.low, -np.inf).max(axis=1)
+        upper = (1.0 - lam)[:, None] * (trans @ np.where(np.isfinite(cmax), cmax, 0.0)) + fixed
+        inc_ok = pair_ok & np.all(theta <= pe0, axis=1)
         inc_hope = pair_ok & np.all(theta <= upper + 1e-12, axis=1)
         # promise levels met with option 0 everywhere (count) and with the best options (count_up)
         nb = len(self.binding)
@@ -355,7 +421,7 @@ class _Backup:
         count_up = np.zeros((num_p, nb), dtype=np.int64)
         for b, j in enumerate(self.binding):
             rj = r[node_of_pair, j]
-            count[:, b] = self._counts(e0[:, j], rj)
+            count[:, b] = self._counts(pe0[:, j], rj)
             count_up[:, b] = self._counts(upper[:, j] + 1e-12, rj)
         feasible = np.empty((num_p, num_o), dtype=bool)
         feasible[:, 0] = inc_ok
@@ -372,20 +438,20 @@ class _Backup:
             bad_p.append(p)
             bad_o.append(self.option_at[b, pos])
         bad_p_a, bad_o_a = np.concatenate(bad_p), np.concatenate(bad_o)
-        wel_pair = self.gamma * np.where(inc_ok, w0, -np.inf) + r.sum(axis=1)[node_of_pair]
-        welfare = np.where(feasible, wel_pair[:, None], -np.inf)  # (P, O) discounted, plus r
+        rsum = r.sum(axis=1)[node_of_pair]
+        welfare = np.where(feasible, (self.gamma * np.where(inc_ok, pw0, -np.inf) + rsum)[:, None], -np.inf)  # (P, O)
         item = edge = opt = np.zeros(0, dtype=np.int64)
         if len(bad_p_a):
             self.stats["infeasible_pairs"] += int(len(bad_p_a))
-            need = theta[bad_p_a] - e0[bad_p_a]
+            need = theta[bad_p_a] - pe0[bad_p_a]
             k = np.nonzero(bad_o_a > 0)[0]
             jb = np.asarray(self.binding, dtype=np.int64)[self.opt_agent[bad_o_a[k] - 1]]
             tw = np.asarray([tgt[1] for tgt in targets[1:]], dtype=np.float64)  # type: ignore[index]
             promise = tw[bad_o_a[k] - 1] - r[node_of_pair[bad_p_a[k]], jb] - _TOL
-            need[k, jb] = np.maximum(theta[bad_p_a[k], jb], promise) - e0[bad_p_a[k], jb]
-            loss, item, edge, opt = _repair(bad_p_a, need, trans, child, self.config)
+            need[k, jb] = np.maximum(theta[bad_p_a[k], jb], promise) - pe0[bad_p_a[k], jb]
+            loss, item, edge, opt = _repair(bad_p_a, need, trans, child, self.config, 1.0 - lam[bad_p_a])
             ok = np.isfinite(loss)
-            welfare[bad_p_a[ok], bad_o_a[ok]] = self.gamma * (w0[bad_p_a[ok]] - loss[ok]) + r.sum(axis=1)[node_of_pair[bad_p_a[ok]]]
+            welfare[bad_p_a[ok], bad_o_a[ok]] = self.gamma * (pw0[bad_p_a[ok]] - loss[ok]) + rsum[bad_p_a[ok]]
         # the best action per (node, option) (ties: the lowest joint-action index)
         wel_na = welfare.reshape(num_n, num_a, num_o)
         best = wel_na.max(axis=1)  # (N, O)
@@ -394,17 +460,21 @@ class _Backup:
         pairs = np.arange(num_n)[:, None] * num_a + choose
         # the chosen plans' values: option 0 on every child, plus the swaps of repaired pairs
         values = r[:, None, :] + e0[pairs]  # (N, O, n)
+        low = r[:, None, :] + pe0[pairs]
         exc_owner = exc_child = exc_opt = np.zeros(0, dtype=np.int64)
         if len(item):
             own_p, own_o = bad_p_a[item], bad_o_a[item]
             chosen = ok_node[own_p // num_a, own_o] & (pairs[own_p // num_a, own_o] == own_p)
             owner = (own_p // num_a) * num_o + own_o
-            owner, edge, opt = owner[chosen], edge[chosen], opt[chosen]
+            owner, edge, opt, own_p = owner[chosen], edge[chosen], opt[chosen], own_p[chosen]
             exc_child = trans.indices[edge].astype(np.int64)
-            gain = trans.data[edge, None] * (child.values[exc_child, opt, :] - child.values[exc_child, 0, :])
-            flat = values.reshape(num_n * num_o, n)
-            for j in range(n):
-                flat[:, j] += np.bincount(owner, weights=gain[:, j], minlength=num_n * num_o)
+            pr = trans.data[edge, None]
+            gain = pr * (child.values[exc_child, opt, :] - child.values[exc_child, 0, :])
+            gain_low = pr * (child.low[exc_child, opt, :] - child.low[exc_child, 0, :]) * (1.0 - lam[own_p])[:, None]
+            for out, g in ((values, gain), (low, gain_low)):
+                flat = out.reshape(num_n * num_o, n)
+                for j in range(n):
+                    flat[:, j] += np.bincount(owner, weights=g[:, j], minlength=num_n * num_o)
             # exceptions keep their canonical child option; a swap to a copy of option 0 is none
             copt = child.canon[exc_child, opt]
             keep = copt != 0
@@ -413,11 +483,11 @@ class _Backup:
         out_valid = ok_node.copy()
         for o, tgt in enumerate(targets):
             if tgt is not None:
-                out_valid[:, o] &= values[:, o, tgt[0]] >= tgt[1] - 1e-6
+                out_valid[:, o] &= low[:, o, tgt[0]] >= tgt[1] - 1e-6
         action = np.where(ok_node, choose, -1)
         canon = _canonical(action, out_valid, exc_owner, exc_child, exc_opt)
         return _Options(
-            values=values, valid=out_valid, objective=np.where(ok_node, best, -np.inf), action=action,
+            values=values, low=low, valid=out_valid, objective=np.where(ok_node, best, -np.inf), action=action,
             canon=canon, exc_owner=exc_owner, exc_child=exc_child, exc_option=exc_opt,
         )
 
@@ -473,8 +543,11 @@ def _repair(
     trans: sp.csr_matrix,
     child: _Options,
     config: PlannerConfig,
+    scale: npt.NDArray[np.float64],
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]]:
     """Close the deficits ``need`` (B, n) of infeasible pairs ``bad`` (B,) by reassigning child options.
+
+    A swap on an edge of item b moves the pessimistic expectation by ``scale[b]`` · p · (its change).
 
     Returns the welfare lost per item (inf where not repaired) and the (item, edge, option)
     reassignments of the repaired items (edges not listed keep option 0; an edge is an entry of
@@ -482,7 +555,7 @@ def _repair(
     option has the same values and welfare, and would lose every tie to it); an item's edges, and
     an edge's candidates, are contiguous, so every per-item choice is a segment reduction.
     """
-    assert child.values is not None and child.objective is not None and child.canon is not None
+    assert child.low is not None and child.objective is not None and child.canon is not None
     lo, hi = trans.indptr[bad], trans.indptr[bad + 1]
     lens = hi - lo
     assert np.all(lens > 0)  # every (s, a) of M̃ has a successor
@@ -493,8 +566,9 @@ def _repair(
     num_o = child.valid.shape[1]
     ce, co = np.nonzero(child.canon[ec] == np.arange(num_o)[None, :])  # candidates (edge, option), by edge
     cc = ec[ce]
-    dv = (child.values[cc, co, :] - child.values[cc, :1, :][:, 0, :]) * pr[ce, None]  # gain over option 0
-    dl = (child.objective[cc, 0] - child.objective[cc, co]) * pr[ce]  # welfare lost
+    sc = scale[owner[ce]]
+    dv = (child.low[cc, co, :] - child.low[cc, :1, :][:, 0, :]) * pr[ce, None] * sc[:, None]  # gain over option 0
+    dl = (child.objective[cc, 0] - child.objective[cc, co]) * pr[ce] * sc  # welfare lost
     edge_start = _segments(ce)  # every edge has option 0 among its candidates
     num_b = len(bad)
     # (a) one swap that closes every deficit at the least welfare
