@@ -391,12 +391,9 @@ class _Backup:
         return (1.0 - lam)[:, None] * mean + fixed, fixed
 
     def __call__(self, layer: _Layer, child: _Options, trans: sp.csr_matrix, theta: npt.NDArray[np.float64]) -> _Options:
-        n, num_a, targets = self.n, self.num_a, self.targets
+        n, num_a, num_o = self.n, self.num_a, len(self.targets)
         assert child.values is not None and child.low is not None and child.objective is not None
-        assert child.canon is not None
         num_n = len(layer.s)
-        num_p = num_n * num_a
-        num_o = len(targets)
         node_of_pair = np.repeat(np.arange(num_n), num_a)
         rows = (layer.s[:, None] * num_a + np.arange(num_a)[None, :]).ravel()
         lam = self.unseen[rows]
@@ -410,23 +407,59 @@ class _Backup:
         obj0 = np.where(valid0, child.objective[:, 0], 0.0)[:, None]
         pe0, fixed = self._pessimistic(trans, layer, low0, lam, se_scale, node_of_pair)  # (P, n)
         pw0 = self._pessimistic(trans, layer, obj0, lam, se_scale, node_of_pair)[0][:, 0]
-        # the most Ê[J^j_{t+1}] any assignment of child options can give (pairs beyond it are hopeless)
-        cmax = np.where(child.valid[:, :, None], child.low, -np.inf).max(axis=1)
-        upper = (1.0 - lam)[:, None] * (trans @ np.where(np.isfinite(cmax), cmax, 0.0)) + fixed
-        inc_ok = pair_ok & np.all(theta <= pe0, axis=1)
-        inc_hope = pair_ok & np.all(theta <= upper + 1e-12, axis=1)
+        # the most E[J^j_{t+1}] any assignment of child options can give (pairs beyond it are hopeless)
+        best_child = [np.where(child.valid[:, :, None], v, -np.inf).max(axis=1) for v in (child.low, child.values)]
+        best_child = [trans @ np.where(np.isfinite(v), v, 0.0) for v in best_child]
+        step = _Step(
+            r=r, node_of_pair=node_of_pair, pair_ok=pair_ok, e0=e0, pe0=pe0, pw0=pw0, lam=lam, theta=theta,
+            trans=trans, child=child,
+        )
+        # the constraints and promises with the pessimistic values; at a node where no plan keeps
+        # them (typically A^j ≈ J^j ≈ 1: nothing to gain by deviating), as on M̃
+        out = self._choose(step, np.arange(num_n), pe0, (1.0 - lam)[:, None] * best_child[0] + fixed, child.low, 1.0 - lam)
+        pessimistic = self.config.confidence > 0 or self.config.smoothing
+        if pessimistic and not out.ok[:, 0].all():
+            fall = np.nonzero(~out.ok[:, 0])[0]  # not even option 0 keeps the constraints pessimistically
+            nominal = self._choose(step, fall, e0, best_child[1], child.values, np.ones(len(lam)))
+            out.merge(nominal, fall, num_o)
+        action = np.where(out.ok, out.action, -1)
+        canon = _canonical(action, out.valid, out.exc_owner, out.exc_child, out.exc_option)
+        return _Options(
+            values=out.values, low=out.low, valid=out.valid, objective=np.where(out.ok, out.best, -np.inf),
+            action=action, canon=canon, exc_owner=out.exc_owner, exc_child=out.exc_child, exc_option=out.exc_option,
+        )
+
+    def _choose(
+        self, step: _Step, nodes: npt.NDArray[np.int64], expect: npt.NDArray[np.float64], upper: npt.NDArray[np.float64],
+        basis: npt.NDArray[np.float64], scale: npt.NDArray[np.float64],
+    ) -> _Choice:
+        """The best action per (node, option) of ``nodes`` when the constraints and promises are kept on
+        ``expect`` (per pair, with option 0 on every child; ``upper`` the most any assignment gives),
+        the knapsack swapping child options of ``basis`` (moving ``expect`` by ``scale`` · p · change)."""
+        n, num_a, targets = self.n, self.num_a, self.targets
+        child, trans, r = step.child, step.trans, step.r
+        assert child.values is not None and child.low is not None and child.canon is not None
+        num_n = len(nodes)
+        num_o = len(targets)
+        pairs_all = (nodes[:, None] * num_a + np.arange(num_a)[None, :]).ravel()  # global pair indices
+        num_p = len(pairs_all)
+        node_of_pair = step.node_of_pair[pairs_all]  # global node of each pair
+        theta, ex, up = step.theta[pairs_all], expect[pairs_all], upper[pairs_all]
+        pair_ok = step.pair_ok[pairs_all]
+        inc_ok = pair_ok & np.all(theta <= ex, axis=1)
+        inc_hope = pair_ok & np.all(theta <= up + 1e-12, axis=1)
         # promise levels met with option 0 everywhere (count) and with the best options (count_up)
         nb = len(self.binding)
         count = np.zeros((num_p, nb), dtype=np.int64)
         count_up = np.zeros((num_p, nb), dtype=np.int64)
         for b, j in enumerate(self.binding):
             rj = r[node_of_pair, j]
-            count[:, b] = self._counts(pe0[:, j], rj)
-            count_up[:, b] = self._counts(upper[:, j] + 1e-12, rj)
+            count[:, b] = self._counts(ex[:, j], rj)
+            count_up[:, b] = self._counts(up[:, j] + 1e-12, rj)
         feasible = np.empty((num_p, num_o), dtype=bool)
         feasible[:, 0] = inc_ok
         feasible[:, 1:] = inc_ok[:, None] & (count[:, self.opt_agent] > self.opt_rank[None, :])
-        # pairs to repair: not feasible but not hopeless, per option
+        # pairs to repair: not feasible but not hopeless, per option (local pair positions)
         bad_p = [np.nonzero(inc_hope & ~inc_ok)[0]]
         bad_o = [np.zeros(len(bad_p[0]), dtype=np.int64)]
         for b in range(nb):
@@ -439,38 +472,43 @@ class _Backup:
             bad_o.append(self.option_at[b, pos])
         bad_p_a, bad_o_a = np.concatenate(bad_p), np.concatenate(bad_o)
         rsum = r.sum(axis=1)[node_of_pair]
+        pw0 = step.pw0[pairs_all]
         welfare = np.where(feasible, (self.gamma * np.where(inc_ok, pw0, -np.inf) + rsum)[:, None], -np.inf)  # (P, O)
         item = edge = opt = np.zeros(0, dtype=np.int64)
         if len(bad_p_a):
             self.stats["infeasible_pairs"] += int(len(bad_p_a))
-            need = theta[bad_p_a] - pe0[bad_p_a]
+            need = theta[bad_p_a] - ex[bad_p_a]
             k = np.nonzero(bad_o_a > 0)[0]
             jb = np.asarray(self.binding, dtype=np.int64)[self.opt_agent[bad_o_a[k] - 1]]
             tw = np.asarray([tgt[1] for tgt in targets[1:]], dtype=np.float64)  # type: ignore[index]
             promise = tw[bad_o_a[k] - 1] - r[node_of_pair[bad_p_a[k]], jb] - _TOL
-            need[k, jb] = np.maximum(theta[bad_p_a[k], jb], promise) - pe0[bad_p_a[k], jb]
-            loss, item, edge, opt = _repair(bad_p_a, need, trans, child, self.config, 1.0 - lam[bad_p_a])
+            need[k, jb] = np.maximum(theta[bad_p_a[k], jb], promise) - ex[bad_p_a[k], jb]
+            glob = pairs_all[bad_p_a]
+            loss, item, edge, opt = _repair(glob, need, trans, child, self.config, basis, scale[glob])
             ok = np.isfinite(loss)
             welfare[bad_p_a[ok], bad_o_a[ok]] = self.gamma * (pw0[bad_p_a[ok]] - loss[ok]) + rsum[bad_p_a[ok]]
         # the best action per (node, option) (ties: the lowest joint-action index)
         wel_na = welfare.reshape(num_n, num_a, num_o)
-        best = wel_na.max(axis=1)  # (N, O)
+        best = wel_na.max(axis=1)  # (M, O)
         ok_node = np.isfinite(best)
-        choose = np.argmax(wel_na >= best[:, None, :] - 1e-12, axis=1)  # (N, O)
-        pairs = np.arange(num_n)[:, None] * num_a + choose
+        choose = np.argmax(wel_na >= best[:, None, :] - 1e-12, axis=1)  # (M, O)
+        pairs = nodes[:, None] * num_a + choose  # global chosen pairs
         # the chosen plans' values: option 0 on every child, plus the swaps of repaired pairs
-        values = r[:, None, :] + e0[pairs]  # (N, O, n)
-        low = r[:, None, :] + pe0[pairs]
+        rn = r[nodes]
+        values = rn[:, None, :] + step.e0[pairs]  # (M, O, n)
+        low = rn[:, None, :] + step.pe0[pairs]
         exc_owner = exc_child = exc_opt = np.zeros(0, dtype=np.int64)
         if len(item):
-            own_p, own_o = bad_p_a[item], bad_o_a[item]
-            chosen = ok_node[own_p // num_a, own_o] & (pairs[own_p // num_a, own_o] == own_p)
-            owner = (own_p // num_a) * num_o + own_o
-            owner, edge, opt, own_p = owner[chosen], edge[chosen], opt[chosen], own_p[chosen]
+            loc_p, own_o = bad_p_a[item], bad_o_a[item]  # local pair position, option
+            loc_n = loc_p // num_a
+            chosen = ok_node[loc_n, own_o] & (choose[loc_n, own_o] == loc_p % num_a)
+            loc_n, own_o, edge, opt = loc_n[chosen], own_o[chosen], edge[chosen], opt[chosen]
+            gp = pairs_all[loc_p[chosen]]
+            owner = loc_n * num_o + own_o  # local owner
             exc_child = trans.indices[edge].astype(np.int64)
             pr = trans.data[edge, None]
             gain = pr * (child.values[exc_child, opt, :] - child.values[exc_child, 0, :])
-            gain_low = pr * (child.low[exc_child, opt, :] - child.low[exc_child, 0, :]) * (1.0 - lam[own_p])[:, None]
+            gain_low = pr * (child.low[exc_child, opt, :] - child.low[exc_child, 0, :]) * (1.0 - step.lam[gp])[:, None]
             for out, g in ((values, gain), (low, gain_low)):
                 flat = out.reshape(num_n * num_o, n)
                 for j in range(n):
@@ -478,18 +516,66 @@ class _Backup:
             # exceptions keep their canonical child option; a swap to a copy of option 0 is none
             copt = child.canon[exc_child, opt]
             keep = copt != 0
-            order = np.lexsort((exc_child[keep], owner[keep]))
-            exc_owner, exc_child, exc_opt = owner[keep][order], exc_child[keep][order], copt[keep][order]
-        out_valid = ok_node.copy()
+            owner = nodes[loc_n[keep]] * num_o + own_o[keep]  # global owner
+            order = np.lexsort((exc_child[keep], owner))
+            exc_owner, exc_child, exc_opt = owner[order], exc_child[keep][order], copt[keep][order]
+        valid = ok_node.copy()
+        kept = low if basis is child.low else values  # the values the promises were kept on
         for o, tgt in enumerate(targets):
             if tgt is not None:
-                out_valid[:, o] &= low[:, o, tgt[0]] >= tgt[1] - 1e-6
-        action = np.where(ok_node, choose, -1)
-        canon = _canonical(action, out_valid, exc_owner, exc_child, exc_opt)
-        return _Options(
-            values=values, low=low, valid=out_valid, objective=np.where(ok_node, best, -np.inf), action=action,
-            canon=canon, exc_owner=exc_owner, exc_child=exc_child, exc_option=exc_opt,
-        )
+                valid[:, o] &= kept[:, o, tgt[0]] >= tgt[1] - 1e-6
+        return _Choice(values, low, valid, ok_node, best, choose, exc_owner, exc_child, exc_opt)
+
+
+@dataclass
+class _Step:
+    """What both passes of one backward step share (per pair unless said)."""
+
+    r: npt.NDArray[np.float64]  # (N, n)
+    node_of_pair: npt.NDArray[np.int64]
+    pair_ok: npt.NDArray[np.bool_]
+    e0: npt.NDArray[np.float64]  # E_P̃[J_{t+1}], option 0 everywhere
+    pe0: npt.NDArray[np.float64]  # its pessimistic Ê
+    pw0: npt.NDArray[np.float64]  # Ê of the objective
+    lam: npt.NDArray[np.float64]
+    theta: npt.NDArray[np.float64]
+    trans: sp.csr_matrix
+    child: _Options
+
+
+@dataclass
+class _Choice:
+    """The chosen plans of a set of nodes (per node, option)."""
+
+    values: npt.NDArray[np.float64]
+    low: npt.NDArray[np.float64]
+    valid: npt.NDArray[np.bool_]
+    ok: npt.NDArray[np.bool_]
+    best: npt.NDArray[np.float64]
+    action: npt.NDArray[np.int64]
+    exc_owner: npt.NDArray[np.int64]
+    exc_child: npt.NDArray[np.int64]
+    exc_option: npt.NDArray[np.int64]
+
+    def merge(self, other: _Choice, nodes: npt.NDArray[np.int64], num_o: int) -> None:
+        """Take ``other``'s plans (for ``nodes``) wherever this choice has none."""
+        take = ~self.ok[nodes] & other.ok  # (M, O)
+        ii, oo = np.nonzero(take)
+        gi = nodes[ii]
+        for mine, theirs in ((self.values, other.values), (self.low, other.low)):
+            mine[gi, oo] = theirs[ii, oo]
+        self.valid[gi, oo] = other.valid[ii, oo]
+        self.best[gi, oo] = other.best[ii, oo]
+        self.action[gi, oo] = other.action[ii, oo]
+        self.ok[gi, oo] = True
+        taken = np.zeros(len(self.ok) * num_o, dtype=bool)
+        taken[gi * num_o + oo] = True
+        sel = taken[other.exc_owner]
+        owner = np.concatenate([self.exc_owner, other.exc_owner[sel]])
+        child = np.concatenate([self.exc_child, other.exc_child[sel]])
+        order = np.lexsort((child, owner))
+        self.exc_owner, self.exc_child = owner[order], child[order]
+        self.exc_option = np.concatenate([self.exc_option, other.exc_option[sel]])[order]
 
 
 def _canonical(
@@ -543,11 +629,13 @@ def _repair(
     trans: sp.csr_matrix,
     child: _Options,
     config: PlannerConfig,
+    basis: npt.NDArray[np.float64],
     scale: npt.NDArray[np.float64],
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]]:
     """Close the deficits ``need`` (B, n) of infeasible pairs ``bad`` (B,) by reassigning child options.
 
-    A swap on an edge of item b moves the pessimistic expectation by ``scale[b]`` · p · (its change).
+    A swap on an edge of item b moves the constraint's expectation by ``scale[b]`` · p · (the change of
+    ``basis``, the child values the constraints are kept on).
 
     Returns the welfare lost per item (inf where not repaired) and the (item, edge, option)
     reassignments of the repaired items (edges not listed keep option 0; an edge is an entry of
@@ -555,7 +643,7 @@ def _repair(
     option has the same values and welfare, and would lose every tie to it); an item's edges, and
     an edge's candidates, are contiguous, so every per-item choice is a segment reduction.
     """
-    assert child.low is not None and child.objective is not None and child.canon is not None
+    assert child.objective is not None and child.canon is not None
     lo, hi = trans.indptr[bad], trans.indptr[bad + 1]
     lens = hi - lo
     assert np.all(lens > 0)  # every (s, a) of M̃ has a successor
@@ -567,7 +655,7 @@ def _repair(
     ce, co = np.nonzero(child.canon[ec] == np.arange(num_o)[None, :])  # candidates (edge, option), by edge
     cc = ec[ce]
     sc = scale[owner[ce]]
-    dv = (child.low[cc, co, :] - child.low[cc, :1, :][:, 0, :]) * pr[ce, None] * sc[:, None]  # gain over option 0
+    dv = (basis[cc, co, :] - basis[cc, :1, :][:, 0, :]) * pr[ce, None] * sc[:, None]  # gain over option 0
     dl = (child.objective[cc, 0] - child.objective[cc, co]) * pr[ce] * sc  # welfare lost
     edge_start = _segments(ce)  # every edge has option 0 among its candidates
     num_b = len(bad)

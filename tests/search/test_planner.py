@@ -7,7 +7,9 @@ game's values are the policy's exact values when the model is exact).
 
 from __future__ import annotations
 
+import copy
 import itertools
+import json
 from typing import Any
 
 import gymnasium
@@ -16,12 +18,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from marl_spec import achieve
+from marl_spec import PolicyFormatError, achieve, policy_from_json
 from marl_spec.evaluation import exact_scores
 from marl_spec.markov.empirical import EmpiricalGame
 from marl_spec.nash.matrix_game import ZeroSumSolver
 from marl_spec.nash.punishment import PunishmentGames
 from marl_spec.search import Candidate, high_nash_search, punishment_strategy, verify_candidate
+from marl_spec.policy_schema import seal
+from marl_spec.search.planned_policy import PLAN_VERSION, PlanTables
 from marl_spec.search.planner import PlannerConfig, plan_candidates
 from marl_spec.spectrl.predicates import Atom
 from marl_spec.spectrl.reward_machine import reward_machine
@@ -240,16 +244,104 @@ def test_intersection_phi2_planned_candidate_beats_the_path_policies() -> None:
 
 
 def test_planned_policy_json_round_trip_keeps_every_node_and_value() -> None:
-    import json
-
-    from marl_spec import policy_from_json
     from marl_spec.nash import NashPolicy
 
     game = TableGame(PROMISE_TABLE, ["A", "B"], horizon=2)
     model = exact_model(game)
     cands, games = _plan(game, PROMISE_SPECS, model, margin=0.04)
     nash = punishment_strategy(_verify(cands[0], games, 0.04), games)
-    back = policy_from_json(json.loads(json.dumps(cands[0].policy.to_json())), None)
+    data = json.loads(json.dumps(cands[0].policy.to_json()))
+    assert data["plan_version"] == PLAN_VERSION
+    back = policy_from_json(data, game)
     assert back.tables == cands[0].policy.tables
     rebuilt = NashPolicy(back, nash.machines, nash.punishments)
     assert exact_scores(game, PROMISE_SPECS, rebuilt).scores == exact_scores(game, PROMISE_SPECS, nash).scores
+
+
+@pytest.fixture(scope="module")
+def promise_plan_json() -> dict[str, Any]:
+    game = TableGame(PROMISE_TABLE, ["A", "B"], horizon=2)
+    cands, _ = _plan(game, PROMISE_SPECS, exact_model(game), margin=0.04)
+    return json.loads(json.dumps(cands[0].policy.to_json()))
+
+
+def _resealed(data: dict[str, Any], edit: Any) -> dict[str, Any]:
+    out = copy.deepcopy(data)
+    edit(out)
+    return seal(out)
+
+
+def test_a_version_1_plan_is_refused_with_the_way_out(promise_plan_json: dict[str, Any]) -> None:
+    def as_version_1(d: dict[str, Any]) -> None:  # what plan_version 1 wrote: one successor map per node
+        for key in ["plan_version", "root", *PlanTables.arrays()]:
+            del d[key]
+        d.update({"t": [0], "state": [0], "action": [1], "succ_offsets": [0, 0], "succ_state": [], "succ_node": []})
+
+    with pytest.raises(PolicyFormatError, match=r"policy\.plan_version: expected PlannedPolicy tables of version 2 \(rerun the search"):
+        policy_from_json(_resealed(promise_plan_json, as_version_1), None)
+
+
+@pytest.mark.parametrize(
+    ("edit", "path"),
+    [
+        (lambda d: d["node_action"].__setitem__(0, 4), r"policy\.node_action\[0\]"),
+        (lambda d: d["node_state"].__setitem__(0, 99), r"policy\.node_state\[0\]"),
+        (lambda d: d["node_offsets"].__setitem__(1, d["node_offsets"][-1] + 1), r"policy\.node_offsets: expected non-decreasing"),
+        (lambda d: d.__setitem__("root", 10**6), r"policy\.root"),
+        (lambda d: d["node_q"].__setitem__(0, True), r"policy\.node_q\[0\]"),
+        (lambda d: d["states"].append(d["states"][0]), r"policy\.states\[\d+\]: expected each state once"),
+    ],
+)
+def test_plan_schema_errors_name_the_json_path(promise_plan_json: dict[str, Any], edit: Any, path: str) -> None:
+    with pytest.raises(PolicyFormatError, match=path):
+        policy_from_json(_resealed(promise_plan_json, edit), None)
+
+
+def test_an_edited_plan_is_refused_by_its_checksum(promise_plan_json: dict[str, Any]) -> None:
+    data = copy.deepcopy(promise_plan_json)
+    data["node_action"][0] = 1 - data["node_action"][0]
+    with pytest.raises(PolicyFormatError, match="checksum"):
+        policy_from_json(data, None)
+
+
+# SmoothingGame: A and B, H = 1, both want to reach G. M̃'s samples: (0, 0) "steady" reaches G 17
+# times in 20 (X otherwise), (1, 1) "fast" 9 times in 10 (X once); a lone mover lands in D. Fast
+# looks better (0.9 > 0.85), but one of its ten samples met something new (Good–Turing unseen mass
+# 1/10), while steady's twenty did not. With smoothing the planner moves that mass to the mean over
+# s₀'s successors under any action (G, X, D: welfare 2/3 for the pair): fast is worth
+# 0.9 · 1.8 + 0.1 · 2/3 = 1.687 < 1.7 = steady. In the real game fast crashes (D) w.p. 0.1.
+G, X, D = 1, 2, 3
+SMOOTHING_TRUE = {
+    0: {(0, 0): {G: 0.85, X: 0.15}, (1, 1): {G: 0.8, X: 0.1, D: 0.1}, (0, 1): {D: 1.0}, (1, 0): {D: 1.0}},
+    **{s: {a: {s: 1.0} for a in itertools.product(range(2), repeat=2)} for s in (G, X, D)},
+}
+SMOOTHING_SPECS = {a: achieve(Atom("at_goal", lambda s: 1.0 if s == G else -1.0)) for a in ("A", "B")}
+
+
+def _smoothing_model() -> EmpiricalGame:
+    joint = list(itertools.product(range(2), repeat=2))
+    counts = {(0, 0): {G: 17, X: 3}, (1, 1): {G: 9, X: 1}, (0, 1): {D: 20}, (1, 0): {D: 20}}
+    nxt, cnt = [[] for _ in range(4)], [[] for _ in range(4)]
+    for a in joint:
+        nxt[0].append(np.array(sorted(counts[a]), dtype=np.int64))
+        cnt[0].append(np.array([counts[a][k] for k in sorted(counts[a])], dtype=np.int64))
+        for s in (G, X, D):
+            nxt[s].append(np.array([s], dtype=np.int64))
+            cnt[s].append(np.array([20], dtype=np.int64))
+    return EmpiricalGame(["A", "B"], (2, 2), joint, [0, G, X, D], 1, 20, nxt, cnt, 0)
+
+
+@pytest.mark.parametrize(("smoothing", "action", "welfare"), [(False, (1, 1), 0.9), (True, (0, 0), 0.85)])
+def test_smoothing_trusts_less_the_pair_whose_samples_met_something_new(
+    smoothing: bool, action: tuple[int, int], welfare: float
+) -> None:
+    game = TableGame(SMOOTHING_TRUE, ["A", "B"], horizon=1)
+    config = PlannerConfig(confidence=0.0, smoothing=smoothing)
+    cands, games = _plan(game, SMOOTHING_SPECS, _smoothing_model(), margin=0.04, config=config)
+    best = cands[0]
+    assert best.policy.action(best.policy.initial_memory(), 0) == action
+    assert best.welfare == pytest.approx(welfare)  # the candidate's welfare is M̃'s, never the pessimistic one
+    verdict = _verify(best, games, 0.04)
+    assert verdict.accepted
+    ev = exact_scores(game, SMOOTHING_SPECS, punishment_strategy(verdict, games))
+    assert ev.welfare == pytest.approx(0.85 if smoothing else 0.8)
