@@ -73,24 +73,29 @@ class PlannerConfig:
             whose incentive constraint can bind (A^j − margin > 0 at some reachable node).
         swap_rounds: greedy swap rounds per (node, action) when one swap does not close the deficits.
         max_candidates: how many distinct root options to return as candidates.
-        margin_fraction: the planner keeps h^j ≤ margin_fraction · (ε − δ) (VERIFYNASH still
-            accepts up to ε − δ): what is left over absorbs the estimation error of M̃, so the plan
-            does not balance on the edge of the margin the estimate happens to allow.
+        margin_fraction: where the planner keeps its constraints with the values on M̃ as estimated
+            (no pessimism, or where no plan keeps the pessimistic ones) it keeps h^j ≤ margin_fraction
+            · (ε − δ) (VERIFYNASH still accepts up to ε − δ): what is left over absorbs the estimation
+            error of M̃. The pessimistic constraints use the whole ε − δ: their confidence bound is
+            the buffer.
         discount: the welfare objective (not the constraints) discounts each step by this factor.
             A tie-breaker: among plans of (nearly) equal welfare on M̃ it prefers those finishing
             sooner. A plan that waits because M̃ happens to show a move as certain (all K samples
             succeeded) loses in the real game, where the move can still fail.
-        confidence: β of the planner's *pessimistic* values: every one-step expectation E_P̃[V] it
-            plans with (the incentive constraints, the promises and the objective) is lowered by
-            β standard errors sqrt(Var_P̃(V) / n(s, a)), n(s, a) the pair's samples. A promise then
-            holds with that confidence, not only on the estimate (0: plan on M̃ as estimated).
-        smoothing: whether the planner's values also move each pair's Good–Turing unseen mass
-            (outcomes seen once / n(s, a)) from P̃(s, a, ·) to a uniform distribution over the
-            node's successors under any joint action (their values; 0 where a successor has no
-            plan): successors a pair's samples happened to miss count in proportion to how often
-            that pair's samples met something new.
-        The values VERIFYNASH checks are never pessimistic: every plan keeps its local constraints
-        with the pessimistic values, which lie below the values on M̃, so it passes on M̃.
+        confidence: β > 0 keeps the incentive constraints and the promises *with confidence*: on a
+            lower bound Ĵ of the continuation values (every one-step expectation E_P̃[J] it is built
+            from lowered by β standard errors sqrt(Var_P̃(J) / n(s, a)), n(s, a) the pair's samples,
+            and smoothed as below) against an upper bound of the deviation values (each W^j raised
+            by β standard errors), with the whole ε − δ. Where no plan keeps them, the node keeps
+            the constraints on M̃ as estimated (``margin_fraction``). 0: always on M̃ as estimated.
+        smoothing: whether the objective moves each pair's Good–Turing unseen mass (outcomes seen
+            once / n(s, a)) from P̃(s, a, ·) to a uniform distribution over the node's successors
+            under any joint action (their values; 0 where a successor has no plan): successors a
+            pair's samples happened to miss count in proportion to how often that pair's samples met
+            something new, so among plans of equal welfare on M̃ those that stay away from what M̃
+            shows next to them (a collision a step away) win.
+        The values VERIFYNASH checks are never the pessimistic ones: each plan keeps its constraints
+        on values that lie below M̃'s (or on M̃'s), so it passes VERIFYNASH on M̃.
     """
 
     levels: tuple[float, ...] = (0.01, 0.03, 0.1, 0.3, 0.6, 0.9)
@@ -99,7 +104,7 @@ class PlannerConfig:
     margin_fraction: float = 0.5
     discount: float = 0.999
     confidence: float = 0.0
-    smoothing: bool = False
+    smoothing: bool = True
 
 
 @dataclass
@@ -266,18 +271,27 @@ def plan_candidates(
     if labels is None:
         labels = [np.array([rm.label(s) for s in model.states], dtype=np.int64) for rm in rms]
     m = float(margin) * float(config.margin_fraction) - _TOL
+    pessimistic = config.confidence > 0
     horizon = model.horizon
     num_a = model.num_joint_actions
     layers = _forward(model, rms, labels)
     reward = [top.reward for top in tops]  # (S, Q_j)
-    # incentive thresholds A^j_t(x, a) − m on E[J^j_{t+1}], per layer and (node, joint action) pair
-    theta = [
-        np.stack(
-            [_best_other(tops[j].after[t][layer.s, :, layer.q[:, j]], model.action_sizes, j).ravel() for j in range(n)],
-            axis=1,
-        ) - m
-        for t, layer in enumerate(layers[:-1])
-    ]
+    samples, unseen = _pair_samples(model)
+    if not config.smoothing:
+        unseen = np.zeros_like(unseen)
+    # incentive thresholds A^j_t(x, a) − m on E[J^j_{t+1}], per layer and (node, joint action) pair; the
+    # pessimistic ones raise every deviation's W^j by β standard errors and allow the whole ε − δ
+    theta, theta_p = [], []
+    raise_w = [_deviation_errors(model, top, samples, float(config.confidence)) for top in tops] if pessimistic else None
+    for t, layer in enumerate(layers[:-1]):
+        after = [tops[j].after[t][layer.s, :, layer.q[:, j]] for j in range(n)]
+        theta.append(np.stack([_best_other(w, model.action_sizes, j).ravel() for j, w in enumerate(after)], axis=1) - m)
+        if raise_w is not None:
+            high = [w + raise_w[j][t][layer.s, :, layer.q[:, j]] for j, w in enumerate(after)]
+            theta_p.append(
+                np.stack([_best_other(w, model.action_sizes, j).ravel() for j, w in enumerate(high)], axis=1)
+                - (float(margin) - _TOL)
+            )
     binding = [j for j in range(n) if any(bool(np.any(th[:, j] > 0.0)) for th in theta)]
     targets: list[tuple[int, float] | None] = [None] + [(j, w) for j in binding for w in config.levels]
     num_o = len(targets)
@@ -298,22 +312,37 @@ def plan_candidates(
         "nodes": int(sum(len(layer.s) for layer in layers)), "edges": 0, "infeasible_pairs": 0,
         "binding_agents": [str(agents[j]) for j in binding], "options": num_o,
     }
-    samples, unseen = _pair_samples(model)
-    if not config.smoothing:
-        unseen = np.zeros_like(unseen)
     backup = _Backup(
-        n, num_a, reward, targets, binding, tuple(config.levels), float(config.discount), config, stats, samples, unseen
+        n, num_a, reward, targets, binding, tuple(config.levels), float(config.discount), config, stats, samples, unseen,
     )
     trans: sp.csr_matrix | None = None
     for t in range(horizon - 1, -1, -1):
         if trans is None or not _same_transitions(layers[t], layers[t + 1]):
             trans = _transitions(model, layers[t], len(layers[t + 1].s))
         stats["edges"] += int(trans.nnz)
-        options[t] = backup(layers[t], options[t + 1], trans, theta[t])
+        options[t] = backup(layers[t], options[t + 1], trans, theta[t], theta_p[t] if theta_p else None)
         theta[t] = None  # type: ignore[call-overload]
+        if theta_p:
+            theta_p[t] = None  # type: ignore[call-overload]
         if t > 0:
             options[t + 1].values = options[t + 1].low = options[t + 1].objective = None  # no longer needed
     return _extract(model, agents, layers, options, targets, config, stats)
+
+
+def _deviation_errors(
+    model: EmpiricalGame, top: PunisherValues, samples: npt.NDArray[np.float64], beta: float
+) -> npt.NDArray[np.float64]:
+    """β standard errors of W^j_t(s, a, q) = E_P̃(s, a)[V^⊤_{t+1}(s', δ(q, s))], shape (H, |S̃|, |A|, |Q_j|)."""
+    horizon, num_s, num_a, num_q = top.after.shape
+    out = np.zeros(top.after.shape)
+    if beta <= 0:
+        return out
+    idx = np.broadcast_to(top.next_q.T[:, None, :], (num_s, num_a, num_q))
+    scale = beta / np.sqrt(np.maximum(samples, 1.0)).reshape(num_s, num_a, 1)
+    for t in range(horizon):
+        sq = np.take_along_axis(np.asarray(model.matrix @ top.values[t + 1] ** 2).reshape(num_s, num_a, num_q), idx, axis=2)
+        out[t] = np.sqrt(np.maximum(sq - top.after[t] ** 2, 0.0)) * scale
+    return out
 
 
 def _pair_samples(model: EmpiricalGame) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
@@ -390,7 +419,10 @@ class _Backup:
         fixed = lam[:, None] * nbr[node_of_pair] - np.sqrt(np.maximum(sq - mean * mean, 0.0)) * se_scale[:, None]
         return (1.0 - lam)[:, None] * mean + fixed, fixed
 
-    def __call__(self, layer: _Layer, child: _Options, trans: sp.csr_matrix, theta: npt.NDArray[np.float64]) -> _Options:
+    def __call__(
+        self, layer: _Layer, child: _Options, trans: sp.csr_matrix, theta: npt.NDArray[np.float64],
+        theta_p: npt.NDArray[np.float64] | None,
+    ) -> _Options:
         n, num_a, num_o = self.n, self.num_a, len(self.targets)
         assert child.values is not None and child.low is not None and child.objective is not None
         num_n = len(layer.s)
@@ -402,26 +434,27 @@ class _Backup:
         valid0 = child.valid[:, 0]
         pair_ok = trans @ (~valid0).astype(np.float64) == 0  # every child has an option
         e0 = trans @ child.values[:, 0, :]  # (P, n) E_P̃[J_{t+1}] with option 0 everywhere
-        # pessimistic J and objective with option 0 everywhere (a child without a plan counts 0)
-        low0 = np.where(valid0[:, None], child.low[:, 0, :], 0.0)
+        # the objective with option 0 everywhere, smoothed (a child without a plan counts 0)
         obj0 = np.where(valid0, child.objective[:, 0], 0.0)[:, None]
-        pe0, fixed = self._pessimistic(trans, layer, low0, lam, se_scale, node_of_pair)  # (P, n)
-        pw0 = self._pessimistic(trans, layer, obj0, lam, se_scale, node_of_pair)[0][:, 0]
-        # the most E[J^j_{t+1}] any assignment of child options can give (pairs beyond it are hopeless)
-        best_child = [np.where(child.valid[:, :, None], v, -np.inf).max(axis=1) for v in (child.low, child.values)]
-        best_child = [trans @ np.where(np.isfinite(v), v, 0.0) for v in best_child]
-        step = _Step(
-            r=r, node_of_pair=node_of_pair, pair_ok=pair_ok, e0=e0, pe0=pe0, pw0=pw0, lam=lam, theta=theta,
-            trans=trans, child=child,
-        )
-        # the constraints and promises with the pessimistic values; at a node where no plan keeps
-        # them (typically A^j ≈ J^j ≈ 1: nothing to gain by deviating), as on M̃
-        out = self._choose(step, np.arange(num_n), pe0, (1.0 - lam)[:, None] * best_child[0] + fixed, child.low, 1.0 - lam)
-        pessimistic = self.config.confidence > 0 or self.config.smoothing
-        if pessimistic and not out.ok[:, 0].all():
-            fall = np.nonzero(~out.ok[:, 0])[0]  # not even option 0 keeps the constraints pessimistically
-            nominal = self._choose(step, fall, e0, best_child[1], child.values, np.ones(len(lam)))
-            out.merge(nominal, fall, num_o)
+        pw0 = self._pessimistic(trans, layer, obj0, lam, np.zeros(len(lam)), node_of_pair)[0][:, 0]
+        best_nominal = np.where(child.valid[:, :, None], child.values, -np.inf).max(axis=1)
+        best_nominal = trans @ np.where(np.isfinite(best_nominal), best_nominal, 0.0)  # the most E[J^j] any assignment gives
+        if theta_p is None:  # the constraints and promises on M̃ as estimated
+            step = _Step(r, node_of_pair, pair_ok, e0, e0, pw0, np.zeros(len(lam)), theta, trans, child, lam)
+            out = self._choose(step, np.arange(num_n), e0, best_nominal, child.values, np.ones(len(lam)))
+        else:
+            # the pessimistic J with option 0 everywhere, and the most any assignment gives
+            low0 = np.where(valid0[:, None], child.low[:, 0, :], 0.0)
+            pe0, fixed = self._pessimistic(trans, layer, low0, lam, se_scale, node_of_pair)  # (P, n)
+            best_low = np.where(child.valid[:, :, None], child.low, -np.inf).max(axis=1)
+            best_low = (1.0 - lam)[:, None] * (trans @ np.where(np.isfinite(best_low), best_low, 0.0)) + fixed
+            step = _Step(r, node_of_pair, pair_ok, e0, pe0, pw0, lam, theta_p, trans, child, lam)
+            out = self._choose(step, np.arange(num_n), pe0, best_low, child.low, 1.0 - lam)
+            if not out.ok[:, 0].all():
+                # where no plan keeps them (typically A^j ≈ J^j ≈ 1: nothing to gain by deviating), as on M̃
+                fall = np.nonzero(~out.ok[:, 0])[0]
+                step.theta = theta
+                out.merge(self._choose(step, fall, e0, best_nominal, child.values, np.ones(len(lam))), fall, num_o)
         action = np.where(out.ok, out.action, -1)
         canon = _canonical(action, out.valid, out.exc_owner, out.exc_child, out.exc_option)
         return _Options(
@@ -484,7 +517,7 @@ class _Backup:
             promise = tw[bad_o_a[k] - 1] - r[node_of_pair[bad_p_a[k]], jb] - _TOL
             need[k, jb] = np.maximum(theta[bad_p_a[k], jb], promise) - ex[bad_p_a[k], jb]
             glob = pairs_all[bad_p_a]
-            loss, item, edge, opt = _repair(glob, need, trans, child, self.config, basis, scale[glob])
+            loss, item, edge, opt = _repair(glob, need, trans, child, self.config, basis, scale[glob], 1.0 - step.lam_objective[glob])
             ok = np.isfinite(loss)
             welfare[bad_p_a[ok], bad_o_a[ok]] = self.gamma * (pw0[bad_p_a[ok]] - loss[ok]) + rsum[bad_p_a[ok]]
         # the best action per (node, option) (ties: the lowest joint-action index)
@@ -496,7 +529,7 @@ class _Backup:
         # the chosen plans' values: option 0 on every child, plus the swaps of repaired pairs
         rn = r[nodes]
         values = rn[:, None, :] + step.e0[pairs]  # (M, O, n)
-        low = rn[:, None, :] + step.pe0[pairs]
+        low = values if step.pe0 is step.e0 else rn[:, None, :] + step.pe0[pairs]
         exc_owner = exc_child = exc_opt = np.zeros(0, dtype=np.int64)
         if len(item):
             loc_p, own_o = bad_p_a[item], bad_o_a[item]  # local pair position, option
@@ -509,7 +542,7 @@ class _Backup:
             pr = trans.data[edge, None]
             gain = pr * (child.values[exc_child, opt, :] - child.values[exc_child, 0, :])
             gain_low = pr * (child.low[exc_child, opt, :] - child.low[exc_child, 0, :]) * (1.0 - step.lam[gp])[:, None]
-            for out, g in ((values, gain), (low, gain_low)):
+            for out, g in ((values, gain), (low, gain_low))[: 1 if low is values else 2]:
                 flat = out.reshape(num_n * num_o, n)
                 for j in range(n):
                     flat[:, j] += np.bincount(owner, weights=g[:, j], minlength=num_n * num_o)
@@ -537,10 +570,11 @@ class _Step:
     e0: npt.NDArray[np.float64]  # E_P̃[J_{t+1}], option 0 everywhere
     pe0: npt.NDArray[np.float64]  # its pessimistic Ê
     pw0: npt.NDArray[np.float64]  # Ê of the objective
-    lam: npt.NDArray[np.float64]
+    lam: npt.NDArray[np.float64]  # the unseen mass of the pessimistic J (0 when the constraints are M̃'s)
     theta: npt.NDArray[np.float64]
     trans: sp.csr_matrix
     child: _Options
+    lam_objective: npt.NDArray[np.float64]  # the unseen mass of the objective
 
 
 @dataclass
@@ -631,11 +665,13 @@ def _repair(
     config: PlannerConfig,
     basis: npt.NDArray[np.float64],
     scale: npt.NDArray[np.float64],
+    objective_scale: npt.NDArray[np.float64],
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]]:
     """Close the deficits ``need`` (B, n) of infeasible pairs ``bad`` (B,) by reassigning child options.
 
     A swap on an edge of item b moves the constraint's expectation by ``scale[b]`` · p · (the change of
-    ``basis``, the child values the constraints are kept on).
+    ``basis``, the child values the constraints are kept on), and the objective by
+    ``objective_scale[b]`` · p · (the change of the child's objective).
 
     Returns the welfare lost per item (inf where not repaired) and the (item, edge, option)
     reassignments of the repaired items (edges not listed keep option 0; an edge is an entry of
@@ -654,9 +690,8 @@ def _repair(
     num_o = child.valid.shape[1]
     ce, co = np.nonzero(child.canon[ec] == np.arange(num_o)[None, :])  # candidates (edge, option), by edge
     cc = ec[ce]
-    sc = scale[owner[ce]]
-    dv = (basis[cc, co, :] - basis[cc, :1, :][:, 0, :]) * pr[ce, None] * sc[:, None]  # gain over option 0
-    dl = (child.objective[cc, 0] - child.objective[cc, co]) * pr[ce] * sc  # welfare lost
+    dv = (basis[cc, co, :] - basis[cc, :1, :][:, 0, :]) * pr[ce, None] * scale[owner[ce], None]  # gain over option 0
+    dl = (child.objective[cc, 0] - child.objective[cc, co]) * pr[ce] * objective_scale[owner[ce]]  # welfare lost
     edge_start = _segments(ce)  # every edge has option 0 among its candidates
     num_b = len(bad)
     # (a) one swap that closes every deficit at the least welfare
@@ -733,12 +768,13 @@ def _extract(
     config: PlannerConfig,
     stats: dict[str, Any],
 ) -> list[PlannedCandidate]:
-    """Distinct root options as PlannedPolicy objects, best welfare first."""
+    """Distinct root options as PlannedPolicy objects, best objective (the planner's pessimistic
+    discounted welfare) first, then best welfare on M̃."""
     root = options[0]
-    assert root.values is not None and root.canon is not None
+    assert root.values is not None and root.canon is not None and root.objective is not None
     order = sorted(
         (o for o in range(len(targets)) if root.valid[0, o]),
-        key=lambda o: (-round(float(root.values[0, o].sum()), 12), o),  # type: ignore[index]
+        key=lambda o: (-round(float(root.objective[0, o]), 12), -round(float(root.values[0, o].sum()), 12), o),  # type: ignore[index]
     )
     out: list[PlannedCandidate] = []
     seen: set[tuple[float, ...]] = set()
