@@ -164,7 +164,10 @@ def support_graph(model: EmpiricalGame, policy: DeterministicPolicy, rms: Sequen
             memories.append(memory)
         return mid
 
-    sigma = PairTable(lambda m, s: [policy.action_index(memories[i], states[j]) for i, j in zip(m.tolist(), s.tolist())])
+    def sigma_of(keys: npt.NDArray[np.int64]) -> list[int]:  # (memory id, s) in mixed radix → σ's joint action
+        return [policy.action_index(memories[i], states[j]) for i, j in zip(*(x.tolist() for x in np.divmod(keys, num_s)))]
+
+    sigma = KeyTable(sigma_of)  # (sorted keys: a planned policy has thousands of memories)
     def alpha_of(keys: npt.NDArray[np.int64]) -> list[int]:  # (memory id, s, s') in mixed radix → memory id
         out = []
         for key in keys.tolist():
@@ -187,7 +190,7 @@ def support_graph(model: EmpiricalGame, policy: DeterministicPolicy, rms: Sequen
     action, source, target, prob = [], [], [], []
     for _ in range(horizon):
         s, m, q = state[-1], memory[-1], machine[-1]
-        a = sigma(m, s)
+        a = sigma(m * num_s + s)
         src, s2, p = model.successors(s * model.num_joint_actions + a)
         q2 = np.stack([tab[qj, lab[s]] for tab, qj, lab in zip(tables, q, label_arrays)])[:, src] if len(rms) else q[:, src]
         m2 = alpha_next(m[src], s2) if read_next is not None else alpha((m[src] * num_s + s[src]) * num_s + s2)
