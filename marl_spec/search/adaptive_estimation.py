@@ -10,7 +10,7 @@ its confidence set is. The rule, the same for every game:
 2. Propose the best candidate on M̃, verify it (Alg. 6), build π ⋈ τ (PUNSTRAT) and certify it.
 3. Stop when ε̄ ≤ ε (PAC-certified) or the budget (``budget_factor`` × the first BFS-ESTIMATE's
    samples) is spent. When, from round ``judge_after`` on, even the whole remaining budget is
-   forecast (``plan_refinements``) to leave ε̄ > ε, the budget shrinks to ``estimate_factor`` × the first BFS-ESTIMATE: a game that
+   forecast (``plan_refinements``) to leave ε̄ > ``give_up`` · ε, the budget shrinks to ``estimate_factor`` × the first BFS-ESTIMATE: a game that
    cannot be certified at a practical budget does not spend one.
 4. Otherwise refine the pairs with the largest first-order share of ε̄ per sample
    (``AgentBounds.pair_weight``: occupancy × the gap between the robust and the point expectation,
@@ -73,6 +73,8 @@ class AdaptiveRule:
         aim: a round plans for a forecast ε̄ ≤ aim · ε.
         judge_after: from this round on, a forecast with the whole remaining budget decides whether
             certification is in reach (earlier models are too coarse to forecast from).
+        give_up: ... it is out of reach when that forecast exceeds give_up · ε (forecasts plan
+            greedily in a few chunks, so they overshoot what the rounds then reach).
     """
 
     base: int = 50
@@ -85,6 +87,7 @@ class AdaptiveRule:
     forecasts: int = 6
     aim: float = 0.8
     judge_after: int = 2
+    give_up: float = 2.0
 
     @property
     def levels(self) -> tuple[int, ...]:
@@ -322,7 +325,7 @@ def estimate_adaptively(
             _, whole = plan_refinements(problem, sets, model, policy, machines, cert, epsilon, rule=rule,
                                         room=start + budget - sampler.steps)
             report.forecast = whole
-            if whole > epsilon:
+            if whole > rule.give_up * epsilon:
                 budget = fallback  # no: sample only as much as a good estimate needs
         room = (start + budget - sampler.steps) / (rule.max_rounds - r)
         if room <= 0:
