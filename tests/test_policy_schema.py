@@ -22,7 +22,7 @@ SC = games.scenario("intersection", 1)
 
 @pytest.fixture(scope="module")
 def nash() -> dict[str, Any]:
-    result = high_nash_search(SC.game, SC.specs, seed=0, edge_steps=3000, rollouts=50, samples_per_pair=200, candidates="paths")
+    result = high_nash_search(SC.game, SC.specs, seed=1, edge_steps=3000, rollouts=50, samples_per_pair=200, candidates="paths")
     assert result.found and not result.punishments_pure  # mixed punishments: distributions to tamper with
     return json.loads(json.dumps(result.policy.to_json()))
 

@@ -46,7 +46,7 @@ def test_custom_game() -> None:
 
 
 def test_deploy_policy_shows_the_punishment_switch_and_the_collision() -> None:
-    out = run_example("deploy_policy.py", "--fast", "--deviate", "agent_1", "--action", "1")
+    out = run_example("deploy_policy.py", "--fast", "--deviate", "agent_1", "--action", "1", "--seed", "2")
     lines = out.splitlines()
     switch = next(i for i, line in enumerate(lines) if "left the plan" in line)
     assert "agent_1 left the plan at t=0" in lines[switch]
