@@ -185,8 +185,12 @@ def test_sigterm_during_a_run_is_one_line_and_exit_143(tmp_path: Path) -> None:
 
 @pytest.mark.parametrize("delay", [0.2, 0.6])
 def test_ctrl_c_while_the_library_loads_is_one_line_and_exit_130(delay: float) -> None:
-    code = "import sys, marl_search; sys.argv = ['marl-search', 'list', '--graphs']; sys.exit(marl_search.main())"
+    code = (
+        "import sys; sys.stderr.write('started\\n'); sys.stderr.flush(); "  # Python's own SIGINT handler is in place
+        "import marl_search; sys.argv = ['marl-search', 'list', '--graphs']; sys.exit(marl_search.main())"
+    )
     proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert proc.stderr is not None and proc.stderr.readline() == "started\n"  # not during the interpreter's own start-up
     time.sleep(delay)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
