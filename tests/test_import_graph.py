@@ -18,7 +18,7 @@ import marl_spec
 ROOT = Path(marl_spec.__file__).parent
 
 LAYERS = [
-    {"errors", "types", "version", "jsonio", "policy_schema", "scenarios", "published", "lazy", "progress"},
+    {"errors", "types", "version", "jsonio", "arrays", "policy_schema", "scenarios", "published", "lazy", "progress"},
     {"spectrl", "validation", "rng", "policy", "run_result"},
     {"graph", "markov"},
     {"learning", "nash", "certificate"},

@@ -34,6 +34,7 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 
+from ..arrays import unique_rows
 from ..markov.empirical import EmpiricalGame
 from ..markov.estimate import bfs_estimate
 from ..markov.sampler import Sampler
@@ -316,7 +317,7 @@ def _backward_induction(
         varying = np.flatnonzero(~constant)
         if len(varying):
             flat = rounded[varying].reshape(len(varying), -1)
-            unique, inverse = np.unique(flat, axis=0, return_inverse=True)
+            unique, inverse = unique_rows(flat)
             inverse = np.asarray(inverse).reshape(-1)
             # (|A|, n) → (n, |A_1|, …, |A_n|): joint actions are in lexicographic (C) order
             games = unique.reshape(len(unique), num_actions, n).transpose(0, 2, 1).reshape((len(unique), n, *shape))

@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from ..arrays import unique_rows
 from ..learning.vectorized import KeyTable, PairTable
 from ..markov.empirical import EmpiricalGame
 from ..policy import INITIAL_MEMORY, DeterministicPolicy
@@ -33,7 +34,11 @@ from .matrix_game import ZeroSumSolver
 from .minmax import PunisherValues, solve_deviated_game
 
 __all__ = [
-    "PunishmentGames", "SupportGraph", "support_graph", "deviation_values", "punishment_tables",
+    "PunishmentGames",
+    "SupportGraph",
+    "deviation_values",
+    "punishment_tables",
+    "support_graph",
     "unilateral_deviations",
 ]
 
@@ -147,7 +152,7 @@ def _combined(columns: Sequence[npt.NDArray[np.int64]], bounds: Sequence[int]) -
         for col, b in zip(columns, bounds):
             key = key * max(int(b), 1) + col
         return key
-    _, inverse = np.unique(np.stack(columns, axis=1), axis=0, return_inverse=True)
+    _, inverse = unique_rows(np.stack(columns, axis=1))
     return np.asarray(inverse, dtype=np.int64).reshape(-1)
 
 

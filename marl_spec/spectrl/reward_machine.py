@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from ..arrays import unique_rows
 from ..errors import SpecError
 from ..types import EnvState
 from .ast import Achieve, Choice, Ensuring, Sequencing, Spec
@@ -218,7 +219,7 @@ def _determinize(nfa: _NFA, nfa_size: int, num_labels: int) -> tuple[npt.NDArray
         for s in subset:
             for g, d in by_src.get(s, []):
                 succ[:, d] |= g
-        uniq, inverse = np.unique(succ, axis=0, return_inverse=True)
+        uniq, inverse = unique_rows(succ)
         targets = []
         for row in uniq:
             nxt = frozenset(np.flatnonzero(row).tolist())
@@ -239,7 +240,7 @@ def _minimize(table: npt.NDArray[np.int64], initial: int, accepting: set[int]) -
     block = np.array([1 if q in accepting else 0 for q in range(n)], dtype=np.int64)
     while True:
         signature = np.concatenate([block[:, None], block[table]], axis=1)
-        _, new_block = np.unique(signature, axis=0, return_inverse=True)
+        _, new_block = unique_rows(signature)
         new_block = np.asarray(new_block).reshape(-1)
         if len(set(new_block.tolist())) == len(set(block.tolist())):
             block = new_block

@@ -10,7 +10,6 @@ import signal
 import stat
 import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -183,17 +182,33 @@ def test_sigterm_during_a_run_is_one_line_and_exit_143(tmp_path: Path) -> None:
     assert proc.stderr.strip().splitlines() == ["marl-search: terminated (SIGTERM)"]
 
 
-@pytest.mark.parametrize("delay", [0.2, 0.6])
-def test_ctrl_c_while_the_library_loads_is_one_line_and_exit_130(delay: float) -> None:
-    code = (
-        "import sys; sys.stderr.write('started\\n'); sys.stderr.flush(); "  # Python's own SIGINT handler is in place
-        "import marl_search; sys.argv = ['marl-search', 'list', '--graphs']; sys.exit(marl_search.main())"
-    )
-    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    assert proc.stderr is not None and proc.stderr.readline() == "started\n"  # not during the interpreter's own start-up
-    time.sleep(delay)
+# The child blocks inside the import of ``module`` (a finder that waits there) and says so on
+# stderr; the Ctrl-C is sent then, so it lands while the library loads on every machine.
+_BLOCKING_IMPORT = """
+import sys, time
+class _Blocks:
+    def find_spec(self, name, path=None, target=None):
+        if name == {module!r}:
+            sys.stderr.write('loading\\n'); sys.stderr.flush(); time.sleep(120)
+        return None
+sys.meta_path.insert(0, _Blocks())
+import marl_search
+sys.argv = ['marl-search', 'list', '--graphs']
+sys.exit(marl_search.main())
+"""
+
+
+@pytest.mark.parametrize("module", ["marl_spec.cli", "numpy"])
+def test_ctrl_c_while_the_library_loads_is_one_line_and_exit_130(module: str) -> None:
+    code = _BLOCKING_IMPORT.format(module=module)
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, bufsize=0)
+    assert proc.stderr is not None
+    line = b""
+    while not line.endswith(b"\n"):  # unbuffered: nothing after this line is read ahead and lost
+        chunk = os.read(proc.stderr.fileno(), 1)
+        assert chunk, "the child ended before it loaded " + module
+        line += chunk
+    assert line == b"loading\n"
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
-    if proc.returncode == 0:  # the command finished before the signal: nothing to check
-        pytest.skip("finished before the signal")
-    assert proc.returncode == 130 and err.strip().splitlines() == ["marl-search: interrupted (SIGINT)"], err
+    assert proc.returncode == 130 and err.decode().strip().splitlines() == ["marl-search: interrupted (SIGINT)"], err

@@ -1,0 +1,31 @@
+"""Array helpers shared by several modules."""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+
+__all__ = ["unique_rows"]
+
+
+def unique_rows(a: npt.ArrayLike) -> tuple[np.ndarray, npt.NDArray[np.int64]]:
+    """The distinct rows of a 2-D array in lexicographic order, and each row's index among them.
+
+    The same answer as ``np.unique(a, axis=0, return_inverse=True)``, computed with a lexsort
+    and element-wise comparisons only. ``np.unique(axis=0)`` compares rows as structured
+    scalars, and numpy turns an exception raised inside that comparison (a Ctrl-C's
+    ``KeyboardInterrupt``) into an unrelated ``TypeError``; plain ufuncs let it through.
+    """
+    arr = np.asarray(a)
+    if arr.ndim != 2:
+        raise ValueError(f"unique_rows expects a 2-D array, got shape {arr.shape}")
+    n, width = arr.shape
+    if n == 0 or width == 0:
+        return arr[: min(n, 1)], np.zeros(n, dtype=np.int64)
+    order = np.lexsort(arr.T[::-1])  # first column is the primary key
+    ordered = arr[order]
+    first = np.ones(n, dtype=bool)
+    first[1:] = np.any(ordered[1:] != ordered[:-1], axis=1)
+    inverse = np.empty(n, dtype=np.int64)
+    inverse[order] = np.cumsum(first) - 1
+    return ordered[first], inverse
