@@ -14,14 +14,18 @@ from ..errors import GameCapabilityError
 from ..learning.qlearning import QLearningConfig
 from ..markov.episode import joint_policy_actor, play_episode
 from ..markov.sampler import Sampler
-from ..rng import as_generator
+from ..rng import as_generator, child_seed
 from ..spectrl.ast import Spec
 from ..spectrl.reward_machine import RewardMachine, reward_machine
 from ..types import AgentID
 from ..validation import check_game_and_specs, check_policy, check_specs_on_state, in_range, positive_int
 from .result import Evaluation
 
-__all__ = ["learned_scores"]
+__all__ = ["learned_scores", "BestResponseTable"]
+
+CAUTION = 1.0
+"""z of the π-anchored greedy play (``BestResponseTable``): a tried action replaces π's own only if
+its value less z/√visits beats π's action's value plus z/√visits (values are probabilities)."""
 
 
 def learned_scores(
@@ -37,12 +41,13 @@ def learned_scores(
 ) -> Evaluation:
     """J_i by Monte Carlo and br_i by single-agent Q-learning against the fixed policy (§6.7, the thesis' way).
 
-    For each agent i, tabular ε-greedy Q-learning over (t, s, policy memory, q_i) — the policy's
-    memory reads the joint action actually played, so deviations trigger its punishments —
-    for ``br_steps`` simulator steps (undiscounted, finite horizon, reward from ℛ_i); the greedy
-    response is then evaluated by ``episodes`` rollouts. The learned best response is a lower
-    bound on the true one, so the learned ε_min tends to underestimate the exact one. Every
-    simulator step is counted in ``samples``.
+    For each agent i, tabular Q-learning (``learn_best_response``) over (t, s, policy memory, q_i,
+    whether i has left π yet) — the policy's memory reads the joint action actually played, so
+    deviations trigger its punishments — for ``br_steps`` simulator steps (undiscounted, finite
+    horizon, reward from ℛ_i); the greedy response is then evaluated by ``episodes`` rollouts.
+    The learned best response is a real response, so its value is (up to Monte-Carlo noise) a
+    lower bound on the true one, and the learned ε_min tends to underestimate the exact one.
+    Every simulator step is counted in ``samples``.
 
     Raises:
         ValueError: ``episodes`` or ``br_steps`` not positive.
@@ -65,12 +70,20 @@ def learned_scores(
     s0 = sampler.initial_state
 
     Response = Callable[[int, Any, Any, int, list[int]], None]
-    policy_act, next_memory = joint_policy_actor(policy, rng)
+    episode_seeds = [(child_seed(rng), child_seed(rng)) for _ in range(episodes)]  # (the game's, the policy's)
 
-    def rollout(tracked: list[RewardMachine], response: Response | None) -> list[int]:
-        """One episode s₀ … s_H of the policy, the RM return of each machine of ``tracked`` (1 iff
+    def rollout(k: int, tracked: list[RewardMachine], response: Response | None) -> list[int]:
+        """Episode k (s₀ … s_H) of the policy, the RM return of each machine of ``tracked`` (1 iff
         its spec holds); ``response(t, s, memory, q, joint)`` may replace one agent's action
-        in ``joint``, q being the first tracked machine's state before reading s."""
+        in ``joint``, q being the first tracked machine's state before reading s.
+
+        Episode k draws from its own seeds (the game's and the policy's), whoever responds: the
+        rollouts of π and of a response coincide until the response leaves π (common random
+        numbers), so J_i(π₋ᵢ, br_i) − J_i(π) is estimated with far less noise than either."""
+        game_seed, policy_seed = episode_seeds[k]
+        game.reset(seed=game_seed)
+        draws = as_generator(policy_seed)
+        policy_act, next_memory = joint_policy_actor(policy, draws)
         qs = [rm.initial for rm in tracked]
         q_before = [qs[0]]
         total = [0] * len(tracked)
@@ -84,7 +97,7 @@ def learned_scores(
         def act(t: int, s: Any, mem: Any) -> tuple[tuple[int, ...], Any]:
             if response is None:
                 return policy_act(t, s, mem)
-            joint = list(policy.sample(mem, s, t, rng).values())
+            joint = list(policy.sample(mem, s, t, draws).values())
             response(t, s, mem, q_before[0], joint)
             return tuple(joint), mem
 
@@ -93,24 +106,25 @@ def learned_scores(
         return total
 
     with sampler.phase("evaluation"):
-        on_policy = np.array([rollout(machines, None) for _ in range(episodes)], dtype=float)
+        on_policy = np.array([rollout(k, machines, None) for k in range(episodes)], dtype=float)
     scores = {str(a): float(on_policy[:, i].mean()) for i, a in enumerate(agents)}
     brs: dict[str, float] = {}
     for i, agent in enumerate(agents):
-        q_table = _learn_best_response(
+        table = learn_best_response(
             sampler, policy, machines[i], i, horizon=horizon, steps=br_steps, exploration=exploration,
             learning_rate=learning_rate, rng=rng,
         )
+        left = [False]  # whether the response has left π in the current rollout
 
-        def greedy(
-            t: int, s: Any, mem: Any, q: int, joint: list[int], i: int = i, q_table: dict[Any, list[float]] = q_table
-        ) -> None:
-            row = q_table.get((t, s, mem, q))
-            if row is not None:
-                joint[i] = row.index(max(row))
+        def greedy(t: int, s: Any, mem: Any, q: int, joint: list[int], i: int = i, table: BestResponseTable = table) -> None:
+            if t == 0:
+                left[0] = False
+            a = table.greedy((t, s, mem, q, left[0]), joint[i])
+            left[0] = left[0] or a != joint[i]
+            joint[i] = a
 
         with sampler.phase("evaluation"):
-            returns = [rollout([machines[i]], greedy)[0] for _ in range(episodes)]
+            returns = [rollout(k, [machines[i]], greedy)[0] for k in range(episodes)]
         brs[str(agent)] = float(np.mean(returns))
     return Evaluation.of(
         scores, brs, "learned",
@@ -119,7 +133,54 @@ def learned_scores(
     )
 
 
-def _learn_best_response(
+class BestResponseTable:
+    """Q-values of agent i's response per row (t, s, memory, q_i, left), ``left`` telling whether i
+    has already played other than π in the episode, with the visit count of each (row, action).
+
+    Greedy play (``greedy``) is anchored on π: before leaving π, agent i keeps π's own action
+    unless another tried action's value, less CAUTION / √visits, beats π's action's value plus
+    CAUTION / √visits (and never where π's action is untried); having left π — being punished —
+    it plays an action of highest value (ties to π's action). A sampling error alone therefore
+    rarely makes it leave a good π, which on long horizons would be punished for the rest of the
+    episode.
+    """
+
+    def __init__(self, n_actions: int) -> None:
+        self.n_actions = n_actions
+        self.values: dict[Any, list[float]] = {}
+        self.visits: dict[Any, list[int]] = {}
+
+    def row(self, key: Any) -> tuple[list[float], list[int]]:
+        values = self.values.get(key)
+        if values is None:
+            values, visits = self.values[key], self.visits[key] = [0.0] * self.n_actions, [0] * self.n_actions
+            return values, visits
+        return values, self.visits[key]
+
+    def greedy(self, key: Any, default: int) -> int:
+        """The greedy action at row ``key`` (``default``, π's own action, at an unvisited row)."""
+        values = self.values.get(key)
+        if values is None:
+            return default
+        return _greedy(values, self.visits[key], default, 0.0 if key[-1] else CAUTION)
+
+
+def _greedy(values: list[float], visits: list[int], default: int, caution: float) -> int:
+    """π's own action ``default`` unless another action is better (see ``BestResponseTable``)."""
+    if not caution:
+        best = max(values)
+        return default if values[default] >= best else values.index(best)
+    n = visits[default]
+    if not n:
+        return default
+    best, choice = values[default] + caution / n**0.5, default
+    for a, (value, m) in enumerate(zip(values, visits)):
+        if m and a != default and value - caution / m**0.5 > best:
+            best, choice = value - caution / m**0.5, a
+    return choice
+
+
+def learn_best_response(
     sampler: Sampler,
     policy: Any,
     rm: RewardMachine,
@@ -130,47 +191,45 @@ def _learn_best_response(
     exploration: float,
     learning_rate: float,
     rng: np.random.Generator,
-) -> dict[Any, list[float]]:
-    """br_i's Q-table over (t, s, memory, q_i): ε-greedy Q-learning for agent i against the fixed
-    ``policy`` for ``steps`` simulator steps (phase "best-response"), undiscounted, reward from ℛ_i.
+) -> BestResponseTable:
+    """br_i by Q-learning for agent i against the fixed ``policy`` for ``steps`` simulator steps
+    (phase "best-response"), undiscounted, reward from ℛ_i.
 
-    Episodes run on ``play_episode``: reading s_t gives r_t = δ_r(q_t, s_t), and the update of
-    Q(t − 1, ·) towards r_{t−1} + max Q(t, s_t, memory, q_t) (or + r_H at t = H) is made there.
+    Q(t, x, a) estimates r(q_t, s_t) + E[V(t + 1, x')], V(x) the value of the greedy action at x
+    (r_H at t + 1 = H), so V(0, x₀) estimates J_i(π₋ᵢ, br_i). Three choices make it converge
+    within the harness' budgets on long horizons — without them, greedy play at a row of equal
+    values took action 0, left π at once and was punished, and the on-path states where leaving
+    pays were hardly ever reached:
+
+    - the behaviour is the π-anchored greedy play of ``BestResponseTable``, with a uniformly
+      random action instead with probability ``exploration`` per step;
+    - each episode's updates are made from its last step back to its first, so a reward at the
+      end reaches s₀ in the same episode;
+    - the step size of a (row, action) is max(``learning_rate``, 1 / visits): a sample average
+      until it reaches the published rate (no bias towards the initial 0).
+
+    Episodes run on ``play_episode``; reading s_t gives r_t = δ_r(q_t, s_t).
     """
-    q_table: dict[Any, list[float]] = {}
-    zeros = [0.0] * sampler.action_sizes[i]
+    table = BestResponseTable(sampler.action_sizes[i])
     done = [0]
     q = [rm.initial]
-    last: list[Any] = []  # [row, action, reward] of the step whose update is pending
-
-    def update(t: int, s: Any, mem: Any, r: int) -> None:
-        """The pending update of the step into (t, s_t, memory, q_t), r = δ_r(q_t, s_t)."""
-        row, ai, r_prev = last
-        if t == horizon:
-            target = r_prev + r
-        else:
-            nxt = q_table.get((t, s, mem, q[0]))
-            target = r_prev + (max(nxt) if nxt is not None else 0.0)
-        row[ai] += learning_rate * (target - row[ai])
-        last.clear()
+    left = [False]
+    last_reward = [0]
+    trail: list[list[Any]] = []  # [row key, action, r_t, π's action] of each step taken
 
     def read(t: int, s: Any, mem: Any) -> None:
-        q_next, r = rm.step(q[0], s)
-        if last:
-            update(t, s, mem, r)
+        q_before = q[0]
+        q[0], r = rm.step(q_before, s)
+        last_reward[0] = r
         if t < horizon:
-            key = (t, s, mem, q[0])
-            row = q_table.get(key)
-            if row is None:
-                row = q_table[key] = list(zeros)
-            last[:] = [row, None, r]
-        q[0] = q_next
+            trail.append([(t, s, mem, q_before, left[0]), -1, r, -1])
 
     def act(t: int, s: Any, mem: Any) -> tuple[tuple[int, ...], Any]:
-        row = last[0]
-        ai = int(rng.integers(len(row))) if rng.random() < exploration else row.index(max(row))
-        last[1] = ai
+        entry = trail[-1]
         joint = list(policy.sample(mem, s, t, rng).values())
+        ai = int(rng.integers(table.n_actions)) if rng.random() < exploration else table.greedy(entry[0], joint[i])
+        entry[1], entry[3] = ai, joint[i]
+        left[0] = left[0] or ai != joint[i]
         joint[i] = ai
         return tuple(joint), mem
 
@@ -178,12 +237,24 @@ def _learn_best_response(
         done[0] += 1
         return sampler.sample(s, a)
 
+    def learn(v_next: float) -> None:
+        """The updates of the episode's steps, last first, from V of the state after the last step."""
+        for key, ai, r, default in reversed(trail):
+            values, visits = table.row(key)
+            visits[ai] += 1
+            values[ai] += max(learning_rate, 1.0 / visits[ai]) * (r + v_next - values[ai])
+            v_next = values[table.greedy(key, default)]
+
     with sampler.phase("best-response"):
         while done[0] < steps:
-            q[0] = rm.initial
-            last.clear()
+            q[0], left[0] = rm.initial, False
+            trail.clear()
             t, s, mem = play_episode(sampler.initial_state, policy.initial_memory(), horizon, act=act, step=step,
                                      next_memory=policy.next_memory, read=read, stop=lambda: done[0] >= steps)
-            if last:  # the budget ended the episode: the last step's update is still due
-                update(t, s, mem, rm.reward(q[0], s))
-    return q_table
+            if t == horizon:
+                learn(float(last_reward[0]))  # V_H = r_H
+            else:  # the budget ended the episode at s_t (not read): bootstrap from its row
+                key = (t, s, mem, q[0], left[0])
+                values = table.values.get(key)
+                learn(max(values) if values is not None else 0.0)
+    return table
