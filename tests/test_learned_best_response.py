@@ -11,7 +11,7 @@ then try the deviation: what a Q-learning response that broke ties towards actio
 from __future__ import annotations
 
 from collections.abc import Hashable
-from typing import Any
+from typing import Any, ClassVar
 
 import gymnasium
 import numpy as np
@@ -25,7 +25,7 @@ from marl_spec.spectrl.predicates import Atom
 class Ladder:
     """State (rung,); a0's action 1 climbs one rung w.p. 0.9 (0.3 while a1 plays 1), action 0 waits."""
 
-    possible_agents = ["a0", "a1"]
+    possible_agents: ClassVar[list[str]] = ["a0", "a1"]
     initial_state = (0,)
 
     def __init__(self, rungs: int, horizon: int) -> None:
@@ -66,7 +66,7 @@ class ClimbThenStop:
     """a0 climbs while t < ``stop``, then waits; a1 pushes for good once a0 has left that plan
     (the memory: whether it has)."""
 
-    agents = ["a0", "a1"]
+    agents: ClassVar[list[str]] = ["a0", "a1"]
 
     def __init__(self, stop: int) -> None:
         self.stop = stop
@@ -81,7 +81,7 @@ class ClimbThenStop:
         return {(self._plan(t), 1 if memory else 0): 1.0}
 
     def next_memory(self, memory: Hashable, state: Any, joint_action: Any, next_state: Any, t: int) -> Hashable:
-        return bool(memory) or tuple(joint_action)[0] != self._plan(t)
+        return bool(memory) or next(iter(joint_action)) != self._plan(t)
 
     def sample(self, memory: Hashable, state: Any, t: int, rng: np.random.Generator) -> dict[str, int]:
         (a,) = self.action_distribution(memory, state, t)

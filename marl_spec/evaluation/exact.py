@@ -11,25 +11,23 @@ and the reward-machine state q of φ_i having read s₀ … s_{t−1} — per st
     Q^br_t(x, a_i)     = r(q, s) + Σ_{a₋ᵢ} π₋ᵢ(a₋ᵢ | m, s, t) W^br_t(x, (a_i, a₋ᵢ))
     V^br_t(x)          = max_{a_i} Q^br_t(x, a_i),             V_H(x) = V^br_H(x) = r(q, s_H)
 
-with r the RM's reward (+1 entering, −1 leaving acceptance, Thm. 6.7) and δ its transition. The
-best response of i maximizes over i's action at every node while the others draw from the
-marginal of the policy's joint action distribution; the policy's memory reads the actual joint
-action, so deviations trigger its punishments exactly as in play.
+with r the RM's reward (+1 entering, −1 leaving acceptance, Thm. 6.7) and δ its transition
+(W^br: W with V^br). The best response of i maximizes over i's action at every node while the
+others draw from the marginal of the policy's joint action distribution; the policy's memory
+reads the actual joint action, so deviations trigger its punishments exactly as in play.
 
 Only reachable (s, m, q) are built: a policy whose memory already tracks the machines (π ⋈ τ
-does) has one q per (s, m), so the product costs nothing over the (s, m) nodes.
+does) has one q per (s, m), so the product costs nothing over the (s, m) nodes. A node whose q
+is absorbing (δ(q, ·) = q, e.g. the rejecting sink) is reached but not expanded: its reward and
+every later one are 0, so V = V^br = 0 there.
 
 Two passes per agent. Forward: the product nodes reachable at each t under every action of i
 and π's support for the others, and the rows (x, a) of a sparse step matrix T (row (x, a),
-column x', entry P(s' | s, a)). Backward: W_t = T V_{t+1} for the on-policy and best-response
-values at once (one sparse product per step), then π's weights per node — gathered from the
-distinct action distributions, not stored per node. For a policy whose memory ignores t
-(``memory_ignores_time``) T serves every step; otherwise each step has its own.
-
-Shared by the agents of one evaluation (``_Graph``): the policy's action distributions per
-(s, m, t) (an id per distinct distribution), its memory updates per (s, m, joint action), the
-model's distributions per (s, joint action). Everything is held in flat integer arrays, never
-per node in Python objects.
+column x', entry P(s' | s, a)). Backward: W^br_t = T V^br_{t+1} and, on π's own rows only,
+W_t = T_on V_{t+1} (two sparse products per step), then π's weights per node — gathered from
+the distinct action distributions, not stored per node. For a policy whose memory ignores t
+(``memory_ignores_time``) one T serves every step; otherwise each step has its own. The nodes
+(s, m) and the policy's and model's answers are shared by the agents (``policy_graph``).
 
 No sampler is involved and no simulator step is taken: this reads the true model, which
 algorithms never do.
@@ -39,7 +37,6 @@ from __future__ import annotations
 
 from collections.abc import Hashable, Mapping
 from dataclasses import dataclass
-import itertools
 from typing import Any
 
 import numpy as np
@@ -51,25 +48,14 @@ from ..markov.sampler import joint_actions_of
 from ..spectrl.ast import Spec
 from ..spectrl.reward_machine import RewardMachine, reward_machine
 from ..types import AgentID, EnvState
-from ..validation import check_distribution, check_game_and_specs, check_policy, check_specs_on_state, positive_int
+from ..validation import check_game_and_specs, check_policy, check_specs_on_state, positive_int
+from .policy_graph import Buffer, PolicyGraph, Table, initial_state, ranges
 from .result import Evaluation
 
 __all__ = ["BestResponse", "exact_best_response", "exact_scores", "initial_state"]
 
-_STRIDE = 1 << 32
-"""Node key = memory id · 2³² + state id."""
-
 _CHUNK = 50_000
 """Rows built per batch (bounds the temporaries of a batch)."""
-
-
-def initial_state(game: Any) -> EnvState:
-    """s₀: the game's ``initial_state`` or, failing that, the snapshot after a reset."""
-    s0 = getattr(game, "initial_state", None)
-    if s0 is not None:
-        return s0
-    game.reset()
-    return game.snapshot()
 
 
 def _require_model(game: Any, what: str) -> None:
@@ -80,240 +66,17 @@ def _require_model(game: Any, what: str) -> None:
         )
 
 
-class _Buffer:
-    """A growable 1-d array (amortized O(1) per appended entry)."""
-
-    def __init__(self, dtype: Any) -> None:
-        self._data = np.empty(256, dtype=dtype)
-        self.size = 0
-
-    def extend(self, values: Any) -> None:
-        values = np.asarray(values, dtype=self._data.dtype)
-        end = self.size + len(values)
-        if end > len(self._data):
-            grown = np.empty(max(end, 2 * len(self._data)), dtype=self._data.dtype)
-            grown[: self.size] = self._data[: self.size]
-            self._data = grown
-        self._data[self.size : end] = values
-        self.size = end
-
-    @property
-    def array(self) -> np.ndarray:
-        return self._data[: self.size]
-
-
-class _Table:
-    """A 2-d integer table whose row count grows on demand; −1 marks an empty cell."""
-
-    def __init__(self, columns: int, dtype: Any = np.int32) -> None:
-        self.array = np.full((256, columns), -1, dtype=dtype)
-
-    def ensure(self, rows: int) -> np.ndarray:
-        if rows > len(self.array):
-            grown = np.full((max(rows, 2 * len(self.array)), self.array.shape[1]), -1, dtype=self.array.dtype)
-            grown[: len(self.array)] = self.array
-            self.array = grown
-        return self.array
-
-
-def _ranges(starts: np.ndarray, lens: np.ndarray) -> np.ndarray:
-    """The concatenated index ranges starts[k] … starts[k] + lens[k] − 1."""
-    total = int(lens.sum())
-    offsets = np.cumsum(lens) - lens
-    return np.arange(total, dtype=np.int64) + np.repeat(starts - offsets, lens)
-
-
-class _NodeIndex:
-    """Node ids by integer key (memory id · 2³² + state id): vectorized lookup and creation."""
-
-    def __init__(self) -> None:
-        self._keys = np.empty(0, dtype=np.int64)  # sorted
-        self._ids = np.empty(0, dtype=np.int64)
-        self.state = _Buffer(np.int64)  # per node id: its state id
-        self.memory = _Buffer(np.int64)  # and memory id
-
-    @property
-    def size(self) -> int:
-        return self.state.size
-
-    def find(self, keys: np.ndarray) -> np.ndarray:
-        """The node id of each key (−1 where unknown)."""
-        if not len(self._keys):
-            return np.full(len(keys), -1, dtype=np.int64)
-        pos = np.minimum(np.searchsorted(self._keys, keys), len(self._keys) - 1)
-        return np.where(self._keys[pos] == keys, self._ids[pos], -1)
-
-    def ids(self, keys: np.ndarray) -> np.ndarray:
-        """The node id of each key, new nodes numbered in the order of their keys."""
-        out = self.find(keys)
-        new = out < 0
-        if new.any():
-            fresh, inverse = np.unique(keys[new], return_inverse=True)
-            ids = np.arange(self.size, self.size + len(fresh), dtype=np.int64)
-            self.state.extend(fresh % _STRIDE)
-            self.memory.extend(fresh // _STRIDE)
-            keys_all, ids_all = np.concatenate([self._keys, fresh]), np.concatenate([self._ids, ids])
-            order = np.argsort(keys_all, kind="stable")
-            self._keys, self._ids = keys_all[order], ids_all[order]
-            out[new] = ids[inverse]
-        return out
-
-
-class _Graph:
-    """Integer-indexed nodes (s, m) of a policy on the true model, with memoized answers.
-
-    Shared by the agents of one evaluation: the node ids, the policy's action distributions per
-    (node, t) (``signatures``: one id per distinct distribution) and the model's distributions
-    per (s, joint action). Successors (``successors``) are not kept: the agents hardly share
-    any, as one agent's deviations lead to nodes the others never reach.
-    """
-
-    def __init__(self, game: Any, policy: Any, horizon: int) -> None:
-        self.game = game
-        self.policy = policy
-        self.horizon = horizon
-        _, sizes = joint_actions_of(game)
-        self.sizes = tuple(int(n) for n in sizes)
-        self.joints: list[tuple[int, ...]] = list(itertools.product(*(range(n) for n in self.sizes)))
-        self.joint_ids = {a: j for j, a in enumerate(self.joints)}
-        self.n_joints = len(self.joints)
-        self.timeless = bool(getattr(policy, "memory_ignores_time", False))
-        self._batch = getattr(policy, "next_memories", None)  # optional batch form of next_memory
-        self.states: list[EnvState] = []
-        self._state_ids: dict[EnvState, int] = {}
-        self.memories: list[Hashable] = []
-        self._memory_ids: dict[Hashable, int] = {}
-        self.nodes = _NodeIndex()
-        # the model: per (s, a) a block of successor state ids and probabilities
-        self._models = _Table(self.n_joints, np.int64)  # (state id, joint id) → block start
-        self._model_succ: dict[int, list[EnvState]] = {}
-        self.model_sids = _Buffer(np.int64)
-        self.model_probs = _Buffer(np.float64)
-        self.model_len = _Buffer(np.int64)  # at a block's start: its length
-        # action distributions: an id per (node, t), the distinct distributions
-        self._sig = _Table(horizon)
-        self._sig_ids: dict[Any, int] = {}
-        self.dists: list[tuple[list[int], list[float]]] = []  # (joint ids, probabilities)
-        root_key = self._memory_id(policy.initial_memory()) * _STRIDE + self._state_id(initial_state(game))
-        self.root = int(self.nodes.ids(np.array([root_key], dtype=np.int64))[0])
-
-    @property
-    def num_nodes(self) -> int:
-        return self.nodes.size
-
-    def node_id(self, state: EnvState, memory: Hashable) -> int | None:
-        """The id of node (state, memory), None if it was never reached."""
-        sid, mid = self._state_ids.get(state), self._memory_ids.get(memory)
-        if sid is None or mid is None:
-            return None
-        nid = int(self.nodes.find(np.array([mid * _STRIDE + sid], dtype=np.int64))[0])
-        return None if nid < 0 else nid
-
-    def node_states(self) -> np.ndarray:
-        return self.nodes.state.array
-
-    def _state_id(self, s: EnvState) -> int:
-        sid = self._state_ids.get(s)
-        if sid is None:
-            sid = self._state_ids[s] = len(self.states)
-            self.states.append(s)
-        return sid
-
-    def _memory_id(self, m: Hashable) -> int:
-        mid = self._memory_ids.get(m)
-        if mid is None:
-            mid = self._memory_ids[m] = len(self.memories)
-            self.memories.append(m)
-        return mid
-
-    def signatures(self, nids: np.ndarray, t: int) -> np.ndarray:
-        """The id of π(· | m, s, t) at each node of ``nids`` (equal distributions share an id)."""
-        table = self._sig.ensure(self.num_nodes)
-        sig = table[nids, t]
-        missing = sig < 0
-        if missing.any():
-            todo = np.unique(nids[missing])
-            distribution, ids, states, memories = self.policy.action_distribution, self._sig_ids, self.states, self.memories
-            found = []
-            for sid, mid in zip(self.nodes.state.array[todo].tolist(), self.nodes.memory.array[todo].tolist()):
-                key = tuple(distribution(memories[mid], states[sid], t).items())
-                k = ids.get(key)
-                if k is None:
-                    k = ids[key] = self._new_distribution(key)
-                found.append(k)
-            table[todo, t] = found
-            sig = table[nids, t]
-        return sig
-
-    def _new_distribution(self, items: tuple[tuple[Any, float], ...]) -> int:
-        joints, probs = [], []
-        for a, p in items:
-            if p > 0:
-                j = self.joint_ids.get(tuple(a))
-                if j is None:
-                    raise ValueError(f"the policy's action_distribution gave {a!r}, not a joint action of the game (sizes {self.sizes})")
-                joints.append(j)
-                probs.append(float(p))
-        self.dists.append((joints, probs))
-        return len(self.dists) - 1
-
-    def _model_blocks(self, sids: np.ndarray, js: np.ndarray) -> np.ndarray:
-        """The model block start of each (s, a), read from ``transition_distribution`` on first use."""
-        starts = self._models.ensure(len(self.states))[sids, js]
-        missing = starts < 0
-        if missing.any():
-            for key in np.unique(sids[missing] * self.n_joints + js[missing]).tolist():
-                sid, j = divmod(key, self.n_joints)
-                joint = self.joints[j]
-                model = self.game.transition_distribution(self.states[sid], joint)
-                check_distribution(model, f"transition_distribution(s, {joint})")
-                succ = list(model)
-                start = self.model_sids.size
-                self.model_sids.extend([self._state_id(s2) for s2 in succ])
-                self.model_probs.extend(np.fromiter(model.values(), dtype=np.float64, count=len(model)))
-                self.model_len.extend([len(succ)] + [0] * (len(succ) - 1))
-                self._models.ensure(len(self.states))[sid, j] = start
-                self._model_succ[start] = succ
-            starts = self._models.array[sids, js]
-        return starts
-
-    def successors(self, nids: np.ndarray, js: np.ndarray, t: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(count, successor node ids end to end, P(s' | s, a) end to end) after playing joint
-        action js[k] at node nids[k] at step t: one ``next_memories`` call each."""
-        batch, next_memory, states, memories = self._batch, self.policy.next_memory, self.states, self.memories
-        joints, memory_id, known, succ_of = self.joints, self._memory_id, self._memory_ids.get, self._model_succ
-        sids = self.nodes.state.array[nids]
-        starts = self._model_blocks(sids, js)
-        uniform, varied = [], []  # uniform: the one next memory id, or −1 (then in varied)
-        for sid, mid, j, start in zip(sids.tolist(), self.nodes.memory.array[nids].tolist(), js.tolist(), starts.tolist()):
-            m, s, joint, succ = memories[mid], states[sid], joints[j], succ_of[start]
-            nexts = batch(m, s, joint, succ, t) if batch is not None else [next_memory(m, s, joint, s2, t) for s2 in succ]
-            first = nexts[0]
-            if nexts.count(first) == len(nexts):  # one memory for every s' (typical once punishing)
-                k = known(first)
-                uniform.append(memory_id(first) if k is None else k)
-            else:
-                uniform.append(-1)
-                ks = [known(m2) for m2 in nexts]
-                varied.extend([memory_id(m2) for m2 in nexts] if None in ks else ks)
-        lens = self.model_len.array[starts]
-        entry_memory = np.repeat(np.asarray(uniform, dtype=np.int64), lens)
-        entry_memory[entry_memory < 0] = varied
-        entries = _ranges(starts, lens)
-        return lens, self.nodes.ids(entry_memory * _STRIDE + self.model_sids.array[entries]), self.model_probs.array[entries]
-
-
 class _Patterns:
     """Per distribution id, agent i's entries of a step: (a_i, joint id, weight) for the best
     response (weights from the marginal π₋ᵢ), (joint id, π(a)) on policy; flat arrays with a
     start and a length per id, extended as distributions appear."""
 
-    def __init__(self, graph: _Graph, i: int) -> None:
+    def __init__(self, graph: PolicyGraph, i: int) -> None:
         self.graph, self.i = graph, i
-        self.br_ai, self.br_joint, self.br_weight = _Buffer(np.int64), _Buffer(np.int64), _Buffer(np.float64)
-        self.br_start, self.br_len = _Buffer(np.int64), _Buffer(np.int64)
-        self.on_joint, self.on_weight = _Buffer(np.int64), _Buffer(np.float64)
-        self.on_start, self.on_len = _Buffer(np.int64), _Buffer(np.int64)
+        self.br_ai, self.br_joint, self.br_weight = Buffer(np.int64), Buffer(np.int64), Buffer(np.float64)
+        self.br_start, self.br_len = Buffer(np.int64), Buffer(np.int64)
+        self.on_joint, self.on_weight = Buffer(np.int64), Buffer(np.float64)
+        self.on_start, self.on_len = Buffer(np.int64), Buffer(np.int64)
 
     def update(self) -> None:
         """Add the entries of the distributions met since the last update."""
@@ -350,11 +113,11 @@ class _Rows:
     and which rows π's own joint actions use (``on``: the rows of the on-policy values)."""
 
     def __init__(self, n_joints: int) -> None:
-        self.ids = _Table(n_joints)  # (product node, joint id) → row
-        self.start = _Buffer(np.int64)
-        self.length = _Buffer(np.int64)
-        self.cols = _Buffer(np.int32)
-        self.probs = _Buffer(np.float64)
+        self.ids = Table(n_joints)  # (product node, joint id) → row
+        self.start = Buffer(np.int64)
+        self.length = Buffer(np.int64)
+        self.cols = Buffer(np.int32)
+        self.probs = Buffer(np.float64)
         self.on = np.zeros(0, dtype=bool)
 
     @property
@@ -363,7 +126,7 @@ class _Rows:
 
     def successors(self, rows: np.ndarray) -> np.ndarray:
         """The successor product nodes of ``rows``, end to end."""
-        return self.cols.array[_ranges(self.start.array[rows], self.length.array[rows])]
+        return self.cols.array[ranges(self.start.array[rows], self.length.array[rows])]
 
     def mark_on(self, rows: np.ndarray) -> None:
         if len(self.on) < self.count:
@@ -400,16 +163,16 @@ class _AgentDP:
     expanded: their reward and every later one is 0 (r = acc[δ(q, s)] − acc[q]), so V = V^br = 0.
     """
 
-    def __init__(self, graph: _Graph, rm: RewardMachine, i: int) -> None:
+    def __init__(self, graph: PolicyGraph, rm: RewardMachine, i: int) -> None:
         self.graph, self.rm, self.i = graph, rm, i
         self.n_actions = graph.sizes[i]
         self.n_q = rm.num_states
         self.delta = np.asarray(rm.table, dtype=np.int64)
         self.absorbing = np.all(self.delta == np.arange(self.n_q)[:, None], axis=1)
-        self.product = _Table(self.n_q)  # (node id, q) → product node id
-        self.x_node = _Buffer(np.int64)
-        self.x_q = _Buffer(np.int64)
-        self._labels = _Buffer(np.int64)  # L(s) per state id
+        self.product = Table(self.n_q)  # (node id, q) → product node id
+        self.x_node = Buffer(np.int64)
+        self.x_q = Buffer(np.int64)
+        self._labels = Buffer(np.int64)  # L(s) per state id
         self._patterns = _Patterns(graph, i)
         self._epochs: dict[int, _Rows] = {}
         root = self._product_ids(np.array([graph.root]), np.array([rm.initial]))
@@ -447,10 +210,10 @@ class _AgentDP:
         positions = np.arange(len(live), dtype=np.int64)
         lens = pat.br_len.array[sig]
         owner = np.repeat(positions, lens)
-        idx = _ranges(pat.br_start.array[sig], lens)
+        idx = ranges(pat.br_start.array[sig], lens)
         on_lens = pat.on_len.array[sig]
         on_owner = np.repeat(positions, on_lens)
-        on_idx = _ranges(pat.on_start.array[sig], on_lens)
+        on_idx = ranges(pat.on_start.array[sig], on_lens)
         rows = self.rows(t, live[owner], pat.br_joint.array[idx])
         on_rows = self.rows(t, live[on_owner], pat.on_joint.array[on_idx])
         return owner, pat.br_ai.array[idx], pat.br_weight.array[idx], rows, on_owner, pat.on_weight.array[on_idx], on_rows
@@ -576,7 +339,7 @@ def exact_scores(game: Any, specs: Mapping[AgentID, Spec], policy: Any, *, horiz
     check_policy(game, policy, "exact evaluation")
     agents, _ = joint_actions_of(game)
     horizon = int(game.horizon if horizon is None else positive_int("horizon", horizon))
-    graph = _Graph(game, policy, horizon)
+    graph = PolicyGraph(game, policy, horizon)
     check_specs_on_state(specs, graph.states[0])
     scores, brs = {}, {}
     for i, agent in enumerate(agents):
@@ -609,7 +372,7 @@ class BestResponse:
     index: int
     value: float
     machine: RewardMachine
-    _graph: _Graph
+    _graph: PolicyGraph
     _product: np.ndarray
     _layers: list[np.ndarray]
     _q_values: list[np.ndarray]
@@ -667,7 +430,7 @@ def exact_best_response(game: Any, spec: Spec, policy: Any, agent: AgentID, *, h
     i = list(agents).index(agent)
     rm = reward_machine(spec)
     horizon = int(game.horizon if horizon is None else horizon)
-    graph = _Graph(game, policy, horizon)
+    graph = PolicyGraph(game, policy, horizon)
     sol = _AgentDP(graph, rm, i).solve(horizon, keep_q_values=True)
     assert sol.q_values is not None
     return BestResponse(str(agent), i, sol.best_response, rm, graph, sol.product, sol.layers, sol.q_values)

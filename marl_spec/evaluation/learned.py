@@ -21,7 +21,7 @@ from ..types import AgentID
 from ..validation import check_game_and_specs, check_policy, check_specs_on_state, in_range, positive_int
 from .result import Evaluation
 
-__all__ = ["learned_scores", "BestResponseTable"]
+__all__ = ["BestResponseTable", "learned_scores"]
 
 CAUTION = 1.0
 """z of the π-anchored greedy play (``BestResponseTable``): a tried action replaces π's own only if
@@ -90,9 +90,9 @@ def learned_scores(
 
         def read(t: int, s: Any, mem: Any) -> None:
             q_before[0] = qs[0]
-            for k, rm in enumerate(tracked):
-                qs[k], r = rm.step(qs[k], s)
-                total[k] += r
+            for j, rm in enumerate(tracked):
+                qs[j], r = rm.step(qs[j], s)
+                total[j] += r
 
         def act(t: int, s: Any, mem: Any) -> tuple[tuple[int, ...], Any]:
             if response is None:
@@ -114,23 +114,29 @@ def learned_scores(
             sampler, policy, machines[i], i, horizon=horizon, steps=br_steps, exploration=exploration,
             learning_rate=learning_rate, rng=rng,
         )
-        left = [False]  # whether the response has left π in the current rollout
-
-        def greedy(t: int, s: Any, mem: Any, q: int, joint: list[int], i: int = i, table: BestResponseTable = table) -> None:
-            if t == 0:
-                left[0] = False
-            a = table.greedy((t, s, mem, q, left[0]), joint[i])
-            left[0] = left[0] or a != joint[i]
-            joint[i] = a
-
         with sampler.phase("evaluation"):
-            returns = [rollout(k, [machines[i]], greedy)[0] for k in range(episodes)]
+            returns = [rollout(k, [machines[i]], _GreedyResponse(table, i))[0] for k in range(episodes)]
         brs[str(agent)] = float(np.mean(returns))
     return Evaluation.of(
         scores, brs, "learned",
         samples=int(sampler.steps),
         details={"episodes": int(episodes), "br_steps": int(br_steps), "samples_by_phase": dict(sampler.by_phase)},
     )
+
+
+class _GreedyResponse:
+    """Agent i's greedy play from a ``BestResponseTable`` in rollouts: replaces π's action in ``joint``."""
+
+    def __init__(self, table: BestResponseTable, i: int) -> None:
+        self.table, self.i = table, i
+        self.left = False  # whether the response has left π in the current rollout
+
+    def __call__(self, t: int, s: Any, mem: Any, q: int, joint: list[int]) -> None:
+        if t == 0:
+            self.left = False
+        a = self.table.greedy((t, s, mem, q, self.left), joint[self.i])
+        self.left = self.left or a != joint[self.i]
+        joint[self.i] = a
 
 
 class BestResponseTable:
