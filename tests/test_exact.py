@@ -8,7 +8,6 @@ policies whose memory records the joint action (``memory_ignores_time`` false).
 
 from __future__ import annotations
 
-import math
 from collections.abc import Hashable
 from typing import Any
 
@@ -28,6 +27,13 @@ from .test_evaluation import SPECS, TwoBits
 
 def reference_values(game: Any, spec: Any, policy: Any, i: int) -> tuple[float, float]:
     """(J_i(π), J_i(π₋ᵢ, br_i(π))) by recursion over (t, s, memory, q) with memoization only."""
+    value, _ = reference(game, spec, policy, i)
+    s0 = game.initial_state if getattr(game, "initial_state", None) is not None else (game.reset(), game.snapshot())[1]
+    return value(0, s0, policy.initial_memory(), reward_machine(spec).initial)
+
+
+def reference(game: Any, spec: Any, policy: Any, i: int) -> tuple[Any, Any]:
+    """The reference recursion: value(t, s, mem, q) = (V, V^br) and q_br(t, s, mem, q) = Q^br(·)."""
     _, sizes = joint_actions_of(game)
     rm = reward_machine(spec)
     horizon = int(game.horizon)
@@ -52,19 +58,27 @@ def reference_values(game: Any, spec: Any, policy: Any, i: int) -> tuple[float, 
         others: dict[tuple[int, ...], float] = {}
         for a, pa in dist.items():
             others[a[:i] + a[i + 1 :]] = others.get(a[:i] + a[i + 1 :], 0.0) + pa
-        best = -math.inf
+        best = max(q_br(t, s, mem, q)) - r
+        memo[key] = (r + on, r + best)
+        return memo[key]
+
+    def q_br(t: int, s: Any, mem: Hashable, q: int) -> list[float]:
+        lab = rm.label(s)
+        r, q2 = float(rm.reward_table[q, lab]), int(rm.table[q, lab])
+        others: dict[tuple[int, ...], float] = {}
+        for a, pa in policy.action_distribution(mem, s, t).items():
+            others[a[:i] + a[i + 1 :]] = others.get(a[:i] + a[i + 1 :], 0.0) + pa
+        out = []
         for ai in range(sizes[i]):
             val = 0.0
             for rest, pr in others.items():
                 joint = rest[:i] + (ai,) + rest[i:]
                 for s2, ps in game.transition_distribution(s, joint).items():
                     val += pr * ps * value(t + 1, s2, policy.next_memory(mem, s, joint, s2, t), q2)[1]
-            best = max(best, val)
-        memo[key] = (r + on, r + best)
-        return memo[key]
+            out.append(r + val)
+        return out
 
-    s0 = game.initial_state if getattr(game, "initial_state", None) is not None else (game.reset(), game.snapshot())[1]
-    return value(0, s0, policy.initial_memory(), rm.initial)
+    return value, q_br
 
 
 def assert_matches_reference(game: Any, specs: Any, policy: Any) -> None:
@@ -111,6 +125,36 @@ def test_batch_memory_updates_equal_single_ones(search_result: Any) -> None:
     assert checked > 100
 
 
+def test_best_response_values_match_reference_along_deviating_rollouts(search_result: Any) -> None:
+    # Q^br at the nodes a rollout meets while the deviator plays at random (sinks of φ_i included)
+    sc, result = search_result
+    game, policy = sc.game, result.policy
+    agents, sizes = joint_actions_of(game)
+    rng = np.random.default_rng(1)
+    checked, absorbing = 0, 0
+    for i, agent in enumerate(agents):
+        br = exact_best_response(game, sc.specs[agent], policy, agent)
+        _, q_br = reference(game, sc.specs[agent], policy, i)
+        sink = np.all(br.machine.table == np.arange(br.machine.num_states)[:, None], axis=1)
+        for _ in range(8):
+            s, mem, q = game.initial_state, policy.initial_memory(), br.machine.initial
+            for t in range(game.horizon):
+                assert br.values(t, s, mem, q) == pytest.approx(q_br(t, s, mem, q), abs=1e-9)
+                checked, absorbing = checked + 1, absorbing + int(sink[q])
+                joint = list(next(iter(policy.action_distribution(mem, s, t))))
+                joint[i] = int(rng.integers(sizes[i])) if rng.random() < 0.3 else joint[i]
+                nexts = game.transition_distribution(s, tuple(joint))
+                s2 = list(nexts)[int(rng.choice(len(nexts), p=list(nexts.values())))]
+                mem, q, s = policy.next_memory(mem, s, tuple(joint), s2, t), br.machine.transition(q, s), s2
+    assert checked > 100 and absorbing > 0  # nodes past the sink (never expanded) were checked too
+    with pytest.raises(KeyError):
+        br.values(0, ("a state no rollout meets",), policy.initial_memory(), br.machine.initial)
+    for q in range(br.machine.num_states):  # at t = 0 the machine has read nothing: only q₀ is reachable
+        if q != br.machine.initial and not sink[q]:
+            with pytest.raises(KeyError):
+                br.values(0, game.initial_state, policy.initial_memory(), q)
+
+
 class RandomPolicy:
     """A stochastic, time-dependent policy whose memory is the last joint action and t mod 2."""
 
@@ -135,9 +179,27 @@ class RandomPolicy:
         return (tuple(joint_action), t % 2)
 
 
+class StateMemoryPolicy(RandomPolicy):
+    """RandomPolicy whose memory reads s_{t+1} (successors of one joint action have different
+    memories) and ignores t (one step matrix serves every step)."""
+
+    memory_ignores_time = True
+
+    def next_memory(self, memory: Hashable, state: Any, joint_action: Any, next_state: Any, t: int) -> Hashable:
+        return (tuple(joint_action), next_state)
+
+
 @settings(max_examples=15, deadline=None)
 @given(st.integers(0, 10_000))
 def test_matches_reference_on_random_time_dependent_policies(seed: int) -> None:
     game = TwoBits()
     game.horizon = 3
     assert_matches_reference(game, SPECS, RandomPolicy(seed))
+
+
+@settings(max_examples=15, deadline=None)
+@given(st.integers(0, 10_000), st.integers(1, 4))
+def test_matches_reference_on_random_policies_with_state_memories(seed: int, horizon: int) -> None:
+    game = TwoBits()
+    game.horizon = horizon
+    assert_matches_reference(game, SPECS, StateMemoryPolicy(seed))

@@ -378,11 +378,14 @@ class BestResponse:
     _q_values: list[np.ndarray]
 
     def values(self, t: int, state: EnvState, memory: Hashable, q: int) -> tuple[float, ...]:
-        """Q^br_t(n, q, ·): one value per action of the agent.
+        """Q^br_t(n, q, ·): one value per action of the agent (all 0 once q is absorbing, e.g. the
+        rejecting sink: nothing the agent does changes φ_i's fate any more).
 
         Raises:
             KeyError: the node was not reachable (in the forward pass) under any deviation.
         """
+        if 0 <= t < len(self._q_values) and 0 <= q < self.machine.num_states and bool(np.all(self.machine.table[q] == q)):
+            return (0.0,) * self._q_values[t].shape[1]
         nid = self._graph.node_id(state, memory)
         x = int(self._product[nid, q]) if nid is not None and 0 <= q < self._product.shape[1] else -1
         layer = self._layers[t] if 0 <= t < len(self._q_values) else np.empty(0, dtype=np.int64)
