@@ -203,3 +203,15 @@ def test_matches_reference_on_random_policies_with_state_memories(seed: int, hor
     game = TwoBits()
     game.horizon = horizon
     assert_matches_reference(game, SPECS, StateMemoryPolicy(seed))
+
+
+def test_progress_counts_every_step_of_both_passes() -> None:
+    calls: list[tuple[str, int, int]] = []
+    game = TwoBits()
+    game.horizon = 3
+    ev = exact_scores(game, SPECS, RandomPolicy(7), on_progress=lambda *c: calls.append(c))
+    total = 2 * 3 * 2  # forward and backward, H steps each, per agent
+    assert [c[1] for c in calls] == list(range(total + 1)) and {c[0] for c in calls} == {"exact evaluation"}
+    assert all(c[2] == total for c in calls) and ev.method == "exact"
+    with pytest.raises(ValueError, match="on_progress"):
+        exact_scores(game, SPECS, RandomPolicy(7), on_progress=3)

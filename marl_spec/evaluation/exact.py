@@ -35,7 +35,7 @@ algorithms never do.
 
 from __future__ import annotations
 
-from collections.abc import Hashable, Mapping
+from collections.abc import Callable, Hashable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -48,7 +48,7 @@ from ..markov.sampler import joint_actions_of
 from ..spectrl.ast import Spec
 from ..spectrl.reward_machine import RewardMachine, reward_machine
 from ..types import AgentID, EnvState
-from ..validation import check_game_and_specs, check_policy, check_specs_on_state, positive_int
+from ..validation import check_callback, check_game_and_specs, check_policy, check_specs_on_state, positive_int
 from .policy_graph import Buffer, PolicyGraph, Table, initial_state, ranges
 from .result import Evaluation
 
@@ -253,7 +253,7 @@ class _AgentDP:
         epoch.probs.extend(probs)
         epoch.ids.ensure(self.x_node.size)[new_x, new_j] = np.arange(first, first + len(keys), dtype=np.int32)
 
-    def forward(self, horizon: int) -> list[np.ndarray]:
+    def forward(self, horizon: int, tick: Callable[[], None]) -> list[np.ndarray]:
         """The product nodes reachable at t = 0 … H under every action of i and π's support for the
         others; builds the rows they use. With one matrix for all t, layer t + 1 is kept as a count
         of the entries of the rows in use, updated by the rows that enter or leave use."""
@@ -261,6 +261,7 @@ class _AgentDP:
         count = np.zeros(0, dtype=np.int64)
         in_use = np.zeros(0, dtype=bool)
         for t in range(horizon):
+            tick()
             _, _, _, rows, _, _, on_rows = self.step_entries(t, self.live(layers[t]))
             epoch = self.epoch(t)
             epoch.mark_on(on_rows)
@@ -282,9 +283,10 @@ class _AgentDP:
             layers.append(np.flatnonzero(count))
         return layers
 
-    def solve(self, horizon: int, *, keep_q_values: bool = False) -> _AgentSolution:
+    def solve(self, horizon: int, *, keep_q_values: bool = False, tick: Callable[[], None] = lambda: None) -> _AgentSolution:
+        """Both passes; ``tick()`` is called once per step of each (2H calls)."""
         n_actions = self.n_actions
-        layers = self.forward(horizon)
+        layers = self.forward(horizon, tick)
         # backward: W_t = T V_{t+1} (best response) and T_on V_{t+1} (on policy), then π's weights per node
         n_x = self.x_node.size
         labels = self.labels()[self.graph.node_states()[self.x_node.array]]
@@ -293,6 +295,7 @@ class _AgentDP:
         q_values: list[np.ndarray] | None = [np.empty(0)] * horizon if keep_q_values else None
         matrices: dict[int, tuple[sparse.csr_matrix, sparse.csr_matrix, np.ndarray]] = {}
         for t in range(horizon - 1, -1, -1):
+            tick()
             key = 0 if self.graph.timeless else t
             if key not in matrices:
                 matrices = {key: self.epoch(t).matrices(n_x)}  # one step's matrices held at a time
@@ -315,7 +318,10 @@ class _AgentDP:
         )
 
 
-def exact_scores(game: Any, specs: Mapping[AgentID, Spec], policy: Any, *, horizon: int | None = None) -> Evaluation:
+def exact_scores(
+    game: Any, specs: Mapping[AgentID, Spec], policy: Any, *, horizon: int | None = None,
+    on_progress: Callable[[str, int, int], None] | None = None,
+) -> Evaluation:
     """Exact J_i, best-response values and ε_min of ``policy`` with the game's true model.
 
     Args:
@@ -323,6 +329,8 @@ def exact_scores(game: Any, specs: Mapping[AgentID, Spec], policy: Any, *, horiz
         specs: one spec per agent.
         policy: any ``JointPolicy``.
         horizon: H (default ``game.horizon``).
+        on_progress: called with ("exact evaluation", steps done, 2·H·n) — a forward and a
+            backward pass of H steps per agent.
 
     Returns:
         An ``Evaluation`` with ``method="exact"`` and ``details["nodes"]``, the number of
@@ -337,14 +345,24 @@ def exact_scores(game: Any, specs: Mapping[AgentID, Spec], policy: Any, *, horiz
     _require_model(game, "exact evaluation")
     check_game_and_specs(game, specs, "exact evaluation")
     check_policy(game, policy, "exact evaluation")
+    check_callback("on_progress", on_progress)
     agents, _ = joint_actions_of(game)
     horizon = int(game.horizon if horizon is None else positive_int("horizon", horizon))
+    done, total = [0], 2 * horizon * len(agents)
+
+    def tick() -> None:
+        if on_progress is not None:
+            on_progress("exact evaluation", done[0], total)
+            done[0] += 1
+
     graph = PolicyGraph(game, policy, horizon)
     check_specs_on_state(specs, graph.states[0])
     scores, brs = {}, {}
     for i, agent in enumerate(agents):
-        sol = _AgentDP(graph, reward_machine(specs[agent]), i).solve(horizon)
+        sol = _AgentDP(graph, reward_machine(specs[agent]), i).solve(horizon, tick=tick)
         scores[str(agent)], brs[str(agent)] = sol.on_policy, sol.best_response
+    if on_progress is not None:
+        on_progress("exact evaluation", total, total)
     return Evaluation.of(scores, brs, "exact", details={"nodes": graph.num_nodes})
 
 
