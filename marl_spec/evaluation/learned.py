@@ -45,9 +45,13 @@ def learned_scores(
     whether i has left π yet) — the policy's memory reads the joint action actually played, so
     deviations trigger its punishments — for ``br_steps`` simulator steps (undiscounted, finite
     horizon, reward from ℛ_i); the greedy response is then evaluated by ``episodes`` rollouts.
+    Rollout k of each response draws the same random numbers as rollout k of π (common random
+    numbers: the game is reset with episode k's seed), so the two coincide until the response
+    leaves π and the gain J_i(π₋ᵢ, br_i) − J_i(π) carries far less noise than either value.
     The learned best response is a real response, so its value is (up to Monte-Carlo noise) a
-    lower bound on the true one, and the learned ε_min tends to underestimate the exact one.
-    Every simulator step is counted in ``samples``.
+    lower bound on the true one, and the learned ε_min tends to underestimate the exact one
+    (by about the gains too small to tell from sampling error within ``br_steps``). Every
+    simulator step is counted in ``samples``.
 
     Raises:
         ValueError: ``episodes`` or ``br_steps`` not positive.
