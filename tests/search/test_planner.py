@@ -160,8 +160,9 @@ def test_search_rejects_the_top_path_candidate_and_accepts_the_planned_one() -> 
 
 
 @st.composite
-def random_games(draw: Any) -> tuple[TableGame, dict[str, Any]]:
-    """2-3 agents, 2 actions each, 3-5 states, H = 2-3, probabilities in multiples of 1/4."""
+def random_games(draw: Any) -> tuple[TableGame, dict[str, Any], int]:
+    """2-3 agents, 2 actions each, 3-5 states, H = 2-3, probabilities in multiples of 1/4; M̃ = M from
+    4 or 24 samples per pair (with 4, counts of 1 and so Good–Turing mass and large standard errors)."""
     n = draw(st.integers(2, 3))
     num_s = draw(st.integers(3, 5))
     horizon = draw(st.integers(2, 3))
@@ -182,11 +183,11 @@ def random_games(draw: Any) -> tuple[TableGame, dict[str, Any]]:
         a: achieve(Atom(f"goal{i}", lambda s, g=frozenset(goal): 1.0 if s in g else -1.0))
         for i, (a, goal) in enumerate(zip(agents, goals))
     }
-    return TableGame(table, agents, horizon), specs
+    return TableGame(table, agents, horizon), specs, draw(st.sampled_from([4, 24]))
 
 
 @st.composite
-def race_games(draw: Any) -> tuple[TableGame, dict[str, Any]]:
+def race_games(draw: Any) -> tuple[TableGame, dict[str, Any], int]:
     """Races, where deviations pay: in each of 2-3 open states an agent that pushes (action 1) alone
     wins w.p. q_i; if several push, each wins w.p. c / #pushers; otherwise the race goes on to a drawn
     open state. Wins are absorbing and exclusive, so whoever the plan makes wait would like to push."""
@@ -212,15 +213,21 @@ def race_games(draw: Any) -> tuple[TableGame, dict[str, Any]]:
         table[w] = {a: {w: 1.0} for a in itertools.product(range(2), repeat=n)}
     agents = [f"p{i}" for i in range(n)]
     specs = {a: achieve(Atom(f"won{i}", lambda s, w=win[i]: 1.0 if s == w else -1.0)) for i, a in enumerate(agents)}
-    return TableGame(table, agents, horizon), specs
+    return TableGame(table, agents, horizon), specs, 24  # probabilities in 24ths
 
 
 @settings(max_examples=25, deadline=None)
-@given(st.one_of(random_games(), race_games()), st.sampled_from([0.0, 0.04, 0.2]))
-def test_planned_candidates_are_equilibria_of_the_model_they_were_planned_on(case: Any, margin: float) -> None:
-    game, specs = case
-    model = exact_model(game, scale=24)
-    cands, games = _plan(game, specs, model, margin=margin)
+@given(
+    st.one_of(random_games(), race_games()), st.sampled_from([0.0, 0.04, 0.2]),
+    st.sampled_from([PlannerConfig(), PlannerConfig(confidence=2.0), PlannerConfig(smoothing=False)]),
+)
+def test_planned_candidates_are_equilibria_of_the_model_they_were_planned_on(
+    case: Any, margin: float, config: PlannerConfig
+) -> None:
+    """Whatever the planner's own (smoothed, pessimistic) values, what it returns passes VERIFYNASH on M̃."""
+    game, specs, scale = case
+    model = exact_model(game, scale=scale)
+    cands, games = _plan(game, specs, model, margin=margin, config=config)
     for cand in cands:
         verdict = _verify(cand, games, margin)
         assert verdict.accepted
