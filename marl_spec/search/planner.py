@@ -37,7 +37,13 @@ sparse pair → child matrix per layer, and every expectation the backup needs i
 (no Python loop per state or action). A child keeps its option 0 unless the knapsack swapped it,
 so a chosen plan is stored as its joint action and its few *exceptions* (successor → option);
 options whose plans coincide are merged (``_canonical``), which is what the policy stores.
-No simulator step is taken here: the planner's only samples are BFS-ESTIMATE's.
+
+**Estimation error.** The plan is tuned to M̃. Two settings make it less so (``PlannerConfig``):
+``smoothing`` (default) lets the objective trust less the pairs whose samples kept meeting new
+outcomes (their Good–Turing unseen mass goes to the node's successors under any joint action);
+``confidence`` keeps the constraints on a lower confidence bound of J against an upper one of W.
+Neither touches what VERIFYNASH checks. No simulator step is taken here: the planner's only
+samples are BFS-ESTIMATE's.
 """
 
 from __future__ import annotations
@@ -271,7 +277,6 @@ def plan_candidates(
     if labels is None:
         labels = [np.array([rm.label(s) for s in model.states], dtype=np.int64) for rm in rms]
     m = float(margin) * float(config.margin_fraction) - _TOL
-    pessimistic = config.confidence > 0
     horizon = model.horizon
     num_a = model.num_joint_actions
     layers = _forward(model, rms, labels)
@@ -279,19 +284,7 @@ def plan_candidates(
     samples, unseen = _pair_samples(model)
     if not config.smoothing:
         unseen = np.zeros_like(unseen)
-    # incentive thresholds A^j_t(x, a) − m on E[J^j_{t+1}], per layer and (node, joint action) pair; the
-    # pessimistic ones raise every deviation's W^j by β standard errors and allow the whole ε − δ
-    theta, theta_p = [], []
-    raise_w = [_deviation_errors(model, top, samples, float(config.confidence)) for top in tops] if pessimistic else None
-    for t, layer in enumerate(layers[:-1]):
-        after = [tops[j].after[t][layer.s, :, layer.q[:, j]] for j in range(n)]
-        theta.append(np.stack([_best_other(w, model.action_sizes, j).ravel() for j, w in enumerate(after)], axis=1) - m)
-        if raise_w is not None:
-            high = [w + raise_w[j][t][layer.s, :, layer.q[:, j]] for j, w in enumerate(after)]
-            theta_p.append(
-                np.stack([_best_other(w, model.action_sizes, j).ravel() for j, w in enumerate(high)], axis=1)
-                - (float(margin) - _TOL)
-            )
+    theta, theta_p = _thresholds(model, layers, tops, samples, m, float(margin) - _TOL, float(config.confidence))
     binding = [j for j in range(n) if any(bool(np.any(th[:, j] > 0.0)) for th in theta)]
     targets: list[tuple[int, float] | None] = [None] + [(j, w) for j in binding for w in config.levels]
     num_o = len(targets)
@@ -329,6 +322,25 @@ def plan_candidates(
     return _extract(model, agents, layers, options, targets, config, stats)
 
 
+def _thresholds(
+    model: EmpiricalGame, layers: Sequence[_Layer], tops: Sequence[PunisherValues], samples: npt.NDArray[np.float64],
+    m: float, m_full: float, beta: float,
+) -> tuple[list[npt.NDArray[np.float64]], list[npt.NDArray[np.float64]]]:
+    """The incentive thresholds A^j_t(x, a) − m on E[J^j_{t+1}] per layer and (node, joint action) pair,
+    and (β > 0) the pessimistic ones: every deviation's W^j raised by β standard errors, less the whole
+    margin ``m_full``."""
+    n = len(tops)
+    theta, theta_p = [], []
+    raise_w = [_deviation_errors(model, top, samples, beta) for top in tops] if beta > 0 else None
+    for t, layer in enumerate(layers[:-1]):
+        after = [tops[j].after[t][layer.s, :, layer.q[:, j]] for j in range(n)]
+        theta.append(np.stack([_best_other(w, model.action_sizes, j).ravel() for j, w in enumerate(after)], axis=1) - m)
+        if raise_w is not None:
+            high = [w + raise_w[j][t][layer.s, :, layer.q[:, j]] for j, w in enumerate(after)]
+            theta_p.append(np.stack([_best_other(w, model.action_sizes, j).ravel() for j, w in enumerate(high)], axis=1) - m_full)
+    return theta, theta_p
+
+
 def _deviation_errors(
     model: EmpiricalGame, top: PunisherValues, samples: npt.NDArray[np.float64], beta: float
 ) -> npt.NDArray[np.float64]:
@@ -357,17 +369,17 @@ def _pair_samples(model: EmpiricalGame) -> tuple[npt.NDArray[np.float64], npt.ND
 class _Backup:
     """One backward step: the options of layer t from those of layer t + 1.
 
-    Option o > 0 is the target (j, w) "J^j ≥ w". The constraints, the promises and the objective
-    use the pessimistic one-step expectation (``PlannerConfig.confidence`` and ``smoothing``)
+    Option o > 0 is the target (j, w) "J^j ≥ w". With λ the pair's unseen mass (0 without
+    ``PlannerConfig.smoothing``) and N(x) the node's successors under any joint action, the
+    objective uses Ê with β = 0 and, with ``confidence`` β > 0, the constraints and promises use
 
-        Ê[V] = (1 − λ) E_P̃[V] + λ · mean_{x' ∈ N(x)} V(x') − β sqrt(Var_P̃(V) / n(s, a)),
+        Ê[V] = (1 − λ) E_P̃[V] + λ · mean_{x' ∈ N(x)} V(x') − β sqrt(Var_P̃(V) / n(s, a))
 
-    with λ the pair's unseen mass and N(x) the node's successors under any joint action; the
-    standard error is the one of option 0 on every child (the knapsack's swaps move the mean
-    only). A pair with option 0 on every child meets the promises w with w − r^j ≤ Ê[J^j]:
-    since the levels are sorted, those are the first ``count`` levels, so the pairs × options
-    feasibility is a comparison with a count per (pair, agent), and the pairs to repair are
-    generated from counts too.
+    of the pessimistic J (the standard error is the one of option 0 on every child: the knapsack's
+    swaps move the mean only); otherwise E_P̃[J]. A pair with option 0 on every child meets the
+    promises w with w − r^j ≤ E[J^j]: since the levels are sorted, those are the first ``count``
+    levels, so the pairs × options feasibility is a comparison with a count per (pair, agent),
+    and the pairs to repair are generated from counts too.
     """
 
     n: int
