@@ -93,11 +93,15 @@ class PlannedPolicy:
         tb = tables
         rows = len(tb.node_state)
         layer = np.repeat(np.arange(len(tb.node_offsets) - 1), np.diff(np.asarray(tb.node_offsets, dtype=np.int64))).tolist()
-        # the nodes of each (layer, q) by state, shared by every plan node whose successors are there
+        # per (layer, q): state → the plan id of its option 0 (only nodes that have one), shared by
+        # every plan node whose successors are there; exceptions: state → the plan id they name
         by_layer_q: dict[tuple[int, int], dict[EnvState, int]] = {}
-        for k, (t, s, q) in enumerate(zip(layer, tb.node_state, tb.node_q)):
-            by_layer_q.setdefault((t, q), {})[tb.states[s]] = k
-        self._extra = {(node, o): rows + k for k, (node, o) in enumerate(zip(tb.extra_node, tb.extra_option))}
+        node_at: dict[tuple[int, int, int], int] = {}
+        for k, (t, s, q, a) in enumerate(zip(layer, tb.node_state, tb.node_q, tb.node_action)):
+            node_at[(t, s, q)] = k
+            if a >= 0:
+                by_layer_q.setdefault((t, q), {})[tb.states[s]] = k
+        extra = {(node, o): rows + k for k, (node, o) in enumerate(zip(tb.extra_node, tb.extra_option))}
         node_of = list(range(rows)) + list(tb.extra_node)
         empty: dict[EnvState, int] = {}
         self._successors = [by_layer_q.get((layer[i] + 1, tb.node_next_q[i]), empty) for i in node_of]
@@ -105,7 +109,9 @@ class PlannedPolicy:
         self._action = list(tb.node_action) + list(tb.extra_action)
         self._exceptions: dict[int, dict[EnvState, int]] = {}
         for k, s, o in zip(tb.exception_plan, tb.exception_state, tb.exception_option):
-            self._exceptions.setdefault(k, {})[tb.states[s]] = o
+            i = node_of[k]
+            node = node_at.get((layer[i] + 1, s, tb.node_next_q[i]))
+            self._exceptions.setdefault(k, {})[tb.states[s]] = OFF_PLAN if node is None else extra.get((node, o), OFF_PLAN)
         self._root_state = tb.states[self._state[tb.root]] if self._action[tb.root] >= 0 else None
 
     @property
@@ -140,17 +146,15 @@ class PlannedPolicy:
 
     def advance(self, memory: Hashable, state: EnvState, next_state: EnvState) -> int:
         """The memory after reading ``next_state``: the plan node (t + 1, s', q⃗', option), or ``OFF_PLAN``."""
-        k = self.read_first(memory, state)
+        k = memory if memory.__class__ is int else self.read_first(memory, state)
         if k == OFF_PLAN:
             return OFF_PLAN
-        node = self._successors[k].get(next_state)
-        if node is None:
-            return OFF_PLAN
-        exceptions = self._exceptions.get(k)
-        option = 0 if exceptions is None else exceptions.get(next_state, 0)
-        if option == 0:
-            return node if self._action[node] >= 0 else OFF_PLAN
-        return self._extra.get((node, option), OFF_PLAN)
+        exceptions = self._exceptions.get(k)  # type: ignore[call-overload]
+        if exceptions is not None:
+            target = exceptions.get(next_state)
+            if target is not None:
+                return target
+        return self._successors[k].get(next_state, OFF_PLAN)  # type: ignore[index]
 
     def punished_memory(self, memory: Hashable) -> int:
         """The memory kept once somebody deviated (π ⋈ τ): ``OFF_PLAN``, since a time-dependent plan's
