@@ -160,4 +160,4 @@ def test_the_check_section_prints_what_the_readme_shows(tmp_path: Path) -> None:
 
     record = json.loads((tmp_path / "sl1.json").read_text())
     assert same_to_the_digits_shown(prose.group(2), str(record["epsilon_bound"]))
-    assert same_to_the_digits_shown(prose.group(3), f"{record['samples']['total'] / 1e6:.3f}M")
+    assert same_to_the_digits_shown(prose.group(3), f"{record['samples'] / 1e6:.3f}M")
