@@ -9,7 +9,6 @@ import itertools
 import logging
 import re
 import sys
-from collections import defaultdict
 from pathlib import Path
 
 import networkx as nx

@@ -298,7 +298,6 @@ class _AgentDP:
         q_values: list[np.ndarray] | None = [np.empty(0)] * horizon if keep_q_values else None
         matrices: dict[int, tuple[sparse.csr_matrix, sparse.csr_matrix, np.ndarray]] = {}
         for t in range(horizon - 1, -1, -1):
-            tick()
             key = 0 if self.graph.timeless else t
             if key not in matrices:
                 matrices = {key: self.epoch(t).matrices(n_x)}  # one step's matrices held at a time
@@ -359,8 +358,6 @@ def exact_scores(
     for i, agent in enumerate(agents):
         sol = _AgentDP(graph, reward_machine(specs[agent]), i).solve(horizon, tick=tick)
         scores[str(agent)], brs[str(agent)] = sol.on_policy, sol.best_response
-    if on_progress is not None:
-        on_progress("exact evaluation", total, total)
     return Evaluation.of(scores, brs, "exact", details={"nodes": graph.num_nodes})
 
 

@@ -107,7 +107,6 @@ def rollout(
         raise ValueError(f"deviation_step must be >= 0, got {deviation_step}")
     br = None
     if deviator is not None:
-        i = agents.index(deviator)
         n_actions = int(game.action_space(deviator).n)
         if deviation_action is not None and not 0 <= int(deviation_action) < n_actions:
             raise ValueError(f"deviation_action must be in 0..{n_actions - 1} for {deviator}, got {deviation_action}")
