@@ -7,6 +7,12 @@ submodule when a name is first read (and caches it in the face), and a ``__dir__
 the public names. Subpackages and submodules are reachable as attributes too, as after an eager
 import.
 
+A re-exported name may be the name of a submodule too (``search.high_nash_search`` is both a
+function and the module defining it). After an eager ``from .high_nash_search import
+high_nash_search`` the package attribute is the function, whoever imports the submodule later; the
+face keeps it so: when the import system binds such a submodule to the package, the face binds the
+re-exported object instead.
+
 Example:
     >>> import json
     >>> from marl_spec.lazy import lazy_face
@@ -19,6 +25,7 @@ from __future__ import annotations
 
 import importlib
 import sys
+import types
 from collections.abc import Callable, Mapping
 from typing import Any
 
@@ -57,4 +64,20 @@ def lazy_face(package: str, where: Mapping[str, str]) -> tuple[Callable[[str], A
     def __dir__() -> list[str]:
         return sorted(set(namespace) | set(where))
 
+    shadowed = {name for name, module in where.items() if module == f".{name}"}
+    if shadowed:
+        face = sys.modules[package]
+        face.__class__ = type("LazyFace", (_LazyFace,), {"_shadowed": frozenset(shadowed)})
     return __getattr__, __dir__
+
+
+class _LazyFace(types.ModuleType):
+    """A package face whose re-exports of the names in ``_shadowed`` are not replaced by the
+    submodules of the same name when those are imported."""
+
+    _shadowed: frozenset[str] = frozenset()
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if name in self._shadowed and isinstance(value, types.ModuleType) and value.__name__ == f"{self.__name__}.{name}":
+            value = getattr(value, name)
+        super().__setattr__(name, value)
