@@ -78,6 +78,7 @@ class _LazyFace(types.ModuleType):
     _shadowed: frozenset[str] = frozenset()
 
     def __setattr__(self, name: str, value: Any) -> None:
-        if name in self._shadowed and isinstance(value, types.ModuleType) and value.__name__ == f"{self.__name__}.{name}":
+        is_submodule = isinstance(value, types.ModuleType) and value.__name__ == f"{self.__name__}.{name}"
+        if is_submodule and name in self._shadowed:
             value = getattr(value, name)
         super().__setattr__(name, value)
