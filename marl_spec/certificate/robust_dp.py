@@ -188,8 +188,8 @@ def _robust_rows(
     """Per row and column q, min/max over C(pair) of Σ P(s') v(s', q): (robust, point estimate, chosen).
 
     ``values``: (entries, |Q|), the successor value of every observed cell entry; ``rest_value``:
-    (rows, |Q|). The point estimate uses the cells' centres only to size the robust gap (not for
-    any bound); ``chosen`` (entries, |Q|) is the minimizing/maximizing distribution on the
+    (rows, |Q|). The point estimate (the cells at their centres, the rest cell at the far end of
+    [0, 1]) only sizes the robust gap that decides where to sample (it enters no bound); ``chosen`` (entries, |Q|) is the minimizing/maximizing distribution on the
     observed cells (the box's).
     """
     nrows = len(step.row_node)
@@ -217,9 +217,14 @@ def _robust_rows(
     before -= before[first][r_sorted]
     take = np.clip(slack[r_sorted] - before, 0.0, cap)
     robust = base + np.bincount(r_sorted, weights=take * v[order], minlength=n)
+    # the reference for the gap: the cells at their centres and the rest cell at the other end of
+    # [0, 1] from its bound (1 to a deviator, 0 to J). Its true worth is unknown, so all of its mass
+    # is looseness, and more cell-fixing draws are what removes it.
     mid1 = 0.5 * (lo1 + hi1)
     mid = np.repeat(mid1, nq)
-    point = np.bincount(rows, weights=mid * v, minlength=n) / np.repeat(
+    v_ref = v.copy()
+    v_ref[len(values) * nq :] = 0.0 if maximize else 1.0
+    point = np.bincount(rows, weights=mid * v_ref, minlength=n) / np.repeat(
         np.maximum(np.bincount(rows1, weights=mid1, minlength=nrows), 1e-300), nq)
     chosen = lo.copy()
     chosen[order] += take

@@ -124,16 +124,18 @@ def nash_policy_of(verdict: CandidateVerdict, games: PunishmentGames) -> NashPol
     return NashPolicy(verdict.candidate.policy, games.machines, punishments)
 
 
-def _greedy_steps(score: np.ndarray, n_now: np.ndarray, *, top: int, growth: int, room: float) -> dict[int, int]:
+def _greedy_steps(
+    score: np.ndarray, n_now: np.ndarray, *, top: int, growth: int, room: float, max_steps: int | None = None
+) -> dict[int, int]:
     """New totals per pair within ``room`` samples: greedily the step ×``growth`` with the largest
     expected drop of ε̄ per sample (a step is taken to cut the pair's share by the factor growth),
-    a pair possibly several levels at once."""
+    a pair possibly several levels at once; at most ``max_steps`` steps."""
     heap = [(-sc * (1 - 1 / growth) / (n * (growth - 1)), f, float(sc), int(n))
             for f, (sc, n) in enumerate(zip(score.tolist(), n_now.tolist())) if sc > 1e-12 and n < top]
     heapq.heapify(heap)
     target: dict[int, int] = {}
     used = 0
-    while heap:
+    while heap and (max_steps is None or len(target) < max_steps):
         _, f, sc, n = heapq.heappop(heap)
         cost = n * (growth - 1)
         if used + cost > room:
@@ -178,6 +180,8 @@ def plan_refinements(
         for f, n in totals.items():
             n_now[f] = n
         step = _greedy_steps(score, n_now, top=top, growth=rule.growth, room=(room - used) / (rule.forecasts - it))
+        if not step:  # no step fits a chunk: the best one that fits what is left of the round
+            step = _greedy_steps(score, n_now, top=top, growth=rule.growth, room=room - used, max_steps=1)
         if not step:
             break
         for f, n in step.items():
