@@ -133,6 +133,16 @@ class _Step:
     entry_cell: npt.NDArray[np.int64]  # index into the sets' cell arrays
 
 
+def _rows_of(st: _Step, rows: npt.NDArray[np.int64]) -> tuple[_Step, npt.NDArray[np.int64]]:
+    """The step restricted to ``rows`` (their entries kept in order), and each kept entry's row
+    in the restriction."""
+    lens = np.diff(st.entry_ptr)[rows]
+    ptr = np.concatenate([[0], np.cumsum(lens)]).astype(np.int64)
+    idx = np.repeat(st.entry_ptr[rows] - ptr[:-1], lens) + np.arange(int(ptr[-1]), dtype=np.int64)
+    sub = _Step(st.row_node[rows], [], st.row_pair[rows], st.row_prob[rows], ptr, st.entry_node[idx], st.entry_cell[idx])
+    return sub, np.repeat(np.arange(len(rows), dtype=np.int64), lens)
+
+
 def _marginal_others(dist: dict[tuple[int, ...], float], j: int) -> dict[tuple[int, ...], float]:
     out: dict[tuple[int, ...], float] = {}
     for a, pr in dist.items():
@@ -274,6 +284,27 @@ class RobustProblem:
 
     _agent: dict[tuple[int, int], tuple[npt.NDArray[Any], ...]] = field(default_factory=dict, repr=False)
 
+    def on_policy_rows(self, t: int) -> tuple[_Step, npt.NDArray[np.int64]]:
+        """Step t restricted to π's own rows (π(a | n, t) > 0), with each entry's row; computed once."""
+        key = (-1, t)
+        out = self._agent.get(key)
+        if out is None:
+            st = self.steps[t]
+            out = self._agent[key] = _rows_of(st, np.flatnonzero(st.row_prob > 0))
+        return out  # type: ignore[return-value]
+
+    def deviation_rows(self, j: int, t: int) -> tuple[_Step, npt.NDArray[np.int64], npt.NDArray[Any], npt.NDArray[Any], npt.NDArray[Any]]:
+        """Step t restricted to the rows agent j's deviations play (π₋ⱼ(a₋ⱼ | n, t) > 0): the step,
+        each entry's row, and per row π₋ⱼ(a₋ⱼ | n, t), a_j and the node's position in layer t."""
+        key = (-2 - j, t)
+        out = self._agent.get(key)
+        if out is None:
+            marg, aj, pos, _ = self.agent_arrays(j, t)
+            rows = np.flatnonzero(marg > 0)
+            sub, entry_row = _rows_of(self.steps[t], rows)
+            out = self._agent[key] = (sub, entry_row, marg[rows], aj[rows], pos[rows])
+        return out  # type: ignore[return-value]
+
     def agent_arrays(self, j: int, t: int) -> tuple[npt.NDArray[Any], ...]:
         """(π₋ⱼ marginal per row, a_j per row, the row's node position in layer t, the row of each
         entry) for agent j at step t, computed once."""
@@ -316,7 +347,7 @@ def robust_bounds(
     """
     if problem is None:
         problem = RobustProblem.build(model, sets, policy, horizon=horizon)
-    graph, layers, steps, horizon = problem.graph, problem.layers, problem.steps, problem.horizon
+    graph, layers, horizon = problem.graph, problem.layers, problem.horizon
     n_nodes = len(graph.node_state)
     node_state = np.asarray(graph.node_state, dtype=np.int64)
     sizes = model.action_sizes
@@ -333,29 +364,28 @@ def robust_bounds(
         upper = lower.copy()
         kept: list[tuple[Any, ...]] = [()] * horizon
         for t in range(horizon - 1, -1, -1):
-            st = steps[t]
-            on = st.row_prob > 0
-            marg, aj, pos, entry_row = problem.agent_arrays(j, t)  # π₋ⱼ(a₋ⱼ | n, t) on j's deviation rows, …
-            dev = marg > 0
             layer = layers[t]
-            row_q = q_next[st.row_node]  # (rows, |Q|): δ(q, s)
-            succ_q = row_q[entry_row]  # (entries, |Q|)
             # J_j from below: π's rows, the worst distribution in each set
-            rob, pt, p_on = _robust_rows(st, sets, lower[st.entry_node[:, None], succ_q], lo_q[row_q], maximize=False)
+            st, entry_row = problem.on_policy_rows(t)
+            row_q = q_next[st.row_node]  # (rows, |Q|): δ(q, s)
+            rob, pt, p_on = _robust_rows(st, sets, lower[st.entry_node[:, None], row_q[entry_row]], lo_q[row_q], maximize=False)
             new_lower = np.zeros_like(lower)
-            np.add.at(new_lower, st.row_node[on], st.row_prob[on, None] * rob[on])
-            gap_on = np.where(on[:, None], pt - rob, 0.0)
-            # j's best deviation from above: the best distribution, the best a_j
-            rob, pt, p_dev = _robust_rows(st, sets, upper[st.entry_node[:, None], succ_q], hi_q[row_q], maximize=True)
+            np.add.at(new_lower, st.row_node, st.row_prob[:, None] * rob)
+            gap_on = (pt - rob).astype(np.float32)
+            # j's best deviation from above: the rows j's deviations play, the best distribution, the best a_j
+            st, entry_row, marg, aj, pos = problem.deviation_rows(j, t)
+            row_q = q_next[st.row_node]
+            rob, pt, p_dev = _robust_rows(st, sets, upper[st.entry_node[:, None], row_q[entry_row]], hi_q[row_q], maximize=True)
             qa = np.zeros((len(layer), sizes[j], nq))
-            np.add.at(qa, (pos[dev], aj[dev]), marg[dev, None] * rob[dev])
+            np.add.at(qa, (pos, aj), marg[:, None] * rob)
             choice = qa.argmax(axis=1)  # (layer, |Q|)
             new_upper = np.zeros_like(upper)
             new_upper[layer] = qa.max(axis=1)
-            gap_dev = np.where(dev[:, None], rob - pt, 0.0)
+            gap_dev = (rob - pt).astype(np.float32)
             lower, upper = new_lower, new_upper
-            kept[t] = (gap_on, gap_dev, marg, choice, pos, aj, p_on, p_dev)
-        weight = _pair_weights(steps, kept, q_next, graph.root, rm.initial, n_nodes, nq, model)
+            # kept for the weights' forward pass, in single precision (they only rank pairs)
+            kept[t] = (gap_on, gap_dev, choice, p_on.astype(np.float32), p_dev.astype(np.float32))
+        weight = _pair_weights(problem, j, kept, q_next, graph.root, rm.initial, n_nodes, nq)
         out.append(AgentBounds(float(lower[graph.root, rm.initial]), float(upper[graph.root, rm.initial]), weight))
     return out
 
@@ -375,29 +405,30 @@ def _others_marginal(st: _Step, j: int, sizes: Sequence[int], num_a: int) -> npt
 
 
 def _pair_weights(
-    steps: list[_Step], kept: list[tuple[Any, ...]],
-    q_next: npt.NDArray[np.int64], root: int, q0: int, n_nodes: int, nq: int, model: EmpiricalGame,
+    problem: RobustProblem, j: int, kept: list[tuple[Any, ...]],
+    q_next: npt.NDArray[np.int64], root: int, q0: int, n_nodes: int, nq: int,
 ) -> npt.NDArray[np.float64]:
     """Σ over rows of (occupancy × robust gap), per pair: π's run under the minimizing distributions
     for L_j, the optimistic best response under the maximizing ones for U_j (mass a row sends to
     its rest cell leaves M̃ and is not followed)."""
+    model = problem.model
     weight = np.zeros(model.num_states * model.num_joint_actions)
     occ_on = np.zeros((n_nodes, nq))
     occ_dev = np.zeros((n_nodes, nq))
     occ_on[root, q0] = occ_dev[root, q0] = 1.0
-    for t, st in enumerate(steps):
-        gap_on, gap_dev, marg, choice, pos, aj, p_on, p_dev = kept[t]
-        lens = np.diff(st.entry_ptr)
-        entry_row = np.repeat(np.arange(len(st.row_node)), lens)
-        row_q = q_next[st.row_node]
+    for t in range(problem.horizon):
+        gap_on, gap_dev, choice, p_on, p_dev = kept[t]
+        on_st, on_entry_row = problem.on_policy_rows(t)
+        dev_st, dev_entry_row, marg, aj, pos = problem.deviation_rows(j, t)
+        on_q, dev_q = q_next[on_st.row_node], q_next[dev_st.row_node]
         new_on = np.zeros_like(occ_on)
         new_dev = np.zeros_like(occ_dev)
         for q in range(nq):
-            w_on = occ_on[st.row_node, q] * st.row_prob
-            w_dev = occ_dev[st.row_node, q] * marg * (aj == choice[pos, q])
-            np.add.at(weight, st.row_pair, w_on * gap_on[:, q] + w_dev * gap_dev[:, q])
-            q2 = row_q[:, q][entry_row]
-            np.add.at(new_on, (st.entry_node, q2), w_on[entry_row] * p_on[:, q])
-            np.add.at(new_dev, (st.entry_node, q2), w_dev[entry_row] * p_dev[:, q])
+            w_on = occ_on[on_st.row_node, q] * on_st.row_prob
+            w_dev = occ_dev[dev_st.row_node, q] * marg * (aj == choice[pos, q])
+            np.add.at(weight, on_st.row_pair, w_on * gap_on[:, q])
+            np.add.at(weight, dev_st.row_pair, w_dev * gap_dev[:, q])
+            np.add.at(new_on, (on_st.entry_node, on_q[:, q][on_entry_row]), w_on[on_entry_row] * p_on[:, q])
+            np.add.at(new_dev, (dev_st.entry_node, dev_q[:, q][dev_entry_row]), w_dev[dev_entry_row] * p_dev[:, q])
         occ_on, occ_dev = new_on, new_dev
     return weight
