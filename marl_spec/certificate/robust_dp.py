@@ -125,12 +125,16 @@ class _Step:
     """The rows of one step t: one per (node, joint action) that π or a unilateral deviation plays."""
 
     row_node: npt.NDArray[np.int64]  # node id of each row
-    row_joint: list[tuple[int, ...]]
     row_pair: npt.NDArray[np.int64]
     row_prob: npt.NDArray[np.float64]  # π(a | n, t) (0 off π's support)
     entry_ptr: npt.NDArray[np.int64]
     entry_node: npt.NDArray[np.int64]  # successor node per observed cell
     entry_cell: npt.NDArray[np.int64]  # index into the sets' cell arrays
+
+
+def _compact(ids: npt.NDArray[np.int64]) -> npt.NDArray[Any]:
+    """Node and cell ids in 32 bits where they fit (the steps are most of the DP's memory)."""
+    return ids.astype(np.int32) if len(ids) == 0 or int(ids.max()) < 2**31 - 1 else ids
 
 
 def _rows_of(st: _Step, rows: npt.NDArray[np.int64]) -> tuple[_Step, npt.NDArray[np.int64]]:
@@ -139,8 +143,8 @@ def _rows_of(st: _Step, rows: npt.NDArray[np.int64]) -> tuple[_Step, npt.NDArray
     lens = np.diff(st.entry_ptr)[rows]
     ptr = np.concatenate([[0], np.cumsum(lens)]).astype(np.int64)
     idx = np.repeat(st.entry_ptr[rows] - ptr[:-1], lens) + np.arange(int(ptr[-1]), dtype=np.int64)
-    sub = _Step(st.row_node[rows], [], st.row_pair[rows], st.row_prob[rows], ptr, st.entry_node[idx], st.entry_cell[idx])
-    return sub, np.repeat(np.arange(len(rows), dtype=np.int64), lens)
+    sub = _Step(st.row_node[rows], st.row_pair[rows], st.row_prob[rows], ptr, st.entry_node[idx], st.entry_cell[idx])
+    return sub, np.repeat(np.arange(len(rows), dtype=np.int32), lens)
 
 
 def _marginal_others(dist: dict[tuple[int, ...], float], j: int) -> dict[tuple[int, ...], float]:
@@ -158,7 +162,7 @@ def _forward(graph: _Graph, horizon: int) -> tuple[list[npt.NDArray[np.int64]], 
     layers = [np.array([graph.root], dtype=np.int64)]
     steps: list[_Step] = []
     for t in range(horizon):
-        row_node, row_joint, row_pair, row_prob = [], [], [], []
+        row_node, row_pair, row_prob = [], [], []
         entries: list[npt.NDArray[np.int64]] = []
         nxt: set[int] = set()
         for nid in layers[t].tolist():
@@ -174,7 +178,6 @@ def _forward(graph: _Graph, horizon: int) -> tuple[list[npt.NDArray[np.int64]], 
                 a = model.joint_action_index(joint)
                 succ = graph.successors(nid, m, joint, a, t)
                 row_node.append(nid)
-                row_joint.append(joint)
                 row_pair.append(s * graph.num_a + a)
                 row_prob.append(dist.get(joint, 0.0))
                 entries.append(succ)
@@ -185,14 +188,38 @@ def _forward(graph: _Graph, horizon: int) -> tuple[list[npt.NDArray[np.int64]], 
         starts = graph.sets.ptr[pairs]
         cell = np.arange(int(ptr[-1]), dtype=np.int64) + np.repeat(starts - ptr[:-1], lens)
         steps.append(_Step(
-            np.asarray(row_node, dtype=np.int64), row_joint, pairs, np.asarray(row_prob, dtype=np.float64), ptr,
-            np.concatenate(entries) if entries else np.zeros(0, dtype=np.int64), cell,
+            _compact(np.asarray(row_node, dtype=np.int64)), pairs, np.asarray(row_prob, dtype=np.float64), ptr,
+            _compact(np.concatenate(entries) if entries else np.zeros(0, dtype=np.int64)), _compact(cell),
         ))
         layers.append(np.array(sorted(nxt), dtype=np.int64))
     return layers, steps
 
 
+_CHUNK = 1 << 17
+"""Rows × |Q| solved at once by ``_robust_rows``: bounds its temporaries (about 25 arrays of that
+many entries) on the largest steps."""
+
+
 def _robust_rows(
+    step: _Step, sets: ConfidenceSets, values: npt.NDArray[np.float64], rest_value: npt.NDArray[np.float64], *, maximize: bool,
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """Per row and column q, min/max over C(pair) of Σ P(s') v(s', q): (robust, point estimate, chosen);
+    ``_robust_block`` on blocks of consecutive rows (the same answer, less memory)."""
+    nrows, nq = len(step.row_node), max(values.shape[1], 1)
+    per_block = max(1, _CHUNK // nq)
+    if nrows <= per_block:
+        return _robust_block(step, sets, values, rest_value, maximize=maximize)
+    parts = []
+    for r0 in range(0, nrows, per_block):
+        r1 = min(nrows, r0 + per_block)
+        e0, e1 = int(step.entry_ptr[r0]), int(step.entry_ptr[r1])
+        block = _Step(step.row_node[r0:r1], step.row_pair[r0:r1], step.row_prob[r0:r1], step.entry_ptr[r0 : r1 + 1] - e0,
+                      step.entry_node[e0:e1], step.entry_cell[e0:e1])
+        parts.append(_robust_block(block, sets, values[e0:e1], rest_value[r0:r1], maximize=maximize))
+    return tuple(np.concatenate([part[k] for part in parts]) for k in range(3))  # type: ignore[return-value]
+
+
+def _robust_block(
     step: _Step, sets: ConfidenceSets, values: npt.NDArray[np.float64], rest_value: npt.NDArray[np.float64], *, maximize: bool,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
     """Per row and column q, min/max over C(pair) of Σ P(s') v(s', q): (robust, point estimate, chosen).
@@ -218,7 +245,8 @@ def _robust_rows(
     n = nrows * nq
     base = np.bincount(rows, weights=lo * v, minlength=n)
     slack = np.repeat(1.0 - np.bincount(rows1, weights=lo1, minlength=nrows), nq)
-    order = np.lexsort((-v if maximize else v, rows))
+    key = np.round(v, 12)  # values equal to rounding sort as ties, the same in any blocking of the rows
+    order = np.lexsort((-key if maximize else key, rows))
     r_sorted = rows[order]
     cap = (hi - lo)[order]
     cum = np.cumsum(cap)
@@ -253,7 +281,7 @@ def _l1_rows(
     from the worst (best) cells, in order, to the single best (worst) cell."""
     sign = 1.0 if maximize else -1.0
     base = np.bincount(rows, weights=freq * v, minlength=nrows)
-    order = np.lexsort((sign * v, rows))  # per row: worst first, the best last
+    order = np.lexsort((sign * np.round(v, 12), rows))  # per row: worst first, the best last (ties as in _robust_block)
     r_sorted = rows[order]
     last = np.r_[r_sorted[1:] != r_sorted[:-1], True]
     cap = np.where(last, 0.0, freq[order])  # the best cell gives nothing
@@ -299,34 +327,28 @@ class RobustProblem:
         key = (-2 - j, t)
         out = self._agent.get(key)
         if out is None:
-            marg, aj, pos, _ = self.agent_arrays(j, t)
+            marg, aj, pos = self.agent_arrays(j, t)
             rows = np.flatnonzero(marg > 0)
             sub, entry_row = _rows_of(self.steps[t], rows)
             out = self._agent[key] = (sub, entry_row, marg[rows], aj[rows], pos[rows])
         return out  # type: ignore[return-value]
 
     def agent_arrays(self, j: int, t: int) -> tuple[npt.NDArray[Any], ...]:
-        """(π₋ⱼ marginal per row, a_j per row, the row's node position in layer t, the row of each
-        entry) for agent j at step t, computed once."""
-        key = (j, t)
-        out = self._agent.get(key)
-        if out is None:
-            st = self.steps[t]
-            sizes = self.model.action_sizes
-            num_a = self.model.num_joint_actions
-            stride = int(np.prod(sizes[j + 1 :], dtype=np.int64))
-            aj = ((st.row_pair % num_a) // stride) % sizes[j]
-            out = self._agent[key] = (
-                _others_marginal(st, j, sizes, num_a), aj, np.searchsorted(self.layers[t], st.row_node),
-                np.repeat(np.arange(len(st.row_node)), np.diff(st.entry_ptr)),
-            )
-        return out
+        """(π₋ⱼ marginal per row, a_j per row, the row's node position in layer t) for agent j at
+        step t, over all rows of the step (not kept: ``deviation_rows`` keeps what it needs)."""
+        st = self.steps[t]
+        sizes = self.model.action_sizes
+        num_a = self.model.num_joint_actions
+        stride = int(np.prod(sizes[j + 1 :], dtype=np.int64))
+        aj = ((st.row_pair % num_a) // stride) % sizes[j]
+        return _others_marginal(st, j, sizes, num_a), aj, np.searchsorted(self.layers[t], st.row_node)
 
     @classmethod
     def build(cls, model: EmpiricalGame, sets: ConfidenceSets, policy: Any, *, horizon: int | None = None) -> RobustProblem:
         h = int(model.horizon if horizon is None else horizon)
         graph = _Graph(model, sets, policy)
         layers, steps = _forward(graph, h)
+        graph._succ.clear()  # successors are in the steps now; the cache only served the forward pass
         return cls(model, graph, layers, steps, h)
 
 
@@ -378,7 +400,7 @@ def robust_bounds(
             rob, pt, p_dev = _robust_rows(st, sets, upper[st.entry_node[:, None], row_q[entry_row]], hi_q[row_q], maximize=True)
             qa = np.zeros((len(layer), sizes[j], nq))
             np.add.at(qa, (pos, aj), marg[:, None] * rob)
-            choice = qa.argmax(axis=1)  # (layer, |Q|)
+            choice = np.round(qa, 12).argmax(axis=1)  # (layer, |Q|); ties (to rounding) to the first a_j
             new_upper = np.zeros_like(upper)
             new_upper[layer] = qa.max(axis=1)
             gap_dev = (rob - pt).astype(np.float32)
@@ -395,7 +417,7 @@ def _others_marginal(st: _Step, j: int, sizes: Sequence[int], num_a: int) -> npt
     stride = int(np.prod(sizes[j + 1 :], dtype=np.int64))
     a = st.row_pair % num_a
     others = a - ((a // stride) % sizes[j]) * stride  # the joint action index with j's digit zeroed
-    key = st.row_node * num_a + others
+    key = st.row_node.astype(np.int64) * num_a + others
     on = st.row_prob > 0
     uniq, inv = np.unique(key[on], return_inverse=True)
     sums = np.bincount(inv, weights=st.row_prob[on], minlength=len(uniq))

@@ -97,6 +97,20 @@ def test_bounds_contain_the_true_values(seed: int, k: int) -> None:
         assert b.gain >= brs[agent] - scores[agent] - 1e-12
 
 
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), chunk=st.sampled_from([1, 5, 17]))
+def test_rows_solved_in_blocks_give_the_same_bounds(seed: int, chunk: int) -> None:
+    from marl_spec.certificate import robust_dp
+
+    _, _, whole = sampled_bounds(seed, 100, 0.05, rare=0.06)
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(robust_dp, "_CHUNK", chunk)
+        _, _, blocks = sampled_bounds(seed, 100, 0.05, rare=0.06)
+    for a, b in zip(whole, blocks):
+        assert (a.on_policy, a.deviation) == pytest.approx((b.on_policy, b.deviation), abs=1e-12)
+        np.testing.assert_allclose(a.pair_weight, b.pair_weight, atol=1e-6)
+
+
 def test_point_estimates_are_not_a_bound() -> None:
     """The mutation 'use P̃ itself as the set' breaks the containment on some of the same games,
     so the containment test above has teeth."""
@@ -169,7 +183,7 @@ def test_inner_problems_match_linear_programming(seed: int, maximize: bool) -> N
     # box ∩ simplex: the greedy of _robust_rows, through a one-row step
     from marl_spec.certificate.robust_dp import _robust_rows, _Step
 
-    step = _Step(np.zeros(1, dtype=np.int64), [(0,)], np.zeros(1, dtype=np.int64), np.ones(1), np.array([0, k - 1]),
+    step = _Step(np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64), np.ones(1), np.array([0, k - 1]),
                  np.zeros(k - 1, dtype=np.int64), np.arange(k - 1))
     sets = ConfidenceSets(np.array([0, k - 1]), np.arange(k - 1), lo[:-1], hi[:-1], lo[-1:], hi[-1:], np.ones(1, dtype=np.int64), 0.05, None)
     got, _, _ = _robust_rows(step, sets, v[:-1, None], v[-1:, None], maximize=maximize)
