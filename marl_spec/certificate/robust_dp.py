@@ -312,6 +312,11 @@ class RobustProblem:
 
     _agent: dict[tuple[int, int], tuple[npt.NDArray[Any], ...]] = field(default_factory=dict, repr=False)
 
+    @property
+    def entries(self) -> int:
+        """Cell entries over all steps: the size of one bound's work, per RM state."""
+        return int(sum(len(st.entry_node) for st in self.steps))
+
     def on_policy_rows(self, t: int) -> tuple[_Step, npt.NDArray[np.int64]]:
         """Step t restricted to π's own rows (π(a | n, t) > 0), with each entry's row; computed once."""
         key = (-1, t)

@@ -69,7 +69,10 @@ class AdaptiveRule:
         keep_gain: ... unless, on the refined M̃, its largest gain dev_j − Ĵ_j exceeds keep_gain · ε:
             ε̄ cannot fall below the real gain, so a candidate the better model shows to sit near ε
             is not worth certifying (the planner keeps new ones at ≤ (ε − δ)/2 on M̃).
-        forecasts: chunks a round's samples are planned in (``plan_refinements``).
+        forecasts: chunks a round's samples are planned in at most (``plan_refinements``).
+        forecast_work: ... and at most forecast_work × (the samples being planned) / (the work of one
+            forecast: the robust DP's cell entries × Σ_j |Q_j|): where one forecast costs more than
+            drawing the samples it places (large models), a round is planned in fewer chunks.
         aim: a round plans for a forecast ε̄ ≤ aim · ε.
         judge_after: from this round on, a forecast with the whole remaining budget decides whether
             certification is in reach (earlier models are too coarse to forecast from).
@@ -85,6 +88,7 @@ class AdaptiveRule:
     switch_margin: float = 0.02
     keep_gain: float = 0.6
     forecasts: int = 6
+    forecast_work: float = 3.0
     aim: float = 0.8
     judge_after: int = 2
     give_up: float = 2.0
@@ -154,7 +158,8 @@ def plan_refinements(
 ) -> tuple[dict[tuple[int, int], int], float]:
     """Extra samples per pair for one round, within ``room``, and the forecast ε̄ after them.
 
-    The round's room is spent in ``rule.forecasts`` chunks. Each chunk goes to the pairs with the
+    The round's room is spent in up to ``rule.forecasts`` chunks (fewer where a forecast costs more
+    than ``rule.forecast_work`` allows). Each chunk goes to the pairs with the
     largest share of ε̄ per sample (``AgentBounds.pair_weight`` summed over the agents whose bound
     exceeds ε), and ε̄ is then *forecast* on ``projected_sets`` (the chosen pairs with their
     frequencies and more draws) so that the next chunk sees the deviation that would bind next, not
@@ -168,18 +173,20 @@ def plan_refinements(
     used = 0.0
     bounds = certificate.bounds
     forecast = certificate.epsilon_bound
-    for it in range(rule.forecasts + 1):
+    work = problem.entries * sum(m.num_states for m in machines)
+    chunks = max(1, min(rule.forecasts, int(rule.forecast_work * room / max(work, 1))))
+    for it in range(chunks + 1):
         if it > 0:
             bounds = robust_bounds(model, projected_sets(sets, model, totals), policy, machines, problem=problem)
             forecast = max(b.gain for b in bounds)
-        if forecast <= rule.aim * epsilon or it == rule.forecasts:
+        if forecast <= rule.aim * epsilon or it == chunks:
             break
         loose = [b for b in bounds if b.gain > rule.aim * epsilon]
         score = np.sum([b.pair_weight for b in loose], axis=0)
         n_now = counts.copy()
         for f, n in totals.items():
             n_now[f] = n
-        step = _greedy_steps(score, n_now, top=top, growth=rule.growth, room=(room - used) / (rule.forecasts - it))
+        step = _greedy_steps(score, n_now, top=top, growth=rule.growth, room=(room - used) / (chunks - it))
         if not step:  # no step fits a chunk: the best one that fits what is left of the round
             step = _greedy_steps(score, n_now, top=top, growth=rule.growth, room=room - used, max_steps=1)
         if not step:
