@@ -27,6 +27,7 @@ range: the sets are rectangular). Hence ε̄ = max_j (U_j − L_j) ≥ ε_min(π
 from __future__ import annotations
 
 from collections.abc import Hashable, Sequence
+from array import array
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -85,12 +86,10 @@ class _Graph:
 
     def __init__(self, model: EmpiricalGame, sets: ConfidenceSets, policy: Any) -> None:
         self.model, self.sets, self.policy = model, sets, policy
-        self.timeless = bool(getattr(policy, "memory_ignores_time", False))
         self._batch = getattr(policy, "next_memories", None)
         self.ids: dict[tuple[int, Hashable], int] = {}
         self.node_state: list[int] = []
         self.node_memory: list[Hashable] = []
-        self._succ: dict[tuple[Any, ...], npt.NDArray[np.int64]] = {}
         self.root = self.node(0, policy.initial_memory())
         self.num_a = model.num_joint_actions
 
@@ -103,21 +102,18 @@ class _Graph:
             self.node_memory.append(m)
         return nid
 
-    def successors(self, nid: int, memory: Hashable, joint: tuple[int, ...], a: int, t: int) -> npt.NDArray[np.int64]:
-        key = (nid, a) if self.timeless else (nid, a, t)
-        out = self._succ.get(key)
-        if out is None:
-            s = self.node_state[nid]
-            pair = s * self.num_a + a
-            cells = self.sets.cells[self.sets.ptr[pair] : self.sets.ptr[pair + 1]]
-            states = self.model.states
-            nexts = [states[int(c)] for c in cells]
-            if self._batch is not None:
-                mems = self._batch(memory, states[s], joint, nexts, t)
-            else:
-                mems = [self.policy.next_memory(memory, states[s], joint, x, t) for x in nexts]
-            out = self._succ[key] = np.fromiter((self.node(int(c), m2) for c, m2 in zip(cells, mems)), dtype=np.int64, count=len(cells))
-        return out
+    def successors(self, nid: int, memory: Hashable, joint: tuple[int, ...], a: int, t: int) -> list[int]:
+        """The node of each cell of the row (n, a): (s', m') with m' the policy's next memory."""
+        s = self.node_state[nid]
+        pair = s * self.num_a + a
+        cells = self.sets.cells[self.sets.ptr[pair] : self.sets.ptr[pair + 1]].tolist()
+        states = self.model.states
+        nexts = [states[c] for c in cells]
+        if self._batch is not None:
+            mems = self._batch(memory, states[s], joint, nexts, t)
+        else:
+            mems = [self.policy.next_memory(memory, states[s], joint, x, t) for x in nexts]
+        return [self.node(c, m2) for c, m2 in zip(cells, mems)]
 
 
 @dataclass
@@ -163,7 +159,8 @@ def _forward(graph: _Graph, horizon: int) -> tuple[list[npt.NDArray[np.int64]], 
     steps: list[_Step] = []
     for t in range(horizon):
         row_node, row_pair, row_prob = [], [], []
-        entries: list[npt.NDArray[np.int64]] = []
+        entries = array("q")  # successor nodes of all rows, flat (8 bytes each: steps hold millions)
+        lens = array("q")
         nxt: set[int] = set()
         for nid in layers[t].tolist():
             s = graph.node_state[nid]
@@ -180,17 +177,20 @@ def _forward(graph: _Graph, horizon: int) -> tuple[list[npt.NDArray[np.int64]], 
                 row_node.append(nid)
                 row_pair.append(s * graph.num_a + a)
                 row_prob.append(dist.get(joint, 0.0))
-                entries.append(succ)
-                nxt.update(succ.tolist())
+                entries.extend(succ)
+                lens.append(len(succ))
+                nxt.update(succ)
         pairs = np.asarray(row_pair, dtype=np.int64)
-        lens = np.fromiter((len(e) for e in entries), dtype=np.int64, count=len(entries))
-        ptr = np.concatenate([[0], np.cumsum(lens)]).astype(np.int64)
+        lens_a = np.frombuffer(lens, dtype=np.int64) if len(lens) else np.zeros(0, dtype=np.int64)
+        ptr = np.concatenate([[0], np.cumsum(lens_a)]).astype(np.int64)
         starts = graph.sets.ptr[pairs]
-        cell = np.arange(int(ptr[-1]), dtype=np.int64) + np.repeat(starts - ptr[:-1], lens)
+        cell = np.arange(int(ptr[-1]), dtype=np.int64) + np.repeat(starts - ptr[:-1], lens_a)
+        succ_nodes = np.frombuffer(entries, dtype=np.int64) if len(entries) else np.zeros(0, dtype=np.int64)
         steps.append(_Step(
             _compact(np.asarray(row_node, dtype=np.int64)), pairs, np.asarray(row_prob, dtype=np.float64), ptr,
-            _compact(np.concatenate(entries) if entries else np.zeros(0, dtype=np.int64)), _compact(cell),
+            _compact(succ_nodes), _compact(cell),
         ))
+        del entries, lens
         layers.append(np.array(sorted(nxt), dtype=np.int64))
     return layers, steps
 
@@ -353,7 +353,6 @@ class RobustProblem:
         h = int(model.horizon if horizon is None else horizon)
         graph = _Graph(model, sets, policy)
         layers, steps = _forward(graph, h)
-        graph._succ.clear()  # successors are in the steps now; the cache only served the forward pass
         return cls(model, graph, layers, steps, h)
 
 
