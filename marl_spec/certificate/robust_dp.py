@@ -195,6 +195,10 @@ def _forward(graph: _Graph, horizon: int) -> tuple[list[npt.NDArray[np.int64]], 
     return layers, steps
 
 
+_CACHED_ENTRIES = 1 << 22
+"""Up to this many cell entries, ``RobustProblem`` keeps every agent's deviation rows between calls
+(forecasts reuse them); above it, each call rebuilds one agent's at a time."""
+
 _CHUNK = 1 << 17
 """Rows × |Q| solved at once by ``_robust_rows``: bounds its temporaries (about 25 arrays of that
 many entries) on the largest steps."""
@@ -311,11 +315,14 @@ class RobustProblem:
     horizon: int
 
     _agent: dict[tuple[int, int], tuple[npt.NDArray[Any], ...]] = field(default_factory=dict, repr=False)
+    _entries: int | None = field(default=None, repr=False)
 
     @property
     def entries(self) -> int:
         """Cell entries over all steps: the size of one bound's work, per RM state."""
-        return int(sum(len(st.entry_node) for st in self.steps))
+        if self._entries is None:
+            self._entries = int(sum(len(st.entry_node) for st in self.steps))
+        return self._entries
 
     def on_policy_rows(self, t: int) -> tuple[_Step, npt.NDArray[np.int64]]:
         """Step t restricted to π's own rows (π(a | n, t) > 0), with each entry's row; computed once."""
@@ -335,7 +342,9 @@ class RobustProblem:
             marg, aj, pos = self.agent_arrays(j, t)
             rows = np.flatnonzero(marg > 0)
             sub, entry_row = _rows_of(self.steps[t], rows)
-            out = self._agent[key] = (sub, entry_row, marg[rows], aj[rows], pos[rows])
+            out = (sub, entry_row, marg[rows], aj[rows], pos[rows])
+            if self.entries <= _CACHED_ENTRIES:  # large problems rebuild them: n agents' copies do not fit
+                self._agent[key] = out
         return out  # type: ignore[return-value]
 
     def agent_arrays(self, j: int, t: int) -> tuple[npt.NDArray[Any], ...]:
@@ -389,6 +398,7 @@ def robust_bounds(
         lower = acc[q_next].copy()  # L_H, U_H
         upper = lower.copy()
         kept: list[tuple[Any, ...]] = [()] * horizon
+        dev_rows = [problem.deviation_rows(j, t) for t in range(horizon)]
         for t in range(horizon - 1, -1, -1):
             layer = layers[t]
             # J_j from below: π's rows, the worst distribution in each set
@@ -399,7 +409,7 @@ def robust_bounds(
             np.add.at(new_lower, st.row_node, st.row_prob[:, None] * rob)
             gap_on = (pt - rob).astype(np.float32)
             # j's best deviation from above: the rows j's deviations play, the best distribution, the best a_j
-            st, entry_row, marg, aj, pos = problem.deviation_rows(j, t)
+            st, entry_row, marg, aj, pos = dev_rows[t]
             row_q = q_next[st.row_node]
             rob, pt, p_dev = _robust_rows(st, sets, upper[st.entry_node[:, None], row_q[entry_row]], hi_q[row_q], maximize=True)
             qa = np.zeros((len(layer), sizes[j], nq))
@@ -411,7 +421,8 @@ def robust_bounds(
             lower, upper = new_lower, new_upper
             # kept for the weights' forward pass, in single precision (they only rank pairs)
             kept[t] = (gap_on, gap_dev, choice, p_on.astype(np.float32), p_dev.astype(np.float32))
-        weight = _pair_weights(problem, j, kept, q_next, graph.root, rm.initial, n_nodes, nq)
+        weight = _pair_weights(problem, dev_rows, kept, q_next, graph.root, rm.initial, n_nodes, nq)
+        del dev_rows, kept
         out.append(AgentBounds(float(lower[graph.root, rm.initial]), float(upper[graph.root, rm.initial]), weight))
     return out
 
@@ -431,7 +442,7 @@ def _others_marginal(st: _Step, j: int, sizes: Sequence[int], num_a: int) -> npt
 
 
 def _pair_weights(
-    problem: RobustProblem, j: int, kept: list[tuple[Any, ...]],
+    problem: RobustProblem, dev_rows: list[tuple[Any, ...]], kept: list[tuple[Any, ...]],
     q_next: npt.NDArray[np.int64], root: int, q0: int, n_nodes: int, nq: int,
 ) -> npt.NDArray[np.float64]:
     """Σ over rows of (occupancy × robust gap), per pair: π's run under the minimizing distributions
@@ -445,7 +456,7 @@ def _pair_weights(
     for t in range(problem.horizon):
         gap_on, gap_dev, choice, p_on, p_dev = kept[t]
         on_st, on_entry_row = problem.on_policy_rows(t)
-        dev_st, dev_entry_row, marg, aj, pos = problem.deviation_rows(j, t)
+        dev_st, dev_entry_row, marg, aj, pos = dev_rows[t]
         on_q, dev_q = q_next[on_st.row_node], q_next[dev_st.row_node]
         new_on = np.zeros_like(occ_on)
         new_dev = np.zeros_like(occ_dev)
