@@ -143,6 +143,13 @@ def _rows_of(st: _Step, rows: npt.NDArray[np.int64]) -> tuple[_Step, npt.NDArray
     return sub, np.repeat(np.arange(len(rows), dtype=np.int32), lens)
 
 
+def _best_rows(dev: tuple[Any, ...], rows: npt.NDArray[np.int64]) -> tuple[Any, ...]:
+    """``RobustProblem.deviation_rows``' answer restricted to ``rows`` (in order)."""
+    st, _, marg, aj, pos = dev
+    sub, entry_row = _rows_of(st, rows)
+    return sub, entry_row, marg[rows], aj[rows], pos[rows]
+
+
 def _marginal_others(dist: dict[tuple[int, ...], float], j: int) -> dict[tuple[int, ...], float]:
     out: dict[tuple[int, ...], float] = {}
     for a, pr in dist.items():
@@ -417,10 +424,13 @@ def robust_bounds(
             choice = np.round(qa, 12).argmax(axis=1)  # (layer, |Q|); ties (to rounding) to the first a_j
             new_upper = np.zeros_like(upper)
             new_upper[layer] = qa.max(axis=1)
-            gap_dev = (rob - pt).astype(np.float32)
             lower, upper = new_lower, new_upper
-            # kept for the weights' forward pass, in single precision (they only rank pairs)
-            kept[t] = (gap_on, gap_dev, choice, p_on.astype(np.float32), p_dev.astype(np.float32))
+            # kept for the weights' forward pass, in single precision (they only rank pairs), and of
+            # the deviation rows only those whose a_j is j's best for some q
+            best = np.flatnonzero((aj[:, None] == choice[pos]).any(axis=1))
+            dev_rows[t] = _best_rows(dev_rows[t], best)
+            kept[t] = (gap_on, (rob - pt)[best].astype(np.float32), choice, p_on.astype(np.float32),
+                       p_dev[np.isin(entry_row, best)].astype(np.float32))
         weight = _pair_weights(problem, dev_rows, kept, q_next, graph.root, rm.initial, n_nodes, nq)
         del dev_rows, kept
         out.append(AgentBounds(float(lower[graph.root, rm.initial]), float(upper[graph.root, rm.initial]), weight))
