@@ -134,6 +134,15 @@ def test_refinement_steps_stay_on_levels_and_within_room() -> None:
     assert out[0] >= 200
 
 
+def test_one_step_at_most_takes_the_best_share_per_sample() -> None:
+    score = np.array([1.0, 0.9, 0.0])
+    n_now = np.array([800, 50, 50])
+    # pair 0 has the largest share but costs 2400 per step; pair 1 has nearly as much for 150
+    assert _greedy_steps(score, n_now, top=51_200, growth=4, room=10_000, max_steps=1) == {1: 200}
+    # room below pair 1's step: nothing fits
+    assert _greedy_steps(score, n_now, top=51_200, growth=4, room=100, max_steps=1) == {}
+
+
 def test_search_reports_the_certificate_and_it_round_trips() -> None:
     sc = games.scenario("single-lane", 1)
     result = high_nash_search(sc.game, sc.specs, seed=0, candidates="paths", samples_per_pair=400, edge_steps=4000, rollouts=200)

@@ -98,13 +98,16 @@ def test_bounds_contain_the_true_values(seed: int, k: int) -> None:
 
 
 @settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(seed=st.integers(0, 10_000), chunk=st.sampled_from([1, 5, 17]))
-def test_rows_solved_in_blocks_give_the_same_bounds(seed: int, chunk: int) -> None:
+@given(seed=st.integers(0, 10_000), chunk=st.sampled_from([1, 5, 17]), cached=st.booleans())
+def test_rows_solved_in_blocks_give_the_same_bounds(seed: int, chunk: int, cached: bool) -> None:
+    """Blocks of rows, and deviation rows rebuilt per call (as on large problems), change nothing."""
     from marl_spec.certificate import robust_dp
 
     _, _, whole = sampled_bounds(seed, 100, 0.05, rare=0.06)
     with pytest.MonkeyPatch.context() as m:
         m.setattr(robust_dp, "_CHUNK", chunk)
+        if not cached:
+            m.setattr(robust_dp, "_CACHED_ENTRIES", -1)
         _, _, blocks = sampled_bounds(seed, 100, 0.05, rare=0.06)
     for a, b in zip(whole, blocks):
         assert (a.on_policy, a.deviation) == pytest.approx((b.on_policy, b.deviation), abs=1e-12)
