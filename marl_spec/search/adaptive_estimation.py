@@ -345,8 +345,10 @@ def estimate_adaptively(
         if not extra:
             break
         report.pairs_refined, report.extra_samples = len(extra), int(sum(extra.values()))
+        del problem, sets, cert, policy  # this round's robust DP: not held while the next one is built
         with sampler.phase("estimation"):
             model = refine(sampler, model, extra, rule=rule, max_states=max_states)
+        del games
         games = PunishmentGames.solve(model, machines, solver, sampler.report)
     sampler.report("adaptive estimation", len(reports), len(reports))
     return games, reports, incumbent[0] if incumbent is not None else None
