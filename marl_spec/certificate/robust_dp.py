@@ -405,7 +405,7 @@ def robust_bounds(
         lower = acc[q_next].copy()  # L_H, U_H
         upper = lower.copy()
         kept: list[tuple[Any, ...]] = [()] * horizon
-        dev_rows = [problem.deviation_rows(j, t) for t in range(horizon)]
+        dev_rows: list[tuple[Any, ...]] = [()] * horizon  # per step, the rows of j's best actions (built as the pass goes)
         for t in range(horizon - 1, -1, -1):
             layer = layers[t]
             # J_j from below: π's rows, the worst distribution in each set
@@ -416,7 +416,8 @@ def robust_bounds(
             np.add.at(new_lower, st.row_node, st.row_prob[:, None] * rob)
             gap_on = (pt - rob).astype(np.float32)
             # j's best deviation from above: the rows j's deviations play, the best distribution, the best a_j
-            st, entry_row, marg, aj, pos = dev_rows[t]
+            dev = problem.deviation_rows(j, t)
+            st, entry_row, marg, aj, pos = dev
             row_q = q_next[st.row_node]
             rob, pt, p_dev = _robust_rows(st, sets, upper[st.entry_node[:, None], row_q[entry_row]], hi_q[row_q], maximize=True)
             qa = np.zeros((len(layer), sizes[j], nq))
@@ -428,7 +429,8 @@ def robust_bounds(
             # kept for the weights' forward pass, in single precision (they only rank pairs), and of
             # the deviation rows only those whose a_j is j's best for some q
             best = np.flatnonzero((aj[:, None] == choice[pos]).any(axis=1))
-            dev_rows[t] = _best_rows(dev_rows[t], best)
+            dev_rows[t] = _best_rows(dev, best)
+            del dev
             kept[t] = (gap_on, (rob - pt)[best].astype(np.float32), choice, p_on.astype(np.float32),
                        p_dev[np.isin(entry_row, best)].astype(np.float32))
         weight = _pair_weights(problem, dev_rows, kept, q_next, graph.root, rm.initial, n_nodes, nq)
