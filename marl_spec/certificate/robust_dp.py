@@ -120,12 +120,12 @@ class _Graph:
 class _Step:
     """The rows of one step t: one per (node, joint action) that π or a unilateral deviation plays."""
 
-    row_node: npt.NDArray[np.int64]  # node id of each row
-    row_pair: npt.NDArray[np.int64]
+    row_node: npt.NDArray[np.integer[Any]]  # node id of each row (int32 where ids fit, see _compact)
+    row_pair: npt.NDArray[np.int64]  # s·|A| + a
     row_prob: npt.NDArray[np.float64]  # π(a | n, t) (0 off π's support)
-    entry_ptr: npt.NDArray[np.int64]
-    entry_node: npt.NDArray[np.int64]  # successor node per observed cell
-    entry_cell: npt.NDArray[np.int64]  # index into the sets' cell arrays
+    entry_ptr: npt.NDArray[np.int64]  # row r's entries are entry_ptr[r]:entry_ptr[r + 1]
+    entry_node: npt.NDArray[np.integer[Any]]  # successor node per observed cell
+    entry_cell: npt.NDArray[np.integer[Any]]  # index into the sets' cell arrays
 
 
 def _compact(ids: npt.NDArray[np.int64]) -> npt.NDArray[Any]:
