@@ -143,9 +143,9 @@ def _rows_of(st: _Step, rows: npt.NDArray[np.int64]) -> tuple[_Step, npt.NDArray
     return sub, np.repeat(np.arange(len(rows), dtype=np.int32), lens)
 
 
-def _best_rows(dev: tuple[Any, ...], rows: npt.NDArray[np.int64]) -> tuple[Any, ...]:
-    """``RobustProblem.deviation_rows``' answer restricted to ``rows`` (in order)."""
-    st, _, marg, aj, pos = dev
+def _deviation_subset(st: _Step, rows: npt.NDArray[np.int64], marg: Any, aj: Any, pos: Any) -> tuple[Any, ...]:
+    """``RobustProblem.deviation_rows``' tuple for ``rows`` of ``st`` (in order), with the per-row
+    π₋ⱼ marginal, a_j and layer position cut alike."""
     sub, entry_row = _rows_of(st, rows)
     return sub, entry_row, marg[rows], aj[rows], pos[rows]
 
@@ -347,9 +347,7 @@ class RobustProblem:
         out = self._agent.get(key)
         if out is None:
             marg, aj, pos = self.agent_arrays(j, t)
-            rows = np.flatnonzero(marg > 0)
-            sub, entry_row = _rows_of(self.steps[t], rows)
-            out = (sub, entry_row, marg[rows], aj[rows], pos[rows])
+            out = _deviation_subset(self.steps[t], np.flatnonzero(marg > 0), marg, aj, pos)
             if self.entries <= _CACHED_ENTRIES:  # large problems rebuild them: n agents' copies do not fit
                 self._agent[key] = out
         return out  # type: ignore[return-value]
@@ -429,7 +427,7 @@ def robust_bounds(
             # kept for the weights' forward pass, in single precision (they only rank pairs), and of
             # the deviation rows only those whose a_j is j's best for some q
             best = np.flatnonzero((aj[:, None] == choice[pos]).any(axis=1))
-            dev_rows[t] = _best_rows(dev, best)
+            dev_rows[t] = _deviation_subset(st, best, marg, aj, pos)
             del dev
             kept[t] = (gap_on, (rob - pt)[best].astype(np.float32), choice, p_on.astype(np.float32),
                        p_dev[np.isin(entry_row, best)].astype(np.float32))
