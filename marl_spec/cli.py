@@ -131,6 +131,18 @@ def _parse_k(text: str) -> int | str:
         raise argparse.ArgumentTypeError(f'expected a positive integer, "pac" or "adaptive", got {text!r}') from None
 
 
+def _parse_budget(text: str) -> int | str:
+    if text in ("verify", "certify"):
+        return text
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (value >= 1 and value == int(value)):
+        raise argparse.ArgumentTypeError(f'expected "verify", "certify" or a number of samples (e.g. 2e6), got {text!r}')
+    return int(value)
+
+
 def _add_search_flags(parser: argparse.ArgumentParser) -> None:
     """One flag per ``SearchConfig`` field (``--edge-steps`` for ``edge_steps``)."""
     from .search.config import SearchConfig
@@ -140,6 +152,8 @@ def _add_search_flags(parser: argparse.ArgumentParser) -> None:
         kind: Any = {"float": float, "int": int}.get(str(f.type), None)
         if f.name == "samples_per_pair":
             kind = _parse_k
+        elif f.name == "sample_budget":
+            kind = _parse_budget
         elif f.name == "max_candidates":
             kind = int
         text = f.metadata.get("help", "")

@@ -65,6 +65,11 @@ def no_work(monkeypatch: pytest.MonkeyPatch) -> None:
         ({"max_pac_samples": float("nan")}, "max_pac_samples must be a finite number > 0, got nan"),
         ({"max_pac_samples": math.inf}, "max_pac_samples must be a finite number > 0"),
         ({"samples_per_pair": True}, "samples_per_pair"),
+        ({"sample_budget": "soon"}, 'sample_budget must be "verify", "certify" or a positive number of samples'),
+        ({"sample_budget": 0}, "sample_budget must be"),
+        ({"sample_budget": True}, "sample_budget must be"),
+        ({"sample_budget": "certify", "samples_per_pair": 2000}, 'applies to samples_per_pair="adaptive" only'),
+        ({"sample_budget": 10**6, "candidates": "paths"}, "this run uses K = 2000 per pair"),
     ],
 )
 def test_search_arguments_are_refused_by_name_before_any_work(kwargs: dict, message: str, no_work: None) -> None:

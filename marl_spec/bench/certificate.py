@@ -5,7 +5,8 @@
 For every registered scenario and seed it runs HIGHNASHSEARCH twice through the harness (each run
 in its own process with a wall-clock timeout, its record written atomically, finished runs never
 rerun): ``high-nash`` (path candidates, the published K = 2000 per pair) and ``high-nash-planned``
-(planned candidates, adaptive estimation), into ``OUT/certificate/runs/``. Each record carries ε̄
+(planned candidates, adaptive estimation with ``sample_budget="certify"``), into
+``OUT/certificate/runs/``. Each record carries ε̄
 (``marl_spec.certificate``), the samples, and ε_min of the returned policy, exact on the true
 model unless that exceeds the harness' budget (then the thesis' learned evaluation, and the table
 says so). It then writes ``OUT/certificate.json`` (every run's numbers) and ``OUT/certificate.md``:
@@ -34,7 +35,11 @@ from .runner import EXACT_EVALUATION_BUDGET, RunTask
 __all__ = ["ALGORITHMS", "COMMAND", "projection", "run_certificate_grid", "summarize", "write_outputs", "main"]
 
 ALGORITHMS = ("high-nash", "high-nash-planned")
-"""Fixed K = 2000 with path candidates (the published setting), and the default planned + adaptive."""
+"""Fixed K = 2000 with path candidates (the published setting), and planned candidates with adaptive
+estimation sampling until ε̄ ≤ ε (``sample_budget="certify"``)."""
+
+SETTINGS: dict[str, dict[str, Any]] = {"high-nash-planned": {"sample_budget": "certify"}}
+"""Keyword overrides per algorithm in this benchmark."""
 
 COMMAND = "python -m marl_spec.bench.certificate --out results"
 """The command that produces ``results/certificate.md`` (quoted in it)."""
@@ -47,7 +52,10 @@ def tasks(out: str | os.PathLike[str], seeds: Sequence[int], scenarios: Sequence
     """Every (scenario, algorithm, seed) run, seed-major (every scenario gets seed 0 first)."""
     pairs = list(scenarios) if scenarios is not None else all_scenarios()
     root = str(Path(out) / "certificate")
-    return [RunTask(game=g, spec=int(k), algorithm=a, seed=int(s), out=root) for s in seeds for g, k in pairs for a in ALGORITHMS]
+    return [
+        RunTask(game=g, spec=int(k), algorithm=a, seed=int(s), out=root, settings=dict(SETTINGS.get(a, {})))
+        for s in seeds for g, k in pairs for a in ALGORITHMS
+    ]
 
 
 def run_certificate_grid(

@@ -8,10 +8,19 @@ its confidence set is. The rule, the same for every game:
 1. BFS-ESTIMATE with ``base`` samples per pair (every state, every joint action), the first tenth
    of each pair's draws fixing its cells and the rest held out (``bfs_estimate(split=…)``).
 2. Propose the best candidate on M̃, verify it (Alg. 6), build π ⋈ τ (PUNSTRAT) and certify it.
-3. Stop when ε̄ ≤ ε (PAC-certified) or the budget (``budget_factor`` × the first BFS-ESTIMATE's
-   samples) is spent. When, from round ``judge_after`` on, even the whole remaining budget is
-   forecast (``plan_refinements``) to leave ε̄ > ``give_up`` · ε, the budget shrinks to ``estimate_factor`` × the first BFS-ESTIMATE: a game that
-   cannot be certified at a practical budget does not spend one.
+3. Stop when ε̄ ≤ ε (PAC-certified) or the budget is spent. The budget depends on what the run
+   samples for (``SearchConfig.sample_budget``):
+
+   - ``"verify"`` (the default): ``estimate_factor`` × the first BFS-ESTIMATE's samples, in
+     ``verify_rounds`` rounds. Enough for Alg. 6 to judge the candidate on a model that is good
+     where the candidate's values depend on it; ε̄ is computed and reported, and it certifies
+     where that happens to be cheap.
+   - ``"certify"``: ``budget_factor`` × the first BFS-ESTIMATE's samples, in ``max_rounds``
+     rounds. When, from round ``judge_after`` on, even the whole remaining budget is forecast
+     (``plan_refinements``) to leave ε̄ > ``give_up`` · ε, the budget shrinks to the "verify"
+     one: a game that cannot be certified at a practical budget does not spend one.
+   - a number N: at most N estimation samples in all (at least the first BFS-ESTIMATE), in
+     ``max_rounds`` rounds.
 4. Otherwise refine the pairs with the largest first-order share of ε̄ per sample
    (``AgentBounds.pair_weight``: occupancy × the gap between the robust and the point expectation,
    summed over the agents whose bound exceeds ε), each ×``growth``, within this round's share of
@@ -29,7 +38,7 @@ import heapq
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -47,7 +56,7 @@ from ..spectrl.reward_machine import RewardMachine
 from .candidates import Candidate
 from .verify import CandidateVerdict, verify_candidate
 
-__all__ = ["AdaptiveRule", "RoundReport", "estimate_adaptively", "refine", "plan_refinements", "nash_policy_of"]
+__all__ = ["AdaptiveRule", "AdaptiveEstimate", "RoundReport", "estimate_adaptively", "refine", "plan_refinements", "nash_policy_of"]
 
 
 @dataclass(frozen=True)
@@ -59,8 +68,11 @@ class AdaptiveRule:
         budget_factor: the total may grow to this multiple of the first BFS-ESTIMATE's samples while
             certification is in reach (120: on average 3 × the published K = 2000 per pair, spent
             where the certificate needs it).
-        estimate_factor: the budget once a forecast with the whole certification budget left still
-            exceeds ε: the rounds then only improve M̃ where the candidate's values depend on it.
+        estimate_factor: the budget of ``sample_budget="verify"``, and the one a certifying run falls
+            back to once a forecast with the whole certification budget left still exceeds ε: the
+            rounds then only improve M̃ where the candidate's values depend on it.
+        verify_rounds: refinement rounds of ``sample_budget="verify"`` (each costs one certificate
+            and its forecasts, so a small budget is spent in few rounds).
         growth: a refined pair's sample count is multiplied by this factor.
         max_rounds: refinement rounds at most; also the top level (levels base · growth^i, i ≤ max_rounds).
         switch_margin: a round's new best candidate replaces the one being refined only when its
@@ -83,6 +95,7 @@ class AdaptiveRule:
     base: int = 50
     budget_factor: float = 120.0
     estimate_factor: float = 4.0
+    verify_rounds: int = 2
     growth: int = 4
     max_rounds: int = 6
     switch_margin: float = 0.02
@@ -118,6 +131,19 @@ class RoundReport:
     pairs_refined: int = 0
     extra_samples: int = 0
     per_agent: list[float] = field(default_factory=list)
+
+
+class AdaptiveEstimate(NamedTuple):
+    """What ``estimate_adaptively`` returns."""
+
+    games: PunishmentGames
+    """The punishment games on the final M̃."""
+    reports: list[RoundReport]
+    """One report per round."""
+    candidate: Candidate | None
+    """The candidate the last round certified (or tried to): verify it first on the final M̃."""
+    certificate: Certificate | None
+    """Its certificate on the final M̃ (None if no round ended on it)."""
 
 
 def nash_policy_of(verdict: CandidateVerdict, games: PunishmentGames) -> NashPolicy:
@@ -280,7 +306,8 @@ def estimate_adaptively(
     max_states: int,
     solver: ZeroSumSolver,
     rule: AdaptiveRule | None = None,
-) -> tuple[PunishmentGames, list[RoundReport], Candidate | None]:
+    budget: str | int = "verify",
+) -> AdaptiveEstimate:
     """BFS-ESTIMATE with ``rule.base`` per pair, then refinement rounds until ``propose``'s candidate
     is PAC-certified or the budget is spent (module docstring).
 
@@ -291,10 +318,11 @@ def estimate_adaptively(
         horizon, epsilon, delta, p, max_states: H, ε, δ, p and BFS-ESTIMATE's state budget.
         solver: the run's zero-sum solver.
         rule: the adaptive rule.
+        budget: ``"verify"``, ``"certify"`` or a number of samples (module docstring, step 3).
 
     Returns:
-        The punishment games on the final M̃, one report per round, and the candidate the last
-        round certified (or tried to): verify it first on the final M̃.
+        The punishment games on the final M̃, one report per round, the candidate the last round
+        certified (or tried to: verify it first on the final M̃) and its certificate there.
     """
     rule = rule or AdaptiveRule()
     start = sampler.steps
@@ -303,14 +331,21 @@ def estimate_adaptively(
             sampler, samples_per_pair=rule.base, horizon=horizon, max_states=max_states, split=rule.split, levels=rule.levels,
         )
     first = sampler.steps - start
-    budget = rule.budget_factor * first
-    fallback = min(budget, rule.estimate_factor * first)
+    fallback = rule.estimate_factor * first
+    if budget == "verify":
+        total, rounds = fallback, rule.verify_rounds
+    elif budget == "certify":
+        total, rounds = rule.budget_factor * first, rule.max_rounds
+    else:
+        total, rounds, fallback = float(max(int(budget), first)), rule.max_rounds, float("inf")
+    fallback = min(total, fallback)
     reports: list[RoundReport] = []
     games = PunishmentGames.solve(model, machines, solver, sampler.report)
     max_pairs = max_states * model.num_joint_actions
     incumbent: tuple[Candidate, CandidateVerdict] | None = None
-    for r in range(rule.max_rounds + 1):
-        sampler.report("adaptive estimation", r, rule.max_rounds + 1)
+    final: Certificate | None = None
+    for r in range(rounds + 1):
+        sampler.report("adaptive estimation", r, rounds + 1)
         candidate = propose(games)
         if candidate is None:
             break
@@ -325,20 +360,20 @@ def estimate_adaptively(
         policy = nash_policy_of(verdict, games)
         sets = confidence_sets(model, p, max_pairs=max_pairs)
         problem = RobustProblem.build(model, sets, policy)
-        cert = certify(model, policy, machines, p=p, sets=sets, problem=problem)
+        cert = final = certify(model, policy, machines, p=p, sets=sets, problem=problem)
         report = RoundReport(
             r, sampler.steps - start, cert.epsilon_bound, verdict.accepted, verdict.welfare, fresh, per_agent=[b.gain for b in cert.bounds],
         )
         reports.append(report)
-        if (verdict.accepted and cert.certifies(epsilon)) or r == rule.max_rounds:
+        if (verdict.accepted and cert.certifies(epsilon)) or r == rounds:
             break
-        if budget > fallback and r >= rule.judge_after:  # can the whole remaining budget certify it?
+        if total > fallback and r >= rule.judge_after:  # can the whole remaining budget certify it?
             _, whole = plan_refinements(problem, sets, model, policy, machines, cert, epsilon, rule=rule,
-                                        room=start + budget - sampler.steps)
+                                        room=start + total - sampler.steps)
             report.forecast = whole
             if whole > rule.give_up * epsilon:
-                budget = fallback  # no: sample only as much as a good estimate needs
-        room = (start + budget - sampler.steps) / (rule.max_rounds - r)
+                total = fallback  # no: sample only as much as a good estimate needs
+        room = (start + total - sampler.steps) / (rounds - r)
         if room <= 0:
             break
         extra, _ = plan_refinements(problem, sets, model, policy, machines, cert, epsilon, rule=rule, room=room)
@@ -346,12 +381,13 @@ def estimate_adaptively(
             break
         report.pairs_refined, report.extra_samples = len(extra), int(sum(extra.values()))
         del problem, sets, cert, policy  # this round's robust DP: not held while the next one is built
+        final = None
         with sampler.phase("estimation"):
             model = refine(sampler, model, extra, rule=rule, max_states=max_states)
         del games
         games = PunishmentGames.solve(model, machines, solver, sampler.report)
     sampler.report("adaptive estimation", len(reports), len(reports))
-    return games, reports, incumbent[0] if incumbent is not None else None
+    return AdaptiveEstimate(games, reports, incumbent[0] if incumbent is not None else None, final)
 
 
 def report_json(reports: Sequence[RoundReport]) -> list[dict[str, Any]]:

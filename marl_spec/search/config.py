@@ -35,6 +35,9 @@ _Q = QLearningConfig
 CANDIDATE_SOURCES = ("paths", "planned", "both")
 """The values of ``SearchConfig.candidates``."""
 
+SAMPLE_BUDGETS = ("verify", "certify")
+"""The named values of ``SearchConfig.sample_budget`` (otherwise a number of samples)."""
+
 PUBLISHED_SAMPLES_PER_PAIR = 2000
 """K of BFS-ESTIMATE in the published runs (§6.7): the default for path candidates."""
 
@@ -54,6 +57,13 @@ class SearchConfig:
         'K of BFS-ESTIMATE per (state, joint action), "pac" (Alg. 5, line 2) or "adaptive" (sample where the '
         'verification of the best candidate needs it); default: 2000 (published) for candidates="paths", '
         '"adaptive" otherwise',
+    )
+    sample_budget: str | int = _opt(
+        "verify",
+        'what samples_per_pair="adaptive" samples for: "verify" (at most 4 × the first BFS-ESTIMATE, placed '
+        'where the best candidate\'s ε̄ is loosest: enough for verification, ε̄ reported but mostly above ε), '
+        '"certify" (sample until ε̄ ≤ ε, up to 120 × the first BFS-ESTIMATE: PAC-certified where that is in '
+        'reach) or a total number of estimation samples',
     )
     candidates: str = _opt(
         "planned",
@@ -92,6 +102,14 @@ def validate_search_arguments(game: Any, specs: Mapping[AgentID, Spec], config: 
     k = config.samples_per_pair
     if not (k is None or k in ("pac", "adaptive") or (isinstance(k, int) and not isinstance(k, bool) and k >= 1)):
         raise ValueError(f'samples_per_pair must be a positive integer, "pac" or "adaptive", got {k!r}')
+    b = config.sample_budget
+    if not (b in SAMPLE_BUDGETS or (isinstance(b, int) and not isinstance(b, bool) and b >= 1)):
+        raise ValueError(f'sample_budget must be "verify", "certify" or a positive number of samples, got {b!r}')
+    if b != "verify" and resolved_samples_per_pair(config) != "adaptive":
+        raise ValueError(
+            f'sample_budget={b!r} applies to samples_per_pair="adaptive" only, but this run uses K = '
+            f'{resolved_samples_per_pair(config)!r} per pair; drop sample_budget or set samples_per_pair="adaptive"'
+        )
     if config.candidates not in CANDIDATE_SOURCES:
         raise ValueError(f"candidates must be one of {', '.join(map(repr, CANDIDATE_SOURCES))}, got {config.candidates!r}")
     for name in ("exploration", "learning_rate", "discount"):

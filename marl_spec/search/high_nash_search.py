@@ -75,8 +75,8 @@ def high_nash_search(
         samples_per_pair: K of BFS-ESTIMATE, ``"pac"`` (Alg. 5, line 2: astronomically large for
             any real game — e.g. > 10¹² for Intersection φ1 — and refused beyond ``max_pac_samples``),
             or ``"adaptive"`` (``search.adaptive_estimation``: 50 per pair, then more where the
-            verification of the best candidate needs it, up to 4× in all). Default: 2000 (the
-            published K) for ``candidates="paths"``, ``"adaptive"`` otherwise.
+            certificate of the best candidate is loosest, as ``sample_budget`` allows). Default:
+            2000 (the published K) for ``candidates="paths"``, ``"adaptive"`` otherwise.
         candidates: ``"paths"`` — PRIORITIZEDENUMERATION (Alg. 4), the reproduction; ``"planned"`` —
             joint policies planned on M̃ × ℛ⃗ that keep every deviation unprofitable
             (``search.planner``; no Q-learning, no rollouts: its only samples are BFS-ESTIMATE's);
@@ -84,7 +84,9 @@ def high_nash_search(
         on_progress: called with (phase, done, total).
         sources: the candidate sources (``search.candidates.CandidateSource``), in tie-break
             order; default: those ``candidates`` names.
-        **options: further ``SearchConfig`` fields (``episode_cap``, ``exploration``, ``max_states``, …).
+        **options: further ``SearchConfig`` fields (``sample_budget``: ``"verify"`` (default),
+            ``"certify"`` (sample until ε̄ ≤ ε where in reach) or a number of samples;
+            ``episode_cap``, ``exploration``, ``max_states``, …).
 
     Notes:
         Joint action 0 (every agent's action 0) is the default action of the learned edge
@@ -131,6 +133,7 @@ def high_nash_search(
     k = resolved_samples_per_pair(config)
     rounds: list[dict[str, Any]] = []
     refined: Candidate | None = None
+    refined_cert: Certificate | None = None
     if k == "adaptive":
         def propose(g: PunishmentGames) -> Any:
             ctx = dataclasses.replace(context, punishment=g, solver=solver)
@@ -138,9 +141,9 @@ def high_nash_search(
             best = merge_candidates(lists)
             return best[0] if best else None
 
-        games, reports, refined = estimate_adaptively(  # Alg. 5, sampled where the certificate needs it
+        games, reports, refined, refined_cert = estimate_adaptively(  # Alg. 5, sampled where ε̄ needs it
             sampler, machines, propose, horizon=context.horizon, epsilon=config.epsilon, delta=config.delta, p=config.p,
-            max_states=config.max_states, solver=solver, rule=AdaptiveRule(),
+            max_states=config.max_states, solver=solver, rule=AdaptiveRule(), budget=config.sample_budget,
         )
         model, k, rounds = games.model, AdaptiveRule().base, report_json(reports)
     else:
@@ -165,7 +168,10 @@ def high_nash_search(
         samples_per_pair=k, p=config.p, num_states=model.num_states, rm_states=q_max, horizon=context.horizon,
         memory_states=max(verdicts[-1].memory_states if verdicts else 1, 1), joint_actions=model.num_joint_actions,
     )
-    certificate = _certificate(model, policy, machines, config) if policy is not None else None
+    certificate = None
+    if policy is not None and config.certify:  # the last round's ε̄ is that of π ⋈ τ when its candidate won
+        reuse = refined_cert is not None and accepted is not None and accepted.candidate is refined
+        certificate = refined_cert if reuse else _certificate(model, policy, machines, config)
     verdict = verdict_of(certificate, config.epsilon, accepted=accepted is not None)
     return SearchResult(
         algorithm=ALGORITHM_NAMES.get(config.candidates, "high-nash") if sources_named else "high-nash",

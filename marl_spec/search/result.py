@@ -73,6 +73,8 @@ class SearchResult(RunResult):
                 f"certificate: ε̄ = {self.epsilon_bound:.3f} with probability ≥ {1 - c['p']:g} "
                 f"({c['heldout_samples'] / 1e6:.3f}M held-out draws, {c['pairs']} pairs); {thesis}"
             )
+            if self.epsilon_bound > self.config["epsilon"] and self.config.get("sample_budget") == "verify":
+                lines.append('  sample_budget="certify" (--sample-budget certify) samples until ε̄ ≤ ε where that is in reach')
         else:
             lines.append(f"certificate: none; {thesis}")
         lines.append(f"welfare: {self.welfare:.3f}")

@@ -46,6 +46,8 @@ def no_search(monkeypatch: pytest.MonkeyPatch) -> None:
         (["run", "intersection", "--spec", "1", "--seeed", "3"], "unrecognized arguments: --seeed 3 (did you mean '--seed'?)"),
         (["run", "intersection", "--spec", "x"], "argument --spec: invalid int value: 'x'"),
         (["bench", "--backend", "rya"], "invalid choice: 'rya'"),
+        (["run", "intersection", "--spec", "1", "--sample-budget", "2.5"],
+         """argument --sample-budget: expected "verify", "certify" or a number of samples (e.g. 2e6), got '2.5'"""),
     ],
 )
 def test_usage_errors_show_the_subcommands_usage_and_exit_2(

@@ -1,0 +1,52 @@
+"""What adaptive estimation samples for (``sample_budget``): a verifying budget, a certifying one,
+or a number of samples; and the last round's certificate is the result's."""
+
+from __future__ import annotations
+
+import pytest
+
+import games
+from marl_spec.search import high_nash_search
+from marl_spec.search.adaptive_estimation import AdaptiveRule
+
+
+@pytest.fixture(scope="module")
+def verify_run():
+    sc = games.scenario("single-lane", 1)
+    return sc, high_nash_search(sc.game, sc.specs, seed=0)
+
+
+def test_verify_is_the_default_and_stays_within_its_budget(verify_run) -> None:
+    _, result = verify_run
+    rule = AdaptiveRule()
+    rounds = result.stats["adaptive_estimation"]
+    assert result.config["sample_budget"] == "verify"
+    assert 1 <= len(rounds) <= rule.verify_rounds + 1
+    first = rounds[0]["samples"]
+    # every state is found by the first BFS-ESTIMATE here, so refinement is all the rest
+    assert result.stats["model_states"] * result.stats["joint_actions"] * rule.base == first
+    assert result.samples["estimation"] <= rule.estimate_factor * first
+    assert result.samples["enumeration"] == 0
+
+
+def test_the_result_carries_the_last_rounds_certificate(verify_run) -> None:
+    _, result = verify_run
+    assert result.found and result.epsilon_bound is not None
+    assert result.epsilon_bound == pytest.approx(result.stats["adaptive_estimation"][-1]["epsilon_bound"], abs=0)
+
+
+def test_a_number_caps_the_estimation_samples(verify_run) -> None:
+    sc, verify = verify_run
+    first = verify.stats["adaptive_estimation"][0]["samples"]
+    capped = high_nash_search(sc.game, sc.specs, seed=0, sample_budget=int(1.5 * first))
+    assert first < capped.samples["estimation"] <= int(1.5 * first)
+    assert capped.stats["adaptive_estimation"][0]["samples"] == first  # the same first BFS-ESTIMATE
+
+
+def test_certify_samples_until_the_bound_certifies(verify_run) -> None:
+    sc, verify = verify_run
+    result = high_nash_search(sc.game, sc.specs, seed=0, sample_budget="certify")
+    assert result.verdict == "PAC-certified" and result.epsilon_bound <= 0.05
+    if verify.verdict != "PAC-certified":
+        assert result.samples["estimation"] > verify.samples["estimation"]
+        assert result.epsilon_bound < verify.epsilon_bound
