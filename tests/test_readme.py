@@ -59,8 +59,8 @@ def test_same_to_the_digits_shown() -> None:
 
 @pytest.fixture(scope="module")
 def quick_start(tmp_path_factory: pytest.TempPathFactory) -> str:
-    assert "pip install -e . && marl-search run intersection --spec 1\n" in README
-    return cli("run", "intersection", "--spec", "1", cwd=tmp_path_factory.mktemp("quick"))
+    assert "pip install -e . && marl-search run intersection --spec 1 --sample-budget certify\n" in README
+    return cli("run", "intersection", "--spec", "1", "--sample-budget", "certify", cwd=tmp_path_factory.mktemp("quick"))
 
 
 def test_quick_start_prints_what_the_readme_shows(quick_start: str) -> None:
@@ -139,9 +139,9 @@ def test_python_snippets_print_what_their_comments_say(index: int, tmp_path: Pat
 def test_the_check_section_prints_what_the_readme_shows(tmp_path: Path) -> None:
     marker = "## Checking a saved policy from fresh samples"
     commands = block_after(marker, "bash").strip().splitlines()
-    assert commands == ["marl-search run single-lane --spec 1 --quiet --out sl1.json",
+    assert commands == ["marl-search run single-lane --spec 1 --sample-budget certify --quiet --out sl1.json",
                         "marl-search check sl1.json --samples 6000 --exact"]
-    cli("run", "single-lane", "--spec", "1", "--quiet", "--out", "sl1.json", cwd=tmp_path)
+    cli("run", "single-lane", "--spec", "1", "--sample-budget", "certify", "--quiet", "--out", "sl1.json", cwd=tmp_path)
     printed = cli("check", "sl1.json", "--samples", "6000", "--exact", cwd=tmp_path).strip().splitlines()
     shown = block_after(marker).strip().splitlines()
     assert len(printed) == len(shown)

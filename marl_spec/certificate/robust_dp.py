@@ -9,7 +9,10 @@ over nodes n = (s, m) (state, policy memory) and q (φ_j's reward-machine state 
     L_H(n, q) = U_H(n, q) = 1(δ(q, s) ∈ F)
 
 with n' = (s', next_memory(m, s, a, s', t)): the memory reads the joint action actually played, so a
-deviation triggers π's punishments exactly as in play. A cell's value is its successor's; the rest
+deviation triggers π's punishments exactly as in play. A policy may offer ``lumped_next_memories``
+(``NashPolicy`` does): next memories in which memories that every bound values alike are one node
+(after a deviation τ reads only the deviator's reward-machine state), so fewer nodes give the same
+bounds. A cell's value is its successor's; the rest
 cell holds successors the earlier draws never showed (states outside M̃ among them), so it is
 valued at the worst any state could be worth: for L the smallest acceptance probability a run from
 δ(q, s) can have (1 only when every RM state reachable from it accepts, else 0), for U the
@@ -86,7 +89,7 @@ class _Graph:
 
     def __init__(self, model: EmpiricalGame, sets: ConfidenceSets, policy: Any) -> None:
         self.model, self.sets, self.policy = model, sets, policy
-        self._batch = getattr(policy, "next_memories", None)
+        self._batch = getattr(policy, "lumped_next_memories", None) or getattr(policy, "next_memories", None)
         self.ids: dict[tuple[int, Hashable], int] = {}
         self.node_state: list[int] = []
         self.node_memory: list[Hashable] = []

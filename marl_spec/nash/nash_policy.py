@@ -160,6 +160,23 @@ class NashPolicy:
             return [(pm, qs_next, dev)] * len(next_states)
         return [(self.path_policy.advance(pm, state, s2), qs_next, dev) for s2 in next_states]
 
+    def lumped_next_memories(
+        self, memory: Hashable, state: EnvState, joint_action: Sequence[int], next_states: Sequence[EnvState], t: int,
+    ) -> list[Hashable]:
+        """``next_memories`` with the memories that no one-deviator value tells apart made one.
+
+        Once j has deviated, τ[j] reads (t, s, q_j) and π's frozen memory only, so the other
+        agents' reward-machine states are set to 0 there: their values, for j's deviation bound
+        and j's best response alike, are the same however the others' q's stand (the bounds on an
+        agent's own J follow π alone, where nobody deviates). Used by the certificate's robust
+        DP, whose nodes (s, m) would otherwise multiply by Π_{i≠j} |Q_i| after each deviation.
+        """
+        pm, qs_next, dev = self._step(memory, state, joint_action)
+        if dev >= 0:
+            lumped = tuple(q if i == dev else 0 for i, q in enumerate(qs_next))
+            return [(pm, lumped, dev)] * len(next_states)
+        return [(self.path_policy.advance(pm, state, s2), qs_next, dev) for s2 in next_states]
+
     def _step(
         self, memory: Hashable, state: EnvState, joint_action: Mapping[AgentID, int] | Sequence[int]
     ) -> tuple[Any, tuple[int, ...], int]:

@@ -203,3 +203,46 @@ def test_inner_problems_match_linear_programming(seed: int, maximize: bool) -> N
     assert lp.status == 0
     l1 = _l1_rows(np.zeros(k, dtype=np.int64), v, freq, np.array([r / 2]), 1, maximize=maximize)
     assert l1[0] == pytest.approx(sign * lp.fun, abs=1e-9)
+
+
+class _Unlumped:
+    """A policy as given, without ``lumped_next_memories``: the robust DP's nodes are then (s, m)
+    for every memory m π ⋈ τ tells apart."""
+
+    def __init__(self, policy: object) -> None:
+        self._policy = policy
+
+    def __getattr__(self, name: str) -> object:
+        if name == "lumped_next_memories":
+            raise AttributeError(name)
+        return getattr(self._policy, name)
+
+
+def test_lumped_punisher_memories_give_the_same_bounds_on_fewer_nodes(monkeypatch: pytest.MonkeyPatch) -> None:
+    """π ⋈ τ forgets the punishers' RM states once someone deviated: the same bounds and weights
+    as on the full memories (τ reads only the deviator's q), on fewer nodes."""
+    import games
+    from marl_spec.certificate import robust_dp
+    from marl_spec.search import high_nash_search
+
+    seen = []
+    build = robust_dp.RobustProblem.build
+
+    def spy(model, sets, policy, **kwargs):  # type: ignore[no-untyped-def]
+        seen.append((model, sets, policy))
+        return build(model, sets, policy, **kwargs)
+
+    monkeypatch.setattr(robust_dp.RobustProblem, "build", spy)
+    sc = games.scenario("intersection", 1)  # three agents, mixed punishments
+    high_nash_search(sc.game, sc.specs, seed=0, sample_budget=1)
+    monkeypatch.undo()
+    model, sets, policy = seen[-1]
+    lumped = robust_dp.RobustProblem.build(model, sets, policy)
+    full = robust_dp.RobustProblem.build(model, sets, _Unlumped(policy))
+    assert len(lumped.graph.node_state) < len(full.graph.node_state)
+    a = robust_bounds(model, sets, policy, policy.machines, problem=lumped)
+    b = robust_bounds(model, sets, policy, policy.machines, problem=full)
+    assert any(x.gain > 0 for x in a)
+    for x, y in zip(a, b):
+        assert (x.on_policy, x.deviation) == pytest.approx((y.on_policy, y.deviation), abs=1e-12)
+        np.testing.assert_allclose(x.pair_weight, y.pair_weight, rtol=1e-5, atol=1e-9)
