@@ -234,7 +234,7 @@ def test_lumped_punisher_memories_give_the_same_bounds_on_fewer_nodes(monkeypatc
 
     monkeypatch.setattr(robust_dp.RobustProblem, "build", spy)
     sc = games.scenario("intersection", 1)  # three agents, mixed punishments
-    high_nash_search(sc.game, sc.specs, seed=0, sample_budget=1)
+    high_nash_search(sc.game, sc.specs, seed=0, sample_budget="certify")  # a model where the bounds are tight
     monkeypatch.undo()
     model, sets, policy = seen[-1]
     lumped = robust_dp.RobustProblem.build(model, sets, policy)
@@ -242,7 +242,7 @@ def test_lumped_punisher_memories_give_the_same_bounds_on_fewer_nodes(monkeypatc
     assert len(lumped.graph.node_state) < len(full.graph.node_state)
     a = robust_bounds(model, sets, policy, policy.machines, problem=lumped)
     b = robust_bounds(model, sets, policy, policy.machines, problem=full)
-    assert any(x.gain > 0 for x in a)
+    assert all(x.deviation < 0.99 for x in a[:2])  # informative deviation bounds, not the trivial 1
     for x, y in zip(a, b):
         assert (x.on_policy, x.deviation) == pytest.approx((y.on_policy, y.deviation), abs=1e-12)
         np.testing.assert_allclose(x.pair_weight, y.pair_weight, rtol=1e-5, atol=1e-9)
