@@ -351,7 +351,7 @@ def exact_scores(
     check_callback("on_progress", on_progress)
     agents, _ = joint_actions_of(game)
     horizon = int(game.horizon if horizon is None else positive_int("horizon", horizon))
-    graph = PolicyGraph(game, policy, horizon)
+    graph = PolicyGraph(game, policy, horizon, lumped=True)
     check_specs_on_state(specs, graph.states[0])
     scores, brs = {}, {}
     tick = Steps(on_progress, "exact evaluation", 2 * len(agents) * horizon)

@@ -126,7 +126,10 @@ class PolicyGraph:
     any, as one agent's deviations lead to nodes the others never reach.
     """
 
-    def __init__(self, game: Any, policy: Any, horizon: int) -> None:
+    def __init__(self, game: Any, policy: Any, horizon: int, *, lumped: bool = False) -> None:
+        """``lumped``: use the policy's ``lumped_next_memories`` where it has one (memories no
+        one-deviator value tells apart made one node: right for values, not for looking up the
+        nodes of memories met in play)."""
         self.game = game
         self.policy = policy
         self.horizon = horizon
@@ -136,7 +139,8 @@ class PolicyGraph:
         self.joint_ids = {a: j for j, a in enumerate(self.joints)}
         self.n_joints = len(self.joints)
         self.timeless = bool(getattr(policy, "memory_ignores_time", False))
-        self._batch = getattr(policy, "next_memories", None)  # optional batch form of next_memory
+        self._batch = (  # optional batch form of next_memory
+            (lumped and getattr(policy, "lumped_next_memories", None)) or getattr(policy, "next_memories", None))
         self.states: list[EnvState] = []
         self._state_ids: dict[EnvState, int] = {}
         self.memories: list[Hashable] = []

@@ -246,3 +246,16 @@ def test_lumped_punisher_memories_give_the_same_bounds_on_fewer_nodes(monkeypatc
     for x, y in zip(a, b):
         assert (x.on_policy, x.deviation) == pytest.approx((y.on_policy, y.deviation), abs=1e-12)
         np.testing.assert_allclose(x.pair_weight, y.pair_weight, rtol=1e-5, atol=1e-9)
+
+
+def test_lumped_memories_leave_the_exact_evaluation_unchanged() -> None:
+    import games
+    from marl_spec.search import high_nash_search
+
+    sc = games.scenario("intersection", 1)
+    result = high_nash_search(sc.game, sc.specs, seed=0, sample_budget=1)
+    lumped = exact_scores(sc.game, sc.specs, result.policy)
+    full = exact_scores(sc.game, sc.specs, _Unlumped(result.policy))
+    assert lumped.scores == pytest.approx(full.scores, abs=1e-12)
+    assert lumped.best_response == pytest.approx(full.best_response, abs=1e-12)
+    assert max(full.best_response[a] - full.scores[a] for a in sc.specs) > 1e-3  # some deviation gains something
