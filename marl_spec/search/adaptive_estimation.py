@@ -180,7 +180,7 @@ def _greedy_steps(
 
 def plan_refinements(
     problem: RobustProblem, sets: ConfidenceSets, model: EmpiricalGame, policy: Any, machines: Sequence[RewardMachine],
-    certificate: Certificate, epsilon: float, *, rule: AdaptiveRule, room: float,
+    certificate: Certificate, epsilon: float, *, rule: AdaptiveRule, room: float, forecast_last: bool = True,
 ) -> tuple[dict[tuple[int, int], int], float]:
     """Extra samples per pair for one round, within ``room``, and the forecast ε̄ after them.
 
@@ -190,7 +190,9 @@ def plan_refinements(
     exceeds ε), and ε̄ is then *forecast* on ``projected_sets`` (the chosen pairs with their
     frequencies and more draws) so that the next chunk sees the deviation that would bind next, not
     the one already paid for. Planning stops once the forecast is ≤ ``rule.aim`` · ε. Forecasts
-    only choose pairs; the certificate is always recomputed from what was actually drawn.
+    only choose pairs; the certificate is always recomputed from what was actually drawn. With
+    ``forecast_last=False`` the forecast after the last chunk (a whole robust DP, needed only for
+    the returned figure) is skipped, and the figure returned is the one before that chunk.
     """
     num_a = model.num_joint_actions
     counts = np.array([int(c.sum()) for row in model.counts for c in row], dtype=np.int64)
@@ -202,6 +204,8 @@ def plan_refinements(
     work = problem.entries * sum(m.num_states for m in machines)
     chunks = max(1, min(rule.forecasts, int(rule.forecast_work * room / max(work, 1))))
     for it in range(chunks + 1):
+        if it == chunks and not forecast_last:
+            break
         if it > 0:
             bounds = robust_bounds(model, projected_sets(sets, model, totals), policy, machines, problem=problem)
             forecast = max(b.gain for b in bounds)
@@ -376,7 +380,8 @@ def estimate_adaptively(
         room = (start + total - sampler.steps) / (rounds - r)
         if room <= 0:
             break
-        extra, _ = plan_refinements(problem, sets, model, policy, machines, cert, epsilon, rule=rule, room=room)
+        extra, _ = plan_refinements(problem, sets, model, policy, machines, cert, epsilon, rule=rule, room=room,
+                                    forecast_last=False)
         if not extra:
             break
         report.pairs_refined, report.extra_samples = len(extra), int(sum(extra.values()))
