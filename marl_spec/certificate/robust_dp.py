@@ -29,8 +29,8 @@ range: the sets are rectangular). Hence ε̄ = max_j (U_j − L_j) ≥ ε_min(π
 
 from __future__ import annotations
 
-from collections.abc import Hashable, Sequence
 from array import array
+from collections.abc import Hashable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
