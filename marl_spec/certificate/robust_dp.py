@@ -399,11 +399,19 @@ def robust_bounds(
         rm = machines[j]
         nq = rm.num_states
         labels = rm.labels_of(model.states)[node_state]
-        q_next = np.asarray(rm.table, dtype=np.int64)[:, labels].T  # (nodes, |Q|): δ(q, s)
+        table = np.asarray(rm.table, dtype=np.int64)
+        cols = _tracked_states(graph, rm, j)
+        if cols is None:  # a column per RM state q: the value from (n, q)
+            q_after = table[:, labels].T  # (nodes, |Q|): δ(q, s)
+            succ_col, root_col = q_after, rm.initial  # a successor's value is read in column δ(q, s)
+        else:  # one column: the q_j the node's memory has read
+            q_after = table[cols, labels][:, None]  # (nodes, 1): δ(q_j(n), s)
+            succ_col, root_col = np.zeros_like(q_after), 0
+        nc = q_after.shape[1]
         acc = np.zeros(nq)
         acc[list(rm.accepting)] = 1.0
         lo_q, hi_q = value_bounds_of_machine(rm)
-        lower = acc[q_next].copy()  # L_H, U_H
+        lower = acc[q_after].copy()  # L_H, U_H
         upper = lower.copy()
         kept: list[tuple[Any, ...]] = [()] * horizon
         dev_rows: list[tuple[Any, ...]] = [()] * horizon  # per step, the rows of j's best actions (built as the pass goes)
@@ -411,17 +419,20 @@ def robust_bounds(
             layer = layers[t]
             # J_j from below: π's rows, the worst distribution in each set
             st, entry_row = problem.on_policy_rows(t)
-            row_q = q_next[st.row_node]  # (rows, |Q|): δ(q, s)
-            rob, pt, p_on = _robust_rows(st, sets, lower[st.entry_node[:, None], row_q[entry_row]], lo_q[row_q], maximize=False)
+            row_q = q_after[st.row_node]  # (rows, columns): δ(q, s)
+            succ = lower[st.entry_node[:, None], succ_col[st.row_node][entry_row]]
+            rob, pt, p_on = _robust_rows(st, sets, succ, lo_q[row_q], maximize=False)
             new_lower = np.zeros_like(lower)
             np.add.at(new_lower, st.row_node, st.row_prob[:, None] * rob)
             gap_on = (pt - rob).astype(np.float32)
             # j's best deviation from above: the rows j's deviations play, the best distribution, the best a_j
             dev = problem.deviation_rows(j, t)
             st, entry_row, marg, aj, pos = dev
-            row_q = q_next[st.row_node]
-            rob, pt, p_dev = _robust_rows(st, sets, upper[st.entry_node[:, None], row_q[entry_row]], hi_q[row_q], maximize=True)
-            qa = np.zeros((len(layer), sizes[j], nq))
+            row_q = q_after[st.row_node]
+            succ = upper[st.entry_node[:, None], succ_col[st.row_node][entry_row]]
+            rob, pt, p_dev = _robust_rows(st, sets, succ, hi_q[row_q], maximize=True)
+            del succ
+            qa = np.zeros((len(layer), sizes[j], nc))
             np.add.at(qa, (pos, aj), marg[:, None] * rob)
             choice = np.round(qa, 12).argmax(axis=1)  # (layer, |Q|); ties (to rounding) to the first a_j
             new_upper = np.zeros_like(upper)
@@ -434,10 +445,26 @@ def robust_bounds(
             del dev
             kept[t] = (gap_on, (rob - pt)[best].astype(np.float32), choice, p_on.astype(np.float32),
                        p_dev[np.isin(entry_row, best)].astype(np.float32))
-        weight = _pair_weights(problem, dev_rows, kept, q_next, graph.root, rm.initial, n_nodes, nq)
+        weight = _pair_weights(problem, dev_rows, kept, succ_col, graph.root, root_col, n_nodes, nc)
         del dev_rows, kept
-        out.append(AgentBounds(float(lower[graph.root, rm.initial]), float(upper[graph.root, rm.initial]), weight))
+        out.append(AgentBounds(float(lower[graph.root, root_col]), float(upper[graph.root, root_col]), weight))
     return out
+
+
+def _tracked_states(graph: _Graph, rm: RewardMachine, j: int) -> npt.NDArray[np.int64] | None:
+    """Per node, the q_j its memory has read (before its state), when the policy tracks ℛ_j itself
+    (``reward_machine_state(memory, j)``, with this very machine): then only that column of the
+    value table is ever read from the root, and the DP keeps one column instead of |Q_j|."""
+    policy = graph.policy
+    read = getattr(policy, "reward_machine_state", None)
+    own = getattr(policy, "machines", None)
+    if read is None or own is None or j >= len(own):
+        return None
+    mine = own[j]
+    if mine.initial != rm.initial or set(mine.accepting) != set(rm.accepting) or not np.array_equal(
+            np.asarray(mine.table), np.asarray(rm.table)):
+        return None
+    return np.fromiter((read(m, j) for m in graph.node_memory), dtype=np.int64, count=len(graph.node_memory))
 
 
 def _others_marginal(st: _Step, j: int, sizes: Sequence[int], num_a: int) -> npt.NDArray[np.float64]:

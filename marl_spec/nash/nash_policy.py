@@ -160,6 +160,12 @@ class NashPolicy:
             return [(pm, qs_next, dev)] * len(next_states)
         return [(self.path_policy.advance(pm, state, s2), qs_next, dev) for s2 in next_states]
 
+    def reward_machine_state(self, memory: Hashable, j: int) -> int:
+        """q_j as ``memory`` has read it: ℛ_j's state before reading the current state."""
+        if memory == INITIAL_MEMORY:
+            return self.machines[j].initial
+        return int(memory[1][j])  # type: ignore[index]
+
     def lumped_next_memories(
         self, memory: Hashable, state: EnvState, joint_action: Sequence[int], next_states: Sequence[EnvState], t: int,
     ) -> list[Hashable]:

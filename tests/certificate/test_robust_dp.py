@@ -205,20 +205,24 @@ def test_inner_problems_match_linear_programming(seed: int, maximize: bool) -> N
     assert l1[0] == pytest.approx(sign * lp.fun, abs=1e-9)
 
 
-class _Unlumped:
-    """A policy as given, without ``lumped_next_memories``: the robust DP's nodes are then (s, m)
-    for every memory m π ⋈ τ tells apart."""
+class _Hiding:
+    """A policy as given, without some optional methods (by default ``lumped_next_memories``:
+    the robust DP's nodes are then (s, m) for every memory m π ⋈ τ tells apart)."""
 
-    def __init__(self, policy: object) -> None:
-        self._policy = policy
+    def __init__(self, policy: object, hidden: tuple[str, ...] = ("lumped_next_memories",)) -> None:
+        self._policy, self._hidden = policy, hidden
 
     def __getattr__(self, name: str) -> object:
-        if name == "lumped_next_memories":
+        if name in self._hidden:
             raise AttributeError(name)
         return getattr(self._policy, name)
 
 
-def test_lumped_punisher_memories_give_the_same_bounds_on_fewer_nodes(monkeypatch: pytest.MonkeyPatch) -> None:
+def _Unlumped(policy: object) -> _Hiding:
+    return _Hiding(policy)
+
+
+def test_lumped_memories_and_tracked_columns_give_the_same_bounds(monkeypatch: pytest.MonkeyPatch) -> None:
     """π ⋈ τ forgets the punishers' RM states once someone deviated: the same bounds and weights
     as on the full memories (τ reads only the deviator's q), on fewer nodes."""
     import games
@@ -242,10 +246,15 @@ def test_lumped_punisher_memories_give_the_same_bounds_on_fewer_nodes(monkeypatc
     assert len(lumped.graph.node_state) < len(full.graph.node_state)
     a = robust_bounds(model, sets, policy, policy.machines, problem=lumped)
     b = robust_bounds(model, sets, policy, policy.machines, problem=full)
+    # and every column q of the value table, not only the q_j each node's memory has read
+    every_q = _Hiding(policy, ("lumped_next_memories", "reward_machine_state"))
+    c = robust_bounds(model, sets, every_q, policy.machines, problem=robust_dp.RobustProblem.build(model, sets, every_q))
     assert all(x.deviation < 0.99 for x in a[:2])  # informative deviation bounds, not the trivial 1
-    for x, y in zip(a, b):
+    for x, y, z in zip(a, b, c):
         assert (x.on_policy, x.deviation) == pytest.approx((y.on_policy, y.deviation), abs=1e-12)
-        np.testing.assert_allclose(x.pair_weight, y.pair_weight, rtol=1e-5, atol=1e-9)
+        assert (x.on_policy, x.deviation) == pytest.approx((z.on_policy, z.deviation), abs=1e-12)
+        np.testing.assert_allclose(x.pair_weight, y.pair_weight, rtol=1e-4, atol=1e-9)
+        np.testing.assert_allclose(x.pair_weight, z.pair_weight, rtol=1e-4, atol=1e-9)  # float32 sums in another order
 
 
 def test_lumped_memories_leave_the_exact_evaluation_unchanged() -> None:
