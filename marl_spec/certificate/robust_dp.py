@@ -91,6 +91,8 @@ class _Graph:
         self.model, self.sets, self.policy = model, sets, policy
         self._batch = getattr(policy, "lumped_next_memories", None) or getattr(policy, "next_memories", None)
         self.ids: dict[tuple[int, Hashable], int] = {}
+        self._timeless = bool(getattr(policy, "memory_ignores_time", False))
+        self._memo: dict[int, list[int]] = {}  # (n, a) → its cells' nodes, for rows with one next memory
         self.node_state: list[int] = []
         self.node_memory: list[Hashable] = []
         self.root = self.node(0, policy.initial_memory())
@@ -106,7 +108,15 @@ class _Graph:
         return nid
 
     def successors(self, nid: int, memory: Hashable, joint: tuple[int, ...], a: int, t: int) -> list[int]:
-        """The node of each cell of the row (n, a): (s', m') with m' the policy's next memory."""
+        """The node of each cell of the row (n, a): (s', m') with m' the policy's next memory.
+
+        Where the memory ignores t, the rows whose next memory is one for all cells (as once
+        someone deviated) are kept per (n, a): such nodes recur in many layers."""
+        key = nid * self.num_a + a
+        if self._timeless:
+            hit = self._memo.get(key)
+            if hit is not None:
+                return hit
         s = self.node_state[nid]
         pair = s * self.num_a + a
         cells = self.sets.cells[self.sets.ptr[pair] : self.sets.ptr[pair + 1]].tolist()
@@ -116,7 +126,10 @@ class _Graph:
             mems = self._batch(memory, states[s], joint, nexts, t)
         else:
             mems = [self.policy.next_memory(memory, states[s], joint, x, t) for x in nexts]
-        return [self.node(c, m2) for c, m2 in zip(cells, mems)]
+        out = [self.node(c, m2) for c, m2 in zip(cells, mems)]
+        if self._timeless and mems and mems.count(mems[0]) == len(mems):
+            self._memo[key] = out
+        return out
 
 
 @dataclass

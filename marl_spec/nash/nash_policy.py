@@ -59,6 +59,7 @@ class NashPolicy:
         self._labeller = JointLabeller(self.machines)
         self._forget = getattr(path_policy, "punished_memory", None)
         self._qs_memo: dict[tuple[tuple[int, ...], EnvState], tuple[int, ...]] = {}
+        self._last: tuple[Any, Any, tuple[Any, ...]] | None = None  # lumped_next_memories' last node
 
     @property
     def all_pure(self) -> bool:
@@ -177,7 +178,19 @@ class NashPolicy:
         agent's own J follow π alone, where nobody deviates). Used by the certificate's robust
         DP, whose nodes (s, m) would otherwise multiply by Π_{i≠j} |Q_i| after each deviation.
         """
-        pm, qs_next, dev = self._step(memory, state, joint_action)
+        last = self._last
+        if last is not None and last[0] is memory and last[1] is state:  # the rows of one node come together
+            pm, qs_next, dev, plan = last[2]
+        else:
+            pm, qs, dev = self._resolve(memory, state)
+            plan = self.path_policy.action(pm, state) if dev < 0 else None
+            qs_next = self._qs_after(qs, state)
+            self._last = (memory, state, (pm, qs_next, dev, plan))
+        if dev < 0:
+            assert plan is not None
+            dev = next((i for i, (a, b) in enumerate(zip(joint_action, plan)) if a != b), -1)
+            if dev >= 0 and self._forget is not None:
+                pm = self._forget(pm)
         if dev >= 0:
             lumped = tuple(q if i == dev else 0 for i, q in enumerate(qs_next))
             return [(pm, lumped, dev)] * len(next_states)
