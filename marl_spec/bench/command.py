@@ -140,7 +140,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     check_output_dir(args.out)
     tasks = grid(cells, algorithms, args.runs, args.out, settings=overrides, first_seed=args.first_seed)
     if args.tables_only:
-        path = write_tables(args.out, command=_previous_command(args.out) or command, expected_runs=len(tasks))
+        path = write_tables(args.out, command=_previous_command(args.out) or command, tasks=tasks)
         print(f"tables written to {path}")
         return 0
     os.makedirs(args.out, exist_ok=True)
@@ -189,7 +189,7 @@ def _run_bench(args: argparse.Namespace, tasks: list[Any], cells: list[Any], alg
             stopped = "SIGINT"
         except Terminated:
             stopped = "SIGTERM"
-    path = write_tables(args.out, command=_previous_command(args.out) or command, expected_runs=len(tasks))
+    path = write_tables(args.out, command=_previous_command(args.out) or command, tasks=tasks)
     if stopped is not None:
         print(f"marl-search: interrupted ({stopped}): {done[0]} of {len(todo)} runs finished, the runs in flight were "
               f"stopped; tables of what finished written to {path}; rerun the same command to resume", file=sys.stderr)

@@ -222,10 +222,23 @@ def _alg_order(name: str) -> tuple[int, str]:
 
 def write_tables(
     results_dir: str | os.PathLike[str], *, command: str = "", out: str | os.PathLike[str] | None = None,
-    expected_runs: int | None = None,
+    expected_runs: int | None = None, tasks: Sequence[Any] | None = None,
 ) -> Path:
-    """Write ``<results_dir>/tables.md`` (and ``summary.json``) from the run records; returns the .md path."""
+    """Write ``<results_dir>/tables.md`` (and ``summary.json``) from the run records; returns the .md path.
+
+    ``tasks`` (the grid just run) sizes the whole folder's grid: every cell recorded there or in
+    ``tasks`` is expected to hold as many runs as the grid gives a cell (or as it holds already), so
+    a partial grid run into a folder of full cells does not read as "640 of 50"."""
     summary = summarize(results_dir)
+    if tasks is not None:
+        per_cell: dict[tuple[str, int, str], int] = {}
+        for t in tasks:
+            key = (t.game, int(t.spec), t.algorithm)
+            per_cell[key] = per_cell.get(key, 0) + 1
+        runs = max(per_cell.values(), default=0)
+        expected_runs = sum(
+            max(int(summary[c]["runs"]) if c in summary else 0, per_cell.get(c, runs)) for c in set(per_cell) | set(summary)
+        )
     text = render_tables(summary, command=command, expected_runs=expected_runs)
     target = Path(out) if out else Path(results_dir) / "tables.md"
     target.parent.mkdir(parents=True, exist_ok=True)

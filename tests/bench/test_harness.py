@@ -75,3 +75,24 @@ def test_tables_split_time_and_count_samples_by_phase(tmp_path) -> None:
     # spec | enumeration | estimation | rollouts | without rollouts | thesis (Table 6.1 φ1: 3.02)
     assert "| φ1 | 2.00 | 2.00 | 0.50 | 4.00 | 3.02 |" in text
     assert "| 5.0 ± 1.0 | 5.5 ± 0.5 | 2 ok |" in text
+
+
+def test_a_partial_grid_into_a_full_folder_counts_the_folders_grid(tmp_path) -> None:
+    """Runs of one cell added to a folder of other full cells: the count covers every cell."""
+    from marl_spec.jsonio import write_json_atomic
+
+    def record(spec: int, seed: int) -> None:
+        task = RunTask(game="single-lane", spec=spec, algorithm="maqrm", seed=seed, out=str(tmp_path))
+        write_json_atomic(task.path, {
+            "game": "single-lane", "spec": spec, "algorithm": "maqrm", "seed": seed, "status": "ok", "welfare": 1.0,
+            "scores": {}, "epsilon_min": 0.0, "epsilon_min_method": "exact", "samples": 1, "wall_time": 1.0,
+        })
+
+    for seed in range(3):
+        record(1, seed)
+    record(2, 0)
+    tasks = grid([("single-lane", [2])], ["maqrm"], 3, str(tmp_path))
+    assert "Runs recorded: 4 of 6 (in progress" in write_tables(tmp_path, tasks=tasks).read_text()
+    for seed in (1, 2):
+        record(2, seed)
+    assert "Runs recorded: 6 of 6 (complete)" in write_tables(tmp_path, tasks=tasks).read_text()
