@@ -225,7 +225,7 @@ def markdown(rows: list[dict[str, Any]], seeds: Sequence[int], command: str) -> 
         "ε̄ is an upper bound on the real game's ε_min of the returned policy π ⋈ τ that holds with probability "
         "≥ 1 − p (p = 0.05) over the search's own samples (`marl_spec.certificate`); *certified* = ε̄ ≤ ε = 0.05 "
         "(PAC-certified). *high-nash*: path candidates with the published K = 2000 samples per (state, joint action); "
-        "*high-nash-planned*: the default, planned candidates with adaptive estimation (the budget stops it). "
+        "*high-nash-planned*: planned candidates (the default) with adaptive estimation sampling until ε̄ ≤ ε or its budget is spent (`sample_budget=\"certify\"`). "
         "*samples*: every simulator step of the search, in millions; *× thesis*: samples over the thesis' "
         "HIGHNASHSEARCH samples for the scenario (Tables 6.1-6.3). *ε_min*: exact on the true model "
         f"(`exact`), or the thesis' learned evaluation where the exact one exceeded {EXACT_EVALUATION_BUDGET:.0f} s "
