@@ -32,7 +32,7 @@ from ..published import THESIS_FIGURES
 from ..scenarios import all_scenarios
 from .runner import EXACT_EVALUATION_BUDGET, RunTask
 
-__all__ = ["ALGORITHMS", "COMMAND", "projection", "run_certificate_grid", "summarize", "write_outputs", "main"]
+__all__ = ["ALGORITHMS", "COMMAND", "projection", "tables_section", "run_certificate_grid", "summarize", "write_outputs", "main"]
 
 ALGORITHMS = ("high-nash", "high-nash-planned")
 """Fixed K = 2000 with path candidates (the published setting), and planned candidates with adaptive
@@ -204,6 +204,37 @@ def _by_scenario(done: list[dict[str, Any]]) -> list[str]:
     return lines
 
 
+BY_SCENARIO_HEADER = [
+    "| scenario | ε̄ K = 2000 (paths) | certified | samples (M) | ε̄ adaptive (planned) | certified | samples (M) | × thesis | max exact ε_min | needs (M), K = 2000 · adaptive |",
+    "|---|---|---|---|---|---|---|---|---|---|",
+]
+
+
+def tables_section(out: str | os.PathLike[str]) -> list[str]:
+    """The by-scenario table of ``OUT/certificate.json`` as a section of ``results/tables.md``
+    (empty when the certificate benchmark has not been run into ``out``)."""
+    import json
+
+    try:
+        data = json.loads((Path(out) / "certificate.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return []
+    done = [r for r in data.get("runs", []) if r.get("status") != "missing"]
+    if not done:
+        return []
+    with_bound = [r for r in done if r.get("epsilon_bound") is not None and r.get("epsilon_min_method") == "exact"]
+    bad = [r for r in with_bound if _violation(r)]
+    return [
+        "## The certificate ε̄ (every scenario)", "",
+        f"From `results/certificate.md` (`{data.get('command', COMMAND)}`; {len(done)} of "
+        f"{len(data.get('runs', []))} runs recorded): ε̄, an upper bound on the real game's ε_min that holds with "
+        "probability ≥ 0.95 from the search's own samples, at the published K = 2000 (path candidates) and with "
+        "adaptive estimation sampling until ε̄ ≤ ε = 0.05 (planned candidates, `sample_budget=\"certify\"`); "
+        f"soundness: {len(with_bound) - len(bad)} of {len(with_bound)} runs have ε̄ ≥ their exact ε_min.", "",
+        *BY_SCENARIO_HEADER, *_by_scenario(done), "",
+    ]
+
+
 def markdown(rows: list[dict[str, Any]], seeds: Sequence[int], command: str) -> str:
     """``certificate.md``: the command, the soundness summary, one table row per run."""
     done = [r for r in rows if r["status"] not in ("missing",)]
@@ -245,8 +276,7 @@ def markdown(rows: list[dict[str, Any]], seeds: Sequence[int], command: str) -> 
         "",
         "By scenario (over the seeds recorded; ε̄ as mean and range; *needs*: the largest rest-cell projection):",
         "",
-        "| scenario | ε̄ K = 2000 (paths) | certified | samples (M) | ε̄ adaptive (planned) | certified | samples (M) | × thesis | max exact ε_min | needs (M), K = 2000 · adaptive |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        *BY_SCENARIO_HEADER,
         *_by_scenario(done),
         "",
         "Every run:",

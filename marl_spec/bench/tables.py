@@ -239,7 +239,12 @@ def write_tables(
         expected_runs = sum(
             max(int(summary[c]["runs"]) if c in summary else 0, per_cell.get(c, runs)) for c in set(per_cell) | set(summary)
         )
+    from .certificate import tables_section
+
     text = render_tables(summary, command=command, expected_runs=expected_runs)
+    section = tables_section(results_dir)
+    if section:
+        text = text.rstrip("\n") + "\n\n" + "\n".join(section)
     target = Path(out) if out else Path(results_dir) / "tables.md"
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = target.with_suffix(".md.tmp")

@@ -85,3 +85,18 @@ def test_tables_only_keeps_the_command_that_made_the_records(tmp_path: Path) -> 
     write_json_atomic(tmp_path / "certificate.json", {"command": "python -m marl_spec.bench.certificate --out results --seeds 3"})
     assert bench.main(["--out", str(tmp_path), "--seeds", "1", "--games", "intersection", "--tables-only"]) == 0
     assert "--seeds 3\n" in (tmp_path / "certificate.md").read_text()
+
+
+def test_results_tables_carry_the_certificate_table(tmp_path: Path) -> None:
+    from marl_spec.bench.tables import write_tables
+
+    assert "## The certificate" not in write_tables(tmp_path).read_text()  # no certificate benchmark here
+    scenarios = [("single-lane", 1)]
+    tasks = bench.tasks(tmp_path, [0], scenarios)
+    _write(tmp_path, tasks[0], record(0.08, 0.001))
+    _write(tmp_path, tasks[1], record(0.02, 0.0, adaptive=True))
+    bench.write_outputs(tmp_path, [0], scenarios, command="CMD")
+    text = write_tables(tmp_path).read_text()
+    section = text[text.index("## The certificate ε̄ (every scenario)"):]
+    assert "(`CMD`; 2 of 2 runs recorded)" in section and "soundness: 2 of 2 runs" in section
+    assert "| single-lane φ1 | 0.080 | 0/1 | 3.00 | 0.020 | 1/1 | 3.00 |" in section
