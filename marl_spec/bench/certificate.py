@@ -222,15 +222,15 @@ def tables_section(out: str | os.PathLike[str]) -> list[str]:
     done = [r for r in data.get("runs", []) if r.get("status") != "missing"]
     if not done:
         return []
-    with_bound = [r for r in done if r.get("epsilon_bound") is not None and r.get("epsilon_min_method") == "exact"]
-    bad = [r for r in with_bound if _violation(r)]
+    checked = [r for r in done if r.get("epsilon_bound") is not None and r.get("sound") is not None]  # as ``markdown``
+    bad = [r for r in checked if r["sound"] is False]
     return [
         "## The certificate ε̄ (every scenario)", "",
         f"From `results/certificate.md` (`{data.get('command', COMMAND)}`; {len(done)} of "
         f"{len(data.get('runs', []))} runs recorded): ε̄, an upper bound on the real game's ε_min that holds with "
         "probability ≥ 0.95 from the search's own samples, at the published K = 2000 (path candidates) and with "
         "adaptive estimation sampling until ε̄ ≤ ε = 0.05 (planned candidates, `sample_budget=\"certify\"`); "
-        f"soundness: {len(with_bound) - len(bad)} of {len(with_bound)} runs have ε̄ ≥ their exact ε_min.", "",
+        f"soundness: {len(checked) - len(bad)} of {len(checked)} runs have ε̄ ≥ their exact ε_min.", "",
         *BY_SCENARIO_HEADER, *_by_scenario(done), "",
     ]
 

@@ -59,7 +59,7 @@ class NashPolicy:
         self._labeller = JointLabeller(self.machines)
         self._forget = getattr(path_policy, "punished_memory", None)
         self._qs_memo: dict[tuple[tuple[int, ...], EnvState], tuple[int, ...]] = {}
-        self._last: tuple[Any, Any, tuple[Any, ...]] | None = None  # lumped_next_memories' last node
+        self._last: tuple[Any, Any, tuple[Any, ...]] | None = None  # _step's last (memory, state) and its facts
 
     @property
     def all_pure(self) -> bool:
@@ -178,19 +178,7 @@ class NashPolicy:
         agent's own J follow π alone, where nobody deviates). Used by the certificate's robust
         DP, whose nodes (s, m) would otherwise multiply by Π_{i≠j} |Q_i| after each deviation.
         """
-        last = self._last
-        if last is not None and last[0] is memory and last[1] is state:  # the rows of one node come together
-            pm, qs_next, dev, plan = last[2]
-        else:
-            pm, qs, dev = self._resolve(memory, state)
-            plan = self.path_policy.action(pm, state) if dev < 0 else None
-            qs_next = self._qs_after(qs, state)
-            self._last = (memory, state, (pm, qs_next, dev, plan))
-        if dev < 0:
-            assert plan is not None
-            dev = next((i for i, (a, b) in enumerate(zip(joint_action, plan)) if a != b), -1)
-            if dev >= 0 and self._forget is not None:
-                pm = self._forget(pm)
+        pm, qs_next, dev = self._step(memory, state, joint_action)
         if dev >= 0:
             lumped = tuple(q if i == dev else 0 for i, q in enumerate(qs_next))
             return [(pm, lumped, dev)] * len(next_states)
@@ -201,14 +189,20 @@ class NashPolicy:
     ) -> tuple[Any, tuple[int, ...], int]:
         """(π's memory, every q after reading s_t, the earliest deviator or −1) — all but π's
         advance on s_{t+1}, which is the same for every next state."""
-        pm, qs, dev = self._resolve(memory, state)
+        last = self._last
+        if last is not None and last[0] is memory and last[1] is state:  # the rows of one node come together
+            pm, qs_next, dev, plan = last[2]
+        else:
+            pm, qs, dev = self._resolve(memory, state)
+            plan = self.path_policy.action(pm, state) if dev < 0 else None
+            qs_next = self._qs_after(qs, state)
+            self._last = (memory, state, (pm, qs_next, dev, plan))
         if dev < 0:
-            plan = self.path_policy.action(pm, state)
             actual = as_tuple(self.agents, joint_action)
-            dev = next((i for i, (a, b) in enumerate(zip(actual, plan)) if a != b), -1)
+            dev = next((i for i, (a, b) in enumerate(zip(actual, plan)) if a != b), -1)  # type: ignore[arg-type]
             if dev >= 0 and self._forget is not None:
                 pm = self._forget(pm)
-        return pm, self._qs_after(qs, state), dev
+        return pm, qs_next, dev
 
     def sample(self, memory: Hashable, state: EnvState, t: int, rng: np.random.Generator) -> dict[AgentID, int]:
         """Draw one joint action at (memory, state, t) with ``rng``: ``{agent: action}``.
