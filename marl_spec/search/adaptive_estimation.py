@@ -1,9 +1,9 @@
-"""Adaptive BFS-ESTIMATE: sample more where the certificate of the current candidate is loose.
+"""Adaptive BFS-ESTIMATE: sample more where the current candidate's values depend on M̃.
 
 Alg. 5 spends the same K on every (state, joint action). Most pairs hardly matter for a given
-candidate π ⋈ τ: the certificate ε̄ (``marl_spec.certificate``) depends on a pair in proportion to
-how often π's run, or a deviator's optimistic best response against τ, plays it, times how loose
-its confidence set is. The rule, the same for every game:
+candidate π ⋈ τ: the values VERIFYNASH compares (Ĵ_j, dev_j), and the certificate ε̄
+(``marl_spec.certificate``), depend on a pair in proportion to how often the processes they are the
+values of play it, times how loose its estimate is. The rule, the same for every game:
 
 1. BFS-ESTIMATE with ``base`` samples per pair (every state, every joint action), the first tenth
    of each pair's draws fixing its cells and the rest held out (``bfs_estimate(split=…)``).
@@ -21,10 +21,21 @@ its confidence set is. The rule, the same for every game:
      one: a game that cannot be certified at a practical budget does not spend one.
    - a number N: at most N estimation samples in all (at least the first BFS-ESTIMATE), in
      ``max_rounds`` rounds.
-4. Otherwise refine the pairs with the largest first-order share of ε̄ per sample
-   (``AgentBounds.pair_weight``: occupancy × the gap between the robust and the point expectation,
-   summed over the agents whose bound exceeds ε), each ×``growth``, within this round's share of
-   the budget. A refined pair's earlier draws fix its new cells and the new draws are held out.
+4. Otherwise refine pairs, each ×``growth``, within this round's share of the budget. A refined
+   pair's earlier draws fix its new cells and the new draws are held out. Which pairs depends on
+   the aim:
+
+   - ``"verify"``: the pairs with the largest (verification occupancy × width of the confidence
+     set) per sample (``verification_refinements``): π's run and a mixture of every agent's
+     deviations from it, continued against τ. The point estimates must be good wherever a
+     deviation could pay in the real game, not only where the certificate is loosest.
+   - otherwise: the pairs with the largest first-order share of ε̄ per sample
+     (``AgentBounds.pair_weight``: occupancy × the gap between the robust and the point
+     expectation, summed over the agents whose bound exceeds ε; ``plan_refinements``). Its
+     support is narrow (the optimistic best response and π's pessimistic run): the right target
+     for tightening ε̄, a poor one for the point estimates (measured on Intersection φ5, seed 0:
+     15 pairs got 1.7M samples in the first round, and a deviation M̃ valued at 0 gains 0.052 in
+     the real game; with the verification weights, 292 pairs and 0.006).
 
 Repeated looks cost nothing extra in confidence: a pair's total is always one of the levels
 base · growth^i (i ≤ ``max_rounds``) declared before the first draw, and (★) of
@@ -35,12 +46,14 @@ split over the levels), so every round's ε̄ holds with probability ≥ 1 − p
 from __future__ import annotations
 
 import heapq
+import math
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any, NamedTuple
 
 import numpy as np
+import numpy.typing as npt
 
 from ..certificate.certify import Certificate, certify
 from ..certificate.confidence import ConfidenceSets, confidence_sets, projected_sets
@@ -56,7 +69,8 @@ from ..spectrl.reward_machine import RewardMachine
 from .candidates import Candidate
 from .verify import CandidateVerdict, verify_candidate
 
-__all__ = ["AdaptiveRule", "AdaptiveEstimate", "RoundReport", "estimate_adaptively", "refine", "plan_refinements", "nash_policy_of"]
+__all__ = ["AdaptiveRule", "AdaptiveEstimate", "RoundReport", "estimate_adaptively", "refine", "plan_refinements", "nash_policy_of",
+           "verification_occupancy", "verification_refinements"]
 
 
 @dataclass(frozen=True)
@@ -155,12 +169,14 @@ def nash_policy_of(verdict: CandidateVerdict, games: PunishmentGames) -> NashPol
 
 
 def _greedy_steps(
-    score: np.ndarray, n_now: np.ndarray, *, top: int, growth: int, room: float, max_steps: int | None = None
+    score: np.ndarray, n_now: np.ndarray, *, top: int, growth: int, room: float, max_steps: int | None = None,
+    shrink: float | None = None,
 ) -> dict[int, int]:
     """New totals per pair within ``room`` samples: greedily the step ×``growth`` with the largest
-    expected drop of ε̄ per sample (a step is taken to cut the pair's share by the factor growth),
-    a pair possibly several levels at once; at most ``max_steps`` steps."""
-    heap = [(-sc * (1 - 1 / growth) / (n * (growth - 1)), f, float(sc), int(n))
+    expected drop of the score per sample (a step is taken to cut the pair's score by the factor
+    ``shrink``, default ``growth``), a pair possibly several levels at once; at most ``max_steps`` steps."""
+    cut = float(growth if shrink is None else shrink)
+    heap = [(-sc * (1 - 1 / cut) / (n * (growth - 1)), f, float(sc), int(n))
             for f, (sc, n) in enumerate(zip(score.tolist(), n_now.tolist())) if sc > 1e-12 and n < top]
     heapq.heapify(heap)
     target: dict[int, int] = {}
@@ -173,9 +189,72 @@ def _greedy_steps(
         used += cost
         target[f] = n * growth
         if n * growth < top:
-            sc /= growth
-            heapq.heappush(heap, (-sc * (1 - 1 / growth) / (n * growth * (growth - 1)), f, sc, n * growth))
+            sc /= cut
+            heapq.heappush(heap, (-sc * (1 - 1 / cut) / (n * growth * (growth - 1)), f, sc, n * growth))
     return target
+
+
+def verification_occupancy(
+    problem: RobustProblem, sets: ConfidenceSets
+) -> tuple[npt.NDArray[np.float64], list[npt.NDArray[np.float64]]]:
+    """Occupancies d(s, a), summed over t, of the processes whose values VERIFYNASH compares (Alg. 6):
+    ``(d_run, [d_j per agent])``, arrays over the pairs s·|A| + a of M̃.
+
+    π ⋈ τ's own run (that is π's: nobody deviates), plus, per agent j, a mixture of j's deviations
+    from it: the first deviation at a step t₀ uniform over the H steps, to an alternative a_j uniform
+    over j's other actions, and afterwards j playing uniformly against τ (the deviation that pays in
+    the real game need not be the one M̃ favours, nor the one the optimistic bound picks). Each
+    process has mass ≤ 1 per step. Transitions follow the held-out frequencies on the cells of C;
+    the mass of the rest cell is not followed. Vectorized over the rows of each step of ``problem``.
+    """
+    model, graph, horizon = problem.model, problem.graph, problem.horizon
+    sizes = model.action_sizes
+    n_nodes = len(graph.node_state)
+    freq = sets.freq if sets.freq is not None else 0.5 * (sets.lower + sets.upper)
+    num_pairs = model.num_states * model.num_joint_actions
+    d = np.zeros(num_pairs)
+    d_dev = [np.zeros(num_pairs) for _ in sizes]
+    run = np.zeros(n_nodes)
+    run[graph.root] = 1.0
+    deviated = [np.zeros(n_nodes) for _ in sizes]
+    for t in range(horizon):
+        st, entry_row = problem.on_policy_rows(t)
+        w = run[st.row_node] * st.row_prob
+        np.add.at(d, st.row_pair, w)
+        nxt = np.zeros(n_nodes)
+        np.add.at(nxt, st.entry_node, w[entry_row] * freq[st.entry_cell])
+        for j, n_j in enumerate(sizes):
+            if n_j < 2:
+                continue
+            dst, dev_entry_row, marg, _, _ = problem.deviation_rows(j, t)
+            start = (dst.row_prob == 0) * run[dst.row_node] / ((n_j - 1) * horizon)
+            wj = marg * (start + deviated[j][dst.row_node] / n_j)
+            np.add.at(d_dev[j], dst.row_pair, wj)
+            new = np.zeros(n_nodes)
+            np.add.at(new, dst.entry_node, wj[dev_entry_row] * freq[dst.entry_cell])
+            deviated[j] = new
+        run = nxt
+    return d, d_dev
+
+
+def verification_refinements(
+    problem: RobustProblem, sets: ConfidenceSets, model: EmpiricalGame, *, rule: AdaptiveRule, room: float,
+) -> dict[tuple[int, int], int]:
+    """Extra samples per pair for one round of ``sample_budget="verify"``, within ``room``.
+
+    The simulation lemma bounds the error of a value on M̃ by Σ d(s, a) · ‖P̃(s, a, ·) − P(s, a, ·)‖₁
+    over the occupancy d of the process it is the value of; so a pair's score is
+    ``verification_occupancy`` × the width of its confidence set (Σ over its cells, the rest cell
+    included, of u − l: what it does not know, unseen successors among it). Greedy steps ×growth
+    by score per sample, a step taken to cut the width by √growth. Spread over every pair the
+    verified values depend on, not only where the certificate is loosest.
+    """
+    num_a = model.num_joint_actions
+    counts = np.array([int(c.sum()) for row in model.counts for c in row], dtype=np.int64)
+    d_run, d_dev = verification_occupancy(problem, sets)
+    score = (d_run + np.sum(d_dev, axis=0)) * sets.widths()
+    step = _greedy_steps(score, counts, top=max(rule.levels), growth=rule.growth, room=room, shrink=math.sqrt(rule.growth))
+    return {divmod(f, num_a): int(n - counts[f]) for f, n in step.items()}
 
 
 def plan_refinements(
@@ -380,8 +459,11 @@ def estimate_adaptively(
         room = (start + total - sampler.steps) / (rounds - r)
         if room <= 0:
             break
-        extra, _ = plan_refinements(problem, sets, model, policy, machines, cert, epsilon, rule=rule, room=room,
-                                    forecast_last=False)
+        if budget == "verify":  # where the verified values depend on M̃
+            extra = verification_refinements(problem, sets, model, rule=rule, room=room)
+        else:  # where ε̄ is loosest
+            extra, _ = plan_refinements(problem, sets, model, policy, machines, cert, epsilon, rule=rule, room=room,
+                                        forecast_last=False)
         if not extra:
             break
         report.pairs_refined, report.extra_samples = len(extra), int(sum(extra.values()))
