@@ -61,9 +61,9 @@ class SearchConfig:
     sample_budget: str | int = _opt(
         "verify",
         'what samples_per_pair="adaptive" samples for: "verify" (at most 4 × the first BFS-ESTIMATE, placed '
-        'where the best candidate\'s ε̄ is loosest: enough for verification, ε̄ reported but mostly above ε), '
-        '"certify" (sample until ε̄ ≤ ε, up to 120 × the first BFS-ESTIMATE: PAC-certified where that is in '
-        'reach) or a total number of estimation samples',
+        'on the pairs π\'s run and its deviations play: enough for verification, ε̄ reported but mostly above ε), '
+        '"certify" (sample until ε̄ ≤ ε, up to 120 × the first BFS-ESTIMATE, where ε̄ is loosest: PAC-certified '
+        'where that is in reach) or a total number of estimation samples',
     )
     candidates: str = _opt(
         "planned",

@@ -75,7 +75,7 @@ def high_nash_search(
         samples_per_pair: K of BFS-ESTIMATE, ``"pac"`` (Alg. 5, line 2: astronomically large for
             any real game — e.g. > 10¹² for Intersection φ1 — and refused beyond ``max_pac_samples``),
             or ``"adaptive"`` (``search.adaptive_estimation``: 50 per pair, then more where the
-            certificate of the best candidate is loosest, as ``sample_budget`` allows). Default:
+            best candidate's values depend on M̃, as ``sample_budget`` allows). Default:
             2000 (the published K) for ``candidates="paths"``, ``"adaptive"`` otherwise.
         candidates: ``"paths"`` — PRIORITIZEDENUMERATION (Alg. 4), the reproduction; ``"planned"`` —
             joint policies planned on M̃ × ℛ⃗ that keep every deviation unprofitable
