@@ -46,7 +46,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-from scipy.stats import beta
+from scipy.special import betainccinv, betaincinv
 
 from ..markov.empirical import EmpiricalGame
 
@@ -85,8 +85,10 @@ def clopper_pearson(counts: npt.NDArray[np.int64], n: npt.NDArray[np.int64], alp
     upper = np.ones_like(c)
     lo = c > 0
     hi = c < n
-    lower[lo] = beta.ppf(alpha[lo], c[lo], n[lo] - c[lo] + 1.0)
-    upper[hi] = beta.isf(alpha[hi], c[hi] + 1.0, n[hi] - c[hi])
+    # the Beta quantiles from scipy.special (scipy.stats.beta.ppf / .isf give the same numbers, at
+    # an import of several tenths of a second)
+    lower[lo] = betaincinv(c[lo], n[lo] - c[lo] + 1.0, alpha[lo])
+    upper[hi] = betainccinv(c[hi] + 1.0, n[hi] - c[hi], alpha[hi])
     return lower, upper
 
 

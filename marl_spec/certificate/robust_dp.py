@@ -166,18 +166,14 @@ def _deviation_subset(st: _Step, rows: npt.NDArray[np.int64], marg: Any, aj: Any
     return sub, entry_row, marg[rows], aj[rows], pos[rows]
 
 
-def _marginal_others(dist: dict[tuple[int, ...], float], j: int) -> dict[tuple[int, ...], float]:
-    out: dict[tuple[int, ...], float] = {}
-    for a, pr in dist.items():
-        rest = a[:j] + a[j + 1 :]
-        out[rest] = out.get(rest, 0.0) + pr
-    return out
-
-
 def _forward(graph: _Graph, horizon: int) -> tuple[list[npt.NDArray[np.int64]], list[_Step]]:
     model, policy = graph.model, graph.policy
     sizes = model.action_sizes
-    n_agents = len(sizes)
+    num_a = graph.num_a
+    joint_of = [tuple(int(x) for x in ja) for ja in model.joint_actions]  # index → tuple
+    index_of = {ja: i for i, ja in enumerate(joint_of)}
+    digits = [(int(np.prod(sizes[j + 1 :], dtype=np.int64)), int(n)) for j, n in enumerate(sizes)]  # (stride, |A_j|)
+    unilateral = [[st * aj for aj in range(n)] for st, n in digits]  # j's digit's contributions to an index
     layers = [np.array([graph.root], dtype=np.int64)]
     steps: list[_Step] = []
     for t in range(horizon):
@@ -188,18 +184,27 @@ def _forward(graph: _Graph, horizon: int) -> tuple[list[npt.NDArray[np.int64]], 
         for nid in layers[t].tolist():
             s = graph.node_state[nid]
             m = graph.node_memory[nid]
-            dist = {tuple(int(x) for x in a): float(pr) for a, pr in policy.action_distribution(m, model.states[s], t).items() if pr > 0}
-            joints: dict[tuple[int, ...], float] = dict.fromkeys(dist, 0.0)
-            for j in range(n_agents):
-                for rest in _marginal_others(dist, j):
-                    for aj in range(sizes[j]):
-                        joints.setdefault(rest[:j] + (aj,) + rest[j:], 0.0)
-            for joint in joints:
-                a = model.joint_action_index(joint)
-                succ = graph.successors(nid, m, joint, a, t)
+            dist: dict[int, float] = {}
+            for ja, pr in policy.action_distribution(m, model.states[s], t).items():
+                if pr > 0:
+                    a = index_of.get(ja)
+                    dist[model.joint_action_index(ja) if a is None else a] = float(pr)
+            # π's support first, then per agent j and per a₋ⱼ of the support (in order) every a_j
+            joints = dict.fromkeys(dist, 0.0)
+            for (stride, n_j), contrib in zip(digits, unilateral):
+                seen: set[int] = set()
+                for a in dist:
+                    base = a - ((a // stride) % n_j) * stride
+                    if base not in seen:
+                        seen.add(base)
+                        for c in contrib:
+                            joints.setdefault(base + c, 0.0)
+            s_row = s * num_a
+            for a in joints:
+                succ = graph.successors(nid, m, joint_of[a], a, t)
                 row_node.append(nid)
-                row_pair.append(s * graph.num_a + a)
-                row_prob.append(dist.get(joint, 0.0))
+                row_pair.append(s_row + a)
+                row_prob.append(dist.get(a, 0.0))
                 entries.extend(succ)
                 lens.append(len(succ))
                 nxt.update(succ)

@@ -11,7 +11,7 @@ import pytest
 import games
 from marl_spec import achieve, high_nash_search
 from marl_spec.certificate.certify import certify, verdict_of
-from marl_spec.certificate.confidence import CertificateUnavailable, confidence_sets, label_failure
+from marl_spec.certificate.confidence import CertificateUnavailable, clopper_pearson, confidence_sets, label_failure
 from marl_spec.markov.estimate import bfs_estimate
 from marl_spec.markov.sampler import Sampler
 from marl_spec.search import SearchResult
@@ -109,6 +109,25 @@ def test_failure_budget_adds_up_to_at_most_p() -> None:
     cells = np.diff(sets.ptr) + 1
     assert sets.alpha is not None
     assert float((sets.alpha * 2 * cells * len(model.levels)).sum()) <= 0.05
+
+
+def test_clopper_pearson_is_the_exact_binomial_interval() -> None:
+    """The Beta quantiles (Clopper & Pearson 1934), against scipy.stats, and the binomial tails they
+    bound: Pr[X ≥ c | P = lower] = α = Pr[X ≤ c | P = upper]; 0 and 1 at the edges."""
+    from scipy import stats
+
+    gen = np.random.default_rng(0)
+    n = gen.integers(1, 5000, 2000)
+    c = gen.integers(0, n + 1)
+    c[:5], c[5:10] = 0, n[5:10]
+    alpha = 10.0 ** gen.uniform(-14, -1, 2000)
+    lower, upper = clopper_pearson(c, n, alpha)
+    lo, hi = c > 0, c < n
+    np.testing.assert_allclose(lower[lo], stats.beta.ppf(alpha[lo], c[lo], n[lo] - c[lo] + 1), rtol=1e-12, atol=0)
+    np.testing.assert_allclose(upper[hi], stats.beta.isf(alpha[hi], c[hi] + 1, n[hi] - c[hi]), rtol=1e-12, atol=0)
+    assert (lower[~lo] == 0).all() and (upper[~hi] == 1).all()
+    np.testing.assert_allclose(stats.binom.sf(c[lo] - 1, n[lo], lower[lo]), alpha[lo], rtol=1e-2)  # the tails in floating point
+    np.testing.assert_allclose(stats.binom.cdf(c[hi], n[hi], upper[hi]), alpha[hi], rtol=1e-2)
 
 
 def test_no_heldout_draws_no_certificate() -> None:
