@@ -16,7 +16,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-
 from ..markov.empirical import EmpiricalGame
 from ..spectrl.reward_machine import RewardMachine
 from .confidence import METHOD, ConfidenceSets, confidence_sets
