@@ -7,7 +7,8 @@ values of play it, times how loose its estimate is. The rule, the same for every
 
 1. BFS-ESTIMATE with ``base`` samples per pair (every state, every joint action), the first tenth
    of each pair's draws fixing its cells and the rest held out (``bfs_estimate(split=…)``).
-2. Propose the best candidate on M̃, verify it (Alg. 6), build π ⋈ τ (PUNSTRAT) and certify it.
+2. Propose the best candidate on M̃, verify it (Alg. 6), build π ⋈ τ (PUNSTRAT) and certify it
+   (with ``"verify"``, in the last round only: its rounds need no ε̄ to place their samples).
 3. Stop when ε̄ ≤ ε (PAC-certified) or the budget is spent. The budget depends on what the run
    samples for (``SearchConfig.sample_budget``):
 
@@ -85,8 +86,8 @@ class AdaptiveRule:
         estimate_factor: the budget of ``sample_budget="verify"``, and the one a certifying run falls
             back to once a forecast with the whole certification budget left still exceeds ε: the
             rounds then only improve M̃ where the candidate's values depend on it.
-        verify_rounds: refinement rounds of ``sample_budget="verify"`` (each costs one certificate
-            and its forecasts, so a small budget is spent in few rounds).
+        verify_rounds: refinement rounds of ``sample_budget="verify"`` (each costs a verification and
+            the occupancy pass over π ⋈ τ's nodes, so a small budget is spent in few rounds).
         growth: a refined pair's sample count is multiplied by this factor.
         max_rounds: refinement rounds at most; also the top level (levels base · growth^i, i ≤ max_rounds).
         switch_margin: a round's new best candidate replaces the one being refined only when its
@@ -443,14 +444,17 @@ def estimate_adaptively(
         policy = nash_policy_of(verdict, games)
         sets = confidence_sets(model, p, max_pairs=max_pairs)
         problem = RobustProblem.build(model, sets, policy)
-        cert = final = certify(model, policy, machines, p=p, sets=sets, problem=problem)
+        cert: Certificate | None = None
+        if budget != "verify" or r == rounds:  # "verify" aims at the point estimates: ε̄ of its last round only
+            cert = final = certify(model, policy, machines, p=p, sets=sets, problem=problem)
         report = RoundReport(
-            r, sampler.steps - start, cert.epsilon_bound, verdict.accepted, verdict.welfare, fresh, per_agent=[b.gain for b in cert.bounds],
+            r, sampler.steps - start, cert.epsilon_bound if cert is not None else None, verdict.accepted, verdict.welfare,
+            fresh, per_agent=[b.gain for b in cert.bounds] if cert is not None else [],
         )
         reports.append(report)
-        if (verdict.accepted and cert.certifies(epsilon)) or r == rounds:
+        if r == rounds or (cert is not None and verdict.accepted and cert.certifies(epsilon)):
             break
-        if total > fallback and r >= rule.judge_after:  # can the whole remaining budget certify it?
+        if cert is not None and total > fallback and r >= rule.judge_after:  # can the whole remaining budget certify it?
             _, whole = plan_refinements(problem, sets, model, policy, machines, cert, epsilon, rule=rule,
                                         room=start + total - sampler.steps)
             report.forecast = whole
@@ -462,6 +466,7 @@ def estimate_adaptively(
         if budget == "verify":  # where the verified values depend on M̃
             extra = verification_refinements(problem, sets, model, rule=rule, room=room)
         else:  # where ε̄ is loosest
+            assert cert is not None
             extra, _ = plan_refinements(problem, sets, model, policy, machines, cert, epsilon, rule=rule, room=room,
                                         forecast_last=False)
         if not extra:

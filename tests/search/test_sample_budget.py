@@ -32,7 +32,10 @@ def test_verify_is_the_default_and_stays_within_its_budget(verify_run) -> None:
 def test_the_result_carries_the_last_rounds_certificate(verify_run) -> None:
     _, result = verify_run
     assert result.found and result.epsilon_bound is not None
-    assert result.epsilon_bound == pytest.approx(result.stats["adaptive_estimation"][-1]["epsilon_bound"], abs=0)
+    rounds = result.stats["adaptive_estimation"]
+    assert result.epsilon_bound == pytest.approx(rounds[-1]["epsilon_bound"], abs=0)
+    # "verify" places its samples by the verification weights: no ε̄ before the last round
+    assert len(rounds) > 1 and all(r["epsilon_bound"] is None and r["per_agent"] == [] for r in rounds[:-1])
 
 
 def test_a_number_caps_the_estimation_samples(verify_run) -> None:
@@ -47,6 +50,7 @@ def test_certify_samples_until_the_bound_certifies(verify_run) -> None:
     sc, verify = verify_run
     result = high_nash_search(sc.game, sc.specs, seed=0, sample_budget="certify")
     assert result.verdict == "PAC-certified" and result.epsilon_bound <= 0.05
+    assert all(r["epsilon_bound"] is not None for r in result.stats["adaptive_estimation"])
     if verify.verdict != "PAC-certified":
         assert result.samples["estimation"] > verify.samples["estimation"]
         assert result.epsilon_bound < verify.epsilon_bound
