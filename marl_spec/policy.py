@@ -39,12 +39,20 @@ class JointPolicy(Protocol):
     """A finite-state joint policy.
 
     Optional capabilities (read with ``getattr`` by the exact evaluator, ``marl_spec.evaluation``,
-    to share work; a policy without them is evaluated all the same):
+    and by the certificate's robust DP, ``marl_spec.certificate.robust_dp``, to share work; a
+    policy without them is evaluated and certified all the same, with the same values):
 
     - ``memory_ignores_time: bool`` (class attribute) — True when ``next_memory`` does not
       depend on t;
     - ``next_memories(memory, state, joint_action, next_states, t) -> list`` — the same as
-      ``[next_memory(memory, state, joint_action, s2, t) for s2 in next_states]``, faster.
+      ``[next_memory(memory, state, joint_action, s2, t) for s2 in next_states]``, faster;
+    - ``lumped_next_memories(memory, state, joint_action, next_states, t) -> list`` — like
+      ``next_memories``, but memories that no single agent's values (its J along the policy's own
+      run, its best deviation against the others) tell apart may be returned as one (``NashPolicy``
+      drops the punishers' reward-machine states once someone has deviated);
+    - ``reward_machine_state(memory, j) -> int`` with ``machines`` (a list of ℛ_j) — the state of
+      ℛ_j that ``memory`` has read (before the current state): where it is tracked with the very
+      machine being evaluated, the DPs keep one value per node instead of one per state of ℛ_j.
     """
 
     agents: list[AgentID]
