@@ -90,7 +90,9 @@ class _Graph:
     def __init__(self, model: EmpiricalGame, sets: ConfidenceSets, policy: Any) -> None:
         self.model, self.sets, self.policy = model, sets, policy
         self._batch = getattr(policy, "lumped_next_memories", None) or getattr(policy, "next_memories", None)
-        self.ids: dict[tuple[int, Hashable], int] = {}
+        self.ids: dict[int, int] = {}  # (memory id << 32 | s) → node id
+        self._memory_ids: dict[Hashable, int] = {}  # memories interned: a nested memory is hashed once per row
+        self._memories: list[Hashable] = []
         self._timeless = bool(getattr(policy, "memory_ignores_time", False))
         self._memo: dict[int, list[int]] = {}  # (n, a) → its cells' nodes, for rows with one next memory
         self.node_state: list[int] = []
@@ -98,14 +100,25 @@ class _Graph:
         self.root = self.node(0, policy.initial_memory())
         self.num_a = model.num_joint_actions
 
-    def node(self, s: int, m: Hashable) -> int:
-        key = (s, m)
+    def _memory_id(self, m: Hashable) -> int:
+        mid = self._memory_ids.get(m)
+        if mid is None:
+            mid = self._memory_ids[m] = len(self._memories)
+            self._memories.append(m)
+        return mid
+
+    def _node_of(self, s: int, mid: int) -> int:
+        key = (mid << 32) | s
         nid = self.ids.get(key)
         if nid is None:
             nid = self.ids[key] = len(self.node_state)
             self.node_state.append(s)
-            self.node_memory.append(m)
+            self.node_memory.append(self._memories[mid])
         return nid
+
+    def node(self, s: int, m: Hashable) -> int:
+        """The id of node (s, m), new or not."""
+        return self._node_of(s, self._memory_id(m))
 
     def successors(self, nid: int, memory: Hashable, joint: tuple[int, ...], a: int, t: int) -> list[int]:
         """The node of each cell of the row (n, a): (s', m') with m' the policy's next memory.
@@ -126,10 +139,13 @@ class _Graph:
             mems = self._batch(memory, states[s], joint, nexts, t)
         else:
             mems = [self.policy.next_memory(memory, states[s], joint, x, t) for x in nexts]
-        out = [self.node(c, m2) for c, m2 in zip(cells, mems)]
-        if self._timeless and mems and mems.count(mems[0]) == len(mems):
-            self._memo[key] = out
-        return out
+        if mems and mems.count(mems[0]) == len(mems):  # one next memory for every cell
+            mid = self._memory_id(mems[0])
+            out = [self._node_of(c, mid) for c in cells]
+            if self._timeless:
+                self._memo[key] = out
+            return out
+        return [self._node_of(c, self._memory_id(m2)) for c, m2 in zip(cells, mems)]
 
 
 @dataclass

@@ -198,8 +198,9 @@ class NashPolicy:
             qs_next = self._qs_after(qs, state)
             self._last = (memory, state, (pm, qs_next, dev, plan))
         if dev < 0:
-            actual = as_tuple(self.agents, joint_action)
-            dev = next((i for i, (a, b) in enumerate(zip(actual, plan)) if a != b), -1)  # type: ignore[arg-type]
+            actual = joint_action if type(joint_action) is tuple else as_tuple(self.agents, joint_action)
+            if actual != plan:
+                dev = next(i for i, (a, b) in enumerate(zip(actual, plan)) if a != b)  # type: ignore[arg-type]
             if dev >= 0 and self._forget is not None:
                 pm = self._forget(pm)
         return pm, qs_next, dev
