@@ -169,6 +169,11 @@ def nash_policy_of(verdict: CandidateVerdict, games: PunishmentGames) -> NashPol
     return NashPolicy(verdict.candidate.policy, games.machines, punishments)
 
 
+def _pair_totals(model: EmpiricalGame) -> npt.NDArray[np.int64]:
+    """Draws so far per pair s·|A| + a of M̃ (cell-fixing and held-out together)."""
+    return np.array([int(c.sum()) for row in model.counts for c in row], dtype=np.int64)
+
+
 def _greedy_steps(
     score: np.ndarray, n_now: np.ndarray, *, top: int, growth: int, room: float, max_steps: int | None = None,
     shrink: float | None = None,
@@ -251,7 +256,7 @@ def verification_refinements(
     verified values depend on, not only where the certificate is loosest.
     """
     num_a = model.num_joint_actions
-    counts = np.array([int(c.sum()) for row in model.counts for c in row], dtype=np.int64)
+    counts = _pair_totals(model)
     d_run, d_dev = verification_occupancy(problem, sets)
     score = (d_run + np.sum(d_dev, axis=0)) * sets.widths()
     step = _greedy_steps(score, counts, top=max(rule.levels), growth=rule.growth, room=room, shrink=math.sqrt(rule.growth))
@@ -275,7 +280,7 @@ def plan_refinements(
     the returned figure) is skipped, and the figure returned is the one before that chunk.
     """
     num_a = model.num_joint_actions
-    counts = np.array([int(c.sum()) for row in model.counts for c in row], dtype=np.int64)
+    counts = _pair_totals(model)
     top = max(rule.levels)
     totals: dict[int, int] = {}
     used = 0.0
