@@ -68,10 +68,11 @@ from ..nash.nash_policy import NashPolicy
 from ..nash.punishment import PunishmentGames, punishment_tables
 from ..spectrl.reward_machine import RewardMachine
 from .candidates import Candidate
+from .verification_occupancy import Occupancy, candidate_occupancy, verification_occupancy
 from .verify import CandidateVerdict, verify_candidate
 
 __all__ = ["AdaptiveRule", "AdaptiveEstimate", "RoundReport", "estimate_adaptively", "refine", "plan_refinements", "nash_policy_of",
-           "verification_occupancy", "verification_refinements"]
+           "verification_occupancy", "candidate_occupancy", "verification_refinements"]
 
 
 @dataclass(frozen=True)
@@ -200,64 +201,22 @@ def _greedy_steps(
     return target
 
 
-def verification_occupancy(
-    problem: RobustProblem, sets: ConfidenceSets
-) -> tuple[npt.NDArray[np.float64], list[npt.NDArray[np.float64]]]:
-    """Occupancies d(s, a), summed over t, of the processes whose values VERIFYNASH compares (Alg. 6):
-    ``(d_run, [d_j per agent])``, arrays over the pairs s·|A| + a of M̃.
-
-    π ⋈ τ's own run (that is π's: nobody deviates), plus, per agent j, a mixture of j's deviations
-    from it: the first deviation at a step t₀ uniform over the H steps, to an alternative a_j uniform
-    over j's other actions, and afterwards j playing uniformly against τ (the deviation that pays in
-    the real game need not be the one M̃ favours, nor the one the optimistic bound picks). Each
-    process has mass ≤ 1 per step. Transitions follow the held-out frequencies on the cells of C;
-    the mass of the rest cell is not followed. Vectorized over the rows of each step of ``problem``.
-    """
-    model, graph, horizon = problem.model, problem.graph, problem.horizon
-    sizes = model.action_sizes
-    n_nodes = len(graph.node_state)
-    freq = sets.freq if sets.freq is not None else 0.5 * (sets.lower + sets.upper)
-    num_pairs = model.num_states * model.num_joint_actions
-    d = np.zeros(num_pairs)
-    d_dev = [np.zeros(num_pairs) for _ in sizes]
-    run = np.zeros(n_nodes)
-    run[graph.root] = 1.0
-    deviated = [np.zeros(n_nodes) for _ in sizes]
-    for t in range(horizon):
-        st, entry_row = problem.on_policy_rows(t)
-        w = run[st.row_node] * st.row_prob
-        np.add.at(d, st.row_pair, w)
-        nxt = np.zeros(n_nodes)
-        np.add.at(nxt, st.entry_node, w[entry_row] * freq[st.entry_cell])
-        for j, n_j in enumerate(sizes):
-            if n_j < 2:
-                continue
-            dst, dev_entry_row, marg, _, _ = problem.deviation_rows(j, t)
-            start = (dst.row_prob == 0) * run[dst.row_node] / ((n_j - 1) * horizon)
-            wj = marg * (start + deviated[j][dst.row_node] / n_j)
-            np.add.at(d_dev[j], dst.row_pair, wj)
-            new = np.zeros(n_nodes)
-            np.add.at(new, dst.entry_node, wj[dev_entry_row] * freq[dst.entry_cell])
-            deviated[j] = new
-        run = nxt
-    return d, d_dev
-
-
 def verification_refinements(
-    problem: RobustProblem, sets: ConfidenceSets, model: EmpiricalGame, *, rule: AdaptiveRule, room: float,
+    occupancy: Occupancy, sets: ConfidenceSets, model: EmpiricalGame, *, rule: AdaptiveRule, room: float,
 ) -> dict[tuple[int, int], int]:
     """Extra samples per pair for one round of ``sample_budget="verify"``, within ``room``.
 
     The simulation lemma bounds the error of a value on M̃ by Σ d(s, a) · ‖P̃(s, a, ·) − P(s, a, ·)‖₁
-    over the occupancy d of the process it is the value of; so a pair's score is
-    ``verification_occupancy`` × the width of its confidence set (Σ over its cells, the rest cell
-    included, of u − l: what it does not know, unseen successors among it). Greedy steps ×growth
-    by score per sample, a step taken to cut the width by √growth. Spread over every pair the
-    verified values depend on, not only where the certificate is loosest.
+    over the occupancy d of the process it is the value of; so a pair's score is its occupancy in
+    the verified processes (``verification_occupancy``: π's run and a mixture of every agent's
+    deviations) × the width of its confidence set (Σ over its cells, the rest cell included, of
+    u − l: what it does not know, unseen successors among it). Greedy steps ×growth by score per
+    sample, a step taken to cut the width by √growth. Spread over every pair the verified values
+    depend on, not only where the certificate is loosest.
     """
     num_a = model.num_joint_actions
     counts = _pair_totals(model)
-    d_run, d_dev = verification_occupancy(problem, sets)
+    d_run, d_dev = occupancy
     score = (d_run + np.sum(d_dev, axis=0)) * sets.widths()
     step = _greedy_steps(score, counts, top=max(rule.levels), growth=rule.growth, room=room, shrink=math.sqrt(rule.growth))
     return {divmod(f, num_a): int(n - counts[f]) for f, n in step.items()}
@@ -446,11 +405,13 @@ def estimate_adaptively(
             if kept.accepted and kept.welfare >= verdict.welfare - rule.switch_margin and gain <= rule.keep_gain * epsilon:
                 candidate, verdict, fresh = incumbent[0], kept, False
         incumbent = (candidate, verdict)
-        policy = nash_policy_of(verdict, games)
         sets = confidence_sets(model, p, max_pairs=max_pairs)
-        problem = RobustProblem.build(model, sets, policy)
+        problem: RobustProblem | None = None
+        policy: NashPolicy | None = None
         cert: Certificate | None = None
         if budget != "verify" or r == rounds:  # "verify" aims at the point estimates: ε̄ of its last round only
+            policy = nash_policy_of(verdict, games)
+            problem = RobustProblem.build(model, sets, policy)
             cert = final = certify(model, policy, machines, p=p, sets=sets, problem=problem)
         report = RoundReport(
             r, sampler.steps - start, cert.epsilon_bound if cert is not None else None, verdict.accepted, verdict.welfare,
@@ -459,7 +420,7 @@ def estimate_adaptively(
         reports.append(report)
         if r == rounds or (cert is not None and verdict.accepted and cert.certifies(epsilon)):
             break
-        if cert is not None and total > fallback and r >= rule.judge_after:  # can the whole remaining budget certify it?
+        if cert is not None and problem is not None and total > fallback and r >= rule.judge_after:  # can the whole remaining budget certify it?
             _, whole = plan_refinements(problem, sets, model, policy, machines, cert, epsilon, rule=rule,
                                         room=start + total - sampler.steps)
             report.forecast = whole
@@ -469,9 +430,10 @@ def estimate_adaptively(
         if room <= 0:
             break
         if budget == "verify":  # where the verified values depend on M̃
-            extra = verification_refinements(problem, sets, model, rule=rule, room=room)
+            extra = verification_refinements(candidate_occupancy(verdict.support, games, sets), sets, model, rule=rule,
+                                             room=room)
         else:  # where ε̄ is loosest
-            assert cert is not None
+            assert cert is not None and problem is not None
             extra, _ = plan_refinements(problem, sets, model, policy, machines, cert, epsilon, rule=rule, room=room,
                                         forecast_last=False)
         if not extra:

@@ -14,7 +14,18 @@ from marl_spec.certificate.confidence import confidence_sets
 from marl_spec.certificate.robust_dp import RobustProblem
 from marl_spec.markov.estimate import bfs_estimate
 from marl_spec.markov.sampler import Sampler
-from marl_spec.search.adaptive_estimation import AdaptiveRule, verification_occupancy, verification_refinements
+from marl_spec.nash.matrix_game import ZeroSumSolver
+from marl_spec.nash.punishment import PunishmentGames
+from marl_spec.policy import INITIAL_MEMORY
+from marl_spec.search import Candidate, verify_candidate
+from marl_spec.search.adaptive_estimation import (
+    AdaptiveRule,
+    candidate_occupancy,
+    nash_policy_of,
+    verification_occupancy,
+    verification_refinements,
+)
+from marl_spec.spectrl.reward_machine import reward_machine
 
 from ..certificate.random_games import RandomPolicy, TableGame
 from ..certificate.test_robust_dp import true_model
@@ -110,10 +121,59 @@ def test_refinements_stay_on_levels_within_room_and_on_the_verified_pairs() -> N
     d_run, d_dev = verification_occupancy(problem, sets)
     support = (d_run + np.sum(d_dev, axis=0)) > 0
     room = 3 * rule.base * 10
-    extra = verification_refinements(problem, sets, model, rule=rule, room=room)
+    extra = verification_refinements((d_run, d_dev), sets, model, rule=rule, room=room)
     assert extra and sum(extra.values()) <= room
     for (s, a), n in extra.items():
         assert support[s * model.num_joint_actions + a]
         assert rule.base + n in rule.levels
     # pairs off every verified process get nothing, however loose they are
     assert not support.all()
+
+
+class HashedPlan:
+    """A deterministic candidate with memory (steps read, capped at 3; the parity of the last state)."""
+
+    agents = ["a0", "a1"]
+
+    def __init__(self, seed: int, actions: int = 2) -> None:
+        self.seed = seed
+        self.joint_actions = [(a, b) for a in range(actions) for b in range(actions)]
+
+    def initial_memory(self):
+        return INITIAL_MEMORY
+
+    def read_first(self, memory, state):
+        return (1, int(state) % 2) if memory == INITIAL_MEMORY else memory
+
+    def action_index(self, memory, state) -> int:
+        gen = np.random.default_rng([self.seed, int(state), *memory])
+        return int(gen.integers(len(self.joint_actions)))
+
+    def action(self, memory, state):
+        return self.joint_actions[self.action_index(memory, state)]
+
+    def advance(self, memory, state, next_state):
+        return (min(memory[0] + 1, 3), int(next_state) % 2)
+
+    def to_json(self):
+        return {"type": "hashed-test-plan", "seed": self.seed}
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), actions=st.sampled_from([2, 3]), base=st.sampled_from([5, 20]))
+def test_candidate_occupancy_equals_the_occupancy_on_the_robust_graph_of_pi_join_tau(seed: int, actions: int, base: int) -> None:
+    """The occupancy read from π's support graph and τ's tables equals the one walked over the rows of
+    the robust DP's graph of π ⋈ τ, on estimated models with held-out draws (cells ⊂ successors)."""
+    game = TableGame(seed, states=6, actions=actions, branching=3, horizon=4, rare=0.1)
+    sampler = Sampler(game, rng=np.random.default_rng(seed))
+    model = bfs_estimate(sampler, samples_per_pair=base, horizon=game.horizon, split=max(1, base // 10), levels=(base,))
+    specs = game.specs()
+    games = PunishmentGames.solve(model, [reward_machine(specs[a]) for a in game.possible_agents], ZeroSumSolver())
+    verdict = verify_candidate(Candidate("test", 0, HashedPlan(seed, actions), 0.0, {}), games, epsilon=0.05, delta=0.01)
+    sets = confidence_sets(model, 0.05)
+    problem = RobustProblem.build(model, sets, nash_policy_of(verdict, games))
+    want_run, want_dev = verification_occupancy(problem, sets)
+    got_run, got_dev = candidate_occupancy(verdict.support, games, sets)
+    np.testing.assert_allclose(got_run, want_run, atol=1e-12)
+    for got, want in zip(got_dev, want_dev):
+        np.testing.assert_allclose(got, want, atol=1e-12)

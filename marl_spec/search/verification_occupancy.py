@@ -1,0 +1,186 @@
+"""Where VERIFYNASH's values depend on M̃: the occupancy of the processes it compares (Alg. 6).
+
+Alg. 6 compares, per agent j, Ĵ_j (π's own run) with dev_j (j deviating, then punished by τ[j]).
+By the simulation lemma the error of such a value on M̃ is at most Σ_{t,s,a} d_t(s, a) ·
+‖P̃(s, a, ·) − P(s, a, ·)‖₁ over the occupancy d of its process; ``sample_budget="verify"``
+(``adaptive_estimation``) samples where d × the width of the confidence set is largest. The
+processes, each of mass ≤ 1 per step:
+
+- π ⋈ τ's own run (π's: nobody deviates);
+- per agent j, a mixture of j's deviations: the first at a step t₀ uniform over the H steps, to an
+  alternative a_j uniform over j's other actions, and afterwards j playing uniformly against τ
+  (the deviation that pays in the real game need not be the one M̃ favours).
+
+Transitions follow the held-out frequencies on the cells of the confidence sets C; the mass of the
+rest cell is not followed. Two computations of the same occupancies:
+
+- ``verification_occupancy``: over the rows of the robust DP's graph (``certificate.robust_dp``),
+  for any joint policy;
+- ``candidate_occupancy``: for π ⋈ τ of a verified candidate, from what VERIFYNASH already holds:
+  π's support graph (nodes (t, s, m, q⃗)) and, once j has deviated, the ⊤ states (t, s, q_j) of the
+  punishment game with τ[j] from ``PunisherValues`` (Thm. 6.8: punishment depends on nothing
+  else). Array operations per step over (s, q_j); no policy call, no node table.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import numpy.typing as npt
+
+from ..certificate.confidence import ConfidenceSets
+from ..certificate.robust_dp import RobustProblem
+from ..nash.punishment import PunishmentGames, SupportGraph
+
+__all__ = ["Occupancy", "candidate_occupancy", "verification_occupancy"]
+
+Occupancy = tuple[npt.NDArray[np.float64], list[npt.NDArray[np.float64]]]
+"""(d_run, [d_j per agent]): occupancies summed over t, arrays over the pairs s·|A| + a of M̃."""
+
+
+def _cell_freq(sets: ConfidenceSets) -> npt.NDArray[np.float64]:
+    return sets.freq if sets.freq is not None else 0.5 * (sets.lower + sets.upper)
+
+
+def verification_occupancy(problem: RobustProblem, sets: ConfidenceSets) -> Occupancy:
+    """The occupancies of the module docstring for the policy of ``problem`` (any joint policy):
+    vectorized over the rows of each step of the robust DP's graph."""
+    model, graph, horizon = problem.model, problem.graph, problem.horizon
+    sizes = model.action_sizes
+    n_nodes = len(graph.node_state)
+    freq = _cell_freq(sets)
+    num_pairs = model.num_states * model.num_joint_actions
+    d = np.zeros(num_pairs)
+    d_dev = [np.zeros(num_pairs) for _ in sizes]
+    run = np.zeros(n_nodes)
+    run[graph.root] = 1.0
+    deviated = [np.zeros(n_nodes) for _ in sizes]
+    for t in range(horizon):
+        st, entry_row = problem.on_policy_rows(t)
+        w = run[st.row_node] * st.row_prob
+        np.add.at(d, st.row_pair, w)
+        nxt = np.zeros(n_nodes)
+        np.add.at(nxt, st.entry_node, w[entry_row] * freq[st.entry_cell])
+        for j, n_j in enumerate(sizes):
+            if n_j < 2:
+                continue
+            dst, dev_entry_row, marg, _, _ = problem.deviation_rows(j, t)
+            start = (dst.row_prob == 0) * run[dst.row_node] / ((n_j - 1) * horizon)
+            wj = marg * (start + deviated[j][dst.row_node] / n_j)
+            np.add.at(d_dev[j], dst.row_pair, wj)
+            new = np.zeros(n_nodes)
+            np.add.at(new, dst.entry_node, wj[dev_entry_row] * freq[dst.entry_cell])
+            deviated[j] = new
+        run = nxt
+    return d, d_dev
+
+
+
+class _Cells:
+    """The cells of C as flat arrays: per pair its successors and held-out frequencies."""
+
+    def __init__(self, sets: ConfidenceSets, num_states: int) -> None:
+        self.sets, self.num_states = sets, num_states
+        self.freq = _cell_freq(sets)
+        self.lens = np.diff(sets.ptr)
+        key = np.repeat(np.arange(len(self.lens), dtype=np.int64), self.lens) * num_states + sets.cells
+        order = np.argsort(key, kind="stable")
+        self._key, self._key_freq = key[order], self.freq[order]
+
+    def expand(self, pairs: npt.NDArray[np.int64]) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.float64]]:
+        """Every cell of the pairs, pair after pair: (position in ``pairs``, successor, frequency)."""
+        lens = self.lens[pairs]
+        src = np.repeat(np.arange(len(pairs), dtype=np.int64), lens)
+        first = np.cumsum(lens) - lens
+        idx = np.repeat(self.sets.ptr[pairs] - first, lens) + np.arange(len(src), dtype=np.int64)
+        return src, self.sets.cells[idx], self.freq[idx]
+
+    def frequency(self, pairs: npt.NDArray[np.int64], succ: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
+        """The held-out frequency of cell ``succ`` of each pair (0 where it is no cell: the rest cell's mass)."""
+        key = pairs * self.num_states + succ
+        pos = np.minimum(np.searchsorted(self._key, key), max(len(self._key) - 1, 0))
+        if len(self._key) == 0:
+            return np.zeros(len(key))
+        return np.where(self._key[pos] == key, self._key_freq[pos], 0.0)
+
+
+def candidate_occupancy(support: SupportGraph, games: PunishmentGames, sets: ConfidenceSets) -> Occupancy:
+    """The occupancies of the module docstring for π ⋈ τ, π the candidate whose support graph in M̃
+    is ``support`` (``CandidateVerdict.support``) and τ PUNSTRAT's on ``games``.
+
+    Equal to ``verification_occupancy`` on the robust DP's graph of ``nash_policy_of(verdict, games)``:
+    while nobody deviates π ⋈ τ walks π's support, and once j has deviated the coalition plays
+    τ[j](t, s, q_j), so j's deviation mass lives on the ⊤ states (t, s, q_j), an array per step.
+    """
+    model = games.model
+    horizon, sizes = model.horizon, model.action_sizes
+    num_s, num_a = model.num_states, model.num_joint_actions
+    num_pairs = num_s * num_a
+    strides = [int(np.prod(sizes[k + 1 :], dtype=np.int64)) for k in range(len(sizes))]
+    cells = _Cells(sets, num_s)
+    d_run = np.zeros(num_pairs)
+    d_dev = [np.zeros(num_pairs) for _ in sizes]
+    coalition_base, mixed_at, deviated = [], [], []
+    for j, top in enumerate(games.tops):
+        others = [k for k in range(len(sizes)) if k != j]
+        coalition_base.append(np.array([sum(c * strides[k] for k, c in zip(others, co)) for co in top.coalition_actions],
+                                       dtype=np.int64).reshape(-1))
+        by_t: dict[int, list[tuple[int, int]]] = {}
+        for (t, s, q) in top.mixed:
+            by_t.setdefault(t, []).append((s, q))
+        mixed_at.append(by_t)
+        deviated.append(np.zeros(num_s * top.next_q.shape[0]))  # j's deviation mass over (s, q_j) at step t
+    w = np.ones(1)
+    for t in range(horizon):
+        s, a, q = support.state[t], support.action[t], support.machine[t]
+        pairs = s * num_a + a
+        d_run += np.bincount(pairs, weights=w, minlength=num_pairs)
+        src, tgt = support.source[t], support.target[t]
+        f = cells.frequency(pairs[src], support.state[t + 1][tgt])
+        w_next = np.bincount(tgt, weights=w[src] * f, minlength=len(support.state[t + 1]))
+        for j, (n_j, stride, top) in enumerate(zip(sizes, strides, games.tops)):
+            if n_j < 2:
+                continue
+            nq = top.next_q.shape[0]
+            # j deviating now, from π's run: each alternative with weight 1/((n_j − 1) H)
+            own = (a // stride) % n_j
+            alt = np.arange(n_j)
+            pick = own[:, None] != alt[None, :]
+            node = np.broadcast_to(np.arange(len(s))[:, None], pick.shape)[pick]
+            r_pair = [pairs[node] + (alt[None, :] - own[:, None])[pick] * stride]
+            r_w = [w[node] / ((n_j - 1) * horizon)]
+            r_s, r_q = [s[node]], [q[j][node]]
+            # j deviated before: every a_j with weight 1/n_j against τ[j](t, s, q_j)
+            x = deviated[j]
+            nz = np.flatnonzero(x)
+            xs, xq = np.divmod(nz, nq)
+            xw = x[nz]
+            mixed = np.zeros(len(nz), dtype=bool)
+            extra_s, extra_q, extra_base, extra_w = [], [], [], []
+            entries = mixed_at[j].get(t)
+            if entries:
+                where = {sq: k for k, sq in enumerate(zip(xs.tolist(), xq.tolist()))}
+                for sq in entries:
+                    k = where.get(sq)
+                    if k is None:
+                        continue
+                    mixed[k] = True
+                    for c, p in enumerate(top.mixed[(t, *sq)].tolist()):
+                        if p > 1e-12:
+                            extra_s.append(sq[0]), extra_q.append(sq[1]), extra_base.append(int(coalition_base[j][c]))
+                            extra_w.append(float(xw[k]) * p)
+            c_s = np.concatenate([xs[~mixed], np.array(extra_s, dtype=np.int64)])
+            c_q = np.concatenate([xq[~mixed], np.array(extra_q, dtype=np.int64)])
+            c_base = np.concatenate([coalition_base[j][top.pure[t, xs[~mixed], xq[~mixed]]], np.array(extra_base, dtype=np.int64)])
+            c_w = np.concatenate([xw[~mixed], np.array(extra_w, dtype=np.float64)]) / n_j
+            for b in range(n_j):
+                r_pair.append(c_s * num_a + c_base + b * stride)
+                r_w.append(c_w)
+                r_s.append(c_s)
+                r_q.append(c_q)
+            pj, wj, sj, qj = (np.concatenate(v) for v in (r_pair, r_w, r_s, r_q))
+            d_dev[j] += np.bincount(pj, weights=wj, minlength=num_pairs)
+            row, s2, f2 = cells.expand(pj)
+            q2 = top.next_q[qj[row], sj[row]]
+            deviated[j] = np.bincount(s2 * nq + q2, weights=wj[row] * f2, minlength=num_s * nq)
+        w = w_next
+    return d_run, d_dev
