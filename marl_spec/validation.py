@@ -15,8 +15,8 @@ from collections.abc import Mapping
 from typing import Any
 
 from .errors import GameCapabilityError, GameModelError, MarlSpecError, PredicateArgumentError, SpecError
-from .spectrl.limits import check_size
 from .spectrl.ast import Spec
+from .spectrl.limits import check_size
 from .types import AgentID
 
 __all__ = [

@@ -61,6 +61,7 @@ from typing import Any, Self
 import numpy as np
 import numpy.typing as npt
 
+from ..errors import DependencyNotInstalled
 from ..nash.normal_form import (
     TOL,
     FloatArray,
@@ -71,7 +72,6 @@ from ..nash.normal_form import (
     pure_strategies,
 )
 from ..types import JointActionTuple
-from ..errors import DependencyNotInstalled
 from .gambit_worker import (
     PYGAMBIT_MISSING,
     MixedSolver,

@@ -7,8 +7,8 @@ from typing import TYPE_CHECKING
 from ..lazy import lazy_face
 
 if TYPE_CHECKING:
-    from .policies import EdgePolicy, PathPolicy
     from .config import QLearningConfig
+    from .policies import EdgePolicy, PathPolicy
     from .qlearning import learn_edge_policy, reach_distribution
 
 __all__ = ["EdgePolicy", "PathPolicy", "QLearningConfig", "learn_edge_policy", "reach_distribution"]

@@ -16,8 +16,8 @@ import numpy as np
 
 from ..graph.product import EdgeMonitor, EdgeStatus
 from ..jsonio import from_jsonable, to_jsonable
-from ..policy_schema import check_policy_json, seal
 from ..policy import INITIAL_MEMORY, register_policy
+from ..policy_schema import check_policy_json, seal
 from ..types import AgentID, EnvState, JointActionTuple
 
 __all__ = ["EdgePolicy", "PathPolicy"]

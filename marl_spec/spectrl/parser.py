@@ -41,8 +41,8 @@ from ..errors import (
     SpecSyntaxError,
     UnknownPredicateError,
 )
-from .limits import MAX_INT_DIGITS, MAX_NESTING, MAX_TEXT_LENGTH, check_size
 from .ast import Achieve, Choice, Ensuring, Sequencing, Spec
+from .limits import MAX_INT_DIGITS, MAX_NESTING, MAX_TEXT_LENGTH, check_size
 from .predicates import Conj, Disj, ListArg, Predicate, PredicateFactory
 
 __all__ = ["parse_spec", "parse_predicate", "resolve_registry"]

@@ -11,8 +11,7 @@ import pytest
 
 import games
 from marl_spec import DependencyNotInstalled, GameCapabilityError
-from marl_spec.baselines import BaselineResult, nash_value_iteration
-from marl_spec.baselines import general_sum
+from marl_spec.baselines import BaselineResult, general_sum, nash_value_iteration
 from marl_spec.baselines.general_sum import StepGameSolver
 from marl_spec.evaluation import exact_scores
 from marl_spec.nash.normal_form import max_regret, pure_equilibria

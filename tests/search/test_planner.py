@@ -23,8 +23,8 @@ from marl_spec.evaluation import exact_scores
 from marl_spec.markov.empirical import EmpiricalGame
 from marl_spec.nash.matrix_game import ZeroSumSolver
 from marl_spec.nash.punishment import PunishmentGames
-from marl_spec.search import Candidate, high_nash_search, punishment_strategy, verify_candidate
 from marl_spec.policy_schema import seal
+from marl_spec.search import Candidate, high_nash_search, punishment_strategy, verify_candidate
 from marl_spec.search.planned_policy import PLAN_VERSION, PlanTables
 from marl_spec.search.planner import PlannerConfig, plan_candidates
 from marl_spec.spectrl.predicates import Atom
