@@ -42,7 +42,7 @@ advance.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
@@ -122,6 +122,7 @@ class ConfidenceSets:
     freq: npt.NDArray[np.float64] | None = None
     rest_freq: npt.NDArray[np.float64] | None = None
     radius: npt.NDArray[np.float64] | None = None
+    _cell_keys: tuple[int, npt.NDArray[np.int64], npt.NDArray[np.int64]] | None = field(default=None, repr=False, compare=False)
 
     @property
     def num_pairs(self) -> int:
@@ -133,6 +134,28 @@ class ConfidenceSets:
         empty = self.ptr[1:] == self.ptr[:-1]
         w = np.where(empty, 0.0, w)
         return w + (self.rest_upper - self.rest_lower)
+
+    def cells_of(self, pairs: npt.NDArray[np.int64]) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+        """Every observed cell of the pairs, pair after pair: (position in ``pairs``, cell index into
+        ``cells``/``lower``/``upper``/``freq``)."""
+        lens = np.diff(self.ptr)[pairs]
+        row = np.repeat(np.arange(len(pairs), dtype=np.int64), lens)
+        first = np.cumsum(lens) - lens
+        return row, np.repeat(self.ptr[pairs] - first, lens) + np.arange(len(row), dtype=np.int64)
+
+    def cell_index(self, pairs: npt.NDArray[np.int64], successors: npt.NDArray[np.int64], num_states: int) -> npt.NDArray[np.int64]:
+        """The index of the cell ``successors[i]`` of pair ``pairs[i]``, or −1 where it is none (the
+        successor is in the pair's rest cell); ``num_states`` bounds the successor ids."""
+        if self._cell_keys is None or self._cell_keys[0] != num_states:
+            key = np.repeat(np.arange(self.num_pairs, dtype=np.int64), np.diff(self.ptr)) * num_states + self.cells
+            order = np.argsort(key, kind="stable")
+            object.__setattr__(self, "_cell_keys", (num_states, key[order], order))
+        _, keys, order = self._cell_keys  # type: ignore[misc]
+        want = np.asarray(pairs, dtype=np.int64) * num_states + successors
+        if len(keys) == 0:
+            return np.full(len(want), -1, dtype=np.int64)
+        pos = np.minimum(np.searchsorted(keys, want), len(keys) - 1)
+        return np.where(keys[pos] == want, order[pos], -1)
 
 
 def confidence_sets(model: EmpiricalGame, p: float, *, max_pairs: int | None = None) -> ConfidenceSets:

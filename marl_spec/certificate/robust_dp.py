@@ -41,7 +41,7 @@ from ..markov.empirical import EmpiricalGame
 from ..spectrl.reward_machine import RewardMachine
 from .confidence import ConfidenceSets
 
-__all__ = ["AgentBounds", "RobustProblem", "robust_bounds", "value_bounds_of_machine"]
+__all__ = ["AgentBounds", "NodeTable", "RobustProblem", "RobustStep", "compact_ids", "robust_bounds", "value_bounds_of_machine"]
 
 
 @dataclass
@@ -149,8 +149,9 @@ class _Graph:
 
 
 @dataclass
-class _Step:
-    """The rows of one step t: one per (node, joint action) that π or a unilateral deviation plays."""
+class RobustStep:
+    """The rows of one step t: one per (node, joint action) that π or a unilateral deviation plays
+    (a builder may leave out rows that no bound at the root reads, e.g. k's deviations after j's)."""
 
     row_node: npt.NDArray[np.integer[Any]]  # node id of each row (int32 where ids fit, see _compact)
     row_pair: npt.NDArray[np.int64]  # s·|A| + a
@@ -160,29 +161,40 @@ class _Step:
     entry_cell: npt.NDArray[np.integer[Any]]  # index into the sets' cell arrays
 
 
-def _compact(ids: npt.NDArray[np.int64]) -> npt.NDArray[Any]:
+@dataclass
+class NodeTable:
+    """Nodes (s, m) listed by a builder other than the forward pass (``RobustProblem.build``), e.g.
+    π ⋈ τ's from VERIFYNASH's support graph (``search.robust_join``): what the DP reads of a graph."""
+
+    policy: Any
+    node_state: list[int]
+    node_memory: list[Hashable]
+    root: int
+
+
+def compact_ids(ids: npt.NDArray[np.int64]) -> npt.NDArray[Any]:
     """Node and cell ids in 32 bits where they fit (the steps are most of the DP's memory)."""
     return ids.astype(np.int32) if len(ids) == 0 or int(ids.max()) < 2**31 - 1 else ids
 
 
-def _rows_of(st: _Step, rows: npt.NDArray[np.int64]) -> tuple[_Step, npt.NDArray[np.int64]]:
+def _rows_of(st: RobustStep, rows: npt.NDArray[np.int64]) -> tuple[RobustStep, npt.NDArray[np.int64]]:
     """The step restricted to ``rows`` (their entries kept in order), and each kept entry's row
     in the restriction."""
     lens = np.diff(st.entry_ptr)[rows]
     ptr = np.concatenate([[0], np.cumsum(lens)]).astype(np.int64)
     idx = np.repeat(st.entry_ptr[rows] - ptr[:-1], lens) + np.arange(int(ptr[-1]), dtype=np.int64)
-    sub = _Step(st.row_node[rows], st.row_pair[rows], st.row_prob[rows], ptr, st.entry_node[idx], st.entry_cell[idx])
+    sub = RobustStep(st.row_node[rows], st.row_pair[rows], st.row_prob[rows], ptr, st.entry_node[idx], st.entry_cell[idx])
     return sub, np.repeat(np.arange(len(rows), dtype=np.int32), lens)
 
 
-def _deviation_subset(st: _Step, rows: npt.NDArray[np.int64], marg: Any, aj: Any, pos: Any) -> tuple[Any, ...]:
+def _deviation_subset(st: RobustStep, rows: npt.NDArray[np.int64], marg: Any, aj: Any, pos: Any) -> tuple[Any, ...]:
     """``RobustProblem.deviation_rows``' tuple for ``rows`` of ``st`` (in order), with the per-row
     π₋ⱼ marginal, a_j and layer position cut alike."""
     sub, entry_row = _rows_of(st, rows)
     return sub, entry_row, marg[rows], aj[rows], pos[rows]
 
 
-def _forward(graph: _Graph, horizon: int) -> tuple[list[npt.NDArray[np.int64]], list[_Step]]:
+def _forward(graph: _Graph, horizon: int) -> tuple[list[npt.NDArray[np.int64]], list[RobustStep]]:
     model, policy = graph.model, graph.policy
     sizes = model.action_sizes
     num_a = graph.num_a
@@ -191,7 +203,7 @@ def _forward(graph: _Graph, horizon: int) -> tuple[list[npt.NDArray[np.int64]], 
     digits = [(int(np.prod(sizes[j + 1 :], dtype=np.int64)), int(n)) for j, n in enumerate(sizes)]  # (stride, |A_j|)
     unilateral = [[st * aj for aj in range(n)] for st, n in digits]  # j's digit's contributions to an index
     layers = [np.array([graph.root], dtype=np.int64)]
-    steps: list[_Step] = []
+    steps: list[RobustStep] = []
     for t in range(horizon):
         row_node, row_pair, row_prob = [], [], []
         entries = array("q")  # successor nodes of all rows, flat (8 bytes each: steps hold millions)
@@ -230,9 +242,9 @@ def _forward(graph: _Graph, horizon: int) -> tuple[list[npt.NDArray[np.int64]], 
         starts = graph.sets.ptr[pairs]
         cell = np.arange(int(ptr[-1]), dtype=np.int64) + np.repeat(starts - ptr[:-1], lens_a)
         succ_nodes = np.frombuffer(entries, dtype=np.int64) if len(entries) else np.zeros(0, dtype=np.int64)
-        steps.append(_Step(
-            _compact(np.asarray(row_node, dtype=np.int64)), pairs, np.asarray(row_prob, dtype=np.float64), ptr,
-            _compact(succ_nodes), _compact(cell),
+        steps.append(RobustStep(
+            compact_ids(np.asarray(row_node, dtype=np.int64)), pairs, np.asarray(row_prob, dtype=np.float64), ptr,
+            compact_ids(succ_nodes), compact_ids(cell),
         ))
         del entries, lens
         layers.append(np.array(sorted(nxt), dtype=np.int64))
@@ -249,7 +261,7 @@ many entries) on the largest steps."""
 
 
 def _robust_rows(
-    step: _Step, sets: ConfidenceSets, values: npt.NDArray[np.float64], rest_value: npt.NDArray[np.float64], *, maximize: bool,
+    step: RobustStep, sets: ConfidenceSets, values: npt.NDArray[np.float64], rest_value: npt.NDArray[np.float64], *, maximize: bool,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
     """Per row and column q, min/max over C(pair) of Σ P(s') v(s', q): (robust, point estimate, chosen);
     ``_robust_block`` on blocks of consecutive rows (the same answer, less memory)."""
@@ -261,14 +273,14 @@ def _robust_rows(
     for r0 in range(0, nrows, per_block):
         r1 = min(nrows, r0 + per_block)
         e0, e1 = int(step.entry_ptr[r0]), int(step.entry_ptr[r1])
-        block = _Step(step.row_node[r0:r1], step.row_pair[r0:r1], step.row_prob[r0:r1], step.entry_ptr[r0 : r1 + 1] - e0,
+        block = RobustStep(step.row_node[r0:r1], step.row_pair[r0:r1], step.row_prob[r0:r1], step.entry_ptr[r0 : r1 + 1] - e0,
                       step.entry_node[e0:e1], step.entry_cell[e0:e1])
         parts.append(_robust_block(block, sets, values[e0:e1], rest_value[r0:r1], maximize=maximize))
     return tuple(np.concatenate([part[k] for part in parts]) for k in range(3))  # type: ignore[return-value]
 
 
 def _robust_block(
-    step: _Step, sets: ConfidenceSets, values: npt.NDArray[np.float64], rest_value: npt.NDArray[np.float64], *, maximize: bool,
+    step: RobustStep, sets: ConfidenceSets, values: npt.NDArray[np.float64], rest_value: npt.NDArray[np.float64], *, maximize: bool,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
     """Per row and column q, min/max over C(pair) of Σ P(s') v(s', q): (robust, point estimate, chosen).
 
@@ -350,12 +362,17 @@ def _l1_rows(
 class RobustProblem:
     """The part of the robust DP that depends on π and on the cells only (not on the bounds):
     the reachable nodes per step and their rows. ``robust_bounds`` can reuse it with other bounds
-    on the same cells (e.g. projected ones, to decide where to sample)."""
+    on the same cells (e.g. projected ones, to decide where to sample). ``build`` finds the nodes by
+    a forward pass over any joint policy; ``search.robust_join`` lists π ⋈ τ's from VERIFYNASH's
+    support graph instead.
+
+    Per step t, ``layers[t]`` (sorted node ids) must hold every node some row of step t − 1 leads
+    to, and each of them must have rows at step t (t < H)."""
 
     model: EmpiricalGame
-    graph: _Graph
+    graph: _Graph | NodeTable
     layers: list[npt.NDArray[np.int64]]
-    steps: list[_Step]
+    steps: list[RobustStep]
     horizon: int
 
     _agent: dict[tuple[int, int], tuple[npt.NDArray[Any], ...]] = field(default_factory=dict, repr=False)
@@ -368,7 +385,7 @@ class RobustProblem:
             self._entries = int(sum(len(st.entry_node) for st in self.steps))
         return self._entries
 
-    def on_policy_rows(self, t: int) -> tuple[_Step, npt.NDArray[np.int64]]:
+    def on_policy_rows(self, t: int) -> tuple[RobustStep, npt.NDArray[np.int64]]:
         """Step t restricted to π's own rows (π(a | n, t) > 0), with each entry's row; computed once."""
         key = (-1, t)
         out = self._agent.get(key)
@@ -377,7 +394,7 @@ class RobustProblem:
             out = self._agent[key] = _rows_of(st, np.flatnonzero(st.row_prob > 0))
         return out  # type: ignore[return-value]
 
-    def deviation_rows(self, j: int, t: int) -> tuple[_Step, npt.NDArray[np.int64], npt.NDArray[Any], npt.NDArray[Any], npt.NDArray[Any]]:
+    def deviation_rows(self, j: int, t: int) -> tuple[RobustStep, npt.NDArray[np.int64], npt.NDArray[Any], npt.NDArray[Any], npt.NDArray[Any]]:
         """Step t restricted to the rows agent j's deviations play (π₋ⱼ(a₋ⱼ | n, t) > 0): the step,
         each entry's row, and per row π₋ⱼ(a₋ⱼ | n, t), a_j and the node's position in layer t."""
         key = (-2 - j, t)
@@ -485,7 +502,7 @@ def robust_bounds(
     return out
 
 
-def _tracked_states(graph: _Graph, rm: RewardMachine, j: int) -> npt.NDArray[np.int64] | None:
+def _tracked_states(graph: _Graph | NodeTable, rm: RewardMachine, j: int) -> npt.NDArray[np.int64] | None:
     """Per node, the q_j its memory has read (before its state), when the policy tracks ℛ_j itself
     (``reward_machine_state(memory, j)``, with this very machine): then only that column of the
     value table is ever read from the root, and the DP keeps one column instead of |Q_j|."""
@@ -501,7 +518,7 @@ def _tracked_states(graph: _Graph, rm: RewardMachine, j: int) -> npt.NDArray[np.
     return np.fromiter((read(m, j) for m in graph.node_memory), dtype=np.int64, count=len(graph.node_memory))
 
 
-def _others_marginal(st: _Step, j: int, sizes: Sequence[int], num_a: int) -> npt.NDArray[np.float64]:
+def _others_marginal(st: RobustStep, j: int, sizes: Sequence[int], num_a: int) -> npt.NDArray[np.float64]:
     """Per row, π₋ⱼ(a₋ⱼ | n, t) of the row's a₋ⱼ at the row's node (0 off π's support)."""
     stride = int(np.prod(sizes[j + 1 :], dtype=np.int64))
     a = st.row_pair % num_a

@@ -68,6 +68,7 @@ from ..nash.nash_policy import NashPolicy
 from ..nash.punishment import PunishmentGames, punishment_tables
 from ..spectrl.reward_machine import RewardMachine
 from .candidates import Candidate
+from .robust_join import robust_problem_of
 from .verification_occupancy import Occupancy, candidate_occupancy, verification_occupancy
 from .verify import CandidateVerdict, verify_candidate
 
@@ -411,7 +412,7 @@ def estimate_adaptively(
         cert: Certificate | None = None
         if budget != "verify" or r == rounds:  # "verify" aims at the point estimates: ε̄ of its last round only
             policy = nash_policy_of(verdict, games)
-            problem = RobustProblem.build(model, sets, policy)
+            problem = robust_problem_of(verdict.support, games, sets, policy)
             cert = final = certify(model, policy, machines, p=p, sets=sets, problem=problem)
         report = RoundReport(
             r, sampler.steps - start, cert.epsilon_bound if cert is not None else None, verdict.accepted, verdict.welfare,

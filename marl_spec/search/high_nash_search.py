@@ -19,6 +19,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from ..certificate.certify import Certificate, certify, verdict_of
+from ..certificate.confidence import confidence_sets
 from ..graph.abstract import abstract_graph
 from ..markov.empirical import EmpiricalGame
 from ..markov.estimate import bfs_estimate, certified_delta, pac_samples_per_pair
@@ -37,6 +38,7 @@ from .config import SearchConfig, resolved_samples_per_pair, validate_search_arg
 from .planner import PlannedCandidates
 from .prioritized_enumeration import PathCandidates
 from .result import SearchResult
+from .robust_join import robust_problem_of
 from .verify import CandidateVerdict, punishment_strategy, verify_candidate, verify_nash
 
 __all__ = ["high_nash_search", "estimate_model", "default_sources", "rank_on_model"]
@@ -171,7 +173,7 @@ def high_nash_search(
     certificate = None
     if policy is not None and config.certify:  # the last round's ε̄ is that of π ⋈ τ when its candidate won
         reuse = refined_cert is not None and accepted is not None and accepted.candidate is refined
-        certificate = refined_cert if reuse else _certificate(model, policy, machines, config)
+        certificate = refined_cert if reuse else _certificate(accepted, games, policy, config)
     verdict = verdict_of(certificate, config.epsilon, accepted=accepted is not None)
     return SearchResult(
         algorithm=ALGORITHM_NAMES.get(config.candidates, "high-nash") if sources_named else "high-nash",
@@ -296,11 +298,15 @@ def heldout_split(k: int) -> int:
     return max(1, k // 10) if k > 1 else 0
 
 
-def _certificate(model: EmpiricalGame, policy: Any, machines: Sequence[Any], config: SearchConfig) -> Certificate | None:
-    """ε̄ of π ⋈ τ from the estimation samples (None when they kept no held-out draws)."""
+def _certificate(accepted: CandidateVerdict, games: PunishmentGames, policy: Any, config: SearchConfig) -> Certificate | None:
+    """ε̄ of π ⋈ τ from the estimation samples (None when they kept no held-out draws); the robust DP's
+    graph listed from the accepted candidate's support graph (``robust_join``)."""
+    model = games.model
     if not config.certify or model.heldout_next is None:
         return None
-    return certify(model, policy, machines, p=config.p, max_pairs=config.max_states * model.num_joint_actions)
+    sets = confidence_sets(model, config.p, max_pairs=config.max_states * model.num_joint_actions)
+    problem = robust_problem_of(accepted.support, games, sets, policy)
+    return certify(model, policy, games.machines, p=config.p, sets=sets, problem=problem)
 
 
 def _warnings(verdicts: Sequence[CandidateVerdict]) -> list[str]:

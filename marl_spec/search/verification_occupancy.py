@@ -75,34 +75,6 @@ def verification_occupancy(problem: RobustProblem, sets: ConfidenceSets) -> Occu
 
 
 
-class _Cells:
-    """The cells of C as flat arrays: per pair its successors and held-out frequencies."""
-
-    def __init__(self, sets: ConfidenceSets, num_states: int) -> None:
-        self.sets, self.num_states = sets, num_states
-        self.freq = _cell_freq(sets)
-        self.lens = np.diff(sets.ptr)
-        key = np.repeat(np.arange(len(self.lens), dtype=np.int64), self.lens) * num_states + sets.cells
-        order = np.argsort(key, kind="stable")
-        self._key, self._key_freq = key[order], self.freq[order]
-
-    def expand(self, pairs: npt.NDArray[np.int64]) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.float64]]:
-        """Every cell of the pairs, pair after pair: (position in ``pairs``, successor, frequency)."""
-        lens = self.lens[pairs]
-        src = np.repeat(np.arange(len(pairs), dtype=np.int64), lens)
-        first = np.cumsum(lens) - lens
-        idx = np.repeat(self.sets.ptr[pairs] - first, lens) + np.arange(len(src), dtype=np.int64)
-        return src, self.sets.cells[idx], self.freq[idx]
-
-    def frequency(self, pairs: npt.NDArray[np.int64], succ: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
-        """The held-out frequency of cell ``succ`` of each pair (0 where it is no cell: the rest cell's mass)."""
-        key = pairs * self.num_states + succ
-        pos = np.minimum(np.searchsorted(self._key, key), max(len(self._key) - 1, 0))
-        if len(self._key) == 0:
-            return np.zeros(len(key))
-        return np.where(self._key[pos] == key, self._key_freq[pos], 0.0)
-
-
 def candidate_occupancy(support: SupportGraph, games: PunishmentGames, sets: ConfidenceSets) -> Occupancy:
     """The occupancies of the module docstring for π ⋈ τ, π the candidate whose support graph in M̃
     is ``support`` (``CandidateVerdict.support``) and τ PUNSTRAT's on ``games``.
@@ -116,7 +88,7 @@ def candidate_occupancy(support: SupportGraph, games: PunishmentGames, sets: Con
     num_s, num_a = model.num_states, model.num_joint_actions
     num_pairs = num_s * num_a
     strides = [int(np.prod(sizes[k + 1 :], dtype=np.int64)) for k in range(len(sizes))]
-    cells = _Cells(sets, num_s)
+    freq = _cell_freq(sets)
     d_run = np.zeros(num_pairs)
     d_dev = [np.zeros(num_pairs) for _ in sizes]
     coalition_base, mixed_at, deviated = [], [], []
@@ -135,7 +107,8 @@ def candidate_occupancy(support: SupportGraph, games: PunishmentGames, sets: Con
         pairs = s * num_a + a
         d_run += np.bincount(pairs, weights=w, minlength=num_pairs)
         src, tgt = support.source[t], support.target[t]
-        f = cells.frequency(pairs[src], support.state[t + 1][tgt])
+        cell = sets.cell_index(pairs[src], support.state[t + 1][tgt], num_s)
+        f = np.where(cell >= 0, freq[cell], 0.0)
         w_next = np.bincount(tgt, weights=w[src] * f, minlength=len(support.state[t + 1]))
         for j, (n_j, stride, top) in enumerate(zip(sizes, strides, games.tops)):
             if n_j < 2:
@@ -179,7 +152,8 @@ def candidate_occupancy(support: SupportGraph, games: PunishmentGames, sets: Con
                 r_q.append(c_q)
             pj, wj, sj, qj = (np.concatenate(v) for v in (r_pair, r_w, r_s, r_q))
             d_dev[j] += np.bincount(pj, weights=wj, minlength=num_pairs)
-            row, s2, f2 = cells.expand(pj)
+            row, cell = sets.cells_of(pj)
+            s2, f2 = sets.cells[cell], freq[cell]
             q2 = top.next_q[qj[row], sj[row]]
             deviated[j] = np.bincount(s2 * nq + q2, weights=wj[row] * f2, minlength=num_s * nq)
         w = w_next

@@ -184,9 +184,9 @@ def test_inner_problems_match_linear_programming(seed: int, maximize: bool) -> N
     hi = np.clip(freq + gen.random(k) * 0.2, 0, 1)
     sign = -1.0 if maximize else 1.0
     # box ∩ simplex: the greedy of _robust_rows, through a one-row step
-    from marl_spec.certificate.robust_dp import _robust_rows, _Step
+    from marl_spec.certificate.robust_dp import _robust_rows, RobustStep
 
-    step = _Step(np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64), np.ones(1), np.array([0, k - 1]),
+    step = RobustStep(np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64), np.ones(1), np.array([0, k - 1]),
                  np.zeros(k - 1, dtype=np.int64), np.arange(k - 1))
     sets = ConfidenceSets(np.array([0, k - 1]), np.arange(k - 1), lo[:-1], hi[:-1], lo[-1:], hi[-1:], np.ones(1, dtype=np.int64), 0.05, None)
     got, _, _ = _robust_rows(step, sets, v[:-1, None], v[-1:, None], maximize=maximize)
@@ -227,16 +227,16 @@ def test_lumped_memories_and_tracked_columns_give_the_same_bounds(monkeypatch: p
     as on the full memories (τ reads only the deviator's q), on fewer nodes."""
     import games
     from marl_spec.certificate import robust_dp
-    from marl_spec.search import high_nash_search
+    from marl_spec.search import adaptive_estimation, high_nash_search
 
     seen = []
-    build = robust_dp.RobustProblem.build
+    certify = adaptive_estimation.certify
 
-    def spy(model, sets, policy, **kwargs):  # type: ignore[no-untyped-def]
-        seen.append((model, sets, policy))
-        return build(model, sets, policy, **kwargs)
+    def spy(model, policy, machines, **kwargs):  # type: ignore[no-untyped-def]
+        seen.append((model, kwargs["sets"], policy))
+        return certify(model, policy, machines, **kwargs)
 
-    monkeypatch.setattr(robust_dp.RobustProblem, "build", spy)
+    monkeypatch.setattr(adaptive_estimation, "certify", spy)
     sc = games.scenario("intersection", 1)  # three agents, mixed punishments
     high_nash_search(sc.game, sc.specs, seed=0, sample_budget="certify")  # a model where the bounds are tight
     monkeypatch.undo()

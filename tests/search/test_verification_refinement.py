@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from marl_spec.certificate.confidence import confidence_sets
-from marl_spec.certificate.robust_dp import RobustProblem
+from marl_spec.certificate.robust_dp import RobustProblem, robust_bounds
 from marl_spec.markov.estimate import bfs_estimate
 from marl_spec.markov.sampler import Sampler
 from marl_spec.nash.matrix_game import ZeroSumSolver
@@ -25,6 +25,7 @@ from marl_spec.search.adaptive_estimation import (
     verification_occupancy,
     verification_refinements,
 )
+from marl_spec.search.robust_join import robust_problem_of
 from marl_spec.spectrl.reward_machine import reward_machine
 
 from ..certificate.random_games import RandomPolicy, TableGame
@@ -177,3 +178,28 @@ def test_candidate_occupancy_equals_the_occupancy_on_the_robust_graph_of_pi_join
     np.testing.assert_allclose(got_run, want_run, atol=1e-12)
     for got, want in zip(got_dev, want_dev):
         np.testing.assert_allclose(got, want, atol=1e-12)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), actions=st.sampled_from([2, 3]), base=st.sampled_from([5, 20, 2000]))
+def test_the_robust_graph_listed_from_the_support_graph_gives_the_forward_pass_bounds(seed: int, actions: int, base: int) -> None:
+    """``robust_problem_of`` (π ⋈ τ's nodes from VERIFYNASH's support graph) and ``RobustProblem.build``
+    (the forward pass over any policy) give the same L_j, U_j, pair weights and occupancies."""
+    game = TableGame(seed, states=6, actions=actions, branching=3, horizon=4, rare=0.1)
+    sampler = Sampler(game, rng=np.random.default_rng(seed))
+    model = bfs_estimate(sampler, samples_per_pair=base, horizon=game.horizon, split=max(1, base // 10), levels=(base,))
+    specs = game.specs()
+    machines = [reward_machine(specs[a]) for a in game.possible_agents]
+    games = PunishmentGames.solve(model, machines, ZeroSumSolver())
+    verdict = verify_candidate(Candidate("test", 0, HashedPlan(seed, actions), 0.0, {}), games, epsilon=0.05, delta=0.01)
+    sets = confidence_sets(model, 0.05)
+    policy = nash_policy_of(verdict, games)
+    generic = RobustProblem.build(model, sets, policy)
+    listed = robust_problem_of(verdict.support, games, sets, policy)
+    for want, got in zip(robust_bounds(model, sets, policy, machines, problem=generic),
+                         robust_bounds(model, sets, policy, machines, problem=listed)):
+        assert got.on_policy == pytest.approx(want.on_policy, abs=1e-12)
+        assert got.deviation == pytest.approx(want.deviation, abs=1e-12)
+        np.testing.assert_allclose(got.pair_weight, want.pair_weight, atol=1e-9)
+    for want, got in zip(verification_occupancy(generic, sets), verification_occupancy(listed, sets)):
+        np.testing.assert_allclose(np.asarray(got), np.asarray(want), atol=1e-12)

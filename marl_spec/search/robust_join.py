@@ -1,0 +1,170 @@
+"""The robust DP's graph of π ⋈ τ, listed from what VERIFYNASH already holds (Alg. 6, Thm. 6.8).
+
+``certificate.robust_dp.RobustProblem.build`` finds the nodes (s, m) of any joint policy by a
+forward pass that asks the policy for every row's next memories: one Python call per (node, joint
+action). For π ⋈ τ the graph is known in advance:
+
+- while nobody has deviated, π ⋈ τ walks π's support graph in M̃ (``nash.punishment.SupportGraph``:
+  nodes (t, s, m, q⃗), σ's joint action, successors); the cells of C(s, a) are among a node's
+  observed successors;
+- once j has deviated, the coalition plays τ[j](t, s, q_j) (``PunisherValues.strategy``) and the
+  memory holds (s, q_j) and the deviator only (the other agents' q's are lumped, as
+  ``NashPolicy.lumped_next_memories`` does), so j's deviation lives on the ⊤ states (s, q_j).
+
+``robust_problem_of`` lists these nodes and rows in array operations per step: at an on-policy node,
+σ and every unilateral deviation; at a node after j's deviation, j's every action against each
+joint action of τ[j]'s support. It differs from the generic pass only where no bound at the root
+looks: it leaves out other agents' deviations after j's (agent k's deviation process never meets a
+node where j deviated first), and it keeps the support nodes that only held-out draws reach. The
+bounds at the root are those of ``RobustProblem.build`` on ``nash_policy_of``'s π ⋈ τ (the tests
+compare the two on random games).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from ..certificate.confidence import ConfidenceSets
+from ..certificate.robust_dp import NodeTable, RobustProblem, RobustStep, compact_ids
+from ..nash.punishment import PunishmentGames, SupportGraph
+
+__all__ = ["robust_problem_of"]
+
+
+def robust_problem_of(support: SupportGraph, games: PunishmentGames, sets: ConfidenceSets, policy: Any) -> RobustProblem:
+    """The robust DP's nodes and rows of π ⋈ τ on the cells of ``sets``.
+
+    Args:
+        support: π's support graph in M̃ (``CandidateVerdict.support``).
+        games: the punishment games on M̃ (τ[j] from their ``PunisherValues``).
+        sets: the confidence sets of M̃'s pairs.
+        policy: π ⋈ τ (``nash_policy_of``), whose ``reward_machine_state`` reads the nodes' memories.
+
+    Raises:
+        ValueError: a cell is no observed successor in ``support`` (``sets`` and ``support`` come from
+            different models).
+    """
+    model = games.model
+    horizon, sizes = model.horizon, model.action_sizes
+    num_s, num_a = model.num_states, model.num_joint_actions
+    n_agents = len(sizes)
+    strides = [int(np.prod(sizes[k + 1 :], dtype=np.int64)) for k in range(n_agents)]
+    # node ids: the support's nodes layer by layer, then the ⊤ nodes (j, s, q_j) as they are reached
+    base = np.concatenate([[0], np.cumsum([len(x) for x in support.state])]).astype(np.int64)
+    node_state: list[int] = np.concatenate(support.state).tolist()
+    node_memory: list[Any] = []
+    for st, mem, mac in zip(support.state, support.memory, support.machine):
+        node_memory.extend((support.memory_values[m], tuple(q), -1) for m, q in zip(mem.tolist(), mac.T.tolist()))
+    num_q = [top.next_q.shape[0] for top in games.tops]
+    top_id = [np.full(num_s * nq, -1, dtype=np.int64) for nq in num_q]  # (s, q_j) → node id, once reached
+    coalition_base = []
+    for j, top in enumerate(games.tops):
+        others = [k for k in range(n_agents) if k != j]
+        coalition_base.append(np.array([sum(c * strides[k] for k, c in zip(others, co)) for co in top.coalition_actions],
+                                       dtype=np.int64).reshape(-1))
+
+    def top_nodes(j: int, s: npt.NDArray[np.int64], q: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
+        key = s * num_q[j] + q
+        ids = top_id[j]
+        new = np.unique(key[ids[key] < 0])
+        if len(new):
+            ids[new] = np.arange(len(node_state), len(node_state) + len(new))
+            ns, nq = np.divmod(new, num_q[j])
+            node_state.extend(ns.tolist())
+            node_memory.extend((None, tuple(int(x) if k == j else 0 for k in range(n_agents)), j) for x in nq.tolist())
+        return ids[key]
+
+    reached = [np.zeros(0, dtype=np.int64) for _ in games.tops]  # ⊤ keys s·|Q_j| + q_j at the current step
+    layers: list[npt.NDArray[np.int64]] = []
+    steps: list[RobustStep] = []
+    for t in range(horizon + 1):
+        on_ids = base[t] + np.arange(len(support.state[t]), dtype=np.int64)
+        top_ids = [top_id[j][reached[j]] for j in range(n_agents)]
+        layers.append(np.sort(np.concatenate([on_ids, *top_ids])))
+        if t == horizon:
+            break
+        s, a, q = support.state[t], support.action[t], support.machine[t]
+        n_on = len(s)
+        # on-policy rows: σ, then per agent j its other actions (increasing)
+        cols = [a[:, None]]
+        for j, (n_j, stride) in enumerate(zip(sizes, strides)):
+            own = (a // stride) % n_j
+            cols.append(a[:, None] + (np.arange(n_j)[None, :] - own[:, None]) * stride)
+        cand = np.concatenate(cols, axis=1)
+        kind = np.concatenate([[-1]] + [[j] * n_j for j, n_j in enumerate(sizes)])  # −1: σ; j: j's action
+        keep = np.ones(cand.shape, dtype=bool)
+        keep[:, 1:] = cand[:, 1:] != a[:, None]
+        r_node_local = np.broadcast_to(np.arange(n_on)[:, None], cand.shape)[keep]
+        r_joint = cand[keep]
+        r_kind = np.broadcast_to(kind[None, :], cand.shape)[keep]
+        parts_node = [on_ids[r_node_local]]
+        parts_pair = [s[r_node_local] * num_a + r_joint]
+        parts_prob = [(r_kind == -1).astype(np.float64)]
+        parts_kind = [r_kind]
+        parts_s = [s[r_node_local]]
+        parts_q = [np.where(r_kind >= 0, q[np.maximum(r_kind, 0), r_node_local], 0)]
+        parts_local = [r_node_local]
+        # ⊤ rows of each deviator j: its every action against τ[j]'s support, τ's mass on its first action
+        for j, (n_j, stride, top) in enumerate(zip(sizes, strides, games.tops)):
+            keys = reached[j]
+            if len(keys) == 0:
+                continue
+            ts, tq = np.divmod(keys, num_q[j])
+            node = top_id[j][keys]
+            mixed = np.array([(t, si, qi) in top.mixed for si, qi in zip(ts.tolist(), tq.tolist())], dtype=bool) \
+                if top.mixed else np.zeros(len(keys), dtype=bool)
+            c_node, c_s, c_q, c_base, c_prob = [node[~mixed]], [ts[~mixed]], [tq[~mixed]], [
+                coalition_base[j][top.pure[t, ts[~mixed], tq[~mixed]]]], [np.ones(int((~mixed).sum()))]
+            for k in np.flatnonzero(mixed).tolist():
+                y = top.mixed[(t, int(ts[k]), int(tq[k]))]
+                sup = np.flatnonzero(y > 1e-12)
+                c_node.append(np.full(len(sup), node[k])), c_s.append(np.full(len(sup), ts[k]))
+                c_q.append(np.full(len(sup), tq[k])), c_base.append(coalition_base[j][sup]), c_prob.append(y[sup])
+            cn, cs, cq, cb, cp = (np.concatenate(v) for v in (c_node, c_s, c_q, c_base, c_prob))
+            order = np.argsort(cn, kind="stable")  # a node's coalition actions together, in τ's order
+            cn, cs, cq, cb, cp = cn[order], cs[order], cq[order], cb[order], cp[order]
+            alt = np.arange(n_j)
+            parts_node.append(np.repeat(cn, n_j))
+            parts_pair.append((cs * num_a + cb)[:, None].repeat(n_j, axis=1).ravel() + np.tile(alt * stride, len(cn)))
+            parts_prob.append((cp[:, None] * (alt[None, :] == 0)).ravel())
+            parts_kind.append(np.full(len(cn) * n_j, j))
+            parts_s.append(np.repeat(cs, n_j))
+            parts_q.append(np.repeat(cq, n_j))
+            parts_local.append(np.full(len(cn) * n_j, -1))
+        row_node, row_pair, row_prob, row_kind, row_s, row_q, row_local = (
+            np.concatenate(v) for v in (parts_node, parts_pair, parts_prob, parts_kind, parts_s, parts_q, parts_local))
+        # entries: the cells of each row's pair, and their successor nodes
+        entry_row, cell = sets.cells_of(row_pair)
+        succ = sets.cells[cell]
+        entry_node = np.empty(len(cell), dtype=np.int64)
+        sigma = row_kind[entry_row] == -1
+        if sigma.any():  # σ's rows: the support's successor of the same state
+            src, tgt = support.source[t], support.target[t]
+            edge_key = src * num_s + support.state[t + 1][tgt]
+            order = np.argsort(edge_key, kind="stable")
+            want = row_local[entry_row[sigma]] * num_s + succ[sigma]
+            pos = np.minimum(np.searchsorted(edge_key[order], want), max(len(order) - 1, 0))
+            if len(order) == 0 or not np.array_equal(edge_key[order][pos], want):
+                raise ValueError("a cell of C is no successor in π's support graph: the sets and the support graph "
+                                 "were built on different models")
+            entry_node[sigma] = base[t + 1] + tgt[order][pos]
+        nxt = []
+        for j in range(n_agents):
+            mine = row_kind[entry_row] == j
+            if not mine.any():
+                nxt.append(np.zeros(0, dtype=np.int64))
+                continue
+            rows = entry_row[mine]
+            q2 = games.tops[j].next_q[row_q[rows], row_s[rows]]
+            entry_node[mine] = top_nodes(j, succ[mine], q2)
+            nxt.append(np.unique(succ[mine] * num_q[j] + q2))
+        reached = nxt
+        lens = np.bincount(entry_row, minlength=len(row_pair))
+        ptr = np.concatenate([[0], np.cumsum(lens)]).astype(np.int64)
+        steps.append(RobustStep(compact_ids(row_node), row_pair.astype(np.int64), row_prob, ptr, compact_ids(entry_node),
+                                compact_ids(cell)))
+    graph = NodeTable(policy, node_state, node_memory, int(base[0]))
+    return RobustProblem(model, graph, layers, steps, horizon)
