@@ -88,8 +88,15 @@ class DeterministicPolicy(Protocol):
     what π ⋈ τ follows while nobody deviates: π_ρ of §6.4.3 (``learning.policies.PathPolicy``)
     and any other candidate policy with these methods.
 
-    Optional: ``punished_memory(memory) -> Hashable``, the memory π ⋈ τ keeps for π once somebody
-    has deviated (default: π's memory frozen where the deviation happened; see ``NashPolicy``).
+    Optional:
+
+    - ``punished_memory(memory) -> Hashable``, the memory π ⋈ τ keeps for π once somebody has
+      deviated (default: π's memory frozen where the deviation happened; see ``NashPolicy``);
+    - ``read_next(memory, next_state) -> Hashable``, α for a memory that has read its state already;
+    - ``indexed(states) -> obj``, σ and α in array operations over the indices of ``states`` and
+      integer memory ids 0 … ``obj.num_memories`` − 1: ``obj.first(s)`` (``read_first`` from the
+      initial memory), ``obj.action(m, s)``, ``obj.advance(m, s, s2)`` on arrays, ``obj.memory(id)``
+      (the memory itself); ``PlannedPolicy`` has it (``search.planned_policy.IndexedPlan``).
     """
 
     agents: list[AgentID]

@@ -17,7 +17,7 @@ on the same estimated model.
 from __future__ import annotations
 
 import math
-from collections.abc import Hashable, Sequence
+from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -162,49 +162,67 @@ def support_graph(model: EmpiricalGame, policy: DeterministicPolicy, rms: Sequen
     Layer by layer in array operations: σ and α are called once per distinct (memory, s) and
     (memory, s, s'), the machines step by table look-ups, and the nodes of layer t + 1 are the
     distinct (s', m', q⃗') in order of first sight. A policy with ``read_next(memory, s')`` (α
-    once s has been read, as ``PathPolicy`` has) is asked once per distinct (memory, s') instead.
+    once s has been read, as ``PathPolicy`` has) is asked once per distinct (memory, s') instead,
+    and one with ``indexed(states)`` (``PlannedPolicy``) answers for whole arrays at once.
     """
     horizon, states, num_s = model.horizon, model.states, model.num_states
     memories: list[Hashable] = []
-    ids: dict[Hashable, int] = {}
+    sigma: Callable[[npt.NDArray[np.int64], npt.NDArray[np.int64]], npt.NDArray[np.int64]]
+    alpha: Callable[[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]], npt.NDArray[np.int64]]
+    indexed = getattr(policy, "indexed", None)
+    if indexed is not None:  # σ and α on arrays, memory ids the policy's own
+        ix = indexed(states)
+        memories.extend(ix.memory(i) for i in range(ix.num_memories))
+        first, sigma, alpha = ix.first(0), ix.action, ix.advance
+    else:
+        ids: dict[Hashable, int] = {}
 
-    def memory_id(memory: Hashable) -> int:
-        mid = ids.get(memory)
-        if mid is None:
-            mid = ids[memory] = len(memories)
-            memories.append(memory)
-        return mid
+        def memory_id(memory: Hashable) -> int:
+            mid = ids.get(memory)
+            if mid is None:
+                mid = ids[memory] = len(memories)
+                memories.append(memory)
+            return mid
 
-    def sigma_of(keys: npt.NDArray[np.int64]) -> list[int]:  # (memory id, s) in mixed radix → σ's joint action
-        return [policy.action_index(memories[i], states[j]) for i, j in zip(*(x.tolist() for x in np.divmod(keys, num_s)))]
+        def sigma_of(keys: npt.NDArray[np.int64]) -> list[int]:  # (memory id, s) in mixed radix → σ's joint action
+            return [policy.action_index(memories[i], states[j]) for i, j in zip(*(x.tolist() for x in np.divmod(keys, num_s)))]
 
-    sigma = KeyTable(sigma_of)  # (sorted keys: a planned policy has thousands of memories)
-    def alpha_of(keys: npt.NDArray[np.int64]) -> list[int]:  # (memory id, s, s') in mixed radix → memory id
-        out = []
-        for key in keys.tolist():
-            mem_s, j2 = divmod(key, num_s)
-            i, j = divmod(mem_s, num_s)
-            out.append(memory_id(policy.advance(memories[i], states[j], states[j2])))
-        return out
+        def alpha_of(keys: npt.NDArray[np.int64]) -> list[int]:  # (memory id, s, s') in mixed radix → memory id
+            out = []
+            for key in keys.tolist():
+                mem_s, j2 = divmod(key, num_s)
+                i, j = divmod(mem_s, num_s)
+                out.append(memory_id(policy.advance(memories[i], states[j], states[j2])))
+            return out
 
-    alpha = KeyTable(alpha_of)
-    read_next = getattr(policy, "read_next", None)  # α without s, for memories that have read s (PathPolicy)
-    if read_next is not None:
-        alpha_next = PairTable(lambda m, s2: [memory_id(read_next(memories[i], states[j])) for i, j in zip(m.tolist(), s2.tolist())])
+        sigma_table = KeyTable(sigma_of)  # (sorted keys: a policy may have thousands of memories)
+        alpha_table = KeyTable(alpha_of)
+        read_next = getattr(policy, "read_next", None)  # α without s, for memories that have read s (PathPolicy)
+        next_table = PairTable(lambda m, s2: [memory_id(read_next(memories[i], states[j])) for i, j in zip(m.tolist(), s2.tolist())]) \
+            if read_next is not None else None
+        first = memory_id(policy.read_first(INITIAL_MEMORY, states[0]))
+
+        def sigma(m: npt.NDArray[np.int64], s: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
+            return sigma_table(m * num_s + s)
+
+        def alpha(m: npt.NDArray[np.int64], s: npt.NDArray[np.int64], s2: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
+            if next_table is not None:
+                return next_table(m, s2)
+            return alpha_table((m * num_s + s) * num_s + s2)
 
     tables = [rm.table for rm in rms]
     sizes = [rm.size for rm in rms]
     label_arrays = [np.asarray(lab, dtype=np.int64) for lab in labels]
     state = [np.zeros(1, dtype=np.int64)]
-    memory = [np.array([memory_id(policy.read_first(INITIAL_MEMORY, states[0]))], dtype=np.int64)]
+    memory = [np.array([first], dtype=np.int64)]
     machine = [np.array([[rm.initial] for rm in rms], dtype=np.int64).reshape(len(rms), 1)]
     action, source, target, prob = [], [], [], []
     for _ in range(horizon):
         s, m, q = state[-1], memory[-1], machine[-1]
-        a = sigma(m * num_s + s)
+        a = sigma(m, s)
         src, s2, p = model.successors(s * model.num_joint_actions + a)
         q2 = np.stack([tab[qj, lab[s]] for tab, qj, lab in zip(tables, q, label_arrays)])[:, src] if len(rms) else q[:, src]
-        m2 = alpha_next(m[src], s2) if read_next is not None else alpha((m[src] * num_s + s[src]) * num_s + s2)
+        m2 = alpha(m[src], s[src], s2)
         pick, node = _ids_by_first_sight(_combined([m2, *q2, s2], [len(memories), *sizes, num_s]))
         action.append(a), source.append(src), target.append(node), prob.append(p)
         state.append(s2[pick]), memory.append(m2[pick]), machine.append(q2[:, pick])

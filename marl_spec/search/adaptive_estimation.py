@@ -161,6 +161,8 @@ class AdaptiveEstimate(NamedTuple):
     """The candidate the last round certified (or tried to): verify it first on the final M̃."""
     certificate: Certificate | None
     """Its certificate on the final M̃ (None if no round ended on it)."""
+    verdict: CandidateVerdict | None = None
+    """Its verdict on the final M̃ (None if it was verified on an earlier one only)."""
 
 
 def nash_policy_of(verdict: CandidateVerdict, games: PunishmentGames) -> NashPolicy:
@@ -392,6 +394,7 @@ def estimate_adaptively(
     games = PunishmentGames.solve(model, machines, solver, sampler.report)
     max_pairs = max_states * model.num_joint_actions
     incumbent: tuple[Candidate, CandidateVerdict] | None = None
+    current: CandidateVerdict | None = None  # the incumbent's verdict on the current M̃
     final: Certificate | None = None
     for r in range(rounds + 1):
         sampler.report("adaptive estimation", r, rounds + 1)
@@ -406,6 +409,7 @@ def estimate_adaptively(
             if kept.accepted and kept.welfare >= verdict.welfare - rule.switch_margin and gain <= rule.keep_gain * epsilon:
                 candidate, verdict, fresh = incumbent[0], kept, False
         incumbent = (candidate, verdict)
+        current = verdict
         sets = confidence_sets(model, p, max_pairs=max_pairs)
         problem: RobustProblem | None = None
         policy: NashPolicy | None = None
@@ -441,13 +445,13 @@ def estimate_adaptively(
             break
         report.pairs_refined, report.extra_samples = len(extra), int(sum(extra.values()))
         del problem, sets, cert, policy  # this round's robust DP: not held while the next one is built
-        final = None
+        final = current = None
         with sampler.phase("estimation"):
             model = refine(sampler, model, extra, rule=rule, max_states=max_states)
         del games
         games = PunishmentGames.solve(model, machines, solver, sampler.report)
     sampler.report("adaptive estimation", len(reports), len(reports))
-    return AdaptiveEstimate(games, reports, incumbent[0] if incumbent is not None else None, final)
+    return AdaptiveEstimate(games, reports, incumbent[0] if incumbent is not None else None, final, current)
 
 
 def report_json(reports: Sequence[RoundReport]) -> list[dict[str, Any]]:

@@ -136,6 +136,7 @@ def high_nash_search(
     rounds: list[dict[str, Any]] = []
     refined: Candidate | None = None
     refined_cert: Certificate | None = None
+    refined_verdict: CandidateVerdict | None = None
     if k == "adaptive":
         def propose(g: PunishmentGames) -> Any:
             ctx = dataclasses.replace(context, punishment=g, solver=solver)
@@ -143,7 +144,7 @@ def high_nash_search(
             best = merge_candidates(lists)
             return best[0] if best else None
 
-        games, reports, refined, refined_cert = estimate_adaptively(  # Alg. 5, sampled where ε̄ needs it
+        games, reports, refined, refined_cert, refined_verdict = estimate_adaptively(  # Alg. 5, sampled where ε̄ needs it
             sampler, machines, propose, horizon=context.horizon, epsilon=config.epsilon, delta=config.delta, p=config.p,
             max_states=config.max_states, solver=solver, rule=AdaptiveRule(), budget=config.sample_budget,
         )
@@ -161,7 +162,7 @@ def high_nash_search(
         candidates = [refined] + [c for c in candidates if c is not refined]
     verdicts = verify_nash(  # Alg. 6
         candidates, games, epsilon=config.epsilon, delta=config.delta, max_candidates=config.max_candidates,
-        on_progress=on_progress,
+        on_progress=on_progress, known=refined_verdict,
     )
     accepted = verdicts[-1] if verdicts and verdicts[-1].accepted else None
     best = accepted if accepted is not None else (verdicts[0] if verdicts else None)

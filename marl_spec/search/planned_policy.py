@@ -32,7 +32,7 @@ from ..policy import INITIAL_MEMORY, register_policy
 from ..policy_schema import check_policy_json, primitives, register_schema, seal
 from ..types import AgentID, EnvState, JointActionTuple
 
-__all__ = ["PlannedPolicy", "PlanTables", "OFF_PLAN", "PLAN_VERSION"]
+__all__ = ["IndexedPlan", "PlannedPolicy", "PlanTables", "OFF_PLAN", "PLAN_VERSION"]
 
 OFF_PLAN = -1
 """Memory of a planned policy that has left its plan (a successor outside the plan's nodes)."""
@@ -156,6 +156,11 @@ class PlannedPolicy:
                 return target
         return self._successors[k].get(next_state, OFF_PLAN)  # type: ignore[index]
 
+    def indexed(self, states: Sequence[EnvState]) -> IndexedPlan:
+        """σ and α over integer memory ids and the indices of ``states`` (``DeterministicPolicy``'s
+        optional capability, read by ``nash.punishment.support_graph``)."""
+        return IndexedPlan(self, states)
+
     def punished_memory(self, memory: Hashable) -> int:
         """The memory kept once somebody deviated (π ⋈ τ): ``OFF_PLAN``, since a time-dependent plan's
         node says nothing about later steps; where τ has no entry the default action is played."""
@@ -203,6 +208,71 @@ class PlannedPolicy:
             **{name: [int(v) for v in data[name]] for name in PlanTables.arrays()},
         )
         return cls(data["agents"], joint, tables, default=int(data["default"]), description=str(data.get("description", "")))
+
+
+class IndexedPlan:
+    """A ``PlannedPolicy``'s σ and α in array operations, over the state indices of ``states`` (e.g.
+    M̃'s) and integer memory ids: id 0 is ``OFF_PLAN``, id k + 1 the plan node k. The same answers as
+    ``read_first``, ``action_index`` and ``advance``, for many memories at once."""
+
+    def __init__(self, policy: PlannedPolicy, states: Sequence[EnvState]) -> None:
+        tb = policy.tables
+        pos = {x: i for i, x in enumerate(tb.states)}
+        self._width = n_s = len(tb.states)
+        self._plan_state = np.array([pos.get(x, -1) for x in states], dtype=np.int64)  # index → plan state, −1: none
+        rows = len(tb.node_state)
+        offsets = np.asarray(tb.node_offsets, dtype=np.int64)
+        layer = np.repeat(np.arange(len(offsets) - 1, dtype=np.int64), np.diff(offsets))
+        node_state = np.asarray(tb.node_state, dtype=np.int64)
+        node_q = np.asarray(tb.node_q, dtype=np.int64)
+        next_q = np.asarray(tb.node_next_q, dtype=np.int64)
+        action = np.asarray(tb.node_action, dtype=np.int64)
+        node_of = np.concatenate([np.arange(rows, dtype=np.int64), np.asarray(tb.extra_node, dtype=np.int64)])
+        n_q = int(max(node_q.max(initial=0), next_q.max(initial=0))) + 1
+        self.num_memories = len(node_of) + 1
+        self._action = np.concatenate([[policy.default], action, np.asarray(tb.extra_action, dtype=np.int64)])
+        has = action >= 0  # option 0 of (t, s, q⃗): where a plan node's successors land, by (layer, q⃗', s')
+        key = (layer[has] * n_q + node_q[has]) * n_s + node_state[has]
+        order = np.argsort(key)
+        self._succ_key, self._succ_id = key[order], np.flatnonzero(has)[order] + 1
+        self._prefix = np.concatenate([[-1], (layer[node_of] + 1) * n_q + next_q[node_of]])  # per memory id
+        exc_key, exc_id = [], []
+        for k, targets in policy._exceptions.items():
+            for x, target in targets.items():
+                exc_key.append((k + 1) * n_s + pos[x])
+                exc_id.append(target + 1)
+        order = np.argsort(np.asarray(exc_key, dtype=np.int64))
+        self._exc_key = np.asarray(exc_key, dtype=np.int64)[order]
+        self._exc_id = np.asarray(exc_id, dtype=np.int64)[order]
+        root_ok = policy._root_state is not None
+        self._root = (int(tb.root) + 1, pos[policy._root_state]) if root_ok else (0, -1)
+
+    def memory(self, mid: int) -> int:
+        """The policy memory of id ``mid`` (a plan node id, or ``OFF_PLAN``)."""
+        return int(mid) - 1
+
+    def first(self, s: int) -> int:
+        """The memory id after reading state index ``s`` first (``read_first``)."""
+        root, root_state = self._root
+        return root if root_state >= 0 and self._plan_state[s] == root_state else 0
+
+    def action(self, m: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """σ's joint-action index per (memory id, state index) (``action_index``; it ignores s)."""
+        return self._action[m]
+
+    def advance(self, m: np.ndarray, s: np.ndarray, s2: np.ndarray) -> np.ndarray:
+        """α: the memory id after reading state index ``s2`` (``advance``)."""
+        ps2 = self._plan_state[s2]
+        out = np.zeros(len(m), dtype=np.int64)
+        on = np.flatnonzero((m > 0) & (ps2 >= 0))
+        for keys, ids, want in ((self._succ_key, self._succ_id, self._prefix[m[on]] * self._width + ps2[on]),
+                                (self._exc_key, self._exc_id, m[on] * self._width + ps2[on])):
+            if len(keys) == 0:
+                continue
+            at = np.minimum(np.searchsorted(keys, want), len(keys) - 1)
+            hit = keys[at] == want
+            out[on[hit]] = ids[at[hit]]  # exceptions come second: they override option 0
+        return out
 
 
 def _ints(c: Any, values: Any, path: str, length: int | None, low: int, high: int | None) -> list[int]:

@@ -95,8 +95,12 @@ def verify_nash(
     delta: float,
     max_candidates: int | None = None,
     on_progress: Callable[[str, int, int], None] | None = None,
+    known: CandidateVerdict | None = None,
 ) -> list[CandidateVerdict]:
     """The verification loop of Alg. 3: verify candidates in order until one is accepted.
+
+    ``known``: a verdict already computed on ``games`` with the same ε and δ (its candidate's is
+    not recomputed).
 
     Returns:
         The verdicts in order; the last one is the accepted candidate's, if any was accepted.
@@ -108,7 +112,10 @@ def verify_nash(
     for cand in candidates:
         if max_candidates is not None and len(verdicts) >= max_candidates:
             break
-        verdict = verify_candidate(cand, games, epsilon=epsilon, delta=delta)
+        if known is not None and known.candidate is cand:
+            verdict = known
+        else:
+            verdict = verify_candidate(cand, games, epsilon=epsilon, delta=delta)
         verdicts.append(verdict)
         if on_progress is not None:
             on_progress("verification", len(verdicts), len(candidates))

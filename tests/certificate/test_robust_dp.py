@@ -184,7 +184,7 @@ def test_inner_problems_match_linear_programming(seed: int, maximize: bool) -> N
     hi = np.clip(freq + gen.random(k) * 0.2, 0, 1)
     sign = -1.0 if maximize else 1.0
     # box ∩ simplex: the greedy of _robust_rows, through a one-row step
-    from marl_spec.certificate.robust_dp import _robust_rows, RobustStep
+    from marl_spec.certificate.robust_dp import RobustStep, _robust_rows
 
     step = RobustStep(np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64), np.ones(1), np.array([0, k - 1]),
                  np.zeros(k - 1, dtype=np.int64), np.arange(k - 1))

@@ -355,3 +355,57 @@ def test_smoothing_trusts_less_the_pair_whose_samples_met_something_new(
     assert verdict.accepted
     ev = exact_scores(game, SMOOTHING_SPECS, punishment_strategy(verdict, games))
     assert ev.welfare == pytest.approx(0.85 if smoothing else 0.8)
+
+
+class _WithoutIndexed:
+    """The same planned policy without its ``indexed`` capability (σ and α asked one key at a time)."""
+
+    def __init__(self, policy: Any) -> None:
+        self._policy = policy
+
+    def __getattr__(self, name: str) -> Any:
+        if name == "indexed":
+            raise AttributeError(name)
+        return getattr(self._policy, name)
+
+
+def _check_indexed(model: EmpiricalGame, games: PunishmentGames, cands: list[Any]) -> None:
+    from marl_spec.nash.punishment import support_graph
+
+    states = model.states
+    for cand in cands:
+        policy = cand.policy
+        ix = policy.indexed(states)
+        ids = {ix.memory(i): i for i in range(ix.num_memories)}
+        assert ix.memory(ix.first(0)) == policy.read_first(policy.initial_memory(), states[0])
+        m, s, s2 = (x.ravel() for x in np.meshgrid(np.arange(ix.num_memories), np.arange(len(states)), np.arange(len(states)),
+                                                  indexing="ij"))
+        assert ix.action(m, s).tolist() == [policy.action_index(ix.memory(a), states[b]) for a, b in zip(m.tolist(), s.tolist())]
+        want = [ids[policy.advance(ix.memory(a), states[b], states[c])] for a, b, c in zip(m.tolist(), s.tolist(), s2.tolist())]
+        assert ix.advance(m, s, s2).tolist() == want
+        fast = support_graph(model, policy, games.machines, games.labels)
+        slow = support_graph(model, _WithoutIndexed(policy), games.machines, games.labels)
+        assert fast.layers == slow.layers
+        for name in ("state", "action", "source", "target", "prob"):
+            for x, y in zip(getattr(fast, name), getattr(slow, name)):
+                np.testing.assert_array_equal(x, y)
+
+
+@settings(max_examples=20, deadline=None)
+@given(st.one_of(random_games(), race_games()), st.sampled_from([0.0, 0.04]))
+def test_indexed_plan_answers_as_the_plan_does(case: Any, margin: float) -> None:
+    """``PlannedPolicy.indexed``: σ and α on arrays equal ``action_index`` and ``advance`` for every
+    memory and pair of states, and the support graph built with it is the one built without."""
+    game, specs, scale = case
+    model = exact_model(game, scale=scale)
+    cands, games = _plan(game, specs, model, margin=margin)
+    _check_indexed(model, games, cands)
+
+
+def test_indexed_plan_follows_the_promise_plans_exception() -> None:
+    """The promise game's plan keeps its promise through an exception (a successor to another option)."""
+    game = TableGame(PROMISE_TABLE, ["A", "B"], horizon=2)
+    model = exact_model(game)
+    cands, games = _plan(game, PROMISE_SPECS, model, margin=0.04)
+    assert cands[0].policy.tables.exception_plan
+    _check_indexed(model, games, cands)
