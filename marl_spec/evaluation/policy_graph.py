@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from ..markov.protocols import declared_initial_state
 from ..markov.sampler import joint_actions_of
 from ..types import EnvState
 from ..validation import check_distribution
@@ -31,7 +32,7 @@ _STRIDE = 1 << 32
 
 def initial_state(game: Any) -> EnvState:
     """s₀: the game's ``initial_state`` or, failing that, the snapshot after a reset."""
-    s0 = getattr(game, "initial_state", None)
+    s0 = declared_initial_state(game)
     if s0 is not None:
         return s0
     game.reset()

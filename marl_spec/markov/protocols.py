@@ -11,10 +11,11 @@ observation, plus:
 - optionally ``transition_distribution(state, joint_action) -> {next_state: prob}``, the
   true model, for exact evaluation and tests only. A game that has it samples ``step``
   from that same table;
-- recommended, ``initial_state``: s₀. Exact evaluation starts from it, and from the env's
-  *current* snapshot when it is missing;
+- recommended, ``initial_state`` (``InitialState``): s₀. Exact evaluation starts from it, and from
+  the snapshot after a reset when it is missing;
 - optionally ``sample_transition(state, joint_action)`` / ``sample_transitions(state,
-  joint_action, n)``: fast single and batched sampling, used instead of ``restore`` + ``step``;
+  joint_action, n)`` (``FastSampler``): fast single and batched sampling, used instead of
+  ``restore`` + ``step``;
 - optionally an integer-indexed simulator (``IndexedSimulator``: ``state_index``, ``state_of``,
   ``sample_indexed``), used by the vectorized learners;
 - optionally per-game budgets (``GameDefaults``: ``default_edge_steps``, ``default_nvi_samples``,
@@ -40,8 +41,9 @@ from ..errors import GameCapabilityError
 from ..types import AgentID, EnvState
 
 __all__ = [
-    "RestorableGame", "TransitionModel", "IndexedSimulator", "GameDefaults", "require_capability",
-    "has_transition_model", "has_indexed_simulator", "game_default",
+    "RestorableGame", "TransitionModel", "IndexedSimulator", "FastSampler", "InitialState", "GameDefaults",
+    "require_capability", "has_transition_model", "has_indexed_simulator", "fast_sampler", "declared_initial_state",
+    "game_default",
 ]
 
 
@@ -99,6 +101,44 @@ class IndexedSimulator(Protocol):
         """One next-state id per (state id, joint-action id) pair; joint-action ids index
         ``itertools.product(*(range(n_i) for each agent))``."""
         ...
+
+
+@runtime_checkable
+class FastSampler(Protocol):
+    """Sampling without ``restore`` + ``step``: one next state, or many as counts. A game may have
+    either method or both; the ``Sampler`` counts every draw as a simulator step all the same."""
+
+    def sample_transition(self, state: EnvState, joint_action: Any) -> EnvState:
+        """One s' ~ P(state, joint_action, ·)."""
+        ...
+
+    def sample_transitions(self, state: EnvState, joint_action: Any, n: int) -> Mapping[EnvState, int]:
+        """``n`` independent draws from (state, joint_action), as ``{next_state: count}``."""
+        ...
+
+
+class InitialState(Protocol):
+    """The recommended attribute s₀ (exact evaluation starts there; without it, from the snapshot
+    after a reset)."""
+
+    initial_state: EnvState
+
+
+def fast_sampler(game: object, name: str) -> Any:
+    """The game's ``FastSampler`` method ``name`` if it has a callable one, else None.
+
+    Raises:
+        ValueError: ``name`` is not a ``FastSampler`` method.
+    """
+    if name not in ("sample_transition", "sample_transitions"):
+        raise ValueError(f"{name!r} is not a FastSampler method; known: sample_transition, sample_transitions")
+    method = getattr(game, name, None)
+    return method if callable(method) else None
+
+
+def declared_initial_state(game: object) -> EnvState | None:
+    """The game's ``initial_state`` (``InitialState``) if it declares one, else None."""
+    return getattr(game, "initial_state", None)
 
 
 class GameDefaults(Protocol):

@@ -20,7 +20,7 @@ from ..progress import ProgressCallback, silent
 from ..rng import child_seed
 from ..types import AgentID, EnvState, JointActionTuple
 from ..validation import check_snapshot
-from .protocols import has_indexed_simulator, require_capability
+from .protocols import fast_sampler, has_indexed_simulator, require_capability
 
 __all__ = ["Sampler", "joint_actions_of"]
 
@@ -81,7 +81,8 @@ class Sampler:
         self.initial_state: EnvState = self.game.snapshot()
         check_snapshot(game, self.initial_state)
         self._current: EnvState | None = self.initial_state
-        self._fast = getattr(game, "sample_transition", None)
+        self._fast = fast_sampler(game, "sample_transition")
+        self._batch = fast_sampler(game, "sample_transitions")
         self._indexed = game.sample_indexed if has_indexed_simulator(game) else None
         self._ids: dict[EnvState, int] = {}
         self._states: list[EnvState] = []
@@ -126,7 +127,7 @@ class Sampler:
         """
         if n <= 0:
             return {}
-        batch = getattr(self.game, "sample_transitions", None)
+        batch = self._batch
         if batch is None:
             counts: Counter[EnvState] = Counter()
             for _ in range(n):

@@ -92,3 +92,34 @@ def test_deep_copy_adapter_makes_any_parallel_env_restorable() -> None:
         adapter.restore((9, 9, 9))
     sampler = Sampler(adapter, rng=np.random.default_rng(0))
     assert sampler.sample(s0, (0, 0, 0)) == s0
+
+
+class _OnlyStep:
+    """A game with neither fast sampler: every draw is restore + step."""
+
+    def __init__(self, game: object) -> None:
+        self._game = game
+
+    def __getattr__(self, name: str) -> object:
+        if name in ("sample_transition", "sample_transitions"):
+            raise AttributeError(name)
+        return getattr(self._game, name)
+
+
+def test_declared_fast_samplers_are_used_and_counted_like_steps() -> None:
+    from marl_spec.markov.protocols import FastSampler, declared_initial_state, fast_sampler
+
+    sc = games.scenario("single-lane", 1)
+    game = sc.game
+    assert isinstance(game, FastSampler)
+    assert declared_initial_state(game) is not None
+    with pytest.raises(ValueError, match="not a FastSampler method"):
+        fast_sampler(game, "sample")
+    slow = _OnlyStep(game)
+    assert fast_sampler(slow, "sample_transitions") is None
+    fast_s, slow_s = Sampler(game, rng=np.random.default_rng(0)), Sampler(slow, rng=np.random.default_rng(0))
+    s0, a = fast_s.initial_state, (0,) * len(game.possible_agents)
+    for sampler in (fast_s, slow_s):
+        counts = sampler.sample_counts(s0, a, 50)
+        assert sum(counts.values()) == 50 and sampler.steps == 50
+        assert set(counts) <= set(game.transition_distribution(s0, a))
