@@ -305,8 +305,7 @@ def _robust_block(
     n = nrows * nq
     base = np.bincount(rows, weights=lo * v, minlength=n)
     slack = np.repeat(1.0 - np.bincount(rows1, weights=lo1, minlength=nrows), nq)
-    key = np.round(v, 12)  # values equal to rounding sort as ties, the same in any blocking of the rows
-    order = np.lexsort((-key if maximize else key, rows))
+    order = _row_order(rows, v, descending=maximize)  # values equal to rounding sort as ties, in any blocking
     r_sorted = rows[order]
     cap = (hi - lo)[order]
     cum = np.cumsum(cap)
@@ -333,15 +332,27 @@ def _robust_block(
     return robust.reshape(nrows, nq), point.reshape(nrows, nq), chosen.reshape(n_e, nq)[: len(values)]
 
 
+def _row_order(rows: npt.NDArray[np.int64], v: npt.NDArray[np.float64], *, descending: bool) -> npt.NDArray[np.intp]:
+    """The permutation ``np.lexsort((±np.round(v, 12), rows))``: by row, then by the value rounded to
+    12 decimals (descending if asked), ties in input order. ``np.round(v, 12)`` is rint(v · 10¹²) / 10¹²,
+    so the integers rint(v · 10¹²) have the same ties and order; packed under the row into one int64,
+    a single stable sort gives the same permutation at a third of the cost of the two-key sort."""
+    scaled = np.rint(v * 1e12)
+    if len(rows) == 0 or int(rows.max()) >= 1 << 21 or float(np.abs(scaled).max()) >= 2.0**40:
+        key = np.round(v, 12)
+        return np.lexsort((-key if descending else key, rows))
+    packed = (rows.astype(np.int64) << 41) + (-scaled if descending else scaled).astype(np.int64)
+    return np.argsort(packed, kind="stable")
+
+
 def _l1_rows(
     rows: npt.NDArray[np.int64], v: npt.NDArray[np.float64], freq: npt.NDArray[np.float64], mass: npt.NDArray[np.float64],
     nrows: int, *, maximize: bool,
 ) -> npt.NDArray[np.float64]:
     """Per row, max (min) of Σ q v over {q in the simplex : ‖q − p̂‖₁ ≤ 2·mass}: move up to ``mass``
     from the worst (best) cells, in order, to the single best (worst) cell."""
-    sign = 1.0 if maximize else -1.0
     base = np.bincount(rows, weights=freq * v, minlength=nrows)
-    order = np.lexsort((sign * np.round(v, 12), rows))  # per row: worst first, the best last (ties as in _robust_block)
+    order = _row_order(rows, v, descending=not maximize)  # per row: worst first, the best last (ties as in _robust_block)
     r_sorted = rows[order]
     last = np.r_[r_sorted[1:] != r_sorted[:-1], True]
     cap = np.where(last, 0.0, freq[order])  # the best cell gives nothing

@@ -268,3 +268,18 @@ def test_lumped_memories_leave_the_exact_evaluation_unchanged() -> None:
     assert lumped.scores == pytest.approx(full.scores, abs=1e-12)
     assert lumped.best_response == pytest.approx(full.best_response, abs=1e-12)
     assert max(full.best_response[a] - full.scores[a] for a in sc.specs) > 1e-3  # some deviation gains something
+
+
+@settings(max_examples=50, deadline=None)
+@given(seed=st.integers(0, 10_000), descending=st.booleans())
+def test_row_order_is_the_two_key_sort(seed: int, descending: bool) -> None:
+    """The packed single-key sort gives exactly lexsort((±round(v, 12), rows)), ties and all."""
+    from marl_spec.certificate.robust_dp import _row_order
+
+    gen = np.random.default_rng(seed)
+    n = int(gen.integers(1, 400))
+    rows = gen.integers(0, 40, n)
+    v = gen.choice([0.0, 1.0, 0.5, 1 / 3, 0.25 + 1e-14, 0.25], n) + gen.random(n) * (gen.random(n) < 0.5) - 0.2 * (gen.random(n) < 0.1)
+    key = np.round(v, 12)
+    want = np.lexsort((-key if descending else key, rows))
+    np.testing.assert_array_equal(_row_order(rows, v, descending=descending), want)
