@@ -168,7 +168,9 @@ class NodeTable:
 
     policy: Any
     node_state: list[int]
-    node_memory: list[Hashable]
+    machine_states: npt.NDArray[np.int64]
+    """(agents, nodes): per agent j, the state of ℛ_j each node's memory has read (before its state),
+    what the policy's ``reward_machine_state(memory, j)`` would say."""
     root: int
 
 
@@ -526,6 +528,8 @@ def _tracked_states(graph: _Graph | NodeTable, rm: RewardMachine, j: int) -> npt
     if mine.initial != rm.initial or set(mine.accepting) != set(rm.accepting) or not np.array_equal(
             np.asarray(mine.table), np.asarray(rm.table)):
         return None
+    if isinstance(graph, NodeTable):
+        return np.asarray(graph.machine_states[j], dtype=np.int64)
     return np.fromiter((read(m, j) for m in graph.node_memory), dtype=np.int64, count=len(graph.node_memory))
 
 

@@ -41,7 +41,7 @@ def robust_problem_of(support: SupportGraph, games: PunishmentGames, sets: Confi
         support: π's support graph in M̃ (``CandidateVerdict.support``).
         games: the punishment games on M̃ (τ[j] from their ``PunisherValues``).
         sets: the confidence sets of M̃'s pairs.
-        policy: π ⋈ τ (``nash_policy_of``), whose ``reward_machine_state`` reads the nodes' memories.
+        policy: π ⋈ τ (``nash_policy_of``); the nodes carry the reward-machine states its memories read.
 
     Raises:
         ValueError: a cell is no observed successor in ``support`` (``sets`` and ``support`` come from
@@ -55,9 +55,7 @@ def robust_problem_of(support: SupportGraph, games: PunishmentGames, sets: Confi
     # node ids: the support's nodes layer by layer, then the ⊤ nodes (j, s, q_j) as they are reached
     base = np.concatenate([[0], np.cumsum([len(x) for x in support.state])]).astype(np.int64)
     node_state: list[int] = np.concatenate(support.state).tolist()
-    node_memory: list[Any] = []
-    for st, mem, mac in zip(support.state, support.memory, support.machine):
-        node_memory.extend((support.memory_values[m], tuple(q), -1) for m, q in zip(mem.tolist(), mac.T.tolist()))
+    machine_parts = [np.concatenate(support.machine, axis=1)]  # (agents, nodes): the q⃗ each node has read
     num_q = [top.next_q.shape[0] for top in games.tops]
     top_id = [np.full(num_s * nq, -1, dtype=np.int64) for nq in num_q]  # (s, q_j) → node id, once reached
     coalition_base = []
@@ -74,7 +72,9 @@ def robust_problem_of(support: SupportGraph, games: PunishmentGames, sets: Confi
             ids[new] = np.arange(len(node_state), len(node_state) + len(new))
             ns, nq = np.divmod(new, num_q[j])
             node_state.extend(ns.tolist())
-            node_memory.extend((None, tuple(int(x) if k == j else 0 for k in range(n_agents)), j) for x in nq.tolist())
+            lumped = np.zeros((n_agents, len(new)), dtype=np.int64)  # after j's deviation only q_j is kept
+            lumped[j] = nq
+            machine_parts.append(lumped)
         return ids[key]
 
     reached = [np.zeros(0, dtype=np.int64) for _ in games.tops]  # ⊤ keys s·|Q_j| + q_j at the current step
@@ -166,5 +166,5 @@ def robust_problem_of(support: SupportGraph, games: PunishmentGames, sets: Confi
         ptr = np.concatenate([[0], np.cumsum(lens)]).astype(np.int64)
         steps.append(RobustStep(compact_ids(row_node), row_pair.astype(np.int64), row_prob, ptr, compact_ids(entry_node),
                                 compact_ids(cell)))
-    graph = NodeTable(policy, node_state, node_memory, int(base[0]))
+    graph = NodeTable(policy, node_state, np.concatenate(machine_parts, axis=1), int(base[0]))
     return RobustProblem(model, graph, layers, steps, horizon)
