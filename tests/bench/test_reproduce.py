@@ -1,0 +1,25 @@
+"""``python -m marl_spec.bench.reproduce``: a stored cell rerun gives its record again; an altered
+record is reported field by field."""
+
+from __future__ import annotations
+
+import json
+
+from marl_spec.bench.reproduce import main, reproduce
+from marl_spec.bench.runner import RunTask, run_task
+
+
+def test_a_stored_cell_is_reproduced_and_an_altered_one_is_named(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    task = RunTask("single-lane", 1, "nvi", 0, str(tmp_path), settings={"samples_per_pair": 50})
+    record = run_task(task)
+    assert record["status"] == "ok"
+    [line] = list(reproduce(tmp_path))
+    assert line["identical"] and line["differences"] == {}
+    altered = dict(record, welfare=record["welfare"] + 0.25)
+    task.path.write_text(json.dumps(altered))
+    assert main([str(tmp_path), "--algorithms", "nvi"]) == 1
+    printed = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert not printed["identical"]
+    assert set(printed["differences"]) == {"welfare"}
+    assert printed["differences"]["welfare"] == [altered["welfare"], record["welfare"]]
+    assert list(reproduce(tmp_path, algorithms=["maqrm"])) == []
