@@ -22,7 +22,7 @@ matrix solved once).
 from __future__ import annotations
 
 import itertools
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,6 +35,8 @@ from .matrix_game import ZeroSumSolver
 __all__ = ["PunisherValues", "solve_deviated_game"]
 
 _SADDLE_TOL = 1e-12
+_SUPPORT_TOL = 1e-12
+"""Coalition actions of a mixed τ[j] with probability above this are its support."""
 
 
 @dataclass
@@ -63,13 +65,43 @@ class PunisherValues:
     mixed: dict[tuple[int, int, int], npt.NDArray[np.float64]] = field(default_factory=dict)
     stage_games: int = 0
     non_saddle: int = 0
+    _mixed_keys: dict[int, npt.NDArray[np.int64]] = field(default_factory=dict, repr=False, compare=False)
 
     def strategy(self, t: int, s: int, q: int) -> dict[tuple[int, ...], float]:
         """τ[j] at (t, s, q): the coalition's distribution over its joint actions."""
         y = self.mixed.get((t, s, q))
         if y is None:
             return {self.coalition_actions[int(self.pure[t, s, q])]: 1.0}
-        return {self.coalition_actions[k]: float(p) for k, p in enumerate(y) if p > 1e-12}
+        return {self.coalition_actions[k]: float(p) for k, p in enumerate(y) if p > _SUPPORT_TOL}
+
+    def coalition_offsets(self, action_sizes: Sequence[int]) -> npt.NDArray[np.int64]:
+        """Per coalition joint action (``coalition_actions`` order), what it adds to a joint-action
+        index (mixed radix over ``action_sizes``; the deviator's digit is left 0)."""
+        strides = [int(np.prod(action_sizes[k + 1 :], dtype=np.int64)) for k in range(len(action_sizes))]
+        others = [k for k in range(len(action_sizes)) if k != self.agent]
+        return np.array([sum(c * strides[k] for k, c in zip(others, co)) for co in self.coalition_actions],
+                        dtype=np.int64).reshape(-1)
+
+    def play(
+        self, t: int, s: npt.NDArray[np.int64], q: npt.NDArray[np.int64]
+    ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.float64]]:
+        """τ[j] at the ⊤ states (t, s[i], q[i]), flat: per state and coalition action of its support,
+        (the position i, the action's index in ``coalition_actions``, its probability). The states
+        with a pure strategy come first, in input order, then the mixed ones, in input order, each
+        with the actions of its support (probability > 1e-12) in increasing order."""
+        s, q = np.asarray(s, dtype=np.int64), np.asarray(q, dtype=np.int64)
+        keys = self._mixed_keys.get(t)
+        if keys is None:
+            nq = self.next_q.shape[0]
+            keys = self._mixed_keys[t] = np.array(sorted(si * nq + qi for tt, si, qi in self.mixed if tt == t), dtype=np.int64)
+        is_mixed = np.isin(s * self.next_q.shape[0] + q, keys) if len(keys) else np.zeros(len(s), dtype=bool)
+        pure = np.flatnonzero(~is_mixed)
+        pos, act, prob = [pure], [self.pure[t, s[pure], q[pure]]], [np.ones(len(pure))]
+        for i in np.flatnonzero(is_mixed).tolist():
+            y = self.mixed[(t, int(s[i]), int(q[i]))]
+            sup = np.flatnonzero(y > _SUPPORT_TOL)
+            pos.append(np.full(len(sup), i, dtype=np.int64)), act.append(sup), prob.append(y[sup])
+        return np.concatenate(pos), np.concatenate(act).astype(np.int64), np.concatenate(prob).astype(np.float64)
 
 
 def solve_deviated_game(

@@ -283,9 +283,7 @@ def punishment_tables(
     tables = []
     for j, top in enumerate(tops):
         stride, n_j, num_q = strides[j], sizes[j], top.next_q.shape[0]
-        others = [k for k in range(len(sizes)) if k != j]
-        coalition_base = np.array([sum(c * strides[k] for k, c in zip(others, co)) for co in top.coalition_actions], dtype=np.int64)
-        index = {co: k for k, co in enumerate(top.coalition_actions)}
+        offsets = top.coalition_offsets(sizes)
         reached = np.zeros((horizon + 1, num_s, num_q), dtype=bool)
 
         def mark(t: int, s: npt.NDArray[np.int64], joint: npt.NDArray[np.int64], q2: npt.NDArray[np.int64]) -> None:
@@ -305,18 +303,10 @@ def punishment_tables(
         for t in range(horizon):  # the closure under j's actions and the coalition's strategy
             s, q = np.nonzero(reached[t])
             q2 = top.next_q[q, s]
-            mixed = np.zeros(len(s), dtype=bool)
-            extra_s, extra_q, extra_joint = [], [], []  # the support of mixed strategies
-            for k, (si, qi) in enumerate(zip(s.tolist(), q.tolist())):
-                table[(t, si, qi)] = dist = top.strategy(t, si, qi)
-                if (t, si, qi) in top.mixed:
-                    mixed[k] = True
-                    for co in dist:
-                        extra_s.append(si), extra_q.append(int(q2[k])), extra_joint.append(coalition_base[index[co]])
-            joint = coalition_base[top.pure[t, s, q]]
-            s_all = np.concatenate([s[~mixed], np.array(extra_s, dtype=np.int64)])
-            q_all = np.concatenate([q2[~mixed], np.array(extra_q, dtype=np.int64)])
-            joint_all = np.concatenate([joint[~mixed], np.array(extra_joint, dtype=np.int64)])
+            for si, qi in zip(s.tolist(), q.tolist()):
+                table[(t, si, qi)] = top.strategy(t, si, qi)
+            pos, act, _ = top.play(t, s, q)  # every coalition action of τ[j]'s support
+            s_all, q_all, joint_all = s[pos], q2[pos], offsets[act]
             for alt in range(n_j):
                 mark(t + 1, s_all, joint_all + alt * stride, q_all)
         tables.append(table)

@@ -65,12 +65,12 @@ from ..markov.estimate import bfs_estimate
 from ..markov.sampler import Sampler
 from ..nash.matrix_game import ZeroSumSolver
 from ..nash.nash_policy import NashPolicy
-from ..nash.punishment import PunishmentGames, punishment_tables
+from ..nash.punishment import PunishmentGames
 from ..spectrl.reward_machine import RewardMachine
 from .candidates import Candidate
 from .robust_join import robust_problem_of
 from .verification_occupancy import Occupancy, candidate_occupancy, verification_occupancy
-from .verify import CandidateVerdict, verify_candidate
+from .verify import CandidateVerdict, nash_policy_of, verify_candidate
 
 __all__ = ["AdaptiveRule", "AdaptiveEstimate", "RoundReport", "estimate_adaptively", "refine", "plan_refinements", "nash_policy_of",
            "verification_occupancy", "candidate_occupancy", "verification_refinements"]
@@ -163,14 +163,6 @@ class AdaptiveEstimate(NamedTuple):
     """Its certificate on the final M̃ (None if no round ended on it)."""
     verdict: CandidateVerdict | None = None
     """Its verdict on the final M̃ (None if it was verified on an earlier one only)."""
-
-
-def nash_policy_of(verdict: CandidateVerdict, games: PunishmentGames) -> NashPolicy:
-    """π ⋈ τ for a verified candidate, accepted or not (PUNSTRAT's tables on its support)."""
-    tables = punishment_tables(verdict.support, games.model, games.tops)
-    states = games.model.states
-    punishments = [{(t, states[s], q): dist for (t, s, q), dist in table.items()} for table in tables]
-    return NashPolicy(verdict.candidate.policy, games.machines, punishments)
 
 
 def _pair_totals(model: EmpiricalGame) -> npt.NDArray[np.int64]:

@@ -58,11 +58,7 @@ def robust_problem_of(support: SupportGraph, games: PunishmentGames, sets: Confi
     machine_parts = [np.concatenate(support.machine, axis=1)]  # (agents, nodes): the q⃗ each node has read
     num_q = [top.next_q.shape[0] for top in games.tops]
     top_id = [np.full(num_s * nq, -1, dtype=np.int64) for nq in num_q]  # (s, q_j) → node id, once reached
-    coalition_base = []
-    for j, top in enumerate(games.tops):
-        others = [k for k in range(n_agents) if k != j]
-        coalition_base.append(np.array([sum(c * strides[k] for k, c in zip(others, co)) for co in top.coalition_actions],
-                                       dtype=np.int64).reshape(-1))
+    offsets = [top.coalition_offsets(sizes) for top in games.tops]
 
     def top_nodes(j: int, s: npt.NDArray[np.int64], q: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
         key = s * num_q[j] + q
@@ -113,17 +109,8 @@ def robust_problem_of(support: SupportGraph, games: PunishmentGames, sets: Confi
             if len(keys) == 0:
                 continue
             ts, tq = np.divmod(keys, num_q[j])
-            node = top_id[j][keys]
-            mixed = np.array([(t, si, qi) in top.mixed for si, qi in zip(ts.tolist(), tq.tolist())], dtype=bool) \
-                if top.mixed else np.zeros(len(keys), dtype=bool)
-            c_node, c_s, c_q, c_base, c_prob = [node[~mixed]], [ts[~mixed]], [tq[~mixed]], [
-                coalition_base[j][top.pure[t, ts[~mixed], tq[~mixed]]]], [np.ones(int((~mixed).sum()))]
-            for k in np.flatnonzero(mixed).tolist():
-                y = top.mixed[(t, int(ts[k]), int(tq[k]))]
-                sup = np.flatnonzero(y > 1e-12)
-                c_node.append(np.full(len(sup), node[k])), c_s.append(np.full(len(sup), ts[k]))
-                c_q.append(np.full(len(sup), tq[k])), c_base.append(coalition_base[j][sup]), c_prob.append(y[sup])
-            cn, cs, cq, cb, cp = (np.concatenate(v) for v in (c_node, c_s, c_q, c_base, c_prob))
+            pos, act, cp = top.play(t, ts, tq)
+            cn, cs, cq, cb = top_id[j][keys][pos], ts[pos], tq[pos], offsets[j][act]
             order = np.argsort(cn, kind="stable")  # a node's coalition actions together, in τ's order
             cn, cs, cq, cb, cp = cn[order], cs[order], cq[order], cb[order], cp[order]
             alt = np.arange(n_j)

@@ -91,16 +91,8 @@ def candidate_occupancy(support: SupportGraph, games: PunishmentGames, sets: Con
     freq = _cell_freq(sets)
     d_run = np.zeros(num_pairs)
     d_dev = [np.zeros(num_pairs) for _ in sizes]
-    coalition_base, mixed_at, deviated = [], [], []
-    for j, top in enumerate(games.tops):
-        others = [k for k in range(len(sizes)) if k != j]
-        coalition_base.append(np.array([sum(c * strides[k] for k, c in zip(others, co)) for co in top.coalition_actions],
-                                       dtype=np.int64).reshape(-1))
-        by_t: dict[int, list[tuple[int, int]]] = {}
-        for (t, s, q) in top.mixed:
-            by_t.setdefault(t, []).append((s, q))
-        mixed_at.append(by_t)
-        deviated.append(np.zeros(num_s * top.next_q.shape[0]))  # j's deviation mass over (s, q_j) at step t
+    offsets = [top.coalition_offsets(sizes) for top in games.tops]
+    deviated = [np.zeros(num_s * top.next_q.shape[0]) for top in games.tops]  # j's deviation mass over (s, q_j) at step t
     w = np.ones(1)
     for t in range(horizon):
         s, a, q = support.state[t], support.action[t], support.machine[t]
@@ -126,25 +118,9 @@ def candidate_occupancy(support: SupportGraph, games: PunishmentGames, sets: Con
             x = deviated[j]
             nz = np.flatnonzero(x)
             xs, xq = np.divmod(nz, nq)
-            xw = x[nz]
-            mixed = np.zeros(len(nz), dtype=bool)
-            extra_s, extra_q, extra_base, extra_w = [], [], [], []
-            entries = mixed_at[j].get(t)
-            if entries:
-                where = {sq: k for k, sq in enumerate(zip(xs.tolist(), xq.tolist()))}
-                for sq in entries:
-                    k = where.get(sq)
-                    if k is None:
-                        continue
-                    mixed[k] = True
-                    for c, p in enumerate(top.mixed[(t, *sq)].tolist()):
-                        if p > 1e-12:
-                            extra_s.append(sq[0]), extra_q.append(sq[1]), extra_base.append(int(coalition_base[j][c]))
-                            extra_w.append(float(xw[k]) * p)
-            c_s = np.concatenate([xs[~mixed], np.array(extra_s, dtype=np.int64)])
-            c_q = np.concatenate([xq[~mixed], np.array(extra_q, dtype=np.int64)])
-            c_base = np.concatenate([coalition_base[j][top.pure[t, xs[~mixed], xq[~mixed]]], np.array(extra_base, dtype=np.int64)])
-            c_w = np.concatenate([xw[~mixed], np.array(extra_w, dtype=np.float64)]) / n_j
+            pos, act, prob = top.play(t, xs, xq)
+            c_s, c_q, c_base = xs[pos], xq[pos], offsets[j][act]
+            c_w = x[nz][pos] * prob / n_j
             for b in range(n_j):
                 r_pair.append(c_s * num_a + c_base + b * stride)
                 r_w.append(c_w)

@@ -23,7 +23,7 @@ from ..nash.punishment import PunishmentGames, SupportGraph, deviation_values, p
 from ..types import AgentID
 from .candidates import Candidate
 
-__all__ = ["CandidateVerdict", "verify_candidate", "verify_nash", "punishment_strategy"]
+__all__ = ["CandidateVerdict", "verify_candidate", "verify_nash", "punishment_strategy", "nash_policy_of"]
 
 _TOLERANCE = 1e-12
 """Slack on the acceptance test, so rounding never rejects a candidate that passes exactly."""
@@ -132,6 +132,12 @@ def punishment_strategy(verdict: CandidateVerdict, games: PunishmentGames) -> Na
     """
     if not verdict.accepted:
         raise ValueError("PUNSTRAT needs an accepted candidate; this verdict rejected it")
+    return nash_policy_of(verdict, games)
+
+
+def nash_policy_of(verdict: CandidateVerdict, games: PunishmentGames) -> NashPolicy:
+    """π ⋈ τ for a verified candidate, accepted or not (PUNSTRAT's tables on its support; what
+    adaptive estimation certifies while it is still refining M̃)."""
     tables = punishment_tables(verdict.support, games.model, games.tops)
     states = games.model.states
     punishments = [{(t, states[s], q): dist for (t, s, q), dist in table.items()} for table in tables]
