@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["unique_rows"]
+__all__ = ["ranges", "unique_rows"]
 
 
 def unique_rows(a: npt.ArrayLike) -> tuple[np.ndarray, npt.NDArray[np.int64]]:
@@ -29,3 +29,12 @@ def unique_rows(a: npt.ArrayLike) -> tuple[np.ndarray, npt.NDArray[np.int64]]:
     inverse = np.empty(n, dtype=np.int64)
     inverse[order] = np.cumsum(first) - 1
     return ordered[first], inverse
+
+
+def ranges(starts: npt.ArrayLike, lens: npt.ArrayLike) -> npt.NDArray[np.int64]:
+    """The concatenated index ranges starts[k] … starts[k] + lens[k] − 1 (e.g. the entries of rows
+    k of a CSR-like ``ptr`` layout: ``ranges(ptr[rows], ptr[rows + 1] − ptr[rows])``)."""
+    starts, lens = np.asarray(starts), np.asarray(lens)
+    total = int(lens.sum())
+    offsets = np.cumsum(lens) - lens
+    return np.arange(total, dtype=np.int64) + np.repeat(starts - offsets, lens)

@@ -48,6 +48,7 @@ import numpy as np
 import numpy.typing as npt
 from scipy.special import betainccinv, betaincinv
 
+from ..arrays import ranges
 from ..markov.empirical import EmpiricalGame
 
 __all__ = ["ConfidenceSets", "confidence_sets", "projected_sets", "label_failure", "clopper_pearson", "CertificateUnavailable"]
@@ -139,9 +140,7 @@ class ConfidenceSets:
         """Every observed cell of the pairs, pair after pair: (position in ``pairs``, cell index into
         ``cells``/``lower``/``upper``/``freq``)."""
         lens = np.diff(self.ptr)[pairs]
-        row = np.repeat(np.arange(len(pairs), dtype=np.int64), lens)
-        first = np.cumsum(lens) - lens
-        return row, np.repeat(self.ptr[pairs] - first, lens) + np.arange(len(row), dtype=np.int64)
+        return np.repeat(np.arange(len(pairs), dtype=np.int64), lens), ranges(self.ptr[pairs], lens)
 
     def cell_index(self, pairs: npt.NDArray[np.int64], successors: npt.NDArray[np.int64], num_states: int) -> npt.NDArray[np.int64]:
         """The index of the cell ``successors[i]`` of pair ``pairs[i]``, or −1 where it is none (the

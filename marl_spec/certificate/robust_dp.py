@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from ..arrays import ranges
 from ..markov.empirical import EmpiricalGame
 from ..spectrl.reward_machine import RewardMachine
 from .confidence import ConfidenceSets
@@ -184,7 +185,7 @@ def _rows_of(st: RobustStep, rows: npt.NDArray[np.int64]) -> tuple[RobustStep, n
     in the restriction."""
     lens = np.diff(st.entry_ptr)[rows]
     ptr = np.concatenate([[0], np.cumsum(lens)]).astype(np.int64)
-    idx = np.repeat(st.entry_ptr[rows] - ptr[:-1], lens) + np.arange(int(ptr[-1]), dtype=np.int64)
+    idx = ranges(st.entry_ptr[rows], lens)
     sub = RobustStep(st.row_node[rows], st.row_pair[rows], st.row_prob[rows], ptr, st.entry_node[idx], st.entry_cell[idx])
     return sub, np.repeat(np.arange(len(rows), dtype=np.int32), lens)
 
@@ -241,8 +242,7 @@ def _forward(graph: _Graph, horizon: int) -> tuple[list[npt.NDArray[np.int64]], 
         pairs = np.asarray(row_pair, dtype=np.int64)
         lens_a = np.frombuffer(lens, dtype=np.int64) if len(lens) else np.zeros(0, dtype=np.int64)
         ptr = np.concatenate([[0], np.cumsum(lens_a)]).astype(np.int64)
-        starts = graph.sets.ptr[pairs]
-        cell = np.arange(int(ptr[-1]), dtype=np.int64) + np.repeat(starts - ptr[:-1], lens_a)
+        cell = ranges(graph.sets.ptr[pairs], lens_a)
         succ_nodes = np.frombuffer(entries, dtype=np.int64) if len(entries) else np.zeros(0, dtype=np.int64)
         steps.append(RobustStep(
             compact_ids(np.asarray(row_node, dtype=np.int64)), pairs, np.asarray(row_prob, dtype=np.float64), ptr,

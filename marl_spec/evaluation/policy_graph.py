@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from ..arrays import ranges
 from ..markov.protocols import declared_initial_state
 from ..markov.sampler import joint_actions_of
 from ..types import EnvState
@@ -73,13 +74,6 @@ class Table:
             grown[: len(self.array)] = self.array
             self.array = grown
         return self.array
-
-
-def ranges(starts: np.ndarray, lens: np.ndarray) -> np.ndarray:
-    """The concatenated index ranges starts[k] … starts[k] + lens[k] − 1."""
-    total = int(lens.sum())
-    offsets = np.cumsum(lens) - lens
-    return np.arange(total, dtype=np.int64) + np.repeat(starts - offsets, lens)
 
 
 class _NodeIndex:

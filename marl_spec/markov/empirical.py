@@ -15,6 +15,7 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 
+from ..arrays import ranges
 from ..types import AgentID, EnvState, JointActionTuple
 
 __all__ = ["EmpiricalGame"]
@@ -107,7 +108,7 @@ class EmpiricalGame:
         lo = ptr[rows]
         sizes = ptr[rows + 1] - lo
         src = np.repeat(np.arange(len(rows), dtype=np.int64), sizes)
-        at = lo[src] + np.arange(len(src), dtype=np.int64) - np.repeat(np.cumsum(sizes) - sizes, sizes)
+        at = ranges(lo, sizes)
         return src, nxt_all[at], prob_all[at]
 
     @property

@@ -57,6 +57,7 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 
+from ..arrays import ranges
 from ..markov.empirical import EmpiricalGame
 from ..nash.minmax import PunisherValues
 from ..spectrl.reward_machine import RewardMachine
@@ -195,7 +196,7 @@ def _forward(model: EmpiricalGame, rms: Sequence[RewardMachine], labels: Sequenc
         lo, hi = adj.indptr[layer.s], adj.indptr[layer.s + 1]
         lens = hi - lo
         node_of_edge = np.repeat(np.arange(len(layer.s)), lens)
-        succ = adj.indices[np.arange(int(lens.sum())) - np.repeat(np.cumsum(lens) - lens, lens) + np.repeat(lo, lens)]
+        succ = adj.indices[ranges(lo, lens)]
         key = succ.astype(np.int64) * qprod + layer.next_code[node_of_edge]
         keys, child = np.unique(key, return_inverse=True)
         layer.child_of = np.full((len(codes), num_s), -1, dtype=np.int64)
