@@ -4,6 +4,7 @@ agent's deviations (checked against a brute-force walk over histories), times ho
 from __future__ import annotations
 
 from collections import defaultdict
+from typing import Any
 
 import numpy as np
 import pytest
@@ -160,19 +161,25 @@ class HashedPlan:
         return {"type": "hashed-test-plan", "seed": self.seed}
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(seed=st.integers(0, 10_000), actions=st.sampled_from([2, 3]), base=st.sampled_from([5, 20]))
-def test_candidate_occupancy_equals_the_occupancy_on_the_robust_graph_of_pi_join_tau(seed: int, actions: int, base: int) -> None:
-    """The occupancy read from π's support graph and τ's tables equals the one walked over the rows of
-    the robust DP's graph of π ⋈ τ, on estimated models with held-out draws (cells ⊂ successors)."""
+def _verified_on_an_estimate(seed: int, actions: int, base: int) -> tuple[PunishmentGames, Any, Any]:
+    """A random table game estimated with ``base`` draws per pair (a tenth fixing the cells, the rest
+    held out), its punishment games, a ``HashedPlan`` candidate's verdict and the confidence sets."""
     game = TableGame(seed, states=6, actions=actions, branching=3, horizon=4, rare=0.1)
     sampler = Sampler(game, rng=np.random.default_rng(seed))
     model = bfs_estimate(sampler, samples_per_pair=base, horizon=game.horizon, split=max(1, base // 10), levels=(base,))
     specs = game.specs()
     games = PunishmentGames.solve(model, [reward_machine(specs[a]) for a in game.possible_agents], ZeroSumSolver())
     verdict = verify_candidate(Candidate("test", 0, HashedPlan(seed, actions), 0.0, {}), games, epsilon=0.05, delta=0.01)
-    sets = confidence_sets(model, 0.05)
-    problem = RobustProblem.build(model, sets, nash_policy_of(verdict, games))
+    return games, verdict, confidence_sets(model, 0.05)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), actions=st.sampled_from([2, 3]), base=st.sampled_from([5, 20]))
+def test_candidate_occupancy_equals_the_occupancy_on_the_robust_graph_of_pi_join_tau(seed: int, actions: int, base: int) -> None:
+    """The occupancy read from π's support graph and τ's tables equals the one walked over the rows of
+    the robust DP's graph of π ⋈ τ, on estimated models with held-out draws (cells ⊂ successors)."""
+    games, verdict, sets = _verified_on_an_estimate(seed, actions, base)
+    problem = RobustProblem.build(games.model, sets, nash_policy_of(verdict, games))
     want_run, want_dev = verification_occupancy(problem, sets)
     got_run, got_dev = candidate_occupancy(verdict.support, games, sets)
     np.testing.assert_allclose(got_run, want_run, atol=1e-12)
@@ -185,14 +192,8 @@ def test_candidate_occupancy_equals_the_occupancy_on_the_robust_graph_of_pi_join
 def test_the_robust_graph_listed_from_the_support_graph_gives_the_forward_pass_bounds(seed: int, actions: int, base: int) -> None:
     """``robust_problem_of`` (π ⋈ τ's nodes from VERIFYNASH's support graph) and ``RobustProblem.build``
     (the forward pass over any policy) give the same L_j, U_j, pair weights and occupancies."""
-    game = TableGame(seed, states=6, actions=actions, branching=3, horizon=4, rare=0.1)
-    sampler = Sampler(game, rng=np.random.default_rng(seed))
-    model = bfs_estimate(sampler, samples_per_pair=base, horizon=game.horizon, split=max(1, base // 10), levels=(base,))
-    specs = game.specs()
-    machines = [reward_machine(specs[a]) for a in game.possible_agents]
-    games = PunishmentGames.solve(model, machines, ZeroSumSolver())
-    verdict = verify_candidate(Candidate("test", 0, HashedPlan(seed, actions), 0.0, {}), games, epsilon=0.05, delta=0.01)
-    sets = confidence_sets(model, 0.05)
+    games, verdict, sets = _verified_on_an_estimate(seed, actions, base)
+    model, machines = games.model, games.machines
     policy = nash_policy_of(verdict, games)
     generic = RobustProblem.build(model, sets, policy)
     listed = robust_problem_of(verdict.support, games, sets, policy)
