@@ -12,7 +12,10 @@ The returns of an episode therefore sum to 1(ζ ⊨ φ_i) exactly (Thm. 6.7).
 
 Implementation: ``envs`` episodes run in lockstep on the game's vectorized simulator
 (``Sampler.sample_batch``; a loop of single steps for games without one), with integer ids
-for states and numpy Q-tables. Updates that hit the same (s, q, a_i) entry in one batch are
+for states and all agents' Q-tables in one numpy array (agents × rows × max |A_i|, −∞ in an
+agent's missing columns), so that each step is a few array operations whatever n is. Only the
+random draws stay per agent, in Alg. 8's order (tie-breaking noise, exploration coin, random
+action), so the stream of draws is the one of a per-agent loop. Updates that hit the same (s, q, a_i) entry in one batch are
 applied as ``c`` sequential updates towards their mean target — Q ← Q + (1 − (1 − α)^c)(T̄ − Q)
 — so a batch of E episodes learns like E episodes played one after the other with slightly
 staler targets (the usual vectorized-environment trade). ``envs=1`` is Alg. 8 verbatim.
@@ -32,8 +35,8 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from ..learning.vectorized import PairTable, first_argmax
-from ..learning.vectorized import collision_update as _update
+from ..learning.vectorized import PairTable
+from ..learning.vectorized import stacked_collision_update as _update
 from ..markov.sampler import Sampler
 from ..rng import as_generator
 from ..spectrl.ast import Spec
@@ -61,8 +64,12 @@ class _Product:
         """``rows(state ids, q indices)``: the Q-table rows of (s, q₁ … q_n), allocated on first sight."""
         self.row_state: list[int] = []
         self.row_q: list[int] = []
-        self.q_tables = [np.zeros((0, n)) for n in action_sizes]
-        self.scratch = np.empty(0, dtype=np.intp)  # (``collision_update``'s work space)
+        width = max(action_sizes)
+        self.pad = np.arange(width)[None, :] >= np.array(action_sizes)[:, None]  # (agents, width)
+        self.q = np.zeros((len(machines), 0, width))
+        """Every agent's Q_i in one array, shape (agents, rows, max |A_i|); an agent with fewer
+        actions has −∞ in its missing columns, so no greedy choice and no maximum sees them."""
+        self.scratch = np.empty(0, dtype=np.intp)  # (``stacked_collision_update``'s work space)
         self.labelled = 0
 
     def ensure(self, sids: npt.NDArray[np.int64]) -> None:
@@ -84,12 +91,12 @@ class _Product:
         self.row_state.extend(sids.tolist())
         self.row_q.extend(qidx.tolist())
         total = len(self.row_state)
-        for i, table in enumerate(self.q_tables):
-            if total > len(table):
-                grown = np.zeros((max(total, 2 * len(table), 1024), table.shape[1]))
-                grown[: len(table)] = table
-                self.q_tables[i] = grown
-        self.scratch = np.empty(max(t.size for t in self.q_tables), dtype=np.intp)
+        if total > self.q.shape[1]:
+            grown = np.zeros((self.q.shape[0], max(total, 2 * self.q.shape[1], 1024), self.q.shape[2]))
+            grown[:, : self.q.shape[1]] = self.q
+            grown[self.pad[:, None, :].repeat(grown.shape[1], axis=1)] = -np.inf
+            self.q = grown
+            self.scratch = np.empty(grown.size, dtype=np.intp)
         return np.arange(start, total)
 
     def q_index(self, qs: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
@@ -157,8 +164,13 @@ def maqrm(
     n = len(agents)
     a_strides = np.array([math.prod(sizes[i + 1 :]) for i in range(n)], dtype=np.int64)
     prod = _Product(sampler, machines, sizes)
-    trans = [rm.table.astype(np.int64) for rm in machines]
-    rew = [rm.reward_table.astype(np.float64) for rm in machines]
+    # every agent's δ_u and δ_r in one array each, indexed [agent, q, label] (padded with 0)
+    q_max, l_max = max(rm.table.shape[0] for rm in machines), max(rm.table.shape[1] for rm in machines)
+    trans = np.zeros((n, q_max, l_max), dtype=np.int64)
+    rew = np.zeros((n, q_max, l_max))
+    for i, rm in enumerate(machines):
+        trans[i, : rm.table.shape[0], : rm.table.shape[1]] = rm.table
+        rew[i, : rm.table.shape[0], : rm.table.shape[1]] = rm.reward_table
     q0 = np.array([rm.initial for rm in machines], dtype=np.int64)
     s0 = sampler.index(sampler.reset())
 
@@ -169,43 +181,49 @@ def maqrm(
         returns = np.zeros((n, n_episodes))
         prod.ensure(sids)
         rows = prod.rows(sids, prod.q_index(qs))
+        agent_ids = np.arange(n)[:, None]
         for t in range(horizon):
-            acts = np.empty((n, n_episodes), dtype=np.int64)
+            q_rows = prod.q.take(rows, axis=1)  # (n, E, max |A_i|)
+            if learn:  # while learning, ties among the greedy actions are broken at random
+                ties = q_rows >= q_rows.max(axis=2, keepdims=True)
+                noise = np.zeros(q_rows.shape)
+            else:  # the returned policy: the lowest greedy action (deterministic)
+                acts = q_rows.argmax(axis=2)
+            # the draws, agent by agent in the order of Alg. 8's loop: tie-breaking noise
+            # (E × |A_i|), then the exploration coin (E) and the random actions it calls for
+            explored = []
             for i in range(n):
-                q_rows = prod.q_tables[i].take(rows, axis=0)
-                if learn:  # while learning, ties among the greedy actions are broken at random
-                    ties = q_rows >= first_argmax(q_rows)[1][:, None]
-                    acts[i] = first_argmax(rng.random(q_rows.shape) * ties)[0]
-                else:  # the returned policy: the lowest greedy action (deterministic)
-                    acts[i] = first_argmax(q_rows)[0]
+                cells = n_episodes * sizes[i] if learn else 0
+                if not cells and explore <= 0.0:
+                    continue
+                u = rng.random(cells + n_episodes) if explore > 0.0 else rng.random(cells)
+                if learn:
+                    noise[i, :, : sizes[i]] = u[:cells].reshape(n_episodes, sizes[i])
                 if explore > 0.0:
-                    mask = rng.random(n_episodes) < explore
-                    k = int(mask.sum())
+                    mask = u[cells:] < explore
+                    k = int(np.count_nonzero(mask))
                     if k:
-                        acts[i, mask] = rng.integers(sizes[i], size=k)
+                        explored.append((i, mask, rng.integers(sizes[i], size=(k,))))  # (a tuple: faster, same draws)
+            if learn:
+                acts = (noise * ties).argmax(axis=2)
+            for i, mask, random_actions in explored:
+                acts[i, mask] = random_actions
             joint = (acts * a_strides[:, None]).sum(axis=0)
             nxt = sampler.sample_batch(sids, joint)
             prod.ensure(nxt)
             labs = prod.labels[:, sids]
-            q_next = np.empty_like(qs)
-            r = np.empty((n, n_episodes))
-            for i in range(n):
-                r[i] = rew[i][qs[i], labs[i]]
-                q_next[i] = trans[i][qs[i], labs[i]]
+            r = rew[agent_ids, qs, labs]
+            q_next = trans[agent_ids, qs, labs]
             last = t == horizon - 1
             if last:  # the episode also reads s_H (terminal update, line 14)
-                labs2 = prod.labels[:, nxt]
-                for i in range(n):
-                    r[i] += rew[i][q_next[i], labs2[i]]
+                r += rew[agent_ids, q_next, prod.labels[:, nxt]]
                 rows2 = rows
             else:
                 rows2 = prod.rows(nxt, prod.q_index(q_next))
             returns += r
             if learn:
-                for i in range(n):
-                    table = prod.q_tables[i]
-                    target = r[i] if last else r[i] + discount * first_argmax(table.take(rows2, axis=0))[1]
-                    _update(table, rows, acts[i], target, learning_rate, prod.scratch)
+                target = r if last else r + discount * prod.q.take(rows2, axis=1).max(axis=2)
+                _update(prod.q, np.broadcast_to(rows, acts.shape), acts, target, learning_rate, prod.scratch)
             sids, qs, rows = nxt, q_next, rows2
         return returns
 
@@ -225,7 +243,7 @@ def maqrm(
     table: dict[tuple[None, Any, tuple[int, ...]], dict[tuple[int, ...], float]] = {}
     n_rows = len(prod.row_state)
     if n_rows:
-        greedy = np.stack([prod.q_tables[i][:n_rows].argmax(axis=1) for i in range(n)], axis=1)
+        greedy = prod.q[:, :n_rows].argmax(axis=2).T
         q_combo = np.array(prod.row_q, dtype=np.int64)
         q_parts = np.stack([(q_combo // prod.q_strides[i]) % prod.rm_sizes[i] for i in range(n)], axis=1)
         for row, sid in enumerate(prod.row_state):

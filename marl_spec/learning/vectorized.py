@@ -1,7 +1,8 @@
 """Building blocks of the vectorized tabular learners (edge Q-learning, MAQRM).
 
 * ``collision_update``: one batch of Q-learning updates, several of which may hit the same
-  entry (two lockstep episodes in the same (state, action) at the same step).
+  entry (two lockstep episodes in the same (state, action) at the same step);
+  ``stacked_collision_update`` the same for several learners' tables at once (MAQRM's agents).
 * ``MonitorTable``: an ``EdgeMonitor`` tabulated over integer ids — monitor states and
   feature bitmasks are interned, and (monitor id, bits id) → next monitor id is a dense
   table filled lazily by calling the Python monitor the first time a pair is seen.
@@ -29,7 +30,8 @@ import numpy.typing as npt
 from ..graph.product import EdgeMonitor
 from ..types import EnvState
 
-__all__ = ["IndexedMonitor", "KeyTable", "first_argmax", "MonitorBank", "MonitorTable", "PairTable", "RowIndex", "collision_update", "grow"]
+__all__ = ["IndexedMonitor", "KeyTable", "first_argmax", "MonitorBank", "MonitorTable", "PairTable", "RowIndex", "collision_update", "grow",
+           "stacked_collision_update"]
 
 IntArray = npt.NDArray[np.int64]
 
@@ -62,6 +64,37 @@ def collision_update(table: npt.NDArray[np.float64], rows: IntArray, actions: In
         return
     mean = np.bincount(rep, weights=targets, minlength=n)[lead] / counts[lead]
     rate = 1.0 - (1.0 - alpha) ** counts[lead]
+    uniq = keys[lead]
+    flat[uniq] += rate * (mean - flat[uniq])
+
+
+def stacked_collision_update(table: npt.NDArray[np.float64], rows: IntArray, actions: IntArray,
+                             targets: npt.NDArray[np.float64], alpha: float, scratch: IntArray | None = None) -> None:
+    """``collision_update(table[i], rows[i], actions[i], targets[i], alpha)`` for every learner i
+    at once, with the same result bit for bit.
+
+    ``table`` has shape (learners, rows, actions); ``rows``, ``actions`` and ``targets`` have shape
+    (learners, batch). As in ``collision_update``, a learner none of whose updates collide takes
+    Q ← Q + α(T − Q), and a learner with a collision takes Q ← Q + (1 − (1 − α)^c)(T̄ − Q) on every
+    entry it updates (c = 1 included, where 1 − (1 − α) may differ from α in the last bit).
+    ``scratch``: as in ``collision_update``, for ``table.size`` entries.
+    """
+    learners, n = rows.shape
+    flat = table.reshape(-1)
+    keys = ((np.arange(learners)[:, None] * table.shape[1] + rows) * table.shape[2] + actions).reshape(-1)
+    if scratch is None or len(scratch) < flat.size:
+        scratch = np.empty(flat.size, dtype=np.intp)
+    scratch[keys] = np.arange(learners * n)
+    rep = scratch[keys]
+    counts = np.bincount(rep, minlength=learners * n)
+    lead = np.flatnonzero(counts)
+    if len(lead) == learners * n:
+        flat[keys] += alpha * (targets.reshape(-1) - flat[keys])
+        return
+    collided = (counts.reshape(learners, n) == 0).any(axis=1)  # a position overwritten by a later one
+    c = counts[lead]
+    mean = np.bincount(rep, weights=targets.reshape(-1), minlength=learners * n)[lead] / c
+    rate = np.where(collided[lead // n], 1.0 - (1.0 - alpha) ** c, alpha)
     uniq = keys[lead]
     flat[uniq] += rate * (mean - flat[uniq])
 

@@ -8,13 +8,15 @@ import functools
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import games
 from marl_spec.graph.abstract import abstract_graph
 from marl_spec.graph.product import EdgeMonitor, EdgeStatus, product_graph
 from marl_spec.learning.policies import EdgePolicy
 from marl_spec.learning.qlearning import QLearningConfig, learn_edge_policy, reach_distribution
-from marl_spec.learning.vectorized import IndexedMonitor, collision_update
+from marl_spec.learning.vectorized import IndexedMonitor, collision_update, stacked_collision_update
 from marl_spec.markov.sampler import Sampler
 from marl_spec.types import EnvState
 
@@ -115,6 +117,23 @@ def test_collision_update_is_c_sequential_updates_towards_the_mean() -> None:
     assert table[0, 1] == pytest.approx((1 - 0.9**3) * 0.5)
     assert table[2, 0] == pytest.approx(0.05) and table[1, 1] == pytest.approx(0.2)
     assert table[0, 0] == table[1, 0] == table[2, 1] == 0.0
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 4), st.integers(1, 12), st.integers(0, 2**32 - 1))
+def test_stacked_collision_update_is_the_per_learner_update_bit_for_bit(learners: int, batch: int, seed: int) -> None:
+    gen = np.random.default_rng(seed)
+    rows_n, actions_n = int(gen.integers(1, 4)), int(gen.integers(1, 4))  # few entries: collisions are common
+    table = gen.normal(size=(learners, rows_n, actions_n))
+    rows = gen.integers(rows_n, size=(learners, batch))
+    actions = gen.integers(actions_n, size=(learners, batch))
+    targets = gen.normal(size=(learners, batch))
+    alpha = float(gen.uniform(0.01, 0.99))
+    expected = table.copy()
+    for i in range(learners):
+        collision_update(expected[i], rows[i], actions[i], targets[i], alpha)
+    stacked_collision_update(table, rows, actions, targets, alpha)
+    assert table.tobytes() == expected.tobytes()
 
 
 # --- budget, determinism, early exit --------------------------------------------------------
