@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import threading
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -164,7 +165,9 @@ class _HighsLP:
 
     Builds the model exactly as ``scipy.optimize.linprog(method="highs")`` does (constraint
     matrix [[M, −1], [1ᵀ, 0]] in compressed-column form without explicit zeros, the same
-    options) and passes it to the same HiGHS, so results are identical to ``linprog``'s.
+    options) and passes it to the same HiGHS, so results are identical to ``linprog``'s. The
+    model goes in one ``passModel`` call of its arrays (HiGHS builds the same LP from them), with
+    the parts that depend on the shape only built once per shape.
     """
 
     def __init__(self) -> None:
@@ -181,44 +184,51 @@ class _HighsLP:
         self._highs = _core._Highs()
         self._highs.passOptions(options)
         self._inf = _core.kHighsInf
+        self._colwise = int(_core.MatrixFormat.kColwise)
+        self._minimize = int(_core.ObjSense.kMinimize)
+        self._shapes: dict[tuple[int, int], tuple[npt.NDArray[Any], ...]] = {}
+
+    def _bounds(self, rows: int, cols: int) -> tuple[npt.NDArray[Any], ...]:
+        """Cost, column bounds, row bounds and integrality (none) of a rows × cols game's LP; they
+        depend on the shape only, so they are built once per shape."""
+        out = self._shapes.get((rows, cols))
+        if out is None:
+            inf = self._inf
+            cost = np.zeros(cols + 1)
+            cost[-1] = 1.0
+            lower = np.zeros(cols + 1)
+            lower[-1] = -inf
+            row_lower = np.full(rows + 1, -inf)
+            row_lower[-1] = 1.0
+            row_upper = np.zeros(rows + 1)
+            row_upper[-1] = 1.0
+            out = self._shapes[(rows, cols)] = (cost, lower, np.full(cols + 1, inf), row_lower, row_upper,
+                                                np.zeros(cols + 1, dtype=np.int32))
+        return out
 
     def solve(self, m: npt.NDArray[np.float64]) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], float, str]:
         """(y and v, the row constraints' duals, v, HiGHS' model status or "" when optimal)."""
-        h, inf = self._h, self._inf
+        h = self._h
         rows, cols = m.shape
-        a = np.zeros((cols + 1, rows + 1))  # the constraint matrix, transposed (column-wise)
+        a = np.empty((cols + 1, rows + 1))  # the constraint matrix, transposed (column-wise)
         a[:cols, :rows] = m.T
         a[cols, :rows] = -1.0
         a[:cols, rows] = 1.0
+        a[cols, rows] = 0.0
         nonzero = a != 0
-        lp = h.HighsLp()
-        lp.num_col_ = lp.a_matrix_.num_col_ = cols + 1
-        lp.num_row_ = lp.a_matrix_.num_row_ = rows + 1
-        lp.a_matrix_.format_ = h.MatrixFormat.kColwise
-        lp.a_matrix_.start_ = np.concatenate(([0], np.cumsum(nonzero.sum(axis=1)))).astype(np.int32)
-        lp.a_matrix_.index_ = np.nonzero(nonzero)[1].astype(np.int32)
-        lp.a_matrix_.value_ = a[nonzero]
-        cost = np.zeros(cols + 1)
-        cost[-1] = 1.0
-        lp.col_cost_ = cost
-        lower = np.zeros(cols + 1)
-        lower[-1] = -inf
-        lp.col_lower_ = lower
-        lp.col_upper_ = np.full(cols + 1, inf)
-        row_lower = np.full(rows + 1, -inf)
-        row_lower[-1] = 1.0
-        row_upper = np.zeros(rows + 1)
-        row_upper[-1] = 1.0
-        lp.row_lower_ = row_lower
-        lp.row_upper_ = row_upper
-        self._highs.passModel(lp)
+        start = np.zeros(cols + 1, dtype=np.int32)  # where each column starts (HiGHS adds the end)
+        np.cumsum(nonzero[:-1].sum(axis=1), out=start[1:])
+        value = a[nonzero]
+        cost, lower, upper, row_lower, row_upper, integrality = self._bounds(rows, cols)
+        self._highs.passModel(cols + 1, rows + 1, len(value), self._colwise, self._minimize, 0.0, cost, lower, upper,
+                              row_lower, row_upper, start, np.nonzero(nonzero)[1].astype(np.int32), value, integrality)
         self._highs.run()
         status = self._highs.getModelStatus()
         if status != h.HighsModelStatus.kOptimal:
             return np.zeros(0), np.zeros(0), 0.0, self._highs.modelStatusToString(status)
         solution = self._highs.getSolution()
         x = np.array(solution.col_value)
-        return x, np.array(solution.row_dual)[:rows], float(self._highs.getInfo().objective_function_value), ""
+        return x, np.array(solution.row_dual)[:rows], float(self._highs.getObjectiveValue()), ""
 
 
 def _linprog_lp(m: npt.NDArray[np.float64]) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], float, str]:
