@@ -9,7 +9,8 @@ algorithm's own welfare estimate. Wall and CPU times are printed, never compared
 
     python -m marl_spec.bench.reproduce RESULTS [--algorithms nvi ...] [--games gridworld ...] [--seeds 0 1 2]
 
-One JSON line per cell; the exit status is 1 when some cell differs. Where records are meant to
+One JSON line per cell; the exit status is 1 when some cell differs or some record cannot be
+read (its line names the problem). Where records are meant to
 change in distribution only (reordered random draws), use ``marl_spec.bench.compare`` instead.
 """
 
@@ -21,7 +22,7 @@ from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
-from .harness import read_record
+from .records import inspect_record
 from .runner import RunTask, run_task
 
 __all__ = ["FIELDS", "differences", "main", "reproduce"]
@@ -36,25 +37,30 @@ def differences(old: dict[str, Any], new: dict[str, Any]) -> dict[str, tuple[Any
 
 
 def _stored(results: Path, algorithms: Sequence[str] | None, games: Sequence[str] | None,
-            seeds: Sequence[int] | None) -> Iterator[tuple[Path, dict[str, Any]]]:
+            seeds: Sequence[int] | None) -> Iterator[tuple[Path, dict[str, Any] | None, str | None]]:
+    """(path, record, problem) per stored record the filters keep (read from the path
+    runs/GAME/phiK/ALGORITHM/seedN.json, so that an unreadable record is filtered like the others)."""
     for path in sorted((results / "runs").glob("*/phi*/*/seed*.json")):
-        record = read_record(path)
-        if record is None:
+        game, _, algorithm, seed = path.relative_to(results / "runs").with_suffix("").parts
+        if algorithms and algorithm not in algorithms:
             continue
-        if algorithms and record["algorithm"] not in algorithms:
+        if games and game not in games:
             continue
-        if games and record["game"] not in games:
+        if seeds is not None and seed.removeprefix("seed").isdigit() and int(seed.removeprefix("seed")) not in seeds:
             continue
-        if seeds is not None and int(record["seed"]) not in seeds:
-            continue
-        yield path, record
+        record, problem = inspect_record(path)
+        yield path, record, problem
 
 
 def reproduce(results: Path, *, algorithms: Sequence[str] | None = None, games: Sequence[str] | None = None,
               seeds: Sequence[int] | None = None) -> Iterator[dict[str, Any]]:
     """Per stored record (in path order): the cell, whether the rerun is identical, the differences
-    and both wall times."""
-    for path, old in _stored(results, algorithms, games, seeds):
+    and both wall times. A record that cannot be read is reported (``problem``), never identical."""
+    for path, old, problem in _stored(results, algorithms, games, seeds):
+        if old is None:
+            yield {"cell": str(path.relative_to(results / "runs").with_suffix("")), "record": str(path),
+                   "identical": False, "differences": {}, "problem": problem or "unreadable"}
+            continue
         task = RunTask(old["game"], int(old["spec"]), old["algorithm"], int(old["seed"]), str(results),
                        settings=dict(old.get("settings") or {}), variant=old.get("variant"))
         new = run_task(task, write=False)

@@ -23,3 +23,14 @@ def test_a_stored_cell_is_reproduced_and_an_altered_one_is_named(tmp_path, capsy
     assert set(printed["differences"]) == {"welfare"}
     assert printed["differences"]["welfare"] == [altered["welfare"], record["welfare"]]
     assert list(reproduce(tmp_path, algorithms=["maqrm"])) == []
+
+
+def test_an_unreadable_record_is_reported_not_skipped(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+    broken = tmp_path / "runs" / "single-lane" / "phi1" / "nvi" / "seed3.json"
+    broken.parent.mkdir(parents=True)
+    broken.write_text('{"status": "ok", "welf')  # cut off mid-write
+    [line] = list(reproduce(tmp_path))
+    assert not line["identical"] and line["problem"] and line["record"] == str(broken)
+    assert main([str(tmp_path), "--seeds", "3"]) == 1
+    assert json.loads(capsys.readouterr().out.strip())["problem"] == line["problem"]
+    assert list(reproduce(tmp_path, seeds=[0])) == [] and list(reproduce(tmp_path, algorithms=["maqrm"])) == []
