@@ -60,7 +60,7 @@ class Certificate:
 
 def certify(
     model: EmpiricalGame, policy: Any, machines: Sequence[RewardMachine], *, p: float, max_pairs: int | None = None,
-    sets: ConfidenceSets | None = None, problem: RobustProblem | None = None,
+    sets: ConfidenceSets | None = None, problem: RobustProblem | None = None, weights: bool = True,
 ) -> Certificate:
     """The certificate of ``policy`` from the samples behind ``model``.
 
@@ -72,12 +72,14 @@ def certify(
         max_pairs: the estimation's label budget (its state budget × |A|), or None.
         sets: confidence sets already built for this model and p.
         problem: π's nodes and rows on these sets' cells, when already built.
+        weights: whether the bounds carry their pair weights (``AgentBounds.pair_weight``, where to
+            sample next); a certificate no sampling follows does without them, at less cost.
 
     Raises:
         CertificateUnavailable: the model kept no held-out draws.
     """
     sets = sets if sets is not None else confidence_sets(model, p, max_pairs=max_pairs)
-    bounds = robust_bounds(model, sets, policy, machines, problem=problem)
+    bounds = robust_bounds(model, sets, policy, machines, problem=problem, weights=weights)
     agents = {
         str(a): {"J_lower": b.on_policy, "deviation_upper": b.deviation, "gain_upper": b.gain}
         for a, b in zip(model.agents, bounds)

@@ -265,7 +265,7 @@ def check_result(
             model = reachable_estimate(sampler, policy, samples_per_pair=k, split=split, horizon=int(game.horizon), max_states=max_states)
         else:
             model = bfs_estimate(sampler, samples_per_pair=k, horizon=int(game.horizon), max_states=max_states, split=split)
-    certificate = certify(model, policy, machines, p=p, max_pairs=max_states * model.num_joint_actions)
+    certificate = certify(model, policy, machines, p=p, max_pairs=max_states * model.num_joint_actions, weights=False)
     return CheckReport(
         certificate=certificate, epsilon=None if epsilon is None else float(epsilon), samples=int(sampler.steps),
         samples_per_pair=k, split=split, states=model.num_states, seed=int(seed), reachable=bool(reachable),

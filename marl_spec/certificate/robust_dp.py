@@ -264,25 +264,28 @@ many entries) on the largest steps."""
 
 def _robust_rows(
     step: RobustStep, sets: ConfidenceSets, values: npt.NDArray[np.float64], rest_value: npt.NDArray[np.float64], *, maximize: bool,
+    full: bool = True,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
     """Per row and column q, min/max over C(pair) of Σ P(s') v(s', q): (robust, point estimate, chosen);
-    ``_robust_block`` on blocks of consecutive rows (the same answer, less memory)."""
+    ``_robust_block`` on blocks of consecutive rows (the same answer, less memory). ``full=False``:
+    the robust values only (the other two are empty)."""
     nrows, nq = len(step.row_node), max(values.shape[1], 1)
     per_block = max(1, _CHUNK // nq)
     if nrows <= per_block:
-        return _robust_block(step, sets, values, rest_value, maximize=maximize)
+        return _robust_block(step, sets, values, rest_value, maximize=maximize, full=full)
     parts = []
     for r0 in range(0, nrows, per_block):
         r1 = min(nrows, r0 + per_block)
         e0, e1 = int(step.entry_ptr[r0]), int(step.entry_ptr[r1])
         block = RobustStep(step.row_node[r0:r1], step.row_pair[r0:r1], step.row_prob[r0:r1], step.entry_ptr[r0 : r1 + 1] - e0,
                       step.entry_node[e0:e1], step.entry_cell[e0:e1])
-        parts.append(_robust_block(block, sets, values[e0:e1], rest_value[r0:r1], maximize=maximize))
+        parts.append(_robust_block(block, sets, values[e0:e1], rest_value[r0:r1], maximize=maximize, full=full))
     return tuple(np.concatenate([part[k] for part in parts]) for k in range(3))  # type: ignore[return-value]
 
 
 def _robust_block(
     step: RobustStep, sets: ConfidenceSets, values: npt.NDArray[np.float64], rest_value: npt.NDArray[np.float64], *, maximize: bool,
+    full: bool = True,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
     """Per row and column q, min/max over C(pair) of Σ P(s') v(s', q): (robust, point estimate, chosen).
 
@@ -316,6 +319,12 @@ def _robust_block(
     before -= before[first][r_sorted]
     take = np.clip(slack[r_sorted] - before, 0.0, cap)
     robust = base + np.bincount(r_sorted, weights=take * v[order], minlength=n)
+    if sets.freq is not None and sets.rest_freq is not None and sets.radius is not None:
+        freq = np.repeat(np.concatenate([sets.freq[step.entry_cell], sets.rest_freq[step.row_pair]]), nq)
+        l1 = _l1_rows(rows, v, freq, np.repeat(sets.radius[step.row_pair] / 2.0, nq), n, maximize=maximize)
+        robust = np.minimum(robust, l1) if maximize else np.maximum(robust, l1)
+    if not full:
+        return robust.reshape(nrows, nq), np.zeros((0, nq)), np.zeros((0, nq))
     # the reference for the gap: the cells at their centres and the rest cell at the other end of
     # [0, 1] from its bound (1 to a deviator, 0 to J). Its true worth is unknown, so all of its mass
     # is looseness, and more cell-fixing draws are what removes it.
@@ -327,10 +336,6 @@ def _robust_block(
         np.maximum(np.bincount(rows1, weights=mid1, minlength=nrows), 1e-300), nq)
     chosen = lo.copy()
     chosen[order] += take
-    if sets.freq is not None and sets.rest_freq is not None and sets.radius is not None:
-        freq = np.repeat(np.concatenate([sets.freq[step.entry_cell], sets.rest_freq[step.row_pair]]), nq)
-        l1 = _l1_rows(rows, v, freq, np.repeat(sets.radius[step.row_pair] / 2.0, nq), n, maximize=maximize)
-        robust = np.minimum(robust, l1) if maximize else np.maximum(robust, l1)
     return robust.reshape(nrows, nq), point.reshape(nrows, nq), chosen.reshape(n_e, nq)[: len(values)]
 
 
@@ -439,7 +444,7 @@ class RobustProblem:
 
 def robust_bounds(
     model: EmpiricalGame, sets: ConfidenceSets, policy: Any, machines: Sequence[RewardMachine], *, horizon: int | None = None,
-    agents: Sequence[int] | None = None, problem: RobustProblem | None = None,
+    agents: Sequence[int] | None = None, problem: RobustProblem | None = None, weights: bool = True,
 ) -> list[AgentBounds]:
     """L_j ≤ J_j(π) and U_j ≥ sup over j's deviations of J_j, for every agent (module docstring).
 
@@ -451,6 +456,8 @@ def robust_bounds(
         horizon: H (default: the model's).
         agents: which agents to bound (default: all).
         problem: the nodes and rows of π on these cells, when already built.
+        weights: whether to compute ``AgentBounds.pair_weight`` (where to sample next); without
+            them (empty) the same bounds cost less.
     """
     if problem is None:
         problem = RobustProblem.build(model, sets, policy, horizon=horizon)
@@ -485,31 +492,33 @@ def robust_bounds(
             st, entry_row = problem.on_policy_rows(t)
             row_q = q_after[st.row_node]  # (rows, columns): δ(q, s)
             succ = lower[st.entry_node[:, None], succ_col[st.row_node][entry_row]]
-            rob, pt, p_on = _robust_rows(st, sets, succ, lo_q[row_q], maximize=False)
+            rob, pt, p_on = _robust_rows(st, sets, succ, lo_q[row_q], maximize=False, full=weights)
             new_lower = np.zeros_like(lower)
             np.add.at(new_lower, st.row_node, st.row_prob[:, None] * rob)
-            gap_on = (pt - rob).astype(np.float32)
+            rob_on, pt_on = rob, pt
             # j's best deviation from above: the rows j's deviations play, the best distribution, the best a_j
             dev = problem.deviation_rows(j, t)
             st, entry_row, marg, aj, pos = dev
             row_q = q_after[st.row_node]
             succ = upper[st.entry_node[:, None], succ_col[st.row_node][entry_row]]
-            rob, pt, p_dev = _robust_rows(st, sets, succ, hi_q[row_q], maximize=True)
+            rob, pt, p_dev = _robust_rows(st, sets, succ, hi_q[row_q], maximize=True, full=weights)
             del succ
             qa = np.zeros((len(layer), sizes[j], nc))
             np.add.at(qa, (pos, aj), marg[:, None] * rob)
-            choice = np.round(qa, 12).argmax(axis=1)  # (layer, |Q|); ties (to rounding) to the first a_j
             new_upper = np.zeros_like(upper)
             new_upper[layer] = qa.max(axis=1)
             lower, upper = new_lower, new_upper
+            if not weights:
+                continue
+            choice = np.round(qa, 12).argmax(axis=1)  # (layer, |Q|); ties (to rounding) to the first a_j
             # kept for the weights' forward pass, in single precision (they only rank pairs), and of
             # the deviation rows only those whose a_j is j's best for some q
             best = np.flatnonzero((aj[:, None] == choice[pos]).any(axis=1))
             dev_rows[t] = _deviation_subset(st, best, marg, aj, pos)
             del dev
-            kept[t] = (gap_on, (rob - pt)[best].astype(np.float32), choice, p_on.astype(np.float32),
+            kept[t] = ((pt_on - rob_on).astype(np.float32), (rob - pt)[best].astype(np.float32), choice, p_on.astype(np.float32),
                        p_dev[np.isin(entry_row, best)].astype(np.float32))
-        weight = _pair_weights(problem, dev_rows, kept, succ_col, graph.root, root_col, n_nodes, nc)
+        weight = _pair_weights(problem, dev_rows, kept, succ_col, graph.root, root_col, n_nodes, nc) if weights else np.zeros(0)
         del dev_rows, kept
         out.append(AgentBounds(float(lower[graph.root, root_col]), float(upper[graph.root, root_col]), weight))
     return out

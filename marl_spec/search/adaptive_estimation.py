@@ -409,7 +409,8 @@ def estimate_adaptively(
         if budget != "verify" or r == rounds:  # "verify" aims at the point estimates: ε̄ of its last round only
             policy = nash_policy_of(verdict, games)
             problem = robust_problem_of(verdict.support, games, sets, policy)
-            cert = final = certify(model, policy, machines, p=p, sets=sets, problem=problem)
+            # the last round's pair weights would only say where to sample after it
+            cert = final = certify(model, policy, machines, p=p, sets=sets, problem=problem, weights=r < rounds)
         report = RoundReport(
             r, sampler.steps - start, cert.epsilon_bound if cert is not None else None, verdict.accepted, verdict.welfare,
             fresh, per_agent=[b.gain for b in cert.bounds] if cert is not None else [],

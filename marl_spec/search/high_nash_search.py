@@ -307,7 +307,7 @@ def _certificate(accepted: CandidateVerdict, games: PunishmentGames, policy: Any
         return None
     sets = confidence_sets(model, config.p, max_pairs=config.max_states * model.num_joint_actions)
     problem = robust_problem_of(accepted.support, games, sets, policy)
-    return certify(model, policy, games.machines, p=config.p, sets=sets, problem=problem)
+    return certify(model, policy, games.machines, p=config.p, sets=sets, problem=problem, weights=False)  # no sampling follows
 
 
 def _warnings(verdicts: Sequence[CandidateVerdict]) -> list[str]:

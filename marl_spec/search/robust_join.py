@@ -60,10 +60,16 @@ def robust_problem_of(support: SupportGraph, games: PunishmentGames, sets: Confi
     top_id = [np.full(num_s * nq, -1, dtype=np.int64) for nq in num_q]  # (s, q_j) → node id, once reached
     offsets = [top.coalition_offsets(sizes) for top in games.tops]
 
+    def distinct(j: int, key: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
+        """``np.unique(key)`` for keys s·|Q_j| + q_j, by marking them (no sort)."""
+        seen = np.zeros(num_s * num_q[j], dtype=bool)
+        seen[key] = True
+        return np.flatnonzero(seen)
+
     def top_nodes(j: int, s: npt.NDArray[np.int64], q: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
         key = s * num_q[j] + q
         ids = top_id[j]
-        new = np.unique(key[ids[key] < 0])
+        new = distinct(j, key[ids[key] < 0])
         if len(new):
             ids[new] = np.arange(len(node_state), len(node_state) + len(new))
             ns, nq = np.divmod(new, num_q[j])
@@ -147,7 +153,7 @@ def robust_problem_of(support: SupportGraph, games: PunishmentGames, sets: Confi
             rows = entry_row[mine]
             q2 = games.tops[j].next_q[row_q[rows], row_s[rows]]
             entry_node[mine] = top_nodes(j, succ[mine], q2)
-            nxt.append(np.unique(succ[mine] * num_q[j] + q2))
+            nxt.append(distinct(j, succ[mine] * num_q[j] + q2))
         reached = nxt
         lens = np.bincount(entry_row, minlength=len(row_pair))
         ptr = np.concatenate([[0], np.cumsum(lens)]).astype(np.int64)

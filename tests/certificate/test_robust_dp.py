@@ -75,14 +75,14 @@ def test_point_sets_reproduce_the_exact_evaluator(seed: int, mixed: bool) -> Non
         assert b.deviation == pytest.approx(brs[agent], abs=1e-9)
 
 
-def sampled_bounds(seed: int, k: int, p: float, *, rare: float = 0.0) -> tuple[TableGame, RandomPolicy, list]:
+def sampled_bounds(seed: int, k: int, p: float, *, rare: float = 0.0, weights: bool = True) -> tuple[TableGame, RandomPolicy, list]:
     game = TableGame(seed, states=5, branching=3, horizon=3, rare=rare)
     policy = RandomPolicy(seed)
     sampler = Sampler(game, rng=np.random.default_rng(seed))
     model = bfs_estimate(sampler, samples_per_pair=k, horizon=game.horizon, split=max(1, k // 10))
     sets = confidence_sets(model, p)
     machines = [reward_machine(game.specs()[a]) for a in game.possible_agents]
-    return game, policy, robust_bounds(model, sets, policy, machines)
+    return game, policy, robust_bounds(model, sets, policy, machines, weights=weights)
 
 
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -95,6 +95,16 @@ def test_bounds_contain_the_true_values(seed: int, k: int) -> None:
         assert b.on_policy <= scores[agent] + 1e-12
         assert b.deviation >= brs[agent] - 1e-12
         assert b.gain >= brs[agent] - scores[agent] - 1e-12
+
+
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), k=st.sampled_from([20, 100]))
+def test_bounds_without_pair_weights_are_the_same_bounds(seed: int, k: int) -> None:
+    """Leaving out what only decides where to sample leaves L_j and U_j the same, bit for bit."""
+    _, _, full = sampled_bounds(seed, k, 0.05, rare=0.06)
+    _, _, bare = sampled_bounds(seed, k, 0.05, rare=0.06, weights=False)
+    assert [(b.on_policy, b.deviation) for b in bare] == [(b.on_policy, b.deviation) for b in full]
+    assert all(len(b.pair_weight) == 0 for b in bare) and any(len(b.pair_weight) for b in full)
 
 
 @settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
