@@ -495,7 +495,7 @@ def robust_bounds(
             rob, pt, p_on = _robust_rows(st, sets, succ, lo_q[row_q], maximize=False, full=weights)
             new_lower = np.zeros_like(lower)
             np.add.at(new_lower, st.row_node, st.row_prob[:, None] * rob)
-            rob_on, pt_on = rob, pt
+            gap_on = (pt - rob).astype(np.float32) if weights else None
             # j's best deviation from above: the rows j's deviations play, the best distribution, the best a_j
             dev = problem.deviation_rows(j, t)
             st, entry_row, marg, aj, pos = dev
@@ -516,7 +516,7 @@ def robust_bounds(
             best = np.flatnonzero((aj[:, None] == choice[pos]).any(axis=1))
             dev_rows[t] = _deviation_subset(st, best, marg, aj, pos)
             del dev
-            kept[t] = ((pt_on - rob_on).astype(np.float32), (rob - pt)[best].astype(np.float32), choice, p_on.astype(np.float32),
+            kept[t] = (gap_on, (rob - pt)[best].astype(np.float32), choice, p_on.astype(np.float32),
                        p_dev[np.isin(entry_row, best)].astype(np.float32))
         weight = _pair_weights(problem, dev_rows, kept, succ_col, graph.root, root_col, n_nodes, nc) if weights else np.zeros(0)
         del dev_rows, kept
