@@ -152,14 +152,32 @@ class _Graph:
 @dataclass
 class RobustStep:
     """The rows of one step t: one per (node, joint action) that π or a unilateral deviation plays
-    (a builder may leave out rows that no bound at the root reads, e.g. k's deviations after j's)."""
+    (a builder may leave out rows that no bound at the root reads, e.g. k's deviations after j's).
+
+    A row's successors (its pair's cells and the node each leads to) are its *body*. Rows at
+    different nodes can share one: after j's deviation every node with the same state s and the
+    same δ(q_j, s) leads to the same ⊤ nodes. ``row_body`` says which body a row has (None: row r
+    has body r), and the entry arrays list each body's entries once. Rows that share a body have
+    the same pair, so the same robust expectation wherever they read the same value columns."""
 
     row_node: npt.NDArray[np.integer[Any]]  # node id of each row (int32 where ids fit, see _compact)
     row_pair: npt.NDArray[np.int64]  # s·|A| + a
     row_prob: npt.NDArray[np.float64]  # π(a | n, t) (0 off π's support)
-    entry_ptr: npt.NDArray[np.int64]  # row r's entries are entry_ptr[r]:entry_ptr[r + 1]
+    entry_ptr: npt.NDArray[np.int64]  # body b's entries are entry_ptr[b]:entry_ptr[b + 1]
     entry_node: npt.NDArray[np.integer[Any]]  # successor node per observed cell
     entry_cell: npt.NDArray[np.integer[Any]]  # index into the sets' cell arrays
+    row_body: npt.NDArray[np.integer[Any]] | None = None  # body of each row (None: its own)
+
+    def bodies(self, rows: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
+        """The body of each of ``rows``."""
+        return rows if self.row_body is None else self.row_body[rows].astype(np.int64)
+
+    @property
+    def entries(self) -> int:
+        """Σ over rows of their cells (each row counted with its body's entries)."""
+        if self.row_body is None:
+            return len(self.entry_node)
+        return int(np.diff(self.entry_ptr)[self.row_body].sum())
 
 
 @dataclass
@@ -181,20 +199,32 @@ def compact_ids(ids: npt.NDArray[np.int64]) -> npt.NDArray[Any]:
 
 
 def _rows_of(st: RobustStep, rows: npt.NDArray[np.int64]) -> tuple[RobustStep, npt.NDArray[np.int64]]:
-    """The step restricted to ``rows`` (their entries kept in order), and each kept entry's row
-    in the restriction."""
-    lens = np.diff(st.entry_ptr)[rows]
+    """The step restricted to ``rows``, each with its own copy of its body's entries (in order),
+    and each kept entry's row in the restriction."""
+    bodies = st.bodies(rows)
+    lens = np.diff(st.entry_ptr)[bodies]
     ptr = np.concatenate([[0], np.cumsum(lens)]).astype(np.int64)
-    idx = ranges(st.entry_ptr[rows], lens)
+    idx = ranges(st.entry_ptr[bodies], lens)
     sub = RobustStep(st.row_node[rows], st.row_pair[rows], st.row_prob[rows], ptr, st.entry_node[idx], st.entry_cell[idx])
     return sub, np.repeat(np.arange(len(rows), dtype=np.int32), lens)
 
 
-def _deviation_subset(st: RobustStep, rows: npt.NDArray[np.int64], marg: Any, aj: Any, pos: Any) -> tuple[Any, ...]:
-    """``RobustProblem.deviation_rows``' tuple for ``rows`` of ``st`` (in order), with the per-row
-    π₋ⱼ marginal, a_j and layer position cut alike."""
-    sub, entry_row = _rows_of(st, rows)
-    return sub, entry_row, marg[rows], aj[rows], pos[rows]
+def _distinct_rows(
+    st: RobustStep, rows: npt.NDArray[np.int64], tag: npt.NDArray[np.int64] | None = None,
+) -> tuple[RobustStep, npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    """``rows`` of ``st`` with one row per distinct (body, ``tag``): (that restriction, as
+    ``_rows_of`` gives it, each row standing for the first of ``rows`` with its body and tag; the
+    row of the restriction that stands for each of ``rows``). ``tag`` ≥ 0 tells apart rows of one
+    body that read different value columns."""
+    if st.row_body is None:  # every row its own body: nothing to merge
+        sub, entry_row = _rows_of(st, rows)
+        return sub, entry_row, np.arange(len(rows), dtype=np.int64)
+    key = st.bodies(rows)
+    if tag is not None and len(rows):
+        key = key * (int(tag.max()) + 1) + tag
+    _, first, inv = np.unique(key, return_index=True, return_inverse=True)
+    sub, entry_row = _rows_of(st, rows[first])
+    return sub, entry_row, inv.reshape(-1)
 
 
 def _forward(graph: _Graph, horizon: int) -> tuple[list[npt.NDArray[np.int64]], list[RobustStep]]:
@@ -312,16 +342,18 @@ def _robust_block(
     slack = np.repeat(1.0 - np.bincount(rows1, weights=lo1, minlength=nrows), nq)
     order = _row_order(rows, v, descending=maximize)  # values equal to rounding sort as ties, in any blocking
     r_sorted = rows[order]
+    v_sorted = v[order]
     cap = (hi - lo)[order]
     cum = np.cumsum(cap)
-    first = np.searchsorted(r_sorted, np.arange(n))
+    first = np.searchsorted(r_sorted, np.arange(n))  # (every row has its rest cell: no row is empty)
     before = cum - cap
     before -= before[first][r_sorted]
     take = np.clip(slack[r_sorted] - before, 0.0, cap)
-    robust = base + np.bincount(r_sorted, weights=take * v[order], minlength=n)
+    robust = base + np.bincount(r_sorted, weights=take * v_sorted, minlength=n)
     if sets.freq is not None and sets.rest_freq is not None and sets.radius is not None:
         freq = np.repeat(np.concatenate([sets.freq[step.entry_cell], sets.rest_freq[step.row_pair]]), nq)
-        l1 = _l1_rows(rows, v, freq, np.repeat(sets.radius[step.row_pair] / 2.0, nq), n, maximize=maximize)
+        l1 = _l1_sorted(r_sorted, v_sorted, freq[order], first, np.repeat(sets.radius[step.row_pair] / 2.0, nq),
+                        np.bincount(rows, weights=freq * v, minlength=n), maximize=maximize)
         robust = np.minimum(robust, l1) if maximize else np.maximum(robust, l1)
     if not full:
         return robust.reshape(nrows, nq), np.zeros((0, nq)), np.zeros((0, nq))
@@ -356,23 +388,37 @@ def _l1_rows(
     rows: npt.NDArray[np.int64], v: npt.NDArray[np.float64], freq: npt.NDArray[np.float64], mass: npt.NDArray[np.float64],
     nrows: int, *, maximize: bool,
 ) -> npt.NDArray[np.float64]:
-    """Per row, max (min) of Σ q v over {q in the simplex : ‖q − p̂‖₁ ≤ 2·mass}: move up to ``mass``
-    from the worst (best) cells, in order, to the single best (worst) cell."""
-    base = np.bincount(rows, weights=freq * v, minlength=nrows)
-    order = _row_order(rows, v, descending=not maximize)  # per row: worst first, the best last (ties as in _robust_block)
+    """Per row, max (min) of Σ q v over {q in the simplex : ‖q − p̂‖₁ ≤ 2·mass} (``_l1_sorted`` on
+    the rows' cells sorted best first); every row needs at least one cell."""
+    order = _row_order(rows, v, descending=maximize)
     r_sorted = rows[order]
-    last = np.r_[r_sorted[1:] != r_sorted[:-1], True]
-    cap = np.where(last, 0.0, freq[order])  # the best cell gives nothing
-    cum = np.cumsum(cap)
     first = np.searchsorted(r_sorted, np.arange(nrows))
-    before = cum - cap
-    before -= before[first][r_sorted]
+    return _l1_sorted(r_sorted, v[order], freq[order], first, mass, np.bincount(rows, weights=freq * v, minlength=nrows),
+                      maximize=maximize)
+
+
+def _l1_sorted(
+    r_sorted: npt.NDArray[np.int64], v_sorted: npt.NDArray[np.float64], f_sorted: npt.NDArray[np.float64],
+    first: npt.NDArray[np.int64], mass: npt.NDArray[np.float64], base: npt.NDArray[np.float64], *, maximize: bool,
+) -> npt.NDArray[np.float64]:
+    """Per row, max (min) of Σ q v over {q in the simplex : ‖q − p̂‖₁ ≤ 2·mass}: move up to ``mass``
+    from the worst (best) cells, in order, to the single best (worst) cell.
+
+    The cells come sorted as ``_robust_block`` sorts them, best first for this direction (``first``:
+    where each row starts; ``base``: Σ p̂ v per row). So the receiving cell is each row's first, and
+    the mass is taken from the row's end backwards."""
+    nrows = len(first)
+    n_e = len(r_sorted)
+    head = np.zeros(n_e, dtype=bool)
+    head[first] = True
+    cap = np.where(head, 0.0, f_sorted)  # the receiving cell gives nothing
+    cum = np.cumsum(cap)
+    last = np.append(first[1:], n_e) - 1  # each row's last cell
+    after = cum[last][r_sorted] - cum  # Σ of cap over the cells after this one in its row
     m = np.minimum(mass, 1.0)
-    take = np.clip(m[r_sorted] - before, 0.0, cap)
+    take = np.clip(m[r_sorted] - after, 0.0, cap)
     moved = np.bincount(r_sorted, weights=take, minlength=nrows)
-    best = np.zeros(nrows)
-    best[r_sorted[last]] = v[order][last]
-    out = base + moved * best - np.bincount(r_sorted, weights=take * v[order], minlength=nrows)
+    out = base + moved * v_sorted[first] - np.bincount(r_sorted, weights=take * v_sorted, minlength=nrows)
     return np.where(np.isfinite(mass), out, np.inf if maximize else -np.inf)
 
 
@@ -393,34 +439,84 @@ class RobustProblem:
     steps: list[RobustStep]
     horizon: int
 
-    _agent: dict[tuple[int, int], tuple[npt.NDArray[Any], ...]] = field(default_factory=dict, repr=False)
+    _agent: dict[tuple[Any, ...], Any] = field(default_factory=dict, repr=False)
     _entries: int | None = field(default=None, repr=False)
 
     @property
     def entries(self) -> int:
-        """Cell entries over all steps: the size of one bound's work, per RM state."""
+        """Cell entries over all steps, each row's counted (``RobustStep.entries``): the size of one
+        bound's work, per RM state, before rows that share a body are merged."""
         if self._entries is None:
-            self._entries = int(sum(len(st.entry_node) for st in self.steps))
+            self._entries = int(sum(st.entries for st in self.steps))
         return self._entries
 
     def on_policy_rows(self, t: int) -> tuple[RobustStep, npt.NDArray[np.int64]]:
         """Step t restricted to π's own rows (π(a | n, t) > 0), with each entry's row; computed once."""
-        key = (-1, t)
+        key = ("on rows", t)
         out = self._agent.get(key)
         if out is None:
             st = self.steps[t]
             out = self._agent[key] = _rows_of(st, np.flatnonzero(st.row_prob > 0))
         return out  # type: ignore[return-value]
 
-    def deviation_rows(self, j: int, t: int) -> tuple[RobustStep, npt.NDArray[np.int64], npt.NDArray[Any], npt.NDArray[Any], npt.NDArray[Any]]:
-        """Step t restricted to the rows agent j's deviations play (π₋ⱼ(a₋ⱼ | n, t) > 0): the step,
-        each entry's row, and per row π₋ⱼ(a₋ⱼ | n, t), a_j and the node's position in layer t."""
-        key = (-2 - j, t)
+    def on_policy_index(self, t: int) -> npt.NDArray[np.int64]:
+        """π's own rows of step t (π(a | n, t) > 0), as indices into ``steps[t]``; computed once."""
+        key = ("on index", t)
+        out = self._agent.get(key)
+        if out is None:
+            out = self._agent[key] = np.flatnonzero(self.steps[t].row_prob > 0)
+        return out  # type: ignore[return-value]
+
+    def on_policy_distinct(self, t: int, tag: npt.NDArray[np.int64] | None, owner: Any) -> tuple[RobustStep, npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+        """``_distinct_rows`` of π's own rows of step t (``on_policy_index``), ``tag`` per node: one
+        robust expectation per distinct body (and value column). ``owner`` (the reward machine the
+        tags come from) keys the cache. Where every row has its own body, ``on_policy_rows``."""
+        if self.steps[t].row_body is None:
+            return (*self.on_policy_rows(t), np.arange(len(self.on_policy_index(t)), dtype=np.int64))
+        return self._distinct(("on distinct", t, id(owner)), self.on_policy_index(t), t, tag, owner)
+
+    def deviation_distinct(self, j: int, t: int, tag: npt.NDArray[np.int64] | None, owner: Any) -> tuple[RobustStep, npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+        """``on_policy_distinct`` for the rows of ``deviation_index(j, t)``; where every row has its
+        own body, ``deviation_rows``' restriction."""
+        if self.steps[t].row_body is None:
+            sub, entry_row, *_ = self.deviation_rows(j, t)
+            return sub, entry_row, np.arange(len(sub.row_node), dtype=np.int64)
+        return self._distinct(("deviation distinct", j, t, id(owner)), self.deviation_index(j, t)[0], t, tag, owner)
+
+    def _distinct(self, key: Any, rows: npt.NDArray[np.int64], t: int, tag: npt.NDArray[np.int64] | None, owner: Any) -> tuple[Any, ...]:
+        st = self.steps[t]
+        hit = self._agent.get(key)
+        if hit is not None and hit[0] is owner:  # (a reference to owner is kept: its id cannot be reused)
+            return hit[1:]
+        out = _distinct_rows(st, rows, None if tag is None else tag[st.row_node[rows]])
+        if self.entries <= _CACHED_ENTRIES:
+            self._agent[key] = (owner, *out)
+        return out
+
+    def deviation_index(self, j: int, t: int) -> tuple[npt.NDArray[np.int64], npt.NDArray[Any], npt.NDArray[Any], npt.NDArray[Any]]:
+        """The rows of step t that agent j's deviations play (π₋ⱼ(a₋ⱼ | n, t) > 0), as indices into
+        ``steps[t]``, and per such row π₋ⱼ(a₋ⱼ | n, t), a_j and the node's position in layer t."""
+        key = ("deviation index", j, t)
         out = self._agent.get(key)
         if out is None:
             marg, aj, pos = self.agent_arrays(j, t)
-            out = _deviation_subset(self.steps[t], np.flatnonzero(marg > 0), marg, aj, pos)
+            rows = np.flatnonzero(marg > 0)
+            out = (rows, marg[rows], aj[rows], pos[rows])
             if self.entries <= _CACHED_ENTRIES:  # large problems rebuild them: n agents' copies do not fit
+                self._agent[key] = out
+        return out  # type: ignore[return-value]
+
+    def deviation_rows(self, j: int, t: int) -> tuple[RobustStep, npt.NDArray[np.int64], npt.NDArray[Any], npt.NDArray[Any], npt.NDArray[Any]]:
+        """Step t restricted to the rows agent j's deviations play (π₋ⱼ(a₋ⱼ | n, t) > 0): the step
+        (each row with its own entries), each entry's row, and per row π₋ⱼ(a₋ⱼ | n, t), a_j and the
+        node's position in layer t."""
+        key = ("deviation rows", j, t)
+        out = self._agent.get(key)
+        if out is None:
+            rows, marg, aj, pos = self.deviation_index(j, t)
+            sub, entry_row = _rows_of(self.steps[t], rows)
+            out = (sub, entry_row, marg, aj, pos)
+            if self.entries <= _CACHED_ENTRIES:
                 self._agent[key] = out
         return out  # type: ignore[return-value]
 
@@ -486,25 +582,27 @@ def robust_bounds(
         upper = lower.copy()
         kept: list[tuple[Any, ...]] = [()] * horizon
         dev_rows: list[tuple[Any, ...]] = [()] * horizon  # per step, the rows of j's best actions (built as the pass goes)
+        tag = None if cols is None else q_after[:, 0]  # rows of one body read the column of δ(q_j(n), s)
         for t in range(horizon - 1, -1, -1):
-            layer = layers[t]
-            # J_j from below: π's rows, the worst distribution in each set
-            st, entry_row = problem.on_policy_rows(t)
-            row_q = q_after[st.row_node]  # (rows, columns): δ(q, s)
+            layer, full_step = layers[t], problem.steps[t]
+            # J_j from below: π's rows, the worst distribution in each set (once per distinct row)
+            rows = problem.on_policy_index(t)
+            st, entry_row, inv = problem.on_policy_distinct(t, tag, rm)
             succ = lower[st.entry_node[:, None], succ_col[st.row_node][entry_row]]
-            rob, pt, p_on = _robust_rows(st, sets, succ, lo_q[row_q], maximize=False, full=weights)
+            rob, pt, p_on = _robust_rows(st, sets, succ, lo_q[q_after[st.row_node]], maximize=False, full=weights)
             new_lower = np.zeros_like(lower)
-            np.add.at(new_lower, st.row_node, st.row_prob[:, None] * rob)
-            gap_on = (pt - rob).astype(np.float32) if weights else None
+            np.add.at(new_lower, full_step.row_node[rows], full_step.row_prob[rows, None] * rob[inv])
+            if weights:
+                gap_on = (pt - rob)[inv].astype(np.float32)
+                p_on = _per_row_entries(st, inv, p_on).astype(np.float32)  # as ``on_policy_rows(t)`` lists them
             # j's best deviation from above: the rows j's deviations play, the best distribution, the best a_j
-            dev = problem.deviation_rows(j, t)
-            st, entry_row, marg, aj, pos = dev
-            row_q = q_after[st.row_node]
+            rows, marg, aj, pos = problem.deviation_index(j, t)
+            st, entry_row, inv = problem.deviation_distinct(j, t, tag, rm)
             succ = upper[st.entry_node[:, None], succ_col[st.row_node][entry_row]]
-            rob, pt, p_dev = _robust_rows(st, sets, succ, hi_q[row_q], maximize=True, full=weights)
+            rob, pt, p_dev = _robust_rows(st, sets, succ, hi_q[q_after[st.row_node]], maximize=True, full=weights)
             del succ
             qa = np.zeros((len(layer), sizes[j], nc))
-            np.add.at(qa, (pos, aj), marg[:, None] * rob)
+            np.add.at(qa, (pos, aj), marg[:, None] * rob[inv])
             new_upper = np.zeros_like(upper)
             new_upper[layer] = qa.max(axis=1)
             lower, upper = new_lower, new_upper
@@ -514,14 +612,20 @@ def robust_bounds(
             # kept for the weights' forward pass, in single precision (they only rank pairs), and of
             # the deviation rows only those whose a_j is j's best for some q
             best = np.flatnonzero((aj[:, None] == choice[pos]).any(axis=1))
-            dev_rows[t] = _deviation_subset(st, best, marg, aj, pos)
-            del dev
-            kept[t] = (gap_on, (rob - pt)[best].astype(np.float32), choice, p_on.astype(np.float32),
-                       p_dev[np.isin(entry_row, best)].astype(np.float32))
+            dev_rows[t] = (*_rows_of(full_step, rows[best]), marg[best], aj[best], pos[best])
+            kept[t] = (gap_on, (rob - pt)[inv[best]].astype(np.float32), choice, p_on,
+                       _per_row_entries(st, inv[best], p_dev).astype(np.float32))
         weight = _pair_weights(problem, dev_rows, kept, succ_col, graph.root, root_col, n_nodes, nc) if weights else np.zeros(0)
         del dev_rows, kept
         out.append(AgentBounds(float(lower[graph.root, root_col]), float(upper[graph.root, root_col]), weight))
     return out
+
+
+def _per_row_entries(st: RobustStep, rows: npt.NDArray[np.int64], values: npt.NDArray[Any]) -> npt.NDArray[Any]:
+    """``values`` per entry of ``st`` (one body per row), listed for ``rows`` of it in turn (a row
+    may repeat)."""
+    lens = np.diff(st.entry_ptr)[rows]
+    return values[ranges(st.entry_ptr[rows], lens)]
 
 
 def _tracked_states(graph: _Graph | NodeTable, rm: RewardMachine, j: int) -> npt.NDArray[np.int64] | None:

@@ -15,7 +15,10 @@ action). For π ⋈ τ the graph is known in advance:
 σ and every unilateral deviation; at a node after j's deviation, j's every action against each
 joint action of τ[j]'s support. It differs from the generic pass only where no bound at the root
 looks: it leaves out other agents' deviations after j's (agent k's deviation process never meets a
-node where j deviated first), and it keeps the support nodes that only held-out draws reach. The
+node where j deviated first), and it keeps the support nodes that only held-out draws reach. Rows
+of j with the same pair and the same δ(q_j, s) lead to the same ⊤ nodes (s', δ(q_j, s)), wherever
+they start (an on-policy node or a ⊤ one): they share one body (``RobustStep.row_body``), whose
+entries are listed, and whose robust expectation is computed, once. The
 bounds at the root are those of ``RobustProblem.build`` on ``nash_policy_of``'s π ⋈ τ (the tests
 compare the two on random games).
 """
@@ -129,35 +132,57 @@ def robust_problem_of(support: SupportGraph, games: PunishmentGames, sets: Confi
             parts_local.append(np.full(len(cn) * n_j, -1))
         row_node, row_pair, row_prob, row_kind, row_s, row_q, row_local = (
             np.concatenate(v) for v in (parts_node, parts_pair, parts_prob, parts_kind, parts_s, parts_q, parts_local))
-        # entries: the cells of each row's pair, and their successor nodes
-        entry_row, cell = sets.cells_of(row_pair)
+        # bodies: a σ row's own (its successors are support nodes); j's rows with the same pair and
+        # the same q_j' = δ(q_j, s) share one (their successors are the ⊤ nodes (s', q_j'))
+        num_pairs = num_s * num_a
+        sigma_rows = np.flatnonzero(row_kind == -1)
+        dev_rows = np.flatnonzero(row_kind >= 0)
+        q_next = np.zeros(len(row_pair), dtype=np.int64)
+        for j in range(n_agents):
+            mine = dev_rows[row_kind[dev_rows] == j]
+            q_next[mine] = games.tops[j].next_q[row_q[mine], row_s[mine]]
+        width = max(num_q, default=1)
+        body_key = (row_kind[dev_rows] * num_pairs + row_pair[dev_rows]) * width + q_next[dev_rows]
+        keys, inverse = np.unique(body_key, return_inverse=True)
+        row_body = np.empty(len(row_pair), dtype=np.int64)
+        row_body[sigma_rows] = np.arange(len(sigma_rows))
+        row_body[dev_rows] = len(sigma_rows) + inverse.reshape(-1)
+        kind_pair, body_q = np.divmod(keys, width)
+        body_kind, dev_pair = np.divmod(kind_pair, num_pairs)
+        body_pair = np.concatenate([row_pair[sigma_rows], dev_pair])
+        # entries: the cells of each body's pair, and their successor nodes
+        entry_body, cell = sets.cells_of(body_pair)
         succ = sets.cells[cell]
         entry_node = np.empty(len(cell), dtype=np.int64)
-        sigma = row_kind[entry_row] == -1
-        if sigma.any():  # σ's rows: the support's successor of the same state
+        sigma = entry_body < len(sigma_rows)
+        if sigma.any():  # σ's bodies: the support's successor of the same state
             src, tgt = support.source[t], support.target[t]
             edge_key = src * num_s + support.state[t + 1][tgt]
             order = np.argsort(edge_key, kind="stable")
-            want = row_local[entry_row[sigma]] * num_s + succ[sigma]
+            want = row_local[sigma_rows[entry_body[sigma]]] * num_s + succ[sigma]
             pos = np.minimum(np.searchsorted(edge_key[order], want), max(len(order) - 1, 0))
             if len(order) == 0 or not np.array_equal(edge_key[order][pos], want):
                 raise ValueError("a cell of C is no successor in π's support graph: the sets and the support graph "
                                  "were built on different models")
             entry_node[sigma] = base[t + 1] + tgt[order][pos]
         nxt = []
+        dev_body = entry_body[~sigma] - len(sigma_rows)  # (bodies in key order: by agent first)
+        dev_succ = succ[~sigma]
+        dev_kind = body_kind[dev_body]
+        dev_nodes = np.empty(len(dev_body), dtype=np.int64)
         for j in range(n_agents):
-            mine = row_kind[entry_row] == j
+            mine = dev_kind == j
             if not mine.any():
                 nxt.append(np.zeros(0, dtype=np.int64))
                 continue
-            rows = entry_row[mine]
-            q2 = games.tops[j].next_q[row_q[rows], row_s[rows]]
-            entry_node[mine] = top_nodes(j, succ[mine], q2)
-            nxt.append(distinct(j, succ[mine] * num_q[j] + q2))
+            q2 = body_q[dev_body[mine]]
+            dev_nodes[mine] = top_nodes(j, dev_succ[mine], q2)
+            nxt.append(distinct(j, dev_succ[mine] * num_q[j] + q2))
+        entry_node[~sigma] = dev_nodes
         reached = nxt
-        lens = np.bincount(entry_row, minlength=len(row_pair))
+        lens = np.bincount(entry_body, minlength=len(body_pair))
         ptr = np.concatenate([[0], np.cumsum(lens)]).astype(np.int64)
         steps.append(RobustStep(compact_ids(row_node), row_pair.astype(np.int64), row_prob, ptr, compact_ids(entry_node),
-                                compact_ids(cell)))
+                                compact_ids(cell), compact_ids(row_body)))
     graph = NodeTable(policy, node_state, np.concatenate(machine_parts, axis=1), int(base[0]))
     return RobustProblem(model, graph, layers, steps, horizon)

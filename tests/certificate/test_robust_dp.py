@@ -181,38 +181,44 @@ def test_machine_value_bounds() -> None:
 @settings(max_examples=60, deadline=None)
 @given(seed=st.integers(0, 10_000), maximize=st.booleans())
 def test_inner_problems_match_linear_programming(seed: int, maximize: bool) -> None:
-    """The greedy inner min/max over box ∩ simplex and over L1 ball ∩ simplex equal the LP optimum."""
+    """The greedy inner min/max over box ∩ simplex and over L1 ball ∩ simplex equal the LP optimum,
+    row by row, when several rows (with tied values) are solved in one call."""
     from scipy.optimize import linprog
 
-    from marl_spec.certificate.robust_dp import _l1_rows
+    from marl_spec.certificate.robust_dp import RobustStep, _l1_rows, _robust_rows
 
     gen = np.random.default_rng(seed)
-    k = int(gen.integers(1, 7))
-    v = gen.random(k)
-    freq = gen.dirichlet(np.ones(k))
-    lo = np.clip(freq - gen.random(k) * 0.2, 0, 1)
-    hi = np.clip(freq + gen.random(k) * 0.2, 0, 1)
     sign = -1.0 if maximize else 1.0
-    # box ∩ simplex: the greedy of _robust_rows, through a one-row step
-    from marl_spec.certificate.robust_dp import RobustStep, _robust_rows
-
-    step = RobustStep(np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64), np.ones(1), np.array([0, k - 1]),
-                 np.zeros(k - 1, dtype=np.int64), np.arange(k - 1))
-    sets = ConfidenceSets(np.array([0, k - 1]), np.arange(k - 1), lo[:-1], hi[:-1], lo[-1:], hi[-1:], np.ones(1, dtype=np.int64), 0.05, None)
-    got, _, _ = _robust_rows(step, sets, v[:-1, None], v[-1:, None], maximize=maximize)
-    lp = linprog(sign * v, A_eq=np.ones((1, k)), b_eq=[1.0], bounds=list(zip(lo, hi)), method="highs")
-    assert lp.status == 0
-    assert got[0, 0] == pytest.approx(sign * lp.fun, abs=1e-9)
-    # L1 ball ∩ simplex: variables q and d ≥ |q − p̂|
-    r = float(gen.random() * 0.5)
-    c = np.concatenate([sign * v, np.zeros(k)])
-    a_ub = np.block([[np.eye(k), -np.eye(k)], [-np.eye(k), -np.eye(k)], [np.zeros((1, k)), np.ones((1, k))]])
-    b_ub = np.concatenate([freq, -freq, [r]])
-    a_eq = np.concatenate([np.ones(k), np.zeros(k)])[None, :]
-    lp = linprog(c, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=[1.0], bounds=[(0, 1)] * k + [(0, None)] * k, method="highs")
-    assert lp.status == 0
-    l1 = _l1_rows(np.zeros(k, dtype=np.int64), v, freq, np.array([r / 2]), 1, maximize=maximize)
-    assert l1[0] == pytest.approx(sign * lp.fun, abs=1e-9)
+    num_rows = int(gen.integers(1, 5))
+    ks = gen.integers(1, 7, size=num_rows)  # cells per row, the last one the rest cell
+    pool = np.array([0.0, 0.5, 1.0, gen.random()])  # values drawn from a few, so rows have ties
+    vs = [pool[gen.integers(0, 4, size=k)] if gen.random() < 0.5 else gen.random(k) for k in ks]
+    freqs = [gen.dirichlet(np.ones(k)) for k in ks]
+    los = [np.clip(f - gen.random(len(f)) * 0.2, 0, 1) for f in freqs]
+    his = [np.clip(f + gen.random(len(f)) * 0.2, 0, 1) for f in freqs]
+    radii = gen.random(num_rows) * 0.5
+    # box ∩ simplex: the greedy of _robust_rows, through a step with one row (and one pair) per row
+    ptr = np.concatenate([[0], np.cumsum(ks - 1)])
+    cat = lambda xs: np.concatenate([x[:-1] for x in xs])  # noqa: E731  (the observed cells)
+    step = RobustStep(np.arange(num_rows), np.arange(num_rows), np.ones(num_rows), ptr, np.zeros(ptr[-1], dtype=np.int64),
+                      np.arange(ptr[-1]))
+    sets = ConfidenceSets(ptr, np.arange(ptr[-1]), cat(los), cat(his), np.array([x[-1] for x in los]), np.array([x[-1] for x in his]),
+                          np.ones(num_rows, dtype=np.int64), 0.05, None)
+    got, _, _ = _robust_rows(step, sets, cat(vs)[:, None], np.array([x[-1] for x in vs])[:, None], maximize=maximize)
+    rows = np.repeat(np.arange(num_rows), ks)
+    l1 = _l1_rows(rows, np.concatenate(vs), np.concatenate(freqs), radii / 2, num_rows, maximize=maximize)
+    for i, (k, v, freq, lo, hi, r) in enumerate(zip(ks, vs, freqs, los, his, radii)):
+        lp = linprog(sign * v, A_eq=np.ones((1, k)), b_eq=[1.0], bounds=list(zip(lo, hi)), method="highs")
+        assert lp.status == 0
+        assert got[i, 0] == pytest.approx(sign * lp.fun, abs=1e-9)
+        # L1 ball ∩ simplex: variables q and d ≥ |q − p̂|
+        c = np.concatenate([sign * v, np.zeros(k)])
+        a_ub = np.block([[np.eye(k), -np.eye(k)], [-np.eye(k), -np.eye(k)], [np.zeros((1, k)), np.ones((1, k))]])
+        b_ub = np.concatenate([freq, -freq, [r]])
+        a_eq = np.concatenate([np.ones(k), np.zeros(k)])[None, :]
+        lp = linprog(c, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=[1.0], bounds=[(0, 1)] * k + [(0, None)] * k, method="highs")
+        assert lp.status == 0
+        assert l1[i] == pytest.approx(sign * lp.fun, abs=1e-9)
 
 
 class _Hiding:
@@ -293,3 +299,23 @@ def test_row_order_is_the_two_key_sort(seed: int, descending: bool) -> None:
     key = np.round(v, 12)
     want = np.lexsort((-key if descending else key, rows))
     np.testing.assert_array_equal(_row_order(rows, v, descending=descending), want)
+
+
+def test_rows_of_one_body_are_merged_unless_their_tags_differ() -> None:
+    """``_distinct_rows``: one row per (body, tag), standing for the first of its rows; each row
+    keeps its own copy of its body's entries in ``_rows_of``."""
+    from marl_spec.certificate.robust_dp import RobustStep, _distinct_rows, _rows_of
+
+    # rows 0, 1, 3 share body 0 (cells 0, 1), row 2 has body 1 (cell 2)
+    step = RobustStep(np.array([5, 6, 7, 8]), np.array([0, 0, 1, 0]), np.zeros(4), np.array([0, 2, 3]), np.array([10, 11, 12]),
+                      np.array([0, 1, 2]), np.array([0, 0, 1, 0]))
+    own, entry_row = _rows_of(step, np.arange(4))
+    np.testing.assert_array_equal(own.entry_node, [10, 11, 10, 11, 12, 10, 11])
+    np.testing.assert_array_equal(entry_row, [0, 0, 1, 1, 2, 3, 3])
+    sub, _, inv = _distinct_rows(step, np.array([1, 2, 3]))
+    np.testing.assert_array_equal(sub.row_node, [6, 7])
+    np.testing.assert_array_equal(inv, [0, 1, 0])
+    sub, _, inv = _distinct_rows(step, np.arange(4), tag=np.array([0, 1, 0, 1]))
+    np.testing.assert_array_equal(sub.row_node, [5, 6, 7])
+    np.testing.assert_array_equal(inv, [0, 1, 2, 1])
+    np.testing.assert_array_equal(sub.entry_node, [10, 11, 10, 11, 12])

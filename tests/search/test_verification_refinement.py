@@ -204,3 +204,41 @@ def test_the_robust_graph_listed_from_the_support_graph_gives_the_forward_pass_b
         np.testing.assert_allclose(got.pair_weight, want.pair_weight, atol=1e-9)
     for want, got in zip(verification_occupancy(generic, sets), verification_occupancy(listed, sets)):
         np.testing.assert_allclose(np.asarray(got), np.asarray(want), atol=1e-12)
+
+
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), actions=st.sampled_from([2, 3]), base=st.sampled_from([5, 20]))
+def test_rows_that_share_a_body_give_the_bounds_of_rows_with_their_own(seed: int, actions: int, base: int) -> None:
+    """The listed graph's rows of j with one pair and one δ(q_j, s) share their successors; solving
+    each such body once gives the bounds, pair weights and occupancies of every row solved alone."""
+    _check_shared_bodies(*_verified_on_an_estimate(seed, actions, base))
+
+
+def test_rows_share_bodies_on_a_small_game() -> None:
+    """(The property above, on a game where j's deviations at on-policy nodes and on ⊤ nodes meet
+    the same ⊤ successors: some rows do share a body.)"""
+    games, verdict, sets = _verified_on_an_estimate(1, 3, 20)
+    listed = _check_shared_bodies(games, verdict, sets)
+    assert sum(len(st.row_node) - (len(st.entry_ptr) - 1) for st in listed.steps) > 0
+
+
+def _check_shared_bodies(games: PunishmentGames, verdict: Any, sets: Any) -> RobustProblem:
+    from marl_spec.certificate.robust_dp import _rows_of
+
+    model, machines = games.model, games.machines
+    policy = nash_policy_of(verdict, games)
+    listed = robust_problem_of(verdict.support, games, sets, policy)
+    alone = RobustProblem(model, listed.graph, listed.layers,
+                          [_rows_of(step, np.arange(len(step.row_node)))[0] for step in listed.steps], listed.horizon)
+    assert listed.entries == alone.entries
+    for own in alone.steps:  # a body's entries are the cells of its rows' pair
+        _, cells = sets.cells_of(own.row_pair)
+        np.testing.assert_array_equal(own.entry_cell, cells)
+    for want, got in zip(robust_bounds(model, sets, policy, machines, problem=alone),
+                         robust_bounds(model, sets, policy, machines, problem=listed)):
+        assert got.on_policy == pytest.approx(want.on_policy, abs=1e-12)
+        assert got.deviation == pytest.approx(want.deviation, abs=1e-12)
+        np.testing.assert_allclose(got.pair_weight, want.pair_weight, rtol=1e-5, atol=1e-9)
+    for want, got in zip(verification_occupancy(alone, sets), verification_occupancy(listed, sets)):
+        np.testing.assert_allclose(np.asarray(got), np.asarray(want), atol=1e-12)
+    return listed
