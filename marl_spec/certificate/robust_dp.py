@@ -332,14 +332,17 @@ def _robust_block(
     hi1 = np.concatenate([sets.upper[step.entry_cell], sets.rest_upper[step.row_pair]])
     rows1 = np.concatenate([row_of_entry, np.arange(nrows)])
     n_e = len(lo1)
-    # flatten (entry, q) → one problem per (row, q): id row·|Q| + q
+    # flatten (entry, q) → one problem per (row, q): id row·|Q| + q (one column: the row itself)
+    def per_column(x: npt.NDArray[Any]) -> npt.NDArray[Any]:
+        return x if nq == 1 else np.repeat(x, nq)
+
     v = np.concatenate([values, rest_value]).ravel()
-    rows = (rows1[:, None] * nq + np.arange(nq)[None, :]).ravel()
-    lo = np.repeat(lo1, nq)
-    hi = np.repeat(hi1, nq)
+    rows = rows1 if nq == 1 else (rows1[:, None] * nq + np.arange(nq)[None, :]).ravel()
+    lo = per_column(lo1)
+    hi = per_column(hi1)
     n = nrows * nq
     base = np.bincount(rows, weights=lo * v, minlength=n)
-    slack = np.repeat(1.0 - np.bincount(rows1, weights=lo1, minlength=nrows), nq)
+    slack = per_column(1.0 - np.bincount(rows1, weights=lo1, minlength=nrows))
     order = _row_order(rows, v, descending=maximize)  # values equal to rounding sort as ties, in any blocking
     r_sorted = rows[order]
     v_sorted = v[order]
@@ -351,8 +354,8 @@ def _robust_block(
     take = np.clip(slack[r_sorted] - before, 0.0, cap)
     robust = base + np.bincount(r_sorted, weights=take * v_sorted, minlength=n)
     if sets.freq is not None and sets.rest_freq is not None and sets.radius is not None:
-        freq = np.repeat(np.concatenate([sets.freq[step.entry_cell], sets.rest_freq[step.row_pair]]), nq)
-        l1 = _l1_sorted(r_sorted, v_sorted, freq[order], first, np.repeat(sets.radius[step.row_pair] / 2.0, nq),
+        freq = per_column(np.concatenate([sets.freq[step.entry_cell], sets.rest_freq[step.row_pair]]))
+        l1 = _l1_sorted(r_sorted, v_sorted, freq[order], first, per_column(sets.radius[step.row_pair] / 2.0),
                         np.bincount(rows, weights=freq * v, minlength=n), maximize=maximize)
         robust = np.minimum(robust, l1) if maximize else np.maximum(robust, l1)
     if not full:
@@ -361,7 +364,7 @@ def _robust_block(
     # [0, 1] from its bound (1 to a deviator, 0 to J). Its true worth is unknown, so all of its mass
     # is looseness, and more cell-fixing draws are what removes it.
     mid1 = 0.5 * (lo1 + hi1)
-    mid = np.repeat(mid1, nq)
+    mid = per_column(mid1)
     v_ref = v.copy()
     v_ref[len(values) * nq :] = 0.0 if maximize else 1.0
     point = np.bincount(rows, weights=mid * v_ref, minlength=n) / np.repeat(
