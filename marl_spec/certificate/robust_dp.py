@@ -355,8 +355,7 @@ def _robust_block(
     robust = base + np.bincount(r_sorted, weights=take * v_sorted, minlength=n)
     if sets.freq is not None and sets.rest_freq is not None and sets.radius is not None:
         freq = per_column(np.concatenate([sets.freq[step.entry_cell], sets.rest_freq[step.row_pair]]))
-        l1 = _l1_sorted(r_sorted, v_sorted, freq[order], first, per_column(sets.radius[step.row_pair] / 2.0),
-                        np.bincount(rows, weights=freq * v, minlength=n), maximize=maximize)
+        l1 = _l1_rows(rows, v, freq, per_column(sets.radius[step.row_pair] / 2.0), n, maximize=maximize)
         robust = np.minimum(robust, l1) if maximize else np.maximum(robust, l1)
     if not full:
         return robust.reshape(nrows, nq), np.zeros((0, nq)), np.zeros((0, nq))
@@ -391,37 +390,23 @@ def _l1_rows(
     rows: npt.NDArray[np.int64], v: npt.NDArray[np.float64], freq: npt.NDArray[np.float64], mass: npt.NDArray[np.float64],
     nrows: int, *, maximize: bool,
 ) -> npt.NDArray[np.float64]:
-    """Per row, max (min) of Σ q v over {q in the simplex : ‖q − p̂‖₁ ≤ 2·mass} (``_l1_sorted`` on
-    the rows' cells sorted best first); every row needs at least one cell."""
-    order = _row_order(rows, v, descending=maximize)
-    r_sorted = rows[order]
-    first = np.searchsorted(r_sorted, np.arange(nrows))
-    return _l1_sorted(r_sorted, v[order], freq[order], first, mass, np.bincount(rows, weights=freq * v, minlength=nrows),
-                      maximize=maximize)
-
-
-def _l1_sorted(
-    r_sorted: npt.NDArray[np.int64], v_sorted: npt.NDArray[np.float64], f_sorted: npt.NDArray[np.float64],
-    first: npt.NDArray[np.int64], mass: npt.NDArray[np.float64], base: npt.NDArray[np.float64], *, maximize: bool,
-) -> npt.NDArray[np.float64]:
     """Per row, max (min) of Σ q v over {q in the simplex : ‖q − p̂‖₁ ≤ 2·mass}: move up to ``mass``
-    from the worst (best) cells, in order, to the single best (worst) cell.
-
-    The cells come sorted as ``_robust_block`` sorts them, best first for this direction (``first``:
-    where each row starts; ``base``: Σ p̂ v per row). So the receiving cell is each row's first, and
-    the mass is taken from the row's end backwards."""
-    nrows = len(first)
-    n_e = len(r_sorted)
-    head = np.zeros(n_e, dtype=bool)
-    head[first] = True
-    cap = np.where(head, 0.0, f_sorted)  # the receiving cell gives nothing
+    from the worst (best) cells, in order, to the single best (worst) cell."""
+    base = np.bincount(rows, weights=freq * v, minlength=nrows)
+    order = _row_order(rows, v, descending=not maximize)  # per row: worst first, the best last (ties as in _robust_block)
+    r_sorted = rows[order]
+    last = np.r_[r_sorted[1:] != r_sorted[:-1], True]
+    cap = np.where(last, 0.0, freq[order])  # the best cell gives nothing
     cum = np.cumsum(cap)
-    last = np.append(first[1:], n_e) - 1  # each row's last cell
-    after = cum[last][r_sorted] - cum  # Σ of cap over the cells after this one in its row
+    first = np.searchsorted(r_sorted, np.arange(nrows))
+    before = cum - cap
+    before -= before[first][r_sorted]
     m = np.minimum(mass, 1.0)
-    take = np.clip(m[r_sorted] - after, 0.0, cap)
+    take = np.clip(m[r_sorted] - before, 0.0, cap)
     moved = np.bincount(r_sorted, weights=take, minlength=nrows)
-    out = base + moved * v_sorted[first] - np.bincount(r_sorted, weights=take * v_sorted, minlength=nrows)
+    best = np.zeros(nrows)
+    best[r_sorted[last]] = v[order][last]
+    out = base + moved * best - np.bincount(r_sorted, weights=take * v[order], minlength=nrows)
     return np.where(np.isfinite(mass), out, np.inf if maximize else -np.inf)
 
 
@@ -470,18 +455,23 @@ class RobustProblem:
             out = self._agent[key] = np.flatnonzero(self.steps[t].row_prob > 0)
         return out  # type: ignore[return-value]
 
-    def on_policy_distinct(self, t: int, tag: npt.NDArray[np.int64] | None, owner: Any) -> tuple[RobustStep, npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    def on_policy_distinct(
+        self, t: int, tag: npt.NDArray[np.int64] | None, owner: Any, *, merge: bool = True,
+    ) -> tuple[RobustStep, npt.NDArray[np.int64], npt.NDArray[np.int64]]:
         """``_distinct_rows`` of π's own rows of step t (``on_policy_index``), ``tag`` per node: one
         robust expectation per distinct body (and value column). ``owner`` (the reward machine the
-        tags come from) keys the cache. Where every row has its own body, ``on_policy_rows``."""
-        if self.steps[t].row_body is None:
+        tags come from) keys the cache. Where every row has its own body, or with ``merge=False``,
+        ``on_policy_rows`` (every row on its own)."""
+        if self.steps[t].row_body is None or not merge:
             return (*self.on_policy_rows(t), np.arange(len(self.on_policy_index(t)), dtype=np.int64))
         return self._distinct(("on distinct", t, id(owner)), self.on_policy_index(t), t, tag, owner)
 
-    def deviation_distinct(self, j: int, t: int, tag: npt.NDArray[np.int64] | None, owner: Any) -> tuple[RobustStep, npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    def deviation_distinct(
+        self, j: int, t: int, tag: npt.NDArray[np.int64] | None, owner: Any, *, merge: bool = True,
+    ) -> tuple[RobustStep, npt.NDArray[np.int64], npt.NDArray[np.int64]]:
         """``on_policy_distinct`` for the rows of ``deviation_index(j, t)``; where every row has its
-        own body, ``deviation_rows``' restriction."""
-        if self.steps[t].row_body is None:
+        own body, or with ``merge=False``, ``deviation_rows``' restriction."""
+        if self.steps[t].row_body is None or not merge:
             sub, entry_row, *_ = self.deviation_rows(j, t)
             return sub, entry_row, np.arange(len(sub.row_node), dtype=np.int64)
         return self._distinct(("deviation distinct", j, t, id(owner)), self.deviation_index(j, t)[0], t, tag, owner)
@@ -586,11 +576,16 @@ def robust_bounds(
         kept: list[tuple[Any, ...]] = [()] * horizon
         dev_rows: list[tuple[Any, ...]] = [()] * horizon  # per step, the rows of j's best actions (built as the pass goes)
         tag = None if cols is None else q_after[:, 0]  # rows of one body read the column of δ(q_j(n), s)
+        # Rows that share a body are solved once only when no sampling follows (weights=False). The
+        # merge changes the rounding of the blocks' cumulative sums in the last bits, and the pair
+        # weights turn on best responses compared to 12 decimals; solving each row on its own there
+        # keeps the sample choices of adaptive estimation those results/ was produced with.
+        merge = not weights
         for t in range(horizon - 1, -1, -1):
             layer, full_step = layers[t], problem.steps[t]
             # J_j from below: π's rows, the worst distribution in each set (once per distinct row)
             rows = problem.on_policy_index(t)
-            st, entry_row, inv = problem.on_policy_distinct(t, tag, rm)
+            st, entry_row, inv = problem.on_policy_distinct(t, tag, rm, merge=merge)
             succ = lower[st.entry_node[:, None], succ_col[st.row_node][entry_row]]
             rob, pt, p_on = _robust_rows(st, sets, succ, lo_q[q_after[st.row_node]], maximize=False, full=weights)
             new_lower = np.zeros_like(lower)
@@ -600,7 +595,7 @@ def robust_bounds(
                 p_on = _per_row_entries(st, inv, p_on).astype(np.float32)  # as ``on_policy_rows(t)`` lists them
             # j's best deviation from above: the rows j's deviations play, the best distribution, the best a_j
             rows, marg, aj, pos = problem.deviation_index(j, t)
-            st, entry_row, inv = problem.deviation_distinct(j, t, tag, rm)
+            st, entry_row, inv = problem.deviation_distinct(j, t, tag, rm, merge=merge)
             succ = upper[st.entry_node[:, None], succ_col[st.row_node][entry_row]]
             rob, pt, p_dev = _robust_rows(st, sets, succ, hi_q[q_after[st.row_node]], maximize=True, full=weights)
             del succ

@@ -210,7 +210,8 @@ def test_the_robust_graph_listed_from_the_support_graph_gives_the_forward_pass_b
 @given(seed=st.integers(0, 10_000), actions=st.sampled_from([2, 3]), base=st.sampled_from([5, 20]))
 def test_rows_that_share_a_body_give_the_bounds_of_rows_with_their_own(seed: int, actions: int, base: int) -> None:
     """The listed graph's rows of j with one pair and one δ(q_j, s) share their successors; solving
-    each such body once gives the bounds, pair weights and occupancies of every row solved alone."""
+    each such body once gives the bounds of every row solved alone, and the pair weights and
+    occupancies (read row by row) are those of rows that each list their own successors."""
     _check_shared_bodies(*_verified_on_an_estimate(seed, actions, base))
 
 
@@ -234,11 +235,16 @@ def _check_shared_bodies(games: PunishmentGames, verdict: Any, sets: Any) -> Rob
     for own in alone.steps:  # a body's entries are the cells of its rows' pair
         _, cells = sets.cells_of(own.row_pair)
         np.testing.assert_array_equal(own.entry_cell, cells)
-    for want, got in zip(robust_bounds(model, sets, policy, machines, problem=alone),
-                         robust_bounds(model, sets, policy, machines, problem=listed)):
+    # without pair weights the listed graph's bodies are solved once each
+    for want, got in zip(robust_bounds(model, sets, policy, machines, problem=alone, weights=False),
+                         robust_bounds(model, sets, policy, machines, problem=listed, weights=False)):
         assert got.on_policy == pytest.approx(want.on_policy, abs=1e-12)
         assert got.deviation == pytest.approx(want.deviation, abs=1e-12)
-        np.testing.assert_allclose(got.pair_weight, want.pair_weight, rtol=1e-5, atol=1e-9)
+    # with them every row is solved on its own: the same arrays, so the same bits
+    for want, got in zip(robust_bounds(model, sets, policy, machines, problem=alone),
+                         robust_bounds(model, sets, policy, machines, problem=listed)):
+        assert (got.on_policy, got.deviation) == (want.on_policy, want.deviation)
+        np.testing.assert_array_equal(got.pair_weight, want.pair_weight)
     for want, got in zip(verification_occupancy(alone, sets), verification_occupancy(listed, sets)):
         np.testing.assert_allclose(np.asarray(got), np.asarray(want), atol=1e-12)
     return listed
