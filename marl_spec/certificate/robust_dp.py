@@ -12,8 +12,9 @@ with n' = (s', next_memory(m, s, a, s', t)): the memory reads the joint action a
 deviation triggers π's punishments exactly as in play. A policy may offer ``lumped_next_memories``
 (``NashPolicy`` does): next memories in which memories that every bound values alike are one node
 (after a deviation τ reads only the deviator's reward-machine state), so fewer nodes give the same
-bounds. A cell's value is its successor's; the rest
-cell holds successors the earlier draws never showed (states outside M̃ among them), so it is
+bounds. A builder may also say which rows lead to the same successors (``RobustStep.row_body``):
+without pair weights each such body's min/max is solved once. A cell's value is its successor's;
+the rest cell holds successors the earlier draws never showed (states outside M̃ among them), so it is
 valued at the worst any state could be worth: for L the smallest acceptance probability a run from
 δ(q, s) can have (1 only when every RM state reachable from it accepts, else 0), for U the
 largest (0 only when no accepting RM state is reachable, else 1).
