@@ -591,9 +591,9 @@ def robust_bounds(
             rob, pt, p_on = _robust_rows(st, sets, succ, lo_q[q_after[st.row_node]], maximize=False, full=weights)
             new_lower = np.zeros_like(lower)
             np.add.at(new_lower, full_step.row_node[rows], full_step.row_prob[rows, None] * rob[inv])
-            if weights:
-                gap_on = (pt - rob)[inv].astype(np.float32)
-                p_on = _per_row_entries(st, inv, p_on).astype(np.float32)  # as ``on_policy_rows(t)`` lists them
+            if weights:  # (every row solved on its own: st is ``on_policy_rows(t)``, inv the identity)
+                gap_on = (pt - rob).astype(np.float32)
+                p_on = p_on.astype(np.float32)
             # j's best deviation from above: the rows j's deviations play, the best distribution, the best a_j
             rows, marg, aj, pos = problem.deviation_index(j, t)
             st, entry_row, inv = problem.deviation_distinct(j, t, tag, rm, merge=merge)
@@ -611,20 +611,13 @@ def robust_bounds(
             # kept for the weights' forward pass, in single precision (they only rank pairs), and of
             # the deviation rows only those whose a_j is j's best for some q
             best = np.flatnonzero((aj[:, None] == choice[pos]).any(axis=1))
-            dev_rows[t] = (*_rows_of(full_step, rows[best]), marg[best], aj[best], pos[best])
-            kept[t] = (gap_on, (rob - pt)[inv[best]].astype(np.float32), choice, p_on,
-                       _per_row_entries(st, inv[best], p_dev).astype(np.float32))
+            dev_rows[t] = (*_rows_of(st, best), marg[best], aj[best], pos[best])  # (st: ``deviation_rows(j, t)``'s)
+            kept[t] = (gap_on, (rob - pt)[best].astype(np.float32), choice, p_on,
+                       p_dev[np.isin(entry_row, best)].astype(np.float32))
         weight = _pair_weights(problem, dev_rows, kept, succ_col, graph.root, root_col, n_nodes, nc) if weights else np.zeros(0)
         del dev_rows, kept
         out.append(AgentBounds(float(lower[graph.root, root_col]), float(upper[graph.root, root_col]), weight))
     return out
-
-
-def _per_row_entries(st: RobustStep, rows: npt.NDArray[np.int64], values: npt.NDArray[Any]) -> npt.NDArray[Any]:
-    """``values`` per entry of ``st`` (one body per row), listed for ``rows`` of it in turn (a row
-    may repeat)."""
-    lens = np.diff(st.entry_ptr)[rows]
-    return values[ranges(st.entry_ptr[rows], lens)]
 
 
 def _tracked_states(graph: _Graph | NodeTable, rm: RewardMachine, j: int) -> npt.NDArray[np.int64] | None:
