@@ -58,9 +58,14 @@ def test_same_to_the_digits_shown() -> None:
 
 
 @pytest.fixture(scope="module")
-def quick_start(tmp_path_factory: pytest.TempPathFactory) -> str:
-    assert "pip install -e . && marl-search run intersection --spec 1 --sample-budget certify\n" in README
-    return cli("run", "intersection", "--spec", "1", "--sample-budget", "certify", cwd=tmp_path_factory.mktemp("quick"))
+def quick_start_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return tmp_path_factory.mktemp("quick")
+
+
+@pytest.fixture(scope="module")
+def quick_start(quick_start_dir: Path) -> str:
+    assert "pip install -e . && marl-search run intersection --spec 1\n" in README
+    return cli("run", "intersection", "--spec", "1", cwd=quick_start_dir)
 
 
 def test_quick_start_prints_what_the_readme_shows(quick_start: str) -> None:
@@ -78,8 +83,13 @@ def test_quick_start_prints_what_the_readme_shows(quick_start: str) -> None:
         assert re.sub(NUMBER, "#", want) == re.sub(NUMBER, "#", got)
 
 
-def test_certified_delta_and_pac_figures_match_what_is_printed(quick_start: str) -> None:
-    delta = re.search(r"certifies δ=(\S+) at", quick_start).group(1)
+def test_certified_delta_and_pac_figures_match_what_is_printed(quick_start: str, quick_start_dir: Path) -> None:
+    import json
+
+    record = json.loads((quick_start_dir / "results/policies/intersection/phi1/high-nash-planned/seed0.json").read_text())
+    delta = f"{record['certified_delta']:.3g}"
+    assert same_to_the_digits_shown(re.search(r"would need K=(\S+) samples", quick_start).group(1),
+                                     f"{record['a_priori_samples_per_pair']:.3g}")
     quoted = re.search(r"(\d\.\d+)·10([⁰¹²³⁴⁵⁶⁷⁸⁹]+) on Intersection φ1 with the default", README)
     assert quoted is not None
     exponent = int(quoted.group(2).translate(str.maketrans("⁰¹²³⁴⁵⁶⁷⁸⁹", "0123456789")))
@@ -139,9 +149,9 @@ def test_python_snippets_print_what_their_comments_say(index: int, tmp_path: Pat
 def test_the_check_section_prints_what_the_readme_shows(tmp_path: Path) -> None:
     marker = "## Checking a saved policy from fresh samples"
     commands = block_after(marker, "bash").strip().splitlines()
-    assert commands == ["marl-search run single-lane --spec 1 --sample-budget certify --quiet --out sl1.json",
+    assert commands == ["marl-search run single-lane --spec 1 --quiet --out sl1.json",
                         "marl-search check sl1.json --samples 6000 --exact"]
-    cli("run", "single-lane", "--spec", "1", "--sample-budget", "certify", "--quiet", "--out", "sl1.json", cwd=tmp_path)
+    cli("run", "single-lane", "--spec", "1", "--quiet", "--out", "sl1.json", cwd=tmp_path)
     printed = cli("check", "sl1.json", "--samples", "6000", "--exact", cwd=tmp_path).strip().splitlines()
     shown = block_after(marker).strip().splitlines()
     assert len(printed) == len(shown)

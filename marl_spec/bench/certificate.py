@@ -19,7 +19,6 @@ says so). It then writes ``OUT/certificate.json`` (every run's numbers) and ``OU
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import sys
 from collections.abc import Sequence
@@ -91,44 +90,31 @@ def _violation(rec: dict[str, Any]) -> bool:
 
 
 def projection(rec: dict[str, Any], epsilon: float = EPSILON) -> dict[str, Any] | None:
-    """The samples the bound would need to reach ``epsilon``, by its own formula (None when certified).
-
-    A pair's held-out draws n fix the width of its rest cell at zero count (``confidence``,
-    Clopper-Pearson): w(n) = 1 − α^{1/n}, with α the smallest per-cell failure a deterministic pair
-    can get, p / (2 · max_pairs) / |levels| / 4 (two cells, two sides). The measured ε̄ is read as
-    m such rest cells along the way, ε̄ = 1 − (1 − w(n))^m; the bound falls to ε once
-    1 − (1 − w(n*))^m ≤ ε, i.e. at n* = ``samples_needed``(1 − (1 − ε)^{1/m}, α) held-out draws per
-    pair (``per_pair_rest``). Cells whose mass lies away from 0 and 1 shrink like 1/√n instead:
-    n·(ε̄/ε)² (``per_pair_sqrt``). Totals: per-pair draws / 0.9 (a tenth fixes the cells) times the
-    pairs the run estimated. A projection, not a measurement: it assumes the frequencies stay.
-    """
-    from ..certificate.confidence import samples_needed
+    """The samples the bound would need to reach ``epsilon``, by its own formula (None when certified):
+    ``certificate.forecast.forecast_samples`` applied to the record."""
+    from ..certificate.forecast import forecast_samples
     from ..search.adaptive_estimation import AdaptiveRule
 
     cert = rec.get("certificate")
     eb = rec.get("epsilon_bound")
     if not cert or eb is None or eb <= epsilon or not cert.get("pairs"):
         return None
-    pairs = int(cert["pairs"])
-    n = cert["heldout_samples"] / pairs
     adaptive = bool(rec.get("stats", {}).get("adaptive_estimation"))
-    levels = len(AdaptiveRule().levels) if adaptive else 1
     joint = int(rec.get("stats", {}).get("joint_actions") or 1)
     max_pairs = int(rec.get("settings", {}).get("max_states") or DEFAULT_MAX_STATES) * joint
-    alpha = cert["p"] / (2.0 * max_pairs) / levels / 4.0
-    w = 1.0 - alpha ** (1.0 / n)
-    out: dict[str, Any] = {"alpha": alpha, "heldout_per_pair": n, "width": w, "pairs": pairs}
-    if eb >= 1.0 - 1e-12:
+    f = forecast_samples(
+        float(eb), heldout_samples=int(cert["heldout_samples"]), pairs=int(cert["pairs"]), p=float(cert["p"]),
+        max_pairs=max_pairs, levels=len(AdaptiveRule().levels) if adaptive else 1, epsilon=epsilon,
+    )
+    if f is None:
+        return None
+    out: dict[str, Any] = {"alpha": f.alpha, "heldout_per_pair": f.heldout_per_pair, "width": f.width, "pairs": f.pairs}
+    if f.loose_cells is None:
         out.update(per_pair_rest=None, per_pair_sqrt=None, total_rest=None, total_sqrt=None,
                    note="ε̄ = 1: nothing to scale from")
         return out
-    m = math.log1p(-eb) / math.log1p(-w)
-    n_rest = samples_needed(1.0 - (1.0 - epsilon) ** (1.0 / m), alpha)
-    n_sqrt = int(math.ceil(n * (eb / epsilon) ** 2))
-    out.update(
-        loose_cells=m, per_pair_rest=n_rest, per_pair_sqrt=n_sqrt,
-        total_rest=int(math.ceil(n_rest / 0.9)) * pairs, total_sqrt=int(math.ceil(n_sqrt / 0.9)) * pairs,
-    )
+    out.update(loose_cells=f.loose_cells, per_pair_rest=f.per_pair_rest, per_pair_sqrt=f.per_pair_sqrt,
+               total_rest=f.total_rest, total_sqrt=f.total_sqrt)
     return out
 
 

@@ -21,7 +21,7 @@ from ..spectrl.reward_machine import RewardMachine
 from .confidence import METHOD, ConfidenceSets, confidence_sets
 from .robust_dp import AgentBounds, RobustProblem, robust_bounds
 
-__all__ = ["Certificate", "certify", "verdict_of"]
+__all__ = ["Certificate", "certify", "verdict_of", "NOT_CERTIFIED"]
 
 
 @dataclass
@@ -91,13 +91,30 @@ def certify(
     )
 
 
-def verdict_of(certificate: Certificate | None, epsilon: float, *, accepted: bool) -> str:
-    """"PAC-certified" when ε̄ ≤ ε, else "verified on the estimated model (ε̄ = …)"."""
+NOT_CERTIFIED = "not certified"
+"""The start of every verdict of an accepted policy whose ε̄ does not reach ε."""
+
+
+def verdict_of(certificate: Certificate | None, epsilon: float, *, accepted: bool, samples_needed: int | None = None) -> str:
+    """The verdict of a search, worded by what it proves.
+
+    - "PAC-certified": ε̄ ≤ ε (with probability ≥ 1 − p an ε-Nash equilibrium of the real game);
+    - "not certified: ε̄ = … > ε = …; …": the policy passed VERIFYNASH on M̃ only, which proves
+      nothing about the real game; it names what would certify it (``samples_needed``, the bound's
+      own projection, ``certificate.forecast``) or, without a certificate, how to get one;
+    - "no equilibrium found": no candidate passed.
+    """
     if not accepted:
         return "no equilibrium found"
     if certificate is None:
-        return "verified on the estimated model"
+        return f"{NOT_CERTIFIED}: no ε̄ computed (certify=False); passes verification on the estimated model only"
     if certificate.certifies(epsilon):
         return "PAC-certified"
-    return f"verified on the estimated model (ε̄ = {certificate.epsilon_bound:.3g})"
-
+    need = (
+        f"the bound projects about {samples_needed / 1e6:.3g}M estimation samples to certify"
+        if samples_needed is not None else "the bound cannot project the samples to certify (ε̄ = 1)"
+    )
+    return (
+        f"{NOT_CERTIFIED}: ε̄ = {certificate.epsilon_bound:.3g} > ε = {epsilon:g}; passes verification on the "
+        f"estimated model only; {need}"
+    )

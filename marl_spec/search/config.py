@@ -23,7 +23,7 @@ from ..validation import (
     positive_number,
 )
 
-__all__ = ["SearchConfig", "validate_search_arguments"]
+__all__ = ["SearchConfig", "validate_search_arguments", "resolved_samples_per_pair", "resolved_sample_budget"]
 
 
 def _opt(default: Any, help: str) -> Any:
@@ -58,12 +58,13 @@ class SearchConfig:
         'verification of the best candidate needs it); default: 2000 (published) for candidates="paths", '
         '"adaptive" otherwise',
     )
-    sample_budget: str | int = _opt(
-        "verify",
-        'what samples_per_pair="adaptive" samples for: "verify" (at most 4 × the first BFS-ESTIMATE, placed '
-        'on the pairs π\'s run and its deviations play: enough for verification, ε̄ reported but mostly above ε), '
-        '"certify" (sample until ε̄ ≤ ε, up to 120 × the first BFS-ESTIMATE, where ε̄ is loosest: PAC-certified '
-        'where that is in reach) or a total number of estimation samples',
+    sample_budget: str | int | None = _opt(
+        None,
+        'what samples_per_pair="adaptive" samples for: "certify" (the default: sample until ε̄ ≤ ε, up to '
+        '120 × the first BFS-ESTIMATE, where ε̄ is loosest; PAC-certified where that is in reach, otherwise '
+        'the verdict says "not certified"), "verify" (the cheap mode: at most 4 × the first BFS-ESTIMATE, '
+        'placed on the pairs π\'s run and its deviations play; enough for verification on M̃, ε̄ reported but '
+        'mostly above ε) or a total number of estimation samples',
     )
     candidates: str = _opt(
         "planned",
@@ -103,9 +104,9 @@ def validate_search_arguments(game: Any, specs: Mapping[AgentID, Spec], config: 
     if not (k is None or k in ("pac", "adaptive") or (isinstance(k, int) and not isinstance(k, bool) and k >= 1)):
         raise ValueError(f'samples_per_pair must be a positive integer, "pac" or "adaptive", got {k!r}')
     b = config.sample_budget
-    if not (b in SAMPLE_BUDGETS or (isinstance(b, int) and not isinstance(b, bool) and b >= 1)):
+    if not (b is None or b in SAMPLE_BUDGETS or (isinstance(b, int) and not isinstance(b, bool) and b >= 1)):
         raise ValueError(f'sample_budget must be "verify", "certify" or a positive number of samples, got {b!r}')
-    if b != "verify" and resolved_samples_per_pair(config) != "adaptive":
+    if b is not None and b != "verify" and resolved_samples_per_pair(config) != "adaptive":
         raise ValueError(
             f'sample_budget={b!r} applies to samples_per_pair="adaptive" only, but this run uses K = '
             f'{resolved_samples_per_pair(config)!r} per pair; drop sample_budget or set samples_per_pair="adaptive"'
@@ -115,6 +116,18 @@ def validate_search_arguments(game: Any, specs: Mapping[AgentID, Spec], config: 
     for name in ("exploration", "learning_rate", "discount"):
         in_range(name, getattr(config, name), 0.0, 1.0)
     check_game_and_specs(game, specs, "HIGHNASHSEARCH")
+
+
+DEFAULT_SAMPLE_BUDGET = "certify"
+"""What adaptive estimation samples for unless told otherwise: a PAC certificate (ε̄ ≤ ε)."""
+
+
+def resolved_sample_budget(config: SearchConfig) -> str | int | None:
+    """``sample_budget`` as the run uses it: ``"certify"`` for adaptive estimation unless set; None
+    (nothing to budget) for a fixed or PAC K."""
+    if resolved_samples_per_pair(config) != "adaptive":
+        return None
+    return DEFAULT_SAMPLE_BUDGET if config.sample_budget is None else config.sample_budget
 
 
 def resolved_samples_per_pair(config: SearchConfig) -> int | str:

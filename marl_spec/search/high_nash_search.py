@@ -20,6 +20,7 @@ from typing import Any
 
 from ..certificate.certify import Certificate, certify, verdict_of
 from ..certificate.confidence import confidence_sets
+from ..certificate.forecast import forecast_samples
 from ..graph.abstract import abstract_graph
 from ..markov.empirical import EmpiricalGame
 from ..markov.estimate import bfs_estimate, certified_delta, pac_samples_per_pair
@@ -34,7 +35,7 @@ from ..types import AgentID, ProgressCallback
 from ..validation import check_callback, check_seed, check_specs_on_state
 from .adaptive_estimation import AdaptiveRule, estimate_adaptively, report_json
 from .candidates import Candidate, CandidateContext, CandidateSource, merge_candidates
-from .config import SearchConfig, resolved_samples_per_pair, validate_search_arguments
+from .config import SearchConfig, resolved_sample_budget, resolved_samples_per_pair, validate_search_arguments
 from .planner import PlannedCandidates
 from .prioritized_enumeration import PathCandidates
 from .result import SearchResult
@@ -86,8 +87,9 @@ def high_nash_search(
         on_progress: called with (phase, done, total).
         sources: the candidate sources (``search.candidates.CandidateSource``), in tie-break
             order; default: those ``candidates`` names.
-        **options: further ``SearchConfig`` fields (``sample_budget``: ``"verify"`` (default),
-            ``"certify"`` (sample until ε̄ ≤ ε where in reach) or a number of samples;
+        **options: further ``SearchConfig`` fields (``sample_budget``: ``"certify"`` (the default:
+            sample until ε̄ ≤ ε where in reach), ``"verify"`` (the cheap mode: enough samples for
+            VERIFYNASH on M̃, no guarantee on the real game) or a number of samples;
             ``episode_cap``, ``exploration``, ``max_states``, …).
 
     Notes:
@@ -113,6 +115,7 @@ def high_nash_search(
         samples_per_pair=samples_per_pair, candidates=candidates, **options,
     )
     validate_search_arguments(game, specs, config)
+    config = dataclasses.replace(config, sample_budget=resolved_sample_budget(config))
     check_seed(seed)
     check_callback("on_progress", on_progress)
     sources_named = sources is None
@@ -167,15 +170,19 @@ def high_nash_search(
     accepted = verdicts[-1] if verdicts and verdicts[-1].accepted else None
     best = accepted if accepted is not None else (verdicts[0] if verdicts else None)
     policy = punishment_strategy(accepted, games) if accepted is not None else None
-    cert = certified_delta(
-        samples_per_pair=k, p=config.p, num_states=model.num_states, rm_states=q_max, horizon=context.horizon,
+    sizes = dict(
+        p=config.p, num_states=model.num_states, rm_states=q_max, horizon=context.horizon,
         memory_states=max(verdicts[-1].memory_states if verdicts else 1, 1), joint_actions=model.num_joint_actions,
     )
+    cert = certified_delta(samples_per_pair=k, **sizes)
+    a_priori = pac_samples_per_pair(delta=config.delta, **sizes)  # Alg. 5, line 2
     certificate = None
     if policy is not None and config.certify:  # the last round's ε̄ is that of π ⋈ τ when its candidate won
         reuse = refined_cert is not None and accepted is not None and accepted.candidate is refined
         certificate = refined_cert if reuse else _certificate(accepted, games, policy, config)
-    verdict = verdict_of(certificate, config.epsilon, accepted=accepted is not None)
+    verdict = verdict_of(
+        certificate, config.epsilon, accepted=accepted is not None, samples_needed=_samples_needed(certificate, model, config),
+    )
     return SearchResult(
         algorithm=ALGORITHM_NAMES.get(config.candidates, "high-nash") if sources_named else "high-nash",
         found=accepted is not None,
@@ -192,6 +199,7 @@ def high_nash_search(
         epsilon_bound=certificate.epsilon_bound if certificate is not None else None,
         certificate=certificate.to_json() if certificate is not None else None,
         certified_delta=cert,
+        a_priori_samples_per_pair=a_priori,
         requested_delta=config.delta,
         samples_per_pair=k,
         punishments_pure=policy.all_pure if policy is not None else None,
@@ -308,6 +316,17 @@ def _certificate(accepted: CandidateVerdict, games: PunishmentGames, policy: Any
     sets = confidence_sets(model, config.p, max_pairs=config.max_states * model.num_joint_actions)
     problem = robust_problem_of(accepted.support, games, sets, policy)
     return certify(model, policy, games.machines, p=config.p, sets=sets, problem=problem, weights=False)  # no sampling follows
+
+
+def _samples_needed(certificate: Certificate | None, model: EmpiricalGame, config: SearchConfig) -> int | None:
+    """The estimation samples ε̄'s own formula projects for reaching ε (``certificate.forecast``), or None."""
+    if certificate is None:
+        return None
+    forecast = forecast_samples(
+        certificate.epsilon_bound, heldout_samples=certificate.heldout_samples, pairs=certificate.pairs, p=certificate.p,
+        max_pairs=config.max_states * model.num_joint_actions, levels=max(len(model.levels), 1), epsilon=config.epsilon,
+    )
+    return None if forecast is None else forecast.total_rest
 
 
 def _warnings(verdicts: Sequence[CandidateVerdict]) -> list[str]:

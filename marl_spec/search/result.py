@@ -27,14 +27,17 @@ class SearchResult(RunResult):
         candidates: every verified candidate in verification order (``CandidateVerdict.record``: its
             rank, source and the source's fields, Ĵ_j, dev_j, |M| and whether it was accepted).
         samples: simulator steps per phase (enumeration, estimation, evaluation) and total.
-        verdict: "PAC-certified" (ε̄ ≤ ε), "verified on the estimated model (ε̄ = …)" or "no
-            equilibrium found".
+        verdict: "PAC-certified" (ε̄ ≤ ε), "not certified: ε̄ = … > ε = …; …" (passed VERIFYNASH on
+            M̃ only; it names the samples the bound projects to certify) or "no equilibrium found".
         epsilon_bound: ε̄, an upper bound on the real game's ε_min(π ⋈ τ) that holds with
             probability ≥ 1 − p over the estimation samples (``marl_spec.certificate``); None when
             nothing was accepted or the run kept no held-out draws (``certify=False``).
         certificate: what ε̄ is made of: per agent the bounds L_j ≤ J_j and U_j ≥ the best
             deviation's value, the confidence method, p and the samples used (or None).
         certified_delta: the δ that the K used certifies at p (Lemma 6.9 / Thm. 6.10 inverted).
+        a_priori_samples_per_pair: the K per (state, joint action) that Thm. 6.10 needs for the requested
+            δ at p (Alg. 5, line 2, with this run's |S̃|, |M|, |Q|, H and |A|): the a-priori bound, beside
+            which ε̄ is measured from the samples actually drawn.
         requested_delta: the δ asked for (the acceptance margin is ε − δ).
         samples_per_pair: the K used by BFS-ESTIMATE.
         punishments_pure: whether every punishment strategy is pure (None when not found).
@@ -55,28 +58,35 @@ class SearchResult(RunResult):
     epsilon_bound: float | None = None
     certificate: dict[str, Any] | None = None
     certified_delta: float
+    a_priori_samples_per_pair: int | None = None
     requested_delta: float
     samples_per_pair: int
     punishments_pure: bool | None
 
     def verdict_text(self) -> str:
-        """``verdict``: "PAC-certified", "verified on the estimated model (ε̄ = …)" or "no equilibrium found"."""
+        """``verdict``: "PAC-certified", "not certified: ε̄ = … > ε = …; …" or "no equilibrium found"."""
         return self.verdict
 
     def summary(self) -> str:
         """A few lines for a terminal: verdict, welfare, J/dev/gain per agent, samples, candidates and time."""
-        thesis = f"K={self.samples_per_pair} certifies δ={self.certified_delta:.3g} at p={self.config['p']} (Thm. 6.10)"
         lines = [f"verdict: {self.verdict} (ε={self.config['epsilon']}, δ={self.requested_delta})"]
         if self.certificate is not None and self.epsilon_bound is not None:
             c = self.certificate
             lines.append(
                 f"certificate: ε̄ = {self.epsilon_bound:.3f} with probability ≥ {1 - c['p']:g} "
-                f"({c['heldout_samples'] / 1e6:.3f}M held-out draws, {c['pairs']} pairs); {thesis}"
+                f"({c['heldout_samples'] / 1e6:.3f}M held-out draws, {c['pairs']} pairs)"
             )
             if self.epsilon_bound > self.config["epsilon"] and self.config.get("sample_budget") == "verify":
-                lines.append('  sample_budget="certify" (--sample-budget certify) samples until ε̄ ≤ ε where that is in reach')
+                lines.append('  sample_budget="certify" (the default) samples until ε̄ ≤ ε where that is in reach')
         else:
-            lines.append(f"certificate: none; {thesis}")
+            lines.append("certificate: none")
+        if self.a_priori_samples_per_pair is not None:
+            pairs = self.stats.get("model_states", 0) * self.stats.get("joint_actions", 0)
+            lines.append(
+                f"a-priori bound (Thm. 6.10): δ={self.requested_delta} at p={self.config['p']} would need "
+                f"K={self.a_priori_samples_per_pair:.3g} samples per (state, joint action), "
+                f"{self.a_priori_samples_per_pair * pairs:.3g} in all"
+            )
         lines.append(f"welfare: {self.welfare:.3f}")
         source = self.candidates[-1].get("source", "path") if self.candidates else "path"
         label = "MC" if source == "path" else "planner"

@@ -117,3 +117,72 @@ class RandomPolicy:
 
     def to_json(self) -> dict[str, Any]:
         return {"type": "random-test-policy", "seed": self.seed}
+
+
+class RareShortcutRace:
+    """Two agents race along their own lane of ``length`` cells; each wants to arrive while the
+    other has not (``first_i``). Actions: 0 wait, 1 move (one cell with probability ``move``, else
+    stay), 2 shortcut (straight to the end with probability ``rare``, else stay). The shortcut is a
+    rare transition: with a few dozen samples per pair most pairs never show it succeed, so a model
+    estimated from them undervalues it, while in the real game an agent left waiting gains about
+    ``rare`` per step by trying it until the other arrives."""
+
+    possible_agents = ["a0", "a1"]
+
+    def __init__(self, *, length: int = 4, horizon: int = 10, rare: float = 0.03, move: float = 0.9, seed: int = 0) -> None:
+        self.length, self.horizon, self.rare, self.move = length, horizon, rare, move
+        self.initial_state = (0, 0)
+        self.np_random = np.random.default_rng(seed)
+        self.state = self.initial_state
+        self.agents = list(self.possible_agents)
+
+    def action_space(self, agent: str) -> gymnasium.spaces.Discrete:
+        return gymnasium.spaces.Discrete(3)
+
+    def _moves(self, x: int, a: int) -> dict[int, float]:
+        if x >= self.length or a == 0:
+            return {x: 1.0}
+        if a == 1:
+            return {x + 1: self.move, x: 1.0 - self.move}
+        return {self.length: self.rare, x: 1.0 - self.rare}
+
+    def transition_distribution(self, s: tuple[int, int], a: tuple[int, int]) -> dict[tuple[int, int], float]:
+        out: dict[tuple[int, int], float] = {}
+        for x0, p0 in self._moves(int(s[0]), int(a[0])).items():
+            for x1, p1 in self._moves(int(s[1]), int(a[1])).items():
+                out[(x0, x1)] = out.get((x0, x1), 0.0) + p0 * p1
+        return out
+
+    def sample_transitions(self, s: tuple[int, int], a: tuple[int, int], n: int) -> dict[tuple[int, int], int]:
+        dist = self.transition_distribution(s, a)
+        keys = list(dist)
+        counts = self.np_random.multinomial(n, [dist[k] for k in keys])
+        return {k: int(c) for k, c in zip(keys, counts) if c}
+
+    def reset(self, seed: int | None = None, options: Any = None) -> tuple[dict[str, Any], dict[str, Any]]:
+        if seed is not None:
+            self.np_random = np.random.default_rng(seed)
+        self.state = self.initial_state
+        self.agents = list(self.possible_agents)
+        return {a: self.state for a in self.agents}, {a: {} for a in self.agents}
+
+    def step(self, actions: dict[str, int]) -> Any:
+        dist = self.transition_distribution(self.state, (int(actions["a0"]), int(actions["a1"])))
+        keys = list(dist)
+        self.state = keys[int(self.np_random.choice(len(keys), p=[dist[k] for k in keys]))]
+        return {a: self.state for a in self.agents}, {}, {}, {}, {}
+
+    def snapshot(self) -> tuple[int, int]:
+        return self.state
+
+    def restore(self, state: tuple[int, int]) -> None:
+        self.state = (int(state[0]), int(state[1]))
+        self.agents = list(self.possible_agents)
+
+    def specs(self) -> dict[str, Any]:
+        """achieve first_i: agent i at the end while the other is not."""
+        end = self.length
+        return {
+            agent: achieve(Atom(f"first_{i}", lambda s, i=i: 1.0 if s[i] >= end and s[1 - i] < end else -1.0))
+            for i, agent in enumerate(self.possible_agents)
+        }

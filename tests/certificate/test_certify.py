@@ -10,7 +10,7 @@ import pytest
 
 import games
 from marl_spec import achieve, high_nash_search
-from marl_spec.certificate.certify import certify, verdict_of
+from marl_spec.certificate.certify import Certificate, certify, verdict_of
 from marl_spec.certificate.confidence import CertificateUnavailable, clopper_pearson, confidence_sets, label_failure
 from marl_spec.markov.estimate import bfs_estimate
 from marl_spec.markov.sampler import Sampler
@@ -139,7 +139,14 @@ def test_no_heldout_draws_no_certificate() -> None:
 
 def test_verdicts() -> None:
     assert verdict_of(None, 0.05, accepted=False) == "no equilibrium found"
-    assert verdict_of(None, 0.05, accepted=True) == "verified on the estimated model"
+    assert verdict_of(None, 0.05, accepted=True).startswith("not certified: no ε̄ computed")
+    loose = Certificate(epsilon_bound=0.3, agents={}, method="", p=0.05, samples=10, heldout_samples=9, pairs=1)
+    assert verdict_of(loose, 0.05, accepted=True, samples_needed=2_500_000) == (
+        "not certified: ε̄ = 0.3 > ε = 0.05; passes verification on the estimated model only; "
+        "the bound projects about 2.5M estimation samples to certify"
+    )
+    assert verdict_of(loose, 0.3, accepted=True) == "PAC-certified"
+    assert verdict_of(loose, 0.05, accepted=False) == "no equilibrium found"
 
 
 def test_refinement_steps_stay_on_levels_and_within_room() -> None:
@@ -171,4 +178,4 @@ def test_search_reports_the_certificate_and_it_round_trips() -> None:
     assert back.epsilon_bound == result.epsilon_bound and back.certificate == result.certificate
     off = high_nash_search(sc.game, sc.specs, seed=0, candidates="paths", samples_per_pair=400, edge_steps=4000, rollouts=200,
                            certify=False)
-    assert off.epsilon_bound is None and off.verdict == "verified on the estimated model"
+    assert off.epsilon_bound is None and off.verdict.startswith("not certified: no ε̄ computed (certify=False)")

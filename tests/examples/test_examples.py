@@ -25,7 +25,7 @@ def run_example(name: str, *args: str, timeout: float = 120) -> str:
 
 def test_quickstart(tmp_path: Path) -> None:
     out = run_example("quickstart.py", "--fast", "--out", str(tmp_path / "policy.json"))
-    assert re.search(r"verdict: (PAC-certified|verified on the estimated model)", out)
+    assert re.search(r"verdict: (PAC-certified|not certified: )", out)
     # Intersection φ1 with planned candidates: the east-west car goes first, and the NS cars are
     # paid where its move fails (the thesis' path policies: 0.33)
     welfare = float(re.search(r"exact: welfare ([0-9.]+)", out).group(1))
@@ -38,7 +38,7 @@ def test_custom_game() -> None:
     out = run_example("custom_game.py", "--fast")
     assert "conformance checks passed" in out
     assert "left: achieve at_goal(left) ensuring safe" in out
-    assert re.search(r"verdict: (PAC-certified|verified on the estimated model)", out)
+    assert re.search(r"verdict: (PAC-certified|not certified: )", out)
     welfare = float(re.search(r"exact: welfare ([0-9.]+)", out).group(1))
     eps_min = float(re.search(r"epsilon_min ([0-9.]+)", out).group(1))
     assert welfare > 0.95 and eps_min <= 0.05  # one robot waits in the bay, both get through

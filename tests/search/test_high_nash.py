@@ -70,7 +70,8 @@ def test_search_result_from_json_is_the_inverse_of_to_json(intersection_1) -> No
 def test_single_lane_phi1_everyone_reaches() -> None:
     sc = games.scenario("single-lane", 1)
     result = high_nash_search(sc.game, sc.specs, seed=0, **SMALL)
-    assert result.found and result.verdict == f"verified on the estimated model (ε̄ = {result.epsilon_bound:.3g})"
+    assert result.found and result.verdict.startswith(f"not certified: ε̄ = {result.epsilon_bound:.3g} > ε = 0.05; ")
+    assert "equilibrium" not in result.verdict and "estimation samples to certify" in result.verdict
     assert result.welfare == pytest.approx(1.0, abs=0.01)
     ev = exact_scores(sc.game, sc.specs, result.policy)
     assert ev.epsilon_min <= 0.05 and ev.welfare > 0.99

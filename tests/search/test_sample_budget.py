@@ -1,5 +1,5 @@
-"""What adaptive estimation samples for (``sample_budget``): a verifying budget, a certifying one,
-or a number of samples; and the last round's certificate is the result's."""
+"""What adaptive estimation samples for (``sample_budget``): a certifying budget (the default), the
+cheap verifying one, or a number of samples; and the last round's certificate is the result's."""
 
 from __future__ import annotations
 
@@ -13,10 +13,10 @@ from marl_spec.search.adaptive_estimation import AdaptiveRule
 @pytest.fixture(scope="module")
 def verify_run():
     sc = games.scenario("single-lane", 1)
-    return sc, high_nash_search(sc.game, sc.specs, seed=0)
+    return sc, high_nash_search(sc.game, sc.specs, seed=0, sample_budget="verify")
 
 
-def test_verify_is_the_default_and_stays_within_its_budget(verify_run) -> None:
+def test_verify_stays_within_its_budget(verify_run) -> None:
     _, result = verify_run
     rule = AdaptiveRule()
     rounds = result.stats["adaptive_estimation"]
@@ -46,9 +46,10 @@ def test_a_number_caps_the_estimation_samples(verify_run) -> None:
     assert capped.stats["adaptive_estimation"][0]["samples"] == first  # the same first BFS-ESTIMATE
 
 
-def test_certify_samples_until_the_bound_certifies(verify_run) -> None:
+def test_certify_is_the_default_and_samples_until_the_bound_certifies(verify_run) -> None:
     sc, verify = verify_run
-    result = high_nash_search(sc.game, sc.specs, seed=0, sample_budget="certify")
+    result = high_nash_search(sc.game, sc.specs, seed=0)
+    assert result.config["sample_budget"] == "certify"
     assert result.verdict == "PAC-certified" and result.epsilon_bound <= 0.05
     assert all(r["epsilon_bound"] is not None for r in result.stats["adaptive_estimation"])
     if verify.verdict != "PAC-certified":
