@@ -20,7 +20,12 @@ from .spectrl.limits import check_size
 from .types import AgentID
 
 __all__ = [
+    "MAX_COUNT",
+    "MAX_HORIZON",
     "check_callback",
+    "check_flag",
+    "check_game_attributes",
+    "check_sources",
     "check_distribution",
     "check_game_and_specs",
     "check_nash_factors",
@@ -29,20 +34,55 @@ __all__ = [
     "check_snapshot",
     "check_specs_on_state",
     "in_range",
+    "is_count",
     "optional_positive_int",
     "positive_int",
     "positive_number",
+    "shown",
 ]
 
 _NUMBER = (numbers.Real,)
 """Python and NumPy numbers (booleans are refused separately)."""
 
 
-def positive_int(name: str, value: Any, *, what: str = "") -> int:
-    """``value`` as an int if it is an integer ≥ 1 (booleans refused), else ``ValueError``."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
-        raise ValueError(f"{name} must be a positive integer{what}, got {value!r}")
+MAX_COUNT = 10**12
+"""The largest count any argument takes (samples, steps, rollouts, states, ...): far beyond what
+a run can spend, and small enough that sums of counts stay exact in 64-bit integers."""
+
+MAX_HORIZON = 100_000
+"""The largest horizon H a game may declare (every algorithm keeps tables per step t)."""
+
+
+def shown(value: Any, limit: int = 80) -> str:
+    """``repr(value)``, cut to ``limit`` characters (an integer too long to print is described)."""
+    try:
+        text = repr(value)
+    except ValueError:  # an int beyond Python's digit limit for str()
+        text = f"an integer of {value.bit_length()} bits"
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def is_count(value: Any, high: int = MAX_COUNT) -> bool:
+    """Whether ``value`` is an integer in [1, ``high``]: Python or NumPy integers, booleans refused."""
+    return not isinstance(value, bool) and isinstance(value, numbers.Integral) and 1 <= value <= high
+
+
+def positive_int(name: str, value: Any, *, what: str = "", high: int = MAX_COUNT) -> int:
+    """``value`` as an int if it is an integer in [1, ``high``] (``is_count``), else ``ValueError``
+    naming ``name`` and the range."""
+    if not is_count(value, high):
+        raise ValueError(f"{name} must be a positive integer{what}, got {shown(value)} (accepted: 1 to {high:,})")
     return int(value)
+
+
+def check_flag(name: str, value: Any) -> bool:
+    """``value`` if it is ``True`` or ``False`` (NumPy booleans too), else ``ValueError``: a string
+    such as ``'no'`` or a number such as ``1`` is refused rather than read by its truth."""
+    import numpy as np  # here, so that importing this module stays light
+
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be True or False, got {type(value).__name__} {shown(value)}")
+    return bool(value)
 
 
 def in_range(name: str, value: Any, low: float, high: float, *, low_open: bool = False) -> float:
@@ -55,7 +95,7 @@ def in_range(name: str, value: Any, low: float, high: float, *, low_open: bool =
         and value <= high
     )
     if not ok:
-        raise ValueError(f"{name} must be in {'(' if low_open else '['}{low}, {high}], got {value!r}")
+        raise ValueError(f"{name} must be in {'(' if low_open else '['}{low}, {high}], got {shown(value)}")
     return float(value)
 
 
@@ -67,7 +107,7 @@ def optional_positive_int(name: str, value: Any, *, what: str = "") -> int | Non
 def positive_number(name: str, value: Any) -> float:
     """``value`` as a float if it is a finite number > 0 (booleans, NaN and ∞ refused), else ``ValueError``."""
     if isinstance(value, bool) or not isinstance(value, _NUMBER) or not math.isfinite(value) or value <= 0:
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+        raise ValueError(f"{name} must be a finite number > 0, got {shown(value)}")
     return float(value)
 
 
@@ -86,7 +126,7 @@ def check_seed(seed: Any) -> None:
     if seed is None or isinstance(seed, np.random.Generator):
         return
     if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
-        raise ValueError(f"seed must be an int >= 0, a numpy Generator or None, got {seed!r}")
+        raise ValueError(f"seed must be an int >= 0, a numpy Generator or None, got {shown(seed)}")
 
 
 def check_callback(name: str, value: Any) -> None:
@@ -173,9 +213,87 @@ def check_distribution(dist: Any, what: str, tolerance: float = 1e-6) -> None:
         raise GameModelError(f"{what}: probabilities sum to {total:.6g}, not 1"[:300])
 
 
+def _check_agents(game: Any) -> list[AgentID]:
+    """The game's ``possible_agents``: a non-empty list or tuple of distinct, hashable names."""
+    kind = type(game).__name__
+    agents = getattr(game, "possible_agents", None)
+    if agents is None:
+        raise GameCapabilityError(f"{kind} has no possible_agents: is it a PettingZoo ParallelEnv?")
+    if not isinstance(agents, (list, tuple)):
+        raise GameCapabilityError(f"{kind}.possible_agents must be a list of agent names, got {type(agents).__name__} {shown(agents)}")
+    if not agents:
+        raise GameModelError(f"{kind}.possible_agents is empty: a game needs at least one agent")
+    try:
+        distinct = len(set(agents)) == len(agents)
+    except TypeError:
+        raise GameCapabilityError(f"{kind}.possible_agents must hold hashable agent names, got {shown(agents)}") from None
+    if not distinct:
+        raise GameModelError(f"{kind}.possible_agents names an agent twice: {shown(agents)}")
+    return list(agents)
+
+
+def _check_horizon(game: Any, who: str) -> int:
+    """The game's ``horizon`` H: an integer in [1, ``MAX_HORIZON``] (booleans, floats and strings refused)."""
+    kind = type(game).__name__
+    if not hasattr(game, "horizon"):
+        raise GameCapabilityError(f"{who} needs a `horizon` attribute H; {kind} has none")
+    horizon = game.horizon
+    if isinstance(horizon, bool) or not isinstance(horizon, numbers.Integral):
+        raise GameCapabilityError(
+            f"{kind}.horizon must be an integer H >= 1 (the steps of a trajectory), got {type(horizon).__name__} {shown(horizon)}"
+        )
+    if not 1 <= horizon <= MAX_HORIZON:
+        raise GameModelError(f"{kind}.horizon must be an integer in [1, {MAX_HORIZON:,}], got {shown(horizon)}")
+    return int(horizon)
+
+
+def check_game_attributes(game: Any, who: str) -> tuple[list[AgentID], int]:
+    """(agents, H) after checking the game's own attributes, once, on entry.
+
+    Raises:
+        GameCapabilityError: ``possible_agents`` or ``horizon`` missing or of the wrong type.
+        GameModelError: no agent, an agent named twice, or H outside [1, ``MAX_HORIZON``].
+    """
+    return _check_agents(game), _check_horizon(game, who)
+
+
+_SOURCE_ATTRIBUTES = ("name", "needs_model", "candidates")
+"""What a candidate source has (``marl_spec.search.candidates.CandidateSource``)."""
+
+
+def check_sources(sources: Any) -> list[Any] | None:
+    """None, or ``sources`` as a list after checking it is a list or tuple of candidate sources:
+    objects with a ``name`` (str), a ``needs_model`` (bool) and a callable ``candidates``.
+
+    Raises:
+        TypeError: naming ``sources`` and the first entry that is not a source.
+    """
+    if sources is None:
+        return None
+    if not isinstance(sources, (list, tuple)):
+        raise TypeError(f"sources must be a list of candidate sources (CandidateSource), got {type(sources).__name__} {shown(sources)}")
+    for k, src in enumerate(sources):
+        problem = _source_problem(src)
+        if problem:
+            raise TypeError(f"sources[{k}] is not a candidate source (CandidateSource): {type(src).__name__} {shown(src)} {problem}")
+    return list(sources)
+
+
+def _source_problem(src: Any) -> str:
+    """What ``src`` lacks of a candidate source (empty when it is one)."""
+    if not isinstance(getattr(src, "name", None), str):
+        return "has no str `name`"
+    if not isinstance(getattr(src, "needs_model", None), bool):
+        return "has no bool `needs_model`"
+    if not callable(getattr(src, "candidates", None)):
+        return "has no callable `candidates(context)`"
+    return ""
+
+
 def check_game_and_specs(game: Any, specs: Mapping[AgentID, Spec], who: str) -> list[AgentID]:
     """The game's agents, after checking that ``specs`` gives exactly one ``Spec`` per agent and
-    that the game has what every algorithm needs (``possible_agents`` and a horizon H).
+    that the game has what every algorithm needs (``possible_agents`` and a horizon H, both
+    checked by ``check_game_attributes``).
 
     Args:
         game: the game.
@@ -183,15 +301,14 @@ def check_game_and_specs(game: Any, specs: Mapping[AgentID, Spec], who: str) -> 
         who: the algorithm's name, for the messages ("HIGHNASHSEARCH", "NVI", ...).
 
     Raises:
-        GameCapabilityError: no ``possible_agents`` or no ``horizon``.
+        GameCapabilityError: no ``possible_agents`` or no ``horizon``, or one of the wrong type.
+        GameModelError: no agent, an agent named twice, or H outside [1, ``MAX_HORIZON``].
         ValueError: specs not a mapping, unknown or missing agents, or a value that is not a Spec.
         SpecError: a spec too large to use, or with a predicate the game does not define (or defines
             differently: a spec parsed for another game).
         PredicateArgumentError: a predicate argument this game rejects (e.g. agent 3 of 3 agents).
     """
-    agents = getattr(game, "possible_agents", None)
-    if agents is None:
-        raise GameCapabilityError(f"{type(game).__name__} has no possible_agents: is it a PettingZoo ParallelEnv?")
+    agents, _ = check_game_attributes(game, who)
     if not isinstance(specs, Mapping):
         raise ValueError(f"specs must map each agent to its Spec, got {type(specs).__name__}")  # noqa: TRY004
     unknown = [a for a in specs if a not in agents]
@@ -207,6 +324,4 @@ def check_game_and_specs(game: Any, specs: Mapping[AgentID, Spec], who: str) -> 
             raise ValueError(f"spec of {agent!r} must be a Spec (use parse_spec), got {type(spec).__name__}")  # noqa: TRY004
         check_size(spec, f"spec of {agent!r}")
         _check_atoms_against_registry(game, agent, spec)
-    if not hasattr(game, "horizon"):
-        raise GameCapabilityError(f"{who} needs a `horizon` attribute H; {type(game).__name__} has none")
-    return list(agents)
+    return agents

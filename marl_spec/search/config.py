@@ -15,12 +15,17 @@ from ..markov.budget import DEFAULT_MAX_STATES
 from ..spectrl.ast import Spec
 from ..types import AgentID
 from ..validation import (
+    MAX_COUNT,
+    check_flag,
     check_game_and_specs,
     check_nash_factors,
+    check_sources,
     in_range,
+    is_count,
     optional_positive_int,
     positive_int,
     positive_number,
+    shown,
 )
 
 __all__ = ["SearchConfig", "validate_search_arguments", "resolved_samples_per_pair", "resolved_sample_budget"]
@@ -93,29 +98,43 @@ class SearchConfig:
         )
 
 
-def validate_search_arguments(game: Any, specs: Mapping[AgentID, Spec], config: SearchConfig) -> None:
-    """Raise ``ValueError`` naming the bad argument (0 < ε ≤ 1, 0 < δ < ε, 0 < p ≤ 1, specs per agent)."""
+def validate_search_arguments(
+    game: Any, specs: Mapping[AgentID, Spec], config: SearchConfig, *, sources: Any = None
+) -> None:
+    """Raise ``ValueError`` naming the bad argument (0 < ε ≤ 1, 0 < δ < ε, 0 < p ≤ 1, every count an
+    integer in [1, ``MAX_COUNT``], ``certify`` a bool, specs per agent), ``TypeError`` for ``sources``
+    that are not candidate sources."""
     check_nash_factors(config.epsilon, config.delta, config.p)
     positive_number("max_pac_samples", config.max_pac_samples)
     optional_positive_int("max_candidates", config.max_candidates)
     for name in ("edge_steps", "rollouts", "episode_cap", "max_states"):
         positive_int(name, getattr(config, name))
+    _check_sample_settings(config)
+    if config.candidates not in CANDIDATE_SOURCES:
+        raise ValueError(f"candidates must be one of {', '.join(map(repr, CANDIDATE_SOURCES))}, got {shown(config.candidates)}")
+    for name in ("exploration", "discount"):
+        in_range(name, getattr(config, name), 0.0, 1.0)
+    in_range("learning_rate", config.learning_rate, 0.0, 1.0, low_open=True)  # a rate of 0 learns nothing
+    check_flag("certify", config.certify)
+    check_sources(sources)
+    check_game_and_specs(game, specs, "HIGHNASHSEARCH")
+
+
+def _check_sample_settings(config: SearchConfig) -> None:
+    """``samples_per_pair`` and ``sample_budget``: a name they accept, or a count in [1, ``MAX_COUNT``]."""
     k = config.samples_per_pair
-    if not (k is None or k in ("pac", "adaptive") or (isinstance(k, int) and not isinstance(k, bool) and k >= 1)):
-        raise ValueError(f'samples_per_pair must be a positive integer, "pac" or "adaptive", got {k!r}')
+    if not (k is None or (isinstance(k, str) and k in ("pac", "adaptive"))):
+        positive_int("samples_per_pair", k, what=', "pac" or "adaptive"')
     b = config.sample_budget
-    if not (b is None or b in SAMPLE_BUDGETS or (isinstance(b, int) and not isinstance(b, bool) and b >= 1)):
-        raise ValueError(f'sample_budget must be "verify", "certify" or a positive number of samples, got {b!r}')
+    if not (b is None or (isinstance(b, str) and b in SAMPLE_BUDGETS) or is_count(b)):
+        raise ValueError(
+            f'sample_budget must be "verify", "certify" or a positive number of samples (1 to {MAX_COUNT:,}), got {shown(b)}'
+        )
     if b is not None and b != "verify" and resolved_samples_per_pair(config) != "adaptive":
         raise ValueError(
-            f'sample_budget={b!r} applies to samples_per_pair="adaptive" only, but this run uses K = '
+            f'sample_budget={shown(b)} applies to samples_per_pair="adaptive" only, but this run uses K = '
             f'{resolved_samples_per_pair(config)!r} per pair; drop sample_budget or set samples_per_pair="adaptive"'
         )
-    if config.candidates not in CANDIDATE_SOURCES:
-        raise ValueError(f"candidates must be one of {', '.join(map(repr, CANDIDATE_SOURCES))}, got {config.candidates!r}")
-    for name in ("exploration", "learning_rate", "discount"):
-        in_range(name, getattr(config, name), 0.0, 1.0)
-    check_game_and_specs(game, specs, "HIGHNASHSEARCH")
 
 
 DEFAULT_SAMPLE_BUDGET = "certify"
