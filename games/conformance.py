@@ -25,7 +25,7 @@ from collections.abc import Hashable, Iterable, Sequence
 from typing import Any
 
 import numpy as np
-from scipy.stats import chisquare
+from scipy.special import chdtrc
 
 __all__ = [
     "restorable_game_test",
@@ -33,6 +33,7 @@ __all__ = [
     "distribution_sums_to_one",
     "reachable_states",
     "joint_actions",
+    "chisquare_pvalue",
 ]
 
 
@@ -137,12 +138,19 @@ def model_agreement_test(
     observed, expected = _pooled(counts, dist, n)
     if len(observed) < 2:
         return 1.0
-    p_value = float(chisquare(observed, expected).pvalue)
+    p_value = chisquare_pvalue(observed, expected)
     assert p_value > threshold, (
         f"sampled next states from {state!r} under {tuple(joint_action)} disagree with the model "
         f"(chi-square p = {p_value:.3g} <= {threshold}); counts {dict(counts)}, model {dist}"
     )
     return p_value
+
+
+def chisquare_pvalue(observed: Sequence[float], expected: Sequence[float]) -> float:
+    """The p-value of Pearson's chi-square statistic Σ (O − E)² / E with ``len(observed)`` − 1
+    degrees of freedom (what ``scipy.stats.chisquare`` returns, without importing scipy.stats)."""
+    obs, exp = np.asarray(observed, dtype=float), np.asarray(expected, dtype=float)
+    return float(chdtrc(len(obs) - 1, float(((obs - exp) ** 2 / exp).sum())))
 
 
 def _pooled(counts: Counter[Hashable], dist: dict[Hashable, float], n: int) -> tuple[list[float], list[float]]:

@@ -142,6 +142,22 @@ class IndexedTransitions:
             on = on[cum.take(pos[on]) <= u[on]]
         return self._next.reshape(-1).take(pos).astype(np.int64)
 
+    def sample_counts(self, state: EnvState, joint_action: int, n: int) -> dict[EnvState, int]:
+        """``n`` independent next states from (``state``, joint-action id) as ``{next_state: count}``:
+        one ``rng().multinomial`` over the pair's cached distribution (the caller counts ``n``
+        simulator steps). This is the draw of K samples per pair in BFS-ESTIMATE (Alg. 5).
+        """
+        row = self.state_index(state) * len(self._joint) + int(joint_action)
+        if row >= len(self._guide) or self._guide[row, 0] < 0:
+            self._build_rows(np.array([row], dtype=np.int64))
+        probs = np.diff(self._cum[row], prepend=0.0)
+        drawn = self._rng().multinomial(int(n), probs)
+        out: dict[EnvState, int] = {}
+        for k in np.flatnonzero(drawn).tolist():
+            succ = self._states[int(self._next[row, k])]
+            out[succ] = out.get(succ, 0) + int(drawn[k])
+        return out
+
 
 def indexed_transitions(
     game: Any, action_sizes: Sequence[int], rng: Callable[[], np.random.Generator]

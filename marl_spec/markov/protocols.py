@@ -9,8 +9,9 @@ observation, plus:
 - ``predicates``: a registry name → ``PredicateFactory`` for the spec parser; predicates
   read snapshots, never observations;
 - optionally ``transition_distribution(state, joint_action) -> {next_state: prob}``, the
-  true model, for exact evaluation and tests only. A game that has it samples ``step``
-  from that same table;
+  true model, for exact evaluation and tests. A game that has it samples ``step`` from that
+  same table; the ``Sampler`` of a game that has it and no ``FastSampler`` method draws from
+  it directly (``samples_from_model``), and algorithms still see only the draws;
 - recommended, ``initial_state`` (``InitialState``): s₀. Exact evaluation starts from it, and from
   the snapshot after a reset when it is missing;
 - optionally ``sample_transition(state, joint_action)`` / ``sample_transitions(state,
@@ -42,8 +43,8 @@ from ..types import AgentID, EnvState
 
 __all__ = [
     "RestorableGame", "TransitionModel", "IndexedSimulator", "FastSampler", "InitialState", "GameDefaults",
-    "require_capability", "has_transition_model", "has_indexed_simulator", "fast_sampler", "declared_initial_state",
-    "game_default",
+    "require_capability", "has_transition_model", "has_indexed_simulator", "fast_sampler", "samples_from_model",
+    "declared_initial_state", "game_default",
 ]
 
 
@@ -78,7 +79,8 @@ class RestorableGame(Protocol):
 
 @runtime_checkable
 class TransitionModel(Protocol):
-    """The true model of a game (exact evaluation and tests only)."""
+    """The true model of a game: exact evaluation and tests read it, and the ``Sampler`` draws from
+    it when the game has no ``FastSampler`` method (``samples_from_model``); algorithms never do."""
 
     def transition_distribution(self, state: EnvState, joint_action: Any) -> Mapping[EnvState, float]:
         """P(state, joint_action, ·) as ``{next_state: probability}`` (probabilities sum to 1)."""
@@ -134,6 +136,18 @@ def fast_sampler(game: object, name: str) -> Any:
         raise ValueError(f"{name!r} is not a FastSampler method; known: sample_transition, sample_transitions")
     method = getattr(game, name, None)
     return method if callable(method) else None
+
+
+def samples_from_model(game: object) -> bool:
+    """Whether the ``Sampler`` draws ``game``'s transitions from its ``TransitionModel``.
+
+    True when the game has ``transition_distribution`` and neither ``FastSampler`` method: its
+    draws then come from the cached distribution of each (state, joint action), as many per
+    call as asked, instead of one ``restore`` + ``step`` each. A game's own ``FastSampler`` (or
+    ``IndexedSimulator``, for ``Sampler.sample_batch``) always takes precedence.
+    """
+    own = any(fast_sampler(game, name) is not None for name in ("sample_transition", "sample_transitions"))
+    return has_transition_model(game) and not own
 
 
 def declared_initial_state(game: object) -> EnvState | None:

@@ -1,26 +1,33 @@
 """The counting sampler: how algorithms see a game (and the only way they do).
 
 Every simulator step any algorithm takes goes through ``Sampler.sample`` (or
-``Sampler.step``) and is counted in ``Sampler.steps``; counts can be split by phase with
-``Sampler.phase(name)``.
+``Sampler.sample_counts``, ``Sampler.sample_batch``) and is counted in ``Sampler.steps``;
+counts can be split by phase with ``Sampler.phase(name)``.
+
+A draw comes from the game's own sampler when it has one (``FastSampler``, ``IndexedSimulator``),
+else, for a game with a ``TransitionModel`` (``samples_from_model``), from the cached distribution
+of each (state, joint action): K draws for BFS-ESTIMATE (Alg. 5) are one multinomial, a lockstep
+batch is one vector of uniforms. Otherwise each draw is one ``restore`` + ``step``. Either way
+every draw counts as one step, and algorithms see next states and counts, never probabilities.
 """
 
 from __future__ import annotations
 
 import itertools
 from collections import Counter
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
 from typing import Any
 
 import numpy as np
 
-from ..errors import GameCapabilityError
+from ..errors import GameCapabilityError, GameModelError
 from ..progress import ProgressCallback, silent
 from ..rng import child_seed
 from ..types import AgentID, EnvState, JointActionTuple
-from ..validation import check_snapshot
-from .protocols import fast_sampler, has_indexed_simulator, require_capability
+from ..validation import check_distribution, check_snapshot
+from .indexed import IndexedTransitions
+from .protocols import fast_sampler, has_indexed_simulator, require_capability, samples_from_model
 
 __all__ = ["Sampler", "joint_actions_of"]
 
@@ -41,6 +48,33 @@ def joint_actions_of(game: Any) -> tuple[list[AgentID], tuple[int, ...]]:
             raise GameCapabilityError(f"Discrete action spaces must start at 0; agent {agent!r} has start={space.start}")
         sizes.append(int(n))
     return agents, tuple(sizes)
+
+
+def checked_model(game: Any) -> Callable[[EnvState, JointActionTuple], Mapping[EnvState, float]]:
+    """``game.transition_distribution``, checking each distribution it returns.
+
+    Each must be a probability distribution over hashable next states (the same snapshot keys
+    ``step`` + ``snapshot`` give: they key every table, as sampled ones do).
+
+    Raises (from the returned function):
+        GameModelError: probabilities that are negative, not finite or do not sum to 1, or an
+            unhashable next state.
+    """
+
+    def distribution(state: EnvState, joint_action: JointActionTuple) -> Mapping[EnvState, float]:
+        dist = game.transition_distribution(state, joint_action)
+        what = f"{type(game).__name__}.transition_distribution({state!r}, {joint_action!r})"
+        check_distribution(dist, what)
+        for succ in dist:
+            try:
+                hash(succ)
+            except TypeError:
+                raise GameModelError(
+                    f"{what} has the unhashable next state {succ!r}; next states must be snapshot keys (e.g. tuples)"[:300]
+                ) from None
+        return dist
+
+    return distribution
 
 
 class Sampler:
@@ -84,8 +118,32 @@ class Sampler:
         self._fast = fast_sampler(game, "sample_transition")
         self._batch = fast_sampler(game, "sample_transitions")
         self._indexed = game.sample_indexed if has_indexed_simulator(game) else None
+        self._model = self._model_table() if samples_from_model(game) else None
+        self._joint_ids = {a: k for k, a in enumerate(self.joint_actions)}
         self._ids: dict[EnvState, int] = {}
         self._states: list[EnvState] = []
+
+    def _model_table(self) -> IndexedTransitions:
+        """The cached distributions of a model-sampled game, drawn from with a generator seeded
+        from ``rng`` (each (state, joint action) is read from the model once, on first use)."""
+        model_rng = np.random.default_rng(child_seed(self.rng))
+        return IndexedTransitions(checked_model(self.game), self.joint_actions, lambda: model_rng)
+
+    @property
+    def from_model(self) -> bool:
+        """Whether draws come from the game's cached ``transition_distribution`` (``samples_from_model``)."""
+        return self._model is not None
+
+    def _joint_id(self, joint_action: JointActionTuple) -> int:
+        """The index of ``joint_action`` in ``self.joint_actions``."""
+        aid = self._joint_ids.get(joint_action)
+        return self._joint_ids[tuple(int(a) for a in joint_action)] if aid is None else aid
+
+    def _count(self, n: int) -> None:
+        """Count ``n`` simulator steps (in the current phase); the game's own state is no longer known."""
+        self.steps += n
+        self.by_phase[self._phase] += n
+        self._current = None
 
     @contextmanager
     def phase(self, name: str) -> Iterator[None]:
@@ -104,12 +162,16 @@ class Sampler:
 
     def sample(self, state: EnvState, joint_action: JointActionTuple) -> EnvState:
         """One step s' ~ P(s, a, ·) from a previously observed state (counted)."""
+        if self._fast is not None:
+            self._count(1)
+            return self._fast(state, joint_action)
+        if self._model is not None:
+            self._count(1)
+            sid = np.array([self._model.state_index(state)], dtype=np.int64)
+            aid = np.array([self._joint_id(joint_action)], dtype=np.int64)
+            return self._model.state_of(int(self._model.sample_indexed(sid, aid)[0]))
         self.steps += 1
         self.by_phase[self._phase] += 1
-        if self._fast is not None:
-            nxt = self._fast(state, joint_action)
-            self._current = None
-            return nxt
         game = self.game
         if self._current != state or not getattr(game, "agents", True):
             game.restore(state)
@@ -122,21 +184,23 @@ class Sampler:
         """``n`` independent steps from (s, a), returned as next-state counts (all ``n`` counted).
 
         Uses the game's batch sampler ``sample_transitions(state, joint_action, n)`` when it has
-        one (e.g. a multinomial draw from its own table, like a vectorized env), else ``n``
-        single steps.
+        one (e.g. a multinomial draw from its own table, like a vectorized env); else, for a
+        model-sampled game (``from_model``), one multinomial draw from the pair's cached
+        ``transition_distribution``; else ``n`` single steps. These are the K draws per pair of
+        BFS-ESTIMATE (Alg. 5).
         """
         if n <= 0:
             return {}
-        batch = self._batch
-        if batch is None:
-            counts: Counter[EnvState] = Counter()
-            for _ in range(n):
-                counts[self.sample(state, joint_action)] += 1
-            return dict(counts)
-        self.steps += n
-        self.by_phase[self._phase] += n
-        self._current = None
-        return dict(batch(state, joint_action, n))
+        if self._batch is not None:
+            self._count(n)
+            return dict(self._batch(state, joint_action, n))
+        if self._model is not None:
+            self._count(n)
+            return self._model.sample_counts(state, self._joint_id(joint_action), n)
+        counts: Counter[EnvState] = Counter()
+        for _ in range(n):
+            counts[self.sample(state, joint_action)] += 1
+        return dict(counts)
 
     # -- integer-indexed, vectorized sampling (for learners that keep numpy tables) -------
     @property
@@ -148,6 +212,8 @@ class Sampler:
         """The integer id of a state (assigned on first sight; the game's own ids if it has them)."""
         if self._indexed is not None:
             return int(self.game.state_index(state))
+        if self._model is not None:
+            return self._model.state_index(state)
         sid = self._ids.get(state)
         if sid is None:
             sid = self._ids[state] = len(self._states)
@@ -158,20 +224,24 @@ class Sampler:
         """The state with id ``index``."""
         if self._indexed is not None:
             return self.game.state_of(int(index))
+        if self._model is not None:
+            return self._model.state_of(int(index))
         return self._states[int(index)]
 
     def sample_batch(self, states: np.ndarray, joint_actions: np.ndarray) -> np.ndarray:
         """One step from each (state id, joint-action id) pair; ``len(states)`` steps counted.
 
         Joint-action ids index ``self.joint_actions``. Uses the game's ``sample_indexed`` when it
-        has one (a vectorized simulator), else one ``sample`` per pair.
+        has one (a vectorized simulator); else, for a model-sampled game (``from_model``), the
+        same kind of draw from the cached ``transition_distribution``; else one ``sample`` per pair.
         """
         n = len(states)
         if self._indexed is not None:
-            self.steps += n
-            self.by_phase[self._phase] += n
-            self._current = None
+            self._count(n)
             return self._indexed(states, joint_actions)
+        if self._model is not None:
+            self._count(n)
+            return self._model.sample_indexed(states, joint_actions)
         out = np.empty(n, dtype=np.int64)
         for k, (sid, aid) in enumerate(zip(states.tolist(), joint_actions.tolist())):
             out[k] = self.index(self.sample(self._states[sid], self.joint_actions[aid]))
