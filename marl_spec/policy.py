@@ -23,6 +23,7 @@ if TYPE_CHECKING:
     import numpy as np
 
 from .errors import PolicyFormatError
+from .jsonio import MAX_JSON_DEPTH, json_depth_exceeds
 from .types import AgentID, EnvState, JointActionTuple
 
 __all__ = [
@@ -191,7 +192,8 @@ def policy_from_json(data: Mapping[str, Any], predicates: Any) -> Any:
 
     Raises:
         PolicyFormatError: not a policy, an unknown ``"type"``, another format version, a
-            malformed entry or an altered file; the message names the JSON path.
+            malformed entry, an altered file or one nested more than ``MAX_JSON_DEPTH`` levels
+            deep; the message names the JSON path.
         SpecError: stored predicate or spec text that does not parse against ``predicates``.
 
     Example (``sc`` a scenario, ``result`` a ``SearchResult``)::
@@ -200,6 +202,8 @@ def policy_from_json(data: Mapping[str, Any], predicates: Any) -> Any:
     """
     from .policy_schema import check_policy_json
 
+    if json_depth_exceeds(data):  # before any recursive walk (checksum, states as tuples)
+        raise PolicyFormatError("policy", f"policy: nested more than {MAX_JSON_DEPTH} levels deep")
     if isinstance(data, Mapping) and "type" not in data and "policy" in data:  # a whole result record
         if not isinstance(data["policy"], Mapping):
             raise PolicyFormatError("policy", f"the result record holds no policy (status {data.get('status', '?')!r})")

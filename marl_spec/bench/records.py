@@ -7,10 +7,11 @@ its path and runs the task again; the tables skip it, naming the file.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from typing import Any
+
+from ..jsonio import JSONFileError, read_json_file
 
 __all__ = ["STATUSES", "inspect_record", "record_problem"]
 
@@ -45,17 +46,13 @@ def record_problem(data: Any) -> str | None:
 
 
 def inspect_record(path: str | os.PathLike[str]) -> tuple[dict[str, Any] | None, str | None]:
-    """(record, None) for a sound record, (None, None) when there is none, (None, problem) when corrupt."""
-    try:
-        with open(path, encoding="utf-8") as fh:
-            text = fh.read()
-    except FileNotFoundError:
+    """(record, None) for a sound record, (None, None) when there is none, (None, problem) when
+    corrupt: unreadable, not UTF-8, not JSON, nested too deeply or with a bad field."""
+    if not os.path.lexists(path):
         return None, None
-    except OSError as exc:
-        return None, f"unreadable ({exc.strerror or exc})"
     try:
-        data = json.loads(text)
-    except ValueError as exc:
-        return None, f"not valid JSON ({exc})"
+        data = read_json_file(path, "record")
+    except JSONFileError as exc:
+        return None, exc.reason
     problem = record_problem(data)
     return (None, problem) if problem else (data, None)

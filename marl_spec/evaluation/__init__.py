@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 from ..lazy import lazy_face
 from ..markov.protocols import has_transition_model
+from ..validation import check_seed, positive_int
 
 if TYPE_CHECKING:
     import numpy as np
@@ -52,11 +53,17 @@ def evaluate(
             game has a true model.
         seed: seeds the learned evaluation.
 
+    ``episodes``, ``br_steps`` and ``seed`` are checked for either evaluation.
+
     Raises:
+        ValueError: ``exact``, ``episodes``, ``br_steps`` or ``seed`` of the wrong kind or range.
         GameCapabilityError: ``exact=True`` on a game without a true model.
     """
     if exact is not None and not isinstance(exact, bool):
         raise ValueError(f"exact must be True, False or None, got {exact!r}")
+    positive_int("episodes", episodes)  # checked whichever evaluation runs: a bad value is refused, not ignored
+    positive_int("br_steps", br_steps)
+    check_seed(seed)
     if exact is None:
         exact = has_transition_model(game)
     if exact:

@@ -6,14 +6,15 @@ registry the CLI reads too), so ``marl_spec`` never imports ``games``.
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Mapping
-from pathlib import Path
 from typing import Any
 
+from ..validation import shown
+
 __all__ = [
-    "AGENT_COLORS", "agent_color", "agent_color_hex", "load_result", "load_policy_record", "resolve_agent", "save_figure",
+    "AGENT_COLORS", "agent_color", "agent_color_hex", "load_result", "load_policy_record", "record_scenario",
+    "resolve_agent", "save_figure",
 ]
 
 AGENT_COLORS: tuple[tuple[int, int, int], ...] = (
@@ -40,20 +41,41 @@ def agent_color_hex(index: int) -> str:
 
 
 def load_result(result: str | os.PathLike[str] | Mapping[str, Any]) -> dict[str, Any]:
-    """A result JSON as a dict (``result`` is a path or an already loaded mapping)."""
+    """A result JSON as a dict (``result`` is a path or an already loaded mapping).
+
+    Raises:
+        ValueError: naming the file: missing, a folder, not UTF-8, not JSON, nested too deeply
+            (``marl_spec.jsonio.read_json_file``) or not a JSON object.
+    """
+    from ..jsonio import check_json_depth, read_json_file
+
     if isinstance(result, Mapping):
+        check_json_depth(result, "the result")
         return dict(result)
-    path = Path(result)
-    if not path.is_file():
-        raise ValueError(f"result file {str(path)!r} does not exist")
-    try:
-        with path.open(encoding="utf-8") as handle:
-            data = json.load(handle)
-    except ValueError as exc:  # JSONDecodeError and undecodable bytes
-        raise ValueError(f"result file {str(path)!r} is not valid JSON: {exc}") from None
+    data = read_json_file(result, "result file")
     if not isinstance(data, dict):
-        raise ValueError(f"{str(path)!r} is not a result JSON (expected an object, got {type(data).__name__})")
+        raise ValueError(f"{str(result)!r} is not a result JSON (expected an object, got {type(data).__name__})")
     return data
+
+
+def record_scenario(data: Mapping[str, Any]) -> tuple[str, int, str | None]:
+    """(game, spec number k, variant) of a result record, each of its own kind.
+
+    Raises:
+        ValueError: naming the field that is missing or of the wrong kind (a spec ``true``,
+            ``1.9`` or ``null`` is no spec number).
+    """
+    missing = [k for k in ("game", "spec") if k not in data]
+    if missing:
+        raise ValueError(f"the result JSON has no {', '.join(missing)} field(s); was it written by marl-search run?")
+    game, k, variant = data["game"], data["spec"], data.get("variant")
+    if not isinstance(game, str) or not game:
+        raise ValueError(f"the result JSON's game field must be a game name, got {shown(game)}")
+    if isinstance(k, bool) or not isinstance(k, int) or k < 1:
+        raise ValueError(f"the result JSON's spec field must be the spec number k (an integer >= 1), got {shown(k)}")
+    if variant is not None and not isinstance(variant, str):
+        raise ValueError(f"the result JSON's variant field must be a variant name or null, got {shown(variant)}")
+    return game, k, variant
 
 
 def load_policy_record(result: str | os.PathLike[str] | Mapping[str, Any], *, use: str) -> tuple[dict[str, Any], Any, Any]:
@@ -62,22 +84,20 @@ def load_policy_record(result: str | os.PathLike[str] | Mapping[str, Any], *, us
     ``use`` names the command in the messages (e.g. "render").
 
     Raises:
-        ValueError: the file is no result JSON, has no game/spec or no policy, or names an
-            unknown scenario; PolicyFormatError: the policy does not fit the game.
+        ValueError: the file is no result JSON, has no game/spec (or one of the wrong kind) or no
+            policy, or names an unknown scenario; PolicyFormatError: the policy does not fit the game.
     """
     from ..policy import policy_from_json
     from ..scenarios import find_scenario
 
     data = load_result(result)
-    missing = [k for k in ("game", "spec") if k not in data]
-    if missing:
-        raise ValueError(f"the result JSON has no {', '.join(missing)} field(s); was it written by marl-search run?")
+    game, k, variant = record_scenario(data)
     if not data.get("policy"):
         raise ValueError(
             f"the result has no policy (status {data.get('status', '?')!r}); {use} a result file of "
             "`marl-search run` written without --no-policy (benchmark records keep numbers only)"
         )
-    scenario = find_scenario(data["game"], int(data["spec"]), data.get("variant"))
+    scenario = find_scenario(game, k, variant)
     return data, scenario, policy_from_json(data["policy"], scenario.game)
 
 
