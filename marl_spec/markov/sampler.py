@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import GameCapabilityError, GameModelError
+from ..errors import GameCapabilityError
 from ..progress import ProgressCallback, silent
 from ..rng import child_seed
 from ..types import AgentID, EnvState, JointActionTuple
@@ -53,25 +53,17 @@ def joint_actions_of(game: Any) -> tuple[list[AgentID], tuple[int, ...]]:
 def checked_model(game: Any) -> Callable[[EnvState, JointActionTuple], Mapping[EnvState, float]]:
     """``game.transition_distribution``, checking each distribution it returns.
 
-    Each must be a probability distribution over hashable next states (the same snapshot keys
-    ``step`` + ``snapshot`` give: they key every table, as sampled ones do).
+    Each must be a probability distribution (``validation.check_distribution``) whose next
+    states are the keys ``step`` + ``snapshot`` would give (the protocol's promise, which
+    ``games.conformance.model_agreement_test`` checks): they key every table, as sampled ones do.
 
     Raises (from the returned function):
-        GameModelError: probabilities that are negative, not finite or do not sum to 1, or an
-            unhashable next state.
+        GameModelError: probabilities that are negative, not finite or do not sum to 1.
     """
 
     def distribution(state: EnvState, joint_action: JointActionTuple) -> Mapping[EnvState, float]:
         dist = game.transition_distribution(state, joint_action)
-        what = f"{type(game).__name__}.transition_distribution({state!r}, {joint_action!r})"
-        check_distribution(dist, what)
-        for succ in dist:
-            try:
-                hash(succ)
-            except TypeError:
-                raise GameModelError(
-                    f"{what} has the unhashable next state {succ!r}; next states must be snapshot keys (e.g. tuples)"[:300]
-                ) from None
+        check_distribution(dist, f"{type(game).__name__}.transition_distribution({state!r}, {joint_action!r})")
         return dist
 
     return distribution

@@ -95,13 +95,13 @@ def test_deep_copy_adapter_makes_any_parallel_env_restorable() -> None:
 
 
 class _OnlyStep:
-    """A game with neither fast sampler: every draw is restore + step."""
+    """A game with neither fast sampler nor model: every draw is restore + step."""
 
     def __init__(self, game: object) -> None:
         self._game = game
 
     def __getattr__(self, name: str) -> object:
-        if name in ("sample_transition", "sample_transitions"):
+        if name in ("sample_transition", "sample_transitions", "transition_distribution"):
             raise AttributeError(name)
         return getattr(self._game, name)
 
