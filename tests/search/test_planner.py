@@ -151,7 +151,7 @@ def test_search_rejects_the_rushing_path_candidates_and_accepts_the_planned_one(
         high = [c for c in paths.candidates if c["welfare"] > 0.1]
         rushing += len(high)
         assert not any(c["accepted"] for c in high)  # A's rush: B could do better, not an equilibrium
-        assert paths.welfare < 0.1
+        assert not paths.found or paths.welfare < 0.1  # (a low candidate may fail too: A's 5 % rush, 400 draws)
     assert rushing > 0
     planned = high_nash_search(game, PROMISE_SPECS, seed=0, samples_per_pair=400, candidates="planned")
     assert planned.found and planned.candidates[0]["source"] == "planned"
