@@ -15,9 +15,10 @@ This file shows everything a game needs to be searched by marl_spec:
    resume from any state it has seen);
 3. a ``predicates`` registry that the spec parser resolves names through;
 4. optionally ``transition_distribution(state, joint_action)``, the exact model, which enables
-   exact evaluation; ``step`` then samples from that same table, so the two cannot drift.
+   exact evaluation; ``step`` then samples from that same table, so the two cannot drift, and
+   the search's sampler draws from the table directly (every draw still counted as a step).
 
-    python examples/custom_game.py           # published-size budgets (about half a minute)
+    python examples/custom_game.py           # published-size budgets (a few seconds)
     python examples/custom_game.py --fast    # small budgets, for the smoke test
 """
 
