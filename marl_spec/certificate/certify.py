@@ -20,8 +20,9 @@ from ..markov.empirical import EmpiricalGame
 from ..spectrl.reward_machine import RewardMachine
 from .confidence import METHOD, ConfidenceSets, confidence_sets
 from .robust_dp import AgentBounds, RobustProblem, robust_bounds
+from .rollout_bound import RolloutBound
 
-__all__ = ["Certificate", "certify", "verdict_of", "NOT_CERTIFIED"]
+__all__ = ["Certificate", "certify", "verdict_of", "with_rollout_bound", "raise_lower", "NOT_CERTIFIED", "ROLLOUT_METHOD"]
 
 
 @dataclass
@@ -36,6 +37,8 @@ class Certificate:
         samples: the estimation samples the sets were built from.
         heldout_samples: those of them that counted cell masses.
         pairs: estimated (state, joint action) pairs.
+        rollouts: fresh rollouts of π whose successes bound J_j from below as well
+            (``rollout_bound``; 0: none), and ``rollout_samples`` the simulator steps they took.
     """
 
     epsilon_bound: float
@@ -46,6 +49,8 @@ class Certificate:
     heldout_samples: int
     pairs: int
     bounds: list[AgentBounds] = field(default_factory=list, repr=False, compare=False)
+    rollouts: int = 0
+    rollout_samples: int = 0
 
     def certifies(self, epsilon: float) -> bool:
         """Whether ε̄ ≤ ε (π is then an ε-Nash equilibrium with probability ≥ 1 − p)."""
@@ -55,6 +60,7 @@ class Certificate:
         return {
             "epsilon_bound": self.epsilon_bound, "agents": self.agents, "method": self.method, "p": self.p,
             "samples": self.samples, "heldout_samples": self.heldout_samples, "pairs": self.pairs,
+            **({"rollouts": self.rollouts, "rollout_samples": self.rollout_samples} if self.rollouts else {}),
         }
 
 
@@ -89,6 +95,41 @@ def certify(
         epsilon_bound=float(eps), agents=agents, method=METHOD, p=float(p), samples=int(model.num_samples),
         heldout_samples=int(sets.heldout.sum()), pairs=sets.num_pairs, bounds=bounds,
     )
+
+
+def with_rollout_bound(certificate: Certificate, bound: RolloutBound) -> Certificate:
+    """The certificate with L_j = max(L_j of the robust DP, L^roll_j of fresh rollouts of π).
+
+    Both are lower bounds on J_j(π), each on its own event (the sets' (★) and the rollouts'
+    Clopper-Pearson bounds); on both events their maximum is one too, and the failure
+    probabilities add up (the caller splits p between them). Where the rollouts bound J_j, the
+    agent's pair weights keep only the share that widens U_j (``AgentBounds.deviation_weight``).
+    """
+    bounds = raise_lower(certificate.bounds, bound.lower)
+    agents = {
+        name: {**part, "J_lower": b.on_policy, "J_lower_robust": old.on_policy, "J_lower_rollouts": roll, "gain_upper": b.gain}
+        for (name, part), b, old, roll in zip(certificate.agents.items(), bounds, certificate.bounds, bound.lower)
+    }
+    return Certificate(
+        epsilon_bound=max((b.gain for b in bounds), default=0.0), agents=agents,
+        method=f"{certificate.method}; {ROLLOUT_METHOD}", p=certificate.p, samples=certificate.samples,
+        heldout_samples=certificate.heldout_samples, pairs=certificate.pairs, bounds=bounds,
+        rollouts=bound.rollouts, rollout_samples=bound.samples,
+    )
+
+
+def raise_lower(bounds: Sequence[AgentBounds], lower: Sequence[float]) -> list[AgentBounds]:
+    """Each agent's bounds with L_j = max(L_j, ``lower[j]``); where ``lower[j]`` is the larger, its pair
+    weights keep only the share that widens U_j (``AgentBounds.deviation_weight``)."""
+    out = []
+    for b, roll in zip(bounds, lower):
+        weight = b.deviation_weight if roll >= b.on_policy and len(b.deviation_weight) else b.pair_weight
+        out.append(AgentBounds(max(b.on_policy, float(roll)), b.deviation, weight, b.deviation_weight))
+    return out
+
+
+ROLLOUT_METHOD = "J_j also bounded from below by fresh rollouts of π (one-sided Clopper-Pearson), the larger bound taken"
+"""How ``with_rollout_bound`` extends the confidence method, as reported in certificates."""
 
 
 NOT_CERTIFIED = "not certified"

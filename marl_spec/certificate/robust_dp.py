@@ -56,6 +56,9 @@ class AgentBounds:
     """Per pair of M̃, how much its confidence set widens ε̄_j, to first order (the occupancy of
     the row in the optimistic and pessimistic processes times the gap between the robust and the
     point-estimate expectation); used to decide where to sample next."""
+    deviation_weight: npt.NDArray[np.float64] = field(repr=False, default_factory=lambda: np.zeros(0))
+    """The share of ``pair_weight`` that widens U_j alone (the optimistic best response's rows): where
+    to sample when L_j is bounded otherwise (``rollout_bound``)."""
 
     @property
     def gain(self) -> float:
@@ -614,9 +617,12 @@ def robust_bounds(
             dev_rows[t] = (*_rows_of(st, best), marg[best], aj[best], pos[best])  # (st: ``deviation_rows(j, t)``'s)
             kept[t] = (gap_on, (rob - pt)[best].astype(np.float32), choice, p_on,
                        p_dev[np.isin(entry_row, best)].astype(np.float32))
-        weight = _pair_weights(problem, dev_rows, kept, succ_col, graph.root, root_col, n_nodes, nc) if weights else np.zeros(0)
+        w_on, w_dev = (
+            _pair_weights(problem, dev_rows, kept, succ_col, graph.root, root_col, n_nodes, nc) if weights
+            else (np.zeros(0), np.zeros(0))
+        )
         del dev_rows, kept
-        out.append(AgentBounds(float(lower[graph.root, root_col]), float(upper[graph.root, root_col]), weight))
+        out.append(AgentBounds(float(lower[graph.root, root_col]), float(upper[graph.root, root_col]), w_on + w_dev, w_dev))
     return out
 
 
@@ -655,12 +661,13 @@ def _others_marginal(st: RobustStep, j: int, sizes: Sequence[int], num_a: int) -
 def _pair_weights(
     problem: RobustProblem, dev_rows: list[tuple[Any, ...]], kept: list[tuple[Any, ...]],
     q_next: npt.NDArray[np.int64], root: int, q0: int, n_nodes: int, nq: int,
-) -> npt.NDArray[np.float64]:
-    """Σ over rows of (occupancy × robust gap), per pair: π's run under the minimizing distributions
-    for L_j, the optimistic best response under the maximizing ones for U_j (mass a row sends to
-    its rest cell leaves M̃ and is not followed)."""
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """Σ over rows of (occupancy × robust gap), per pair, for L_j and for U_j: π's run under the
+    minimizing distributions for L_j, the optimistic best response under the maximizing ones for
+    U_j (mass a row sends to its rest cell leaves M̃ and is not followed)."""
     model = problem.model
     weight = np.zeros(model.num_states * model.num_joint_actions)
+    weight_dev = np.zeros_like(weight)
     occ_on = np.zeros((n_nodes, nq))
     occ_dev = np.zeros((n_nodes, nq))
     occ_on[root, q0] = occ_dev[root, q0] = 1.0
@@ -675,8 +682,8 @@ def _pair_weights(
             w_on = occ_on[on_st.row_node, q] * on_st.row_prob
             w_dev = occ_dev[dev_st.row_node, q] * marg * (aj == choice[pos, q])
             np.add.at(weight, on_st.row_pair, w_on * gap_on[:, q])
-            np.add.at(weight, dev_st.row_pair, w_dev * gap_dev[:, q])
+            np.add.at(weight_dev, dev_st.row_pair, w_dev * gap_dev[:, q])
             np.add.at(new_on, (on_st.entry_node, on_q[:, q][on_entry_row]), w_on[on_entry_row] * p_on[:, q])
             np.add.at(new_dev, (dev_st.entry_node, dev_q[:, q][dev_entry_row]), w_dev[dev_entry_row] * p_dev[:, q])
         occ_on, occ_dev = new_on, new_dev
-    return weight
+    return weight, weight_dev

@@ -56,7 +56,8 @@ from typing import Any, NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from ..certificate.certify import Certificate, certify
+from ..certificate.certify import Certificate, certify, raise_lower, with_rollout_bound
+from ..certificate.rollout_bound import RolloutBound, rollout_bound
 from ..certificate.confidence import ConfidenceSets, confidence_sets, projected_sets
 from ..certificate.robust_dp import RobustProblem, robust_bounds
 from ..errors import StateBudgetExceeded
@@ -67,6 +68,7 @@ from ..nash.matrix_game import ZeroSumSolver
 from ..nash.nash_policy import NashPolicy
 from ..nash.punishment import PunishmentGames
 from ..spectrl.reward_machine import RewardMachine
+from .adaptive_rule import AdaptiveRule
 from .candidates import Candidate
 from .robust_join import robust_problem_of
 from .verification_occupancy import Occupancy, candidate_occupancy, verification_occupancy
@@ -74,64 +76,6 @@ from .verify import CandidateVerdict, nash_policy_of, verify_candidate
 
 __all__ = ["AdaptiveRule", "AdaptiveEstimate", "RoundReport", "estimate_adaptively", "refine", "plan_refinements", "nash_policy_of",
            "verification_occupancy", "candidate_occupancy", "verification_refinements"]
-
-
-@dataclass(frozen=True)
-class AdaptiveRule:
-    """The adaptive estimation rule (one rule for every game).
-
-    Attributes:
-        base: samples per (state, joint action) of the first BFS-ESTIMATE.
-        budget_factor: the total may grow to this multiple of the first BFS-ESTIMATE's samples while
-            certification is in reach (120: on average 3 × the published K = 2000 per pair, spent
-            where the certificate needs it).
-        estimate_factor: the budget of ``sample_budget="verify"``, and the one a certifying run falls
-            back to once a forecast with the whole certification budget left still exceeds ε: the
-            rounds then only improve M̃ where the candidate's values depend on it.
-        verify_rounds: refinement rounds of ``sample_budget="verify"`` (each costs a verification and
-            the occupancy pass over π ⋈ τ's nodes, so a small budget is spent in few rounds).
-        growth: a refined pair's sample count is multiplied by this factor.
-        max_rounds: refinement rounds at most; also the top level (levels base · growth^i, i ≤ max_rounds).
-        switch_margin: a round's new best candidate replaces the one being refined only when its
-            welfare on M̃ is higher by more than this (or the old one no longer passes VERIFYNASH):
-            samples spent certifying a candidate are not thrown away for a statistical tie.
-        keep_gain: ... unless, on the refined M̃, its largest gain dev_j − Ĵ_j exceeds keep_gain · ε:
-            ε̄ cannot fall below the real gain, so a candidate the better model shows to sit near ε
-            is not worth certifying (the planner keeps new ones at ≤ (ε − δ)/2 on M̃).
-        forecasts: chunks a round's samples are planned in at most (``plan_refinements``).
-        forecast_work: ... and at most forecast_work × (the samples being planned) / (the work of one
-            forecast: the robust DP's cell entries × Σ_j |Q_j|): where one forecast costs more than
-            drawing the samples it places (large models), a round is planned in fewer chunks.
-        aim: a round plans for a forecast ε̄ ≤ aim · ε.
-        judge_after: from this round on, a forecast with the whole remaining budget decides whether
-            certification is in reach (earlier models are too coarse to forecast from).
-        give_up: ... it is out of reach when that forecast exceeds give_up · ε (forecasts plan
-            greedily in a few chunks, so they overshoot what the rounds then reach).
-    """
-
-    base: int = 50
-    budget_factor: float = 120.0
-    estimate_factor: float = 4.0
-    verify_rounds: int = 2
-    growth: int = 4
-    max_rounds: int = 6
-    switch_margin: float = 0.02
-    keep_gain: float = 0.6
-    forecasts: int = 6
-    forecast_work: float = 3.0
-    aim: float = 0.8
-    judge_after: int = 2
-    give_up: float = 2.0
-
-    @property
-    def levels(self) -> tuple[int, ...]:
-        """The per-pair totals a pair can have, fixed before the first draw."""
-        return tuple(self.base * self.growth**i for i in range(self.max_rounds + 1))
-
-    @property
-    def split(self) -> int:
-        """Draws of a new pair that fix its cells (a tenth of ``base``, at least one)."""
-        return max(1, self.base // 10)
 
 
 @dataclass
@@ -163,6 +107,8 @@ class AdaptiveEstimate(NamedTuple):
     """Its certificate on the final M̃ (None if no round ended on it)."""
     verdict: CandidateVerdict | None = None
     """Its verdict on the final M̃ (None if it was verified on an earlier one only)."""
+    sets_p: float = 0.05
+    """The failure probability its confidence sets were built at (the rest of p went to rollouts)."""
 
 
 def _pair_totals(model: EmpiricalGame) -> npt.NDArray[np.int64]:
@@ -220,6 +166,7 @@ def verification_refinements(
 def plan_refinements(
     problem: RobustProblem, sets: ConfidenceSets, model: EmpiricalGame, policy: Any, machines: Sequence[RewardMachine],
     certificate: Certificate, epsilon: float, *, rule: AdaptiveRule, room: float, forecast_last: bool = True,
+    floors: Sequence[float] | None = None,
 ) -> tuple[dict[tuple[int, int], int], float]:
     """Extra samples per pair for one round, within ``room``, and the forecast ε̄ after them.
 
@@ -232,6 +179,8 @@ def plan_refinements(
     only choose pairs; the certificate is always recomputed from what was actually drawn. With
     ``forecast_last=False`` the forecast after the last chunk (a whole robust DP, needed only for
     the returned figure) is skipped, and the figure returned is the one before that chunk.
+    ``floors`` (per agent, a lower bound on J_j from elsewhere: rollouts) raise the forecast L_j as
+    they raise the certificate's (``raise_lower``).
     """
     num_a = model.num_joint_actions
     counts = _pair_totals(model)
@@ -247,6 +196,8 @@ def plan_refinements(
             break
         if it > 0:
             bounds = robust_bounds(model, projected_sets(sets, model, totals), policy, machines, problem=problem)
+            if floors is not None:
+                bounds = raise_lower(bounds, floors)
             forecast = max(b.gain for b in bounds)
         if forecast <= rule.aim * epsilon or it == chunks:
             break
@@ -385,6 +336,8 @@ def estimate_adaptively(
     reports: list[RoundReport] = []
     games = PunishmentGames.solve(model, machines, solver, sampler.report)
     max_pairs = max_states * model.num_joint_actions
+    sets_p = rule.sets_p(p, budget)
+    rollouts = _Rollouts(rule, p, machines, horizon, sampler) if rule.uses_rollouts(budget) else None
     incumbent: tuple[Candidate, CandidateVerdict] | None = None
     current: CandidateVerdict | None = None  # the incumbent's verdict on the current M̃
     final: Certificate | None = None
@@ -402,7 +355,7 @@ def estimate_adaptively(
                 candidate, verdict, fresh = incumbent[0], kept, False
         incumbent = (candidate, verdict)
         current = verdict
-        sets = confidence_sets(model, p, max_pairs=max_pairs)
+        sets = confidence_sets(model, sets_p, max_pairs=max_pairs)
         problem: RobustProblem | None = None
         policy: NashPolicy | None = None
         cert: Certificate | None = None
@@ -410,7 +363,10 @@ def estimate_adaptively(
             policy = nash_policy_of(verdict, games)
             problem = robust_problem_of(verdict.support, games, sets, policy)
             # the last round's pair weights would only say where to sample after it
-            cert = final = certify(model, policy, machines, p=p, sets=sets, problem=problem, weights=r < rounds)
+            cert = certify(model, policy, machines, p=p, sets=sets, problem=problem, weights=r < rounds)
+            if rollouts is not None and not cert.certifies(epsilon):
+                cert = rollouts.raise_lower(cert, candidate, policy)
+            final = cert
         report = RoundReport(
             r, sampler.steps - start, cert.epsilon_bound if cert is not None else None, verdict.accepted, verdict.welfare,
             fresh, per_agent=[b.gain for b in cert.bounds] if cert is not None else [],
@@ -420,7 +376,7 @@ def estimate_adaptively(
             break
         if cert is not None and problem is not None and total > fallback and r >= rule.judge_after:  # can the whole remaining budget certify it?
             _, whole = plan_refinements(problem, sets, model, policy, machines, cert, epsilon, rule=rule,
-                                        room=start + total - sampler.steps)
+                                        room=start + total - sampler.steps, floors=rollouts and rollouts.floors(candidate))
             report.forecast = whole
             if whole > rule.give_up * epsilon:
                 total = fallback  # no: sample only as much as a good estimate needs
@@ -433,7 +389,7 @@ def estimate_adaptively(
         else:  # where ε̄ is loosest
             assert cert is not None and problem is not None
             extra, _ = plan_refinements(problem, sets, model, policy, machines, cert, epsilon, rule=rule, room=room,
-                                        forecast_last=False)
+                                        forecast_last=False, floors=rollouts and rollouts.floors(candidate))
         if not extra:
             break
         report.pairs_refined, report.extra_samples = len(extra), int(sum(extra.values()))
@@ -444,7 +400,39 @@ def estimate_adaptively(
         del games
         games = PunishmentGames.solve(model, machines, solver, sampler.report)
     sampler.report("adaptive estimation", len(reports), len(reports))
-    return AdaptiveEstimate(games, reports, incumbent[0] if incumbent is not None else None, final, current)
+    return AdaptiveEstimate(games, reports, incumbent[0] if incumbent is not None else None, final, current, sets_p)
+
+
+class _Rollouts:
+    """The rollout bounds of one adaptive run: one batch of ``rule.rollouts`` per candidate π, drawn
+    the first time a round's robust bound does not certify it (π is fixed by then), at most one new
+    candidate per round (so at most max_rounds + 1 batches share ``rule.rollout_share`` · p)."""
+
+    def __init__(self, rule: AdaptiveRule, p: float, machines: Sequence[RewardMachine], horizon: int, sampler: Sampler) -> None:
+        self.rule, self.machines, self.horizon, self.sampler = rule, machines, horizon, sampler
+        self.alpha = rule.rollout_alpha(p, len(machines))
+        self.rng = sampler.rng.spawn(1)[0]
+        self.drawn: list[tuple[Candidate, RolloutBound]] = []
+
+    def bound_of(self, candidate: Candidate) -> RolloutBound | None:
+        return next((b for c, b in self.drawn if c is candidate), None)
+
+    def floors(self, candidate: Candidate) -> list[float] | None:
+        """L^roll_j of the candidate, if its rollouts were drawn."""
+        bound = self.bound_of(candidate)
+        return None if bound is None else list(bound.lower)
+
+    def raise_lower(self, cert: Certificate, candidate: Candidate, policy: Any) -> Certificate:
+        """``cert`` with the candidate's rollout bounds (drawn now if they were not yet)."""
+        bound = self.bound_of(candidate)
+        if bound is None:
+            if len(self.drawn) > self.rule.max_rounds:  # the share of p is spent
+                return cert
+            with self.sampler.phase("evaluation"):
+                bound = rollout_bound(self.sampler, policy, self.machines, horizon=self.horizon, rollouts=self.rule.rollouts,
+                                      alpha=self.alpha, rng=self.rng)
+            self.drawn.append((candidate, bound))
+        return with_rollout_bound(cert, bound)
 
 
 def report_json(reports: Sequence[RoundReport]) -> list[dict[str, Any]]:

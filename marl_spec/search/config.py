@@ -27,6 +27,7 @@ from ..validation import (
     positive_number,
     shown,
 )
+from .adaptive_rule import AdaptiveRule
 
 __all__ = ["SearchConfig", "validate_search_arguments", "resolved_samples_per_pair", "resolved_sample_budget"]
 
@@ -88,6 +89,10 @@ class SearchConfig:
         "bound the real game's ε_min from the samples (ε̄, marl_spec.certificate): each pair's first tenth "
         "of draws fixes the cells of its confidence set, the rest count them",
     )
+    estimation: AdaptiveRule = field(
+        default_factory=AdaptiveRule,
+        metadata={"help": 'the rule of samples_per_pair="adaptive" (search.adaptive_rule.AdaptiveRule)'},
+    )
 
     @property
     def qlearning(self) -> QLearningConfig:
@@ -110,6 +115,9 @@ def validate_search_arguments(
     for name in ("edge_steps", "rollouts", "episode_cap", "max_states"):
         positive_int(name, getattr(config, name))
     _check_sample_settings(config)
+    if not isinstance(config.estimation, AdaptiveRule):
+        raise TypeError(f"estimation must be an AdaptiveRule, got {type(config.estimation).__name__}")
+    config.estimation.validate()
     if config.candidates not in CANDIDATE_SOURCES:
         raise ValueError(f"candidates must be one of {', '.join(map(repr, CANDIDATE_SOURCES))}, got {shown(config.candidates)}")
     for name in ("exploration", "discount"):

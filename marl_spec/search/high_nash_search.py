@@ -33,7 +33,7 @@ from ..spectrl.ast import Spec
 from ..spectrl.reward_machine import reward_machine
 from ..types import AgentID, ProgressCallback
 from ..validation import check_callback, check_seed, check_specs_on_state
-from .adaptive_estimation import AdaptiveRule, estimate_adaptively, report_json
+from .adaptive_estimation import estimate_adaptively, report_json
 from .candidates import Candidate, CandidateContext, CandidateSource, merge_candidates
 from .config import SearchConfig, resolved_sample_budget, resolved_samples_per_pair, validate_search_arguments
 from .planner import PlannedCandidates
@@ -140,6 +140,7 @@ def high_nash_search(
     refined: Candidate | None = None
     refined_cert: Certificate | None = None
     refined_verdict: CandidateVerdict | None = None
+    sets_p = config.p  # the share of p the confidence sets get (adaptive estimation may give rollouts the rest)
     if k == "adaptive":
         def propose(g: PunishmentGames) -> Any:
             ctx = dataclasses.replace(context, punishment=g, solver=solver)
@@ -147,11 +148,11 @@ def high_nash_search(
             best = merge_candidates(lists)
             return best[0] if best else None
 
-        games, reports, refined, refined_cert, refined_verdict = estimate_adaptively(  # Alg. 5, sampled where ε̄ needs it
+        games, reports, refined, refined_cert, refined_verdict, sets_p = estimate_adaptively(  # Alg. 5, sampled where ε̄ needs it
             sampler, machines, propose, horizon=context.horizon, epsilon=config.epsilon, delta=config.delta, p=config.p,
-            max_states=config.max_states, solver=solver, rule=AdaptiveRule(), budget=config.sample_budget,
+            max_states=config.max_states, solver=solver, rule=config.estimation, budget=config.sample_budget,
         )
-        model, k, rounds = games.model, AdaptiveRule().base, report_json(reports)
+        model, k, rounds = games.model, config.estimation.base, report_json(reports)
     else:
         model, k = estimate_model(sampler, config, context.horizon, memory_states=max_memory, rm_states=q_max)  # Alg. 5
         games = PunishmentGames.solve(model, machines, solver, sampler.report)
@@ -179,7 +180,7 @@ def high_nash_search(
     certificate = None
     if policy is not None and config.certify:  # the last round's ε̄ is that of π ⋈ τ when its candidate won
         reuse = refined_cert is not None and accepted is not None and accepted.candidate is refined
-        certificate = refined_cert if reuse else _certificate(accepted, games, policy, config)
+        certificate = refined_cert if reuse else _certificate(accepted, games, policy, config, sets_p)
     verdict = verdict_of(
         certificate, config.epsilon, accepted=accepted is not None, samples_needed=_samples_needed(certificate, model, config),
     )
@@ -307,13 +308,15 @@ def heldout_split(k: int) -> int:
     return max(1, k // 10) if k > 1 else 0
 
 
-def _certificate(accepted: CandidateVerdict, games: PunishmentGames, policy: Any, config: SearchConfig) -> Certificate | None:
+def _certificate(
+    accepted: CandidateVerdict, games: PunishmentGames, policy: Any, config: SearchConfig, sets_p: float
+) -> Certificate | None:
     """ε̄ of π ⋈ τ from the estimation samples (None when they kept no held-out draws); the robust DP's
     graph listed from the accepted candidate's support graph (``robust_join``)."""
     model = games.model
     if not config.certify or model.heldout_next is None:
         return None
-    sets = confidence_sets(model, config.p, max_pairs=config.max_states * model.num_joint_actions)
+    sets = confidence_sets(model, sets_p, max_pairs=config.max_states * model.num_joint_actions)
     problem = robust_problem_of(accepted.support, games, sets, policy)
     return certify(model, policy, games.machines, p=config.p, sets=sets, problem=problem, weights=False)  # no sampling follows
 

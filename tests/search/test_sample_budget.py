@@ -3,6 +3,8 @@ cheap verifying one, or a number of samples; and the last round's certificate is
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 
 import games
@@ -41,7 +43,8 @@ def test_the_result_carries_the_last_rounds_certificate(verify_run) -> None:
 def test_a_number_caps_the_estimation_samples(verify_run) -> None:
     sc, verify = verify_run
     first = verify.stats["adaptive_estimation"][0]["samples"]
-    capped = high_nash_search(sc.game, sc.specs, seed=0, sample_budget=int(1.5 * first))
+    no_rollouts = AdaptiveRule(rollouts=0)  # (rollouts would certify this plan of welfare 1 at once)
+    capped = high_nash_search(sc.game, sc.specs, seed=0, sample_budget=int(1.5 * first), estimation=no_rollouts)
     assert first < capped.samples["estimation"] <= int(1.5 * first)
     assert capped.stats["adaptive_estimation"][0]["samples"] == first  # the same first BFS-ESTIMATE
 
@@ -50,8 +53,22 @@ def test_certify_is_the_default_and_samples_until_the_bound_certifies(verify_run
     sc, verify = verify_run
     result = high_nash_search(sc.game, sc.specs, seed=0)
     assert result.config["sample_budget"] == "certify"
+    assert result.config["estimation"] == dataclasses.asdict(AdaptiveRule())  # the rule is recorded whole
     assert result.verdict == "PAC-certified" and result.epsilon_bound <= 0.05
     assert all(r["epsilon_bound"] is not None for r in result.stats["adaptive_estimation"])
-    if verify.verdict != "PAC-certified":
-        assert result.samples["estimation"] > verify.samples["estimation"]
-        assert result.epsilon_bound < verify.epsilon_bound
+    # without rollouts the robust L_j alone must come up to J_j: more estimation samples
+    robust = high_nash_search(sc.game, sc.specs, seed=0, estimation=AdaptiveRule(rollouts=0))
+    assert robust.verdict == "PAC-certified" and "rollouts" not in robust.certificate
+    assert verify.verdict != "PAC-certified"
+    assert robust.samples["estimation"] > verify.samples["estimation"] >= result.samples["estimation"]
+    assert robust.epsilon_bound < verify.epsilon_bound
+
+
+def test_an_estimation_rule_out_of_range_is_refused_before_any_sampling() -> None:
+    sc = games.scenario("single-lane", 1)
+    with pytest.raises(ValueError, match="estimation.rollout_share must be in"):
+        high_nash_search(sc.game, sc.specs, seed=0, estimation=AdaptiveRule(rollout_share=1.0))
+    with pytest.raises(ValueError, match="estimation.base must be an integer"):
+        high_nash_search(sc.game, sc.specs, seed=0, estimation=AdaptiveRule(base=0))
+    with pytest.raises(TypeError, match="estimation must be an AdaptiveRule"):
+        high_nash_search(sc.game, sc.specs, seed=0, estimation={"base": 50})
