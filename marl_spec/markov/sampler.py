@@ -50,7 +50,7 @@ def joint_actions_of(game: Any) -> tuple[list[AgentID], tuple[int, ...]]:
     return agents, tuple(sizes)
 
 
-def checked_model(game: Any) -> Callable[[EnvState, JointActionTuple], Mapping[EnvState, float]]:
+def _checked_model(game: Any) -> Callable[[EnvState, JointActionTuple], Mapping[EnvState, float]]:
     """``game.transition_distribution``, checking each distribution it returns.
 
     Each must be a probability distribution (``validation.check_distribution``) whose next
@@ -70,11 +70,12 @@ def checked_model(game: Any) -> Callable[[EnvState, JointActionTuple], Mapping[E
 
 
 class Sampler:
-    """Resets, restores and steps a game, counting every simulator step.
+    """Resets, restores and steps a game (or draws from its model), counting every simulator step.
 
     Args:
         game: a game following ``marl_spec.markov.protocols.RestorableGame``.
-        rng: the generator every reset seed is drawn from.
+        rng: the generator every reset seed is drawn from (and, for a model-sampled game, the
+            seed of the generator its draws come from).
         require_restore: check ``snapshot``/``restore`` up front (Assumption 6.1).
         on_progress: the run's progress callback (``marl_spec.progress``); phases that sample report
             through ``report``.
@@ -119,7 +120,7 @@ class Sampler:
         """The cached distributions of a model-sampled game, drawn from with a generator seeded
         from ``rng`` (each (state, joint action) is read from the model once, on first use)."""
         model_rng = np.random.default_rng(child_seed(self.rng))
-        return IndexedTransitions(checked_model(self.game), self.joint_actions, lambda: model_rng)
+        return IndexedTransitions(_checked_model(self.game), self.joint_actions, lambda: model_rng)
 
     @property
     def from_model(self) -> bool:
