@@ -42,7 +42,7 @@ __all__ = [
 State = Hashable
 JointActionTuple = tuple[int, ...]
 
-_AGENT_NAME_RE = re.compile(r"agent_([0-9]{1,9})\Z")  # ASCII digits only: agent_٠ is no agent
+_AGENT_NAME_RE = re.compile(r"agent_(0|[1-9][0-9]{0,8})\Z")  # as agent_names writes them: ASCII digits, no leading 0
 
 
 class UnknownScenarioError(ValueError, KeyError):

@@ -35,6 +35,7 @@ from .cli_support import (
     check_output_file,
     did_you_mean,
     output,
+    parse_count,
     run_command,
     save_json,
 )
@@ -123,24 +124,27 @@ def default_run_path(root: str | os.PathLike[str], game: str, k: int, algorithm:
 
 
 def _parse_k(text: str) -> int | str:
+    from .validation import MAX_COUNT
+
     if text in ("pac", "adaptive"):
         return text
-    try:
-        return int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'expected a positive integer, "pac" or "adaptive", got {text!r}') from None
+    value = parse_count(text)
+    if value is None or not 1 <= value <= MAX_COUNT:
+        raise argparse.ArgumentTypeError(f'expected an integer from 1 to {MAX_COUNT:,}, "pac" or "adaptive", got {text[:40]!r}')
+    return value
 
 
 def _parse_budget(text: str) -> int | str:
+    from .validation import MAX_COUNT
+
     if text in ("verify", "certify"):
         return text
-    try:
-        value = float(text)
-    except ValueError:
-        value = float("nan")
-    if not (value >= 1 and value == int(value)):
-        raise argparse.ArgumentTypeError(f'expected "verify", "certify" or a number of samples (e.g. 2e6), got {text!r}')
-    return int(value)
+    value = parse_count(text)
+    if value is None or not 1 <= value <= MAX_COUNT:
+        raise argparse.ArgumentTypeError(
+            f'expected "verify", "certify" or a number of samples from 1 to {MAX_COUNT:,} (e.g. 2e6), got {text[:40]!r}'
+        )
+    return value
 
 
 def _add_search_flags(parser: argparse.ArgumentParser) -> None:
@@ -181,8 +185,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     sc = find_scenario(args.game, args.spec, args.variant)
     options = {f.name: getattr(args, f.name) for f in dataclasses.fields(SearchConfig) if getattr(args, f.name) is not None}
     algorithm = ALGORITHM_NAMES.get(options.get("candidates", SearchConfig.candidates), "high-nash")
-    out = Path(args.out) if args.out else default_run_path(args.results, sc.name, sc.k, algorithm, args.seed)
-    check_output_file(out)  # before the search: a long run must not end in a result it cannot write
+    given = args.out if args.out is not None else default_run_path(args.results, sc.name, sc.k, algorithm, args.seed)
+    out = check_output_file(given)  # before the search: a long run must not end in a result it cannot write
     wall0, cpu0 = time.perf_counter(), time.process_time()
     with output(args) as progress:
         result = high_nash_search(sc.game, sc.specs, seed=args.seed, on_progress=progress, **options)
@@ -217,7 +221,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
         raise CliError("--seed and --deviation-step must be >= 0")
     if args.deviation_action is not None and args.deviate is None:
         raise CliError("--deviation-action needs --deviate (the agent that plays it)")
-    check_output_file(args.out, suffixes=(".gif", ".mp4", ".png"))
+    check_output_file(args.out, suffixes=(".gif", ".mp4", ".png"), inputs=[args.result])
     rendered = render_rollout(
         args.result, out=None, seed=args.seed, deviate=args.deviate, deviation_step=args.deviation_step,
         deviation_action=args.deviation_action,
@@ -251,7 +255,7 @@ def _frame_list(text: str | None) -> list[int] | None:
 def _cmd_graph(args: argparse.Namespace) -> int:
     from .viz.graphs import draw_graph, graph_for
 
-    check_output_file(args.out, suffixes=(".svg", ".png", ".pdf"))
+    check_output_file(args.out, suffixes=(".svg", ".png", ".pdf"), inputs=[args.result] if args.result else [])
     sc = find_scenario(args.game, args.spec, args.variant)
     agents = list(sc.specs)
     active = None
@@ -265,12 +269,9 @@ def _cmd_graph(args: argparse.Namespace) -> int:
 
 
 def _agent_name(text: str, agents: list[str]) -> str:
-    text = text.strip()
-    if text in agents:
-        return text
-    if text.isdigit() and int(text) < len(agents):
-        return agents[int(text)]
-    raise ValueError(f"unknown agent {text!r}; agents are {', '.join(agents)}")
+    from .viz._common import resolve_agent
+
+    return resolve_agent(text, agents)
 
 
 def _cmd_plot(args: argparse.Namespace) -> int:
@@ -294,14 +295,15 @@ def _cmd_check(args: argparse.Namespace) -> int:
     from .certificate.check import check_result
     from .markov.budget import DEFAULT_MAX_STATES
     from .markov.protocols import has_transition_model
+    from .validation import MAX_COUNT
     from .viz._common import load_policy_record
 
-    if args.samples < 2:
-        raise CliError(f"--samples must be an integer >= 2, got {args.samples}")
+    if not 2 <= args.samples <= MAX_COUNT:
+        raise CliError(f"--samples must be an integer from 2 to {MAX_COUNT:,}, got {args.samples}")
     if args.seed < 0:
         raise CliError(f"--seed must be >= 0, got {args.seed}")
     if args.out is not None:
-        check_output_file(args.out, suffixes=(".json",))
+        check_output_file(args.out, suffixes=(".json",), inputs=[args.result])
     data, sc, policy = load_policy_record(args.result, use="check")
     config = data.get("config") if isinstance(data.get("config"), dict) else {}
     epsilon = args.epsilon if args.epsilon is not None else config.get("epsilon")
@@ -394,7 +396,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = Parser(
         prog="marl-search", description="High-welfare ε-Nash equilibria from SPECTRL specifications (HIGHNASHSEARCH).",
         epilog="Exit codes: 0 success, 1 some bench runs failed, 2 usage or bad input, 3 internal error, "
-        "130 interrupted, 143 terminated.",
+        "130 interrupted, 141 output closed by its reader (e.g. | head), 143 terminated.",
     )
     parser.add_argument("--version", action="version", version=f"marl-search {__version__}")
     parser.add_argument("--debug", action="store_true", help="show the traceback of an error")

@@ -10,6 +10,7 @@ Exit codes (one per class of outcome):
       file, an output path that cannot be written
 3     an internal error (a bug: please report it with the ``--debug`` traceback)
 130   interrupted by SIGINT (Ctrl-C)
+141   stdout closed by its reader (``marl-search list | head -1``): a quiet exit, as SIGPIPE gives
 143   terminated by SIGTERM
 ====  =====================================================================================
 
@@ -28,6 +29,7 @@ import contextlib
 import difflib
 import json
 import logging
+import math
 import os
 import signal
 import sys
@@ -44,6 +46,7 @@ __all__ = [
     "EXIT_OK",
     "EXIT_RUN_FAILED",
     "EXIT_SIGINT",
+    "EXIT_SIGPIPE",
     "EXIT_SIGTERM",
     "EXIT_USAGE",
     "CliError",
@@ -55,6 +58,7 @@ __all__ = [
     "check_output_file",
     "did_you_mean",
     "output",
+    "parse_count",
     "run_command",
     "save_json",
 ]
@@ -64,6 +68,7 @@ EXIT_RUN_FAILED = 1
 EXIT_USAGE = 2
 EXIT_INTERNAL = 3
 EXIT_SIGINT = 130
+EXIT_SIGPIPE = 141
 EXIT_SIGTERM = 143
 
 
@@ -125,6 +130,22 @@ class Parser(argparse.ArgumentParser):
             owner = self.subcommands.get(getattr(ns, "command", None) or "", self)
             owner.error(f"unrecognized arguments: {' '.join(extras)}")
         return ns
+
+
+def parse_count(text: str) -> int | None:
+    """``text`` as a whole number (``2000``, ``2e6``), or None when it is none or out of any count's range."""
+    text = text.strip()
+    if not text.isascii() or len(text) > 40:
+        return None
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        value = float(text)
+    except ValueError:
+        return None
+    return int(value) if math.isfinite(value) and value == int(value) else None
 
 
 def add_output_flags(parser: argparse.ArgumentParser) -> None:
@@ -227,27 +248,55 @@ def _probe(folder: Path, what: str) -> None:
         raise CliError(f"{what} cannot be written: {exc.strerror or exc} ({str(folder)!r})") from None
 
 
+def _named(path: str | os.PathLike[str], flag: str) -> Path:
+    """``path`` as a ``Path``, refusing an empty or blank name (``Path('')`` would be the current folder)."""
+    if not os.fspath(path).strip():
+        raise CliError(f"{flag} is empty: give a path")
+    return Path(path)
+
+
 def check_output_dir(path: str | os.PathLike[str], flag: str = "--out") -> Path:
     """``path`` is a folder that exists and is writable, or can be created; raises ``CliError``."""
-    target = Path(path)
+    target = _named(path, flag)
     if target.exists() and not target.is_dir():
         raise CliError(f"{flag} {str(target)!r} is a file, not a folder")
     _probe(target, f"{flag} {str(target)!r}")
     return target
 
 
-def check_output_file(path: str | os.PathLike[str], flag: str = "--out", suffixes: Sequence[str] | None = None) -> Path:
-    """``path`` can be written: not a folder, its folder writable or creatable, and (when given) one
-    of ``suffixes``. Checked before any work, so a long computation never ends in a lost result."""
-    target = Path(path)
+def check_output_file(
+    path: str | os.PathLike[str],
+    flag: str = "--out",
+    suffixes: Sequence[str] | None = None,
+    *,
+    inputs: Sequence[str | os.PathLike[str]] = (),
+) -> Path:
+    """``path`` can be written: a name that is not empty, not a folder, not a special file (a FIFO,
+    a device, a socket: a result must land in a regular file), not one of the command's
+    ``inputs``, its folder writable or creatable, and (when given) one of ``suffixes``. Checked
+    before any work, so a long computation never ends in a lost result."""
+    target = _named(path, flag)
     if suffixes is not None and target.suffix.lower() not in suffixes:
         raise CliError(f"{flag} {str(target)!r}: expected a file ending in {', '.join(suffixes)}")
     if target.is_dir():
         raise CliError(f"{flag} {str(target)!r} is a folder; give a file name")
+    if target.exists() and not target.is_file():
+        raise CliError(f"{flag} {str(target)!r} is a special file (a FIFO, device or socket), not a regular file")
+    for source in inputs:
+        if _same_file(target, Path(source)):
+            raise CliError(f"{flag} {str(target)!r} is the command's own input {str(source)!r}: give another file")
     if target.exists() and not os.access(target, os.W_OK):
         raise CliError(f"{flag} {str(target)!r} exists and is not writable")
     _probe(target.parent, f"{flag} {str(target)!r}")
     return target
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    """Whether ``a`` and ``b`` name one file (through links too); False when either is missing."""
+    try:
+        return a.exists() and b.exists() and os.path.samefile(a, b)
+    except OSError:
+        return False
 
 
 def save_json(path: str | os.PathLike[str], data: Any) -> Path:
@@ -280,7 +329,15 @@ def run_command(func: Callable[[], int], *, debug: bool, prog: str = "marl-searc
         # Ctrl-C (or kill -INT) interrupts even when the shell started us with SIGINT ignored
         previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        return int(func())
+        code = int(func())
+        sys.stdout.flush()  # a reader that has gone shows here, not as an error at exit
+        return code
+    except BrokenPipeError:
+        if not _stdout_closed():
+            _report(prog, "Broken pipe", debug)
+            return EXIT_USAGE
+        _silence_stdout()
+        return EXIT_SIGPIPE
     except KeyboardInterrupt:
         _report(prog, "interrupted (SIGINT)", debug, prefix="")
         return EXIT_SIGINT
@@ -298,6 +355,28 @@ def run_command(func: Callable[[], int], *, debug: bool, prog: str = "marl-searc
             signal.signal(signal.SIGTERM, previous)
         if previous_int is not None:
             signal.signal(signal.SIGINT, previous_int)
+
+
+def _stdout_closed() -> bool:
+    """Whether stdout is a pipe whose reader has closed it (``marl-search list | head -1``)."""
+    import select
+
+    try:
+        poller = select.poll()
+        poller.register(sys.stdout.fileno(), select.POLLOUT)
+        return any(events & select.POLLERR for _, events in poller.poll(0))
+    except (AttributeError, OSError, ValueError):  # no poll, or no real stdout
+        return False
+
+
+def _silence_stdout() -> None:
+    """Point stdout at the null device, so that nothing left in its buffer fails again at exit."""
+    try:
+        null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(null, sys.stdout.fileno())
+        os.close(null)
+    except (AttributeError, OSError, ValueError):
+        pass
 
 
 def _in_main_thread() -> bool:

@@ -276,14 +276,20 @@ def profile_run(game: str, k: int, algorithm: str, *, seed: int = 0, variant: st
 
 
 def _cmd_profile(args: argparse.Namespace) -> int:
+    from ..cli_support import CliError, check_output_dir, check_output_file
+
     if args.all:
         if args.game is not None or args.spec is not None:
-            raise SystemExit("marl-search profile: --all profiles every scenario; give no GAME and no --spec")
+            raise CliError("profile --all profiles every scenario; give no GAME and no --spec")
+        _check_games(args.games)
+        check_output_dir(args.out)
         print(profile_all(args.out, args.algorithms, seed=args.seed, evaluate=not args.no_evaluate,
                           timeout=args.timeout * 60.0, games=args.games))
         return 0
     if args.game is None or args.spec is None:
-        raise SystemExit("marl-search profile: give GAME and --spec K (or --all)")
+        raise CliError("profile needs GAME and --spec K (or --all)")
+    if args.json is not None:
+        check_output_file(args.json, flag="--json", suffixes=(".json",))  # before the run, not after it
     algorithm = args.algorithm or "high-nash"
     prof = profile_run(args.game, args.spec, algorithm, seed=args.seed, variant=args.variant,
                        evaluate=not args.no_evaluate, startup=not args.no_startup)
@@ -294,6 +300,17 @@ def _cmd_profile(args: argparse.Namespace) -> int:
     else:
         print(prof.table())
     return 0
+
+
+def _check_games(games: Sequence[str] | None) -> None:
+    """Every name of ``--games`` is a game of a catalogue (``CliError`` naming the first that is not)."""
+    from ..cli_support import CliError, did_you_mean
+    from ..scenarios import all_scenarios
+
+    known = sorted({game for game, _ in all_scenarios()})
+    for name in games or ():
+        if name not in known:
+            raise CliError(f"--games: unknown game {name!r}{did_you_mean(name, known)}; available: {', '.join(known)}")
 
 
 ALL_ALGORITHMS = ("high-nash", "high-nash-planned", "nvi", "maqrm")

@@ -254,8 +254,11 @@ class _Parser:
     def arg(self) -> Any:
         tok = self.tok
         if tok.kind == "int":
-            if len(tok.text.lstrip("-")) > MAX_INT_DIGITS:
-                raise self.error(f"an integer of at most {MAX_INT_DIGITS} digits (this one has {len(tok.text.lstrip('-'))})")
+            digits = tok.text.lstrip("-")
+            if len(digits) > MAX_INT_DIGITS:
+                raise self.error(f"an integer of at most {MAX_INT_DIGITS} digits (this one has {len(digits)})")
+            if len(digits) > 1 and digits[0] == "0":
+                raise self.error(f"an integer without leading zeros (write {int(digits)}, not {digits})")
             self.pos += 1
             return int(tok.text)
         if tok.kind == "float":

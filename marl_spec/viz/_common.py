@@ -7,6 +7,7 @@ registry the CLI reads too), so ``marl_spec`` never imports ``games``.
 from __future__ import annotations
 
 import os
+import re
 from collections.abc import Mapping
 from typing import Any
 
@@ -28,6 +29,9 @@ AGENT_COLORS: tuple[tuple[int, int, int], ...] = (
     (23, 190, 207),  # cyan
 )
 """One colour per agent index (RGB 0-255), the same in every picture."""
+
+_INDEX = re.compile(r"0|[1-9][0-9]{0,8}", re.ASCII)
+"""An agent index as text: ASCII digits, no leading zero."""
 
 
 def agent_color(index: int) -> tuple[int, int, int]:
@@ -102,15 +106,15 @@ def load_policy_record(result: str | os.PathLike[str] | Mapping[str, Any], *, us
 
 
 def resolve_agent(agent: str | int, agents: list[str]) -> str:
-    """An agent id from ``"agent_2"``, ``"2"`` or ``2``.
+    """An agent id from ``"agent_2"``, ``"2"`` or ``2`` (an index written in ASCII digits, no leading zero).
 
     Raises:
         ValueError: no such agent.
     """
-    text = str(agent)
+    text = str(agent).strip()
     if text in agents:
         return text
-    if text.isdigit() and int(text) < len(agents):
+    if _INDEX.fullmatch(text) and int(text) < len(agents):  # "2", not "02" nor another script's digits
         return agents[int(text)]
     raise ValueError(f"unknown agent {agent!r}; agents are {', '.join(agents)}")
 

@@ -47,7 +47,7 @@ def no_search(monkeypatch: pytest.MonkeyPatch) -> None:
         (["run", "intersection", "--spec", "x"], "argument --spec: invalid int value: 'x'"),
         (["bench", "--backend", "rya"], "invalid choice: 'rya'"),
         (["run", "intersection", "--spec", "1", "--sample-budget", "2.5"],
-         """argument --sample-budget: expected "verify", "certify" or a number of samples (e.g. 2e6), got '2.5'"""),
+         """argument --sample-budget: expected "verify", "certify" or a number of samples from 1 to 1,000,000,000,000 (e.g. 2e6), got '2.5'"""),
     ],
 )
 def test_usage_errors_show_the_subcommands_usage_and_exit_2(
