@@ -23,15 +23,15 @@ __all__ = [
     "MAX_COUNT",
     "MAX_HORIZON",
     "check_callback",
-    "check_flag",
-    "check_game_attributes",
-    "check_sources",
     "check_distribution",
+    "check_flag",
     "check_game_and_specs",
+    "check_game_attributes",
     "check_nash_factors",
     "check_policy",
     "check_seed",
     "check_snapshot",
+    "check_sources",
     "check_specs_on_state",
     "in_range",
     "is_count",
@@ -81,7 +81,7 @@ def check_flag(name: str, value: Any) -> bool:
     import numpy as np  # here, so that importing this module stays light
 
     if not isinstance(value, (bool, np.bool_)):
-        raise ValueError(f"{name} must be True or False, got {type(value).__name__} {shown(value)}")
+        raise ValueError(f"{name} must be True or False, got {type(value).__name__} {shown(value)}")  # noqa: TRY004
     return bool(value)
 
 
@@ -281,6 +281,8 @@ def check_sources(sources: Any) -> list[Any] | None:
 
 def _source_problem(src: Any) -> str:
     """What ``src`` lacks of a candidate source (empty when it is one)."""
+    if isinstance(src, type):
+        return "is a class: pass an instance of it"
     if not isinstance(getattr(src, "name", None), str):
         return "has no str `name`"
     if not isinstance(getattr(src, "needs_model", None), bool):

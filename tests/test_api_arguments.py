@@ -11,7 +11,10 @@ from __future__ import annotations
 import math
 import sys
 
+import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 import games
 from marl_spec import (
@@ -27,7 +30,9 @@ from marl_spec import (
 from marl_spec.baselines.maqrm import maqrm
 from marl_spec.baselines.nvi import nash_value_iteration
 from marl_spec.learning.policies import INITIAL_MEMORY
-from marl_spec.search import high_nash_search
+from marl_spec.search import SearchConfig, high_nash_search
+from marl_spec.search.config import validate_search_arguments
+from marl_spec.validation import MAX_COUNT, MAX_HORIZON
 
 SEARCH = sys.modules["marl_spec.search.high_nash_search"]
 
@@ -199,3 +204,102 @@ def test_a_registry_that_is_not_one_is_a_library_error() -> None:
         parse_spec("achieve reached(0)", None)
     with pytest.raises(GameCapabilityError, match="not a PredicateFactory"):
         parse_spec("achieve reached(0)", {"reached": len})
+
+
+# --- generated inputs of each class, through the public entry points ----------------------------
+
+huge = st.one_of(st.integers(min_value=MAX_COUNT + 1, max_value=10**40), st.just(2**63), st.just(10**30))
+not_a_flag = st.one_of(
+    st.sampled_from(["no", "False", "", "0"]), st.integers(), st.floats(allow_nan=False), st.lists(st.booleans(), min_size=1, max_size=2),
+)
+SETTLE = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+
+
+@SETTLE
+@given(name=st.sampled_from(["samples_per_pair", "edge_steps", "rollouts", "episode_cap", "max_states", "max_candidates"]),
+       value=huge)
+def test_search_counts_beyond_the_bound_are_refused_by_name(name: str, value: int, no_work: None) -> None:
+    sc = games.scenario("single-lane", 1)
+    extra = {"candidates": "paths"} if name == "samples_per_pair" else {}
+    with pytest.raises(ValueError, match=rf"^{name} must be a positive integer.*\(accepted: 1 to 1,000,000,000,000\)$"):
+        high_nash_search(sc.game, sc.specs, **{name: value}, **extra)
+
+
+@SETTLE
+@given(value=st.one_of(huge, st.integers(max_value=0), st.floats(), st.booleans(), st.text(max_size=4)))
+def test_a_sample_budget_outside_its_range_is_refused(value: object, no_work: None) -> None:
+    sc = games.scenario("single-lane", 1)
+    with pytest.raises(ValueError, match=r'^sample_budget must be "verify", "certify" or a positive number of samples \(1 to'):
+        high_nash_search(sc.game, sc.specs, sample_budget=value)
+
+
+@SETTLE
+@given(value=not_a_flag)
+def test_certify_takes_only_a_bool(value: object, no_work: None) -> None:
+    sc = games.scenario("single-lane", 1)
+    with pytest.raises(ValueError, match="^certify must be True or False"):
+        high_nash_search(sc.game, sc.specs, certify=value)
+
+
+def test_a_learning_rate_of_zero_is_refused(no_work: None) -> None:
+    sc = games.scenario("single-lane", 1)
+    with pytest.raises(ValueError, match=r"learning_rate must be in \(0.0, 1.0\], got 0"):
+        high_nash_search(sc.game, sc.specs, learning_rate=0)
+
+
+@pytest.mark.parametrize("kind", [np.int64, np.int32, np.uint16])
+def test_numpy_integers_are_counts_of_the_search(kind: type) -> None:
+    sc = games.scenario("single-lane", 1)
+    config = SearchConfig(samples_per_pair=kind(50), rollouts=kind(10), sample_budget=None, max_candidates=kind(1))
+    validate_search_arguments(sc.game, sc.specs, config)
+
+
+not_sources = st.one_of(
+    st.text(max_size=4), st.integers(), st.none().map(lambda _: [None]), st.builds(lambda: [object()]),
+    st.lists(st.one_of(st.integers(), st.text(max_size=2), st.none()), min_size=1, max_size=3),
+)
+
+
+@settings(max_examples=50, deadline=None)
+@given(sources=not_sources)
+def test_sources_are_checked_by_the_search_settings(sources: object) -> None:
+    sc = games.scenario("single-lane", 1)
+    with pytest.raises(TypeError, match=r"^sources"):
+        validate_search_arguments(sc.game, sc.specs, SearchConfig(), sources=sources)
+
+
+class _Horizon:
+    """Single Lane with another horizon."""
+
+    def __init__(self, horizon: object) -> None:
+        self.inner = games.scenario("single-lane", 1).game
+        self.possible_agents = self.inner.possible_agents
+        self.horizon = horizon
+
+    def __getattr__(self, name: str) -> object:
+        return getattr(self.inner, name)
+
+
+bad_horizons = st.one_of(
+    st.integers(max_value=0), st.integers(min_value=MAX_HORIZON + 1, max_value=10**30), st.floats(), st.booleans(),
+    st.none(), st.text(max_size=3), st.sampled_from([1.5, "20", float("nan")]),
+)
+
+
+@SETTLE
+@given(name=st.sampled_from(sorted(ALGORITHMS)), horizon=bad_horizons)
+def test_every_algorithm_names_a_bad_horizon_on_entry(name: str, horizon: object, no_work: None) -> None:
+    sc = games.scenario("single-lane", 1)
+    with pytest.raises((GameCapabilityError, GameModelError), match=r"_Horizon\.horizon must be an integer"):
+        ALGORITHMS[name](_Horizon(horizon), sc.specs)
+
+
+@settings(max_examples=40, deadline=None)
+@given(argument=st.sampled_from(["episodes", "br_steps", "seed"]),
+       value=st.one_of(st.integers(max_value=-1), huge, st.floats(), st.booleans(), st.text(max_size=3)))
+def test_exact_evaluation_checks_the_learned_settings_too(argument: str, value: object) -> None:
+    if argument == "seed" and isinstance(value, int) and not isinstance(value, bool) and value >= 0:
+        return  # any int >= 0 is a seed
+    sc = games.scenario("single-lane", 1)
+    with pytest.raises(ValueError, match=f"^{argument} must be"):
+        evaluate(sc.game, sc.specs, _StayPolicy(sc.game), exact=True, **{argument: value})

@@ -1,16 +1,30 @@
-"""Bad input gets one clear error, the same wording in every algorithm, before any sample."""
+"""Bad input gets one clear error, the same wording in every algorithm, before any sample.
+
+The checks of each class (counts, flags, the game's own attributes, candidate sources) are run
+on generated inputs of that class, not on a list of single values."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import games
-from marl_spec import GameCapabilityError
+from marl_spec import GameCapabilityError, GameModelError
 from marl_spec.baselines.maqrm import maqrm
 from marl_spec.baselines.nvi import nash_value_iteration
 from marl_spec.search import high_nash_search
-from marl_spec.validation import check_game_and_specs, in_range, positive_int
+from marl_spec.validation import (
+    MAX_COUNT,
+    MAX_HORIZON,
+    check_flag,
+    check_game_and_specs,
+    check_game_attributes,
+    check_sources,
+    in_range,
+    positive_int,
+)
 
 
 @pytest.mark.parametrize("value", [0, -3, 1.5, True, "2", None])
@@ -61,3 +75,129 @@ def test_a_game_without_horizon_is_named() -> None:
         check_game_and_specs(NoHorizon(), {"a": next(iter(sc.specs.values()))}, "NVI")
     with pytest.raises(GameCapabilityError, match="possible_agents"):
         check_game_and_specs(object(), {}, "NVI")
+
+
+# --- every count bounded, every flag a bool, the game's own attributes: generated inputs --------
+
+NUMPY_INTEGERS = (np.int8, np.int16, np.int32, np.int64, np.uint8, np.uint16, np.uint32, np.uint64)
+
+not_a_count = st.one_of(
+    st.integers(max_value=0),
+    st.integers(min_value=MAX_COUNT + 1, max_value=10**60),
+    st.just(2**63),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.booleans(),
+    st.text(max_size=5),
+    st.none(),
+    st.lists(st.integers(1, 5), max_size=2),
+)
+
+
+@settings(max_examples=200, deadline=None)
+@given(value=not_a_count)
+def test_a_count_outside_its_range_or_of_another_kind_is_refused_naming_the_range(value: object) -> None:
+    with pytest.raises(ValueError, match=r"^samples_per_pair must be a positive integer, got .* \(accepted: 1 to 1,000,000,000,000\)$"):
+        positive_int("samples_per_pair", value)
+
+
+@settings(max_examples=100, deadline=None)
+@given(data=st.data())
+def test_numpy_integers_in_range_are_counts(data: st.DataObject) -> None:
+    kind = data.draw(st.sampled_from(NUMPY_INTEGERS))
+    value = data.draw(st.integers(1, min(MAX_COUNT, int(np.iinfo(kind).max))))
+    got = positive_int("k", kind(value))
+    assert got == value and type(got) is int
+
+
+@settings(max_examples=100, deadline=None)
+@given(value=st.one_of(
+    st.text(max_size=6), st.integers(), st.floats(), st.none(), st.lists(st.booleans(), max_size=2),
+    st.sampled_from(["no", "False", "false", "0", "", "yes"]),
+))
+def test_a_flag_is_only_a_real_bool(value: object) -> None:
+    with pytest.raises(ValueError, match=r"^certify must be True or False, got "):
+        check_flag("certify", value)
+
+
+def test_real_bools_are_flags() -> None:
+    assert check_flag("certify", True) is True and check_flag("certify", np.bool_(False)) is False
+
+
+class _Game:
+    """A game that is only its attributes."""
+
+    def __init__(self, agents: object, horizon: object) -> None:
+        self.possible_agents = agents
+        self.horizon = horizon
+
+
+bad_horizons = st.one_of(
+    st.integers(max_value=0),
+    st.integers(min_value=MAX_HORIZON + 1, max_value=10**40),
+    st.floats(),
+    st.booleans(),
+    st.none(),
+    st.text(max_size=4),
+    st.sampled_from(["20", 1.5, float("nan"), np.float64(3.0)]),
+)
+
+
+@settings(max_examples=150, deadline=None)
+@given(horizon=bad_horizons)
+def test_a_bad_horizon_is_named_on_entry(horizon: object) -> None:
+    with pytest.raises((GameCapabilityError, GameModelError), match=r"^_Game\.horizon must be an integer"):
+        check_game_attributes(_Game(["a"], horizon), "NVI")
+
+
+@settings(max_examples=50, deadline=None)
+@given(horizon=st.integers(1, MAX_HORIZON), kind=st.sampled_from((int, np.int64, np.int32)))
+def test_an_integer_horizon_in_range_is_taken_as_an_int(horizon: int, kind: type) -> None:
+    agents, h = check_game_attributes(_Game(("a", "b"), kind(horizon)), "NVI")
+    assert agents == ["a", "b"] and h == horizon and type(h) is int
+
+
+bad_agent_lists = st.one_of(
+    st.just([]),
+    st.just(()),
+    st.text(max_size=5),
+    st.integers(),
+    st.builds(lambda names: names + names[:1], st.lists(st.text(min_size=1, max_size=3), min_size=1, max_size=3, unique=True)),
+    st.lists(st.lists(st.integers(), max_size=1), min_size=1, max_size=2),
+    st.builds(set, st.lists(st.text(max_size=2), max_size=2)),
+)
+
+
+@settings(max_examples=100, deadline=None)
+@given(agents=bad_agent_lists)
+def test_bad_possible_agents_are_named_on_entry(agents: object) -> None:
+    with pytest.raises((GameCapabilityError, GameModelError), match=r"_Game\.possible_agents"):
+        check_game_attributes(_Game(agents, 5), "NVI")
+
+
+class _Source:
+    name = "mine"
+    needs_model = False
+
+    def candidates(self, context: object) -> list:
+        return []
+
+
+not_a_source = st.one_of(
+    st.none(), st.integers(), st.text(max_size=3), st.builds(object), st.just(_Source), st.just(len),
+    st.builds(lambda: type("NoFlag", (), {"name": "x", "needs_model": "no", "candidates": lambda self, c: []})()),
+)
+
+
+@settings(max_examples=100, deadline=None)
+@given(sources=st.one_of(
+    st.text(max_size=4), st.integers(), st.builds(dict), st.builds(_Source),
+    st.lists(not_a_source, min_size=1, max_size=3).map(lambda xs: [_Source(), *xs]),
+))
+def test_sources_that_are_not_candidate_sources_are_refused_naming_sources(sources: object) -> None:
+    with pytest.raises(TypeError, match=r"^sources(\[\d+\])? "):
+        check_sources(sources)
+
+
+def test_candidate_sources_pass() -> None:
+    assert check_sources(None) is None
+    assert len(check_sources((_Source(), _Source()))) == 2  # type: ignore[arg-type]
