@@ -1,7 +1,8 @@
 """Hostile spec text: every input ends in a spec or a located, bounded library error.
 
 Regression cases per defect class (end of input after a newline, deep nesting, huge and
-non-ASCII numbers, oversized specs, non-str input), then a fuzz run of random and mutated
+non-ASCII numbers, agent names and integers not written canonically, oversized specs, non-str
+input), then a fuzz run of random and mutated
 texts against the three built-in games' registries.
 """
 
@@ -14,7 +15,15 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import games
-from marl_spec import MarlSpecError, SpecError, SpecSyntaxError, parse_predicate, parse_spec, reward_machine
+from marl_spec import (
+    MarlSpecError,
+    PredicateArgumentError,
+    SpecError,
+    SpecSyntaxError,
+    parse_predicate,
+    parse_spec,
+    reward_machine,
+)
 from marl_spec.spectrl.limits import MAX_DEPTH, MAX_NESTING, MAX_TEXT_LENGTH
 
 GAMES = {name: games.scenario(name, 1) for name in ("single-lane", "intersection", "gridworld")}
@@ -58,6 +67,22 @@ def test_an_agent_name_with_non_ascii_digits_is_refused_and_strings_round_trip()
         parse_spec('achieve crossed("agent_٠")', GAME)
     spec = parse_spec('achieve crossed("agent_0")', GAME)
     assert parse_spec(str(spec), GAME) == spec
+
+
+@settings(max_examples=150, deadline=None)
+@given(index=st.integers(0, 2), zeros=st.integers(1, 9), quoted=st.booleans())
+def test_an_agent_name_is_taken_only_as_the_game_writes_it(index: int, zeros: int, quoted: bool) -> None:
+    name = f"agent_{'0' * zeros}{index}"
+    with pytest.raises(PredicateArgumentError, match=f"name agent_0..agent_2, got '{name}'"):
+        parse_spec(f'achieve crossed({f"{chr(34)}{name}{chr(34)}" if quoted else name})', GAME)
+    assert str(parse_spec(f"achieve crossed(agent_{index})", GAME)) == f"achieve crossed(agent_{index})"
+
+
+@settings(max_examples=150, deadline=None)
+@given(value=st.integers(0, 10**6), zeros=st.integers(1, 6), sign=st.sampled_from(["", "-"]))
+def test_an_integer_with_leading_zeros_is_a_located_syntax_error(value: int, zeros: int, sign: str) -> None:
+    with pytest.raises(SpecSyntaxError, match="column 17: expected an integer without leading zeros"):
+        parse_spec(f"achieve crossed({sign}{'0' * zeros}{value})", GAME)
 
 
 @pytest.mark.parametrize("number", ["9" * 5000, "-" + "1" * 40, "1" * 400 + ".5", "1e999"])
