@@ -28,12 +28,13 @@ from dataclasses import MISSING, dataclass, field, fields
 from typing import TYPE_CHECKING, Any, Self
 
 from .policy import policy_from_json
+from .validation import shown
 from .version import __version__
 
 if TYPE_CHECKING:
     from .evaluation.result import Evaluation
 
-__all__ = ["RunResult", "record_identity", "run_record", "run_summary"]
+__all__ = ["RunResult", "record_identity", "record_scenario", "run_record", "run_summary"]
 
 _IN_RECORD_AS = {
     "welfare": "welfare_estimate",
@@ -224,3 +225,23 @@ def run_record(
     shared = {"found", "status", "version", "game", "specs", "seed", "algorithm", "stats", *_IN_RECORD_AS}
     record.update({k: v for k, v in own.items() if k not in shared and k not in record})
     return record
+
+
+def record_scenario(data: Mapping[str, Any]) -> tuple[str, int, str | None]:
+    """(game, spec number k, variant) of a result record, each of its own kind.
+
+    Raises:
+        ValueError: naming the field that is missing or of the wrong kind (a spec ``true``,
+            ``1.9`` or ``null`` is no spec number).
+    """
+    missing = [k for k in ("game", "spec") if k not in data]
+    if missing:
+        raise ValueError(f"the result JSON has no {', '.join(missing)} field(s); was it written by marl-search run?")
+    game, k, variant = data["game"], data["spec"], data.get("variant")
+    if not isinstance(game, str) or not game:
+        raise ValueError(f"the result JSON's game field must be a game name, got {shown(game)}")
+    if isinstance(k, bool) or not isinstance(k, int) or k < 1:
+        raise ValueError(f"the result JSON's spec field must be the spec number k (an integer >= 1), got {shown(k)}")
+    if variant is not None and not isinstance(variant, str):
+        raise ValueError(f"the result JSON's variant field must be a variant name or null, got {shown(variant)}")
+    return game, k, variant

@@ -1,5 +1,6 @@
 """Policy JSON: schema errors name the JSON path, the format version is checked, and a file
-changed after it was written is refused (never loaded with other numbers)."""
+changed after it was written is refused (never loaded with other numbers), and data nested
+deeper than any policy is refused before it is walked."""
 
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ from hypothesis import strategies as st
 import games
 from marl_spec import MarlSpecError, PolicyFormatError, exact_scores, policy_from_json
 from marl_spec.baselines.maqrm import maqrm
+from marl_spec.jsonio import MAX_JSON_DEPTH
 from marl_spec.policy_schema import FORMAT_VERSION, seal
 from marl_spec.search import high_nash_search
 
@@ -209,3 +211,25 @@ def test_fuzz_mutated_policies_fail_clearly_or_keep_their_numbers(
         return
     if not reseal:
         assert loaded == numbers  # an unsealed change is never loaded with other numbers
+
+
+def _nested(depth: int, leaf: Any, kind: str) -> Any:
+    """``leaf`` inside ``depth`` lists or objects, built without recursion."""
+    for _ in range(depth):
+        leaf = [leaf] if kind == "list" else {"x": leaf}
+    return leaf
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(depth=st.one_of(st.integers(MAX_JSON_DEPTH + 1, 2_000), st.sampled_from([10_000, 100_000])),
+       kind=st.sampled_from(["list", "dict"]), where=st.sampled_from(["state", "record", "top"]))
+def test_a_policy_nested_deeper_than_the_limit_is_a_format_error(nash: dict[str, Any], depth: int, kind: str, where: str) -> None:
+    data = copy.deepcopy(nash)
+    if where == "state":  # a state of the policy's own table, nested
+        data["punishments"] = _nested(depth, data["punishments"], kind)
+    elif where == "record":  # a whole result record holding the policy
+        data = {"status": "ok", "policy": data, "extra": _nested(depth, 0, kind)}
+    else:
+        data = _nested(depth, data, kind)
+    with pytest.raises(PolicyFormatError, match=f"nested more than {MAX_JSON_DEPTH} levels deep"):
+        policy_from_json(data, SC.game)

@@ -1,13 +1,17 @@
 """One run record (marl_spec.run_result.run_record) for `marl-search run` and the benchmark harness:
 the same fields and values for the same run, read back by ``from_json``, and the committed records
-in results/ still sound and a subset of the shape written now."""
+in results/ still sound and a subset of the shape written now; record files nested too deeply,
+not UTF-8 or with fields of the wrong kind refused by name."""
 
 from __future__ import annotations
 
 import json
+import tempfile
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import games
 from marl_spec.baselines import BaselineResult
@@ -15,6 +19,8 @@ from marl_spec.bench.records import inspect_record
 from marl_spec.bench.runner import RunTask, run_task
 from marl_spec.bench.tables import summarize
 from marl_spec.cli import main
+from marl_spec.jsonio import MAX_JSON_DEPTH, JSONFileError, read_json_file
+from marl_spec.run_result import record_scenario
 from marl_spec.search import SearchResult
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -79,3 +85,70 @@ def test_committed_records_still_load_and_are_a_subset_of_todays_shape(both: tup
             assert set(record) - {"evaluation_note"} <= set(bench), path  # today's record only adds fields
     cells = summarize(ROOT / "results")
     assert {(r["game"], r["spec"], r["algorithm"]) for r in (json.loads(p.read_text()) for p in paths)} <= set(cells)
+
+
+# --- record files at the boundary: generated files of each class ---------------------------------
+
+def _not_utf8(data: bytes) -> bool:
+    try:
+        data.decode("utf-8")
+    except UnicodeDecodeError:
+        return True
+    return False
+
+
+def _deep_text(depth: int, opener: str) -> str:
+    """JSON text nested ``depth`` lists or objects deep."""
+    if opener == "[":
+        return "[" * depth + "]" * depth
+    return '{"a":' * depth + "1" + "}" * depth
+
+
+deep_texts = st.builds(_deep_text, st.one_of(st.integers(MAX_JSON_DEPTH + 1, 3_000), st.just(100_000)), st.sampled_from(["[", "{"]))
+undecodable = st.binary(min_size=1, max_size=40).filter(_not_utf8)
+
+
+@settings(max_examples=40, deadline=None)
+@given(text=deep_texts)
+def test_json_nested_too_deeply_names_the_file_and_never_recurses(text: str) -> None:
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "deep.json"
+        path.write_text(text, encoding="utf-8")
+        with pytest.raises(JSONFileError, match=f"^record '{path}' is nested more than {MAX_JSON_DEPTH} levels deep$"):
+            read_json_file(path, "record")
+        assert inspect_record(path) == (None, f"is nested more than {MAX_JSON_DEPTH} levels deep")
+
+
+@settings(max_examples=40, deadline=None)
+@given(prefix=st.sampled_from([b"", b'{"game": "', b"["]), junk=undecodable)
+def test_a_record_that_is_not_utf8_names_the_file(prefix: bytes, junk: bytes) -> None:
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "seed0.json"
+        path.write_bytes(prefix + junk)
+        with pytest.raises(JSONFileError, match=f"^record '{path}' is not UTF-8 text"):
+            read_json_file(path, "record")
+        record, problem = inspect_record(path)
+        assert record is None and problem is not None and problem.startswith("is not UTF-8 text")
+
+
+def test_a_folder_or_a_missing_file_is_named(tmp_path: Path) -> None:
+    with pytest.raises(JSONFileError, match="is a folder, not a file"):
+        read_json_file(tmp_path, "record")
+    with pytest.raises(JSONFileError, match="does not exist"):
+        read_json_file(tmp_path / "none.json", "record")
+    assert inspect_record(tmp_path / "none.json") == (None, None)
+
+
+not_a_spec_number = st.one_of(
+    st.none(), st.booleans(), st.floats(), st.text(max_size=3), st.integers(max_value=0), st.lists(st.integers(), max_size=2),
+)
+
+
+@settings(max_examples=60, deadline=None)
+@given(field=st.sampled_from(["spec", "game", "variant"]), value=not_a_spec_number)
+def test_a_record_field_of_the_wrong_kind_is_named(field: str, value: object) -> None:
+    record = {"game": "single-lane", "spec": 1, "variant": None, field: value}
+    if (field == "variant" and (value is None or isinstance(value, str))) or (field == "game" and isinstance(value, str) and value):
+        return  # a variant of null or a name, and any non-empty game name, are of their kind
+    with pytest.raises(ValueError, match=f"the result JSON's {field} field must be"):
+        record_scenario(record)

@@ -11,11 +11,14 @@ import re
 from collections.abc import Mapping
 from typing import Any
 
-from ..validation import shown
-
 __all__ = [
-    "AGENT_COLORS", "agent_color", "agent_color_hex", "load_result", "load_policy_record", "record_scenario",
-    "resolve_agent", "save_figure",
+    "AGENT_COLORS",
+    "agent_color",
+    "agent_color_hex",
+    "load_policy_record",
+    "load_result",
+    "resolve_agent",
+    "save_figure",
 ]
 
 AGENT_COLORS: tuple[tuple[int, int, int], ...] = (
@@ -62,26 +65,6 @@ def load_result(result: str | os.PathLike[str] | Mapping[str, Any]) -> dict[str,
     return data
 
 
-def record_scenario(data: Mapping[str, Any]) -> tuple[str, int, str | None]:
-    """(game, spec number k, variant) of a result record, each of its own kind.
-
-    Raises:
-        ValueError: naming the field that is missing or of the wrong kind (a spec ``true``,
-            ``1.9`` or ``null`` is no spec number).
-    """
-    missing = [k for k in ("game", "spec") if k not in data]
-    if missing:
-        raise ValueError(f"the result JSON has no {', '.join(missing)} field(s); was it written by marl-search run?")
-    game, k, variant = data["game"], data["spec"], data.get("variant")
-    if not isinstance(game, str) or not game:
-        raise ValueError(f"the result JSON's game field must be a game name, got {shown(game)}")
-    if isinstance(k, bool) or not isinstance(k, int) or k < 1:
-        raise ValueError(f"the result JSON's spec field must be the spec number k (an integer >= 1), got {shown(k)}")
-    if variant is not None and not isinstance(variant, str):
-        raise ValueError(f"the result JSON's variant field must be a variant name or null, got {shown(variant)}")
-    return game, k, variant
-
-
 def load_policy_record(result: str | os.PathLike[str] | Mapping[str, Any], *, use: str) -> tuple[dict[str, Any], Any, Any]:
     """(the record, its scenario, its policy) of a result JSON written by ``marl-search run``.
 
@@ -92,6 +75,7 @@ def load_policy_record(result: str | os.PathLike[str] | Mapping[str, Any], *, us
             policy, or names an unknown scenario; PolicyFormatError: the policy does not fit the game.
     """
     from ..policy import policy_from_json
+    from ..run_result import record_scenario
     from ..scenarios import find_scenario
 
     data = load_result(result)
