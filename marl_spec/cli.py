@@ -262,10 +262,22 @@ def _cmd_graph(args: argparse.Namespace) -> int:
     if args.active is not None:
         active = [_agent_name(a, agents) for a in args.active.split(",") if a.strip()]
     agent = _agent_name(args.agent, agents) if args.agent is not None else None
+    if args.result is not None:
+        _check_result_scenario(args.result, sc)
     picture = graph_for(sc.specs, agent=agent, active=active, result=args.result)
     draw_graph(picture, out=args.out, layout=args.layout, edge_labels=not args.no_edge_labels)
     print(f"{picture.title} written to {args.out}")
     return 0
+
+
+def _check_result_scenario(path: str, sc: Any) -> None:
+    """The result file at ``path`` is of scenario ``sc`` (``CliError`` naming both when not)."""
+    from .run_result import record_scenario
+    from .viz._common import load_result
+
+    theirs = find_scenario(*record_scenario(load_result(path)))
+    if (theirs.name, theirs.k, theirs.variant) != (sc.name, sc.k, sc.variant):
+        raise CliError(f"--result {path!r} is a result of {theirs.title}, not of {sc.title}")
 
 
 def _agent_name(text: str, agents: list[str]) -> str:

@@ -54,6 +54,7 @@ __all__ = [
     "ProgressBars",
     "Terminated",
     "add_output_flags",
+    "ascii_int",
     "check_output_dir",
     "check_output_file",
     "did_you_mean",
@@ -86,6 +87,15 @@ def did_you_mean(word: str, choices: Iterable[str]) -> str:
     return f" (did you mean {close[0]!r}?)" if close else ""
 
 
+def ascii_int(text: str) -> int:
+    """``int(text)`` for an integer written in ASCII digits (``ValueError`` for any other, such as
+    ``"٣"`` or ``"1_000"``, which ``int`` would take)."""
+    body = text.strip()
+    if not body.isascii() or "_" in body:
+        raise ValueError(f"not an integer in ASCII digits: {text!r}")
+    return int(body)
+
+
 class Parser(argparse.ArgumentParser):
     """``argparse.ArgumentParser`` with no abbreviations, the subcommand's usage on its errors,
     "did you mean" for unknown flags and choices, and exit code 2."""
@@ -93,6 +103,7 @@ class Parser(argparse.ArgumentParser):
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         kwargs.setdefault("allow_abbrev", False)
         super().__init__(*args, **kwargs)
+        self.register("type", int, ascii_int)  # every type=int flag: int() would also read "٣" as 3
         self.subcommands: dict[str, Parser] = {}
 
     def add_subcommands(self, **kwargs: Any) -> Any:

@@ -1,5 +1,7 @@
 """The command line: argparse conventions, one-line errors with exit code 2, tracebacks only with
---debug, output paths checked before a search, nothing lost when a write fails, normal permissions."""
+--debug, output paths checked before a search (empty, special files, the command's own input),
+nothing lost when a write fails, normal permissions, a quiet exit when stdout's reader goes, and
+sample counts, game names and record files refused by class on generated inputs."""
 
 from __future__ import annotations
 
@@ -14,10 +16,14 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 import marl_spec
 from marl_spec import cli
 from marl_spec.cli import main
+from marl_spec.jsonio import MAX_JSON_DEPTH
+from marl_spec.validation import MAX_COUNT
 
 SEARCH = sys.modules["marl_spec.search.high_nash_search"]
 
@@ -214,3 +220,137 @@ def test_ctrl_c_while_the_library_loads_is_one_line_and_exit_130(module: str) ->
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130 and err.decode().strip().splitlines() == ["marl-search: interrupted (SIGINT)"], err
+
+
+# --- the command line's boundaries, on generated inputs of each class ----------------------------
+
+SETTLE = settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+too_big = st.integers(min_value=MAX_COUNT + 1, max_value=10**40).map(str)
+not_a_count_text = st.one_of(
+    too_big, st.sampled_from(["1e400", "inf", "nan", "-1", "0", "2.5", "1e13", "٣", "99999999999999999999"]),
+)
+
+
+def test_a_closed_stdout_is_a_quiet_exit() -> None:
+    proc = subprocess.run(  # noqa: PLW1510 - the status is read from the output
+        f"{sys.executable} -m marl_spec.cli list --specs | head -1; echo \"status ${{PIPESTATUS[0]}}\"",
+        shell=True, executable="/bin/bash", capture_output=True, text=True, timeout=120,
+    )
+    first, status = proc.stdout.strip().splitlines()
+    assert first.startswith("gridworld φ1") and status == "status 141" and proc.stderr == "", proc.stderr
+
+
+@SETTLE
+@given(flag=st.sampled_from(["--samples-per-pair", "--sample-budget"]), text=not_a_count_text)
+def test_sample_counts_out_of_range_are_usage_errors(flag: str, text: str, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as info:
+        main(["run", "intersection", "--spec", "1", flag, text])
+    assert info.value.code == 2 and f"argument {flag}: expected" in capsys.readouterr().err
+
+
+@SETTLE
+@given(text=not_a_count_text.filter(lambda t: t.isascii() and t.lstrip("-").isdigit()))
+def test_check_samples_out_of_range_are_refused(text: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["check", str(tmp_path / "none.json"), "--samples", text]) == 2
+    assert "--samples must be an integer from 2 to" in _err_lines(capsys)[0]
+
+
+@SETTLE
+@given(digits=st.text(st.characters(categories=["Nd"]).filter(lambda c: not c.isascii()), min_size=1, max_size=3),
+       flag=st.sampled_from([["run", "intersection", "--spec", "1", "--seed"], ["run", "intersection", "--spec"],
+                             ["check", "r.json", "--samples"]]))
+def test_integer_flags_take_only_ascii_digits(digits: str, flag: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as info:
+        main([*flag, digits])
+    assert info.value.code == 2 and "invalid int value" in capsys.readouterr().err
+
+
+@SETTLE
+@given(name=st.from_regex(r"[a-z][a-z-]{0,11}", fullmatch=True).filter(
+    lambda n: n not in ("gridworld", "intersection", "single-lane")))
+def test_profile_all_with_an_unknown_game_exits_2_before_any_work(name: str, capsys: pytest.CaptureFixture[str],
+                                                                 monkeypatch: pytest.MonkeyPatch) -> None:
+    from marl_spec.bench import profile
+
+    monkeypatch.setattr(profile, "profile_all", lambda *a, **k: pytest.fail("profiled an unknown game"))
+    assert main(["profile", "--all", "--games", name]) == 2
+    assert f"--games: unknown game {name!r}" in _err_lines(capsys)[0]
+
+
+def test_profile_without_a_game_exits_2(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["profile"]) == 2
+    assert _err_lines(capsys) == ["marl-search: error: profile needs GAME and --spec K (or --all)"]
+
+
+@SETTLE
+@given(blank=st.text(alphabet=" \t", max_size=3), command=st.sampled_from(["run", "check", "render", "graph", "plot"]))
+def test_an_empty_out_is_refused(blank: str, command: str, tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                 no_search: None) -> None:
+    argv = {
+        "run": ["run", "intersection", "--spec", "1"],
+        "check": ["check", str(tmp_path / "r.json")],
+        "render": ["render", str(tmp_path / "r.json")],
+        "graph": ["graph", "intersection", "--spec", "1"],
+        "plot": ["plot", str(tmp_path)],
+    }[command]
+    assert main([*argv, "--out", blank]) == 2
+    assert "--out is empty" in _err_lines(capsys)[0]
+
+
+@pytest.mark.parametrize("special", ["fifo", "/dev/null"])
+def test_an_out_that_is_a_special_file_is_refused(special: str, tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                                  no_search: None) -> None:
+    target = tmp_path / "fifo.json"
+    if special == "fifo":
+        os.mkfifo(target)
+    else:
+        target = Path(special)
+    assert main(["run", "intersection", "--spec", "1", "--out", str(target)]) == 2
+    assert "is a special file" in _err_lines(capsys)[0]
+    assert special != "fifo" or stat.S_ISFIFO(target.stat().st_mode)
+
+
+@SETTLE
+@given(spelling=st.sampled_from(["same", "dot", "parent", "link"]))
+def test_check_refuses_to_write_over_its_own_input(spelling: str, intersection_result: dict[str, Any], tmp_path: Path,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    source = tmp_path / "result.json"
+    source.write_text(json.dumps(intersection_result))
+    link = tmp_path / "link.json"
+    if not link.exists():
+        link.symlink_to(source)
+    out = {"same": str(source), "dot": f"{tmp_path}/./result.json", "parent": f"{tmp_path}/../{tmp_path.name}/result.json",
+           "link": str(link)}[spelling]
+    before = source.read_bytes()
+    assert main(["check", str(source), "--out", out]) == 2
+    assert "is the command's own input" in _err_lines(capsys)[0] and source.read_bytes() == before
+
+
+def _bad_record(kind: str, depth: int, record: dict[str, Any]) -> bytes:
+    if kind == "deep":
+        return (json.dumps(record)[:-1] + ', "extra": ' + "[" * depth + "]" * depth + "}").encode()
+    if kind == "latin-1":
+        return json.dumps(record).replace("intersection", "intersectión").encode("latin-1")
+    return json.dumps({**record, "spec": {"null": None, "true": True, "float": 1.9, "text": "1"}[kind]}).encode()
+
+
+@SETTLE
+@given(kind=st.sampled_from(["deep", "latin-1", "null", "true", "float", "text"]),
+       depth=st.one_of(st.integers(MAX_JSON_DEPTH + 1, 5_000), st.just(100_000)),
+       command=st.sampled_from(["check", "render", "graph"]))
+def test_bad_records_are_refused_naming_the_file_or_the_field(kind: str, depth: int, command: str,
+                                                              intersection_result: dict[str, Any], tmp_path: Path,
+                                                              capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "bad.json"
+    path.write_bytes(_bad_record(kind, depth, intersection_result))
+    argv = {
+        "check": ["check", str(path)],
+        "render": ["render", str(path), "--out", str(tmp_path / "r.png")],
+        "graph": ["graph", "intersection", "--spec", "1", "--result", str(path), "--out", str(tmp_path / "g.svg")],
+    }[command]
+    assert main(argv) == 2
+    line = _err_lines(capsys)[0]
+    if kind in ("deep", "latin-1"):
+        assert str(path) in line and ("nested more than" in line or "not UTF-8 text" in line), line
+    else:
+        assert "the result JSON's spec field must be" in line, line
