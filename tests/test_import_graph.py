@@ -20,7 +20,7 @@ ROOT = Path(marl_spec.__file__).parent
 LAYERS = [
     {"errors", "types", "version", "jsonio", "arrays", "policy_schema", "scenarios", "published", "lazy", "progress"},
     {"spectrl", "validation", "rng", "policy", "run_result"},
-    {"graph", "markov"},
+    {"graph", "markov", "adapters"},
     {"learning", "nash", "certificate"},
     {"search", "evaluation", "baselines"},
     {"bench", "viz", "cli", "cli_support"},
