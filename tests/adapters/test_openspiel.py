@@ -6,6 +6,7 @@ from __future__ import annotations
 import importlib.util
 import subprocess
 import sys
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -137,3 +138,11 @@ def test_a_missing_pyspiel_raises_dependency_not_installed(monkeypatch: pytest.M
 def test_the_adapters_import_without_pyspiel() -> None:
     code = "import sys; sys.modules['pyspiel'] = None; import marl_spec.adapters, marl_spec.adapters.openspiel"
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+@needs_pyspiel
+def test_the_example_runs() -> None:
+    root = Path(__file__).resolve().parents[2]
+    cmd = [sys.executable, str(root / "examples" / "openspiel_pathfinding.py"), "--grid", "a.B/.../b.A", "--horizon", "8"]
+    out = subprocess.run(cmd, cwd=root, capture_output=True, text=True, timeout=120, check=True).stdout
+    assert "no mismatch" in out and "exact: welfare 1.000, epsilon_min 0.0000" in out
