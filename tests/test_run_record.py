@@ -116,7 +116,7 @@ def test_json_nested_too_deeply_names_the_file_and_never_recurses(text: str) -> 
         path.write_text(text, encoding="utf-8")
         with pytest.raises(JSONFileError, match=f"^record '{path}' is nested more than {MAX_JSON_DEPTH} levels deep$"):
             read_json_file(path, "record")
-        assert inspect_record(path) == (None, f"is nested more than {MAX_JSON_DEPTH} levels deep")
+        assert inspect_record(path) == (None, f"nested more than {MAX_JSON_DEPTH} levels deep")
 
 
 @settings(max_examples=40, deadline=None)
@@ -128,7 +128,7 @@ def test_a_record_that_is_not_utf8_names_the_file(prefix: bytes, junk: bytes) ->
         with pytest.raises(JSONFileError, match=f"^record '{path}' is not UTF-8 text"):
             read_json_file(path, "record")
         record, problem = inspect_record(path)
-        assert record is None and problem is not None and problem.startswith("is not UTF-8 text")
+        assert record is None and problem is not None and problem.startswith("not UTF-8 text")
 
 
 def test_a_folder_or_a_missing_file_is_named(tmp_path: Path) -> None:

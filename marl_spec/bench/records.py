@@ -53,6 +53,6 @@ def inspect_record(path: str | os.PathLike[str]) -> tuple[dict[str, Any] | None,
     try:
         data = read_json_file(path, "record")
     except JSONFileError as exc:
-        return None, exc.reason
+        return None, exc.reason.removeprefix("is ")  # "not valid JSON (...)", "not UTF-8 text (...)", ...
     problem = record_problem(data)
     return (None, problem) if problem else (data, None)
