@@ -31,7 +31,7 @@ from __future__ import annotations
 import importlib
 import inspect
 import itertools
-from collections.abc import Callable, Hashable, Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import gymnasium
@@ -43,8 +43,8 @@ from ..types import AgentID, EnvState
 from ..validation import positive_int, shown
 
 __all__ = [
-    "PYSPIEL_MISSING", "OpenSpielGame", "from_openspiel", "observation_key", "assert_markov", "agent_index",
-    "import_pyspiel", "plane_cells",
+    "PYSPIEL_MISSING", "OpenSpielGame", "agent_index", "assert_markov", "from_openspiel", "import_pyspiel",
+    "observation_key", "plane_cells",
 ]
 
 PYSPIEL_MISSING = 'OpenSpiel games need pyspiel (the open-spiel package); pip install "marl-spec[openspiel]"'
@@ -166,8 +166,6 @@ class OpenSpielGame:
     ``np_random``, and truncates every agent ``horizon`` steps after ``reset`` or ``restore``.
     """
 
-    metadata = {"name": "openspiel", "render_modes": []}
-
     def __init__(
         self,
         game: Any,
@@ -181,7 +179,7 @@ class OpenSpielGame:
         self.horizon = positive_int("horizon", horizon)
         self.possible_agents: list[AgentID] = [f"player_{p}" for p in range(game.num_players())]
         self.agents: list[AgentID] = []
-        self.metadata = {"name": f"openspiel_{game.get_type().short_name}", "render_modes": []}
+        self.metadata: dict[str, Any] = {"name": f"openspiel_{game.get_type().short_name}", "render_modes": []}
         self._key: StateKey = state_key or observation_key
         self._states: dict[EnvState, Any] = {}
         self._models: dict[tuple[EnvState, tuple[int, ...]], dict[EnvState, float]] = {}

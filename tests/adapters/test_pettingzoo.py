@@ -33,7 +33,7 @@ def last_moves(env: Any) -> tuple[int, ...]:
 
 
 @predicate("won", "player", doc="the player won the last round")
-def won(player: Any):  # noqa: ANN201
+def won(player: Any) -> Any:
     if player not in ("player_0", "player_1"):
         raise marl_spec.PredicateArgumentError(f"expected player_0 or player_1, got {player!r}")
     i = int(player[-1])
