@@ -31,6 +31,7 @@ from marl_spec.spectrl.predicates import ListArg
 
 __all__ = [
     "TabularParallelEnv",
+    "OwnComponentMoves",
     "UnknownScenarioError",
     "agent_names",
     "resolve_agent",
@@ -112,6 +113,17 @@ def _as_int(value: Any) -> int | None:
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
         return None
     return int(value)
+
+
+class OwnComponentMoves:
+    """For a ``TabularParallelEnv`` whose ``_agent_outcomes(s, i, a_i)`` reads s_i only: each
+    agent's factor key is (s_i, a_i), so the certificate pools the draws of every joint pair that
+    shares it (``FactoredTransitions``)."""
+
+    def factor_keys(self, state: Any, joint_action: Any) -> tuple[Hashable, ...]:
+        """(s_i, a_i) per agent."""
+        s = self._validate_state(state)  # type: ignore[attr-defined]
+        return tuple((part, a) for part, a in zip(s, self.joint_action_tuple(joint_action)))  # type: ignore[attr-defined]
 
 
 class TabularParallelEnv(ParallelEnv):  # type: ignore[misc]
@@ -233,6 +245,18 @@ class TabularParallelEnv(ParallelEnv):  # type: ignore[misc]
             dist = dict(outcomes)
             self._dist_cache[key] = dist
         return dist
+
+    def state_parts(self, state: Any) -> tuple[Hashable, ...]:
+        """Each agent's component of ``state`` (``FactoredTransitions``: the model above is the product
+        of ``_agent_outcomes`` over the agents)."""
+        return tuple(self._validate_state(state))
+
+    def factor_keys(self, state: Any, joint_action: Any) -> tuple[Hashable, ...]:
+        """(s, a_i) per agent: ``_agent_outcomes(s, i, a_i)`` reads the whole state and the agent's own
+        action only. A game whose agents' moves read only their own component says so by overriding
+        this with (s_i, a_i) (``OwnComponentMoves``)."""
+        s = self._validate_state(state)
+        return tuple((s, a) for a in self.joint_action_tuple(joint_action))
 
     def sample_transition(self, state: Any, joint_action: Any) -> State:
         """One next state s' ~ P(s, a, ·), drawn with ``self.np_random`` (distributions cached)."""

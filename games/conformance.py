@@ -30,6 +30,7 @@ from scipy.special import chdtrc
 __all__ = [
     "restorable_game_test",
     "model_agreement_test",
+    "factorization_test",
     "distribution_sums_to_one",
     "reachable_states",
     "joint_actions",
@@ -216,3 +217,40 @@ def reachable_states(env: Any, start: Hashable | None = None, *, limit: int = 1_
                         raise AssertionError(f"more than {limit} reachable states")
                     queue.append(nxt)
     return seen
+
+
+def factorization_test(env: Any, states: Iterable[Hashable] | None = None, *, atol: float = 1e-9) -> int:
+    """Check a ``FactoredTransitions`` declaration against the exact model: for every state of
+    ``states`` (default: every reachable one) and joint action, P(s, a, ·) is the product of its
+    per-agent marginals over ``state_parts``, and agent i's marginal is the same at every pair with
+    the same ``factor_keys`` entry. Returns the number of pairs checked.
+
+    Raises:
+        AssertionError: naming the first pair whose distribution is not the declared product, or the
+            first key whose marginal differs between two pairs.
+    """
+    seen: dict[tuple[int, Hashable], tuple[Hashable, tuple[int, ...], dict[Hashable, float]]] = {}
+    checked = 0
+    for s in sorted(reachable_states(env) if states is None else states, key=repr):
+        for a in joint_actions(env):
+            dist = env.transition_distribution(s, a)
+            parts = {succ: tuple(env.state_parts(succ)) for succ in dist}
+            marginals: list[dict[Hashable, float]] = [{} for _ in env.possible_agents]
+            for succ, prob in dist.items():
+                for i, part in enumerate(parts[succ]):
+                    marginals[i][part] = marginals[i].get(part, 0.0) + prob
+            for succ, prob in dist.items():
+                product = float(np.prod([marginals[i][part] for i, part in enumerate(parts[succ])]))
+                assert abs(product - prob) <= atol, (
+                    f"P({s!r}, {a!r}, {succ!r}) = {prob:.6g}, but the product of the agents' marginals is "
+                    f"{product:.6g}: the transition does not factor over state_parts"
+                )
+            for i, key in enumerate(env.factor_keys(s, a)):
+                before = seen.setdefault((i, key), (s, a, marginals[i]))
+                other = before[2]
+                assert set(other) == set(marginals[i]) and all(abs(other[k] - marginals[i][k]) <= atol for k in other), (
+                    f"agent {i}'s key {key!r}: its next part is distributed as {other} at ({before[0]!r}, {before[1]!r}) "
+                    f"but as {marginals[i]} at ({s!r}, {a!r}): the factor key does not determine it"
+                )
+            checked += 1
+    return checked

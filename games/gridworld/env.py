@@ -32,7 +32,7 @@ import numpy.typing as npt
 from marl_spec.errors import PredicateArgumentError
 from marl_spec.spectrl.predicates import ListArg, PredicateFactory, predicate
 
-from .._base import TabularParallelEnv, check_probability, resolve_agent
+from .._base import OwnComponentMoves, TabularParallelEnv, check_probability, resolve_agent
 from .._frames import cell_frame
 
 __all__ = ["GridworldEnv", "make", "STAY", "UP", "RIGHT", "DOWN", "LEFT", "MOVES"]
@@ -49,7 +49,7 @@ def _is_int(value: Any) -> bool:
     return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
 
 
-class GridworldEnv(TabularParallelEnv):
+class GridworldEnv(OwnComponentMoves, TabularParallelEnv):
     """The Gridworld game as a PettingZoo ``ParallelEnv`` with an exact model.
 
     Args:

@@ -39,7 +39,7 @@ import numpy.typing as npt
 from marl_spec.errors import PredicateArgumentError
 from marl_spec.spectrl.predicates import PredicateFactory, predicate
 
-from .._base import TabularParallelEnv, check_probability, resolve_agent, resolve_agent_list
+from .._base import OwnComponentMoves, TabularParallelEnv, check_probability, resolve_agent, resolve_agent_list
 from .._frames import cell_frame
 
 __all__ = ["IntersectionEnv", "make", "STAY", "MOVE", "NS", "EW"]
@@ -52,7 +52,7 @@ EW = "EW"
 State = tuple[int, ...]
 
 
-class IntersectionEnv(TabularParallelEnv):
+class IntersectionEnv(OwnComponentMoves, TabularParallelEnv):
     """The Intersection game as a PettingZoo ``ParallelEnv`` with an exact model.
 
     Args:

@@ -29,7 +29,7 @@ import numpy.typing as npt
 
 from marl_spec.spectrl.predicates import PredicateFactory, predicate
 
-from .._base import TabularParallelEnv, check_probability, resolve_agent
+from .._base import OwnComponentMoves, TabularParallelEnv, check_probability, resolve_agent
 from .._frames import cell_frame
 
 __all__ = ["SingleLaneEnv", "make", "STAY", "FORWARD"]
@@ -40,7 +40,7 @@ FORWARD = 1
 State = tuple[int, ...]
 
 
-class SingleLaneEnv(TabularParallelEnv):
+class SingleLaneEnv(OwnComponentMoves, TabularParallelEnv):
     """The Single Lane game as a PettingZoo ``ParallelEnv`` with an exact model.
 
     Args:

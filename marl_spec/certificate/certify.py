@@ -18,7 +18,7 @@ from typing import Any
 
 from ..markov.empirical import EmpiricalGame
 from ..spectrl.reward_machine import RewardMachine
-from .confidence import METHOD, ConfidenceSets, confidence_sets
+from .confidence import ConfidenceSets, confidence_sets
 from .robust_dp import AgentBounds, RobustProblem, robust_bounds
 from .rollout_bound import RolloutBound
 
@@ -92,8 +92,9 @@ def certify(
     }
     eps = max((b.gain for b in bounds), default=0.0)
     return Certificate(
-        epsilon_bound=float(eps), agents=agents, method=METHOD, p=float(p), samples=int(model.num_samples),
-        heldout_samples=int(sets.heldout.sum()), pairs=sets.num_pairs, bounds=bounds,
+        epsilon_bound=float(eps), agents=agents, method=sets.method, p=float(p), samples=int(model.num_samples),
+        heldout_samples=int(sets.heldout.sum() if sets.heldout_total is None else sets.heldout_total), pairs=sets.num_pairs,
+        bounds=bounds,
     )
 
 

@@ -108,6 +108,9 @@ class ConfidenceSets:
         radius: per pair, the L1 radius r of the second set, {q : ‖q − p̂‖₁ ≤ r}.
         p: the failure probability of (★).
         max_pairs: the label budget of the split (None: the epoch split alone).
+        method: how the sets were built (``METHOD``, or ``factored.FACTORED_METHOD``).
+        heldout_total: the draws that counted cell masses, when that is not Σ ``heldout`` (factored
+            sets pool draws across pairs).
     """
 
     ptr: npt.NDArray[np.int64]
@@ -123,6 +126,8 @@ class ConfidenceSets:
     freq: npt.NDArray[np.float64] | None = None
     rest_freq: npt.NDArray[np.float64] | None = None
     radius: npt.NDArray[np.float64] | None = None
+    method: str = METHOD
+    heldout_total: int | None = None
     _cell_keys: tuple[int, npt.NDArray[np.int64], npt.NDArray[np.int64]] | None = field(default=None, repr=False, compare=False)
 
     @property
@@ -269,7 +274,7 @@ def projected_sets(sets: ConfidenceSets, model: EmpiricalGame, totals: dict[int,
             # the L1 radius scales as 1/sqrt(n) at a fixed level
             radius[f] = sets.radius[f] * math.sqrt(max(int(sets.heldout[f]), 1) / n_new) if sets.radius is not None else np.inf
     return ConfidenceSets(sets.ptr, sets.cells, lower, upper, rest_lower, rest_upper, heldout, sets.p, sets.max_pairs, sets.alpha,
-                          freq=freq, rest_freq=rest_freq, radius=radius)
+                          freq=freq, rest_freq=rest_freq, radius=radius, method=sets.method)
 
 
 def samples_needed(width: float, p_cell: float) -> int:

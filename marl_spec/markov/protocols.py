@@ -32,7 +32,7 @@ Algorithms never touch the env directly: they go through a ``Sampler`` (see
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Hashable, Mapping
 from typing import Any, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
@@ -42,7 +42,8 @@ from ..errors import GameCapabilityError
 from ..types import AgentID, EnvState
 
 __all__ = [
-    "RestorableGame", "TransitionModel", "IndexedSimulator", "FastSampler", "InitialState", "GameDefaults",
+    "RestorableGame", "TransitionModel", "IndexedSimulator", "FastSampler", "FactoredTransitions", "InitialState",
+    "GameDefaults", "has_factored_transitions",
     "require_capability", "has_transition_model", "has_indexed_simulator", "fast_sampler", "samples_from_model",
     "declared_initial_state", "game_default",
 ]
@@ -116,6 +117,28 @@ class FastSampler(Protocol):
 
     def sample_transitions(self, state: EnvState, joint_action: Any, n: int) -> Mapping[EnvState, int]:
         """``n`` independent draws from (state, joint_action), as ``{next_state: count}``."""
+        ...
+
+
+@runtime_checkable
+class FactoredTransitions(Protocol):
+    """A transition that factors per agent: each agent's part of the next state is drawn on its own,
+
+        P(s' | s, a) = Π_i P_i( part_i(s') | key_i(s, a) ),
+
+    where ``key_i`` is what agent i's move depends on: (s_i, a_i) when the agents interact only
+    through the state they reach (Intersection, Single Lane, Gridworld), or (s, a_i) when a move
+    depends on the whole state. A declaration about the game's dynamics: the certificate pools the
+    draws of every joint pair that shares a key into one estimate of P_i (``certificate.factored``),
+    and ``games.conformance`` checks the declaration against the true model.
+    """
+
+    def state_parts(self, state: EnvState) -> tuple[Hashable, ...]:
+        """(part_1(s), …, part_n(s)): each agent's part of ``state``; distinct states have distinct parts."""
+        ...
+
+    def factor_keys(self, state: EnvState, joint_action: Any) -> tuple[Hashable, ...]:
+        """(key_1(s, a), …, key_n(s, a)): what each agent's next part depends on."""
         ...
 
 
@@ -208,6 +231,11 @@ def require_capability(game: object, *capabilities: str, who: str = "this algori
 def has_transition_model(game: object) -> bool:
     """Whether ``game`` has a callable ``transition_distribution`` (so exact evaluation is possible)."""
     return callable(getattr(game, "transition_distribution", None))
+
+
+def has_factored_transitions(game: object) -> bool:
+    """Whether ``game`` declares ``FactoredTransitions`` (both methods callable)."""
+    return all(callable(getattr(game, name, None)) for name in ("state_parts", "factor_keys"))
 
 
 def has_indexed_simulator(game: object) -> bool:

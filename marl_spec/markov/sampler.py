@@ -115,6 +115,7 @@ class Sampler:
         self._joint_ids = {a: k for k, a in enumerate(self.joint_actions)}
         self._ids: dict[EnvState, int] = {}
         self._states: list[EnvState] = []
+        self._log: list[tuple[EnvState, JointActionTuple, dict[EnvState, int]]] | None = None
 
     def _model_table(self) -> IndexedTransitions:
         """The cached distributions of a model-sampled game, drawn from with a generator seeded
@@ -186,14 +187,29 @@ class Sampler:
             return {}
         if self._batch is not None:
             self._count(n)
-            return dict(self._batch(state, joint_action, n))
-        if self._model is not None:
+            out = dict(self._batch(state, joint_action, n))
+        elif self._model is not None:
             self._count(n)
-            return self._model.sample_counts(state, self._joint_id(joint_action), n)
-        counts: Counter[EnvState] = Counter()
-        for _ in range(n):
-            counts[self.sample(state, joint_action)] += 1
-        return dict(counts)
+            out = self._model.sample_counts(state, self._joint_id(joint_action), n)
+        else:
+            counts: Counter[EnvState] = Counter()
+            for _ in range(n):
+                counts[self.sample(state, joint_action)] += 1
+            out = dict(counts)
+        if self._log is not None and self._phase == "estimation":
+            self._log.append((state, tuple(int(x) for x in joint_action), out))
+        return out
+
+    def log_draws(self) -> list[tuple[EnvState, JointActionTuple, dict[EnvState, int]]]:
+        """From now on, record every batch of ``sample_counts`` in the phase "estimation" as
+        (state, joint action, next-state counts), in the order drawn; returns the (growing) record.
+
+        The order matters to a bound that pools batches: a batch's draws come after every batch
+        before it, so what the earlier ones showed cannot depend on them (``certificate.factored``).
+        """
+        if self._log is None:
+            self._log = []
+        return self._log
 
     # -- integer-indexed, vectorized sampling (for learners that keep numpy tables) -------
     @property

@@ -49,7 +49,7 @@ from __future__ import annotations
 import heapq
 import math
 from collections import deque
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Hashable, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any, NamedTuple
 
@@ -57,12 +57,14 @@ import numpy as np
 import numpy.typing as npt
 
 from ..certificate.certify import Certificate, certify, raise_lower, with_rollout_bound
+from ..certificate.factored import DrawLog, factored_confidence_sets
 from ..certificate.rollout_bound import RolloutBound, rollout_bound
 from ..certificate.confidence import ConfidenceSets, confidence_sets, projected_sets
 from ..certificate.robust_dp import RobustProblem, robust_bounds
 from ..errors import StateBudgetExceeded
 from ..markov.empirical import EmpiricalGame
 from ..markov.estimate import bfs_estimate
+from ..markov.protocols import FactoredTransitions
 from ..markov.sampler import Sampler
 from ..nash.matrix_game import ZeroSumSolver
 from ..nash.nash_policy import NashPolicy
@@ -107,8 +109,9 @@ class AdaptiveEstimate(NamedTuple):
     """Its certificate on the final M̃ (None if no round ended on it)."""
     verdict: CandidateVerdict | None = None
     """Its verdict on the final M̃ (None if it was verified on an earlier one only)."""
-    sets_p: float = 0.05
-    """The failure probability its confidence sets were built at (the rest of p went to rollouts)."""
+    sets_of: Callable[[EmpiricalGame], ConfidenceSets] | None = None
+    """How its rounds built the confidence sets of a model (per pair, or pooled per factor; at the
+    share of p the rollouts left): a certificate of another candidate on the final M̃ uses the same."""
 
 
 def _pair_totals(model: EmpiricalGame) -> npt.NDArray[np.int64]:
@@ -163,10 +166,15 @@ def verification_refinements(
     return {divmod(f, num_a): int(n - counts[f]) for f, n in step.items()}
 
 
+Allocate = Callable[[np.ndarray, np.ndarray, float, "int | None"], dict[int, int]]
+"""``allocate(score per pair, draws per pair, room, max_steps) -> {pair: new total}``."""
+
+
 def plan_refinements(
     problem: RobustProblem, sets: ConfidenceSets, model: EmpiricalGame, policy: Any, machines: Sequence[RewardMachine],
     certificate: Certificate, epsilon: float, *, rule: AdaptiveRule, room: float, forecast_last: bool = True,
-    floors: Sequence[float] | None = None,
+    floors: Sequence[float] | None = None, project: Callable[[dict[int, int]], ConfidenceSets] | None = None,
+    allocate: Allocate | None = None,
 ) -> tuple[dict[tuple[int, int], int], float]:
     """Extra samples per pair for one round, within ``room``, and the forecast ε̄ after them.
 
@@ -180,7 +188,10 @@ def plan_refinements(
     ``forecast_last=False`` the forecast after the last chunk (a whole robust DP, needed only for
     the returned figure) is skipped, and the figure returned is the one before that chunk.
     ``floors`` (per agent, a lower bound on J_j from elsewhere: rollouts) raise the forecast L_j as
-    they raise the certificate's (``raise_lower``).
+    they raise the certificate's (``raise_lower``). ``project`` gives the sets as they would be with
+    ``totals`` draws per pair (default: ``projected_sets``; factored sets re-pool their streams), and
+    ``allocate`` turns a chunk's scores into new totals (default: ``_greedy_steps`` on the declared
+    levels; factored sets: ``_PooledSets.allocate``, by factor).
     """
     num_a = model.num_joint_actions
     counts = _pair_totals(model)
@@ -195,7 +206,8 @@ def plan_refinements(
         if it == chunks and not forecast_last:
             break
         if it > 0:
-            bounds = robust_bounds(model, projected_sets(sets, model, totals), policy, machines, problem=problem)
+            forecast_sets = project(totals) if project is not None else projected_sets(sets, model, totals)
+            bounds = robust_bounds(model, forecast_sets, policy, machines, problem=problem)
             if floors is not None:
                 bounds = raise_lower(bounds, floors)
             forecast = max(b.gain for b in bounds)
@@ -206,9 +218,12 @@ def plan_refinements(
         n_now = counts.copy()
         for f, n in totals.items():
             n_now[f] = n
-        step = _greedy_steps(score, n_now, top=top, growth=rule.growth, room=(room - used) / (chunks - it))
+        if allocate is None:
+            def allocate(sc: np.ndarray, now: np.ndarray, space: float, most: int | None) -> dict[int, int]:
+                return _greedy_steps(sc, now, top=top, growth=rule.growth, room=space, max_steps=most)
+        step = allocate(score, n_now, (room - used) / (chunks - it), None)
         if not step:  # no step fits a chunk: the best one that fits what is left of the round
-            step = _greedy_steps(score, n_now, top=top, growth=rule.growth, room=room - used, max_steps=1)
+            step = allocate(score, n_now, room - used, 1)
         if not step:
             break
         for f, n in step.items():
@@ -320,6 +335,8 @@ def estimate_adaptively(
     """
     rule = rule or AdaptiveRule()
     start = sampler.steps
+    factored = rule.factored and budget != "verify" and isinstance(sampler.game, FactoredTransitions)
+    log = sampler.log_draws() if factored else None
     with sampler.phase("estimation"):
         model = bfs_estimate(
             sampler, samples_per_pair=rule.base, horizon=horizon, max_states=max_states, split=rule.split, levels=rule.levels,
@@ -338,6 +355,11 @@ def estimate_adaptively(
     max_pairs = max_states * model.num_joint_actions
     sets_p = rule.sets_p(p, budget)
     rollouts = _Rollouts(rule, p, machines, horizon, sampler) if rule.uses_rollouts(budget) else None
+    pooled = _PooledSets(sampler, log, sets_p) if log is not None else None
+
+    def sets_of(m: EmpiricalGame) -> ConfidenceSets:
+        return pooled.sets(m) if pooled is not None else confidence_sets(m, sets_p, max_pairs=max_pairs)
+
     incumbent: tuple[Candidate, CandidateVerdict] | None = None
     current: CandidateVerdict | None = None  # the incumbent's verdict on the current M̃
     final: Certificate | None = None
@@ -355,7 +377,9 @@ def estimate_adaptively(
                 candidate, verdict, fresh = incumbent[0], kept, False
         incumbent = (candidate, verdict)
         current = verdict
-        sets = confidence_sets(model, sets_p, max_pairs=max_pairs)
+        sets = sets_of(model)
+        project = (lambda totals, m=model: pooled.projected(m, totals)) if pooled is not None else None
+        allocate = pooled.allocator(model) if pooled is not None else None
         problem: RobustProblem | None = None
         policy: NashPolicy | None = None
         cert: Certificate | None = None
@@ -376,7 +400,8 @@ def estimate_adaptively(
             break
         if cert is not None and problem is not None and total > fallback and r >= rule.judge_after:  # can the whole remaining budget certify it?
             _, whole = plan_refinements(problem, sets, model, policy, machines, cert, epsilon, rule=rule,
-                                        room=start + total - sampler.steps, floors=rollouts and rollouts.floors(candidate))
+                                        room=start + total - sampler.steps, floors=rollouts and rollouts.floors(candidate),
+                                        project=project, allocate=allocate)
             report.forecast = whole
             if whole > rule.give_up * epsilon:
                 total = fallback  # no: sample only as much as a good estimate needs
@@ -389,7 +414,8 @@ def estimate_adaptively(
         else:  # where ε̄ is loosest
             assert cert is not None and problem is not None
             extra, _ = plan_refinements(problem, sets, model, policy, machines, cert, epsilon, rule=rule, room=room,
-                                        forecast_last=False, floors=rollouts and rollouts.floors(candidate))
+                                        forecast_last=False, floors=rollouts and rollouts.floors(candidate), project=project,
+                                        allocate=allocate)
         if not extra:
             break
         report.pairs_refined, report.extra_samples = len(extra), int(sum(extra.values()))
@@ -400,7 +426,63 @@ def estimate_adaptively(
         del games
         games = PunishmentGames.solve(model, machines, solver, sampler.report)
     sampler.report("adaptive estimation", len(reports), len(reports))
-    return AdaptiveEstimate(games, reports, incumbent[0] if incumbent is not None else None, final, current, sets_p)
+    return AdaptiveEstimate(games, reports, incumbent[0] if incumbent is not None else None, final, current, sets_of)
+
+
+class _PooledSets:
+    """The factored confidence sets of one run (``certificate.factored``): its estimation draws in
+    the order drawn, pooled per agent and factor key."""
+
+    def __init__(self, sampler: Sampler, log: DrawLog, p: float) -> None:
+        self.game, self.log, self.p = sampler.game, log, p
+        self.seed = int(sampler.rng.spawn(1)[0].integers(2**31 - 1))
+
+    def sets(self, model: EmpiricalGame) -> ConfidenceSets:
+        """The sets of every pair of ``model`` from the draws so far."""
+        return factored_confidence_sets(model, self.log, self.game, self.p, seed=self.seed)
+
+    def projected(self, model: EmpiricalGame, totals: dict[int, int]) -> ConfidenceSets:
+        """A forecast: the sets as if pair f had ``totals[f]`` draws, the new ones with its frequencies."""
+        extra = []
+        for f, total in sorted(totals.items()):
+            s, a = divmod(f, model.num_joint_actions)
+            cnt = model.counts[s][a]
+            n_new = int(total) - int(cnt.sum())
+            if n_new <= 0:
+                continue
+            share = np.round(cnt / max(int(cnt.sum()), 1) * n_new).astype(np.int64)
+            succ = {model.states[x]: int(c) for x, c in zip(model.next_states[s][a].tolist(), share.tolist()) if c}
+            extra.append((model.states[s], model.joint_actions[a], succ))
+        return factored_confidence_sets(model, [*self.log, *extra], self.game, self.p, seed=self.seed)
+
+    def allocator(self, model: EmpiricalGame) -> Allocate:
+        """Refinement by factor: a factor stream's score is the sum of its joint pairs' scores, its
+        draws the sum of theirs; greedy doublings of the streams with the largest score per draw
+        (``_greedy_steps``, growth 2, each taken to halve the score), each stream's new draws given to
+        its joint pair of the largest score, whose draws feed its other factors too."""
+        index: dict[tuple[int, Hashable], int] = {}
+        rows = [
+            [index.setdefault((i, k), len(index)) for i, k in enumerate(self.game.factor_keys(state, joint))]
+            for state in model.states for joint in model.joint_actions
+        ]
+        pair_factor = np.asarray(rows, dtype=np.int64).reshape(len(rows), -1)
+        n_factors = len(index)
+
+        def allocate(score: np.ndarray, now: np.ndarray, room: float, most: int | None) -> dict[int, int]:
+            f_score = np.bincount(pair_factor.ravel(), weights=np.repeat(score, pair_factor.shape[1]), minlength=n_factors)
+            f_now = np.bincount(pair_factor.ravel(), weights=np.repeat(now, pair_factor.shape[1]), minlength=n_factors)
+            step = _greedy_steps(f_score, f_now.astype(np.int64), top=2**62, growth=2, room=room, max_steps=most)
+            best = np.full(n_factors, -1, dtype=np.int64)
+            order = np.argsort(score, kind="stable")  # ascending: the last write per factor is its best pair
+            for i in range(pair_factor.shape[1]):
+                best[pair_factor[order, i]] = order
+            out: dict[int, int] = {}
+            for g, total in step.items():
+                f = int(best[g])
+                out[f] = out.get(f, int(now[f])) + int(total - f_now[g])
+            return out
+
+        return allocate
 
 
 class _Rollouts:

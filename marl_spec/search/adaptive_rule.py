@@ -47,6 +47,9 @@ class AdaptiveRule:
             Clopper-Pearson width that vanishes near J_j = 1. 0: no rollouts.
         rollout_share: ... the share of p those bounds get (α = share · p / ((max_rounds + 1) · n)
             per candidate and agent, at most one candidate per round); the sets get the rest.
+        factored: for a game that declares ``FactoredTransitions``, a certifying run builds its sets
+            from the draws pooled per agent and factor key (``certificate.factored``) instead of per
+            joint pair.
     """
 
     base: int = 50
@@ -64,6 +67,7 @@ class AdaptiveRule:
     give_up: float = 2.0
     rollouts: int = 10_000
     rollout_share: float = 0.2
+    factored: bool = True
 
     def rollout_alpha(self, p: float, agents: int) -> float:
         """Each rollout bound's failure probability (see ``rollout_share``)."""
@@ -93,6 +97,8 @@ class AdaptiveRule:
         for name, value in {"switch_margin": self.switch_margin, "keep_gain": self.keep_gain}.items():
             if isinstance(value, bool) or not isinstance(value, numbers.Real) or not 0 <= value < math.inf:
                 raise ValueError(f"estimation.{name} must be a number ≥ 0, got {value!r}")
+        if not isinstance(self.factored, bool):
+            raise ValueError(f"estimation.factored must be True or False, got {self.factored!r}")
         share = self.rollout_share
         if isinstance(share, bool) or not isinstance(share, numbers.Real) or not 0 < share < 1:
             raise ValueError(f"estimation.rollout_share must be in (0, 1), got {share!r}")

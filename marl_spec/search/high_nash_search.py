@@ -15,11 +15,11 @@ from __future__ import annotations
 import dataclasses
 import logging
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 from ..certificate.certify import Certificate, certify, verdict_of
-from ..certificate.confidence import confidence_sets
+from ..certificate.confidence import ConfidenceSets, confidence_sets
 from ..certificate.forecast import forecast_samples
 from ..graph.abstract import abstract_graph
 from ..markov.empirical import EmpiricalGame
@@ -140,7 +140,7 @@ def high_nash_search(
     refined: Candidate | None = None
     refined_cert: Certificate | None = None
     refined_verdict: CandidateVerdict | None = None
-    sets_p = config.p  # the share of p the confidence sets get (adaptive estimation may give rollouts the rest)
+    sets_of = None  # how the certificate's sets are built (adaptive estimation: as its rounds built them)
     if k == "adaptive":
         def propose(g: PunishmentGames) -> Any:
             ctx = dataclasses.replace(context, punishment=g, solver=solver)
@@ -148,7 +148,7 @@ def high_nash_search(
             best = merge_candidates(lists)
             return best[0] if best else None
 
-        games, reports, refined, refined_cert, refined_verdict, sets_p = estimate_adaptively(  # Alg. 5, sampled where ε̄ needs it
+        games, reports, refined, refined_cert, refined_verdict, sets_of = estimate_adaptively(  # Alg. 5, sampled where ε̄ needs it
             sampler, machines, propose, horizon=context.horizon, epsilon=config.epsilon, delta=config.delta, p=config.p,
             max_states=config.max_states, solver=solver, rule=config.estimation, budget=config.sample_budget,
         )
@@ -180,7 +180,7 @@ def high_nash_search(
     certificate = None
     if policy is not None and config.certify:  # the last round's ε̄ is that of π ⋈ τ when its candidate won
         reuse = refined_cert is not None and accepted is not None and accepted.candidate is refined
-        certificate = refined_cert if reuse else _certificate(accepted, games, policy, config, sets_p)
+        certificate = refined_cert if reuse else _certificate(accepted, games, policy, config, sets_of)
     verdict = verdict_of(
         certificate, config.epsilon, accepted=accepted is not None, samples_needed=_samples_needed(certificate, model, config),
     )
@@ -309,14 +309,17 @@ def heldout_split(k: int) -> int:
 
 
 def _certificate(
-    accepted: CandidateVerdict, games: PunishmentGames, policy: Any, config: SearchConfig, sets_p: float
+    accepted: CandidateVerdict, games: PunishmentGames, policy: Any, config: SearchConfig,
+    sets_of: Callable[[EmpiricalGame], ConfidenceSets] | None,
 ) -> Certificate | None:
     """ε̄ of π ⋈ τ from the estimation samples (None when they kept no held-out draws); the robust DP's
     graph listed from the accepted candidate's support graph (``robust_join``)."""
     model = games.model
     if not config.certify or model.heldout_next is None:
         return None
-    sets = confidence_sets(model, sets_p, max_pairs=config.max_states * model.num_joint_actions)
+    sets = sets_of(model) if sets_of is not None else confidence_sets(
+        model, config.p, max_pairs=config.max_states * model.num_joint_actions
+    )
     problem = robust_problem_of(accepted.support, games, sets, policy)
     return certify(model, policy, games.machines, p=config.p, sets=sets, problem=problem, weights=False)  # no sampling follows
 

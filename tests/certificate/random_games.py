@@ -186,3 +186,80 @@ class RareShortcutRace:
             agent: achieve(Atom(f"first_{i}", lambda s, i=i: 1.0 if s[i] >= end and s[1 - i] < end else -1.0))
             for i, agent in enumerate(self.possible_agents)
         }
+
+
+class FactoredTableGame:
+    """Two agents, each moving on its own chain of ``parts`` positions: P_i(x' | x, a_i) drawn at
+    random (some rows deterministic, some with a rare outcome), the state the pair of positions.
+    Declares ``FactoredTransitions`` with keys (x_i, a_i). With ``coupled=True`` agent 1's move also
+    reads agent 0's position, and the declaration is false."""
+
+    possible_agents = ["a0", "a1"]
+
+    def __init__(self, seed: int, *, parts: int = 3, actions: int = 2, horizon: int = 3, rare: float = 0.0,
+                 coupled: bool = False) -> None:
+        gen = np.random.default_rng(seed)
+        self.horizon, self.n_actions, self.coupled = horizon, actions, coupled
+        self.initial_state = (0, 0)
+        self.rows: dict[tuple[int, int, int, int], dict[int, float]] = {}
+        for i in range(2):
+            for x in range(parts):
+                for a in range(actions):
+                    for other in range(parts if (coupled and i == 1) else 1):
+                        k = int(gen.integers(1, 3))
+                        succ = gen.choice(parts, size=k, replace=False)
+                        w = np.array([1.0 - rare, rare]) if (rare and k == 2) else gen.dirichlet(np.ones(k))
+                        self.rows[(i, x, a, other)] = {int(s): float(p) for s, p in zip(succ, w)}
+        self.goals = {agent: set(map(tuple, gen.integers(0, parts, size=(2, 2)).tolist())) for agent in self.possible_agents}
+        self.np_random = np.random.default_rng(seed + 1)
+        self.state = self.initial_state
+        self.agents = list(self.possible_agents)
+
+    def action_space(self, agent: str) -> gymnasium.spaces.Discrete:
+        return gymnasium.spaces.Discrete(self.n_actions)
+
+    def _row(self, i: int, s: tuple[int, int], a: int) -> dict[int, float]:
+        return self.rows[(i, int(s[i]), int(a), int(s[0]) if (self.coupled and i == 1) else 0)]
+
+    def transition_distribution(self, s: tuple[int, int], a: tuple[int, int]) -> dict[tuple[int, int], float]:
+        return {(x0, x1): p0 * p1 for x0, p0 in self._row(0, s, a[0]).items() for x1, p1 in self._row(1, s, a[1]).items()}
+
+    def sample_transitions(self, s: tuple[int, int], a: tuple[int, int], n: int) -> dict[tuple[int, int], int]:
+        dist = self.transition_distribution(s, a)
+        keys = list(dist)
+        counts = self.np_random.multinomial(n, [dist[k] for k in keys])
+        return {k: int(c) for k, c in zip(keys, counts) if c}
+
+    def state_parts(self, s: tuple[int, int]) -> tuple[int, int]:
+        return (int(s[0]), int(s[1]))
+
+    def factor_keys(self, s: tuple[int, int], a: tuple[int, int]) -> tuple[tuple[int, int], tuple[int, int]]:
+        return ((int(s[0]), int(a[0])), (int(s[1]), int(a[1])))
+
+    def reset(self, seed: int | None = None, options: Any = None) -> tuple[dict[str, Any], dict[str, Any]]:
+        if seed is not None:
+            self.np_random = np.random.default_rng(seed)
+        self.state = self.initial_state
+        self.agents = list(self.possible_agents)
+        return {a: self.state for a in self.agents}, {a: {} for a in self.agents}
+
+    def step(self, actions: dict[str, int]) -> Any:
+        dist = self.transition_distribution(self.state, (int(actions["a0"]), int(actions["a1"])))
+        keys = list(dist)
+        self.state = keys[int(self.np_random.choice(len(keys), p=[dist[k] for k in keys]))]
+        return {a: self.state for a in self.agents}, {}, {}, {}, {}
+
+    def snapshot(self) -> tuple[int, int]:
+        return self.state
+
+    def restore(self, state: tuple[int, int]) -> None:
+        self.state = (int(state[0]), int(state[1]))
+        self.agents = list(self.possible_agents)
+
+    def specs(self) -> dict[str, Any]:
+        """achieve(goal_i) for each agent."""
+        out = {}
+        for agent, goal in self.goals.items():
+            g = frozenset(goal)
+            out[agent] = achieve(Atom(f"goal_{agent}", lambda s, g=g: 1.0 if tuple(s) in g else -1.0))
+        return out

@@ -43,8 +43,8 @@ def test_the_result_carries_the_last_rounds_certificate(verify_run) -> None:
 def test_a_number_caps_the_estimation_samples(verify_run) -> None:
     sc, verify = verify_run
     first = verify.stats["adaptive_estimation"][0]["samples"]
-    no_rollouts = AdaptiveRule(rollouts=0)  # (rollouts would certify this plan of welfare 1 at once)
-    capped = high_nash_search(sc.game, sc.specs, seed=0, sample_budget=int(1.5 * first), estimation=no_rollouts)
+    per_pair = AdaptiveRule(rollouts=0, factored=False)  # (rollouts or pooled factors would certify it at once)
+    capped = high_nash_search(sc.game, sc.specs, seed=0, sample_budget=int(1.5 * first), estimation=per_pair)
     assert first < capped.samples["estimation"] <= int(1.5 * first)
     assert capped.stats["adaptive_estimation"][0]["samples"] == first  # the same first BFS-ESTIMATE
 
@@ -56,8 +56,8 @@ def test_certify_is_the_default_and_samples_until_the_bound_certifies(verify_run
     assert result.config["estimation"] == dataclasses.asdict(AdaptiveRule())  # the rule is recorded whole
     assert result.verdict == "PAC-certified" and result.epsilon_bound <= 0.05
     assert all(r["epsilon_bound"] is not None for r in result.stats["adaptive_estimation"])
-    # without rollouts the robust L_j alone must come up to J_j: more estimation samples
-    robust = high_nash_search(sc.game, sc.specs, seed=0, estimation=AdaptiveRule(rollouts=0))
+    # without rollouts and pooled factors the robust L_j of per-pair sets must come up to J_j: more samples
+    robust = high_nash_search(sc.game, sc.specs, seed=0, estimation=AdaptiveRule(rollouts=0, factored=False))
     assert robust.verdict == "PAC-certified" and "rollouts" not in robust.certificate
     assert verify.verdict != "PAC-certified"
     assert robust.samples["estimation"] > verify.samples["estimation"] >= result.samples["estimation"]

@@ -1,0 +1,112 @@
+"""Factored confidence sets (``certificate.factored``): they contain the true model, the robust DP
+on them bounds the exact values, the windows are as documented, and a declared factorization is
+checked against the model (``games.conformance.factorization_test``)."""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import games
+from games.conformance import factorization_test
+from marl_spec import high_nash_search
+from marl_spec.certificate.factored import factor_sets, factored_confidence_sets
+from marl_spec.certificate.robust_dp import robust_bounds
+from marl_spec.evaluation import exact_scores
+from marl_spec.markov.estimate import bfs_estimate
+from marl_spec.markov.sampler import Sampler
+from marl_spec.spectrl.reward_machine import reward_machine
+
+from .random_games import FactoredTableGame, RandomPolicy
+
+
+class PairStatePolicy(RandomPolicy):
+    """``RandomPolicy`` on the pair states of ``FactoredTableGame``."""
+
+    def action_distribution(self, memory, state, t):
+        return super().action_distribution(memory, 10 * int(state[0]) + int(state[1]), t)
+
+
+def _estimate(game: FactoredTableGame, k: int, seed: int):
+    sampler = Sampler(game, rng=np.random.default_rng(seed))
+    log = sampler.log_draws()
+    with sampler.phase("estimation"):
+        model = bfs_estimate(sampler, samples_per_pair=k, horizon=game.horizon, split=max(1, k // 10))
+    return model, log
+
+
+@settings(max_examples=20, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), k=st.sampled_from([10, 60, 300]), rare=st.sampled_from([0.0, 0.03]))
+def test_factored_sets_contain_the_true_model(seed: int, k: int, rare: float) -> None:
+    game = FactoredTableGame(seed, rare=rare)
+    model, log = _estimate(game, k, seed)
+    sets = factored_confidence_sets(model, log, game, 1e-3, seed=seed)
+    for s, state in enumerate(model.states):
+        for a, joint in enumerate(model.joint_actions):
+            f = s * model.num_joint_actions + a
+            true = game.transition_distribution(state, joint)
+            lo, hi = int(sets.ptr[f]), int(sets.ptr[f + 1])
+            inside = 0.0
+            for x, low, up in zip(sets.cells[lo:hi], sets.lower[lo:hi], sets.upper[lo:hi]):
+                prob = true.get(model.states[int(x)], 0.0)
+                assert low - 1e-12 <= prob <= up + 1e-12
+                inside += prob
+            assert 1.0 - inside <= sets.rest_upper[f] + 1e-12  # everything else fits in the rest cell
+
+
+@settings(max_examples=15, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), k=st.sampled_from([20, 200]), mixed=st.booleans())
+def test_robust_bounds_on_factored_sets_contain_the_exact_values(seed: int, k: int, mixed: bool) -> None:
+    game = FactoredTableGame(seed, rare=0.03)
+    model, log = _estimate(game, k, seed)
+    sets = factored_confidence_sets(model, log, game, 1e-3, seed=seed)
+    policy = PairStatePolicy(seed, mixed=mixed)
+    machines = [reward_machine(s) for s in game.specs().values()]
+    exact = exact_scores(game, game.specs(), policy)
+    for b, agent in zip(robust_bounds(model, sets, policy, machines), game.possible_agents):
+        assert b.on_policy <= exact.scores[agent] + 1e-9
+        assert b.deviation >= exact.best_response[agent] - 1e-9
+
+
+def test_a_stream_counts_the_last_three_quarters_of_its_largest_window() -> None:
+    class Solo:
+        possible_agents = ["a"]
+
+        def state_parts(self, s):
+            return (s,)
+
+        def factor_keys(self, s, a):
+            return ((0, a[0]),)
+
+    log = [(0, (0,), {0: 30, 1: 10}), (0, (0,), {0: 60, 2: 3})]  # 103 draws of one stream
+    sets = factor_sets(log, Solo(), 0.05, seed=1)
+    only = sets[(0, (0, 0))]
+    assert only.heldout == 64 - 16  # window 2^6: cells from draws 0-15, masses from 16-63
+    assert set(only.cells) == {0, 1}  # the first 16 draws are the first batch's: part 2 comes later
+    assert factor_sets(log, Solo(), 0.05, seed=1) == sets  # the order inside a cut batch is drawn the same way
+    assert all(lo <= f <= hi for lo, hi, f in only.cells.values())
+    short = factor_sets([(0, (0,), {0: 7})], Solo(), 0.05, seed=1)[(0, (0, 0))]
+    assert short.cells == {} and short.rest_upper == 1.0 and short.heldout == 0
+
+
+def test_a_declared_factorization_is_checked_against_the_model() -> None:
+    assert factorization_test(FactoredTableGame(3)) > 0
+    assert factorization_test(games.scenario("single-lane", 1).game) == 125 * 8
+    assert factorization_test(games.scenario("intersection", 1).game) == 48 * 8
+    with pytest.raises(AssertionError, match="does not determine it|does not factor"):
+        factorization_test(FactoredTableGame(3, coupled=True))
+
+
+def test_a_search_on_a_factored_game_is_certified_soundly() -> None:
+    game = FactoredTableGame(5, parts=3, horizon=4, rare=0.03)
+    result = high_nash_search(game, game.specs(), seed=0)
+    assert result.certificate is not None and "pooled" in result.certificate["method"]
+    exact = exact_scores(game, game.specs(), result.policy)
+    assert exact.epsilon_min <= result.epsilon_bound + 1e-9
+    for name, part in result.certificate["agents"].items():
+        assert part["J_lower"] <= exact.scores[name] + 1e-9
+    assert Counter(result.samples) and result.samples["total"] >= result.samples["estimation"]
