@@ -2,8 +2,9 @@
 
 Per game, one row per (spec, algorithm): welfare avg ± std and ε_min avg ± std over the runs
 that terminated ("ok"; welfare and ε_min of the returned policy, exact on the true model
-where the game has one), runs terminated of runs recorded, samples (millions, mean), wall
-time (s, mean) — and the thesis' welfare, ε_min, runs terminated and samples for the cell.
+where the game has one), the certificate's ε̄ and how many runs it PAC-certified, runs terminated
+of runs recorded, samples (millions, mean), wall time (s, mean) — and the thesis' welfare, ε_min,
+runs terminated and samples for the cell.
 """
 
 from __future__ import annotations
@@ -65,7 +66,11 @@ def summarize(results_dir: str | os.PathLike[str]) -> dict[tuple[str, int, str],
             if r.get("epsilon_min_method"):
                 method_counts[str(r["epsilon_min_method"])] += 1
         finished = [r for r in recs if r.get("status") in ("ok", "no-equilibrium")]
+        bounds = [float(r["epsilon_bound"]) for r in ok if r.get("epsilon_bound") is not None]
         out[key] = {
+            "epsilon_bound": _mean_std(bounds),
+            "epsilon_bound_max": max(bounds) if bounds else None,
+            "certified": sum(1 for r in ok if str(r.get("verdict", "")) == "PAC-certified") if bounds else None,
             "runs": len(recs),
             "terminated": len(finished),
             "ok": len(ok),
@@ -150,6 +155,11 @@ def _planned_table(summary: Mapping[tuple[str, int, str], Mapping[str, Any]], ga
     return ["", *lines]
 
 
+def _certified(cell: Mapping[str, Any]) -> str:
+    """PAC-certified runs (ε̄ ≤ ε) of the runs that returned a policy, or – without certificates."""
+    return "–" if cell.get("certified") is None else f"{cell['certified']}/{cell['ok']}"
+
+
 def _fmt(ms: tuple[float, float] | None, digits: int = 2) -> str:
     if ms is None:
         return "–"
@@ -178,7 +188,9 @@ def render_tables(
         "(returned a policy or reported that none was found) of runs recorded; *samples* = simulator steps of the",
         "algorithm in millions (ours count every step: Q-learning, edge-success and welfare rollouts, BFS-ESTIMATE;",
         "the thesis left welfare rollouts out); *time* = mean wall-clock seconds of the algorithm per run; *eval* =",
-        "mean seconds of the evaluation that produced welfare and ε_min (not part of the algorithm).",
+        "mean seconds of the evaluation that produced welfare and ε_min (not part of the algorithm); *ε̄* = the",
+        "certificate's upper bound on ε_min from the samples alone (mean over the runs that returned a policy);",
+        "*certified* = runs whose verdict is PAC-certified (ε̄ ≤ ε) of those runs.",
         "A thesis cell `timeout` ran past its 24 h limit.",
         "",
         "Plots of the same records (welfare, ε_min and samples per spec and algorithm beside the thesis' figures):",
@@ -189,8 +201,8 @@ def render_tables(
     for game in games:
         lines += [f"## {GAME_TITLES.get(game, game)}", ""]
         lines += [
-            "| spec | algorithm | welfare | thesis | ε_min | thesis | ε_min by | runs | thesis | samples (M) | thesis | time (s) | eval (s) | statuses |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+            "| spec | algorithm | welfare | thesis | ε_min | thesis | ε_min by | ε̄ | certified | runs | thesis | samples (M) | thesis | time (s) | eval (s) | statuses |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
         ]
         keys = sorted((k for k in summary if k[0] == game), key=lambda k: (k[1], _alg_order(k[2])))
         for key in keys:
@@ -206,7 +218,7 @@ def render_tables(
             statuses = ", ".join(f"{n} {s}" for s, n in sorted(cell["statuses"].items()))
             lines.append(
                 f"| φ{key[1]} | {key[2]} | {_fmt(cell['welfare'])} | {tw} | {_fmt(cell['epsilon_min'], 3)} | {te} | "
-                f"{cell['epsilon_min_method'] or '–'} | "
+                f"{cell['epsilon_min_method'] or '–'} | {_fmt(cell.get('epsilon_bound'), 3)} | {_certified(cell)} | "
                 f"{cell['terminated']}/{cell['runs']} | {tr} | {_fmt(cell['samples_millions'])} | {ts} | "
                 f"{_fmt(cell['algorithm_time'], 1)} | {_fmt(cell['evaluation_time'], 1)} | {statuses} |"
             )

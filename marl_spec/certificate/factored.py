@@ -52,7 +52,7 @@ from ..markov.protocols import FactoredTransitions
 from ..types import EnvState, JointActionTuple
 from .confidence import ConfidenceSets, clopper_pearson, label_failure
 
-__all__ = ["FACTORED_METHOD", "FactorSet", "factor_sets", "factored_confidence_sets", "DrawLog"]
+__all__ = ["FACTORED_METHOD", "FactorSet", "FactorStreams", "factor_sets", "factored_confidence_sets", "DrawLog"]
 
 FACTORED_METHOD = (
     "per agent, the draws of every joint pair sharing a factor key pooled in the order drawn; cells fixed by a "
@@ -79,22 +79,64 @@ class FactorSet:
     alpha: float
 
 
-def factor_sets(log: DrawLog, game: FactoredTransitions, p: float, *, seed: int) -> dict[tuple[int, Hashable], FactorSet]:
-    """The set of every factor stream (i, key) the draws in ``log`` feed (module docstring)."""
-    streams: dict[tuple[int, Hashable], list[tuple[int, Counter[Hashable]]]] = {}
-    parts_of: dict[EnvState, tuple[Hashable, ...]] = {}
-    for b, (state, joint, counts) in enumerate(log):
-        keys = game.factor_keys(state, joint)
+class FactorStreams:
+    """The factor streams of a growing draw log (``update`` reads the entries added since the last
+    call), and the set of each stream, recomputed only when the stream has grown."""
+
+    def __init__(self, game: FactoredTransitions) -> None:
+        self.game = game
+        self.streams: dict[tuple[int, Hashable], list[tuple[int, Counter[Hashable]]]] = {}
+        self.read = 0
+        self._parts: dict[EnvState, tuple[Hashable, ...]] = {}
+        self._cache: dict[tuple[int, Hashable], tuple[int, FactorSet]] = {}
+
+    def update(self, log: DrawLog) -> None:
+        """Append the batches of ``log[self.read:]`` to their streams."""
+        for b in range(self.read, len(log)):
+            self._append(self.streams, b, log[b])
+        self.read = len(log)
+
+    def _append(self, streams: dict[tuple[int, Hashable], list[tuple[int, Counter[Hashable]]]], b: int,
+                entry: tuple[EnvState, JointActionTuple, dict[EnvState, int]]) -> None:
+        state, joint, counts = entry
+        keys = self.game.factor_keys(state, joint)
         per_agent: list[Counter[Hashable]] = [Counter() for _ in keys]
         for succ, c in counts.items():
-            parts = parts_of.get(succ)
+            parts = self._parts.get(succ)
             if parts is None:
-                parts = parts_of[succ] = tuple(game.state_parts(succ))
+                parts = self._parts[succ] = tuple(self.game.state_parts(succ))
             for i, part in enumerate(parts):
                 per_agent[i][part] += c
         for i, key in enumerate(keys):
             streams.setdefault((i, key), []).append((b, per_agent[i]))
-    return {fk: _factor_set(batches, label + 1, p, seed) for label, (fk, batches) in enumerate(streams.items())}
+
+    def sets(self, p: float, *, seed: int, extra: DrawLog = ()) -> dict[tuple[int, Hashable], FactorSet]:
+        """The set of every stream; ``extra`` batches are appended to a copy (a forecast)."""
+        streams = self.streams
+        if extra:
+            streams = dict(streams)
+            grown: dict[tuple[int, Hashable], list[tuple[int, Counter[Hashable]]]] = {}
+            for k, entry in enumerate(extra):
+                self._append(grown, self.read + k, entry)
+            for fk, batches in grown.items():
+                streams[fk] = [*streams.get(fk, []), *batches]
+        out = {}
+        for label, (fk, batches) in enumerate(streams.items()):
+            cached = self._cache.get(fk)
+            if cached is not None and cached[0] == len(batches):
+                out[fk] = cached[1]
+                continue
+            out[fk] = _factor_set(batches, label + 1, p, seed)
+            if streams is self.streams:
+                self._cache[fk] = (len(batches), out[fk])
+        return out
+
+
+def factor_sets(log: DrawLog, game: FactoredTransitions, p: float, *, seed: int) -> dict[tuple[int, Hashable], FactorSet]:
+    """The set of every factor stream (i, key) the draws in ``log`` feed (module docstring)."""
+    streams = FactorStreams(game)
+    streams.update(log)
+    return streams.sets(p, seed=seed)
 
 
 def _factor_set(batches: list[tuple[int, Counter[Hashable]]], label: int, p: float, seed: int) -> FactorSet:
@@ -143,59 +185,101 @@ def _prefix(batches: list[tuple[int, Counter[Hashable]]], length: int, label: in
 
 
 def factored_confidence_sets(
-    model: EmpiricalGame, log: DrawLog, game: FactoredTransitions, p: float, *, seed: int
+    model: EmpiricalGame, log: DrawLog | FactorStreams, game: FactoredTransitions, p: float, *, seed: int,
+    extra: DrawLog = (),
 ) -> ConfidenceSets:
     """C(s, a) for every pair of M̃ from the pooled factor streams of ``log`` (module docstring).
 
     Args:
         model: M̃ (its pairs and observed successors index the sets).
-        log: every estimation draw behind ``model``, in the order drawn.
+        log: every estimation draw behind ``model``, in the order drawn (or its streams, kept up to date).
         game: the game's factorization.
         p: failure probability of all the sets together, 0 < p < 1.
         seed: the run's seed for the order inside a batch a window boundary cuts.
+        extra: batches appended for a forecast (never a bound).
     """
-    factors = factor_sets(log, game, p, seed=seed)
-    parts = [tuple(game.state_parts(s)) for s in model.states]
-    vacuous = FactorSet({}, 1.0, 0, 0.0)
-    ptr, cells, lower, upper, freq = [0], [], [], [], []
-    rest_upper, rest_freq, heldout, alpha = [], [], [], []
-    for s, state in enumerate(model.states):
-        for a, joint in enumerate(model.joint_actions):
-            fs = [factors.get((i, k), vacuous) for i, k in enumerate(game.factor_keys(state, joint))]
-            row = _joint_row(model.next_states[s][a], parts, fs)
-            for x, lo, hi, f in row:
-                cells.append(x)
-                lower.append(lo)
-                upper.append(hi)
-                freq.append(f)
-            ptr.append(len(cells))
-            sum_lo, sum_hi = sum(r[1] for r in row), sum(r[2] for r in row)
-            products = math.prod(sum(v[1] for v in f.cells.values()) for f in fs)
-            rest_upper.append(min(1.0, sum(f.rest_upper for f in fs) + max(0.0, products - sum_hi), max(0.0, 1.0 - sum_lo)))
-            rest_freq.append(max(0.0, 1.0 - sum(r[3] for r in row)))
-            heldout.append(max(1, min(f.heldout for f in fs)))
-            alpha.append(min(f.alpha for f in fs))
-    n_pairs = len(ptr) - 1
+    if not isinstance(log, FactorStreams):  # a plain log: its streams read once
+        streams = FactorStreams(game)
+        streams.update(log)
+        log = streams
+    factors = log.sets(p, seed=seed, extra=extra)
+    pair_factor, index = _pair_factors(model, game, factors)
+    n_agents = pair_factor.shape[1]
+    part_ids = [dict[Hashable, int]() for _ in range(n_agents)]
+    state_part = np.asarray(
+        [[part_ids[i].setdefault(part, len(part_ids[i])) for i, part in enumerate(game.state_parts(x))] for x in model.states],
+        dtype=np.int64,
+    ).reshape(len(model.states), n_agents)
+    for fs in factors.values():  # parts that only factors know (never a state of M̃) get ids too
+        for part in fs.cells:
+            for ids in part_ids:
+                ids.setdefault(part, len(ids))
+    tables = [_factor_table(i, index[i], part_ids[i], factors) for i in range(n_agents)]
+    src, succ, _ = model.successors(np.arange(model.num_states * model.num_joint_actions, dtype=np.int64))
+    lo = np.ones(len(src))
+    hi = np.ones(len(src))
+    fr = np.ones(len(src))
+    inside = np.ones(len(src), dtype=bool)
+    rest_hi = np.zeros(len(pair_factor))
+    products = np.ones(len(pair_factor))
+    heldout = np.full(len(pair_factor), np.iinfo(np.int64).max, dtype=np.int64)
+    alpha = np.ones(len(pair_factor))
+    for i, (low, up, freq, rest, held, alph, sum_up) in enumerate(tables):
+        g, part = pair_factor[src, i], state_part[succ, i]
+        inside &= np.isfinite(low[g, part])
+        lo *= np.nan_to_num(low[g, part])
+        hi *= np.nan_to_num(up[g, part])
+        fr *= np.nan_to_num(freq[g, part])
+        gp = pair_factor[:, i]
+        rest_hi += rest[gp]
+        products *= sum_up[gp]
+        heldout = np.minimum(heldout, held[gp])
+        alpha = np.minimum(alpha, alph[gp])
+    keep = np.flatnonzero(inside)
+    n_pairs = len(pair_factor)
+    cells_per = np.bincount(src[keep], minlength=n_pairs)
+    sum_lo = np.bincount(src[keep], weights=lo[keep], minlength=n_pairs)
+    sum_hi = np.bincount(src[keep], weights=hi[keep], minlength=n_pairs)
+    sum_fr = np.bincount(src[keep], weights=fr[keep], minlength=n_pairs)
+    ptr = np.zeros(n_pairs + 1, dtype=np.int64)
+    ptr[1:] = np.cumsum(cells_per)
+    rest_upper = np.minimum(np.minimum(1.0, rest_hi + np.maximum(0.0, products - sum_hi)), np.maximum(0.0, 1.0 - sum_lo))
     return ConfidenceSets(
-        np.asarray(ptr, dtype=np.int64), np.asarray(cells, dtype=np.int64), np.asarray(lower, dtype=np.float64),
-        np.asarray(upper, dtype=np.float64), np.zeros(n_pairs), np.asarray(rest_upper, dtype=np.float64),
-        np.asarray(heldout, dtype=np.int64), float(p), None, np.asarray(alpha, dtype=np.float64),
-        freq=np.asarray(freq, dtype=np.float64), rest_freq=np.asarray(rest_freq, dtype=np.float64),
-        radius=np.full(n_pairs, np.inf), method=FACTORED_METHOD,
-        heldout_total=int(sum(f.heldout for f in factors.values())),
+        ptr, succ[keep].astype(np.int64), lo[keep], hi[keep], np.zeros(n_pairs), rest_upper, np.maximum(heldout, 1),
+        float(p), None, alpha, freq=fr[keep], rest_freq=np.maximum(0.0, 1.0 - sum_fr), radius=np.full(n_pairs, np.inf),
+        method=FACTORED_METHOD, heldout_total=int(sum(f.heldout for f in factors.values())),
     )
 
 
-def _joint_row(
-    successors: npt.NDArray[np.int64], parts: Sequence[tuple[Hashable, ...]], fs: Sequence[FactorSet]
-) -> list[tuple[int, float, float, float]]:
-    """The joint cells of one pair: its observed successors whose parts all lie in the factors' cells,
-    with (id, Π l_i, Π u_i, Π frequency_i)."""
-    row = []
-    for x in successors.tolist():
-        bounds = [f.cells.get(part) for f, part in zip(fs, parts[x])]
-        if any(b is None for b in bounds):
+def _pair_factors(
+    model: EmpiricalGame, game: FactoredTransitions, factors: dict[tuple[int, Hashable], FactorSet]
+) -> tuple[npt.NDArray[np.int64], list[dict[Hashable, int]]]:
+    """Per pair of M̃ and agent, the index of its factor among that agent's keys (index[i]: key → index;
+    a key without draws gets one too, and is vacuous)."""
+    rows = [game.factor_keys(state, joint) for state in model.states for joint in model.joint_actions]
+    n_agents = len(rows[0]) if rows else 0
+    index: list[dict[Hashable, int]] = [{} for _ in range(n_agents)]
+    for i, key in factors:
+        index[i].setdefault(key, len(index[i]))
+    table = np.asarray([[index[i].setdefault(k, len(index[i])) for i, k in enumerate(row)] for row in rows], dtype=np.int64)
+    return table.reshape(len(rows), n_agents), index
+
+
+def _factor_table(
+    agent: int, index: dict[Hashable, int], part_ids: dict[Hashable, int], factors: dict[tuple[int, Hashable], FactorSet]
+) -> tuple[npt.NDArray[np.float64], ...]:
+    """One agent's factors as arrays: per (factor, part) the cell's lower, upper and frequency (NaN where
+    the part is no cell), and per factor the rest cell's upper bound, held-out draws, α and Σ_cells u."""
+    n_f, n_p = len(index), max(len(part_ids), 1)
+    low, up, freq = (np.full((n_f, n_p), np.nan) for _ in range(3))
+    rest, held, alpha, sum_up = np.ones(n_f), np.zeros(n_f), np.ones(n_f), np.zeros(n_f)
+    for (i, key), fs in factors.items():
+        if i != agent:
             continue
-        row.append((int(x), math.prod(b[0] for b in bounds), math.prod(b[1] for b in bounds),  # type: ignore[index]
-                    math.prod(b[2] for b in bounds)))  # type: ignore[index]
-    return row
+        g = index[key]
+        rest[g], held[g], alpha[g] = fs.rest_upper, fs.heldout, fs.alpha if fs.alpha > 0 else 1.0
+        for part, (lo, hi, f) in fs.cells.items():
+            k = part_ids[part]
+            low[g, k], up[g, k], freq[g, k] = lo, hi, f
+        sum_up[g] = sum(v[1] for v in fs.cells.values())
+    return low, up, freq, rest, held.astype(np.int64), alpha, sum_up

@@ -47,9 +47,10 @@ split over the levels), so every round's ε̄ holds with probability ≥ 1 − p
 from __future__ import annotations
 
 import heapq
+import logging
 import math
 from collections import deque
-from collections.abc import Callable, Hashable, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any, NamedTuple
 
@@ -57,7 +58,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ..certificate.certify import Certificate, certify, raise_lower, with_rollout_bound
-from ..certificate.factored import DrawLog, factored_confidence_sets
+from ..certificate.factored import DrawLog, FactorStreams, factored_confidence_sets
 from ..certificate.rollout_bound import RolloutBound, rollout_bound
 from ..certificate.confidence import ConfidenceSets, confidence_sets, projected_sets
 from ..certificate.robust_dp import RobustProblem, robust_bounds
@@ -75,6 +76,8 @@ from .candidates import Candidate
 from .robust_join import robust_problem_of
 from .verification_occupancy import Occupancy, candidate_occupancy, verification_occupancy
 from .verify import CandidateVerdict, nash_policy_of, verify_candidate
+
+logger = logging.getLogger(__name__)
 
 __all__ = ["AdaptiveRule", "AdaptiveEstimate", "RoundReport", "estimate_adaptively", "refine", "plan_refinements", "nash_policy_of",
            "verification_occupancy", "candidate_occupancy", "verification_refinements"]
@@ -112,6 +115,8 @@ class AdaptiveEstimate(NamedTuple):
     sets_of: Callable[[EmpiricalGame], ConfidenceSets] | None = None
     """How its rounds built the confidence sets of a model (per pair, or pooled per factor; at the
     share of p the rollouts left): a certificate of another candidate on the final M̃ uses the same."""
+    warnings: list[str] = []
+    """What the run could not do as asked (a numeric budget below the first BFS-ESTIMATE)."""
 
 
 def _pair_totals(model: EmpiricalGame) -> npt.NDArray[np.int64]:
@@ -166,15 +171,10 @@ def verification_refinements(
     return {divmod(f, num_a): int(n - counts[f]) for f, n in step.items()}
 
 
-Allocate = Callable[[np.ndarray, np.ndarray, float, "int | None"], dict[int, int]]
-"""``allocate(score per pair, draws per pair, room, max_steps) -> {pair: new total}``."""
-
-
 def plan_refinements(
     problem: RobustProblem, sets: ConfidenceSets, model: EmpiricalGame, policy: Any, machines: Sequence[RewardMachine],
     certificate: Certificate, epsilon: float, *, rule: AdaptiveRule, room: float, forecast_last: bool = True,
     floors: Sequence[float] | None = None, project: Callable[[dict[int, int]], ConfidenceSets] | None = None,
-    allocate: Allocate | None = None,
 ) -> tuple[dict[tuple[int, int], int], float]:
     """Extra samples per pair for one round, within ``room``, and the forecast ε̄ after them.
 
@@ -189,9 +189,7 @@ def plan_refinements(
     the returned figure) is skipped, and the figure returned is the one before that chunk.
     ``floors`` (per agent, a lower bound on J_j from elsewhere: rollouts) raise the forecast L_j as
     they raise the certificate's (``raise_lower``). ``project`` gives the sets as they would be with
-    ``totals`` draws per pair (default: ``projected_sets``; factored sets re-pool their streams), and
-    ``allocate`` turns a chunk's scores into new totals (default: ``_greedy_steps`` on the declared
-    levels; factored sets: ``_PooledSets.allocate``, by factor).
+    ``totals`` draws per pair (default: ``projected_sets``; factored sets re-pool their streams).
     """
     num_a = model.num_joint_actions
     counts = _pair_totals(model)
@@ -218,12 +216,9 @@ def plan_refinements(
         n_now = counts.copy()
         for f, n in totals.items():
             n_now[f] = n
-        if allocate is None:
-            def allocate(sc: np.ndarray, now: np.ndarray, space: float, most: int | None) -> dict[int, int]:
-                return _greedy_steps(sc, now, top=top, growth=rule.growth, room=space, max_steps=most)
-        step = allocate(score, n_now, (room - used) / (chunks - it), None)
+        step = _greedy_steps(score, n_now, top=top, growth=rule.growth, room=(room - used) / (chunks - it))
         if not step:  # no step fits a chunk: the best one that fits what is left of the round
-            step = allocate(score, n_now, room - used, 1)
+            step = _greedy_steps(score, n_now, top=top, growth=rule.growth, room=room - used, max_steps=1)
         if not step:
             break
         for f, n in step.items():
@@ -334,6 +329,7 @@ def estimate_adaptively(
         certified (or tried to: verify it first on the final M̃) and its certificate there.
     """
     rule = rule or AdaptiveRule()
+    warnings: list[str] = []
     start = sampler.steps
     factored = rule.factored and budget != "verify" and isinstance(sampler.game, FactoredTransitions)
     log = sampler.log_draws() if factored else None
@@ -349,6 +345,12 @@ def estimate_adaptively(
         total, rounds = rule.budget_factor * first, rule.max_rounds
     else:
         total, rounds, fallback = float(max(int(budget), first)), rule.max_rounds, float("inf")
+        if int(budget) < first:
+            warnings.append(
+                f"sample_budget={int(budget)} is below the {first} samples of the first BFS-ESTIMATE ({rule.base} per "
+                f"state and joint action, every state it found): the run drew those and no more"
+            )
+            logger.warning(warnings[-1])
     fallback = min(total, fallback)
     reports: list[RoundReport] = []
     games = PunishmentGames.solve(model, machines, solver, sampler.report)
@@ -379,7 +381,6 @@ def estimate_adaptively(
         current = verdict
         sets = sets_of(model)
         project = (lambda totals, m=model: pooled.projected(m, totals)) if pooled is not None else None
-        allocate = pooled.allocator(model) if pooled is not None else None
         problem: RobustProblem | None = None
         policy: NashPolicy | None = None
         cert: Certificate | None = None
@@ -389,7 +390,7 @@ def estimate_adaptively(
             # the last round's pair weights would only say where to sample after it
             cert = certify(model, policy, machines, p=p, sets=sets, problem=problem, weights=r < rounds)
             if rollouts is not None and not cert.certifies(epsilon):
-                cert = rollouts.raise_lower(cert, candidate, policy)
+                cert = rollouts.raise_lower(cert, candidate, policy, verdict.scores, epsilon)
             final = cert
         report = RoundReport(
             r, sampler.steps - start, cert.epsilon_bound if cert is not None else None, verdict.accepted, verdict.welfare,
@@ -400,8 +401,8 @@ def estimate_adaptively(
             break
         if cert is not None and problem is not None and total > fallback and r >= rule.judge_after:  # can the whole remaining budget certify it?
             _, whole = plan_refinements(problem, sets, model, policy, machines, cert, epsilon, rule=rule,
-                                        room=start + total - sampler.steps, floors=rollouts and rollouts.floors(candidate),
-                                        project=project, allocate=allocate)
+                                        room=start + total - sampler.steps, floors=rollouts and rollouts.floors(candidate, verdict.scores),
+                                        project=project)
             report.forecast = whole
             if whole > rule.give_up * epsilon:
                 total = fallback  # no: sample only as much as a good estimate needs
@@ -414,8 +415,7 @@ def estimate_adaptively(
         else:  # where ε̄ is loosest
             assert cert is not None and problem is not None
             extra, _ = plan_refinements(problem, sets, model, policy, machines, cert, epsilon, rule=rule, room=room,
-                                        forecast_last=False, floors=rollouts and rollouts.floors(candidate), project=project,
-                                        allocate=allocate)
+                                        forecast_last=False, floors=rollouts and rollouts.floors(candidate, verdict.scores), project=project)
         if not extra:
             break
         report.pairs_refined, report.extra_samples = len(extra), int(sum(extra.values()))
@@ -426,7 +426,7 @@ def estimate_adaptively(
         del games
         games = PunishmentGames.solve(model, machines, solver, sampler.report)
     sampler.report("adaptive estimation", len(reports), len(reports))
-    return AdaptiveEstimate(games, reports, incumbent[0] if incumbent is not None else None, final, current, sets_of)
+    return AdaptiveEstimate(games, reports, incumbent[0] if incumbent is not None else None, final, current, sets_of, warnings)
 
 
 class _PooledSets:
@@ -435,11 +435,13 @@ class _PooledSets:
 
     def __init__(self, sampler: Sampler, log: DrawLog, p: float) -> None:
         self.game, self.log, self.p = sampler.game, log, p
+        self.streams = FactorStreams(sampler.game)
         self.seed = int(sampler.rng.spawn(1)[0].integers(2**31 - 1))
 
     def sets(self, model: EmpiricalGame) -> ConfidenceSets:
         """The sets of every pair of ``model`` from the draws so far."""
-        return factored_confidence_sets(model, self.log, self.game, self.p, seed=self.seed)
+        self.streams.update(self.log)
+        return factored_confidence_sets(model, self.streams, self.game, self.p, seed=self.seed)
 
     def projected(self, model: EmpiricalGame, totals: dict[int, int]) -> ConfidenceSets:
         """A forecast: the sets as if pair f had ``totals[f]`` draws, the new ones with its frequencies."""
@@ -453,42 +455,16 @@ class _PooledSets:
             share = np.round(cnt / max(int(cnt.sum()), 1) * n_new).astype(np.int64)
             succ = {model.states[x]: int(c) for x, c in zip(model.next_states[s][a].tolist(), share.tolist()) if c}
             extra.append((model.states[s], model.joint_actions[a], succ))
-        return factored_confidence_sets(model, [*self.log, *extra], self.game, self.p, seed=self.seed)
-
-    def allocator(self, model: EmpiricalGame) -> Allocate:
-        """Refinement by factor: a factor stream's score is the sum of its joint pairs' scores, its
-        draws the sum of theirs; greedy doublings of the streams with the largest score per draw
-        (``_greedy_steps``, growth 2, each taken to halve the score), each stream's new draws given to
-        its joint pair of the largest score, whose draws feed its other factors too."""
-        index: dict[tuple[int, Hashable], int] = {}
-        rows = [
-            [index.setdefault((i, k), len(index)) for i, k in enumerate(self.game.factor_keys(state, joint))]
-            for state in model.states for joint in model.joint_actions
-        ]
-        pair_factor = np.asarray(rows, dtype=np.int64).reshape(len(rows), -1)
-        n_factors = len(index)
-
-        def allocate(score: np.ndarray, now: np.ndarray, room: float, most: int | None) -> dict[int, int]:
-            f_score = np.bincount(pair_factor.ravel(), weights=np.repeat(score, pair_factor.shape[1]), minlength=n_factors)
-            f_now = np.bincount(pair_factor.ravel(), weights=np.repeat(now, pair_factor.shape[1]), minlength=n_factors)
-            step = _greedy_steps(f_score, f_now.astype(np.int64), top=2**62, growth=2, room=room, max_steps=most)
-            best = np.full(n_factors, -1, dtype=np.int64)
-            order = np.argsort(score, kind="stable")  # ascending: the last write per factor is its best pair
-            for i in range(pair_factor.shape[1]):
-                best[pair_factor[order, i]] = order
-            out: dict[int, int] = {}
-            for g, total in step.items():
-                f = int(best[g])
-                out[f] = out.get(f, int(now[f])) + int(total - f_now[g])
-            return out
-
-        return allocate
+        self.streams.update(self.log)
+        return factored_confidence_sets(model, self.streams, self.game, self.p, seed=self.seed, extra=extra)
 
 
 class _Rollouts:
-    """The rollout bounds of one adaptive run: one batch of ``rule.rollouts`` per candidate π, drawn
-    the first time a round's robust bound does not certify it (π is fixed by then), at most one new
-    candidate per round (so at most max_rounds + 1 batches share ``rule.rollout_share`` · p)."""
+    """The rollout bounds of one adaptive run: one batch of ``rule.rollouts`` per candidate π (π is
+    fixed by then), drawn the first time a round's robust bound does not certify it but the bounds
+    expected from the rollouts would; at most one new candidate per round, so at most max_rounds + 1
+    batches share ``rule.rollout_share`` · p. Until they are drawn, the expected bounds steer where
+    the rounds sample (for U_j, where the rollouts will bound L_j)."""
 
     def __init__(self, rule: AdaptiveRule, p: float, machines: Sequence[RewardMachine], horizon: int, sampler: Sampler) -> None:
         self.rule, self.machines, self.horizon, self.sampler = rule, machines, horizon, sampler
@@ -499,16 +475,26 @@ class _Rollouts:
     def bound_of(self, candidate: Candidate) -> RolloutBound | None:
         return next((b for c, b in self.drawn if c is candidate), None)
 
-    def floors(self, candidate: Candidate) -> list[float] | None:
-        """L^roll_j of the candidate, if its rollouts were drawn."""
-        bound = self.bound_of(candidate)
-        return None if bound is None else list(bound.lower)
+    def expected(self, scores: Sequence[float]) -> list[float]:
+        """What the rollouts are expected to give, from Ĵ_j on M̃: Ĵ_j less a Clopper-Pearson width,
+        sqrt(2 Ĵ (1 − Ĵ) log(1/α) / N) + log(1/α) / N (a forecast, never a bound)."""
+        z, n = math.log(1.0 / self.alpha), float(self.rule.rollouts)
+        return [max(0.0, j - math.sqrt(2.0 * j * (1.0 - j) * z / n) - z / n) for j in scores]
 
-    def raise_lower(self, cert: Certificate, candidate: Candidate, policy: Any) -> Certificate:
-        """``cert`` with the candidate's rollout bounds (drawn now if they were not yet)."""
+    def floors(self, candidate: Candidate, scores: Sequence[float]) -> list[float]:
+        """L^roll_j of the candidate if its rollouts were drawn, else what they are expected to give:
+        the rounds sample for U_j where the rollouts will bound L_j."""
+        bound = self.bound_of(candidate)
+        return list(bound.lower) if bound is not None else self.expected(scores)
+
+    def raise_lower(self, cert: Certificate, candidate: Candidate, policy: Any, scores: Sequence[float],
+                    epsilon: float) -> Certificate:
+        """``cert`` with the candidate's rollout bounds; they are drawn (once per candidate) only when
+        the bounds expected from them would certify it now, since they cost N episodes."""
         bound = self.bound_of(candidate)
         if bound is None:
-            if len(self.drawn) > self.rule.max_rounds:  # the share of p is spent
+            expected = raise_lower(cert.bounds, self.expected(scores))
+            if len(self.drawn) > self.rule.max_rounds or max(b.gain for b in expected) > epsilon:
                 return cert
             with self.sampler.phase("evaluation"):
                 bound = rollout_bound(self.sampler, policy, self.machines, horizon=self.horizon, rollouts=self.rule.rollouts,

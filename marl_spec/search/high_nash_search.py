@@ -114,7 +114,7 @@ def high_nash_search(
         epsilon=epsilon, delta=delta, p=p, edge_steps=edge_steps, rollouts=rollouts,
         samples_per_pair=samples_per_pair, candidates=candidates, **options,
     )
-    validate_search_arguments(game, specs, config)
+    validate_search_arguments(game, specs, config, sources=sources)
     config = dataclasses.replace(config, sample_budget=resolved_sample_budget(config))
     check_seed(seed)
     check_callback("on_progress", on_progress)
@@ -141,6 +141,7 @@ def high_nash_search(
     refined_cert: Certificate | None = None
     refined_verdict: CandidateVerdict | None = None
     sets_of = None  # how the certificate's sets are built (adaptive estimation: as its rounds built them)
+    estimate_warnings: list[str] = []
     if k == "adaptive":
         def propose(g: PunishmentGames) -> Any:
             ctx = dataclasses.replace(context, punishment=g, solver=solver)
@@ -148,7 +149,7 @@ def high_nash_search(
             best = merge_candidates(lists)
             return best[0] if best else None
 
-        games, reports, refined, refined_cert, refined_verdict, sets_of = estimate_adaptively(  # Alg. 5, sampled where ε̄ needs it
+        games, reports, refined, refined_cert, refined_verdict, sets_of, estimate_warnings = estimate_adaptively(  # Alg. 5, sampled where ε̄ needs it
             sampler, machines, propose, horizon=context.horizon, epsilon=config.epsilon, delta=config.delta, p=config.p,
             max_states=config.max_states, solver=solver, rule=config.estimation, budget=config.sample_budget,
         )
@@ -215,7 +216,7 @@ def high_nash_search(
             "distinct_games_solved": solver.solved,
             "solver_methods": dict(solver.by_method),
             "reward_machine_states": {str(a): rm.size for a, rm in zip(agents, machines)},
-            "warnings": _warnings(verdicts),
+            "warnings": estimate_warnings + _warnings(verdicts),
             "candidate_sources": [src.name for src in sources],
             "planner_seconds": sum(float(getattr(src, "seconds", 0.0)) for src in sources),
             **({"adaptive_estimation": rounds} if rounds else {}),

@@ -72,3 +72,18 @@ def test_an_estimation_rule_out_of_range_is_refused_before_any_sampling() -> Non
         high_nash_search(sc.game, sc.specs, seed=0, estimation=AdaptiveRule(base=0))
     with pytest.raises(TypeError, match="estimation must be an AdaptiveRule"):
         high_nash_search(sc.game, sc.specs, seed=0, estimation={"base": 50})
+
+
+def test_a_budget_below_the_first_estimate_says_so() -> None:
+    sc = games.scenario("single-lane", 1)
+    result = high_nash_search(sc.game, sc.specs, seed=0, sample_budget=1000)
+    first = result.stats["model_states"] * result.stats["joint_actions"] * AdaptiveRule().base
+    assert first > 1000 and result.samples["estimation"] == first
+    assert any("sample_budget=1000 is below the" in w for w in result.stats["warnings"])
+
+
+@pytest.mark.parametrize("sources", ["planned", [object()], [None], 5])
+def test_sources_that_are_no_candidate_sources_are_refused_before_any_sampling(sources) -> None:
+    sc = games.scenario("single-lane", 1)
+    with pytest.raises(TypeError, match="sources"):
+        high_nash_search(sc.game, sc.specs, seed=0, sources=sources)
