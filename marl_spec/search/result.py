@@ -72,9 +72,11 @@ class SearchResult(RunResult):
         lines = [f"verdict: {self.verdict} (ε={self.config['epsilon']}, δ={self.requested_delta})"]
         if self.certificate is not None and self.epsilon_bound is not None:
             c = self.certificate
+            draws = "held-out factor draws pooled over" if "pooled" in str(c.get("method", "")) else "held-out draws,"
+            rolled = f", {c['rollouts']} rollouts" if c.get("rollouts") else ""
             lines.append(
                 f"certificate: ε̄ = {self.epsilon_bound:.3f} with probability ≥ {1 - c['p']:g} "
-                f"({c['heldout_samples'] / 1e6:.3f}M held-out draws, {c['pairs']} pairs)"
+                f"({c['heldout_samples'] / 1e6:.3f}M {draws} {c['pairs']} pairs{rolled})"
             )
             if self.epsilon_bound > self.config["epsilon"] and self.config.get("sample_budget") == "verify":
                 lines.append('  sample_budget="certify" (the default) samples until ε̄ ≤ ε where that is in reach')
