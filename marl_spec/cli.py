@@ -152,6 +152,9 @@ def _add_search_flags(parser: argparse.ArgumentParser) -> None:
     from .search.config import SearchConfig
 
     for f in dataclasses.fields(SearchConfig):
+        if f.name == "estimation":
+            _add_rule_flags(parser)
+            continue
         flag = "--" + f.name.replace("_", "-")
         kind: Any = {"float": float, "int": int}.get(str(f.type), None)
         if f.name == "samples_per_pair":
@@ -175,6 +178,33 @@ def _add_search_flags(parser: argparse.ArgumentParser) -> None:
         parser.add_argument(flag, dest=f.name, type=kind, default=None, help=text.replace("%", "%%"), **extra)
 
 
+def _add_rule_flags(parser: argparse.ArgumentParser) -> None:
+    """One flag per ``AdaptiveRule`` field, ``--estimation-<name>`` (``SearchConfig.estimation``)."""
+    from .search.adaptive_rule import AdaptiveRule
+
+    for f in dataclasses.fields(AdaptiveRule):
+        flag, dest = "--estimation-" + f.name.replace("_", "-"), "estimation." + f.name
+        text = f"adaptive estimation: {f.name} (AdaptiveRule; default: {f.default})"
+        if str(f.type) == "bool":
+            parser.add_argument(flag, dest=dest, action=argparse.BooleanOptionalAction, default=None, help=text)
+        else:
+            parser.add_argument(flag, dest=dest, type=float if str(f.type) == "float" else int, default=None, help=text)
+
+
+def search_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The ``SearchConfig`` fields the command line set (``estimation`` from its ``--estimation-*`` flags)."""
+    from .search import SearchConfig
+    from .search.adaptive_rule import AdaptiveRule
+
+    options = {f.name: getattr(args, f.name) for f in dataclasses.fields(SearchConfig)
+               if f.name != "estimation" and getattr(args, f.name) is not None}
+    rule = {f.name: getattr(args, "estimation." + f.name) for f in dataclasses.fields(AdaptiveRule)
+            if getattr(args, "estimation." + f.name, None) is not None}
+    if rule:
+        options["estimation"] = AdaptiveRule(**rule)
+    return options
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     from .evaluation import exact_scores
     from .markov.protocols import has_transition_model
@@ -183,7 +213,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from .search.high_nash_search import ALGORITHM_NAMES
 
     sc = find_scenario(args.game, args.spec, args.variant)
-    options = {f.name: getattr(args, f.name) for f in dataclasses.fields(SearchConfig) if getattr(args, f.name) is not None}
+    options = search_options(args)
     algorithm = ALGORITHM_NAMES.get(options.get("candidates", SearchConfig.candidates), "high-nash")
     given = args.out if args.out is not None else default_run_path(args.results, sc.name, sc.k, algorithm, args.seed)
     out = check_output_file(given)  # before the search: a long run must not end in a result it cannot write
@@ -200,7 +230,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         seconds = time.perf_counter() - t_eval
         print(f"exact evaluation on the true model: welfare {ev.welfare:.3f}, ε_min {ev.epsilon_min:.4f}")
     data = run_record(
-        result, game=sc.name, spec=sc.k, variant=args.variant, seed=args.seed, settings=options, evaluation=ev,
+        result, game=sc.name, spec=sc.k, variant=args.variant, seed=args.seed,
+        settings={k: dataclasses.asdict(v) if dataclasses.is_dataclass(v) else v for k, v in options.items()}, evaluation=ev,
         evaluation_time=seconds, wall_time=time.perf_counter() - wall0, cpu_time=time.process_time() - cpu0,
         include_policy=not args.no_policy,
     )

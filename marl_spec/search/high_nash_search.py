@@ -34,6 +34,7 @@ from ..spectrl.reward_machine import reward_machine
 from ..types import AgentID, ProgressCallback
 from ..validation import check_callback, check_seed, check_specs_on_state
 from .adaptive_estimation import estimate_adaptively, report_json
+from .adaptive_rule import AdaptiveRule
 from .candidates import Candidate, CandidateContext, CandidateSource, merge_candidates
 from .config import SearchConfig, resolved_sample_budget, resolved_samples_per_pair, validate_search_arguments
 from .planner import PlannedCandidates
@@ -107,6 +108,8 @@ def high_nash_search(
     """
     if edge_steps is None:
         edge_steps = int(game_default(game, "default_edge_steps", SearchConfig.edge_steps))
+    if isinstance(options.get("estimation"), Mapping):  # as a record keeps it
+        options["estimation"] = _rule_of(options["estimation"])
     unknown = set(options) - set(SearchConfig.__dataclass_fields__)
     if unknown:
         raise TypeError(f"unknown option(s) {sorted(unknown)}; valid: {sorted(SearchConfig.__dataclass_fields__)}")
@@ -323,6 +326,15 @@ def _certificate(
     )
     problem = robust_problem_of(accepted.support, games, sets, policy)
     return certify(model, policy, games.machines, p=config.p, sets=sets, problem=problem, weights=False)  # no sampling follows
+
+
+def _rule_of(fields: Mapping[str, Any]) -> AdaptiveRule:
+    """An ``AdaptiveRule`` from its fields (a record's ``settings``), naming any unknown one."""
+    known = {f.name for f in dataclasses.fields(AdaptiveRule)}
+    unknown = sorted(set(fields) - known)
+    if unknown:
+        raise TypeError(f"estimation has no setting(s) {unknown}; its settings: {sorted(known)}")
+    return AdaptiveRule(**fields)
 
 
 def _samples_needed(certificate: Certificate | None, model: EmpiricalGame, config: SearchConfig) -> int | None:

@@ -71,7 +71,18 @@ def test_an_estimation_rule_out_of_range_is_refused_before_any_sampling() -> Non
     with pytest.raises(ValueError, match="estimation.base must be an integer"):
         high_nash_search(sc.game, sc.specs, seed=0, estimation=AdaptiveRule(base=0))
     with pytest.raises(TypeError, match="estimation must be an AdaptiveRule"):
-        high_nash_search(sc.game, sc.specs, seed=0, estimation={"base": 50})
+        high_nash_search(sc.game, sc.specs, seed=0, estimation=50)
+    with pytest.raises(TypeError, match="estimation has no setting"):
+        high_nash_search(sc.game, sc.specs, seed=0, estimation={"bsae": 50})
+
+
+def test_the_rule_comes_in_as_a_record_keeps_it() -> None:
+    sc = games.scenario("single-lane", 1)
+    rule = AdaptiveRule(rollouts=2000)
+    a = high_nash_search(sc.game, sc.specs, seed=0, estimation=rule)
+    b = high_nash_search(sc.game, sc.specs, seed=0, estimation=dataclasses.asdict(rule))
+    assert a.config["estimation"] == b.config["estimation"] == dataclasses.asdict(rule)
+    assert (a.epsilon_bound, a.samples) == (b.epsilon_bound, b.samples)
 
 
 def test_a_budget_below_the_first_estimate_says_so() -> None:

@@ -206,10 +206,17 @@ sys.exit(marl_search.main())
 """
 
 
+def _default_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.parametrize("module", ["marl_spec.cli", "numpy"])
 def test_ctrl_c_while_the_library_loads_is_one_line_and_exit_130(module: str) -> None:
     code = _BLOCKING_IMPORT.format(module=module)
-    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, bufsize=0)
+    # a terminal's Ctrl-C, whatever the caller's own disposition: a background job (``cmd &`` in a
+    # script) ignores SIGINT, and its children would inherit that
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, bufsize=0,
+                            preexec_fn=_default_sigint)
     assert proc.stderr is not None
     line = b""
     while not line.endswith(b"\n"):  # unbuffered: nothing after this line is read ahead and lost
@@ -354,3 +361,12 @@ def test_bad_records_are_refused_naming_the_file_or_the_field(kind: str, depth: 
         assert str(path) in line and ("nested more than" in line or "not UTF-8 text" in line), line
     else:
         assert "the result JSON's spec field must be" in line, line
+
+
+def test_the_estimation_rule_is_set_by_its_own_flags_and_recorded(tmp_path: Path) -> None:
+    out = tmp_path / "sl1.json"
+    main(["run", "single-lane", "--spec", "1", "--estimation-rollouts", "0", "--no-estimation-factored", "--quiet",
+          "--no-evaluate", "--out", str(out)])
+    record = json.loads(out.read_text())
+    assert record["config"]["estimation"]["rollouts"] == 0 and record["config"]["estimation"]["factored"] is False
+    assert record["settings"]["estimation"]["rollouts"] == 0 and "rollouts" not in record["certificate"]
