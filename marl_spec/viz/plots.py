@@ -53,6 +53,7 @@ class RunRecord:
     samples: float | None
     wall_time: float | None
     path: Path
+    epsilon_bound: float | None = None
 
 
 def _number(value: Any) -> float | None:
@@ -100,6 +101,7 @@ def load_runs(results_dir: str | os.PathLike[str]) -> list[RunRecord]:
                 samples=_number(total),
                 wall_time=_number(data.get("wall_time")),
                 path=path,
+                epsilon_bound=_number(data.get("epsilon_bound")),
             )
         )
     return records
@@ -130,6 +132,8 @@ CAPTION = (
     "k/n above a welfare bar: k of the n recorded runs finished (the others timed out, failed or found no equilibrium). "
     "Dots (samples): one per finished run, log scale. "
     "◆: the thesis' figure (Tables 6.1-6.3); dotted whiskers: its ±1 sd. "
+    "▬ (ε_min panel): our mean ε̄, the certificate's upper bound on ε_min from the samples alone (▲ at the top: "
+    "above the axis, its value printed); dotted line: ε = 0.05, below which ε̄ certifies. "
     "“thesis t/o”: the thesis reports that this algorithm timed out on this spec (no figure). "
     "No bar and no ◆: neither we nor the thesis have a finished run."
 )
@@ -156,6 +160,7 @@ def _plot_game(game: str, records: list[RunRecord], thesis: Mapping[int, Mapping
     panels = (("welfare", "welfare (mean of the agents' J_i)"), ("epsilon_min", "ε_min (best gain from deviating)"),
               ("samples", "simulator steps per run"))
     for ax, (field, label) in zip(axes, panels):
+        bounds: list[tuple[float, float, str]] = []  # (x, mean ε̄, color), drawn once the axis is set
         for j, alg in enumerate(algorithms):
             color = _color(alg, extras)
             for s_index, k in enumerate(specs):
@@ -174,6 +179,10 @@ def _plot_game(game: str, records: list[RunRecord], thesis: Mapping[int, Mapping
                                    edgecolor="black", zorder=4)
                     continue
                 values = [getattr(r, field) for r in finished if getattr(r, field) is not None]
+                if field == "epsilon_min":
+                    eps_bar = [r.epsilon_bound for r in finished if r.epsilon_bound is not None]
+                    if eps_bar:
+                        bounds.append((x, sum(eps_bar) / len(eps_bar), color))
                 stats = _mean_std(values)
                 if stats is not None:
                     ax.bar([x], [stats[0]], width=width * 0.9, color=color, alpha=0.85, zorder=2)
@@ -197,6 +206,8 @@ def _plot_game(game: str, records: list[RunRecord], thesis: Mapping[int, Mapping
             ax.set_yscale("log")
         else:
             ax.set_ylim(0, 1.15 if field == "welfare" else max(0.1, ax.get_ylim()[1]))
+        if field == "epsilon_min":
+            _draw_bounds(ax, bounds, width)
     axes[-1].set_xticks(range(len(specs)), [f"φ{k}" for k in specs])
     axes[-1].set_xlabel("specification", fontsize=10)
     handles = [Line2D([], [], color=_color(a, extras), marker="s", linestyle="", markersize=9, label=a) for a in algorithms]
@@ -208,6 +219,20 @@ def _plot_game(game: str, records: list[RunRecord], thesis: Mapping[int, Mapping
     fig.text(0.02, 0.01, _wrap(CAPTION, 150), fontsize=8.5, ha="left", va="bottom", color="#333333")
     fig.tight_layout(rect=(0, 0.1, 1, 0.94))
     return fig
+
+
+def _draw_bounds(ax: Any, bounds: list[tuple[float, float, str]], width: float) -> None:
+    """ε̄ beside ε_min: a bar-wide mark at each cell's mean ε̄, a ▲ with its value where it lies above
+    the axis, and the ε = 0.05 line."""
+    top = ax.get_ylim()[1]
+    ax.axhline(0.05, color="#444444", linestyle=":", linewidth=1, zorder=1)
+    for x, value, color in bounds:
+        if value <= top:
+            ax.hlines([value], x - width * 0.45, x + width * 0.45, colors="black", linewidth=2.2, zorder=5)
+            ax.hlines([value], x - width * 0.45, x + width * 0.45, colors=color, linewidth=1.2, zorder=6)
+        else:
+            ax.scatter([x], [top * 0.97], marker="^", s=30, color=color, edgecolor="black", zorder=5)
+            ax.text(x, top * 0.9, f"{value:.2f}", ha="center", va="top", fontsize=7, color="#333333", rotation=90)
 
 
 def _wrap(text: str, width: int) -> str:
