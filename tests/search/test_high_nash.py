@@ -146,3 +146,13 @@ def test_pac_samples_per_pair_is_refused_when_astronomical() -> None:
     sc = games.scenario("single-lane", 1)
     with pytest.raises(ValueError, match="max_pac_samples"):
         high_nash_search(sc.game, sc.specs, samples_per_pair="pac", edge_steps=200, rollouts=10)
+
+
+def test_intersection_phi2_is_certified_by_default_above_the_path_policies() -> None:
+    """The blue car waits in the crossing and the black car goes first where blue's first move
+    failed: welfare ≈ 0.74, where path policies give 0.50 (§6.8); certified at the default budget."""
+    sc = games.scenario("intersection", 2)
+    result = high_nash_search(sc.game, sc.specs, seed=0)
+    assert result.verdict == "PAC-certified" and result.epsilon_bound <= 0.05
+    ev = exact_scores(sc.game, sc.specs, result.policy)
+    assert ev.welfare >= 0.70 and ev.epsilon_min <= result.epsilon_bound
