@@ -16,7 +16,22 @@ from marl_spec import achieve
 from marl_spec.spectrl.predicates import Atom
 
 
-class TableGame:
+class ModelSampling:
+    """``sample_transitions`` as one multinomial draw from the game's own ``transition_distribution``."""
+
+    np_random: np.random.Generator
+
+    def transition_distribution(self, s: Any, a: tuple[int, int]) -> dict[Any, float]:
+        raise NotImplementedError
+
+    def sample_transitions(self, s: Any, a: tuple[int, int], n: int) -> dict[Any, int]:
+        dist = self.transition_distribution(s, a)
+        keys = list(dist)
+        counts = self.np_random.multinomial(n, [dist[k] for k in keys])
+        return {k: int(c) for k, c in zip(keys, counts) if c}
+
+
+class TableGame(ModelSampling):
     """States 0 … n−1, two agents; P(s, a, ·) drawn at random with at most ``branching``
     successors (some pairs deterministic, some with a rare successor)."""
 
@@ -49,12 +64,6 @@ class TableGame:
 
     def transition_distribution(self, s: int, a: tuple[int, int]) -> dict[int, float]:
         return dict(self.table[(s, tuple(int(x) for x in a))])
-
-    def sample_transitions(self, s: int, a: tuple[int, int], n: int) -> dict[int, int]:
-        dist = self.table[(s, tuple(int(x) for x in a))]
-        keys = list(dist)
-        counts = self.np_random.multinomial(n, [dist[k] for k in keys])
-        return {k: int(c) for k, c in zip(keys, counts) if c}
 
     def reset(self, seed: int | None = None, options: Any = None) -> tuple[dict[str, Any], dict[str, Any]]:
         if seed is not None:
@@ -119,7 +128,38 @@ class RandomPolicy:
         return {"type": "random-test-policy", "seed": self.seed}
 
 
-class RareShortcutRace:
+class PairStateGame(ModelSampling):
+    """What the two-agent games below share: a state of two ints, a model ``transition_distribution``
+    (in the subclass), and the protocol's sampling, reset, step, snapshot and restore read from it."""
+
+    possible_agents = ["a0", "a1"]
+    initial_state: tuple[int, int] = (0, 0)
+    np_random: np.random.Generator
+    state: tuple[int, int]
+
+    def reset(self, seed: int | None = None, options: Any = None) -> tuple[dict[str, Any], dict[str, Any]]:
+        if seed is not None:
+            self.np_random = np.random.default_rng(seed)
+        self.state = self.initial_state
+        self.agents = list(self.possible_agents)
+        return {a: self.state for a in self.agents}, {a: {} for a in self.agents}
+
+    def step(self, actions: dict[str, int]) -> Any:
+        dist = self.transition_distribution(self.state, (int(actions["a0"]), int(actions["a1"])))
+        keys = list(dist)
+        self.state = keys[int(self.np_random.choice(len(keys), p=[dist[k] for k in keys]))]
+        return {a: self.state for a in self.agents}, {}, {}, {}, {}
+
+    def snapshot(self) -> tuple[int, int]:
+        return self.state
+
+    def restore(self, state: tuple[int, int]) -> None:
+        self.state = (int(state[0]), int(state[1]))
+        self.agents = list(self.possible_agents)
+
+
+
+class RareShortcutRace(PairStateGame):
     """Two agents race along their own lane of ``length`` cells; each wants to arrive while the
     other has not (``first_i``). Actions: 0 wait, 1 move (one cell with probability ``move``, else
     stay), 2 shortcut (straight to the end with probability ``rare``, else stay). The shortcut is a
@@ -153,32 +193,6 @@ class RareShortcutRace:
                 out[(x0, x1)] = out.get((x0, x1), 0.0) + p0 * p1
         return out
 
-    def sample_transitions(self, s: tuple[int, int], a: tuple[int, int], n: int) -> dict[tuple[int, int], int]:
-        dist = self.transition_distribution(s, a)
-        keys = list(dist)
-        counts = self.np_random.multinomial(n, [dist[k] for k in keys])
-        return {k: int(c) for k, c in zip(keys, counts) if c}
-
-    def reset(self, seed: int | None = None, options: Any = None) -> tuple[dict[str, Any], dict[str, Any]]:
-        if seed is not None:
-            self.np_random = np.random.default_rng(seed)
-        self.state = self.initial_state
-        self.agents = list(self.possible_agents)
-        return {a: self.state for a in self.agents}, {a: {} for a in self.agents}
-
-    def step(self, actions: dict[str, int]) -> Any:
-        dist = self.transition_distribution(self.state, (int(actions["a0"]), int(actions["a1"])))
-        keys = list(dist)
-        self.state = keys[int(self.np_random.choice(len(keys), p=[dist[k] for k in keys]))]
-        return {a: self.state for a in self.agents}, {}, {}, {}, {}
-
-    def snapshot(self) -> tuple[int, int]:
-        return self.state
-
-    def restore(self, state: tuple[int, int]) -> None:
-        self.state = (int(state[0]), int(state[1]))
-        self.agents = list(self.possible_agents)
-
     def specs(self) -> dict[str, Any]:
         """achieve first_i: agent i at the end while the other is not."""
         end = self.length
@@ -188,7 +202,7 @@ class RareShortcutRace:
         }
 
 
-class FactoredTableGame:
+class FactoredTableGame(PairStateGame):
     """Two agents, each moving on its own chain of ``parts`` positions: P_i(x' | x, a_i) drawn at
     random (some rows deterministic, some with a rare outcome), the state the pair of positions.
     Declares ``FactoredTransitions`` with keys (x_i, a_i). With ``coupled=True`` agent 1's move also
@@ -224,37 +238,11 @@ class FactoredTableGame:
     def transition_distribution(self, s: tuple[int, int], a: tuple[int, int]) -> dict[tuple[int, int], float]:
         return {(x0, x1): p0 * p1 for x0, p0 in self._row(0, s, a[0]).items() for x1, p1 in self._row(1, s, a[1]).items()}
 
-    def sample_transitions(self, s: tuple[int, int], a: tuple[int, int], n: int) -> dict[tuple[int, int], int]:
-        dist = self.transition_distribution(s, a)
-        keys = list(dist)
-        counts = self.np_random.multinomial(n, [dist[k] for k in keys])
-        return {k: int(c) for k, c in zip(keys, counts) if c}
-
     def state_parts(self, s: tuple[int, int]) -> tuple[int, int]:
         return (int(s[0]), int(s[1]))
 
     def factor_keys(self, s: tuple[int, int], a: tuple[int, int]) -> tuple[tuple[int, int], tuple[int, int]]:
         return ((int(s[0]), int(a[0])), (int(s[1]), int(a[1])))
-
-    def reset(self, seed: int | None = None, options: Any = None) -> tuple[dict[str, Any], dict[str, Any]]:
-        if seed is not None:
-            self.np_random = np.random.default_rng(seed)
-        self.state = self.initial_state
-        self.agents = list(self.possible_agents)
-        return {a: self.state for a in self.agents}, {a: {} for a in self.agents}
-
-    def step(self, actions: dict[str, int]) -> Any:
-        dist = self.transition_distribution(self.state, (int(actions["a0"]), int(actions["a1"])))
-        keys = list(dist)
-        self.state = keys[int(self.np_random.choice(len(keys), p=[dist[k] for k in keys]))]
-        return {a: self.state for a in self.agents}, {}, {}, {}, {}
-
-    def snapshot(self) -> tuple[int, int]:
-        return self.state
-
-    def restore(self, state: tuple[int, int]) -> None:
-        self.state = (int(state[0]), int(state[1]))
-        self.agents = list(self.possible_agents)
 
     def specs(self) -> dict[str, Any]:
         """achieve(goal_i) for each agent."""
