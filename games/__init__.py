@@ -23,7 +23,7 @@ from marl_spec.spectrl.ast import Spec
 from marl_spec.spectrl.parser import parse_spec
 
 from . import gridworld, intersection, single_lane
-from ._base import TabularParallelEnv, UnknownScenarioError
+from ._base import OwnComponentMoves, TabularParallelEnv, UnknownScenarioError
 from .gridworld import GridworldEnv
 from .intersection import IntersectionEnv
 from .single_lane import SingleLaneEnv
@@ -37,6 +37,7 @@ __all__ = [
     "GAMES",
     "UnknownScenarioError",
     "TabularParallelEnv",
+    "OwnComponentMoves",
     "SingleLaneEnv",
     "IntersectionEnv",
     "GridworldEnv",
