@@ -1,13 +1,20 @@
-"""HIGHNASHSEARCH (Alg. 3): candidates, one BFS-ESTIMATE, VERIFYNASH, PUNSTRAT.
+"""HIGHNASHSEARCH (Alg. 3): candidates, BFS-ESTIMATE, VERIFYNASH, PUNSTRAT, and the certificate.
 
-    candidates ← PRIORITIZEDENUMERATION(M, φ₁ … φₙ)         # path policies, best welfare first
-    M̃ ← BFS-ESTIMATE(M, δ, p)                               # once, reused for every candidate
-    V^⊤_j ← min-max value iteration on M̃ × ℛ_j, for every j  # independent of the candidate
-    candidates ← candidates ∪ sources that need M̃, merged by welfare estimate
-    for π in candidates:                                     # VERIFYNASH (Alg. 6)
-        dev_j, Ĵ_j ← values of the punishment game ℳ̃_j^π     # exact on M̃
-        if dev_j ≤ Ĵ_j + ε − δ for all j: return π ⋈ τ       # τ = PUNSTRAT(coalition strategies)
-    return "no ε-Nash equilibrium found" (with the best candidate and its deviations)
+By default (planned candidates, ``samples_per_pair="adaptive"``, ``sample_budget="certify"``):
+
+    M̃ ← BFS-ESTIMATE(M) with 50 draws per pair                  # Alg. 5, adaptive_estimation
+    repeat (rounds):
+        V^⊤_j ← min-max value iteration on M̃ × ℛ_j, for every j    # punishment games
+        π ← the best planned candidate on M̃ (planner)             # keeps every deviation unprofitable
+        verify π (Alg. 6), build π ⋈ τ (PUNSTRAT), bound ε̄ from the samples (certificate)
+        stop if ε̄ ≤ ε (PAC-certified) or the budget is spent; else sample where ε̄ is loosest
+    verify the candidates on the final M̃ (the refined one first); return π ⋈ τ with its ε̄
+
+With ``candidates="paths"`` it is the thesis' algorithm: PRIORITIZEDENUMERATION (Alg. 4) for path
+policies, one BFS-ESTIMATE with the published K = 2000, then the candidates in welfare order
+through VERIFYNASH; ε̄ is computed for the accepted one. ``sample_budget="verify"`` is the cheap
+mode of adaptive estimation: only what verification on M̃ needs, and a verdict of "not certified"
+unless ε̄ happens to reach ε.
 """
 
 from __future__ import annotations
