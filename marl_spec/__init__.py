@@ -1,7 +1,10 @@
 """marl_spec: high-welfare ε-Nash equilibria for multi-agent games with SPECTRL specifications.
 
-The method is HIGHNASHSEARCH (Chapter 6 of the thesis): prioritized enumeration of
-path policies over product abstract graphs, then verification with punishment games.
+The method is HIGHNASHSEARCH (Chapter 6 of the thesis): candidate joint policies (by default
+planned on the estimated model so that no deviation pays; the thesis' path policies over product
+abstract graphs with ``candidates="paths"``), verification with punishment games (Alg. 6), and a
+certificate ε̄ from the samples alone: by default the search samples until π ⋈ τ is PAC-certified
+(ε̄ ≤ ε) or its budget is spent.
 
 The names below are imported on first use (``marl_spec.lazy``), so that ``import marl_spec``
 and ``marl-search -h`` do not pay for SciPy, NetworkX or the solvers.
