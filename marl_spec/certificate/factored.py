@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from collections.abc import Hashable, Sequence
+from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -89,17 +89,29 @@ class FactorStreams:
         self.read = 0
         self._parts: dict[EnvState, tuple[Hashable, ...]] = {}
         self._cache: dict[tuple[int, Hashable], tuple[int, FactorSet]] = {}
+        self._prefixes: dict[tuple[int, Hashable], dict[int, Counter[Hashable]]] = {}
+        self._totals: dict[tuple[int, Hashable], int] = {}
+        self._keys: dict[tuple[EnvState, JointActionTuple], tuple[Hashable, ...]] = {}
+
+    def keys_of(self, state: EnvState, joint: JointActionTuple) -> tuple[Hashable, ...]:
+        """``game.factor_keys(state, joint)``, read once per pair."""
+        found = self._keys.get((state, joint))
+        if found is None:
+            found = self._keys[(state, joint)] = tuple(self.game.factor_keys(state, joint))
+        return found
 
     def update(self, log: DrawLog) -> None:
         """Append the batches of ``log[self.read:]`` to their streams."""
         for b in range(self.read, len(log)):
             self._append(self.streams, b, log[b])
+            for i, key in enumerate(self.keys_of(log[b][0], log[b][1])):
+                self._totals[(i, key)] = self._totals.get((i, key), 0) + sum(log[b][2].values())
         self.read = len(log)
 
     def _append(self, streams: dict[tuple[int, Hashable], list[tuple[int, Counter[Hashable]]]], b: int,
                 entry: tuple[EnvState, JointActionTuple, dict[EnvState, int]]) -> None:
         state, joint, counts = entry
-        keys = self.game.factor_keys(state, joint)
+        keys = self.keys_of(state, tuple(joint))
         per_agent: list[Counter[Hashable]] = [Counter() for _ in keys]
         for succ, c in counts.items():
             parts = self._parts.get(succ)
@@ -109,6 +121,21 @@ class FactorStreams:
                 per_agent[i][part] += c
         for i, key in enumerate(keys):
             streams.setdefault((i, key), []).append((b, per_agent[i]))
+
+    def _memo(self, fk: tuple[int, Hashable]) -> Callable[[int, Callable[[], Counter[Hashable]]], Counter[Hashable]]:
+        """The prefixes of stream ``fk`` computed so far: what its first n draws showed cannot change
+        once the stream holds n real draws (batches are only appended), forecasts or not."""
+        known = self._prefixes.setdefault(fk, {})
+        real = self._totals.get(fk, 0)
+
+        def prefix(length: int, compute: Callable[[], Counter[Hashable]]) -> Counter[Hashable]:
+            if length > real:
+                return compute()
+            if length not in known:
+                known[length] = compute()
+            return known[length]
+
+        return prefix
 
     def sets(self, p: float, *, seed: int, extra: DrawLog = ()) -> dict[tuple[int, Hashable], FactorSet]:
         """The set of every stream; ``extra`` batches are appended to a copy (a forecast)."""
@@ -126,7 +153,7 @@ class FactorStreams:
             if cached is not None and cached[0] == len(batches):
                 out[fk] = cached[1]
                 continue
-            out[fk] = _factor_set(batches, label + 1, p, seed)
+            out[fk] = _factor_set(batches, label + 1, p, seed, self._memo(fk))
             if streams is self.streams:
                 self._cache[fk] = (len(batches), out[fk])
         return out
@@ -139,15 +166,19 @@ def factor_sets(log: DrawLog, game: FactoredTransitions, p: float, *, seed: int)
     return streams.sets(p, seed=seed)
 
 
-def _factor_set(batches: list[tuple[int, Counter[Hashable]]], label: int, p: float, seed: int) -> FactorSet:
+def _factor_set(
+    batches: list[tuple[int, Counter[Hashable]]], label: int, p: float, seed: int,
+    memo: Callable[[int, Callable[[], Counter[Hashable]]], Counter[Hashable]] | None = None,
+) -> FactorSet:
     total = sum(sum(c.values()) for _, c in batches)
     if total < 2**_FIRST_WINDOW:
         return FactorSet({}, 1.0, 0, 0.0)
     m = int(math.floor(math.log2(total)))
     end = 2**m
     start = end // 4
-    fixed = _prefix(batches, start, label, seed)
-    upto = _prefix(batches, end, label, seed)
+    memo = memo or (lambda length, compute: compute())
+    fixed = memo(start, lambda: _prefix(batches, start, label, seed))
+    upto = memo(end, lambda: _prefix(batches, end, label, seed))
     cells = sorted(fixed, key=repr)
     held = {c: upto[c] - fixed.get(c, 0) for c in upto}
     n = end - start
@@ -203,7 +234,7 @@ def factored_confidence_sets(
         streams.update(log)
         log = streams
     factors = log.sets(p, seed=seed, extra=extra)
-    pair_factor, index = _pair_factors(model, game, factors)
+    pair_factor, index = _pair_factors(model, log.keys_of, factors)
     n_agents = pair_factor.shape[1]
     part_ids = [dict[Hashable, int]() for _ in range(n_agents)]
     state_part = np.asarray(
@@ -252,11 +283,12 @@ def factored_confidence_sets(
 
 
 def _pair_factors(
-    model: EmpiricalGame, game: FactoredTransitions, factors: dict[tuple[int, Hashable], FactorSet]
+    model: EmpiricalGame, keys_of: Callable[[EnvState, JointActionTuple], tuple[Hashable, ...]],
+    factors: dict[tuple[int, Hashable], FactorSet],
 ) -> tuple[npt.NDArray[np.int64], list[dict[Hashable, int]]]:
     """Per pair of M̃ and agent, the index of its factor among that agent's keys (index[i]: key → index;
     a key without draws gets one too, and is vacuous)."""
-    rows = [game.factor_keys(state, joint) for state in model.states for joint in model.joint_actions]
+    rows = [keys_of(state, tuple(joint)) for state in model.states for joint in model.joint_actions]
     n_agents = len(rows[0]) if rows else 0
     index: list[dict[Hashable, int]] = [{} for _ in range(n_agents)]
     for i, key in factors:
