@@ -12,14 +12,14 @@ values of play it, times how loose its estimate is. The rule, the same for every
 3. Stop when ε̄ ≤ ε (PAC-certified) or the budget is spent. The budget depends on what the run
    samples for (``SearchConfig.sample_budget``):
 
-   - ``"verify"`` (the default): ``estimate_factor`` × the first BFS-ESTIMATE's samples, in
+   - ``"certify"`` (the default): ``budget_factor`` × the first BFS-ESTIMATE's samples, in
+     ``max_rounds`` rounds. When, from round ``judge_after`` on, even the whole remaining budget is
+     forecast (``plan_refinements``) to leave ε̄ > ``give_up`` · ε, the budget shrinks to the
+     "verify" one: a game that cannot be certified at a practical budget does not spend one.
+   - ``"verify"`` (the cheap mode): ``estimate_factor`` × the first BFS-ESTIMATE's samples, in
      ``verify_rounds`` rounds. Enough for Alg. 6 to judge the candidate on a model that is good
      where the candidate's values depend on it; ε̄ is computed and reported, and it certifies
      where that happens to be cheap.
-   - ``"certify"``: ``budget_factor`` × the first BFS-ESTIMATE's samples, in ``max_rounds``
-     rounds. When, from round ``judge_after`` on, even the whole remaining budget is forecast
-     (``plan_refinements``) to leave ε̄ > ``give_up`` · ε, the budget shrinks to the "verify"
-     one: a game that cannot be certified at a practical budget does not spend one.
    - a number N: at most N estimation samples in all (at least the first BFS-ESTIMATE), in
      ``max_rounds`` rounds.
 4. Otherwise refine pairs, each ×``growth``, within this round's share of the budget. A refined
@@ -37,6 +37,12 @@ values of play it, times how loose its estimate is. The rule, the same for every
      for tightening ε̄, a poor one for the point estimates (measured on Intersection φ5, seed 0:
      15 pairs got 1.7M samples in the first round, and a deviation M̃ valued at 0 gains 0.052 in
      the real game; with the verification weights, 292 pairs and 0.006).
+
+A run that samples for ε̄ also (``AdaptiveRule.factored``, ``rollouts``): builds its sets from the
+draws pooled per agent and factor key when the game declares ``FactoredTransitions``
+(``certificate.factored``, from ``Sampler.log_draws``), and bounds J_j from below by fresh
+rollouts of the candidate once the bounds expected from them would certify it
+(``certificate.rollout_bound``; they get ``rollout_share`` of p, the sets the rest).
 
 Repeated looks cost nothing extra in confidence: a pair's total is always one of the levels
 base · growth^i (i ≤ ``max_rounds``) declared before the first draw, and (★) of
@@ -58,10 +64,10 @@ import numpy as np
 import numpy.typing as npt
 
 from ..certificate.certify import Certificate, certify, raise_lower, with_rollout_bound
-from ..certificate.factored import DrawLog, FactorStreams, factored_confidence_sets
-from ..certificate.rollout_bound import RolloutBound, rollout_bound
 from ..certificate.confidence import ConfidenceSets, confidence_sets, projected_sets
+from ..certificate.factored import DrawLog, FactorStreams, factored_confidence_sets
 from ..certificate.robust_dp import RobustProblem, robust_bounds
+from ..certificate.rollout_bound import RolloutBound, rollout_bound
 from ..errors import StateBudgetExceeded
 from ..markov.empirical import EmpiricalGame
 from ..markov.estimate import bfs_estimate
@@ -115,7 +121,7 @@ class AdaptiveEstimate(NamedTuple):
     sets_of: Callable[[EmpiricalGame], ConfidenceSets] | None = None
     """How its rounds built the confidence sets of a model (per pair, or pooled per factor; at the
     share of p the rollouts left): a certificate of another candidate on the final M̃ uses the same."""
-    warnings: list[str] = []
+    warnings: tuple[str, ...] = ()
     """What the run could not do as asked (a numeric budget below the first BFS-ESTIMATE)."""
 
 
@@ -426,7 +432,7 @@ def estimate_adaptively(
         del games
         games = PunishmentGames.solve(model, machines, solver, sampler.report)
     sampler.report("adaptive estimation", len(reports), len(reports))
-    return AdaptiveEstimate(games, reports, incumbent[0] if incumbent is not None else None, final, current, sets_of, warnings)
+    return AdaptiveEstimate(games, reports, incumbent[0] if incumbent is not None else None, final, current, sets_of, tuple(warnings))
 
 
 class _PooledSets:

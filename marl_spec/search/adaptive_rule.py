@@ -98,7 +98,7 @@ class AdaptiveRule:
             if isinstance(value, bool) or not isinstance(value, numbers.Real) or not 0 <= value < math.inf:
                 raise ValueError(f"estimation.{name} must be a number ≥ 0, got {value!r}")
         if not isinstance(self.factored, bool):
-            raise ValueError(f"estimation.factored must be True or False, got {self.factored!r}")
+            raise ValueError(f"estimation.factored must be True or False, got {self.factored!r}")  # noqa: TRY004
         share = self.rollout_share
         if isinstance(share, bool) or not isinstance(share, numbers.Real) or not 0 < share < 1:
             raise ValueError(f"estimation.rollout_share must be in (0, 1), got {share!r}")

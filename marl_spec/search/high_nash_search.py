@@ -151,7 +151,7 @@ def high_nash_search(
     refined_cert: Certificate | None = None
     refined_verdict: CandidateVerdict | None = None
     sets_of = None  # how the certificate's sets are built (adaptive estimation: as its rounds built them)
-    estimate_warnings: list[str] = []
+    estimate_warnings: tuple[str, ...] = ()
     if k == "adaptive":
         def propose(g: PunishmentGames) -> Any:
             ctx = dataclasses.replace(context, punishment=g, solver=solver)
@@ -226,7 +226,7 @@ def high_nash_search(
             "distinct_games_solved": solver.solved,
             "solver_methods": dict(solver.by_method),
             "reward_machine_states": {str(a): rm.size for a, rm in zip(agents, machines)},
-            "warnings": estimate_warnings + _warnings(verdicts),
+            "warnings": [*estimate_warnings, *_warnings(verdicts)],
             "candidate_sources": [src.name for src in sources],
             "planner_seconds": sum(float(getattr(src, "seconds", 0.0)) for src in sources),
             **({"adaptive_estimation": rounds} if rounds else {}),
