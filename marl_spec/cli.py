@@ -175,6 +175,10 @@ def _add_search_flags(parser: argparse.ArgumentParser) -> None:
             from .search.config import CANDIDATE_SOURCES
 
             extra["choices"] = CANDIDATE_SOURCES
+        elif f.name == "model":
+            from .search.config import MODELS
+
+            extra["choices"] = MODELS
         parser.add_argument(flag, dest=f.name, type=kind, default=None, help=text.replace("%", "%%"), **extra)
 
 
@@ -210,11 +214,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from .markov.protocols import has_transition_model
     from .run_result import run_record
     from .search import SearchConfig, high_nash_search
-    from .search.high_nash_search import ALGORITHM_NAMES
+    from .search.high_nash_search import algorithm_name
 
     sc = find_scenario(args.game, args.spec, args.variant)
     options = search_options(args)
-    algorithm = ALGORITHM_NAMES.get(options.get("candidates", SearchConfig.candidates), "high-nash")
+    algorithm = algorithm_name(options.get("candidates", SearchConfig.candidates), options.get("model", SearchConfig.model))
     given = args.out if args.out is not None else default_run_path(args.results, sc.name, sc.k, algorithm, args.seed)
     out = check_output_file(given)  # before the search: a long run must not end in a result it cannot write
     wall0, cpu0 = time.perf_counter(), time.process_time()

@@ -16,6 +16,7 @@ edges                  edges of the current wave learned / its edges (Alg. 4, li
 paths                  path policies built / the paths of every 𝒢_B
 estimation             states of M̃ expanded / states discovered so far (Alg. 5's BFS)
 adaptive estimation    refinement rounds / the rule's rounds
+exact model            states of M expanded / states reached so far (``model="exact"``: BFS over the true model)
 planning               steps t planned / H (planned candidates)
 punishment games       steps of the min-max value iteration V^⊤ / n·H (§6.5.4, every agent j)
 verification           candidates verified / candidates (Alg. 6; stops at the first accepted)
@@ -50,6 +51,7 @@ UNITS: dict[str, str] = {
     "paths": "paths",
     "estimation": "states",
     "adaptive estimation": "rounds",
+    "exact model": "states",
     "planning": "steps",
     "punishment games": "steps",
     "verification": "candidates",

@@ -11,12 +11,17 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["ALGORITHMS", "MAQRM_STEPS", "NVI_SAMPLES", "default_settings", "ThesisFigure", "THESIS_FIGURES"]
+__all__ = ["ALGORITHMS", "DEFAULT_ALGORITHMS", "MAQRM_STEPS", "NVI_SAMPLES", "default_settings", "ThesisFigure", "THESIS_FIGURES"]
 
-ALGORITHMS: tuple[str, ...] = ("high-nash", "high-nash-planned", "nvi", "maqrm")
+DEFAULT_ALGORITHMS: tuple[str, ...] = ("high-nash", "high-nash-planned", "nvi", "maqrm")
+"""The algorithms ``marl-search bench`` runs unless told otherwise."""
+
+ALGORITHMS: tuple[str, ...] = DEFAULT_ALGORITHMS + ("high-nash-exact",)
 """Algorithm names as the harness, the CLI and the result files spell them (also the plotting order).
 ``high-nash`` is HIGHNASHSEARCH with path candidates (the thesis' algorithm); ``high-nash-planned``
-the same search with planned candidates (``search.planner``), which the thesis does not have."""
+the same search with planned candidates (``search.planner``), which the thesis does not have;
+``high-nash-exact`` plans and verifies them on the true model (``model="exact"``, no samples): the
+best a planned plan reaches on each scenario, the reference for the sampled rows."""
 
 MAQRM_STEPS: dict[str, dict[int, int]] = {
     "intersection": {1: 2_000_000, 2: 15_000_000, 3: 15_000_000, 4: 2_200_000, 5: 60_000_000},
@@ -39,6 +44,8 @@ def default_settings(game: str, k: int, algorithm: str) -> dict[str, Any]:
         return {"candidates": "paths"}
     if algorithm == "high-nash-planned":
         return {"candidates": "planned"}
+    if algorithm == "high-nash-exact":
+        return {"candidates": "planned", "model": "exact"}
     if algorithm == "nvi":
         k_nvi = NVI_SAMPLES.get(game, {}).get(k)
         return {} if k_nvi is None else {"samples_per_pair": k_nvi}

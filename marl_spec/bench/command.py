@@ -23,7 +23,7 @@ from ..cli_support import (
     did_you_mean,
     output,
 )
-from ..published import ALGORITHMS
+from ..published import ALGORITHMS, DEFAULT_ALGORITHMS
 from ..scenarios import all_scenarios
 
 __all__ = ["add_bench_parser"]
@@ -62,7 +62,8 @@ def add_bench_parser(sub: Any) -> None:
     )
     p.add_argument("--games", nargs="+", default=None, help="games (default: all built-in), e.g. intersection gridworld")
     p.add_argument("--specs", nargs="+", default=None, help="spec numbers k (default: every spec of each game)")
-    p.add_argument("--algorithms", nargs="+", default=None, help=f"algorithms (default: {','.join(ALGORITHMS)})")
+    p.add_argument("--algorithms", nargs="+", default=None,
+                   help=f"algorithms of {', '.join(ALGORITHMS)} (default: {','.join(DEFAULT_ALGORITHMS)})")
     p.add_argument("--runs", type=int, default=10, help="seeds per cell: 0 … runs−1 (default: 10)")
     p.add_argument("--first-seed", type=int, default=0, help="first seed (default: 0)")
     p.add_argument("--timeout", type=float, default=20.0, help="wall-clock minutes per run (default: 20)")
@@ -123,7 +124,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         if unknown:
             have = "; ".join(f"{n} has {', '.join(str(k) for nn, k in pairs if nn == n)}" for n in names)
             raise CliError(f"--specs {' '.join(map(str, unknown))}: no such spec for {', '.join(names)} ({have})")
-    algorithms = _split(args.algorithms) or list(ALGORITHMS)
+    algorithms = _split(args.algorithms) or list(DEFAULT_ALGORITHMS)
     for alg in algorithms:
         if alg not in ALGORITHMS:
             raise CliError(f"unknown algorithm {alg!r}{did_you_mean(alg, ALGORITHMS)}; choose from {', '.join(ALGORITHMS)}")

@@ -15,11 +15,13 @@ __all__ = ["check_overrides", "settings_of"]
 
 _POSITIVE_INTS = {"steps", "samples_per_pair", "max_states", "envs", "rollouts", "episodes", "edge_steps", "episode_cap"}
 _UNIT = {"exploration", "learning_rate", "discount"}
+_SEARCH = ("high-nash", "high-nash-planned", "high-nash-exact")
+"""The harness' names of HIGHNASHSEARCH: their settings are ``SearchConfig``'s."""
 
 
 def _config(algorithm: str) -> Any:
     """The settings dataclass of ``algorithm`` (its fields are the settings, with their defaults)."""
-    if algorithm in ("high-nash", "high-nash-planned"):
+    if algorithm in _SEARCH:
         from ..search import SearchConfig
 
         return SearchConfig
@@ -36,7 +38,7 @@ def settings_of(algorithm: str) -> dict[str, Any]:
 def _check_value(algorithm: str, key: str, value: Any, default: Any) -> None:
     where = f"--set {algorithm}.{key}"
     if key in _POSITIVE_INTS and not (
-        key == "samples_per_pair" and value in ("pac", "adaptive") and algorithm in ("high-nash", "high-nash-planned")
+        key == "samples_per_pair" and value in ("pac", "adaptive") and algorithm in _SEARCH
     ):
         positive_int(where, value)
     elif key in _UNIT:
@@ -65,7 +67,7 @@ def check_overrides(overrides: Mapping[str, Mapping[str, Any]]) -> None:
             _check_value(algorithm, key, value, known[key])
         if algorithm in ("nvi", "maqrm") and values:
             _config(algorithm)(**values).checked(None)  # the algorithm's own checks, before any run
-        if algorithm in ("high-nash", "high-nash-planned") and values:
+        if algorithm in _SEARCH and values:
             from ..search import SearchConfig
             from ..validation import check_nash_factors, optional_positive_int, positive_number
 

@@ -85,7 +85,7 @@ def error_record(task: RunTask, message: str, wall: float | None = None) -> dict
 
 def _run_algorithm(task: RunTask, scenario: Any) -> Any:
     settings = {**default_settings(task.game, task.spec, task.algorithm), **task.settings}
-    if task.algorithm in ("high-nash", "high-nash-planned"):
+    if task.algorithm in ("high-nash", "high-nash-planned", "high-nash-exact"):
         from ..search import high_nash_search
 
         return high_nash_search(scenario.game, scenario.specs, seed=task.seed, **settings), settings

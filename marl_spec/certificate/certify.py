@@ -22,7 +22,7 @@ from .confidence import ConfidenceSets, confidence_sets
 from .robust_dp import AgentBounds, RobustProblem, robust_bounds
 from .rollout_bound import RolloutBound
 
-__all__ = ["Certificate", "certify", "verdict_of", "with_rollout_bound", "raise_lower", "NOT_CERTIFIED", "ROLLOUT_METHOD"]
+__all__ = ["Certificate", "certify", "verdict_of", "exact_verdict", "with_rollout_bound", "raise_lower", "NOT_CERTIFIED", "ROLLOUT_METHOD"]
 
 
 @dataclass
@@ -160,3 +160,17 @@ def verdict_of(certificate: Certificate | None, epsilon: float, *, accepted: boo
         f"{NOT_CERTIFIED}: ε̄ = {certificate.epsilon_bound:.3g} > ε = {epsilon:g}; passes verification on the "
         f"estimated model only; {need}"
     )
+
+
+def exact_verdict(epsilon_min: float | None, epsilon: float, *, accepted: bool) -> str:
+    """The verdict of a search on the true model (``model="exact"``), where ε_min(π ⋈ τ) is known:
+
+    - "exact ε-Nash equilibrium (ε_min = …)": ε_min ≤ ε;
+    - "not an ε-Nash equilibrium: exact ε_min = … > ε = …";
+    - "no equilibrium found": no candidate passed.
+    """
+    if not accepted or epsilon_min is None:
+        return "no equilibrium found"
+    if epsilon_min <= epsilon + 1e-12:
+        return f"exact ε-Nash equilibrium (ε_min = {epsilon_min:.4f})"
+    return f"not an ε-Nash equilibrium: exact ε_min = {epsilon_min:.4f} > ε = {epsilon:g}"

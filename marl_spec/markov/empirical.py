@@ -40,6 +40,9 @@ class EmpiricalGame:
             ``counts`` always include them: P̃ uses every draw.
         levels: the per-pair sample totals the estimation may use, fixed before any draw
             (a pair's total is always one of them when ``heldout_next`` is set).
+        exact: whether this is the true model M itself (``markov.estimate.exact_model``): ``counts``
+            then hold P(s, a, ·) as floats, no draw was taken (``samples_per_pair`` = ``num_samples`` = 0)
+            and there is no estimation error.
     """
 
     agents: list[AgentID]
@@ -49,12 +52,13 @@ class EmpiricalGame:
     horizon: int
     samples_per_pair: int
     next_states: list[list[npt.NDArray[np.int64]]]
-    counts: list[list[npt.NDArray[np.int64]]]
+    counts: list[list[npt.NDArray[np.int64] | npt.NDArray[np.float64]]]
     num_samples: int
     index: dict[EnvState, int] = field(default_factory=dict)
     heldout_next: list[list[npt.NDArray[np.int64]]] | None = None
     heldout_counts: list[list[npt.NDArray[np.int64]]] | None = None
     levels: tuple[int, ...] = ()
+    exact: bool = False
     _matrix: sp.csr_matrix | None = None
     _flat: tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.float64]] | None = None
 

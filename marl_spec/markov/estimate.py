@@ -21,13 +21,12 @@ from collections import deque
 import numpy as np
 
 from ..errors import StateBudgetExceeded
+from ..validation import check_distribution
 from .budget import DEFAULT_MAX_STATES
 from .empirical import EmpiricalGame
 from .sampler import Sampler
 
-__all__ = ["bfs_estimate", "pac_samples_per_pair", "certified_delta"]
-
-
+__all__ = ["bfs_estimate", "exact_model", "pac_samples_per_pair", "certified_delta"]
 
 
 def pac_samples_per_pair(
@@ -158,4 +157,65 @@ def bfs_estimate(
         heldout_next=heldout_next if split else None,
         heldout_counts=heldout_counts if split else None,
         levels=tuple(levels) if levels else (samples_per_pair,),
+    )
+
+
+def exact_model(sampler: Sampler, *, horizon: int, max_states: int = DEFAULT_MAX_STATES) -> EmpiricalGame:
+    """M itself: BFS from s₀ over the game's ``transition_distribution``, no simulator step.
+
+    The states are those reachable from s₀ under any joint actions, in BFS order as in
+    ``bfs_estimate``; each pair's ``counts`` are P(s, a, ·), so every value computed on the model
+    (punishment games, planner, VERIFYNASH) is exact.
+
+    Args:
+        sampler: the counting sampler of a game with ``transition_distribution`` (for s₀, the
+            agents and the joint actions; it takes no step).
+        horizon: H (stored with the model).
+        max_states: stop with ``StateBudgetExceeded`` when more states than this are reachable.
+
+    Returns:
+        The model with ``exact=True``, ``samples_per_pair`` = ``num_samples`` = 0 and no held-out draws.
+
+    Raises:
+        StateBudgetExceeded: the game has more reachable states than ``max_states``.
+        GameModelError: a ``transition_distribution`` that is not a probability distribution.
+    """
+    game = sampler.game
+    states = [sampler.initial_state]
+    index = {states[0]: 0}
+    next_states: list[list[np.ndarray]] = []
+    probs: list[list[np.ndarray]] = []
+    queue = deque([0])
+    while queue:
+        s = queue.popleft()
+        row_next, row_probs = [], []
+        for a in sampler.joint_actions:
+            dist = game.transition_distribution(states[s], a)
+            check_distribution(dist, f"{type(game).__name__}.transition_distribution({states[s]!r}, {a!r})")
+            ids, ps = [], []
+            for succ, q in dist.items():
+                if q <= 0.0:
+                    continue
+                t = index.get(succ)
+                if t is None:
+                    if len(states) >= max_states:
+                        raise StateBudgetExceeded(
+                            f"the exact model has more than max_states={max_states} reachable states; "
+                            "raise max_states or use a smaller game"
+                        )
+                    t = index[succ] = len(states)
+                    states.append(succ)
+                    queue.append(t)
+                ids.append(t)
+                ps.append(float(q))
+            order = np.argsort(ids)
+            row_next.append(np.asarray(ids, dtype=np.int64)[order])
+            row_probs.append(np.asarray(ps, dtype=np.float64)[order])
+        next_states.append(row_next)
+        probs.append(row_probs)
+        sampler.report("exact model", s + 1, len(states))
+    return EmpiricalGame(
+        agents=list(sampler.agents), action_sizes=sampler.action_sizes, joint_actions=list(sampler.joint_actions),
+        states=states, horizon=horizon, samples_per_pair=0, next_states=next_states, counts=probs,
+        num_samples=0, index=index, exact=True,
     )

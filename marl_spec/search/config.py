@@ -10,8 +10,10 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from ..errors import GameCapabilityError
 from ..learning.config import QLearningConfig
 from ..markov.budget import DEFAULT_MAX_STATES
+from ..markov.protocols import has_transition_model
 from ..spectrl.ast import Spec
 from ..types import AgentID
 from ..validation import (
@@ -40,6 +42,9 @@ _Q = QLearningConfig
 
 CANDIDATE_SOURCES = ("paths", "planned", "both")
 """The values of ``SearchConfig.candidates``."""
+
+MODELS = ("sampled", "exact")
+"""The values of ``SearchConfig.model``."""
 
 SAMPLE_BUDGETS = ("verify", "certify")
 """The named values of ``SearchConfig.sample_budget`` (otherwise a number of samples)."""
@@ -77,6 +82,12 @@ class SearchConfig:
         'candidate source: "paths" (PRIORITIZEDENUMERATION, Alg. 4: the reproduction), "planned" (plans on '
         'M̃ that keep deviations unprofitable, no Q-learning) or "both" (merged by welfare on M̃)',
     )
+    model: str = _opt(
+        "sampled",
+        'what the search plans and verifies on: "sampled" (M̃ from BFS-ESTIMATE\'s samples, Alg. 5) or "exact" '
+        "(the true model M from the game's transition_distribution, no simulator step: the verdict, the welfare "
+        "and ε_min are exact)",
+    )
     exploration: float = _opt(_Q.exploration, "ε-greedy exploration of edge Q-learning")
     learning_rate: float = _opt(_Q.learning_rate, "Q-learning rate")
     discount: float = _opt(_Q.discount, "Q-learning discount")
@@ -107,13 +118,15 @@ def validate_search_arguments(
     game: Any, specs: Mapping[AgentID, Spec], config: SearchConfig, *, sources: Any = None
 ) -> None:
     """Raise ``ValueError`` naming the bad argument (0 < ε ≤ 1, 0 < δ < ε, 0 < p ≤ 1, every count an
-    integer in [1, ``MAX_COUNT``], ``certify`` a bool, specs per agent), ``TypeError`` for ``sources``
-    that are not candidate sources."""
+    integer in [1, ``MAX_COUNT``], ``certify`` a bool, ``model`` one of ``MODELS``, specs per agent),
+    ``TypeError`` for ``sources`` that are not candidate sources, ``GameCapabilityError`` for
+    ``model="exact"`` on a game without ``transition_distribution``."""
     check_nash_factors(config.epsilon, config.delta, config.p)
     positive_number("max_pac_samples", config.max_pac_samples)
     optional_positive_int("max_candidates", config.max_candidates)
     for name in ("edge_steps", "rollouts", "episode_cap", "max_states"):
         positive_int(name, getattr(config, name))
+    _check_model(game, config)
     _check_sample_settings(config)
     if not isinstance(config.estimation, AdaptiveRule):
         raise TypeError(f"estimation must be an AdaptiveRule, got {type(config.estimation).__name__}")
@@ -126,6 +139,22 @@ def validate_search_arguments(
     check_flag("certify", config.certify)
     check_sources(sources)
     check_game_and_specs(game, specs, "HIGHNASHSEARCH")
+
+
+def _check_model(game: Any, config: SearchConfig) -> None:
+    """``model`` is one of ``MODELS``; ``"exact"`` needs ``transition_distribution`` and takes no K."""
+    if config.model not in MODELS:
+        raise ValueError(f"model must be one of {', '.join(map(repr, MODELS))}, got {shown(config.model)}")
+    if config.model != "exact":
+        return
+    for name in ("samples_per_pair", "sample_budget"):
+        if getattr(config, name) is not None:
+            raise ValueError(f'{name} applies to model="sampled" only; model="exact" draws no sample')
+    if not has_transition_model(game):
+        raise GameCapabilityError(
+            f'model="exact" needs transition_distribution(state, joint_action) (the true model); '
+            f'{type(game).__name__} has none — use model="sampled"'
+        )
 
 
 def _check_sample_settings(config: SearchConfig) -> None:
@@ -158,7 +187,10 @@ def resolved_sample_budget(config: SearchConfig) -> str | int | None:
 
 
 def resolved_samples_per_pair(config: SearchConfig) -> int | str:
-    """K as the run uses it: the published 2000 for path candidates, ``"adaptive"`` otherwise, unless set."""
+    """K as the run uses it: 0 for ``model="exact"`` (no draw), else the published 2000 for path
+    candidates, ``"adaptive"`` otherwise, unless set."""
+    if config.model == "exact":
+        return 0
     if config.samples_per_pair is not None:
         return config.samples_per_pair
     return PUBLISHED_SAMPLES_PER_PAIR if config.candidates == "paths" else "adaptive"

@@ -363,8 +363,11 @@ def _deviation_errors(
 
 
 def _pair_samples(model: EmpiricalGame) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
-    """Per model row s·|A| + a: the samples n(s, a) and the Good–Turing unseen mass (outcomes seen once / n)."""
+    """Per model row s·|A| + a: the samples n(s, a) and the Good–Turing unseen mass (outcomes seen once / n);
+    on the true model (``model.exact``) n = ∞ and nothing is unseen."""
     counts = [c for row in model.counts for c in row]
+    if model.exact:
+        return np.full(len(counts), np.inf), np.zeros(len(counts))
     total = np.array([float(c.sum()) for c in counts])
     once = np.array([float(np.count_nonzero(c == 1)) for c in counts])
     return total, np.minimum(once / np.maximum(total, 1.0), 1.0)

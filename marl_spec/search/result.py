@@ -28,12 +28,16 @@ class SearchResult(RunResult):
             rank, source and the source's fields, Ĵ_j, dev_j, |M| and whether it was accepted).
         samples: simulator steps per phase (enumeration, estimation, evaluation) and total.
         verdict: "PAC-certified" (ε̄ ≤ ε), "not certified: ε̄ = … > ε = …; …" (passed VERIFYNASH on
-            M̃ only; it names the samples the bound projects to certify) or "no equilibrium found".
+            M̃ only; it names the samples the bound projects to certify) or "no equilibrium found";
+            with ``model="exact"``: "exact ε-Nash equilibrium (ε_min = …)" or "not an ε-Nash
+            equilibrium: exact ε_min = … > ε".
         epsilon_bound: ε̄, an upper bound on the real game's ε_min(π ⋈ τ) that holds with
             probability ≥ 1 − p over the estimation samples (``marl_spec.certificate``); None when
-            nothing was accepted or the run kept no held-out draws (``certify=False``).
+            nothing was accepted or the run kept no held-out draws (``certify=False``); with
+            ``model="exact"``, ε_min(π ⋈ τ) itself.
         certificate: what ε̄ is made of: per agent the bounds L_j ≤ J_j and U_j ≥ the best
-            deviation's value, the confidence method, p and the samples used (or None).
+            deviation's value, the confidence method, p and the samples used (or None); with
+            ``model="exact"``: ``{"method": "exact", "epsilon_min", "agents", "samples": 0}``.
         certified_delta: the δ that the K used certifies at p (Lemma 6.9 / Thm. 6.10 inverted).
         a_priori_samples_per_pair: the K per (state, joint action) that Thm. 6.10 needs for the requested
             δ at p (Alg. 5, line 2, with this run's |S̃|, |M|, |Q|, H and |A|): the a-priori bound, beside
@@ -70,7 +74,9 @@ class SearchResult(RunResult):
     def summary(self) -> str:
         """A few lines for a terminal: verdict, welfare, J/dev/gain per agent, samples, candidates and time."""
         lines = [f"verdict: {self.verdict} (ε={self.config['epsilon']}, δ={self.requested_delta})"]
-        if self.certificate is not None and self.epsilon_bound is not None:
+        if self.certificate is not None and self.certificate.get("method") == "exact":
+            lines.append(f"exact: ε_min = {self.certificate['epsilon_min']:.4f} on the true model (no samples)")
+        elif self.certificate is not None and self.epsilon_bound is not None:
             c = self.certificate
             draws = "held-out factor draws pooled over" if "pooled" in str(c.get("method", "")) else "held-out draws,"
             rolled = f", {c['rollouts']} rollouts" if c.get("rollouts") else ""

@@ -34,7 +34,9 @@ __all__ = ["ThesisFigure", "THESIS_FIGURES", "RunRecord", "load_runs", "plot_res
 logger = logging.getLogger(__name__)
 
 
-_ALGORITHM_COLORS = {"high-nash": "#1f77b4", "high-nash-planned": "#9467bd", "nvi": "#ff7f0e", "maqrm": "#2ca02c"}
+_ALGORITHM_COLORS = {
+    "high-nash": "#1f77b4", "high-nash-planned": "#9467bd", "nvi": "#ff7f0e", "maqrm": "#2ca02c", "high-nash-exact": "#7f7f7f",
+}
 _EXTRA_COLORS = ("#9467bd", "#8c564b", "#e377c2", "#17becf")
 _TITLES = {"single-lane": "Single Lane", "intersection": "Intersection", "gridworld": "Gridworld"}
 
