@@ -41,6 +41,13 @@ def _records(results_dir: str | os.PathLike[str]) -> list[dict[str, Any]]:
     return out
 
 
+def _certified_verdict(verdict: Any) -> bool:
+    """Whether a run's verdict stands behind its policy: "PAC-certified" (ε̄ ≤ ε from samples), or an
+    exact ε-Nash equilibrium (exact mode, on the true model)."""
+    text = str(verdict or "")
+    return text == "PAC-certified" or text.startswith("exact ε-Nash equilibrium")
+
+
 def _mean_std(values: Sequence[float]) -> tuple[float, float] | None:
     if not values:
         return None
@@ -70,7 +77,7 @@ def summarize(results_dir: str | os.PathLike[str]) -> dict[tuple[str, int, str],
         out[key] = {
             "epsilon_bound": _mean_std(bounds),
             "epsilon_bound_max": max(bounds) if bounds else None,
-            "certified": sum(1 for r in ok if str(r.get("verdict", "")) == "PAC-certified") if bounds else None,
+            "certified": sum(1 for r in ok if _certified_verdict(r.get("verdict"))) if bounds else None,
             "runs": len(recs),
             "terminated": len(finished),
             "ok": len(ok),
@@ -190,7 +197,8 @@ def render_tables(
         "the thesis left welfare rollouts out); *time* = mean wall-clock seconds of the algorithm per run; *eval* =",
         "mean seconds of the evaluation that produced welfare and ε_min (not part of the algorithm); *ε̄* = the",
         "certificate's upper bound on ε_min from the samples alone (mean over the runs that returned a policy);",
-        "*certified* = runs whose verdict is PAC-certified (ε̄ ≤ ε) of those runs.",
+        "*certified* = runs whose verdict is PAC-certified (ε̄ ≤ ε), or an exact ε-Nash equilibrium (high-nash-exact,",
+        "on the true model, ε̄ = the exact ε_min), of those runs.",
         "A thesis cell `timeout` ran past its 24 h limit.",
         "",
         "Plots of the same records (welfare, ε_min and samples per spec and algorithm beside the thesis' figures):",
