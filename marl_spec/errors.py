@@ -71,8 +71,9 @@ class UnknownPredicateError(SpecError):
         self.line = line
         self.column = column
         where = f"line {line}, column {column}: " if line is not None else ""
+        shown = repr(name) if len(name) <= 80 else f"{name[:60]!r}… ({len(name)} characters)"
         super().__init__(
-            f"{where}unknown predicate {name!r}; known predicates: {', '.join(self.known) or '(none)'}"
+            f"{where}unknown predicate {shown}; known predicates: {', '.join(self.known) or '(none)'}"
         )
 
 

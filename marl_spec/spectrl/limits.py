@@ -17,6 +17,7 @@ from ..errors import SpecError
 __all__ = [
     "MAX_DEPTH",
     "MAX_INT_DIGITS",
+    "MAX_ATOMS",
     "MAX_NESTING",
     "MAX_NODES",
     "MAX_TEXT_LENGTH",
@@ -34,6 +35,9 @@ MAX_NODES = 2_000
 """Operators, connectives and atoms in the whole specification."""
 MAX_INT_DIGITS = 30
 """Digits of an integer literal."""
+MAX_ATOMS = 16
+"""Distinct atomic predicates of one specification: its reward machine's label alphabet has 2^atoms
+letters (``reward_machine``), so more than this is refused when the text is parsed."""
 
 
 def _children(node: Any) -> tuple[Any, ...]:

@@ -42,7 +42,7 @@ from ..errors import (
     UnknownPredicateError,
 )
 from .ast import Achieve, Choice, Ensuring, Sequencing, Spec
-from .limits import MAX_INT_DIGITS, MAX_NESTING, MAX_TEXT_LENGTH, check_size
+from .limits import MAX_ATOMS, MAX_INT_DIGITS, MAX_NESTING, MAX_TEXT_LENGTH, check_size
 from .predicates import Conj, Disj, ListArg, Predicate, PredicateFactory
 
 __all__ = ["parse_spec", "parse_predicate", "resolve_registry"]
@@ -314,7 +314,14 @@ def parse_spec(text: str, predicates: Any) -> Spec:
             size; limits in ``marl_spec.spectrl.limits``).
     """
     _check_text(text, "spec")
-    return _Parser(text, resolve_registry(predicates)).parse()
+    spec = _Parser(text, resolve_registry(predicates)).parse()
+    atoms = len(spec.atoms())
+    if atoms > MAX_ATOMS:
+        raise SpecError(
+            f"the specification has {atoms} distinct atomic predicates; at most {MAX_ATOMS} can be used "
+            "(its reward machine's label alphabet has 2^atoms letters)"
+        )
+    return spec
 
 
 def _check_text(text: Any, what: str) -> None:

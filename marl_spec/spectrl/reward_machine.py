@@ -31,12 +31,11 @@ from ..arrays import unique_rows
 from ..errors import SpecError
 from ..types import EnvState
 from .ast import Achieve, Choice, Ensuring, Sequencing, Spec
+from .limits import MAX_ATOMS
 from .predicates import Atom, Predicate
 
 __all__ = ["JointLabeller", "RewardMachine", "reward_machine", "MAX_ATOMS"]
 
-MAX_ATOMS = 16
-"""The DFA alphabet is 2^|atoms|; more atoms than this is refused with a clear error."""
 
 
 @dataclass

@@ -177,3 +177,27 @@ def test_fuzz_random_texts_raise_only_library_errors(text: str, name: str) -> No
 @given(mutated_texts(), st.sampled_from(sorted(GAMES)))
 def test_fuzz_mutated_catalogue_specs_raise_only_library_errors(text: str, name: str) -> None:
     _only_library_errors(text, name)
+
+
+@settings(max_examples=10, deadline=None)
+@given(extra=st.integers(1, 6))
+def test_a_spec_with_more_atoms_than_a_reward_machine_takes_is_refused_at_parse_time(extra: int) -> None:
+    from marl_spec.spectrl.limits import MAX_ATOMS
+
+    game = games.make("gridworld")
+    atoms = [f"at({a}, ({r}, {c}))" for a in (0, 1) for r in range(4) for c in range(4)][: MAX_ATOMS + extra]
+    text = "achieve " + " | ".join(atoms)
+    with pytest.raises(SpecError, match=f"has {MAX_ATOMS + extra} distinct atomic predicates; at most {MAX_ATOMS}"):
+        parse_spec(text, game)
+    assert len(parse_spec("achieve " + " | ".join(atoms[:MAX_ATOMS]), game).atoms()) == MAX_ATOMS
+
+
+@settings(max_examples=10, deadline=None)
+@given(length=st.integers(81, 200_000 // 2))
+def test_a_long_unknown_predicate_name_gives_a_short_message(length: int) -> None:
+    from marl_spec import UnknownPredicateError
+
+    name = "p" * min(length, 90_000)
+    with pytest.raises(UnknownPredicateError) as info:
+        parse_spec(f"achieve {name}", GAME)
+    assert len(str(info.value)) < 1_000 and f"({len(name)} characters)" in str(info.value)
