@@ -92,6 +92,9 @@ class FactorStreams:
         self._prefixes: dict[tuple[int, Hashable], dict[int, Counter[Hashable]]] = {}
         self._totals: dict[tuple[int, Hashable], int] = {}
         self._keys: dict[tuple[EnvState, JointActionTuple], tuple[Hashable, ...]] = {}
+        self._walks: dict[tuple[int, Hashable], _Walk] = {}
+        self._label: dict[tuple[int, Hashable], int] = {}
+        self._seed = 0
 
     def keys_of(self, state: EnvState, joint: JointActionTuple) -> tuple[Hashable, ...]:
         """``game.factor_keys(state, joint)``, read once per pair."""
@@ -123,16 +126,19 @@ class FactorStreams:
             streams.setdefault((i, key), []).append((b, per_agent[i]))
 
     def _memo(self, fk: tuple[int, Hashable]) -> Callable[[int, Callable[[], Counter[Hashable]]], Counter[Hashable]]:
-        """The prefixes of stream ``fk`` computed so far: what its first n draws showed cannot change
-        once the stream holds n real draws (batches are only appended), forecasts or not."""
+        """The prefixes of stream ``fk``, each walk resumed where the last one over real draws
+        stopped: what its first n draws showed cannot change once the stream holds n real draws
+        (batches are only appended), forecasts or not."""
         known = self._prefixes.setdefault(fk, {})
         real = self._totals.get(fk, 0)
+        walk = self._walks.setdefault(fk, _Walk())
+        batches = self.streams.get(fk, [])
 
         def prefix(length: int, compute: Callable[[], Counter[Hashable]]) -> Counter[Hashable]:
             if length > real:
                 return compute()
             if length not in known:
-                known[length] = compute()
+                known[length] = walk.prefix(batches, length, self._label[fk], self._seed)
             return known[length]
 
         return prefix
@@ -147,8 +153,11 @@ class FactorStreams:
                 self._append(grown, self.read + k, entry)
             for fk, batches in grown.items():
                 streams[fk] = [*streams.get(fk, []), *batches]
+        if seed != self._seed:  # the walks' cut batches are ordered by the seed
+            self._seed, self._walks, self._prefixes = seed, {}, {}
         out = {}
         for label, (fk, batches) in enumerate(streams.items()):
+            self._label.setdefault(fk, label + 1)
             cached = self._cache.get(fk)
             if cached is not None and cached[0] == len(batches):
                 out[fk] = cached[1]
@@ -156,6 +165,32 @@ class FactorStreams:
             out[fk] = _factor_set(batches, label + 1, p, seed, self._memo(fk))
             if streams is self.streams:
                 self._cache[fk] = (len(batches), out[fk])
+        return out
+
+
+class _Walk:
+    """A resumable walk along one stream's real batches: the counts of the batches before batch
+    ``index`` (``before``, ``taken`` draws), from which any longer prefix continues."""
+
+    def __init__(self) -> None:
+        self.index, self.taken, self.before = 0, 0, Counter[Hashable]()
+
+    def prefix(self, batches: list[tuple[int, Counter[Hashable]]], length: int, label: int, seed: int) -> Counter[Hashable]:
+        """What the first ``length`` draws showed (the same as ``_prefix``); the walk moves on to the
+        batch the boundary cuts, for lengths asked in increasing order (others start over)."""
+        if length < self.taken:
+            self.index, self.taken, self.before = 0, 0, Counter()
+        while self.index < len(batches):
+            size = sum(batches[self.index][1].values())
+            if self.taken + size > length:
+                break
+            self.before.update(batches[self.index][1])
+            self.taken += size
+            self.index += 1
+        out = Counter(self.before)
+        if self.taken < length and self.index < len(batches):
+            b, counts = batches[self.index]
+            out.update(_cut(counts, length - self.taken, label, seed, b))
         return out
 
 
@@ -207,12 +242,17 @@ def _prefix(batches: list[tuple[int, Counter[Hashable]]], length: int, label: in
             if taken == length:
                 break
             continue
-        keys = sorted(counts, key=repr)
-        order = np.random.default_rng([seed, label, b]).permutation(np.repeat(np.arange(len(keys)), [counts[k] for k in keys]))
-        first = np.bincount(order[: length - taken], minlength=len(keys))
-        out.update({k: int(c) for k, c in zip(keys, first) if c})
+        out.update(_cut(counts, length - taken, label, seed, b))
         break
     return out
+
+
+def _cut(counts: Counter[Hashable], first: int, label: int, seed: int, b: int) -> dict[Hashable, int]:
+    """What the first ``first`` draws of batch ``b`` showed, in its order drawn from (seed, label, b)."""
+    keys = sorted(counts, key=repr)
+    order = np.random.default_rng([seed, label, b]).permutation(np.repeat(np.arange(len(keys)), [counts[k] for k in keys]))
+    shown = np.bincount(order[:first], minlength=len(keys))
+    return {k: int(c) for k, c in zip(keys, shown) if c}
 
 
 def factored_confidence_sets(

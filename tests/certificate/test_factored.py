@@ -110,3 +110,26 @@ def test_a_search_on_a_factored_game_is_certified_soundly() -> None:
     for name, part in result.certificate["agents"].items():
         assert part["J_lower"] <= exact.scores[name] + 1e-9
     assert Counter(result.samples) and result.samples["total"] >= result.samples["estimation"]
+
+
+@settings(max_examples=15, deadline=None, derandomize=True)
+@given(seed=st.integers(0, 10_000), cuts=st.lists(st.integers(1, 40), min_size=1, max_size=6))
+def test_sets_kept_up_to_date_as_the_log_grows_equal_sets_built_at_once(seed: int, cuts: list[int]) -> None:
+    from marl_spec.certificate.factored import FactorStreams
+
+    game = FactoredTableGame(seed, rare=0.03)
+    gen = np.random.default_rng(seed)
+    states = [(x0, x1) for x0 in range(3) for x1 in range(3)]
+    log = []
+    for _ in range(60):
+        s = states[int(gen.integers(len(states)))]
+        a = (int(gen.integers(2)), int(gen.integers(2)))
+        log.append((s, a, game.sample_transitions(s, a, int(gen.integers(1, 200)))))
+    growing = FactorStreams(game)
+    end = 0
+    for cut in cuts:  # the log grows in pieces; each time its sets are read
+        end = min(len(log), end + cut)
+        growing.update(log[:end])
+        growing.sets(0.05, seed=seed)
+    growing.update(log)
+    assert growing.sets(0.05, seed=seed) == factor_sets(log, game, 0.05, seed=seed)
