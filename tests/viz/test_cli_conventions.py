@@ -193,7 +193,8 @@ def test_sigterm_during_a_run_is_one_line_and_exit_143(tmp_path: Path) -> None:
 # The child blocks inside the import of ``module`` (a finder that waits there) and says so on
 # stderr; the Ctrl-C is sent then, so it lands while the library loads on every machine.
 _BLOCKING_IMPORT = """
-import sys, time
+import signal, sys, time
+signal.signal(signal.SIGINT, signal.default_int_handler)  # as a terminal's Python starts, whatever the caller ignores
 class _Blocks:
     def find_spec(self, name, path=None, target=None):
         if name == {module!r}:
@@ -206,17 +207,12 @@ sys.exit(marl_search.main())
 """
 
 
-def _default_sigint() -> None:
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-
-
 @pytest.mark.parametrize("module", ["marl_spec.cli", "numpy"])
 def test_ctrl_c_while_the_library_loads_is_one_line_and_exit_130(module: str) -> None:
     code = _BLOCKING_IMPORT.format(module=module)
-    # a terminal's Ctrl-C, whatever the caller's own disposition: a background job (``cmd &`` in a
+    # the child's first line restores Python's own SIGINT handler: a background job (``cmd &`` in a
     # script) ignores SIGINT, and its children would inherit that
-    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, bufsize=0,
-                            preexec_fn=_default_sigint)
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, bufsize=0)
     assert proc.stderr is not None
     line = b""
     while not line.endswith(b"\n"):  # unbuffered: nothing after this line is read ahead and lost
