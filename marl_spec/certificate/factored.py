@@ -95,6 +95,7 @@ class FactorStreams:
         self._walks: dict[tuple[int, Hashable], _Walk] = {}
         self._label: dict[tuple[int, Hashable], int] = {}
         self._seed = 0
+        self._params: tuple[float, int] | None = None
 
     def keys_of(self, state: EnvState, joint: JointActionTuple) -> tuple[Hashable, ...]:
         """``game.factor_keys(state, joint)``, read once per pair."""
@@ -153,8 +154,8 @@ class FactorStreams:
                 self._append(grown, self.read + k, entry)
             for fk, batches in grown.items():
                 streams[fk] = [*streams.get(fk, []), *batches]
-        if seed != self._seed:  # the walks' cut batches are ordered by the seed
-            self._seed, self._walks, self._prefixes = seed, {}, {}
+        if (p, seed) != self._params:  # every set depends on p, and a cut batch's order on the seed
+            self._params, self._seed, self._walks, self._prefixes, self._cache = (p, seed), seed, {}, {}, {}
         out = {}
         for label, (fk, batches) in enumerate(streams.items()):
             self._label.setdefault(fk, label + 1)
@@ -231,20 +232,8 @@ def _factor_set(
 def _prefix(batches: list[tuple[int, Counter[Hashable]]], length: int, label: int, seed: int) -> Counter[Hashable]:
     """What the stream's first ``length`` draws showed; a batch the boundary cuts is put in a uniformly
     random order drawn from a generator seeded by (seed, label, the batch's position) alone, so every
-    call sees the same order."""
-    out: Counter[Hashable] = Counter()
-    taken = 0
-    for b, counts in batches:
-        size = sum(counts.values())
-        if taken + size <= length:
-            out.update(counts)
-            taken += size
-            if taken == length:
-                break
-            continue
-        out.update(_cut(counts, length - taken, label, seed, b))
-        break
-    return out
+    call sees the same order (a walk from the start, ``_Walk``)."""
+    return _Walk().prefix(batches, length, label, seed)
 
 
 def _cut(counts: Counter[Hashable], first: int, label: int, seed: int, b: int) -> dict[Hashable, int]:
