@@ -43,7 +43,10 @@ from ..markov.empirical import EmpiricalGame
 from ..spectrl.reward_machine import RewardMachine
 from .confidence import ConfidenceSets
 
-__all__ = ["AgentBounds", "NodeTable", "RobustProblem", "RobustStep", "compact_ids", "robust_bounds", "value_bounds_of_machine"]
+__all__ = [
+    "AgentBounds", "NodeTable", "RobustProblem", "RobustStep", "compact_ids", "pair_expectations", "robust_bounds",
+    "value_bounds_of_machine",
+]
 
 
 @dataclass
@@ -294,6 +297,28 @@ _CACHED_ENTRIES = 1 << 22
 _CHUNK = 1 << 17
 """Rows × |Q| solved at once by ``_robust_rows``: bounds its temporaries (about 25 arrays of that
 many entries) on the largest steps."""
+
+
+def pair_expectations(
+    sets: ConfidenceSets, values: npt.NDArray[np.float64], rest_value: npt.NDArray[np.float64], *, maximize: bool,
+) -> npt.NDArray[np.float64]:
+    """Per pair i of M̃ and column q, max (``maximize``) or min over C(i) of Σ_{s'} P(s') v(s', q).
+
+    ``values``: (|S̃|, |Q|), the value of each state of M̃ in each column; ``rest_value``: (|Q|,),
+    what the rest cell (successors the cell-fixing draws never showed) is worth in each column.
+    Returns (pairs, |Q|), pair index s·|A| + a: the same inner problem, on the same sets and with
+    the same tighter-of-box-and-L1 rule, as every row of ``robust_bounds``."""
+    n = sets.num_pairs
+    values = np.asarray(values, dtype=np.float64)
+    nq = values.shape[1]
+    step = RobustStep(
+        row_node=np.arange(n, dtype=np.int64), row_pair=np.arange(n, dtype=np.int64), row_prob=np.ones(n),
+        entry_ptr=np.asarray(sets.ptr, dtype=np.int64), entry_node=np.asarray(sets.cells),
+        entry_cell=np.arange(len(sets.cells), dtype=np.int64),
+    )
+    rest = np.broadcast_to(np.asarray(rest_value, dtype=np.float64).reshape(1, nq), (n, nq))
+    robust, _, _ = _robust_rows(step, sets, values[sets.cells], np.ascontiguousarray(rest), maximize=maximize, full=False)
+    return robust
 
 
 def _robust_rows(

@@ -107,9 +107,15 @@ class PunisherValues:
 def solve_deviated_game(
     model: EmpiricalGame, rm: RewardMachine, agent: int, *, solver: ZeroSumSolver | None = None,
     tick: Callable[[], None] | None = None,
+    expectation: Callable[[npt.NDArray[np.float64]], npt.NDArray[np.float64]] | None = None,
 ) -> PunisherValues:
     """Min-max value iteration over t = H … 0 for the ⊤ states of deviator ``agent`` (``tick()``
-    after each step t, for progress reports)."""
+    after each step t, for progress reports).
+
+    ``expectation`` maps V^⊤_{t+1} (|S̃|, |Q_j|) to the expected next values per pair s·|A| + a and
+    column q (|S̃|·|A|, |Q_j|); default Σ_{s'} P̃(s, a, s') V^⊤_{t+1}(s', q). A robust one (the largest
+    expectation over a confidence set, ``certificate.robust_punishment``) gives the robust min-max
+    values and the punishment that minimizes them."""
     solver = solver or ZeroSumSolver()
     horizon = model.horizon
     num_s, num_a, num_q = model.num_states, model.num_joint_actions, rm.size
@@ -129,7 +135,8 @@ def solve_deviated_game(
     mixed: dict[tuple[int, int, int], npt.NDArray[np.float64]] = {}
     non_saddle = 0
     for t in range(horizon - 1, -1, -1):
-        ev = np.asarray(matrix @ values[t + 1]).reshape(num_s, num_a, num_q)
+        nxt = values[t + 1]
+        ev = np.asarray(matrix @ nxt if expectation is None else expectation(nxt)).reshape(num_s, num_a, num_q)
         w = np.take_along_axis(ev, idx, axis=2)
         after[t] = w
         # stage games M[s, q, a_j, a_c]
