@@ -13,7 +13,7 @@ from collections.abc import Iterable, Mapping, Sequence
 import numpy as np
 import numpy.typing as npt
 
-from marl_spec.viz._common import agent_color
+from marl_spec.viz.colors import agent_color
 
 __all__ = ["cell_frame", "CELL", "COLLISION_RGB"]
 

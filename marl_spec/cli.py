@@ -308,7 +308,7 @@ def _cmd_graph(args: argparse.Namespace) -> int:
 def _check_result_scenario(path: str, sc: Any) -> None:
     """The result file at ``path`` is of scenario ``sc`` (``CliError`` naming both when not)."""
     from .run_result import record_scenario
-    from .viz._common import load_result
+    from .viz.common import load_result
 
     theirs = find_scenario(*record_scenario(load_result(path)))
     if (theirs.name, theirs.k, theirs.variant) != (sc.name, sc.k, sc.variant):
@@ -316,7 +316,7 @@ def _check_result_scenario(path: str, sc: Any) -> None:
 
 
 def _agent_name(text: str, agents: list[str]) -> str:
-    from .viz._common import resolve_agent
+    from .viz.common import resolve_agent
 
     return resolve_agent(text, agents)
 
@@ -343,7 +343,7 @@ def _cmd_check(args: argparse.Namespace) -> int:
     from .markov.budget import DEFAULT_MAX_STATES
     from .markov.protocols import has_transition_model
     from .validation import MAX_COUNT
-    from .viz._common import load_policy_record
+    from .viz.common import load_policy_record
 
     if not 2 <= args.samples <= MAX_COUNT:
         raise CliError(f"--samples must be an integer from 2 to {MAX_COUNT:,}, got {args.samples}")

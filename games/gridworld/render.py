@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from marl_spec.types import AgentID, EnvState
-from marl_spec.viz._common import agent_color_hex
+from marl_spec.viz.colors import agent_color_hex
 from marl_spec.viz.frames import MatplotlibRenderer, state_components
 
 __all__ = ["GridworldRenderer"]

@@ -19,7 +19,7 @@ import numpy.typing as npt
 
 from marl_spec.errors import DependencyNotInstalled
 from marl_spec.types import AgentID, EnvState
-from marl_spec.viz._common import agent_color
+from marl_spec.viz.colors import agent_color
 from marl_spec.viz.frames import STATUS_COLORS, Frame, legend_lines, state_components
 from marl_spec.viz.replay import Rollout
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from marl_spec.types import EnvState
-from marl_spec.viz._common import agent_color_hex
+from marl_spec.viz.colors import agent_color_hex
 from marl_spec.viz.frames import MatplotlibRenderer, state_components
 
 __all__ = ["SingleLaneRenderer"]

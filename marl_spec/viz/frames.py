@@ -20,7 +20,7 @@ import numpy.typing as npt
 from ..errors import DependencyNotInstalled
 from ..scenarios import load_catalogs
 from ..types import AgentID, EnvState
-from ._common import agent_color_hex
+from .colors import agent_color_hex
 from .replay import NOT_SATISFIED, PENDING, SATISFIED, VIOLATED, Rollout
 
 __all__ = [

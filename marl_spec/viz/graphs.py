@@ -32,7 +32,8 @@ from ..errors import DependencyNotInstalled
 from ..graph.abstract import AbstractGraph, SafeSet
 from ..graph.product import ProductGraph, product_graph
 from ..types import AgentID
-from ._common import agent_color_hex, load_result, save_figure
+from .colors import agent_color_hex
+from .common import load_result, save_figure
 
 __all__ = ["GraphPicture", "graph_for", "draw_graph", "graph_layout"]
 

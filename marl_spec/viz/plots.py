@@ -27,7 +27,7 @@ from typing import Any
 
 from ..errors import DependencyNotInstalled
 from ..published import ALGORITHMS, THESIS_FIGURES, ThesisFigure
-from ._common import save_figure
+from .common import save_figure
 
 __all__ = ["ThesisFigure", "THESIS_FIGURES", "RunRecord", "load_runs", "plot_results", "ALGORITHMS", "CAPTION"]
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..types import AgentID
-from ._common import load_policy_record
+from .common import load_policy_record
 from .frames import FrameRenderer, RenderedRollout, make_renderer, register_renderer, render_frames
 from .replay import NOT_SATISFIED, PENDING, SATISFIED, VIOLATED, Rollout, rollout
 from .video import check_writer, write_frames

@@ -16,9 +16,11 @@ import numpy as np
 
 from ..evaluation import exact_best_response
 from ..markov.episode import play_episode
+from ..markov.protocols import RestorableGame
+from ..policy import JointPolicy, ReportsDeviator
 from ..spectrl.reward_machine import reward_machine
 from ..types import AgentID, EnvState
-from ._common import resolve_agent
+from .common import resolve_agent
 
 __all__ = ["Rollout", "rollout", "SATISFIED", "VIOLATED", "PENDING", "NOT_SATISFIED"]
 
@@ -71,9 +73,9 @@ def _status(rm: Any, q_after: int, final: bool) -> str:
 
 
 def rollout(
-    game: Any,
+    game: RestorableGame,
     specs: Mapping[AgentID, Any],
-    policy: Any,
+    policy: JointPolicy,
     *,
     seed: int = 0,
     deviate: AgentID | int | None = None,
@@ -99,7 +101,7 @@ def rollout(
     Raises:
         ValueError: an unknown agent, a negative step or an invalid action.
     """
-    agents = [str(a) for a in getattr(policy, "agents", game.possible_agents)]
+    agents = [str(a) for a in policy.agents]
     horizon = int(game.horizon if horizon is None else horizon)
     machines = {a: reward_machine(specs[a]) for a in agents}
     deviator = None if deviate is None else resolve_agent(str(deviate), agents)
@@ -118,7 +120,7 @@ def rollout(
     q_before = dict(qs)  # the machines before reading the current state (what the best response reads)
     states, actions, planned, status, punished = [game.snapshot()], [], [], [], [None]
     first_dev: int | None = None
-    deviator_of = getattr(policy, "deviator", None)
+    deviator_of = policy.deviator if isinstance(policy, ReportsDeviator) else None
 
     def read(t: int, s: EnvState, memory: Any) -> None:
         q_before.update(qs)
@@ -154,7 +156,7 @@ def rollout(
 
     def next_memory(memory: Any, s: EnvState, joint: tuple[int, ...], s2: EnvState, t: int) -> Any:
         memory = policy.next_memory(memory, s, joint, s2, t)
-        punished.append(deviator_of(memory) if callable(deviator_of) else None)
+        punished.append(deviator_of(memory) if deviator_of is not None else None)
         return memory
 
     play_episode(states[0], policy.initial_memory(), horizon, act=act, step=step, next_memory=next_memory, read=read)

@@ -17,7 +17,7 @@ from marl_spec import DependencyNotInstalled
 from marl_spec.evaluation import exact_best_response, exact_scores
 from marl_spec.policy import policy_from_json
 from marl_spec.viz import render_frames, render_rollout, rollout, write_frames
-from marl_spec.viz._common import agent_color
+from marl_spec.viz.colors import agent_color
 from marl_spec.viz.render import NOT_SATISFIED, SATISFIED
 
 

@@ -1,4 +1,5 @@
-"""Shared pieces of ``marl_spec.viz``: agent colours, result loading, agent names.
+"""Shared pieces of ``marl_spec.viz`` and the CLI's viewing commands: result loading, agent
+names, figure saving (the agent colours are ``marl_spec.viz.colors``).
 
 The scenario of a result JSON is found through ``marl_spec.scenarios`` (the entry-point
 registry the CLI reads too), so ``marl_spec`` never imports ``games``.
@@ -12,39 +13,14 @@ from collections.abc import Mapping
 from typing import Any
 
 __all__ = [
-    "AGENT_COLORS",
-    "agent_color",
-    "agent_color_hex",
     "load_policy_record",
     "load_result",
     "resolve_agent",
     "save_figure",
 ]
 
-AGENT_COLORS: tuple[tuple[int, int, int], ...] = (
-    (31, 119, 180),  # blue
-    (214, 39, 40),  # red
-    (44, 160, 44),  # green
-    (255, 127, 14),  # orange
-    (148, 103, 189),  # purple
-    (140, 86, 75),  # brown
-    (227, 119, 194),  # pink
-    (23, 190, 207),  # cyan
-)
-"""One colour per agent index (RGB 0-255), the same in every picture."""
-
 _INDEX = re.compile(r"0|[1-9][0-9]{0,8}", re.ASCII)
 """An agent index as text: ASCII digits, no leading zero."""
-
-
-def agent_color(index: int) -> tuple[int, int, int]:
-    """The RGB colour of agent ``index`` (cycling through ``AGENT_COLORS``)."""
-    return AGENT_COLORS[index % len(AGENT_COLORS)]
-
-
-def agent_color_hex(index: int) -> str:
-    """``agent_color`` as ``#rrggbb`` (for matplotlib)."""
-    return "#{:02x}{:02x}{:02x}".format(*agent_color(index))
 
 
 def load_result(result: str | os.PathLike[str] | Mapping[str, Any]) -> dict[str, Any]:
@@ -72,9 +48,11 @@ def load_policy_record(result: str | os.PathLike[str] | Mapping[str, Any], *, us
 
     Raises:
         ValueError: the file is no result JSON, has no game/spec (or one of the wrong kind) or no
-            policy, or names an unknown scenario; PolicyFormatError: the policy does not fit the game.
+            policy, or names an unknown scenario; PolicyFormatError: the policy does not fit the game,
+            or was computed for other specs than the record's scenario has.
     """
-    from ..policy import policy_from_json
+    from ..errors import PolicyFormatError
+    from ..policy import check_policy_specs, policy_from_json
     from ..run_result import record_scenario
     from ..scenarios import find_scenario
 
@@ -86,7 +64,13 @@ def load_policy_record(result: str | os.PathLike[str] | Mapping[str, Any], *, us
             "`marl-search run` written without --no-policy (benchmark records keep numbers only)"
         )
     scenario = find_scenario(game, k, variant)
-    return data, scenario, policy_from_json(data["policy"], scenario.game)
+    policy = data["policy"]
+    if isinstance(policy, Mapping):  # the record's scenario is the policy's (not only a game it loads into)
+        try:
+            check_policy_specs(policy, scenario.specs, scenario.game)
+        except PolicyFormatError as exc:
+            raise PolicyFormatError(exc.path, f"the result names {scenario.title} (its game and spec fields), but {exc}") from None
+    return data, scenario, policy_from_json(policy, scenario.game)
 
 
 def resolve_agent(agent: str | int, agents: list[str]) -> str:
