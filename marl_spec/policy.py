@@ -29,6 +29,8 @@ from .types import AgentID, EnvState, JointActionTuple
 __all__ = [
     "INITIAL_MEMORY", "JointPolicy", "DeterministicPolicy", "as_tuple", "sample_from",
     "register_policy", "policy_from_json", "policy_types",
+    "TimelessMemory", "BatchedNextMemories", "LumpedNextMemories", "TracksRewardMachines", "memory_is_timeless",
+    "PunishedMemory", "ReadsNext", "IndexedPolicy", "IndexablePolicy", "ReportsDeviator",
 ]
 
 INITIAL_MEMORY: tuple[Any, ...] = ("init",)
@@ -39,21 +41,11 @@ INITIAL_MEMORY: tuple[Any, ...] = ("init",)
 class JointPolicy(Protocol):
     """A finite-state joint policy.
 
-    Optional capabilities (read with ``getattr`` by the exact evaluator, ``marl_spec.evaluation``,
-    and by the certificate's robust DP, ``marl_spec.certificate.robust_dp``, to share work; a
-    policy without them is evaluated and certified all the same, with the same values):
-
-    - ``memory_ignores_time: bool`` (class attribute) — True when ``next_memory`` does not
-      depend on t;
-    - ``next_memories(memory, state, joint_action, next_states, t) -> list`` — the same as
-      ``[next_memory(memory, state, joint_action, s2, t) for s2 in next_states]``, faster;
-    - ``lumped_next_memories(memory, state, joint_action, next_states, t) -> list`` — like
-      ``next_memories``, but memories that no single agent's values (its J along the policy's own
-      run, its best deviation against the others) tell apart may be returned as one (``NashPolicy``
-      drops the punishers' reward-machine states once someone has deviated);
-    - ``reward_machine_state(memory, j) -> int`` with ``machines`` (a list of ℛ_j) — the state of
-      ℛ_j that ``memory`` has read (before the current state): where it is tracked with the very
-      machine being evaluated, the DPs keep one value per node instead of one per state of ℛ_j.
+    Optional capabilities, each a Protocol of its own that the exact evaluator
+    (``marl_spec.evaluation``) and the certificate's robust DP (``marl_spec.certificate.robust_dp``)
+    test with ``isinstance`` to share work (a policy without them is evaluated and certified all
+    the same, with the same values): ``TimelessMemory``, ``BatchedNextMemories``,
+    ``LumpedNextMemories`` and ``TracksRewardMachines``.
     """
 
     agents: list[AgentID]
@@ -89,15 +81,8 @@ class DeterministicPolicy(Protocol):
     what π ⋈ τ follows while nobody deviates: π_ρ of §6.4.3 (``learning.policies.PathPolicy``)
     and any other candidate policy with these methods.
 
-    Optional:
-
-    - ``punished_memory(memory) -> Hashable``, the memory π ⋈ τ keeps for π once somebody has
-      deviated (default: π's memory frozen where the deviation happened; see ``NashPolicy``);
-    - ``read_next(memory, next_state) -> Hashable``, α for a memory that has read its state already;
-    - ``indexed(states) -> obj``, σ and α in array operations over the indices of ``states`` and
-      integer memory ids 0 … ``obj.num_memories`` − 1: ``obj.first(s)`` (``read_first`` from the
-      initial memory), ``obj.action(m, s)``, ``obj.advance(m, s, s2)`` on arrays, ``obj.memory(id)``
-      (the memory itself); ``PlannedPolicy`` has it (``search.planned_policy.IndexedPlan``).
+    Optional capabilities, each a Protocol of its own: ``PunishedMemory`` (read by ``NashPolicy``),
+    ``ReadsNext`` and ``IndexablePolicy`` (read by ``nash.punishment.support_graph``).
     """
 
     agents: list[AgentID]
@@ -126,6 +111,125 @@ class DeterministicPolicy(Protocol):
     def to_json(self) -> dict[str, Any]:
         """Plain JSON that ``policy_from_json`` reads back."""
         ...
+
+
+@runtime_checkable
+class TimelessMemory(Protocol):
+    """A policy that says whether ``next_memory`` depends on t: where ``memory_ignores_time`` is
+    True, the evaluators share the successors of a node across time steps."""
+
+    memory_ignores_time: bool
+
+
+@runtime_checkable
+class BatchedNextMemories(Protocol):
+    """``next_memory`` for several next states of one (memory, state, joint action) at once."""
+
+    def next_memories(
+        self, memory: Hashable, state: EnvState, joint_action: Sequence[int], next_states: Sequence[EnvState], t: int
+    ) -> list[Hashable]:
+        """The same as ``[next_memory(memory, state, joint_action, s2, t) for s2 in next_states]``, faster."""
+        ...
+
+
+@runtime_checkable
+class LumpedNextMemories(Protocol):
+    """``next_memories`` up to memories that no single agent's values tell apart.
+
+    Its values (an agent's J along the policy's own run, its best deviation against the others)
+    are those of ``next_memories``; the robust DP and the exact evaluator's values use it to keep
+    fewer nodes (``NashPolicy`` drops the punishers' reward-machine states once someone has
+    deviated). Not for looking up the nodes of memories met in play.
+    """
+
+    def lumped_next_memories(
+        self, memory: Hashable, state: EnvState, joint_action: Sequence[int], next_states: Sequence[EnvState], t: int
+    ) -> list[Hashable]:
+        """Like ``next_memories``, with memories no one-deviator value tells apart returned as one."""
+        ...
+
+
+@runtime_checkable
+class TracksRewardMachines(Protocol):
+    """A policy whose memory tracks the state of every agent's reward machine ℛ_j.
+
+    Where ``machines[j]`` is the very machine being evaluated, the DPs keep one value per node
+    instead of one per state of ℛ_j.
+    """
+
+    machines: Sequence[Any]
+    """ℛ_j per agent (``spectrl.reward_machine.RewardMachine``), in ``agents`` order."""
+
+    def reward_machine_state(self, memory: Hashable, j: int) -> int:
+        """The state of ℛ_j that ``memory`` has read (before the current state)."""
+        ...
+
+
+@runtime_checkable
+class PunishedMemory(Protocol):
+    """A deterministic policy that says which memory π ⋈ τ keeps for it once somebody has deviated
+    (without it: the memory frozen where the deviation happened; see ``NashPolicy``)."""
+
+    def punished_memory(self, memory: Hashable) -> Hashable:
+        """The memory kept from the deviation on, given the memory at the deviation."""
+        ...
+
+
+@runtime_checkable
+class ReadsNext(Protocol):
+    """A deterministic policy whose α needs no current state once that state has been read."""
+
+    def read_next(self, memory: Hashable, next_state: EnvState) -> Hashable:
+        """α for a memory that has read its state already: the memory after reading ``next_state``."""
+        ...
+
+
+@runtime_checkable
+class IndexedPolicy(Protocol):
+    """σ and α of a deterministic policy in array operations, over the indices of a list of
+    states and integer memory ids 0 … ``num_memories`` − 1."""
+
+    num_memories: int
+
+    def first(self, s: int) -> int:
+        """The memory id after reading state index ``s`` from the initial memory (``read_first``)."""
+        ...
+
+    def action(self, m: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """σ's joint-action index per (memory id, state index) (``action_index``)."""
+        ...
+
+    def advance(self, m: np.ndarray, s: np.ndarray, s2: np.ndarray) -> np.ndarray:
+        """α: the memory id after reading state index ``s2`` from (memory id, state index ``s``)."""
+        ...
+
+    def memory(self, mid: int) -> Hashable:
+        """The policy memory of id ``mid``."""
+        ...
+
+
+@runtime_checkable
+class IndexablePolicy(Protocol):
+    """A deterministic policy that answers for whole arrays at once (``PlannedPolicy`` does,
+    with ``search.planned_policy.IndexedPlan``)."""
+
+    def indexed(self, states: Sequence[EnvState]) -> IndexedPolicy:
+        """σ and α over the indices of ``states``."""
+        ...
+
+
+@runtime_checkable
+class ReportsDeviator(Protocol):
+    """A joint policy whose memory records who deviated first (``NashPolicy``)."""
+
+    def deviator(self, memory: Hashable) -> AgentID | None:
+        """The earliest deviator recorded in ``memory`` (None while nobody has deviated)."""
+        ...
+
+
+def memory_is_timeless(policy: object) -> bool:
+    """Whether ``policy`` declares that its ``next_memory`` ignores t (``TimelessMemory``)."""
+    return isinstance(policy, TimelessMemory) and bool(policy.memory_ignores_time)
 
 
 def as_tuple(agents: Sequence[AgentID], joint_action: Mapping[AgentID, int] | Sequence[int]) -> JointActionTuple:

@@ -27,7 +27,7 @@ from collections.abc import Mapping
 from dataclasses import MISSING, dataclass, field, fields
 from typing import TYPE_CHECKING, Any, Self
 
-from .policy import policy_from_json
+from .policy import JointPolicy, policy_from_json
 from .validation import shown
 from .version import __version__
 
@@ -66,7 +66,7 @@ class RunResult:
 
     algorithm: str
     found: bool
-    policy: Any
+    policy: JointPolicy | None
     welfare: float
     scores: dict[str, float]
     samples: dict[str, int]

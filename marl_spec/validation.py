@@ -257,13 +257,15 @@ def check_game_attributes(game: Any, who: str) -> tuple[list[AgentID], int]:
     return _check_agents(game), _check_horizon(game, who)
 
 
-_SOURCE_ATTRIBUTES = ("name", "needs_model", "candidates")
+_SOURCE_ATTRIBUTES = ("name", "needs_model", "accepted_on_model", "seconds", "candidates")
 """What a candidate source has (``marl_spec.search.candidates.CandidateSource``)."""
 
 
 def check_sources(sources: Any) -> list[Any] | None:
     """None, or ``sources`` as a list after checking it is a list or tuple of candidate sources:
-    objects with a ``name`` (str), a ``needs_model`` (bool) and a callable ``candidates``.
+    objects with a ``name`` (str), ``needs_model`` and ``accepted_on_model`` (bool), ``seconds``
+    (a real number) and a callable ``candidates`` (subclassing ``CandidateSource`` supplies
+    ``accepted_on_model`` = False and ``seconds`` = 0.0).
 
     Raises:
         TypeError: naming ``sources`` and the first entry that is not a source.
@@ -287,6 +289,11 @@ def _source_problem(src: Any) -> str:
         return "has no str `name`"
     if not isinstance(getattr(src, "needs_model", None), bool):
         return "has no bool `needs_model`"
+    if not isinstance(getattr(src, "accepted_on_model", None), bool):
+        return "has no bool `accepted_on_model` (subclass CandidateSource for the default False)"
+    seconds = getattr(src, "seconds", None)
+    if isinstance(seconds, bool) or not isinstance(seconds, (int, float)):
+        return "has no real `seconds` (subclass CandidateSource for the default 0.0)"
     if not callable(getattr(src, "candidates", None)):
         return "has no callable `candidates(context)`"
     return ""

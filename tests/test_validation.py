@@ -177,6 +177,8 @@ def test_bad_possible_agents_are_named_on_entry(agents: object) -> None:
 class _Source:
     name = "mine"
     needs_model = False
+    accepted_on_model = False
+    seconds = 0.0
 
     def candidates(self, context: object) -> list:
         return []
@@ -196,6 +198,17 @@ not_a_source = st.one_of(
 def test_sources_that_are_not_candidate_sources_are_refused_naming_sources(sources: object) -> None:
     with pytest.raises(TypeError, match=r"^sources(\[\d+\])? "):
         check_sources(sources)
+
+
+@pytest.mark.parametrize("member", ["accepted_on_model", "seconds"])
+def test_a_source_without_a_declared_member_is_refused_naming_it(member: str) -> None:
+    members = {"name": "x", "needs_model": False, "accepted_on_model": False, "seconds": 0.0,
+               "candidates": lambda self, c: []}
+    del members[member]
+    source = type("Partial", (), members)()
+    with pytest.raises(TypeError, match=rf"^sources\[0\] .*`{member}`"):
+        check_sources([source])
+    assert check_sources([_Source()])[0].name == "mine"
 
 
 def test_candidate_sources_pass() -> None:

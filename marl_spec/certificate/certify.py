@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from ..markov.empirical import EmpiricalGame
+from ..policy import JointPolicy
 from ..spectrl.reward_machine import RewardMachine
 from .confidence import ConfidenceSets, confidence_sets
 from .robust_dp import AgentBounds, RobustProblem, robust_bounds
@@ -65,8 +66,9 @@ class Certificate:
 
 
 def certify(
-    model: EmpiricalGame, policy: Any, machines: Sequence[RewardMachine], *, p: float, max_pairs: int | None = None,
-    sets: ConfidenceSets | None = None, problem: RobustProblem | None = None, weights: bool = True,
+    model: EmpiricalGame, policy: JointPolicy, machines: Sequence[RewardMachine], *, p: float,
+    max_pairs: int | None = None, sets: ConfidenceSets | None = None, problem: RobustProblem | None = None,
+    weights: bool = True,
 ) -> Certificate:
     """The certificate of ``policy`` from the samples behind ``model``.
 

@@ -29,7 +29,9 @@ from ..errors import StateBudgetExceeded
 from ..markov.budget import DEFAULT_MAX_STATES
 from ..markov.empirical import EmpiricalGame
 from ..markov.estimate import bfs_estimate
+from ..markov.protocols import RestorableGame
 from ..markov.sampler import Sampler
+from ..policy import JointPolicy
 from ..spectrl.ast import Spec
 from ..spectrl.reward_machine import reward_machine
 from ..types import AgentID
@@ -56,7 +58,8 @@ def check_split(samples_per_pair: int) -> int:
 
 
 def reachable_estimate(
-    sampler: Sampler, policy: Any, *, samples_per_pair: int, split: int, horizon: int, max_states: int = DEFAULT_MAX_STATES,
+    sampler: Sampler, policy: JointPolicy, *, samples_per_pair: int, split: int, horizon: int,
+    max_states: int = DEFAULT_MAX_STATES,
 ) -> EmpiricalGame:
     """BFS-ESTIMATE (Alg. 5) on the pairs π and its unilateral deviations play, K draws each.
 
@@ -219,8 +222,9 @@ class CheckReport:
 
 
 def check_result(
-    game: Any, specs: Mapping[AgentID, Spec], policy: Any, *, samples_per_pair: int = 2000, p: float = 0.05,
-    seed: int = 0, epsilon: float | None = None, max_states: int = DEFAULT_MAX_STATES, reachable: bool = False,
+    game: RestorableGame, specs: Mapping[AgentID, Spec], policy: JointPolicy, *, samples_per_pair: int = 2000,
+    p: float = 0.05, seed: int = 0, epsilon: float | None = None, max_states: int = DEFAULT_MAX_STATES,
+    reachable: bool = False,
 ) -> CheckReport:
     """ε̄ of ``policy`` from a fresh BFS-ESTIMATE of ``game`` (module docstring).
 

@@ -10,14 +10,14 @@ over nodes n = (s, m) (state, policy memory) and q (φ_j's reward-machine state 
 
 with n' = (s', next_memory(m, s, a, s', t)): the memory reads the joint action actually played, so a
 deviation triggers π's punishments exactly as in play. A policy may offer ``lumped_next_memories``
-(``NashPolicy`` does): next memories in which memories that every bound values alike are one node
-(after a deviation τ reads only the deviator's reward-machine state), so fewer nodes give the same
-bounds. A builder may also say which rows lead to the same successors (``RobustStep.row_body``):
-without pair weights each such body's min/max is solved once. A cell's value is its successor's;
-the rest cell holds successors the earlier draws never showed (states outside M̃ among them), so it is
-valued at the worst any state could be worth: for L the smallest acceptance probability a run from
-δ(q, s) can have (1 only when every RM state reachable from it accepts, else 0), for U the
-largest (0 only when no accepting RM state is reachable, else 1).
+(``policy.LumpedNextMemories``; ``NashPolicy`` does): next memories in which memories that every
+bound values alike are one node (after a deviation τ reads only the deviator's reward-machine
+state), so fewer nodes give the same bounds. A builder may also say which rows lead to the same
+successors (``RobustStep.row_body``): without pair weights each such body's min/max is solved once.
+A cell's value is its successor's; the rest cell holds successors the earlier draws never showed
+(states outside M̃ among them), so it is valued at the worst any state could be worth: for L the
+smallest acceptance probability a run from δ(q, s) can have (1 only when every RM state reachable
+from it accepts, else 0), for U the largest (0 only when no accepting RM state is reachable, else 1).
 
 Each inner min/max is a linear program over a box intersected with the simplex; it is solved
 exactly by the greedy rule (all cells at their lower bounds, the remaining mass to the best cells
@@ -40,6 +40,7 @@ import numpy.typing as npt
 
 from ..arrays import ranges
 from ..markov.empirical import EmpiricalGame
+from ..policy import BatchedNextMemories, JointPolicy, LumpedNextMemories, TracksRewardMachines, memory_is_timeless
 from ..spectrl.reward_machine import RewardMachine
 from .confidence import ConfidenceSets
 
@@ -95,13 +96,16 @@ def value_bounds_of_machine(rm: RewardMachine) -> tuple[npt.NDArray[np.float64],
 class _Graph:
     """The nodes (s, m) reachable under π and every unilateral deviation, on the cells of C."""
 
-    def __init__(self, model: EmpiricalGame, sets: ConfidenceSets, policy: Any) -> None:
+    def __init__(self, model: EmpiricalGame, sets: ConfidenceSets, policy: JointPolicy) -> None:
         self.model, self.sets, self.policy = model, sets, policy
-        self._batch = getattr(policy, "lumped_next_memories", None) or getattr(policy, "next_memories", None)
+        self._batch = (
+            policy.lumped_next_memories if isinstance(policy, LumpedNextMemories)
+            else policy.next_memories if isinstance(policy, BatchedNextMemories) else None
+        )
         self.ids: dict[int, int] = {}  # (memory id << 32 | s) → node id
         self._memory_ids: dict[Hashable, int] = {}  # memories interned: a nested memory is hashed once per row
         self._memories: list[Hashable] = []
-        self._timeless = bool(getattr(policy, "memory_ignores_time", False))
+        self._timeless = memory_is_timeless(policy)
         self._memo: dict[int, list[int]] = {}  # (n, a) → its cells' nodes, for rows with one next memory
         self.node_state: list[int] = []
         self.node_memory: list[Hashable] = []
@@ -192,7 +196,7 @@ class NodeTable:
     """Nodes (s, m) listed by a builder other than the forward pass (``RobustProblem.build``), e.g.
     π ⋈ τ's from VERIFYNASH's support graph (``search.robust_join``): what the DP reads of a graph."""
 
-    policy: Any
+    policy: JointPolicy
     node_state: list[int]
     machine_states: npt.NDArray[np.int64]
     """(agents, nodes): per agent j, the state of ℛ_j each node's memory has read (before its state),
@@ -553,7 +557,9 @@ class RobustProblem:
         return _others_marginal(st, j, sizes, num_a), aj, np.searchsorted(self.layers[t], st.row_node)
 
     @classmethod
-    def build(cls, model: EmpiricalGame, sets: ConfidenceSets, policy: Any, *, horizon: int | None = None) -> RobustProblem:
+    def build(
+        cls, model: EmpiricalGame, sets: ConfidenceSets, policy: JointPolicy, *, horizon: int | None = None
+    ) -> RobustProblem:
         h = int(model.horizon if horizon is None else horizon)
         graph = _Graph(model, sets, policy)
         layers, steps = _forward(graph, h)
@@ -561,8 +567,9 @@ class RobustProblem:
 
 
 def robust_bounds(
-    model: EmpiricalGame, sets: ConfidenceSets, policy: Any, machines: Sequence[RewardMachine], *, horizon: int | None = None,
-    agents: Sequence[int] | None = None, problem: RobustProblem | None = None, weights: bool = True,
+    model: EmpiricalGame, sets: ConfidenceSets, policy: JointPolicy, machines: Sequence[RewardMachine], *,
+    horizon: int | None = None, agents: Sequence[int] | None = None, problem: RobustProblem | None = None,
+    weights: bool = True,
 ) -> list[AgentBounds]:
     """L_j ≤ J_j(π) and U_j ≥ sup over j's deviations of J_j, for every agent (module docstring).
 
@@ -656,16 +663,15 @@ def _tracked_states(graph: _Graph | NodeTable, rm: RewardMachine, j: int) -> npt
     (``reward_machine_state(memory, j)``, with this very machine): then only that column of the
     value table is ever read from the root, and the DP keeps one column instead of |Q_j|."""
     policy = graph.policy
-    read = getattr(policy, "reward_machine_state", None)
-    own = getattr(policy, "machines", None)
-    if read is None or own is None or j >= len(own):
+    if not isinstance(policy, TracksRewardMachines) or j >= len(policy.machines):
         return None
-    mine = own[j]
+    mine = policy.machines[j]
     if mine.initial != rm.initial or set(mine.accepting) != set(rm.accepting) or not np.array_equal(
             np.asarray(mine.table), np.asarray(rm.table)):
         return None
     if isinstance(graph, NodeTable):
         return np.asarray(graph.machine_states[j], dtype=np.int64)
+    read = policy.reward_machine_state
     return np.fromiter((read(m, j) for m in graph.node_memory), dtype=np.int64, count=len(graph.node_memory))
 
 

@@ -13,10 +13,11 @@ Imports point one way: ``result`` ← ``exact``, ``learned`` ← this package fa
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from ..lazy import lazy_face
-from ..markov.protocols import has_transition_model
+from ..markov.protocols import RestorableGame, has_transition_model
+from ..policy import JointPolicy
 from ..validation import check_seed, positive_int
 
 if TYPE_CHECKING:
@@ -32,9 +33,9 @@ __all__ = ["BestResponse", "Evaluation", "evaluate", "exact_best_response", "exa
 
 
 def evaluate(
-    game: Any,
+    game: RestorableGame,
     specs: Mapping[AgentID, Spec],
-    policy: Any,
+    policy: JointPolicy,
     *,
     exact: bool | None = None,
     episodes: int = 500,

@@ -43,8 +43,9 @@ import numpy as np
 from scipy import sparse
 
 from ..errors import GameCapabilityError
-from ..markov.protocols import has_transition_model
+from ..markov.protocols import ModelledGame, has_transition_model
 from ..markov.sampler import joint_actions_of
+from ..policy import JointPolicy
 from ..progress import ProgressCallback, Steps
 from ..spectrl.ast import Spec
 from ..spectrl.reward_machine import RewardMachine, reward_machine
@@ -323,7 +324,7 @@ class _AgentDP:
 
 
 def exact_scores(
-    game: Any, specs: Mapping[AgentID, Spec], policy: Any, *, horizon: int | None = None,
+    game: ModelledGame, specs: Mapping[AgentID, Spec], policy: JointPolicy, *, horizon: int | None = None,
     on_progress: ProgressCallback | None = None,
 ) -> Evaluation:
     """Exact J_i, best-response values and ε_min of ``policy`` with the game's true model.
@@ -424,7 +425,9 @@ class BestResponse:
         return next(a for a in candidates if values[a] >= best - tolerance)
 
 
-def exact_best_response(game: Any, spec: Spec, policy: Any, agent: AgentID, *, horizon: int | None = None) -> BestResponse:
+def exact_best_response(
+    game: ModelledGame, spec: Spec, policy: JointPolicy, agent: AgentID, *, horizon: int | None = None
+) -> BestResponse:
     """br_i(π) with the game's true model: the action values Q^br behind ``exact_scores``' best response.
 
     Args:

@@ -13,7 +13,9 @@ import numpy as np
 from ..errors import GameCapabilityError
 from ..learning.qlearning import QLearningConfig
 from ..markov.episode import joint_policy_actor, play_episode
+from ..markov.protocols import RestorableGame
 from ..markov.sampler import Sampler
+from ..policy import JointPolicy
 from ..rng import as_generator, child_seed
 from ..spectrl.ast import Spec
 from ..spectrl.reward_machine import RewardMachine, reward_machine
@@ -29,9 +31,9 @@ its value less z/√visits beats π's action's value plus z/√visits (values ar
 
 
 def learned_scores(
-    game: Any,
+    game: RestorableGame,
     specs: Mapping[AgentID, Spec],
-    policy: Any,
+    policy: JointPolicy,
     *,
     episodes: int = 500,
     br_steps: int = 300_000,
@@ -192,7 +194,7 @@ def _greedy(values: list[float], visits: list[int], default: int, caution: float
 
 def learn_best_response(
     sampler: Sampler,
-    policy: Any,
+    policy: JointPolicy,
     rm: RewardMachine,
     i: int,
     *,

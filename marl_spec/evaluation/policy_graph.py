@@ -19,8 +19,9 @@ from typing import Any
 import numpy as np
 
 from ..arrays import ranges
-from ..markov.protocols import declared_initial_state
+from ..markov.protocols import ModelledGame, RestorableGame, declared_initial_state
 from ..markov.sampler import joint_actions_of
+from ..policy import BatchedNextMemories, JointPolicy, LumpedNextMemories, memory_is_timeless
 from ..types import EnvState
 from ..validation import check_distribution
 
@@ -31,7 +32,7 @@ _STRIDE = 1 << 32
 
 
 
-def initial_state(game: Any) -> EnvState:
+def initial_state(game: RestorableGame) -> EnvState:
     """s₀: the game's ``initial_state`` or, failing that, the snapshot after a reset."""
     s0 = declared_initial_state(game)
     if s0 is not None:
@@ -121,10 +122,10 @@ class PolicyGraph:
     any, as one agent's deviations lead to nodes the others never reach.
     """
 
-    def __init__(self, game: Any, policy: Any, horizon: int, *, lumped: bool = False) -> None:
-        """``lumped``: use the policy's ``lumped_next_memories`` where it has one (memories no
-        one-deviator value tells apart made one node: right for values, not for looking up the
-        nodes of memories met in play)."""
+    def __init__(self, game: ModelledGame, policy: JointPolicy, horizon: int, *, lumped: bool = False) -> None:
+        """``lumped``: use the policy's ``lumped_next_memories`` where it has one
+        (``LumpedNextMemories``: memories no one-deviator value tells apart made one node: right
+        for values, not for looking up the nodes of memories met in play)."""
         self.game = game
         self.policy = policy
         self.horizon = horizon
@@ -133,9 +134,11 @@ class PolicyGraph:
         self.joints: list[tuple[int, ...]] = list(itertools.product(*(range(n) for n in self.sizes)))
         self.joint_ids = {a: j for j, a in enumerate(self.joints)}
         self.n_joints = len(self.joints)
-        self.timeless = bool(getattr(policy, "memory_ignores_time", False))
+        self.timeless = memory_is_timeless(policy)
         self._batch = (  # optional batch form of next_memory
-            (lumped and getattr(policy, "lumped_next_memories", None)) or getattr(policy, "next_memories", None))
+            policy.lumped_next_memories if lumped and isinstance(policy, LumpedNextMemories)
+            else policy.next_memories if isinstance(policy, BatchedNextMemories) else None
+        )
         self.states: list[EnvState] = []
         self._state_ids: dict[EnvState, int] = {}
         self.memories: list[Hashable] = []

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 
+from ..policy import DeterministicPolicy, JointPolicy
 from ..types import EnvState, JointActionTuple
 
 __all__ = ["Act", "NextMemory", "play_episode", "joint_policy_actor", "deterministic_actor"]
@@ -63,7 +64,7 @@ def play_episode(
     return horizon, s, mem  # (only for horizon < 0: no state is read)
 
 
-def joint_policy_actor(policy: Any, rng: np.random.Generator) -> tuple[Act, NextMemory]:
+def joint_policy_actor(policy: JointPolicy, rng: np.random.Generator) -> tuple[Act, NextMemory]:
     """``act``/``next_memory`` of a ``JointPolicy``: a_t drawn by ``policy.sample(memory, s_t, t, rng)``
     (a tuple in the policy's agent order)."""
 
@@ -73,7 +74,9 @@ def joint_policy_actor(policy: Any, rng: np.random.Generator) -> tuple[Act, Next
     return act, policy.next_memory
 
 
-def deterministic_actor(policy: Any, joint_actions: Sequence[JointActionTuple]) -> tuple[Act, NextMemory]:
+def deterministic_actor(
+    policy: DeterministicPolicy, joint_actions: Sequence[JointActionTuple]
+) -> tuple[Act, NextMemory]:
     """``act``/``next_memory`` of a ``DeterministicPolicy``: the memory reads s_t first
     (``read_first``), then a_t = ``joint_actions[action_index]``; ``advance`` reads s_{t+1}."""
     read_first, action_index, advance = policy.read_first, policy.action_index, policy.advance

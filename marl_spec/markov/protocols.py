@@ -42,8 +42,8 @@ from ..errors import GameCapabilityError
 from ..types import AgentID, EnvState
 
 __all__ = [
-    "RestorableGame", "TransitionModel", "IndexedSimulator", "FastSampler", "FactoredTransitions", "InitialState",
-    "GameDefaults", "has_factored_transitions",
+    "RestorableGame", "TransitionModel", "ModelledGame", "IndexedSimulator", "FastSampler", "FactoredTransitions",
+    "InitialState", "GameDefaults", "has_factored_transitions",
     "require_capability", "has_transition_model", "has_indexed_simulator", "fast_sampler", "samples_from_model",
     "declared_initial_state", "game_default",
 ]
@@ -86,6 +86,11 @@ class TransitionModel(Protocol):
     def transition_distribution(self, state: EnvState, joint_action: Any) -> Mapping[EnvState, float]:
         """P(state, joint_action, ·) as ``{next_state: probability}`` (probabilities sum to 1)."""
         ...
+
+
+@runtime_checkable
+class ModelledGame(RestorableGame, TransitionModel, Protocol):
+    """A restorable game with its true model: what exact evaluation (``evaluation.exact``) reads."""
 
 
 @runtime_checkable

@@ -24,7 +24,9 @@ from typing import Any
 import numpy as np
 
 from ..jsonio import from_jsonable, to_jsonable
-from ..policy import INITIAL_MEMORY, DeterministicPolicy, as_tuple, policy_from_json, register_policy, sample_from
+from ..policy import (
+    INITIAL_MEMORY, DeterministicPolicy, PunishedMemory, as_tuple, policy_from_json, register_policy, sample_from,
+)
 from ..policy_schema import check_policy_json, seal
 from ..spectrl.parser import parse_spec
 from ..spectrl.reward_machine import JointLabeller, RewardMachine, reward_machine
@@ -57,7 +59,7 @@ class NashPolicy:
         self.machines = list(machines)
         self.punishments = [dict(p) for p in punishments]
         self._labeller = JointLabeller(self.machines)
-        self._forget = getattr(path_policy, "punished_memory", None)
+        self._forget = path_policy.punished_memory if isinstance(path_policy, PunishedMemory) else None
         self._qs_memo: dict[tuple[tuple[int, ...], EnvState], tuple[int, ...]] = {}
         self._last: tuple[Any, Any, tuple[Any, ...]] | None = None  # _step's last (memory, state) and its facts
 

@@ -27,7 +27,7 @@ import numpy.typing as npt
 from ..arrays import unique_rows
 from ..learning.vectorized import KeyTable, PairTable
 from ..markov.empirical import EmpiricalGame
-from ..policy import INITIAL_MEMORY, DeterministicPolicy
+from ..policy import INITIAL_MEMORY, DeterministicPolicy, IndexablePolicy, ReadsNext
 from ..progress import ProgressCallback, Steps
 from ..spectrl.reward_machine import RewardMachine
 from .matrix_game import ZeroSumSolver
@@ -161,17 +161,17 @@ def support_graph(model: EmpiricalGame, policy: DeterministicPolicy, rms: Sequen
 
     Layer by layer in array operations: σ and α are called once per distinct (memory, s) and
     (memory, s, s'), the machines step by table look-ups, and the nodes of layer t + 1 are the
-    distinct (s', m', q⃗') in order of first sight. A policy with ``read_next(memory, s')`` (α
-    once s has been read, as ``PathPolicy`` has) is asked once per distinct (memory, s') instead,
-    and one with ``indexed(states)`` (``PlannedPolicy``) answers for whole arrays at once.
+    distinct (s', m', q⃗') in order of first sight. A policy with ``read_next(memory, s')``
+    (``policy.ReadsNext``: α once s has been read, as ``PathPolicy`` has) is asked once per distinct
+    (memory, s') instead, and one with ``indexed(states)`` (``policy.IndexablePolicy``:
+    ``PlannedPolicy``) answers for whole arrays at once.
     """
     horizon, states, num_s = model.horizon, model.states, model.num_states
     memories: list[Hashable] = []
     sigma: Callable[[npt.NDArray[np.int64], npt.NDArray[np.int64]], npt.NDArray[np.int64]]
     alpha: Callable[[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]], npt.NDArray[np.int64]]
-    indexed = getattr(policy, "indexed", None)
-    if indexed is not None:  # σ and α on arrays, memory ids the policy's own
-        ix = indexed(states)
+    if isinstance(policy, IndexablePolicy):  # σ and α on arrays, memory ids the policy's own
+        ix = policy.indexed(states)
         memories.extend(ix.memory(i) for i in range(ix.num_memories))
         first, sigma, alpha = ix.first(0), ix.action, ix.advance
     else:
@@ -197,9 +197,11 @@ def support_graph(model: EmpiricalGame, policy: DeterministicPolicy, rms: Sequen
 
         sigma_table = KeyTable(sigma_of)  # (sorted keys: a policy may have thousands of memories)
         alpha_table = KeyTable(alpha_of)
-        read_next = getattr(policy, "read_next", None)  # α without s, for memories that have read s (PathPolicy)
-        next_table = PairTable(lambda m, s2: [memory_id(read_next(memories[i], states[j])) for i, j in zip(m.tolist(), s2.tolist())]) \
-            if read_next is not None else None
+        next_table = None
+        if isinstance(policy, ReadsNext):  # α without s, for memories that have read s (PathPolicy)
+            read_next = policy.read_next
+            next_table = PairTable(
+                lambda m, s2: [memory_id(read_next(memories[i], states[j])) for i, j in zip(m.tolist(), s2.tolist())])
         first = memory_id(policy.read_first(INITIAL_MEMORY, states[0]))
 
         def sigma(m: npt.NDArray[np.int64], s: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:

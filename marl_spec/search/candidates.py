@@ -110,14 +110,24 @@ class CandidateContext:
 class CandidateSource(Protocol):
     """A pluggable producer of candidates for HIGHNASHSEARCH.
 
+    A class that subclasses ``CandidateSource`` explicitly inherits the defaults of
+    ``accepted_on_model`` (False) and ``seconds`` (0.0); any other class declares all five members.
+
     Attributes:
         name: written into each candidate's ``source`` and verification record.
         needs_model: False — runs before BFS-ESTIMATE (``context.model`` is None); True — runs
-            after it, with ``punishment`` (``model``, ``labels``, ``tops``) and ``solver`` set.
+            after it, with ``punishment`` (``model``, ``labels``, ``deviated_values``) and ``solver`` set.
+        accepted_on_model: True when every candidate the source returns passes VERIFYNASH on the
+            model it was built from (the planner's plans do by construction); the driver then
+            checks that every source runs on M̃.
+        seconds: wall time the source spent on its own computation (not counted by the sampler's
+            phases) during the current search; the driver records the sum as ``planner_seconds``.
     """
 
     name: str
     needs_model: bool
+    accepted_on_model: bool = False
+    seconds: float = 0.0
 
     def candidates(self, context: CandidateContext) -> list[Candidate]:
         """The source's candidates, best welfare estimate first, ``rank`` 0, 1, …"""

@@ -40,7 +40,7 @@ from ..learning.vectorized import PairTable
 from ..markov.sampler import Sampler
 from ..spectrl.reward_machine import JointLabeller, RewardMachine
 from ..types import AgentID, EnvState
-from .candidates import Candidate, CandidateContext
+from .candidates import Candidate, CandidateContext, CandidateSource
 
 __all__ = ["PathCandidate", "PathCandidates", "prioritized_enumeration", "estimate_welfare", "WelfareRollouts", "JointMachines"]
 
@@ -79,8 +79,11 @@ class PathCandidate:
         )
 
 
-class PathCandidates:
-    """PRIORITIZEDENUMERATION (Alg. 4) as a candidate source: path policies, before BFS-ESTIMATE."""
+class PathCandidates(CandidateSource):
+    """PRIORITIZEDENUMERATION (Alg. 4) as a candidate source: path policies, before BFS-ESTIMATE.
+
+    Its time is the learning phases' (counted by the sampler), so ``seconds`` stays 0.0; its path
+    policies are scored by rollouts, not built to pass on M̃ (``accepted_on_model`` False)."""
 
     name = "path"
     needs_model = False

@@ -25,19 +25,20 @@ compare the two on random games).
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 import numpy.typing as npt
 
 from ..certificate.confidence import ConfidenceSets
 from ..certificate.robust_dp import NodeTable, RobustProblem, RobustStep, compact_ids
 from ..nash.punishment import PunishmentGames, SupportGraph
+from ..policy import JointPolicy
 
 __all__ = ["robust_problem_of"]
 
 
-def robust_problem_of(support: SupportGraph, games: PunishmentGames, sets: ConfidenceSets, policy: Any) -> RobustProblem:
+def robust_problem_of(
+    support: SupportGraph, games: PunishmentGames, sets: ConfidenceSets, policy: JointPolicy
+) -> RobustProblem:
     """The robust DP's nodes and rows of π ⋈ τ on the cells of ``sets``.
 
     Args:

@@ -16,12 +16,14 @@ from marl_spec.search import (
     CandidateContext,
     CandidateSource,
     PathCandidates,
+    PlannedCandidates,
     high_nash_search,
     merge_candidates,
     punishment_strategy,
     verify_candidate,
 )
 from marl_spec.types import EnvState
+from marl_spec.validation import check_sources
 
 SMALL = {"edge_steps": 4000, "rollouts": 200, "samples_per_pair": 400, "candidates": "paths"}
 
@@ -52,7 +54,7 @@ class ConstantPolicy:
         return {"type": "ConstantPolicy"}
 
 
-class ConstantSource:
+class ConstantSource(CandidateSource):
     """A source that needs M̃ (as planned candidates do) and proposes ``ConstantPolicy`` first."""
 
     name = "constant"
@@ -85,6 +87,14 @@ def test_merge_orders_by_welfare_then_source_then_rank() -> None:
 def test_sources_follow_the_protocol() -> None:
     assert isinstance(PathCandidates(), CandidateSource)
     assert isinstance(ConstantSource(), CandidateSource)
+    assert isinstance(PlannedCandidates(), CandidateSource)
+
+
+def test_a_subclass_of_candidate_source_inherits_the_declared_defaults() -> None:
+    source = ConstantSource()
+    assert source.accepted_on_model is False and source.seconds == 0.0
+    assert check_sources([source]) == [source]
+    assert PlannedCandidates().accepted_on_model is True
 
 
 @pytest.fixture(scope="module")
