@@ -37,7 +37,10 @@ from typing import Any
 
 from ..published import ALGORITHMS
 
-__all__ = ["PhaseTime", "Profile", "profile_run", "profile_all", "sampling_floor", "startup_times", "add_profile_parser"]
+__all__ = [
+    "PhaseTime", "Profile", "profile_run", "profile_all", "sampling_floor", "startup_times", "timed_phases",
+    "add_profile_parser",
+]
 
 FLOOR_SAMPLES = 2_000_000
 """Draws the floor is measured on (at most; scaled linearly to the phase's sample count)."""
@@ -134,8 +137,10 @@ def _row(name: str, wall: float, cpu: float, samples: int, floor: float) -> str:
 
 
 @contextlib.contextmanager
-def _timed_phases(phases: dict[str, PhaseTime]) -> Iterator[None]:
-    """Time every ``Sampler.phase`` block (exclusive of nested ones) while the block runs."""
+def timed_phases(phases: dict[str, PhaseTime]) -> Iterator[None]:
+    """Time every ``Sampler.phase`` block (exclusive of nested ones) while the block runs, adding
+    each phase's wall and CPU time to ``phases[name]``; ``Sampler.phase`` is restored on exit,
+    also when the block raises."""
     from ..markov.sampler import Sampler
 
     original = Sampler.phase
@@ -243,7 +248,7 @@ def profile_run(game: str, k: int, algorithm: str, *, seed: int = 0, variant: st
     """
     from ..markov.protocols import has_transition_model
     from ..scenarios import find_scenario
-    from .runner import RunTask, _run_algorithm
+    from .runner import RunTask, run_algorithm
 
     sc = find_scenario(game, k, variant)
     prof = Profile(label=f"{sc.name} φ{sc.k} {algorithm} seed {seed}")
@@ -251,9 +256,9 @@ def profile_run(game: str, k: int, algorithm: str, *, seed: int = 0, variant: st
         prof.startup = startup_times(algorithm)
     task = RunTask(game=sc.name, spec=sc.k, algorithm=algorithm, seed=seed, out="", variant=variant)
     exec(_run_imports(algorithm), {})  # the start-up line's imports, so that the run is timed without them
-    with _timed_phases(prof.phases):
+    with timed_phases(prof.phases):
         wall0, cpu0 = time.perf_counter(), time.process_time()
-        result, _ = _run_algorithm(task, sc)
+        result, _ = run_algorithm(task, sc)
         prof.search_wall, prof.search_cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     samples = {name: int(v) for name, v in result.samples.items() if name != "total"}
     for name, ph in prof.phases.items():

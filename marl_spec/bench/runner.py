@@ -29,7 +29,7 @@ from ..published import default_settings
 from ..run_result import record_identity, run_record
 from ..scenarios import find_scenario
 
-__all__ = ["RunTask", "run_task", "record_path", "timeout_record", "error_record"]
+__all__ = ["RunTask", "run_task", "run_algorithm", "record_path", "timeout_record", "error_record"]
 
 
 @dataclass(frozen=True)
@@ -83,7 +83,13 @@ def error_record(task: RunTask, message: str, wall: float | None = None) -> dict
     }
 
 
-def _run_algorithm(task: RunTask, scenario: Any) -> Any:
+def run_algorithm(task: RunTask, scenario: Any) -> tuple[Any, dict[str, Any]]:
+    """(the algorithm's result, the settings it ran with) for ``task`` on ``scenario``: the harness'
+    defaults for the cell (``default_settings``) updated by the task's own settings.
+
+    Raises:
+        ValueError: an unknown algorithm.
+    """
     settings = {**default_settings(task.game, task.spec, task.algorithm), **task.settings}
     if task.algorithm in ("high-nash", "high-nash-planned", "high-nash-exact"):
         from ..search import high_nash_search
@@ -147,7 +153,7 @@ def run_task(task: RunTask, *, write: bool = True) -> dict[str, Any]:
     wall0, cpu0 = time.perf_counter(), time.process_time()
     try:
         scenario = find_scenario(task.game, task.spec, task.variant or None)
-        result, settings = _run_algorithm(task, scenario)
+        result, settings = run_algorithm(task, scenario)
         ev = note = seconds = None
         if result.found and result.policy is not None and task.evaluate:
             t_eval = time.perf_counter()

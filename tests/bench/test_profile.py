@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from marl_spec.bench.profile import FLOOR_SAMPLES, _timed_phases, profile_run, sampling_floor
+from marl_spec.bench.profile import FLOOR_SAMPLES, timed_phases, profile_run, sampling_floor
 from marl_spec.markov.sampler import Sampler
 
 
@@ -22,7 +22,7 @@ def test_profile_accounts_for_every_sample_and_restores_the_sampler() -> None:
 
 def test_sampler_is_restored_when_the_run_fails() -> None:
     original = Sampler.phase
-    with pytest.raises(RuntimeError), _timed_phases({}):
+    with pytest.raises(RuntimeError), timed_phases({}):
         assert Sampler.phase is not original
         raise RuntimeError("the algorithm failed")
     assert Sampler.phase is original
