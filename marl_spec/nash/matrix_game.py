@@ -13,7 +13,7 @@ and the coalition's optimal strategy y solves the LP
 
 (HiGHS, the solver behind ``scipy.optimize.linprog(method="highs")``); the deviator's optimal
 x is minus the duals of the row constraints. The stage games are tiny (at most a few dozen
-actions a side) and there are thousands of them, so ``_HighsLP`` hands each one to SciPy's
+actions a side) and there are thousands of them, so ``HighsLP`` hands each one to SciPy's
 HiGHS binding directly, with the options and the column-wise matrix ``linprog`` would build:
 the same solver on the same input, so the same solution bit for bit, without ``linprog``'s
 per-call input checking (≈ 90% of its time on a 5 × 5 game). Where that binding is missing
@@ -38,7 +38,7 @@ import numpy.typing as npt
 
 from ..errors import SolverError
 
-__all__ = ["ZeroSumSolution", "solve_zero_sum", "ZeroSumSolver"]
+__all__ = ["ZeroSumSolution", "solve_zero_sum", "ZeroSumSolver", "solve_by_lp", "HighsLP", "highs_lp", "linprog_lp"]
 
 _TOL = 1e-9
 
@@ -160,7 +160,7 @@ def _2_by_n(m: npt.NDArray[np.float64]) -> ZeroSumSolution:
     return ZeroSumSolution(value, y, x, "2-by-n")
 
 
-class _HighsLP:
+class HighsLP:
     """min v s.t. M y − v ≤ 0, Σ y = 1, y ≥ 0 on one reusable HiGHS instance.
 
     Builds the model exactly as ``scipy.optimize.linprog(method="highs")`` does (constraint
@@ -231,8 +231,9 @@ class _HighsLP:
         return x, np.array(solution.row_dual)[:rows], float(self._highs.getObjectiveValue()), ""
 
 
-def _linprog_lp(m: npt.NDArray[np.float64]) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], float, str]:
-    """The same LP through ``scipy.optimize.linprog`` (where SciPy's HiGHS binding is missing)."""
+def linprog_lp(m: npt.NDArray[np.float64]) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], float, str]:
+    """``HighsLP.solve``'s LP through ``scipy.optimize.linprog`` (where SciPy's HiGHS binding is
+    missing): (y and v, the row constraints' duals, v, a failure message or "" when optimal)."""
     from scipy.optimize import linprog
 
     rows, cols = m.shape
@@ -251,22 +252,29 @@ def _linprog_lp(m: npt.NDArray[np.float64]) -> tuple[npt.NDArray[np.float64], np
 _HIGHS = threading.local()  # one HiGHS instance per thread (an instance is not thread-safe)
 
 
-def _lp_backend() -> _HighsLP | None:
-    """This thread's ``_HighsLP`` (created on first use), or None where SciPy has no HiGHS binding."""
+def highs_lp() -> HighsLP | None:
+    """This thread's ``HighsLP`` (created on first use), or None where SciPy has no HiGHS binding."""
     backend = getattr(_HIGHS, "backend", False)
     if backend is False:
         try:
-            backend = _HighsLP()
+            backend = HighsLP()
         except (ImportError, AttributeError):
             backend = None
         _HIGHS.backend = backend
     return backend
 
 
-def _lp(m: npt.NDArray[np.float64]) -> ZeroSumSolution:
+def solve_by_lp(m: npt.NDArray[np.float64]) -> ZeroSumSolution:
+    """The zero-sum game M solved by its LP whatever its shape (``solve_zero_sum`` without the
+    saddle-point and two-action fast paths): direct HiGHS where SciPy has the binding, else
+    ``linprog_lp``.
+
+    Raises:
+        SolverError: the LP was not solved to optimality.
+    """
     rows, cols = m.shape
-    backend = _lp_backend()
-    xs, duals, _, failure = backend.solve(m) if backend is not None else _linprog_lp(m)
+    backend = highs_lp()
+    xs, duals, _, failure = backend.solve(m) if backend is not None else linprog_lp(m)
     if failure:
         raise SolverError(f"zero-sum LP failed: {failure} for a {rows}x{cols} game")
     y = np.clip(xs[:cols], 0.0, None)
@@ -311,7 +319,7 @@ def solve_zero_sum(payoffs: npt.ArrayLike) -> ZeroSumSolution:
         elif m.shape[0] == 2:
             sol = _2_by_n(m)
         else:
-            sol = _lp(m)
+            sol = solve_by_lp(m)
     return _prefer_pure(m, sol)
 
 

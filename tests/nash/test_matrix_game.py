@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from marl_spec.nash.matrix_game import ZeroSumSolver, _linprog_lp, _lp, _lp_backend, solve_zero_sum
+from marl_spec.nash.matrix_game import ZeroSumSolver, highs_lp, linprog_lp, solve_by_lp, solve_zero_sum
 
 
 def _check_optimal(m: np.ndarray, sol) -> None:  # noqa: ANN001
@@ -59,14 +59,14 @@ def test_fast_paths_agree_with_lp(shape: tuple[int, int]) -> None:
     for _ in range(40):
         m = rng.integers(0, 4, size=shape).astype(float) / 3.0
         sol = solve_zero_sum(m)
-        assert sol.value == pytest.approx(_lp(m).value, abs=1e-7)
+        assert sol.value == pytest.approx(solve_by_lp(m).value, abs=1e-7)
         _check_optimal(m, sol)
 
 
 @pytest.mark.parametrize("kind", ["uniform", "ties", "sparse"])
 def test_direct_highs_is_linprog_bit_for_bit(kind: str) -> None:
     # the direct HiGHS call builds linprog's model with linprog's options: same y, duals and v
-    backend = _lp_backend()
+    backend = highs_lp()
     if backend is None:
         pytest.skip("this SciPy has no HiGHS binding: linprog itself is used")
     rng = np.random.default_rng(len(kind))
@@ -78,7 +78,7 @@ def test_direct_highs_is_linprog_bit_for_bit(kind: str) -> None:
         elif kind == "sparse":
             m = np.round(m, 2) * (rng.random((rows, cols)) < 0.5)
         x, duals, value, failure = backend.solve(m)
-        x_ref, duals_ref, value_ref, failure_ref = _linprog_lp(m)
+        x_ref, duals_ref, value_ref, failure_ref = linprog_lp(m)
         assert failure == failure_ref == ""
         assert np.array_equal(x, x_ref) and np.array_equal(duals, duals_ref) and value == value_ref
 
