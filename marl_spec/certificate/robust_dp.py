@@ -46,7 +46,7 @@ from .confidence import ConfidenceSets
 
 __all__ = [
     "AgentBounds", "NodeTable", "RobustProblem", "RobustStep", "compact_ids", "pair_expectations", "robust_bounds",
-    "value_bounds_of_machine",
+    "value_bounds_of_machine", "rows_of", "distinct_rows", "robust_rows", "l1_rows", "row_order",
 ]
 
 
@@ -209,7 +209,7 @@ def compact_ids(ids: npt.NDArray[np.int64]) -> npt.NDArray[Any]:
     return ids.astype(np.int32) if len(ids) == 0 or int(ids.max()) < 2**31 - 1 else ids
 
 
-def _rows_of(st: RobustStep, rows: npt.NDArray[np.int64]) -> tuple[RobustStep, npt.NDArray[np.int64]]:
+def rows_of(st: RobustStep, rows: npt.NDArray[np.int64]) -> tuple[RobustStep, npt.NDArray[np.int64]]:
     """The step restricted to ``rows``, each with its own copy of its body's entries (in order),
     and each kept entry's row in the restriction."""
     bodies = st.bodies(rows)
@@ -220,21 +220,21 @@ def _rows_of(st: RobustStep, rows: npt.NDArray[np.int64]) -> tuple[RobustStep, n
     return sub, np.repeat(np.arange(len(rows), dtype=np.int32), lens)
 
 
-def _distinct_rows(
+def distinct_rows(
     st: RobustStep, rows: npt.NDArray[np.int64], tag: npt.NDArray[np.int64] | None = None,
 ) -> tuple[RobustStep, npt.NDArray[np.int64], npt.NDArray[np.int64]]:
     """``rows`` of ``st`` with one row per distinct (body, ``tag``): (that restriction, as
-    ``_rows_of`` gives it, each row standing for the first of ``rows`` with its body and tag; the
+    ``rows_of`` gives it, each row standing for the first of ``rows`` with its body and tag; the
     row of the restriction that stands for each of ``rows``). ``tag`` ≥ 0 tells apart rows of one
     body that read different value columns."""
     if st.row_body is None:  # every row its own body: nothing to merge
-        sub, entry_row = _rows_of(st, rows)
+        sub, entry_row = rows_of(st, rows)
         return sub, entry_row, np.arange(len(rows), dtype=np.int64)
     key = st.bodies(rows)
     if tag is not None and len(rows):
         key = key * (int(tag.max()) + 1) + tag
     _, first, inv = np.unique(key, return_index=True, return_inverse=True)
-    sub, entry_row = _rows_of(st, rows[first])
+    sub, entry_row = rows_of(st, rows[first])
     return sub, entry_row, inv.reshape(-1)
 
 
@@ -299,7 +299,7 @@ _CACHED_ENTRIES = 1 << 22
 (forecasts reuse them); above it, each call rebuilds one agent's at a time."""
 
 _CHUNK = 1 << 17
-"""Rows × |Q| solved at once by ``_robust_rows``: bounds its temporaries (about 25 arrays of that
+"""Rows × |Q| solved at once by ``robust_rows``: bounds its temporaries (about 25 arrays of that
 many entries) on the largest steps."""
 
 
@@ -321,11 +321,12 @@ def pair_expectations(
         entry_cell=np.arange(len(sets.cells), dtype=np.int64),
     )
     rest = np.broadcast_to(np.asarray(rest_value, dtype=np.float64).reshape(1, nq), (n, nq))
-    robust, _, _ = _robust_rows(step, sets, values[sets.cells], np.ascontiguousarray(rest), maximize=maximize, full=False)
+    robust, _, _ = robust_rows(
+        step, sets, values[sets.cells], np.ascontiguousarray(rest), maximize=maximize, full=False)
     return robust
 
 
-def _robust_rows(
+def robust_rows(
     step: RobustStep, sets: ConfidenceSets, values: npt.NDArray[np.float64], rest_value: npt.NDArray[np.float64], *, maximize: bool,
     full: bool = True,
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
@@ -376,7 +377,7 @@ def _robust_block(
     n = nrows * nq
     base = np.bincount(rows, weights=lo * v, minlength=n)
     slack = per_column(1.0 - np.bincount(rows1, weights=lo1, minlength=nrows))
-    order = _row_order(rows, v, descending=maximize)  # values equal to rounding sort as ties, in any blocking
+    order = row_order(rows, v, descending=maximize)  # values equal to rounding sort as ties, in any blocking
     r_sorted = rows[order]
     v_sorted = v[order]
     cap = (hi - lo)[order]
@@ -388,7 +389,7 @@ def _robust_block(
     robust = base + np.bincount(r_sorted, weights=take * v_sorted, minlength=n)
     if sets.freq is not None and sets.rest_freq is not None and sets.radius is not None:
         freq = per_column(np.concatenate([sets.freq[step.entry_cell], sets.rest_freq[step.row_pair]]))
-        l1 = _l1_rows(rows, v, freq, per_column(sets.radius[step.row_pair] / 2.0), n, maximize=maximize)
+        l1 = l1_rows(rows, v, freq, per_column(sets.radius[step.row_pair] / 2.0), n, maximize=maximize)
         robust = np.minimum(robust, l1) if maximize else np.maximum(robust, l1)
     if not full:
         return robust.reshape(nrows, nq), np.zeros((0, nq)), np.zeros((0, nq))
@@ -406,7 +407,7 @@ def _robust_block(
     return robust.reshape(nrows, nq), point.reshape(nrows, nq), chosen.reshape(n_e, nq)[: len(values)]
 
 
-def _row_order(rows: npt.NDArray[np.int64], v: npt.NDArray[np.float64], *, descending: bool) -> npt.NDArray[np.intp]:
+def row_order(rows: npt.NDArray[np.int64], v: npt.NDArray[np.float64], *, descending: bool) -> npt.NDArray[np.intp]:
     """The permutation ``np.lexsort((±np.round(v, 12), rows))``: by row, then by the value rounded to
     12 decimals (descending if asked), ties in input order. ``np.round(v, 12)`` is rint(v · 10¹²) / 10¹²,
     so the integers rint(v · 10¹²) have the same ties and order; packed under the row into one int64,
@@ -419,14 +420,15 @@ def _row_order(rows: npt.NDArray[np.int64], v: npt.NDArray[np.float64], *, desce
     return np.argsort(packed, kind="stable")
 
 
-def _l1_rows(
+def l1_rows(
     rows: npt.NDArray[np.int64], v: npt.NDArray[np.float64], freq: npt.NDArray[np.float64], mass: npt.NDArray[np.float64],
     nrows: int, *, maximize: bool,
 ) -> npt.NDArray[np.float64]:
     """Per row, max (min) of Σ q v over {q in the simplex : ‖q − p̂‖₁ ≤ 2·mass}: move up to ``mass``
     from the worst (best) cells, in order, to the single best (worst) cell."""
     base = np.bincount(rows, weights=freq * v, minlength=nrows)
-    order = _row_order(rows, v, descending=not maximize)  # per row: worst first, the best last (ties as in _robust_block)
+    # per row: worst first, the best last (ties as in _robust_block)
+    order = row_order(rows, v, descending=not maximize)
     r_sorted = rows[order]
     last = np.r_[r_sorted[1:] != r_sorted[:-1], True]
     cap = np.where(last, 0.0, freq[order])  # the best cell gives nothing
@@ -477,7 +479,7 @@ class RobustProblem:
         out = self._agent.get(key)
         if out is None:
             st = self.steps[t]
-            out = self._agent[key] = _rows_of(st, np.flatnonzero(st.row_prob > 0))
+            out = self._agent[key] = rows_of(st, np.flatnonzero(st.row_prob > 0))
         return out  # type: ignore[return-value]
 
     def on_policy_index(self, t: int) -> npt.NDArray[np.int64]:
@@ -491,7 +493,7 @@ class RobustProblem:
     def on_policy_distinct(
         self, t: int, tag: npt.NDArray[np.int64] | None, owner: Any, *, merge: bool = True,
     ) -> tuple[RobustStep, npt.NDArray[np.int64], npt.NDArray[np.int64]]:
-        """``_distinct_rows`` of π's own rows of step t (``on_policy_index``), ``tag`` per node: one
+        """``distinct_rows`` of π's own rows of step t (``on_policy_index``), ``tag`` per node: one
         robust expectation per distinct body (and value column). ``owner`` (the reward machine the
         tags come from) keys the cache. Where every row has its own body, or with ``merge=False``,
         ``on_policy_rows`` (every row on its own)."""
@@ -514,7 +516,7 @@ class RobustProblem:
         hit = self._agent.get(key)
         if hit is not None and hit[0] is owner:  # (a reference to owner is kept: its id cannot be reused)
             return hit[1:]
-        out = _distinct_rows(st, rows, None if tag is None else tag[st.row_node[rows]])
+        out = distinct_rows(st, rows, None if tag is None else tag[st.row_node[rows]])
         if self.entries <= _CACHED_ENTRIES:
             self._agent[key] = (owner, *out)
         return out
@@ -540,7 +542,7 @@ class RobustProblem:
         out = self._agent.get(key)
         if out is None:
             rows, marg, aj, pos = self.deviation_index(j, t)
-            sub, entry_row = _rows_of(self.steps[t], rows)
+            sub, entry_row = rows_of(self.steps[t], rows)
             out = (sub, entry_row, marg, aj, pos)
             if self.entries <= _CACHED_ENTRIES:
                 self._agent[key] = out
@@ -623,7 +625,7 @@ def robust_bounds(
             rows = problem.on_policy_index(t)
             st, entry_row, inv = problem.on_policy_distinct(t, tag, rm, merge=merge)
             succ = lower[st.entry_node[:, None], succ_col[st.row_node][entry_row]]
-            rob, pt, p_on = _robust_rows(st, sets, succ, lo_q[q_after[st.row_node]], maximize=False, full=weights)
+            rob, pt, p_on = robust_rows(st, sets, succ, lo_q[q_after[st.row_node]], maximize=False, full=weights)
             new_lower = np.zeros_like(lower)
             np.add.at(new_lower, full_step.row_node[rows], full_step.row_prob[rows, None] * rob[inv])
             if weights:  # (every row solved on its own: st is ``on_policy_rows(t)``, inv the identity)
@@ -633,7 +635,7 @@ def robust_bounds(
             rows, marg, aj, pos = problem.deviation_index(j, t)
             st, entry_row, inv = problem.deviation_distinct(j, t, tag, rm, merge=merge)
             succ = upper[st.entry_node[:, None], succ_col[st.row_node][entry_row]]
-            rob, pt, p_dev = _robust_rows(st, sets, succ, hi_q[q_after[st.row_node]], maximize=True, full=weights)
+            rob, pt, p_dev = robust_rows(st, sets, succ, hi_q[q_after[st.row_node]], maximize=True, full=weights)
             del succ
             qa = np.zeros((len(layer), sizes[j], nc))
             np.add.at(qa, (pos, aj), marg[:, None] * rob[inv])
@@ -646,7 +648,7 @@ def robust_bounds(
             # kept for the weights' forward pass, in single precision (they only rank pairs), and of
             # the deviation rows only those whose a_j is j's best for some q
             best = np.flatnonzero((aj[:, None] == choice[pos]).any(axis=1))
-            dev_rows[t] = (*_rows_of(st, best), marg[best], aj[best], pos[best])  # (st: ``deviation_rows(j, t)``'s)
+            dev_rows[t] = (*rows_of(st, best), marg[best], aj[best], pos[best])  # (st: ``deviation_rows(j, t)``'s)
             kept[t] = (gap_on, (rob - pt)[best].astype(np.float32), choice, p_on,
                        p_dev[np.isin(entry_row, best)].astype(np.float32))
         w_on, w_dev = (

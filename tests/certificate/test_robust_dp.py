@@ -185,7 +185,7 @@ def test_inner_problems_match_linear_programming(seed: int, maximize: bool) -> N
     row by row, when several rows (with tied values) are solved in one call."""
     from scipy.optimize import linprog
 
-    from marl_spec.certificate.robust_dp import RobustStep, _l1_rows, _robust_rows
+    from marl_spec.certificate.robust_dp import RobustStep, l1_rows, robust_rows
 
     gen = np.random.default_rng(seed)
     sign = -1.0 if maximize else 1.0
@@ -197,16 +197,16 @@ def test_inner_problems_match_linear_programming(seed: int, maximize: bool) -> N
     los = [np.clip(f - gen.random(len(f)) * 0.2, 0, 1) for f in freqs]
     his = [np.clip(f + gen.random(len(f)) * 0.2, 0, 1) for f in freqs]
     radii = gen.random(num_rows) * 0.5
-    # box ∩ simplex: the greedy of _robust_rows, through a step with one row (and one pair) per row
+    # box ∩ simplex: the greedy of robust_rows, through a step with one row (and one pair) per row
     ptr = np.concatenate([[0], np.cumsum(ks - 1)])
     cat = lambda xs: np.concatenate([x[:-1] for x in xs])  # noqa: E731  (the observed cells)
     step = RobustStep(np.arange(num_rows), np.arange(num_rows), np.ones(num_rows), ptr, np.zeros(ptr[-1], dtype=np.int64),
                       np.arange(ptr[-1]))
     sets = ConfidenceSets(ptr, np.arange(ptr[-1]), cat(los), cat(his), np.array([x[-1] for x in los]), np.array([x[-1] for x in his]),
                           np.ones(num_rows, dtype=np.int64), 0.05, None)
-    got, _, _ = _robust_rows(step, sets, cat(vs)[:, None], np.array([x[-1] for x in vs])[:, None], maximize=maximize)
+    got, _, _ = robust_rows(step, sets, cat(vs)[:, None], np.array([x[-1] for x in vs])[:, None], maximize=maximize)
     rows = np.repeat(np.arange(num_rows), ks)
-    l1 = _l1_rows(rows, np.concatenate(vs), np.concatenate(freqs), radii / 2, num_rows, maximize=maximize)
+    l1 = l1_rows(rows, np.concatenate(vs), np.concatenate(freqs), radii / 2, num_rows, maximize=maximize)
     for i, (k, v, freq, lo, hi, r) in enumerate(zip(ks, vs, freqs, los, his, radii)):
         lp = linprog(sign * v, A_eq=np.ones((1, k)), b_eq=[1.0], bounds=list(zip(lo, hi)), method="highs")
         assert lp.status == 0
@@ -290,7 +290,7 @@ def test_lumped_memories_leave_the_exact_evaluation_unchanged() -> None:
 @given(seed=st.integers(0, 10_000), descending=st.booleans())
 def test_row_order_is_the_two_key_sort(seed: int, descending: bool) -> None:
     """The packed single-key sort gives exactly lexsort((±round(v, 12), rows)), ties and all."""
-    from marl_spec.certificate.robust_dp import _row_order
+    from marl_spec.certificate.robust_dp import row_order
 
     gen = np.random.default_rng(seed)
     n = int(gen.integers(1, 400))
@@ -298,24 +298,24 @@ def test_row_order_is_the_two_key_sort(seed: int, descending: bool) -> None:
     v = gen.choice([0.0, 1.0, 0.5, 1 / 3, 0.25 + 1e-14, 0.25], n) + gen.random(n) * (gen.random(n) < 0.5) - 0.2 * (gen.random(n) < 0.1)
     key = np.round(v, 12)
     want = np.lexsort((-key if descending else key, rows))
-    np.testing.assert_array_equal(_row_order(rows, v, descending=descending), want)
+    np.testing.assert_array_equal(row_order(rows, v, descending=descending), want)
 
 
 def test_rows_of_one_body_are_merged_unless_their_tags_differ() -> None:
-    """``_distinct_rows``: one row per (body, tag), standing for the first of its rows; each row
-    keeps its own copy of its body's entries in ``_rows_of``."""
-    from marl_spec.certificate.robust_dp import RobustStep, _distinct_rows, _rows_of
+    """``distinct_rows``: one row per (body, tag), standing for the first of its rows; each row
+    keeps its own copy of its body's entries in ``rows_of``."""
+    from marl_spec.certificate.robust_dp import RobustStep, distinct_rows, rows_of
 
     # rows 0, 1, 3 share body 0 (cells 0, 1), row 2 has body 1 (cell 2)
     step = RobustStep(np.array([5, 6, 7, 8]), np.array([0, 0, 1, 0]), np.zeros(4), np.array([0, 2, 3]), np.array([10, 11, 12]),
                       np.array([0, 1, 2]), np.array([0, 0, 1, 0]))
-    own, entry_row = _rows_of(step, np.arange(4))
+    own, entry_row = rows_of(step, np.arange(4))
     np.testing.assert_array_equal(own.entry_node, [10, 11, 10, 11, 12, 10, 11])
     np.testing.assert_array_equal(entry_row, [0, 0, 1, 1, 2, 3, 3])
-    sub, _, inv = _distinct_rows(step, np.array([1, 2, 3]))
+    sub, _, inv = distinct_rows(step, np.array([1, 2, 3]))
     np.testing.assert_array_equal(sub.row_node, [6, 7])
     np.testing.assert_array_equal(inv, [0, 1, 0])
-    sub, _, inv = _distinct_rows(step, np.arange(4), tag=np.array([0, 1, 0, 1]))
+    sub, _, inv = distinct_rows(step, np.arange(4), tag=np.array([0, 1, 0, 1]))
     np.testing.assert_array_equal(sub.row_node, [5, 6, 7])
     np.testing.assert_array_equal(inv, [0, 1, 2, 1])
     np.testing.assert_array_equal(sub.entry_node, [10, 11, 10, 11, 12])

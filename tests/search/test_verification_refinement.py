@@ -224,13 +224,13 @@ def test_rows_share_bodies_on_a_small_game() -> None:
 
 
 def _check_shared_bodies(games: PunishmentGames, verdict: Any, sets: Any) -> RobustProblem:
-    from marl_spec.certificate.robust_dp import _rows_of
+    from marl_spec.certificate.robust_dp import rows_of
 
     model, machines = games.model, games.machines
     policy = nash_policy_of(verdict, games)
     listed = robust_problem_of(verdict.support, games, sets, policy)
     alone = RobustProblem(model, listed.graph, listed.layers,
-                          [_rows_of(step, np.arange(len(step.row_node)))[0] for step in listed.steps], listed.horizon)
+                          [rows_of(step, np.arange(len(step.row_node)))[0] for step in listed.steps], listed.horizon)
     assert listed.entries == alone.entries
     for own in alone.steps:  # a body's entries are the cells of its rows' pair
         _, cells = sets.cells_of(own.row_pair)
