@@ -1,11 +1,13 @@
 """Random small stochastic games with a true model, and random memoryful joint policies.
 
 The games follow the protocol (reset/step/snapshot/restore, Discrete action spaces) and expose
-``transition_distribution`` for exact evaluation and ``sample_transitions`` for fast sampling.
+``transition_distribution`` for exact evaluation and ``sample_transitions`` for fast sampling;
+``true_model`` is a game's exact model as an ``EmpiricalGame`` with point confidence sets.
 """
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Hashable
 from typing import Any
 
@@ -13,6 +15,8 @@ import gymnasium
 import numpy as np
 
 from marl_spec import achieve
+from marl_spec.certificate.confidence import ConfidenceSets
+from marl_spec.markov.empirical import EmpiricalGame
 from marl_spec.spectrl.predicates import Atom
 
 
@@ -251,3 +255,39 @@ class FactoredTableGame(PairStateGame):
             g = frozenset(goal)
             out[agent] = achieve(Atom(f"goal_{agent}", lambda s, g=g: 1.0 if tuple(s) in g else -1.0))
         return out
+
+
+def true_model(game: TableGame) -> tuple[EmpiricalGame, ConfidenceSets]:
+    """M = M̃ and sets that are points (l = u = P): the robust DP must then be the exact DP."""
+    joint = [(a, b) for a in range(game.n_actions) for b in range(game.n_actions)]
+    states, index, queue = [0], {0: 0}, deque([0])
+    rows: dict[int, list[dict[int, float]]] = {}
+    while queue:
+        s = queue.popleft()
+        rows[s] = []
+        for a in joint:
+            dist = game.transition_distribution(states[s], a)
+            out = {}
+            for x, p in dist.items():
+                if x not in index:
+                    index[x] = len(states)
+                    states.append(x)
+                    queue.append(index[x])
+                out[index[x]] = p
+            rows[s].append(out)
+    nxt = [[np.array(sorted(r), dtype=np.int64) for r in rows[s]] for s in range(len(states))]
+    cnt = [[np.array([1] * len(r), dtype=np.int64) for r in rows[s]] for s in range(len(states))]
+    model = EmpiricalGame(list(game.possible_agents), (game.n_actions,) * 2, joint, states, game.horizon, 1, nxt, cnt, 0, index)
+    ptr, cells, probs = [0], [], []
+    for s in range(len(states)):
+        for r in rows[s]:
+            keys = sorted(r)
+            cells += keys
+            probs += [r[k] for k in keys]
+            ptr.append(len(cells))
+    n_pairs = len(ptr) - 1
+    sets = ConfidenceSets(
+        np.array(ptr), np.array(cells, dtype=np.int64), np.array(probs), np.array(probs),
+        np.zeros(n_pairs), np.zeros(n_pairs), np.ones(n_pairs, dtype=np.int64), 0.0, None,
+    )
+    return model, sets

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from collections import deque
-
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -12,48 +10,11 @@ from hypothesis import strategies as st
 from marl_spec.certificate.confidence import ConfidenceSets, confidence_sets
 from marl_spec.certificate.robust_dp import robust_bounds, value_bounds_of_machine
 from marl_spec.evaluation import exact_scores
-from marl_spec.markov.empirical import EmpiricalGame
 from marl_spec.markov.estimate import bfs_estimate
 from marl_spec.markov.sampler import Sampler
 from marl_spec.spectrl.reward_machine import reward_machine
 
-from .random_games import RandomPolicy, TableGame
-
-
-def true_model(game: TableGame) -> tuple[EmpiricalGame, ConfidenceSets]:
-    """M = M̃ and sets that are points (l = u = P): the robust DP must then be the exact DP."""
-    joint = [(a, b) for a in range(game.n_actions) for b in range(game.n_actions)]
-    states, index, queue = [0], {0: 0}, deque([0])
-    rows: dict[int, list[dict[int, float]]] = {}
-    while queue:
-        s = queue.popleft()
-        rows[s] = []
-        for a in joint:
-            dist = game.transition_distribution(states[s], a)
-            out = {}
-            for x, p in dist.items():
-                if x not in index:
-                    index[x] = len(states)
-                    states.append(x)
-                    queue.append(index[x])
-                out[index[x]] = p
-            rows[s].append(out)
-    nxt = [[np.array(sorted(r), dtype=np.int64) for r in rows[s]] for s in range(len(states))]
-    cnt = [[np.array([1] * len(r), dtype=np.int64) for r in rows[s]] for s in range(len(states))]
-    model = EmpiricalGame(list(game.possible_agents), (game.n_actions,) * 2, joint, states, game.horizon, 1, nxt, cnt, 0, index)
-    ptr, cells, probs = [0], [], []
-    for s in range(len(states)):
-        for r in rows[s]:
-            keys = sorted(r)
-            cells += keys
-            probs += [r[k] for k in keys]
-            ptr.append(len(cells))
-    n_pairs = len(ptr) - 1
-    sets = ConfidenceSets(
-        np.array(ptr), np.array(cells, dtype=np.int64), np.array(probs), np.array(probs),
-        np.zeros(n_pairs), np.zeros(n_pairs), np.ones(n_pairs, dtype=np.int64), 0.0, None,
-    )
-    return model, sets
+from .random_games import RandomPolicy, TableGame, true_model
 
 
 def exact_gains(game: TableGame, policy: RandomPolicy) -> tuple[dict[str, float], dict[str, float]]:

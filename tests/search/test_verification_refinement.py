@@ -29,8 +29,7 @@ from marl_spec.search.adaptive_estimation import (
 from marl_spec.search.robust_join import robust_problem_of
 from marl_spec.spectrl.reward_machine import reward_machine
 
-from ..certificate.random_games import RandomPolicy, TableGame
-from ..certificate.test_robust_dp import true_model
+from ..certificate.random_games import RandomPolicy, TableGame, true_model
 
 
 def brute_force(game: TableGame, policy: RandomPolicy, model) -> tuple[dict, list[dict]]:
