@@ -331,6 +331,11 @@ class TabularParallelEnv(ParallelEnv):  # type: ignore[misc]
         """The current state: a plain, hashable tuple (see the game's docstring)."""
         return self._state
 
+    def validate_state(self, state: Any) -> State:
+        """``state`` as this game's snapshot; ``ValueError`` saying what is wrong when it is not a
+        state of the game (a loaded policy's states are checked with it)."""
+        return self._validate_state(state)
+
     def restore(self, state: Any) -> dict[str, npt.NDArray[np.int64]]:
         """Resume from ``state``: all agents live, step counter 0. Returns the observations."""
         self._state = self._validate_state(state)

@@ -28,7 +28,7 @@ from .types import AgentID, EnvState, JointActionTuple
 
 __all__ = [
     "INITIAL_MEMORY", "JointPolicy", "DeterministicPolicy", "as_tuple", "sample_from",
-    "register_policy", "policy_from_json", "policy_types",
+    "register_policy", "policy_from_json", "policy_types", "check_policy_specs",
     "TimelessMemory", "BatchedNextMemories", "LumpedNextMemories", "TracksRewardMachines", "memory_is_timeless",
     "PunishedMemory", "ReadsNext", "IndexedPolicy", "IndexablePolicy", "ReportsDeviator",
 ]
@@ -282,7 +282,7 @@ def policy_types() -> list[str]:
     return sorted(set(_REGISTRY) | set(_DEFERRED))
 
 
-def policy_from_json(data: Mapping[str, Any], predicates: Any) -> Any:
+def policy_from_json(data: Mapping[str, Any], predicates: Any, *, specs: Any = None) -> Any:
     """Load any registered policy from its ``to_json`` output (``PathPolicy``, ``NashPolicy``, ``TimedPolicy``, …).
 
     Args:
@@ -290,6 +290,11 @@ def policy_from_json(data: Mapping[str, Any], predicates: Any) -> Any:
             result record holding one under ``"policy"``.
         predicates: the game, or its predicate registry: stored predicates and specs are text,
             re-resolved by name on load, so the game must be configured as when it was saved.
+            When it is a game that validates states (``policy_schema.StateValidation``), every
+            state the policy holds must be one of the game's.
+        specs: the specs (agent → spec or spec text, or one per agent in order) the policy is
+            to be played for: a policy that records its specs (NashPolicy, TimedPolicy) must have
+            been computed for these (a φ4 policy is no policy for φ1).
 
     Returns:
         The policy, in the ``JointPolicy`` interface.
@@ -302,7 +307,7 @@ def policy_from_json(data: Mapping[str, Any], predicates: Any) -> Any:
 
     Example (``sc`` a scenario, ``result`` a ``SearchResult``)::
 
-        policy = policy_from_json(result.to_json()["policy"], sc.game)
+        policy = policy_from_json(result.to_json()["policy"], sc.game, specs=sc.specs)
     """
     from .policy_schema import check_policy_json
 
@@ -320,4 +325,43 @@ def policy_from_json(data: Mapping[str, Any], predicates: Any) -> Any:
     if loader is None:
         check_policy_json(data, predicates)  # raises, naming what is wrong
         raise PolicyFormatError("policy.type", f"policy.type: unknown policy type {kind!r}; expected one of {', '.join(policy_types())}")
+    if specs is not None:
+        check_policy_specs(data, specs, predicates)
     return loader(data, predicates)
+
+
+def check_policy_specs(data: Mapping[str, Any], specs: Any, predicates: Any) -> None:
+    """The policy JSON ``data`` records the specs ``specs`` (agent → spec or text, or a sequence
+    in agent order), compared as parsed specs; nothing to compare when it records none.
+
+    Raises:
+        PolicyFormatError: ``policy.specs[i]``: the policy was computed for another spec.
+        SpecError: a spec text does not parse against ``predicates``.
+    """
+    from .spectrl.parser import parse_spec
+
+    stored = data.get("specs")
+    if not isinstance(stored, list):
+        return
+    agents = list(specs) if isinstance(specs, Mapping) else None
+    wanted = list(specs.values()) if isinstance(specs, Mapping) else list(specs)
+    if len(stored) != len(wanted):
+        raise PolicyFormatError("policy.specs", f"policy.specs: the policy is for {len(stored)} agents' specs, "
+                                f"the game and specs given have {len(wanted)}")
+
+    def canonical(spec: Any) -> str:
+        return str(parse_spec(spec, predicates)) if isinstance(spec, str) else str(spec)
+
+    for i, (theirs, ours) in enumerate(zip(stored, wanted)):
+        if not isinstance(theirs, str):
+            raise PolicyFormatError(f"policy.specs[{i}]", f"policy.specs[{i}]: expected spec text, got {theirs!r:.60}")
+        if theirs != str(ours) and canonical(theirs) != canonical(ours):
+            who = f"{agents[i]}'s" if agents is not None else f"agent {i}'s"
+            raise PolicyFormatError(
+                f"policy.specs[{i}]", f"policy.specs[{i}]: the policy was computed for {who} spec {_cut(theirs)}, "
+                f"not for {_cut(str(ours))}: load it with the scenario it was computed for",
+            )
+
+
+def _cut(text: str, limit: int = 100) -> str:
+    return repr(text) if len(text) <= limit else repr(text[:limit]) + "…"

@@ -11,15 +11,30 @@ JSON path of the offending entry, e.g. ``policy.punishments[1][7][3][0][1]``.
 
 from __future__ import annotations
 
+import contextvars
 import hashlib
 import json
 import math
-from collections.abc import Mapping
-from typing import Any
+from collections.abc import Hashable, Mapping
+from typing import Any, Protocol, runtime_checkable
 
 from .errors import PolicyFormatError
 
-__all__ = ["FORMAT_VERSION", "POLICY_TYPES", "PROBABILITY_TOLERANCE", "check_policy_json", "register_schema", "seal"]
+__all__ = [
+    "FORMAT_VERSION", "POLICY_TYPES", "PROBABILITY_TOLERANCE", "StateValidation", "check_policy_json", "register_schema",
+    "seal",
+]
+
+
+@runtime_checkable
+class StateValidation(Protocol):
+    """A game that can tell its states from other values: every state a loaded policy holds is
+    passed through ``validate_state`` (a policy resealed with states the game does not have is
+    refused)."""
+
+    def validate_state(self, state: Any) -> Hashable:
+        """``state`` as the game's snapshot; ``ValueError`` when it is not one of its states."""
+        ...
 
 FORMAT_VERSION = 2
 """Version 2 added the checksum; files of other versions are refused."""
@@ -98,8 +113,16 @@ def _prob(value: Any, path: str) -> float:
     return float(value)
 
 
+_STATES_SEEN: contextvars.ContextVar[list[tuple[Any, str]] | None] = contextvars.ContextVar("states_seen", default=None)
+"""The states met by the check running in this context, with their JSON paths (checked against
+the game once the whole policy's shape is known)."""
+
+
 def _state(value: Any, path: str) -> None:
     """A snapshot: a number, string, null, or nested lists of those (tuples once loaded)."""
+    seen = _STATES_SEEN.get()
+    if seen is not None:
+        seen.append((value, path))
     stack = [(value, path)]
     while stack:
         item, where = stack.pop()
@@ -334,6 +357,60 @@ def check_policy_json(
     """
     if facts is None:
         facts = _game_facts(predicates)
+    if _STATES_SEEN.get() is not None or not isinstance(predicates, StateValidation):
+        return _check_policy_json(data, path, facts, expected)
+    token = _STATES_SEEN.set([])
+    try:
+        kind = _check_policy_json(data, path, facts, expected)
+        _check_states(predicates, _STATES_SEEN.get() or [])
+    finally:
+        _STATES_SEEN.reset(token)
+    return kind
+
+
+def _check_states(game: StateValidation, states: list[tuple[Any, str]]) -> None:
+    """Each distinct state of a policy is a state of ``game`` (as the game writes it)."""
+    checked: set[str] = set()
+    for value, where in states:
+        key = json.dumps(value, sort_keys=True)
+        if key in checked:
+            continue
+        checked.add(key)
+        state = _as_tuples(value)
+        try:
+            normal = game.validate_state(state)
+        except (ValueError, TypeError, KeyError, IndexError) as exc:
+            raise PolicyFormatError(where, f"{where}: not a state of the game ({_short(str(exc))})") from None
+        if normal != state:
+            raise PolicyFormatError(where, f"{where}: not a state of the game as it writes them (it reads {_short(repr(normal))})")
+
+
+def _as_tuples(value: Any) -> Any:
+    """Nested JSON lists as nested tuples (a snapshot as the game holds it), without recursion."""
+    if not isinstance(value, list):
+        return value
+    out: list[Any] = []
+    stack: list[tuple[list[Any], int, list[Any]]] = [(value, 0, out)]
+    while stack:
+        source, i, target = stack.pop()
+        if i == len(source):
+            if stack:
+                stack[-1][2].append(tuple(target))
+            continue
+        stack.append((source, i + 1, target))
+        item = source[i]
+        if isinstance(item, list):
+            stack.append((item, 0, []))
+        else:
+            target.append(item)
+    return tuple(out)
+
+
+def _short(text: str, limit: int = 120) -> str:
+    return text if len(text) <= limit else text[: limit - 1] + "…"
+
+
+def _check_policy_json(data: Any, path: str, facts: tuple[Any, Any, Any], expected: str | None) -> str:
     if not isinstance(data, Mapping):
         raise _fail(path, "a policy JSON object", data)
     kind = data.get("type")

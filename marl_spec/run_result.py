@@ -130,7 +130,8 @@ class RunResult:
                     f"the record holds a policy: pass the game (or its predicates) as "
                     f"{cls.__name__}.from_json(data, game) to load it"
                 )
-            policy = policy_from_json(policy, predicates)
+            specs = data.get("specs")  # a policy that records its specs must be the record's
+            policy = policy_from_json(policy, predicates, specs=specs if isinstance(specs, Mapping) else None)
         values["policy"] = policy
         return cls(**values)
 
