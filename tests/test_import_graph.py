@@ -18,7 +18,8 @@ import marl_spec
 ROOT = Path(marl_spec.__file__).parent
 
 LAYERS = [
-    {"errors", "types", "version", "jsonio", "arrays", "policy_schema", "scenarios", "published", "lazy", "progress"},
+    {"errors", "types", "version", "jsonio", "arrays", "tables", "policy_schema", "scenarios", "published", "lazy",
+     "progress"},
     {"spectrl", "validation", "rng", "policy", "run_result"},
     {"graph", "markov", "adapters"},
     {"learning", "nash", "certificate"},
@@ -114,6 +115,19 @@ def test_layers_point_down() -> None:
         if _layer(a) is not None and _layer(b) is not None and _layer(b) > _layer(a)  # type: ignore[operator]
     ]
     assert not upward, "imports from a lower layer up: " + ", ".join(f"{a} -> {b}" for a, b in sorted(upward))
+
+
+INDEPENDENT = [("nash", "learning"), ("learning", "nash")]
+"""Rooms of one layer that do not import each other: the verification (nash) and the learners
+(learning) share their generic tables through ``marl_spec.tables`` below both."""
+
+
+@pytest.mark.parametrize(("room", "other"), INDEPENDENT)
+def test_independent_rooms_of_a_layer_do_not_import_each_other(room: str, other: str) -> None:
+    graph = import_graph()
+    found = sorted((a, b) for a, b in graph.edges
+                   if a.split(".")[1:2] == [room] and b.split(".")[1:2] == [other])
+    assert not found, f"marl_spec.{room} imports marl_spec.{other}: " + ", ".join(f"{a} -> {b}" for a, b in found)
 
 
 @pytest.mark.parametrize("foreign", ["games", "tests"])

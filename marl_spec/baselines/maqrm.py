@@ -35,12 +35,12 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from ..learning.vectorized import PairTable
 from ..learning.vectorized import stacked_collision_update as _update
 from ..markov.sampler import Sampler
 from ..rng import as_generator
 from ..spectrl.ast import Spec
 from ..spectrl.reward_machine import RewardMachine, reward_machine
+from ..tables import PairTable
 from ..types import AgentID, ProgressCallback
 from ..validation import check_callback, check_game_and_specs, check_seed, check_specs_on_state
 from .common import BaselineResult, TimedPolicy

@@ -45,11 +45,12 @@ import numpy.typing as npt
 
 from ..graph.product import EdgeMonitor, EdgeStatus
 from ..markov.sampler import Sampler
+from ..tables import PairTable
 from ..types import EnvState
 from ..validation import positive_int
 from .config import QLearningConfig
 from .policies import EdgePolicy
-from .vectorized import IndexedMonitor, MonitorBank, PairTable, RowIndex
+from .vectorized import IndexedMonitor, MonitorBank, RowIndex
 
 __all__ = [
     "DEFAULT_ENVS",

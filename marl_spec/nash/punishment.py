@@ -25,11 +25,11 @@ import numpy as np
 import numpy.typing as npt
 
 from ..arrays import unique_rows
-from ..learning.vectorized import KeyTable, PairTable
 from ..markov.empirical import EmpiricalGame
 from ..policy import INITIAL_MEMORY, DeterministicPolicy, IndexablePolicy, ReadsNext
 from ..progress import ProgressCallback, Steps
 from ..spectrl.reward_machine import RewardMachine
+from ..tables import KeyTable, PairTable
 from .matrix_game import ZeroSumSolver
 from .minmax import PunisherValues, solve_deviated_game
 

@@ -36,9 +36,9 @@ from ..graph.abstract import AbstractGraph
 from ..graph.product import ProductGraph, ProductVertex, product_graph
 from ..learning.policies import EdgePolicy, PathPolicy
 from ..learning.qlearning import EdgeTask, QLearningConfig, learn_edge_policies, reach_distributions
-from ..learning.vectorized import PairTable
 from ..markov.sampler import Sampler
 from ..spectrl.reward_machine import JointLabeller, RewardMachine
+from ..tables import PairTable
 from ..types import AgentID, EnvState
 from .candidates import Candidate, CandidateContext, CandidateSource
 
