@@ -53,13 +53,13 @@ class PunishmentGames:
         model: M̃ from BFS-ESTIMATE.
         machines: ℛ_j per agent, in the model's agent order.
         labels: per agent, ℛ_j's label of every state of M̃.
-        tops: per agent, V^⊤ on M̃ × ℛ_j and the coalition's min-max strategies.
+        deviated_values: per agent, V^⊤ on M̃ × ℛ_j and the coalition's min-max strategies.
     """
 
     model: EmpiricalGame
     machines: tuple[RewardMachine, ...]
     labels: tuple[np.ndarray, ...]
-    tops: tuple[PunisherValues, ...]
+    deviated_values: tuple[PunisherValues, ...]
 
     @classmethod
     def solve(
@@ -70,8 +70,14 @@ class PunishmentGames:
         gets ("punishment games", steps done, n·H)."""
         machines = tuple(machines)
         tick = Steps(on_progress, "punishment games", len(machines) * model.horizon)
-        tops = tuple(solve_deviated_game(model, machines[j], j, solver=solver, tick=tick) for j in range(len(machines)))
-        return cls(model, machines, tuple(rm.labels_of(model.states) for rm in machines), tops)
+        deviated_values = tuple(
+            solve_deviated_game(model, machines[j], j, solver=solver, tick=tick) for j in range(len(machines)))
+        return cls(model, machines, tuple(rm.labels_of(model.states) for rm in machines), deviated_values)
+
+    @property
+    def tops(self) -> tuple[PunisherValues, ...]:
+        """The same as ``deviated_values`` (V^⊤, "V top"), under its short name."""
+        return self.deviated_values
 
 
 @dataclass(eq=False)
@@ -232,7 +238,7 @@ def support_graph(model: EmpiricalGame, policy: DeterministicPolicy, rms: Sequen
 
 
 def deviation_values(
-    graph: SupportGraph, model: EmpiricalGame, tops: Sequence[PunisherValues]
+    graph: SupportGraph, model: EmpiricalGame, deviated_values: Sequence[PunisherValues]
 ) -> tuple[list[float], list[float]]:
     """(dev_j, Ĵ_j) for every agent j by backward induction over the support graph (the
     expectations as sums over each node's edges, in edge order)."""
@@ -240,19 +246,19 @@ def deviation_values(
     sizes = model.action_sizes
     strides = [int(np.prod(sizes[k + 1 :])) for k in range(len(sizes))]
     devs, scores = [], []
-    for j, top in enumerate(tops):
+    for j, punisher in enumerate(deviated_values):
         stride, n_j = strides[j], sizes[j]
-        jv = top.reward[graph.state[horizon], graph.machine[horizon][j]].astype(np.float64)
+        jv = punisher.reward[graph.state[horizon], graph.machine[horizon][j]].astype(np.float64)
         dv = jv.copy()
         for t in range(horizon - 1, -1, -1):
             s, qj, a = graph.state[t], graph.machine[t][j], graph.action[t]
             src, dst, p = graph.source[t], graph.target[t], graph.prob[t]
-            r = top.reward[s, qj]
+            r = punisher.reward[s, qj]
             new_j = r + np.bincount(src, weights=p * jv[dst], minlength=len(s))
             best = np.bincount(src, weights=p * dv[dst], minlength=len(s))  # following σ
             own = (a // stride) % n_j
             base = a - own * stride
-            after = top.after[t]
+            after = punisher.after[t]
             for alt in range(n_j):  # deviating to alt (then punished): W^j_t(s, (alt, σ_{−j}), q_j)
                 value = after[s, base + alt * stride, qj]
                 np.maximum(best, np.where(own == alt, -np.inf, value), out=best)
@@ -270,7 +276,7 @@ def unilateral_deviations(a: int, stride: int, n_j: int) -> list[int]:
     return [base + alt * stride for alt in range(n_j) if alt != own]
 
 def punishment_tables(
-    graph: SupportGraph, model: EmpiricalGame, tops: Sequence[PunisherValues]
+    graph: SupportGraph, model: EmpiricalGame, deviated_values: Sequence[PunisherValues]
 ) -> list[dict[tuple[int, int, int], dict[tuple[int, ...], float]]]:
     """PUNSTRAT: τ[j] on every ⊤ state (t, s, q_j) reachable after a deviation of j from π.
 
@@ -283,9 +289,9 @@ def punishment_tables(
     n_a, num_s = model.num_joint_actions, model.num_states
     strides = [int(np.prod(sizes[k + 1 :])) for k in range(len(sizes))]
     tables = []
-    for j, top in enumerate(tops):
-        stride, n_j, num_q = strides[j], sizes[j], top.next_q.shape[0]
-        offsets = top.coalition_offsets(sizes)
+    for j, punisher in enumerate(deviated_values):
+        stride, n_j, num_q = strides[j], sizes[j], punisher.next_q.shape[0]
+        offsets = punisher.coalition_offsets(sizes)
         reached = np.zeros((horizon + 1, num_s, num_q), dtype=bool)
 
         def mark(t: int, s: npt.NDArray[np.int64], joint: npt.NDArray[np.int64], q2: npt.NDArray[np.int64]) -> None:
@@ -300,14 +306,14 @@ def punishment_tables(
             base = a - own * stride
             for alt in range(n_j):
                 dev = own != alt
-                mark(t + 1, s[dev], base[dev] + alt * stride, top.next_q[qj[dev], s[dev]])
+                mark(t + 1, s[dev], base[dev] + alt * stride, punisher.next_q[qj[dev], s[dev]])
         table: dict[tuple[int, int, int], dict[tuple[int, ...], float]] = {}
         for t in range(horizon):  # the closure under j's actions and the coalition's strategy
             s, q = np.nonzero(reached[t])
-            q2 = top.next_q[q, s]
+            q2 = punisher.next_q[q, s]
             for si, qi in zip(s.tolist(), q.tolist()):
-                table[(t, si, qi)] = top.strategy(t, si, qi)
-            pos, act, _ = top.play(t, s, q)  # every coalition action of τ[j]'s support
+                table[(t, si, qi)] = punisher.strategy(t, si, qi)
+            pos, act, _ = punisher.play(t, s, q)  # every coalition action of τ[j]'s support
             s_all, q_all, joint_all = s[pos], q2[pos], offsets[act]
             for alt in range(n_j):
                 mark(t + 1, s_all, joint_all + alt * stride, q_all)

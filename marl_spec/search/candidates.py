@@ -65,7 +65,8 @@ class CandidateContext:
     Attributes:
         sampler: the run's counting sampler (its phase labels the steps a source takes).
         rng: the run's one generator (a source's draws change every later draw: keep their order).
-        agents: the agents in the game's order (the order of ``machines``, ``labels`` and ``tops``).
+        agents: the agents in the game's order (the order of ``machines``, ``labels`` and
+            ``deviated_values``).
         specs, graphs: φ_i and its abstract graph 𝒢_i per agent.
         machines: ℛ_i per agent, in ``agents`` order.
         horizon: H.
@@ -73,7 +74,8 @@ class CandidateContext:
         default_action: the joint-action index played where a learned policy knows nothing.
         on_progress: the run's progress callback (phase, done, total), or None.
         punishment: M̃, the labels and V^⊤ of every agent (``needs_model`` sources only; also
-            readable as ``model``, ``labels`` and ``tops``), what VERIFYNASH will check against.
+            readable as ``model``, ``labels`` and ``deviated_values``), what VERIFYNASH will check
+            against.
         solver: the run's zero-sum stage-game solver (shared, so its counters cover every LP).
     """
 
@@ -101,9 +103,14 @@ class CandidateContext:
         return None if self.punishment is None else self.punishment.labels
 
     @property
-    def tops(self) -> tuple[PunisherValues, ...] | None:
+    def deviated_values(self) -> tuple[PunisherValues, ...] | None:
         """Per agent j, V^⊤ and the coalition's min-max strategies on M̃ × ℛ_j (None before BFS-ESTIMATE)."""
-        return None if self.punishment is None else self.punishment.tops
+        return None if self.punishment is None else self.punishment.deviated_values
+
+    @property
+    def tops(self) -> tuple[PunisherValues, ...] | None:
+        """The same as ``deviated_values`` (V^⊤, "V top"), under its short name."""
+        return self.deviated_values
 
 
 @runtime_checkable

@@ -37,13 +37,13 @@ __all__ = ["robust_problem_of"]
 
 
 def robust_problem_of(
-    support: SupportGraph, games: PunishmentGames, sets: ConfidenceSets, policy: JointPolicy
+    support: SupportGraph, punishment: PunishmentGames, sets: ConfidenceSets, policy: JointPolicy
 ) -> RobustProblem:
     """The robust DP's nodes and rows of π ⋈ τ on the cells of ``sets``.
 
     Args:
         support: π's support graph in M̃ (``CandidateVerdict.support``).
-        games: the punishment games on M̃ (τ[j] from their ``PunisherValues``).
+        punishment: the punishment games on M̃ (τ[j] from their ``PunisherValues``).
         sets: the confidence sets of M̃'s pairs.
         policy: π ⋈ τ (``nash_policy_of``); the nodes carry the reward-machine states its memories read.
 
@@ -51,7 +51,7 @@ def robust_problem_of(
         ValueError: a cell is no observed successor in ``support`` (``sets`` and ``support`` come from
             different models).
     """
-    model = games.model
+    model = punishment.model
     horizon, sizes = model.horizon, model.action_sizes
     num_s, num_a = model.num_states, model.num_joint_actions
     n_agents = len(sizes)
@@ -60,9 +60,9 @@ def robust_problem_of(
     base = np.concatenate([[0], np.cumsum([len(x) for x in support.state])]).astype(np.int64)
     node_state: list[int] = np.concatenate(support.state).tolist()
     machine_parts = [np.concatenate(support.machine, axis=1)]  # (agents, nodes): the q⃗ each node has read
-    num_q = [top.next_q.shape[0] for top in games.tops]
+    num_q = [punisher.next_q.shape[0] for punisher in punishment.deviated_values]
     top_id = [np.full(num_s * nq, -1, dtype=np.int64) for nq in num_q]  # (s, q_j) → node id, once reached
-    offsets = [top.coalition_offsets(sizes) for top in games.tops]
+    offsets = [punisher.coalition_offsets(sizes) for punisher in punishment.deviated_values]
 
     def distinct(j: int, key: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
         """``np.unique(key)`` for keys s·|Q_j| + q_j, by marking them (no sort)."""
@@ -83,7 +83,8 @@ def robust_problem_of(
             machine_parts.append(lumped)
         return ids[key]
 
-    reached = [np.zeros(0, dtype=np.int64) for _ in games.tops]  # ⊤ keys s·|Q_j| + q_j at the current step
+    # ⊤ keys s·|Q_j| + q_j at the current step
+    reached = [np.zeros(0, dtype=np.int64) for _ in punishment.deviated_values]
     layers: list[npt.NDArray[np.int64]] = []
     steps: list[RobustStep] = []
     for t in range(horizon + 1):
@@ -114,12 +115,12 @@ def robust_problem_of(
         parts_q = [np.where(r_kind >= 0, q[np.maximum(r_kind, 0), r_node_local], 0)]
         parts_local = [r_node_local]
         # ⊤ rows of each deviator j: its every action against τ[j]'s support, τ's mass on its first action
-        for j, (n_j, stride, top) in enumerate(zip(sizes, strides, games.tops)):
+        for j, (n_j, stride, punisher) in enumerate(zip(sizes, strides, punishment.deviated_values)):
             keys = reached[j]
             if len(keys) == 0:
                 continue
             ts, tq = np.divmod(keys, num_q[j])
-            pos, act, cp = top.play(t, ts, tq)
+            pos, act, cp = punisher.play(t, ts, tq)
             cn, cs, cq, cb = top_id[j][keys][pos], ts[pos], tq[pos], offsets[j][act]
             order = np.argsort(cn, kind="stable")  # a node's coalition actions together, in τ's order
             cn, cs, cq, cb, cp = cn[order], cs[order], cq[order], cb[order], cp[order]
@@ -141,7 +142,7 @@ def robust_problem_of(
         q_next = np.zeros(len(row_pair), dtype=np.int64)
         for j in range(n_agents):
             mine = dev_rows[row_kind[dev_rows] == j]
-            q_next[mine] = games.tops[j].next_q[row_q[mine], row_s[mine]]
+            q_next[mine] = punishment.deviated_values[j].next_q[row_q[mine], row_s[mine]]
         width = max(num_q, default=1)
         body_key = (row_kind[dev_rows] * num_pairs + row_pair[dev_rows]) * width + q_next[dev_rows]
         keys, inverse = np.unique(body_key, return_inverse=True)

@@ -75,15 +75,16 @@ def verification_occupancy(problem: RobustProblem, sets: ConfidenceSets) -> Occu
 
 
 
-def candidate_occupancy(support: SupportGraph, games: PunishmentGames, sets: ConfidenceSets) -> Occupancy:
+def candidate_occupancy(support: SupportGraph, punishment: PunishmentGames, sets: ConfidenceSets) -> Occupancy:
     """The occupancies of the module docstring for π ⋈ τ, π the candidate whose support graph in M̃
-    is ``support`` (``CandidateVerdict.support``) and τ PUNSTRAT's on ``games``.
+    is ``support`` (``CandidateVerdict.support``) and τ PUNSTRAT's on ``punishment``.
 
-    Equal to ``verification_occupancy`` on the robust DP's graph of ``nash_policy_of(verdict, games)``:
+    Equal to ``verification_occupancy`` on the robust DP's graph of
+    ``nash_policy_of(verdict, punishment)``:
     while nobody deviates π ⋈ τ walks π's support, and once j has deviated the coalition plays
     τ[j](t, s, q_j), so j's deviation mass lives on the ⊤ states (t, s, q_j), an array per step.
     """
-    model = games.model
+    model = punishment.model
     horizon, sizes = model.horizon, model.action_sizes
     num_s, num_a = model.num_states, model.num_joint_actions
     num_pairs = num_s * num_a
@@ -91,8 +92,9 @@ def candidate_occupancy(support: SupportGraph, games: PunishmentGames, sets: Con
     freq = _cell_freq(sets)
     d_run = np.zeros(num_pairs)
     d_dev = [np.zeros(num_pairs) for _ in sizes]
-    offsets = [top.coalition_offsets(sizes) for top in games.tops]
-    deviated = [np.zeros(num_s * top.next_q.shape[0]) for top in games.tops]  # j's deviation mass over (s, q_j) at step t
+    offsets = [punisher.coalition_offsets(sizes) for punisher in punishment.deviated_values]
+    # j's deviation mass over (s, q_j) at step t
+    deviated = [np.zeros(num_s * punisher.next_q.shape[0]) for punisher in punishment.deviated_values]
     w = np.ones(1)
     for t in range(horizon):
         s, a, q = support.state[t], support.action[t], support.machine[t]
@@ -102,10 +104,10 @@ def candidate_occupancy(support: SupportGraph, games: PunishmentGames, sets: Con
         cell = sets.cell_index(pairs[src], support.state[t + 1][tgt], num_s)
         f = np.where(cell >= 0, freq[cell], 0.0)
         w_next = np.bincount(tgt, weights=w[src] * f, minlength=len(support.state[t + 1]))
-        for j, (n_j, stride, top) in enumerate(zip(sizes, strides, games.tops)):
+        for j, (n_j, stride, punisher) in enumerate(zip(sizes, strides, punishment.deviated_values)):
             if n_j < 2:
                 continue
-            nq = top.next_q.shape[0]
+            nq = punisher.next_q.shape[0]
             # j deviating now, from π's run: each alternative with weight 1/((n_j − 1) H)
             own = (a // stride) % n_j
             alt = np.arange(n_j)
@@ -118,7 +120,7 @@ def candidate_occupancy(support: SupportGraph, games: PunishmentGames, sets: Con
             x = deviated[j]
             nz = np.flatnonzero(x)
             xs, xq = np.divmod(nz, nq)
-            pos, act, prob = top.play(t, xs, xq)
+            pos, act, prob = punisher.play(t, xs, xq)
             c_s, c_q, c_base = xs[pos], xq[pos], offsets[j][act]
             c_w = x[nz][pos] * prob / n_j
             for b in range(n_j):
@@ -130,7 +132,7 @@ def candidate_occupancy(support: SupportGraph, games: PunishmentGames, sets: Con
             d_dev[j] += np.bincount(pj, weights=wj, minlength=num_pairs)
             row, cell = sets.cells_of(pj)
             s2, f2 = sets.cells[cell], freq[cell]
-            q2 = top.next_q[qj[row], sj[row]]
+            q2 = punisher.next_q[qj[row], sj[row]]
             deviated[j] = np.bincount(s2 * nq + q2, weights=wj[row] * f2, minlength=num_s * nq)
         w = w_next
     return d_run, d_dev

@@ -72,16 +72,18 @@ class CandidateVerdict:
         }
 
 
-def verify_candidate(candidate: Candidate, games: PunishmentGames, *, epsilon: float, delta: float) -> CandidateVerdict:
+def verify_candidate(
+    candidate: Candidate, punishment: PunishmentGames, *, epsilon: float, delta: float
+) -> CandidateVerdict:
     """Lines 2-6 of Alg. 6 for one candidate: Ĵ_j and dev_j for every j, and the decision.
 
     Args:
         candidate: π (its policy must be a ``DeterministicPolicy``).
-        games: M̃, ℛ_j, their labels and V^⊤_j, shared by every candidate.
+        punishment: M̃, ℛ_j, their labels and V^⊤_j, shared by every candidate.
         epsilon, delta: ε and δ; the acceptance margin is ε − δ.
     """
-    graph = support_graph(games.model, candidate.policy, games.machines, games.labels)
-    devs, scores = deviation_values(graph, games.model, games.tops)
+    graph = support_graph(punishment.model, candidate.policy, punishment.machines, punishment.labels)
+    devs, scores = deviation_values(graph, punishment.model, punishment.deviated_values)
     margin = epsilon - delta
     ok = all(d <= s + margin + _TOLERANCE for d, s in zip(devs, scores))
     return CandidateVerdict(candidate, ok, tuple(scores), tuple(devs), graph)
@@ -89,7 +91,7 @@ def verify_candidate(candidate: Candidate, games: PunishmentGames, *, epsilon: f
 
 def verify_nash(
     candidates: Sequence[Candidate],
-    games: PunishmentGames,
+    punishment: PunishmentGames,
     *,
     epsilon: float,
     delta: float,
@@ -99,7 +101,7 @@ def verify_nash(
 ) -> list[CandidateVerdict]:
     """The verification loop of Alg. 3: verify candidates in order until one is accepted.
 
-    ``known``: a verdict already computed on ``games`` with the same ε and δ (its candidate's is
+    ``known``: a verdict already computed on ``punishment`` with the same ε and δ (its candidate's is
     not recomputed).
 
     Returns:
@@ -115,7 +117,7 @@ def verify_nash(
         if known is not None and known.candidate is cand:
             verdict = known
         else:
-            verdict = verify_candidate(cand, games, epsilon=epsilon, delta=delta)
+            verdict = verify_candidate(cand, punishment, epsilon=epsilon, delta=delta)
         verdicts.append(verdict)
         if on_progress is not None:
             on_progress("verification", len(verdicts), len(candidates))
@@ -124,7 +126,7 @@ def verify_nash(
     return verdicts
 
 
-def punishment_strategy(verdict: CandidateVerdict, games: PunishmentGames) -> NashPolicy:
+def punishment_strategy(verdict: CandidateVerdict, punishment: PunishmentGames) -> NashPolicy:
     """PUNSTRAT: π ⋈ τ for an accepted verdict, τ[j] keyed by (t, snapshot, q_j).
 
     Raises:
@@ -132,13 +134,13 @@ def punishment_strategy(verdict: CandidateVerdict, games: PunishmentGames) -> Na
     """
     if not verdict.accepted:
         raise ValueError("PUNSTRAT needs an accepted candidate; this verdict rejected it")
-    return nash_policy_of(verdict, games)
+    return nash_policy_of(verdict, punishment)
 
 
-def nash_policy_of(verdict: CandidateVerdict, games: PunishmentGames) -> NashPolicy:
+def nash_policy_of(verdict: CandidateVerdict, punishment: PunishmentGames) -> NashPolicy:
     """π ⋈ τ for a verified candidate, accepted or not (PUNSTRAT's tables on its support; what
     adaptive estimation certifies while it is still refining M̃)."""
-    tables = punishment_tables(verdict.support, games.model, games.tops)
-    states = games.model.states
+    tables = punishment_tables(verdict.support, punishment.model, punishment.deviated_values)
+    states = punishment.model.states
     punishments = [{(t, states[s], q): dist for (t, s, q), dist in table.items()} for table in tables]
-    return NashPolicy(verdict.candidate.policy, games.machines, punishments)
+    return NashPolicy(verdict.candidate.policy, punishment.machines, punishments)

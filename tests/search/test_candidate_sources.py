@@ -110,8 +110,8 @@ def with_and_without() -> tuple[Any, Any, Any, ConstantSource]:
 def test_a_late_source_sees_the_model_and_is_verified_in_welfare_order(with_and_without: Any) -> None:
     sc, plain, both, source = with_and_without
     ctx = source.context
-    assert ctx is not None and ctx.model is not None and ctx.tops is not None and ctx.labels is not None
-    assert len(ctx.tops) == len(ctx.labels) == len(sc.game.possible_agents)
+    assert ctx is not None and ctx.model is not None and ctx.deviated_values is not None and ctx.labels is not None
+    assert len(ctx.deviated_values) == len(ctx.labels) == len(sc.game.possible_agents)
     # it ran after BFS-ESTIMATE and took no simulator step of its own
     assert source.steps_seen == both.samples["total"] == plain.samples["total"]
     first = both.candidates[0]
@@ -133,7 +133,7 @@ def test_adding_a_rejected_source_leaves_the_path_verification_unchanged(with_an
 def test_verify_candidate_and_punstrat_on_a_policy_that_is_not_a_path_policy(with_and_without: Any) -> None:
     sc, _, both, source = with_and_without
     ctx = source.context
-    assert ctx is not None and ctx.model is not None and ctx.labels is not None and ctx.tops is not None
+    assert ctx is not None and ctx.model is not None and ctx.labels is not None and ctx.deviated_values is not None
     punishment = ctx.punishment
     assert isinstance(punishment, PunishmentGames) and punishment.machines == ctx.machines
     cand = ConstantSource().candidates(ctx)[0]

@@ -167,9 +167,9 @@ def _verified_on_an_estimate(seed: int, actions: int, base: int) -> tuple[Punish
     sampler = Sampler(game, rng=np.random.default_rng(seed))
     model = bfs_estimate(sampler, samples_per_pair=base, horizon=game.horizon, split=max(1, base // 10), levels=(base,))
     specs = game.specs()
-    games = PunishmentGames.solve(model, [reward_machine(specs[a]) for a in game.possible_agents], ZeroSumSolver())
-    verdict = verify_candidate(Candidate("test", 0, HashedPlan(seed, actions), 0.0, {}), games, epsilon=0.05, delta=0.01)
-    return games, verdict, confidence_sets(model, 0.05)
+    punishment = PunishmentGames.solve(model, [reward_machine(specs[a]) for a in game.possible_agents], ZeroSumSolver())
+    verdict = verify_candidate(Candidate("test", 0, HashedPlan(seed, actions), 0.0, {}), punishment, epsilon=0.05, delta=0.01)
+    return punishment, verdict, confidence_sets(model, 0.05)
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -177,10 +177,10 @@ def _verified_on_an_estimate(seed: int, actions: int, base: int) -> tuple[Punish
 def test_candidate_occupancy_equals_the_occupancy_on_the_robust_graph_of_pi_join_tau(seed: int, actions: int, base: int) -> None:
     """The occupancy read from π's support graph and τ's tables equals the one walked over the rows of
     the robust DP's graph of π ⋈ τ, on estimated models with held-out draws (cells ⊂ successors)."""
-    games, verdict, sets = _verified_on_an_estimate(seed, actions, base)
-    problem = RobustProblem.build(games.model, sets, nash_policy_of(verdict, games))
+    punishment, verdict, sets = _verified_on_an_estimate(seed, actions, base)
+    problem = RobustProblem.build(punishment.model, sets, nash_policy_of(verdict, punishment))
     want_run, want_dev = verification_occupancy(problem, sets)
-    got_run, got_dev = candidate_occupancy(verdict.support, games, sets)
+    got_run, got_dev = candidate_occupancy(verdict.support, punishment, sets)
     np.testing.assert_allclose(got_run, want_run, atol=1e-12)
     for got, want in zip(got_dev, want_dev):
         np.testing.assert_allclose(got, want, atol=1e-12)
@@ -191,11 +191,11 @@ def test_candidate_occupancy_equals_the_occupancy_on_the_robust_graph_of_pi_join
 def test_the_robust_graph_listed_from_the_support_graph_gives_the_forward_pass_bounds(seed: int, actions: int, base: int) -> None:
     """``robust_problem_of`` (π ⋈ τ's nodes from VERIFYNASH's support graph) and ``RobustProblem.build``
     (the forward pass over any policy) give the same L_j, U_j, pair weights and occupancies."""
-    games, verdict, sets = _verified_on_an_estimate(seed, actions, base)
-    model, machines = games.model, games.machines
-    policy = nash_policy_of(verdict, games)
+    punishment, verdict, sets = _verified_on_an_estimate(seed, actions, base)
+    model, machines = punishment.model, punishment.machines
+    policy = nash_policy_of(verdict, punishment)
     generic = RobustProblem.build(model, sets, policy)
-    listed = robust_problem_of(verdict.support, games, sets, policy)
+    listed = robust_problem_of(verdict.support, punishment, sets, policy)
     for want, got in zip(robust_bounds(model, sets, policy, machines, problem=generic),
                          robust_bounds(model, sets, policy, machines, problem=listed)):
         assert got.on_policy == pytest.approx(want.on_policy, abs=1e-12)
@@ -217,17 +217,17 @@ def test_rows_that_share_a_body_give_the_bounds_of_rows_with_their_own(seed: int
 def test_rows_share_bodies_on_a_small_game() -> None:
     """(The property above, on a game where j's deviations at on-policy nodes and on ⊤ nodes meet
     the same ⊤ successors: some rows do share a body.)"""
-    games, verdict, sets = _verified_on_an_estimate(1, 3, 20)
-    listed = _check_shared_bodies(games, verdict, sets)
+    punishment, verdict, sets = _verified_on_an_estimate(1, 3, 20)
+    listed = _check_shared_bodies(punishment, verdict, sets)
     assert sum(len(st.row_node) - (len(st.entry_ptr) - 1) for st in listed.steps) > 0
 
 
-def _check_shared_bodies(games: PunishmentGames, verdict: Any, sets: Any) -> RobustProblem:
+def _check_shared_bodies(punishment: PunishmentGames, verdict: Any, sets: Any) -> RobustProblem:
     from marl_spec.certificate.robust_dp import rows_of
 
-    model, machines = games.model, games.machines
-    policy = nash_policy_of(verdict, games)
-    listed = robust_problem_of(verdict.support, games, sets, policy)
+    model, machines = punishment.model, punishment.machines
+    policy = nash_policy_of(verdict, punishment)
+    listed = robust_problem_of(verdict.support, punishment, sets, policy)
     alone = RobustProblem(model, listed.graph, listed.layers,
                           [rows_of(step, np.arange(len(step.row_node)))[0] for step in listed.steps], listed.horizon)
     assert listed.entries == alone.entries
