@@ -34,9 +34,11 @@ import os
 import signal
 import sys
 import tempfile
+import threading
 import traceback
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
+from types import FrameType
 from typing import Any, NoReturn
 
 from .progress import UNITS, PhaseLog
@@ -62,6 +64,7 @@ __all__ = [
     "parse_count",
     "run_command",
     "save_json",
+    "swallows_exceptions",
 ]
 
 EXIT_OK = 0
@@ -311,34 +314,109 @@ def _same_file(a: Path, b: Path) -> bool:
 
 
 def save_json(path: str | os.PathLike[str], data: Any) -> Path:
-    """Write ``data`` atomically to ``path``; if that fails, keep it in a temporary file and raise
-    ``CliError`` naming both (nothing computed is lost)."""
+    """Write ``data`` atomically to ``path`` (its temporary file beside it). If that fails (a full
+    disk, a folder gone read-only), nothing computed is lost: the JSON is kept in a file of the
+    temporary folder, or, when that cannot be written either, printed on stdout; the ``CliError``
+    raised names the destination and where the result is."""
     from .jsonio import write_json_atomic
 
     try:
         return write_json_atomic(path, data)
     except OSError as exc:
+        where = _keep(data)
+        raise CliError(f"could not write {str(path)!r} ({exc.strerror or exc}); the result is kept in {where}") from exc
+
+
+def _keep(data: Any) -> str:
+    """Where ``data`` was kept: a new file in the temporary folder, or stdout."""
+    from .jsonio import plain_number
+
+    text = json.dumps(data, indent=1, default=plain_number) + "\n"
+    kept: str | None = None
+    try:
         fd, kept = tempfile.mkstemp(prefix="marl-search-", suffix=".json")
-        with os.fdopen(fd, "w") as fh:
-            json.dump(data, fh, indent=1)
-            fh.write("\n")
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
         os.chmod(kept, 0o666 & ~_umask())
-        raise CliError(f"could not write {str(path)!r} ({exc.strerror or exc}); the result is kept in {kept}") from exc
+        return kept
+    except OSError:
+        if kept is not None and os.path.lexists(kept):
+            os.unlink(kept)
+        sys.stdout.write(text)
+        sys.stdout.flush()
+        return "the JSON printed on stdout above (the temporary folder could not be written either)"
 
 
-def _on_sigterm(signum: int, frame: Any) -> None:
-    raise Terminated
+def swallows_exceptions(frame: FrameType | None) -> bool:
+    """Whether an exception raised at ``frame`` would be printed as "Exception ignored" and lost:
+    inside the import system's own code (its module-lock weakref callback), a weakref callback or
+    a ``__del__`` (the console script ``marl_search.py`` has the same test for its first lines)."""
+    innermost = True
+    while frame is not None:
+        code = frame.f_code
+        if (innermost and code.co_filename.startswith("<frozen importlib")) or code.co_name == "__del__" \
+                or code.co_filename.endswith(("weakref.py", "_weakrefset.py")):
+            return True
+        frame, innermost = frame.f_back, False
+    return False
+
+
+_SIGNAL_EXIT = {signal.SIGINT: EXIT_SIGINT, signal.SIGTERM: EXIT_SIGTERM}
+
+
+def _signal_exception(signum: int) -> BaseException:
+    return KeyboardInterrupt() if signum == signal.SIGINT else Terminated()
 
 
 def run_command(func: Callable[[], int], *, debug: bool, prog: str = "marl-search") -> int:
-    """Run a subcommand: errors become one line and an exit code; tracebacks only with ``debug``."""
+    """Run a subcommand: errors become one line and an exit code; tracebacks only with ``debug``.
+
+    SIGTERM and SIGINT raise ``Terminated`` and ``KeyboardInterrupt`` in the main thread, except
+    where Python would swallow the exception (``swallows_exceptions``): there the signal is sent
+    again 10 ms later. A signal whose exception was swallowed all the same is reported when the
+    command returns: a signal is never lost.
+    """
+    received: list[int] = []
+    timers: list[threading.Timer] = []
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        received.append(signum)
+        if swallows_exceptions(frame):  # sent again in 10 ms, when its exception can no longer be lost
+            timer = threading.Timer(0.01, os.kill, (os.getpid(), signum))
+            timer.daemon = True
+            timers.append(timer)
+            timer.start()
+            return
+        raise _signal_exception(signum)
+
+    previous: dict[int, Any] = {}
+    if _in_main_thread():
+        # Ctrl-C (or kill -INT) interrupts even when the shell started us with SIGINT ignored
+        previous = {sig: signal.signal(sig, on_signal) for sig in _SIGNAL_EXIT}
+    try:
+        code = _outcome(func, debug, prog, received)
+    finally:
+        if previous:
+            for sig in previous:  # from here a signal is only noted: the outcome is being decided
+                signal.signal(sig, lambda signum, frame: received.append(signum))
+            for timer in timers:
+                timer.cancel()
+                timer.join()
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+    if received and code not in _SIGNAL_EXIT.values():  # its exception was swallowed, or it came last
+        signum = signal.Signals(received[0])
+        _report(prog, "interrupted (SIGINT)" if signum == signal.SIGINT else "terminated (SIGTERM)", False, prefix="")
+        return _SIGNAL_EXIT[signum]
+    return code
+
+
+def _outcome(func: Callable[[], int], debug: bool, prog: str, received: Sequence[int]) -> int:
+    """``func()``'s exit code, or the exit code of what it raised (reported on one line). An error
+    raised after a signal arrived is that signal's doing (e.g. a C extension that turned the
+    ``KeyboardInterrupt`` of its import into an ``ImportError``): the signal is reported instead."""
     from .errors import MarlSpecError
 
-    previous = previous_int = None
-    if _in_main_thread():
-        previous = signal.signal(signal.SIGTERM, _on_sigterm)
-        # Ctrl-C (or kill -INT) interrupts even when the shell started us with SIGINT ignored
-        previous_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         code = int(func())
         sys.stdout.flush()  # a reader that has gone shows here, not as an error at exit
@@ -355,17 +433,16 @@ def run_command(func: Callable[[], int], *, debug: bool, prog: str = "marl-searc
     except Terminated:
         _report(prog, "terminated (SIGTERM)", debug, prefix="")
         return EXIT_SIGTERM
-    except (CliError, MarlSpecError, ValueError, OSError) as exc:
-        _report(prog, _one_line(exc), debug)
-        return EXIT_USAGE
     except Exception as exc:  # noqa: BLE001 - a bug: one line, the traceback with --debug
+        if received:
+            signum = signal.Signals(received[0])
+            _report(prog, "interrupted (SIGINT)" if signum == signal.SIGINT else "terminated (SIGTERM)", debug, prefix="")
+            return _SIGNAL_EXIT[signum]
+        if isinstance(exc, (CliError, MarlSpecError, ValueError, OSError)):
+            _report(prog, _one_line(exc), debug)
+            return EXIT_USAGE
         _report(prog, f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for the traceback)", debug)
         return EXIT_INTERNAL
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
-        if previous_int is not None:
-            signal.signal(signal.SIGINT, previous_int)
 
 
 def _stdout_closed() -> bool:
@@ -391,8 +468,6 @@ def _silence_stdout() -> None:
 
 
 def _in_main_thread() -> bool:
-    import threading
-
     return threading.current_thread() is threading.main_thread()
 
 
