@@ -25,7 +25,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from ..jsonio import write_json_atomic
+from ..jsonio import write_json_atomic, write_text_atomic
 from ..markov.budget import DEFAULT_MAX_STATES
 from ..published import THESIS_FIGURES
 from ..scenarios import all_scenarios
@@ -302,10 +302,7 @@ def write_outputs(out: str | os.PathLike[str], seeds: Sequence[int], scenarios: 
     """``OUT/certificate.json`` and ``OUT/certificate.md`` from the records, both atomically."""
     rows = summarize(out, seeds, scenarios)
     json_path = write_json_atomic(Path(out) / "certificate.json", {"command": command, "epsilon": EPSILON, "seeds": list(seeds), "runs": rows})
-    md_path = Path(out) / "certificate.md"
-    tmp = md_path.with_suffix(".md.tmp")
-    tmp.write_text(markdown(rows, seeds, command), encoding="utf-8")
-    os.replace(tmp, md_path)
+    md_path = write_text_atomic(Path(out) / "certificate.md", markdown(rows, seeds, command))
     return Path(json_path), md_path
 
 

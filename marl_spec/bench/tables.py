@@ -17,7 +17,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from ..jsonio import write_json_atomic
+from ..jsonio import write_json_atomic, write_text_atomic
 from ..published import ALGORITHMS, THESIS_FIGURES, ThesisFigure
 from .records import inspect_record
 
@@ -266,10 +266,7 @@ def write_tables(
     if section:
         text = text.rstrip("\n") + "\n\n" + "\n".join(section)
     target = Path(out) if out else Path(results_dir) / "tables.md"
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = target.with_suffix(".md.tmp")
-    tmp.write_text(text + "\n")
-    os.replace(tmp, target)
+    write_text_atomic(target, text + "\n")
     write_json_atomic(
         target.with_name("summary.json"),
         [{"game": k[0], "spec": k[1], "algorithm": k[2], **v} for k, v in sorted(summary.items(), key=lambda kv: (kv[0][0], kv[0][1], _alg_order(kv[0][2])))],
