@@ -257,12 +257,10 @@ def _cmd_render(args: argparse.Namespace) -> int:
     if args.deviation_action is not None and args.deviate is None:
         raise CliError("--deviation-action needs --deviate (the agent that plays it)")
     check_output_file(args.out, suffixes=(".gif", ".mp4", ".png"), inputs=[args.result])
-    rendered = render_rollout(
+    rendered = render_rollout(  # checks --deviate, --deviation-action and --frames before the replay
         args.result, out=None, seed=args.seed, deviate=args.deviate, deviation_step=args.deviation_step,
-        deviation_action=args.deviation_action,
+        deviation_action=args.deviation_action, select=select,
     )
-    if select is not None and max(select) >= len(rendered.frames):
-        raise CliError(f"--frames {args.frames}: the replay has frames 0..{len(rendered.frames) - 1}")
     rendered.path = write_frames(rendered.frames, args.out, fps=args.fps, select=select, columns=args.columns)
     replay = rendered.rollout
     count = len(select) if select is not None else len(rendered.frames)

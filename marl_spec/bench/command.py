@@ -145,6 +145,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         print(f"tables written to {path}")
         return 0
     os.makedirs(args.out, exist_ok=True)
+    for folder in sorted({str(t.path.parent) for t in tasks}):  # every record's folder, before any run
+        check_output_dir(folder, flag="--out: the records' folder")
     try:
         lock = BenchLock(args.out).__enter__()
     except BenchLocked as exc:

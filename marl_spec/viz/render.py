@@ -17,7 +17,7 @@ from typing import Any
 from ..types import AgentID
 from .common import load_policy_record
 from .frames import FrameRenderer, RenderedRollout, make_renderer, register_renderer, render_frames
-from .replay import NOT_SATISFIED, PENDING, SATISFIED, VIOLATED, Rollout, rollout
+from .replay import NOT_SATISFIED, PENDING, SATISFIED, VIOLATED, Rollout, check_deviation, rollout
 from .video import check_writer, write_frames
 
 __all__ = [
@@ -86,6 +86,13 @@ def render_rollout(
     """
     loaded = _load(result)
     sc = loaded.scenario
+    # every argument before any drawing library loads and before the replay
+    check_deviation(sc.game, [str(a) for a in loaded.policy.agents], deviate=deviate, deviation_step=deviation_step,
+                    deviation_action=deviation_action)
+    last = int(sc.game.horizon)
+    if select is not None and any(isinstance(k, bool) or not 0 <= k <= last for k in select):
+        raise ValueError(f"frames {', '.join(str(k) for k in select if not 0 <= k <= last)} out of range: the replay "
+                         f"has frames 0..{last} (H = {last})")
     renderer = make_renderer(sc.game, sc.specs, _short_title(loaded.data))  # a missing extra fails here ...
     if out is not None:
         check_writer(out)  # ... or here, before the replay

@@ -22,7 +22,7 @@ from ..spectrl.reward_machine import reward_machine
 from ..types import AgentID, EnvState
 from .common import resolve_agent
 
-__all__ = ["Rollout", "rollout", "SATISFIED", "VIOLATED", "PENDING", "NOT_SATISFIED"]
+__all__ = ["Rollout", "check_deviation", "rollout", "SATISFIED", "VIOLATED", "PENDING", "NOT_SATISFIED"]
 
 SATISFIED = "satisfied"
 VIOLATED = "violated"
@@ -72,6 +72,33 @@ def _status(rm: Any, q_after: int, final: bool) -> str:
     return NOT_SATISFIED if final else PENDING
 
 
+def check_deviation(
+    game: RestorableGame,
+    agents: list[AgentID],
+    *,
+    deviate: AgentID | int | None,
+    deviation_step: int = 0,
+    deviation_action: int | None = None,
+) -> AgentID | None:
+    """The deviating agent of a replay (None when none deviates), its arguments checked before
+    any replay work: an agent of ``agents`` (id or index), a step >= 0, an action of its space.
+
+    Raises:
+        ValueError: naming the argument.
+    """
+    deviator = None if deviate is None else resolve_agent(str(deviate), agents)
+    if isinstance(deviation_step, bool) or not isinstance(deviation_step, (int, np.integer)) or deviation_step < 0:
+        raise ValueError(f"deviation_step must be an integer >= 0, got {deviation_step!r}")
+    if deviation_action is not None:
+        if deviator is None:
+            raise ValueError("deviation_action needs deviate (the agent that plays it)")
+        n_actions = int(game.action_space(deviator).n)
+        if isinstance(deviation_action, bool) or not isinstance(deviation_action, (int, np.integer)) \
+                or not 0 <= int(deviation_action) < n_actions:
+            raise ValueError(f"deviation_action must be in 0..{n_actions - 1} for {deviator}, got {deviation_action!r}")
+    return deviator
+
+
 def rollout(
     game: RestorableGame,
     specs: Mapping[AgentID, Any],
@@ -103,15 +130,11 @@ def rollout(
     """
     agents = [str(a) for a in policy.agents]
     horizon = int(game.horizon if horizon is None else horizon)
+    deviator = check_deviation(game, agents, deviate=deviate, deviation_step=deviation_step,
+                               deviation_action=deviation_action)
     machines = {a: reward_machine(specs[a]) for a in agents}
-    deviator = None if deviate is None else resolve_agent(str(deviate), agents)
-    if deviation_step < 0:
-        raise ValueError(f"deviation_step must be >= 0, got {deviation_step}")
     br = None
     if deviator is not None:
-        n_actions = int(game.action_space(deviator).n)
-        if deviation_action is not None and not 0 <= int(deviation_action) < n_actions:
-            raise ValueError(f"deviation_action must be in 0..{n_actions - 1} for {deviator}, got {deviation_action}")
         if deviation_action is None:
             br = exact_best_response(game, specs[deviator], policy, deviator, horizon=horizon)
     rng = np.random.default_rng(seed)

@@ -120,7 +120,7 @@ def test_render_checks_frames_and_names_a_corrupt_file(intersection_result: dict
     result = tmp_path / "result.json"
     result.write_text(json.dumps(intersection_result))
     assert main(["render", str(result), "--out", str(tmp_path / "r.png"), "--frames", "99"]) == 2
-    assert "--frames 99: the replay has frames 0..20" in _err_lines(capsys)[0]
+    assert "frames 99 out of range: the replay has frames 0..20" in _err_lines(capsys)[0]
     assert main(["render", str(result), "--out", str(tmp_path / "r.png"), "--deviation-action", "1"]) == 2
     assert "--deviation-action needs --deviate" in _err_lines(capsys)[0]
     corrupt = tmp_path / "corrupt.json"

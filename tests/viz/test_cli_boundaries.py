@@ -1,0 +1,141 @@
+"""The command line fails fast and loses nothing: every error whose cause can be seen before the
+work comes before it (render's deviation and frames, profile's --json, bench's records folder,
+check's oversized input), a result of another game is refused, and a result that cannot be
+written anywhere is printed instead of lost."""
+
+from __future__ import annotations
+
+import errno
+import json
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from marl_spec import cli_support
+from marl_spec.bench import harness, profile
+from marl_spec.cli import main
+from marl_spec.cli_support import CliError, save_json
+from marl_spec.viz import render, replay
+
+
+def _err_lines(capsys: pytest.CaptureFixture[str]) -> list[str]:
+    return [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+
+
+@pytest.fixture
+def result_file(intersection_result: dict[str, Any], tmp_path: Path) -> Path:
+    path = tmp_path / "result.json"
+    path.write_text(json.dumps(intersection_result))
+    return path
+
+
+@pytest.fixture
+def no_replay(monkeypatch: pytest.MonkeyPatch) -> None:
+    def boom(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the replay (or the drawing) started although an argument was invalid")
+
+    monkeypatch.setattr(render, "make_renderer", boom)
+    monkeypatch.setattr(replay, "exact_best_response", boom)
+    monkeypatch.setattr(replay, "play_episode", boom)
+
+
+@pytest.mark.parametrize(("flags", "message"), [
+    (["--deviate", "agent_7"], "unknown agent 'agent_7'"),
+    (["--deviate", "03"], "unknown agent '03'"),
+    (["--deviate", "1", "--deviation-action", "99"], "deviation_action must be in 0..1 for agent_1, got 99"),
+    (["--deviate", "1", "--deviation-action", "-1"], "deviation_action must be in 0..1"),
+    (["--deviation-action", "1"], "--deviation-action needs --deviate"),
+    (["--frames", "21"], "frames 21 out of range: the replay has frames 0..20"),
+    (["--frames", "0,5,400"], "frames 400 out of range"),
+    (["--frames", "-1"], "--frames expects frame numbers >= 0"),
+])
+def test_render_checks_its_arguments_before_the_replay(flags: list[str], message: str, result_file: Path, tmp_path: Path,
+                                                       no_replay: None, capsys: pytest.CaptureFixture[str]) -> None:
+    t0 = time.perf_counter()
+    assert main(["render", str(result_file), "--out", str(tmp_path / "r.png"), *flags]) == 2
+    assert message in _err_lines(capsys)[0]
+    assert time.perf_counter() - t0 < 2.0  # the record's load only (the replay would fail the test at once)
+
+
+def test_profile_json_into_a_folder_is_refused_before_profiling(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                                capsys: pytest.CaptureFixture[str]) -> None:
+    monkeypatch.setattr(profile, "profile_run", lambda *a, **k: pytest.fail("profiled although --json is a folder"))
+    folder = tmp_path / "out.json"
+    folder.mkdir()
+    assert main(["profile", "intersection", "--spec", "1", "--json", str(folder)]) == 2
+    line = _err_lines(capsys)[0]
+    assert f"--json {str(folder)!r} is a folder" in line and ".tmp" not in line
+    assert main(["profile", "intersection", "--spec", "1", "--json", str(tmp_path)]) == 2
+    assert "expected a file ending in .json" in _err_lines(capsys)[0]
+
+
+def test_bench_into_a_read_only_records_folder_is_refused_before_any_run(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    real = tempfile.mkstemp
+
+    def read_only_runs(*args: Any, **kwargs: Any) -> Any:  # root writes anywhere: refuse as a read-only mount would
+        if "runs" in Path(str(kwargs.get("dir", ""))).parts:
+            raise PermissionError(errno.EACCES, "Permission denied")
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(cli_support.tempfile, "mkstemp", read_only_runs)
+    monkeypatch.setattr(harness, "run_grid", lambda *a, **k: pytest.fail("a run started"))
+    argv = ["bench", "--games", "single-lane", "--specs", "1", "--algorithms", "high-nash", "--runs", "1",
+            "--out", str(tmp_path / "results"), "--quiet"]
+    assert main(argv) == 2
+    line = _err_lines(capsys)[0]
+    assert "the records' folder" in line and "runs/single-lane/phi1/high-nash" in line and "Permission denied" in line
+
+
+def test_check_refuses_an_oversized_file_at_once(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    big = tmp_path / "big.json"
+    with open(big, "wb") as fh:
+        fh.truncate(50_000_000)
+    t0 = time.perf_counter()
+    assert main(["check", str(big)]) == 2
+    assert time.perf_counter() - t0 < 0.5
+    line = _err_lines(capsys)[0]
+    assert str(big) in line and "more than the 40 MB" in line
+
+
+@pytest.mark.parametrize(("game", "spec"), [("gridworld", "1"), ("intersection", "4"), ("single-lane", "1")])
+def test_graph_refuses_a_result_of_another_scenario(game: str, spec: str, result_file: Path, tmp_path: Path,
+                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["graph", game, "--spec", spec, "--result", str(result_file), "--out", str(tmp_path / "g.svg")]) == 2
+    assert "is a result of Intersection φ1" in _err_lines(capsys)[0]
+    assert not (tmp_path / "g.svg").exists()
+
+
+def test_a_result_that_cannot_be_written_anywhere_is_printed(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                            capsys: pytest.CaptureFixture[str]) -> None:
+    from marl_spec import jsonio
+
+    def full(*args: Any, **kwargs: Any) -> Any:
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(jsonio, "write_json_atomic", full)
+    monkeypatch.setattr(cli_support.tempfile, "mkstemp", full)  # TMPDIR full too
+    target = tmp_path / "r.json"
+    with pytest.raises(CliError) as info:
+        save_json(target, {"welfare": 0.5, "policy": {"type": "NashPolicy"}})
+    message = str(info.value)
+    assert f"could not write {str(target)!r} (No space left on device)" in message
+    assert "printed on stdout" in message
+    assert json.loads(capsys.readouterr().out) == {"welfare": 0.5, "policy": {"type": "NashPolicy"}}
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_result_kept_in_the_temporary_folder_is_complete(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from marl_spec import jsonio
+
+    monkeypatch.setattr(jsonio, "write_json_atomic", lambda *a: (_ for _ in ()).throw(OSError(errno.ENOSPC, "full")))
+    monkeypatch.setenv("TMPDIR", str(tmp_path))
+    monkeypatch.setattr(tempfile, "tempdir", None)
+    with pytest.raises(CliError) as info:
+        save_json(tmp_path / "sub" / "r.json", {"a": [1, 2]})
+    kept = Path(str(info.value).rsplit(" ", 1)[1])
+    assert kept.parent == tmp_path and json.loads(kept.read_text()) == {"a": [1, 2]}
