@@ -11,7 +11,7 @@ import pytest
 import games
 from marl_spec.evaluation import evaluate, exact_scores, learned_scores
 
-from .toy_games import SPECS, TwoBits
+from ..toy_games import SPECS, TwoBits
 
 
 class GreedyFirst:

@@ -22,7 +22,7 @@ from marl_spec.markov.sampler import joint_actions_of
 from marl_spec.search import high_nash_search
 from marl_spec.spectrl.reward_machine import reward_machine
 
-from .toy_games import SPECS, TwoBits
+from ..toy_games import SPECS, TwoBits
 
 
 def reference_values(game: Any, spec: Any, policy: Any, i: int) -> tuple[float, float]:
