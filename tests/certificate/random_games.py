@@ -2,7 +2,8 @@
 
 The games follow the protocol (reset/step/snapshot/restore, Discrete action spaces) and expose
 ``transition_distribution`` for exact evaluation and ``sample_transitions`` for fast sampling;
-``true_model`` is a game's exact model as an ``EmpiricalGame`` with point confidence sets.
+``true_model`` a game's true successors with point confidence sets at P;
+``HashedPlan`` a deterministic candidate policy with memory.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import numpy as np
 from marl_spec import achieve
 from marl_spec.certificate.confidence import ConfidenceSets
 from marl_spec.markov.empirical import EmpiricalGame
+from marl_spec.policy import INITIAL_MEMORY
 from marl_spec.spectrl.predicates import Atom
 
 
@@ -58,7 +60,8 @@ class TableGame(ModelSampling):
                         w = np.full(k, (1.0 - rare) / (k - 1))
                         w[0] = rare
                     self.table[(s, (a0, a1))] = {int(x): float(p) for x, p in zip(succ, w)}
-        self.goals = {agent: set(gen.choice(states, size=max(1, states // 3), replace=False).tolist()) for agent in self.possible_agents}
+        self.goals = {agent: set(gen.choice(states, size=max(1, states // 3), replace=False).tolist())
+                      for agent in self.possible_agents}
         self.np_random = np.random.default_rng(seed + 1)
         self.state = 0
         self.agents = list(self.possible_agents)
@@ -173,7 +176,9 @@ class RareShortcutRace(PairStateGame):
 
     possible_agents = ["a0", "a1"]
 
-    def __init__(self, *, length: int = 4, horizon: int = 10, rare: float = 0.03, move: float = 0.9, seed: int = 0) -> None:
+    def __init__(
+        self, *, length: int = 4, horizon: int = 10, rare: float = 0.03, move: float = 0.9, seed: int = 0
+    ) -> None:
         self.length, self.horizon, self.rare, self.move = length, horizon, rare, move
         self.initial_state = (0, 0)
         self.np_random = np.random.default_rng(seed)
@@ -228,7 +233,8 @@ class FactoredTableGame(PairStateGame):
                         succ = gen.choice(parts, size=k, replace=False)
                         w = np.array([1.0 - rare, rare]) if (rare and k == 2) else gen.dirichlet(np.ones(k))
                         self.rows[(i, x, a, other)] = {int(s): float(p) for s, p in zip(succ, w)}
-        self.goals = {agent: set(map(tuple, gen.integers(0, parts, size=(2, 2)).tolist())) for agent in self.possible_agents}
+        self.goals = {agent: set(map(tuple, gen.integers(0, parts, size=(2, 2)).tolist()))
+                      for agent in self.possible_agents}
         self.np_random = np.random.default_rng(seed + 1)
         self.state = self.initial_state
         self.agents = list(self.possible_agents)
@@ -240,7 +246,8 @@ class FactoredTableGame(PairStateGame):
         return self.rows[(i, int(s[i]), int(a), int(s[0]) if (self.coupled and i == 1) else 0)]
 
     def transition_distribution(self, s: tuple[int, int], a: tuple[int, int]) -> dict[tuple[int, int], float]:
-        return {(x0, x1): p0 * p1 for x0, p0 in self._row(0, s, a[0]).items() for x1, p1 in self._row(1, s, a[1]).items()}
+        return {(x0, x1): p0 * p1
+                for x0, p0 in self._row(0, s, a[0]).items() for x1, p1 in self._row(1, s, a[1]).items()}
 
     def state_parts(self, s: tuple[int, int]) -> tuple[int, int]:
         return (int(s[0]), int(s[1]))
@@ -258,7 +265,9 @@ class FactoredTableGame(PairStateGame):
 
 
 def true_model(game: TableGame) -> tuple[EmpiricalGame, ConfidenceSets]:
-    """M = M̃ and sets that are points (l = u = P): the robust DP must then be the exact DP."""
+    """M̃ with the true successors of every pair and confidence sets that are points (l = u = P):
+    the robust DP must then be the exact DP. Only the sets carry P (the model counts each successor
+    once); ``markov.estimate.exact_model`` is the true model itself."""
     joint = [(a, b) for a in range(game.n_actions) for b in range(game.n_actions)]
     states, index, queue = [0], {0: 0}, deque([0])
     rows: dict[int, list[dict[int, float]]] = {}
@@ -277,7 +286,8 @@ def true_model(game: TableGame) -> tuple[EmpiricalGame, ConfidenceSets]:
             rows[s].append(out)
     nxt = [[np.array(sorted(r), dtype=np.int64) for r in rows[s]] for s in range(len(states))]
     cnt = [[np.array([1] * len(r), dtype=np.int64) for r in rows[s]] for s in range(len(states))]
-    model = EmpiricalGame(list(game.possible_agents), (game.n_actions,) * 2, joint, states, game.horizon, 1, nxt, cnt, 0, index)
+    model = EmpiricalGame(
+        list(game.possible_agents), (game.n_actions,) * 2, joint, states, game.horizon, 1, nxt, cnt, 0, index)
     ptr, cells, probs = [0], [], []
     for s in range(len(states)):
         for r in rows[s]:
@@ -291,3 +301,32 @@ def true_model(game: TableGame) -> tuple[EmpiricalGame, ConfidenceSets]:
         np.zeros(n_pairs), np.zeros(n_pairs), np.ones(n_pairs, dtype=np.int64), 0.0, None,
     )
     return model, sets
+
+
+class HashedPlan:
+    """A deterministic candidate with memory (steps read, capped at 3; the parity of the last state)."""
+
+    agents = ["a0", "a1"]
+
+    def __init__(self, seed: int, actions: int = 2) -> None:
+        self.seed = seed
+        self.joint_actions = [(a, b) for a in range(actions) for b in range(actions)]
+
+    def initial_memory(self) -> Hashable:
+        return INITIAL_MEMORY
+
+    def read_first(self, memory: Hashable, state: Any) -> Hashable:
+        return (1, int(state) % 2) if memory == INITIAL_MEMORY else memory
+
+    def action_index(self, memory: Hashable, state: Any) -> int:
+        gen = np.random.default_rng([self.seed, int(state), *memory])  # type: ignore[misc]
+        return int(gen.integers(len(self.joint_actions)))
+
+    def action(self, memory: Hashable, state: Any) -> tuple[int, ...]:
+        return self.joint_actions[self.action_index(memory, state)]
+
+    def advance(self, memory: Hashable, state: Any, next_state: Any) -> Hashable:
+        return (min(memory[0] + 1, 3), int(next_state) % 2)  # type: ignore[index]
+
+    def to_json(self) -> dict[str, Any]:
+        return {"type": "hashed-test-plan", "seed": self.seed}

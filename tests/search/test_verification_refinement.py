@@ -17,7 +17,6 @@ from marl_spec.markov.estimate import bfs_estimate
 from marl_spec.markov.sampler import Sampler
 from marl_spec.nash.matrix_game import ZeroSumSolver
 from marl_spec.nash.punishment import PunishmentGames
-from marl_spec.policy import INITIAL_MEMORY
 from marl_spec.search import Candidate, verify_candidate
 from marl_spec.search.adaptive_estimation import (
     AdaptiveRule,
@@ -29,7 +28,7 @@ from marl_spec.search.adaptive_estimation import (
 from marl_spec.search.robust_join import robust_problem_of
 from marl_spec.spectrl.reward_machine import reward_machine
 
-from ..certificate.random_games import RandomPolicy, TableGame, true_model
+from ..certificate.random_games import HashedPlan, RandomPolicy, TableGame, true_model
 
 
 def brute_force(game: TableGame, policy: RandomPolicy, model) -> tuple[dict, list[dict]]:
@@ -129,35 +128,6 @@ def test_refinements_stay_on_levels_within_room_and_on_the_verified_pairs() -> N
         assert rule.base + n in rule.levels
     # pairs off every verified process get nothing, however loose they are
     assert not support.all()
-
-
-class HashedPlan:
-    """A deterministic candidate with memory (steps read, capped at 3; the parity of the last state)."""
-
-    agents = ["a0", "a1"]
-
-    def __init__(self, seed: int, actions: int = 2) -> None:
-        self.seed = seed
-        self.joint_actions = [(a, b) for a in range(actions) for b in range(actions)]
-
-    def initial_memory(self):
-        return INITIAL_MEMORY
-
-    def read_first(self, memory, state):
-        return (1, int(state) % 2) if memory == INITIAL_MEMORY else memory
-
-    def action_index(self, memory, state) -> int:
-        gen = np.random.default_rng([self.seed, int(state), *memory])
-        return int(gen.integers(len(self.joint_actions)))
-
-    def action(self, memory, state):
-        return self.joint_actions[self.action_index(memory, state)]
-
-    def advance(self, memory, state, next_state):
-        return (min(memory[0] + 1, 3), int(next_state) % 2)
-
-    def to_json(self):
-        return {"type": "hashed-test-plan", "seed": self.seed}
 
 
 def _verified_on_an_estimate(seed: int, actions: int, base: int) -> tuple[PunishmentGames, Any, Any]:
