@@ -171,3 +171,14 @@ def test_the_check_section_prints_what_the_readme_shows(tmp_path: Path) -> None:
     record = json.loads((tmp_path / "sl1.json").read_text())
     assert same_to_the_digits_shown(prose.group(2), str(record["epsilon_bound"]))
     assert same_to_the_digits_shown(prose.group(3), f"{record['samples'] / 1e6:.3f}M")  # a run record: the total
+
+
+def test_the_layout_names_every_room_and_top_level_module() -> None:
+    """The Layout section lists every package and every top-level module of marl_spec."""
+    block = README.split("## Layout", 1)[1].split("```text", 1)[1].split("```", 1)[0]
+    package = ROOT / "marl_spec"
+    rooms = sorted(p.name for p in package.iterdir() if (p / "__init__.py").exists())
+    modules = sorted(p.name for p in package.glob("*.py") if p.name != "__init__.py")
+    missing = [f"{room}/" for room in rooms if not re.search(rf"(?m)^\s+{room}/", block)]
+    missing += [m for m in modules if not re.search(rf"(?<![\w/]){re.escape(m)}", block)]
+    assert not missing, f"the README's Layout section does not name: {', '.join(missing)}"
