@@ -210,14 +210,19 @@ def test_a_registry_that_is_not_one_is_a_library_error() -> None:
 
 huge = st.one_of(st.integers(min_value=MAX_COUNT + 1, max_value=10**40), st.just(2**63), st.just(10**30))
 not_a_flag = st.one_of(
-    st.sampled_from(["no", "False", "", "0"]), st.integers(), st.floats(allow_nan=False), st.lists(st.booleans(), min_size=1, max_size=2),
+    st.sampled_from(["no", "False", "", "0"]),
+    st.integers(),
+    st.floats(allow_nan=False),
+    st.lists(st.booleans(), min_size=1, max_size=2),
 )
 SETTLE = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 
 
 @SETTLE
-@given(name=st.sampled_from(["samples_per_pair", "edge_steps", "rollouts", "episode_cap", "max_states", "max_candidates"]),
-       value=huge)
+@given(
+    name=st.sampled_from(["samples_per_pair", "edge_steps", "rollouts", "episode_cap", "max_states", "max_candidates"]),
+    value=huge,
+)
 def test_search_counts_beyond_the_bound_are_refused_by_name(name: str, value: int, no_work: None) -> None:
     sc = games.scenario("single-lane", 1)
     extra = {"candidates": "paths"} if name == "samples_per_pair" else {}
@@ -229,7 +234,9 @@ def test_search_counts_beyond_the_bound_are_refused_by_name(name: str, value: in
 @given(value=st.one_of(huge, st.integers(max_value=0), st.floats(), st.booleans(), st.text(max_size=4)))
 def test_a_sample_budget_outside_its_range_is_refused(value: object, no_work: None) -> None:
     sc = games.scenario("single-lane", 1)
-    with pytest.raises(ValueError, match=r'^sample_budget must be "verify", "certify" or a positive number of samples \(1 to'):
+    with pytest.raises(
+        ValueError, match=r'^sample_budget must be "verify", "certify" or a positive number of samples \(1 to'
+    ):
         high_nash_search(sc.game, sc.specs, sample_budget=value)
 
 

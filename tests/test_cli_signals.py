@@ -41,8 +41,21 @@ def test_a_signal_during_the_start_of_a_run_is_one_line_and_its_exit_code(
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     for delay in delays:
         proc = subprocess.Popen(  # a long run: it cannot end before the signal
-            [sys.executable, str(SCRIPT), "run", "gridworld", "--spec", "5", "--quiet", "--out", str(tmp_path / "r.json")],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, text=True,
+            [
+                sys.executable,
+                str(SCRIPT),
+                "run",
+                "gridworld",
+                "--spec",
+                "5",
+                "--quiet",
+                "--out",
+                str(tmp_path / "r.json"),
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            env=env,
+            text=True,
             # Python's own SIGINT default in the child (a background job's children inherit SIGINT ignored)
             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
         )

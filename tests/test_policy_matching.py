@@ -52,7 +52,9 @@ def test_the_built_in_games_validate_states() -> None:
 
 
 @pytest.mark.parametrize("where", ["punishment", "path table"])
-def test_a_resealed_policy_with_states_of_no_such_game_is_refused(where: str, records: dict[int, dict[str, Any]]) -> None:
+def test_a_resealed_policy_with_states_of_no_such_game_is_refused(
+    where: str, records: dict[int, dict[str, Any]]
+) -> None:
     sc = games.scenario("intersection", 1)
     policy = copy.deepcopy(records[1]["policy"])
     if where == "punishment":
@@ -81,7 +83,9 @@ def test_a_policy_of_another_spec_is_refused(records: dict[int, dict[str, Any]])
         policy_from_json(records[4]["policy"], phi1.game, specs=list(phi1.specs.values())[:2])
 
 
-def test_a_record_whose_spec_field_is_not_its_policys_is_refused(records: dict[int, dict[str, Any]], tmp_path: Path) -> None:
+def test_a_record_whose_spec_field_is_not_its_policys_is_refused(
+    records: dict[int, dict[str, Any]], tmp_path: Path
+) -> None:
     moved = {**records[4], "spec": 1}  # a φ4 record relabelled φ1
     with pytest.raises(PolicyFormatError, match="the result names Intersection φ1.*computed for"):
         load_policy_record(moved, use="check")
@@ -124,6 +128,8 @@ def test_a_bench_record_copied_to_another_runs_path_is_not_counted_there(moved_t
 def test_a_bench_record_seed_of_the_wrong_kind_is_corrupt(seed: Any, tmp_path: Path) -> None:
     path = record_path(tmp_path, "intersection", 1, "high-nash", 0)
     path.parent.mkdir(parents=True)
-    path.write_text(json.dumps({"game": "intersection", "spec": 1, "algorithm": "high-nash", "seed": seed, "status": "ok"}))
+    path.write_text(
+        json.dumps({"game": "intersection", "spec": 1, "algorithm": "high-nash", "seed": seed, "status": "ok"})
+    )
     data, problem = inspect_record(path)
     assert data is None and problem is not None and "seed" in problem

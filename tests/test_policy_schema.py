@@ -24,7 +24,9 @@ SC = games.scenario("intersection", 1)
 
 @pytest.fixture(scope="module")
 def nash() -> dict[str, Any]:
-    result = high_nash_search(SC.game, SC.specs, seed=1, edge_steps=3000, rollouts=50, samples_per_pair=200, candidates="paths")
+    result = high_nash_search(
+        SC.game, SC.specs, seed=1, edge_steps=3000, rollouts=50, samples_per_pair=200, candidates="paths"
+    )
     assert result.found and not result.punishments_pure  # mixed punishments: distributions to tamper with
     return json.loads(json.dumps(result.policy.to_json()))
 
@@ -90,9 +92,18 @@ def test_probabilities_must_sum_to_one(nash: dict[str, Any], timed: dict[str, An
     [
         (lambda d: d["path_policy"].pop("edges"), "policy.path_policy.edges"),
         (lambda d: d["path_policy"].__setitem__("default", 10_000), "policy.path_policy.default"),
-        (lambda d: d["path_policy"]["joint_actions"][0].__setitem__(0, 7), r"policy.path_policy.joint_actions\[0\]\[0\]"),
-        (lambda d: d["path_policy"]["edges"][0]["table"][0].__setitem__(2, "1"), r"policy.path_policy.edges\[0\].table\[0\]\[2\]"),
-        (lambda d: d["path_policy"]["edges"][0]["monitor"]["tracks"][0].__setitem__("target", 99), r"policy.path_policy.edges\[0\].monitor.tracks\[0\].target"),
+        (
+            lambda d: d["path_policy"]["joint_actions"][0].__setitem__(0, 7),
+            r"policy.path_policy.joint_actions\[0\]\[0\]",
+        ),
+        (
+            lambda d: d["path_policy"]["edges"][0]["table"][0].__setitem__(2, "1"),
+            r"policy.path_policy.edges\[0\].table\[0\]\[2\]",
+        ),
+        (
+            lambda d: d["path_policy"]["edges"][0]["monitor"]["tracks"][0].__setitem__("target", 99),
+            r"policy.path_policy.edges\[0\].monitor.tracks\[0\].target",
+        ),
         (lambda d: d["punishments"].pop(), "policy.punishments"),
         (lambda d: d["punishments"][1][0].__setitem__(0, -1), r"policy.punishments\[1\]\[0\]\[0\]"),
         (lambda d: d["punishments"][1][0][3][0][0].append(0), r"policy.punishments\[1\]\[0\]\[3\]\[0\]\[0\]"),
@@ -111,7 +122,10 @@ def test_format_version_and_type_are_checked(nash: dict[str, Any]) -> None:
         data = dict(nash, format=version)
         with pytest.raises(PolicyFormatError, match=r"policy.format: this marl_spec reads policy format 2"):
             policy_from_json(data, SC.game)
-    with pytest.raises(PolicyFormatError, match=r"policy.type: expected PathPolicy or NashPolicy or TimedPolicy or PlannedPolicy, got 'Q'"):
+    with pytest.raises(
+        PolicyFormatError,
+        match=r"policy.type: expected PathPolicy or NashPolicy or TimedPolicy or PlannedPolicy, got 'Q'",
+    ):
         policy_from_json(dict(nash, type="Q"), SC.game)
     # a whole result record is read through its "policy" entry, checked the same way
     assert type(policy_from_json({"algorithm": "high-nash", "policy": nash}, SC.game)).__name__ == "NashPolicy"
@@ -143,7 +157,18 @@ def _paths(node: Any, prefix: tuple[Any, ...] = ()) -> list[tuple[Any, ...]]:
     return out
 
 
-MUTATIONS = ("scale", "plus_one", "negate", "to_string", "to_none", "to_bool", "delete", "add_key", "duplicate", "empty")
+MUTATIONS = (
+    "scale",
+    "plus_one",
+    "negate",
+    "to_string",
+    "to_none",
+    "to_bool",
+    "delete",
+    "add_key",
+    "duplicate",
+    "empty",
+)
 
 
 def _mutate(data: dict[str, Any], path: tuple[Any, ...], how: str, factor: float) -> bool:
@@ -188,7 +213,12 @@ def baselines(nash: dict[str, Any], timed: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow], database=None)
+@settings(
+    max_examples=200,
+    deadline=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
+    database=None,
+)
 @given(
     which=st.sampled_from(("nash", "timed")), pick=st.integers(0, 10**6), how=st.sampled_from(MUTATIONS),
     factor=st.sampled_from((0.5, 3.0, 0.0, 1e9)), reseal=st.booleans(),
@@ -223,7 +253,9 @@ def _nested(depth: int, leaf: Any, kind: str) -> Any:
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(depth=st.one_of(st.integers(MAX_JSON_DEPTH + 1, 2_000), st.sampled_from([10_000, 100_000])),
        kind=st.sampled_from(["list", "dict"]), where=st.sampled_from(["state", "record", "top"]))
-def test_a_policy_nested_deeper_than_the_limit_is_a_format_error(nash: dict[str, Any], depth: int, kind: str, where: str) -> None:
+def test_a_policy_nested_deeper_than_the_limit_is_a_format_error(
+    nash: dict[str, Any], depth: int, kind: str, where: str
+) -> None:
     data = copy.deepcopy(nash)
     if where == "state":  # a state of the policy's own table, nested
         data["punishments"] = _nested(depth, data["punishments"], kind)

@@ -86,7 +86,9 @@ def test_quick_start_prints_what_the_readme_shows(quick_start: str) -> None:
 def test_certified_delta_and_pac_figures_match_what_is_printed(quick_start: str, quick_start_dir: Path) -> None:
     import json
 
-    record = json.loads((quick_start_dir / "results/policies/intersection/phi1/high-nash-planned/seed0.json").read_text())
+    record = json.loads(
+        (quick_start_dir / "results/policies/intersection/phi1/high-nash-planned/seed0.json").read_text()
+    )
     delta = f"{record['certified_delta']:.3g}"
     assert same_to_the_digits_shown(re.search(r"would need K=(\S+) samples", quick_start).group(1),
                                      f"{record['a_priori_samples_per_pair']:.3g}")
@@ -135,7 +137,9 @@ def test_python_snippets_print_what_their_comments_say(index: int, tmp_path: Pat
     epilogue = "\nimport json\nprint('__SHOWN__' + json.dumps(__shown))\n"
     script = tmp_path / "snippet.py"
     script.write_text(prelude + "\n".join(lines) + epilogue, encoding="utf-8")
-    proc = subprocess.run([sys.executable, str(script)], cwd=ROOT, capture_output=True, text=True, timeout=600, check=False)
+    proc = subprocess.run(
+        [sys.executable, str(script)], cwd=ROOT, capture_output=True, text=True, timeout=600, check=False
+    )
     assert proc.returncode == 0, proc.stderr
     import json
 
@@ -143,7 +147,10 @@ def test_python_snippets_print_what_their_comments_say(index: int, tmp_path: Pat
     for n, want in expected.items():
         got = numbers(shown[str(n)])
         assert len(got) == len(want), (lines[n], shown[str(n)])
-        assert all(same_to_the_digits_shown(a, b) for a, b in zip(want, got)), (PYTHON_BLOCKS[index].splitlines()[n], got)
+        assert all(same_to_the_digits_shown(a, b) for a, b in zip(want, got)), (
+            PYTHON_BLOCKS[index].splitlines()[n],
+            got,
+        )
 
 
 def test_the_check_section_prints_what_the_readme_shows(tmp_path: Path) -> None:
@@ -159,11 +166,21 @@ def test_the_check_section_prints_what_the_readme_shows(tmp_path: Path) -> None:
         assert re.sub(NUMBER, "#", want) == re.sub(NUMBER, "#", got), (want, got)
         assert all(same_to_the_digits_shown(a, b) for a, b in zip(numbers(want), numbers(got))), (want, got)
     # the prose after the block: the default K's ε̄ (exit 1: not certified) and the search's own ε̄ and samples
-    prose = re.search(r"--samples 2000` the same check gives ε̄ = ([0-9.]+) and exits 1.*?reached ε̄ = ([0-9.]+)\s+with ([0-9.]+M) samples",
-                      README, re.S)
+    prose = re.search(
+        r"--samples 2000` the same check gives ε̄ = ([0-9.]+) and exits 1.*?"
+        r"reached ε̄ = ([0-9.]+)\s+with ([0-9.]+M) samples",
+        README,
+        re.S,
+    )
     assert prose is not None
-    proc = subprocess.run([sys.executable, "-m", "marl_spec.cli", "check", "sl1.json"], cwd=tmp_path, capture_output=True,
-                          text=True, timeout=600, check=False)
+    proc = subprocess.run(
+        [sys.executable, "-m", "marl_spec.cli", "check", "sl1.json"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
     assert proc.returncode == 1, proc.stderr
     assert same_to_the_digits_shown(prose.group(1), re.search(r"ε̄ = ([0-9.]+)", proc.stdout).group(1))
     import json

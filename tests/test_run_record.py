@@ -104,7 +104,9 @@ def _deep_text(depth: int, opener: str) -> str:
     return '{"a":' * depth + "1" + "}" * depth
 
 
-deep_texts = st.builds(_deep_text, st.one_of(st.integers(MAX_JSON_DEPTH + 1, 3_000), st.just(100_000)), st.sampled_from(["[", "{"]))
+deep_texts = st.builds(
+    _deep_text, st.one_of(st.integers(MAX_JSON_DEPTH + 1, 3_000), st.just(100_000)), st.sampled_from(["[", "{"])
+)
 undecodable = st.binary(min_size=1, max_size=40).filter(_not_utf8)
 
 
@@ -140,7 +142,12 @@ def test_a_folder_or_a_missing_file_is_named(tmp_path: Path) -> None:
 
 
 not_a_spec_number = st.one_of(
-    st.none(), st.booleans(), st.floats(), st.text(max_size=3), st.integers(max_value=0), st.lists(st.integers(), max_size=2),
+    st.none(),
+    st.booleans(),
+    st.floats(),
+    st.text(max_size=3),
+    st.integers(max_value=0),
+    st.lists(st.integers(), max_size=2),
 )
 
 
@@ -148,7 +155,9 @@ not_a_spec_number = st.one_of(
 @given(field=st.sampled_from(["spec", "game", "variant"]), value=not_a_spec_number)
 def test_a_record_field_of_the_wrong_kind_is_named(field: str, value: object) -> None:
     record = {"game": "single-lane", "spec": 1, "variant": None, field: value}
-    if (field == "variant" and (value is None or isinstance(value, str))) or (field == "game" and isinstance(value, str) and value):
+    if (field == "variant" and (value is None or isinstance(value, str))) or (
+        field == "game" and isinstance(value, str) and value
+    ):
         return  # a variant of null or a name, and any non-empty game name, are of their kind
     with pytest.raises(ValueError, match=f"the result JSON's {field} field must be"):
         record_scenario(record)

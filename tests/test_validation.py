@@ -60,7 +60,9 @@ def test_every_algorithm_names_missing_and_unknown_agents_alike(name: str) -> No
     first = next(iter(specs))
     spec = specs.pop(first)
     specs["ghost"] = spec
-    with pytest.raises(ValueError, match=r"specs must name exactly the game's agents .*; unknown: \['ghost'\]; missing: \["):
+    with pytest.raises(
+        ValueError, match=r"specs must name exactly the game's agents .*; unknown: \['ghost'\]; missing: \["
+    ):
         ALGORITHMS[name](sc.game, specs)
     with pytest.raises(ValueError, match=r"must be a Spec \(use parse_spec\), got str"):
         ALGORITHMS[name](sc.game, {a: "achieve reach" for a in sc.specs})
@@ -96,7 +98,9 @@ not_a_count = st.one_of(
 @settings(max_examples=200, deadline=None)
 @given(value=not_a_count)
 def test_a_count_outside_its_range_or_of_another_kind_is_refused_naming_the_range(value: object) -> None:
-    with pytest.raises(ValueError, match=r"^samples_per_pair must be a positive integer, got .* \(accepted: 1 to 1,000,000,000,000\)$"):
+    with pytest.raises(
+        ValueError, match=r"^samples_per_pair must be a positive integer, got .* \(accepted: 1 to 1,000,000,000,000\)$"
+    ):
         positive_int("samples_per_pair", value)
 
 
@@ -161,7 +165,9 @@ bad_agent_lists = st.one_of(
     st.just(()),
     st.text(max_size=5),
     st.integers(),
-    st.builds(lambda names: names + names[:1], st.lists(st.text(min_size=1, max_size=3), min_size=1, max_size=3, unique=True)),
+    st.builds(
+        lambda names: names + names[:1], st.lists(st.text(min_size=1, max_size=3), min_size=1, max_size=3, unique=True)
+    ),
     st.lists(st.lists(st.integers(), max_size=1), min_size=1, max_size=2),
     st.builds(set, st.lists(st.text(max_size=2), max_size=2)),
 )

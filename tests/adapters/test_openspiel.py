@@ -143,6 +143,13 @@ def test_the_adapters_import_without_pyspiel() -> None:
 @needs_pyspiel
 def test_the_example_runs() -> None:
     root = Path(__file__).resolve().parents[2]
-    cmd = [sys.executable, str(root / "examples" / "openspiel_pathfinding.py"), "--grid", "a.B/.../b.A", "--horizon", "8"]
+    cmd = [
+        sys.executable,
+        str(root / "examples" / "openspiel_pathfinding.py"),
+        "--grid",
+        "a.B/.../b.A",
+        "--horizon",
+        "8",
+    ]
     out = subprocess.run(cmd, cwd=root, capture_output=True, text=True, timeout=120, check=True).stdout
     assert "no mismatch" in out and "exact: welfare 1.000, epsilon_min 0.0000" in out

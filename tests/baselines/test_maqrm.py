@@ -68,7 +68,9 @@ def test_one_episode_at_a_time_is_alg8_verbatim_draw_for_draw_with_unequal_actio
     # padded column that were 0 instead of −∞ would be greedy
     specs["a1"] = specs["a1"].ensuring(Atom("not_5", lambda s: -1.0 if s == 5 else 1.0))
     expected, sampler = _alg8_verbatim(game, specs, seed=5, steps=4_000, exploration=0.2, alpha=0.3, gamma=0.9)
-    result = maqrm(game, specs, seed=5, steps=4_000, envs=1, exploration=0.2, learning_rate=0.3, discount=0.9, rollouts=1)
+    result = maqrm(
+        game, specs, seed=5, steps=4_000, envs=1, exploration=0.2, learning_rate=0.3, discount=0.9, rollouts=1
+    )
     assert result.stats["q_rows"] == len(expected)
     for (sid, qs), action in expected.items():
         if any(action):
@@ -114,13 +116,17 @@ def test_maqrm_is_reproducible_and_round_trips_through_json() -> None:
     b = maqrm(sc.game, sc.specs, seed=7, steps=100_000)
     assert a.scores == b.scores and a.policy.table == b.policy.table
     loaded = policy_from_json(a.policy.to_json(), sc.game)
-    assert exact_scores(sc.game, sc.specs, loaded).scores == pytest.approx(exact_scores(sc.game, sc.specs, a.policy).scores)
+    assert exact_scores(sc.game, sc.specs, loaded).scores == pytest.approx(
+        exact_scores(sc.game, sc.specs, a.policy).scores
+    )
 
 
 def test_maqrm_without_a_vectorized_simulator_gives_the_same_kind_of_result() -> None:
     sc = games.scenario("single-lane", 1)
     # states keyed by the game's own snapshot, so the specs' predicates can read them
-    adapter = DeepCopyAdapter(games.scenario("single-lane", 1).game, horizon=sc.game.horizon, key=lambda env: env.snapshot())
+    adapter = DeepCopyAdapter(
+        games.scenario("single-lane", 1).game, horizon=sc.game.horizon, key=lambda env: env.snapshot()
+    )
     result = maqrm(adapter, sc.specs, seed=0, steps=20_000, envs=8, rollouts=20)
     assert result.stats["vectorized_simulator"] is False
     assert result.samples["training"] == (20_000 // sc.game.horizon) * sc.game.horizon

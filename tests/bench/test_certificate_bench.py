@@ -55,10 +55,14 @@ def test_no_projection_when_certified_or_without_a_bound() -> None:
 
 
 def _write(out: Path, task: Any, rec: dict[str, Any]) -> None:
-    write_json_atomic(task.path, {**rec, "game": task.game, "spec": task.spec, "algorithm": task.algorithm, "seed": task.seed})
+    write_json_atomic(
+        task.path, {**rec, "game": task.game, "spec": task.spec, "algorithm": task.algorithm, "seed": task.seed}
+    )
 
 
-def test_tables_flag_a_violation_loudly_and_say_what_is_missing(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_tables_flag_a_violation_loudly_and_say_what_is_missing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     scenarios = [("single-lane", 1), ("single-lane", 2)]
     tasks = bench.tasks(tmp_path, [0], scenarios)
     assert [t.algorithm for t in tasks] == ["high-nash", "high-nash-planned"] * 2
@@ -82,7 +86,9 @@ def test_tables_flag_a_violation_loudly_and_say_what_is_missing(tmp_path: Path, 
 
 
 def test_tables_only_keeps_the_command_that_made_the_records(tmp_path: Path) -> None:
-    write_json_atomic(tmp_path / "certificate.json", {"command": "python -m marl_spec.bench.certificate --out results --seeds 3"})
+    write_json_atomic(
+        tmp_path / "certificate.json", {"command": "python -m marl_spec.bench.certificate --out results --seeds 3"}
+    )
     assert bench.main(["--out", str(tmp_path), "--seeds", "1", "--games", "intersection", "--tables-only"]) == 0
     assert "--seeds 3\n" in (tmp_path / "certificate.md").read_text()
 

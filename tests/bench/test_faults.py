@@ -123,7 +123,9 @@ def test_a_second_harness_on_the_same_folder_is_refused(tmp_path: Path, capsys: 
     assert not (tmp_path / "bench_command.txt").exists()
 
 
-def test_corrupt_records_are_named_and_rerun_and_errors_exit_nonzero(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_corrupt_records_are_named_and_rerun_and_errors_exit_nonzero(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     args = ["bench", "--games", "single-lane", "--specs", "1", "--algorithms", "maqrm", "--runs", "2",
             "--set", "maqrm.steps=2000", "--set", "maqrm.rollouts=10", "--out", str(tmp_path), "--quiet"]
     assert main(args) == 0
@@ -147,7 +149,9 @@ def test_corrupt_records_are_named_and_rerun_and_errors_exit_nonzero(tmp_path: P
     assert main([*args, "--rerun-errors"]) == 0
 
 
-def test_bad_bench_arguments_are_refused_before_anything_is_written(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_bad_bench_arguments_are_refused_before_anything_is_written(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     for extra in (["--workers", "0"], ["--set", "high-nash.bogus=1"], ["--set", "maqrm.steps=-5"], ["--specs", "99"],
                   ["--set", "high-nash.epsilon=1.5"], ["--timeout", "0"]):
         code = main(["bench", "--games", "single-lane", "--out", str(tmp_path / "x"), "--quiet", *extra])
@@ -165,4 +169,7 @@ def test_a_run_that_cannot_write_its_record_fails_alone(tmp_path: Path, capsys: 
     err = capsys.readouterr().err
     assert code == 1 and "Traceback" not in err
     assert "1 run(s) without a record" in err and "maqrm/seed0.json" in err
-    assert inspect_record(tmp_path / "runs" / "single-lane" / "phi1" / "nvi" / "seed0.json")[0]["status"] in ("ok", "no-equilibrium")
+    assert inspect_record(tmp_path / "runs" / "single-lane" / "phi1" / "nvi" / "seed0.json")[0]["status"] in (
+        "ok",
+        "no-equilibrium",
+    )

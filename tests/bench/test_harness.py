@@ -61,13 +61,31 @@ def test_tables_split_time_and_count_samples_by_phase(tmp_path) -> None:
 
     for seed, (enum, est, roll) in enumerate([(1_000_000, 2_000_000, 400_000), (3_000_000, 2_000_000, 600_000)]):
         task = RunTask(game="single-lane", spec=1, algorithm="high-nash", seed=seed, out=str(tmp_path))
-        write_json_atomic(task.path, {
-            "game": "single-lane", "spec": 1, "algorithm": "high-nash", "seed": seed, "status": "ok",
-            "welfare": 1.0, "scores": {}, "epsilon_min": 0.0, "epsilon_min_method": "exact",
-            "samples": enum + est + roll, "wall_time": 10.0 + seed, "algorithm_wall_time": 4.0 + 2 * seed,
-            "evaluation_time": 6.0 - seed, "cpu_time": 1.0,
-            "samples_by_phase": {"enumeration": enum, "estimation": est, "evaluation": roll, "total": enum + est + roll},
-        })
+        write_json_atomic(
+            task.path,
+            {
+                "game": "single-lane",
+                "spec": 1,
+                "algorithm": "high-nash",
+                "seed": seed,
+                "status": "ok",
+                "welfare": 1.0,
+                "scores": {},
+                "epsilon_min": 0.0,
+                "epsilon_min_method": "exact",
+                "samples": enum + est + roll,
+                "wall_time": 10.0 + seed,
+                "algorithm_wall_time": 4.0 + 2 * seed,
+                "evaluation_time": 6.0 - seed,
+                "cpu_time": 1.0,
+                "samples_by_phase": {
+                    "enumeration": enum,
+                    "estimation": est,
+                    "evaluation": roll,
+                    "total": enum + est + roll,
+                },
+            },
+        )
     cell = summarize(tmp_path)[("single-lane", 1, "high-nash")]
     assert cell["algorithm_time"] == (5.0, 1.0) and cell["evaluation_time"] == (5.5, 0.5)
     assert cell["samples_by_phase_millions"] == {"enumeration": 2.0, "estimation": 2.0, "evaluation": 0.5}

@@ -57,7 +57,9 @@ def test_profile_all_resumes_and_records_a_run_that_overran(tmp_path) -> None:  
         path = tmp_path / "single-lane" / f"phi{k}" / "nvi.json"
         path.parent.mkdir(parents=True)
         path.write_text(json.dumps(done))
-    (tmp_path / "startup.json").write_text(json.dumps({"nvi": {"marl-search -h": [0.5, 0.1], "imports of a run": [1.0, 0.6]}}))
+    (tmp_path / "startup.json").write_text(
+        json.dumps({"nvi": {"marl-search -h": [0.5, 0.1], "imports of a run": [1.0, 0.6]}})
+    )
     table = profile_all(tmp_path, ["nvi"], games=["single-lane"], timeout=0.01)
     first = json.loads((tmp_path / "single-lane" / f"phi{specs[0]}" / "nvi.json").read_text())
     assert first["failure"].startswith("stopped after")

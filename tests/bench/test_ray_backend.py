@@ -17,7 +17,13 @@ def test_small_grid_on_a_local_ray_cluster(tmp_path) -> None:
     tasks = grid([("single-lane", [1])], ["maqrm"], 2, out, settings={"maqrm": {"steps": 20_000, "rollouts": 50}})
     slow = RunTask(game="intersection", spec=1, algorithm="maqrm", seed=0, out=out, settings={"steps": 10_000_000_000})
     events = []
-    run_grid([*tasks, slow], workers=2, timeout=45.0, backend="ray", on_event=lambda t, r: events.append((t.label, r["status"])))
+    run_grid(
+        [*tasks, slow],
+        workers=2,
+        timeout=45.0,
+        backend="ray",
+        on_event=lambda t, r: events.append((t.label, r["status"])),
+    )
     statuses = dict(events)
     assert statuses[slow.label] == "timeout"
     assert [statuses[t.label] for t in tasks] == ["ok", "ok"]

@@ -4,12 +4,17 @@ record is reported field by field."""
 from __future__ import annotations
 
 import json
+from pathlib import Path
+
+import pytest
 
 from marl_spec.bench.reproduce import main, reproduce
 from marl_spec.bench.runner import RunTask, run_task
 
 
-def test_a_stored_cell_is_reproduced_and_an_altered_one_is_named(tmp_path, capsys) -> None:  # type: ignore[no-untyped-def]
+def test_a_stored_cell_is_reproduced_and_an_altered_one_is_named(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     task = RunTask("single-lane", 1, "nvi", 0, str(tmp_path), settings={"samples_per_pair": 50})
     record = run_task(task)
     assert record["status"] == "ok"

@@ -126,7 +126,9 @@ def test_clopper_pearson_is_the_exact_binomial_interval() -> None:
     np.testing.assert_allclose(lower[lo], stats.beta.ppf(alpha[lo], c[lo], n[lo] - c[lo] + 1), rtol=1e-12, atol=0)
     np.testing.assert_allclose(upper[hi], stats.beta.isf(alpha[hi], c[hi] + 1, n[hi] - c[hi]), rtol=1e-12, atol=0)
     assert (lower[~lo] == 0).all() and (upper[~hi] == 1).all()
-    np.testing.assert_allclose(stats.binom.sf(c[lo] - 1, n[lo], lower[lo]), alpha[lo], rtol=1e-2)  # the tails in floating point
+    np.testing.assert_allclose(
+        stats.binom.sf(c[lo] - 1, n[lo], lower[lo]), alpha[lo], rtol=1e-2
+    )  # the tails in floating point
     np.testing.assert_allclose(stats.binom.cdf(c[hi], n[hi], upper[hi]), alpha[hi], rtol=1e-2)
 
 
@@ -171,11 +173,21 @@ def test_one_step_at_most_takes_the_best_share_per_sample() -> None:
 
 def test_search_reports_the_certificate_and_it_round_trips() -> None:
     sc = games.scenario("single-lane", 1)
-    result = high_nash_search(sc.game, sc.specs, seed=0, candidates="paths", samples_per_pair=400, edge_steps=4000, rollouts=200)
+    result = high_nash_search(
+        sc.game, sc.specs, seed=0, candidates="paths", samples_per_pair=400, edge_steps=4000, rollouts=200
+    )
     assert result.certificate is not None and 0.0 <= result.epsilon_bound <= 1.0
     assert set(result.certificate["agents"]) == set(sc.specs)
     back = SearchResult.from_json(result.to_json(include_policy=False))
     assert back.epsilon_bound == result.epsilon_bound and back.certificate == result.certificate
-    off = high_nash_search(sc.game, sc.specs, seed=0, candidates="paths", samples_per_pair=400, edge_steps=4000, rollouts=200,
-                           certify=False)
+    off = high_nash_search(
+        sc.game,
+        sc.specs,
+        seed=0,
+        candidates="paths",
+        samples_per_pair=400,
+        edge_steps=4000,
+        rollouts=200,
+        certify=False,
+    )
     assert off.epsilon_bound is None and off.verdict.startswith("not certified: no ε̄ computed (certify=False)")

@@ -67,7 +67,9 @@ def test_the_check_draws_from_a_stream_of_its_own() -> None:
     assert a.epsilon_bound == b.epsilon_bound  # one seed, one answer
     assert a.certificate.agents != c.certificate.agents  # another seed, other draws
     # seed S of a check is not the stream a search seeded with S draws from
-    assert check_generator(0).integers(2**31, size=4).tolist() != np.random.default_rng(0).integers(2**31, size=4).tolist()
+    assert (
+        check_generator(0).integers(2**31, size=4).tolist() != np.random.default_rng(0).integers(2**31, size=4).tolist()
+    )
 
 
 @pytest.mark.parametrize(("kwargs", "match"), [
@@ -158,7 +160,9 @@ def test_bad_input_exits_2(single_lane_record: Path, tmp_path: Path, capsys: pyt
         assert says in capsys.readouterr().err, argv
 
 
-def test_check_reachable_prints_the_pairs_it_sampled(single_lane_record: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_check_reachable_prints_the_pairs_it_sampled(
+    single_lane_record: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     assert main(["check", str(single_lane_record), "--samples", "200", "--reachable", "--exact"]) == 1
     printed = capsys.readouterr().out
     assert "reachable pairs of 125 states" in printed

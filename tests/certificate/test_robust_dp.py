@@ -36,7 +36,9 @@ def test_point_sets_reproduce_the_exact_evaluator(seed: int, mixed: bool) -> Non
         assert b.deviation == pytest.approx(brs[agent], abs=1e-9)
 
 
-def sampled_bounds(seed: int, k: int, p: float, *, rare: float = 0.0, weights: bool = True) -> tuple[TableGame, RandomPolicy, list]:
+def sampled_bounds(
+    seed: int, k: int, p: float, *, rare: float = 0.0, weights: bool = True
+) -> tuple[TableGame, RandomPolicy, list]:
     game = TableGame(seed, states=5, branching=3, horizon=3, rare=rare)
     policy = RandomPolicy(seed)
     sampler = Sampler(game, rng=np.random.default_rng(seed))
@@ -108,7 +110,9 @@ def test_point_estimates_are_not_a_bound() -> None:
         machines = [reward_machine(game.specs()[a]) for a in game.possible_agents]
         bounds = robust_bounds(model, point, policy, machines)
         scores, brs = exact_gains(game, policy)
-        violated += any(b.deviation < brs[a] - 1e-9 or b.on_policy > scores[a] + 1e-9 for b, a in zip(bounds, game.possible_agents))
+        violated += any(
+            b.deviation < brs[a] - 1e-9 or b.on_policy > scores[a] + 1e-9 for b, a in zip(bounds, game.possible_agents)
+        )
     assert violated > 0
 
 
@@ -161,10 +165,25 @@ def test_inner_problems_match_linear_programming(seed: int, maximize: bool) -> N
     # box ∩ simplex: the greedy of robust_rows, through a step with one row (and one pair) per row
     ptr = np.concatenate([[0], np.cumsum(ks - 1)])
     cat = lambda xs: np.concatenate([x[:-1] for x in xs])  # noqa: E731  (the observed cells)
-    step = RobustStep(np.arange(num_rows), np.arange(num_rows), np.ones(num_rows), ptr, np.zeros(ptr[-1], dtype=np.int64),
-                      np.arange(ptr[-1]))
-    sets = ConfidenceSets(ptr, np.arange(ptr[-1]), cat(los), cat(his), np.array([x[-1] for x in los]), np.array([x[-1] for x in his]),
-                          np.ones(num_rows, dtype=np.int64), 0.05, None)
+    step = RobustStep(
+        np.arange(num_rows),
+        np.arange(num_rows),
+        np.ones(num_rows),
+        ptr,
+        np.zeros(ptr[-1], dtype=np.int64),
+        np.arange(ptr[-1]),
+    )
+    sets = ConfidenceSets(
+        ptr,
+        np.arange(ptr[-1]),
+        cat(los),
+        cat(his),
+        np.array([x[-1] for x in los]),
+        np.array([x[-1] for x in his]),
+        np.ones(num_rows, dtype=np.int64),
+        0.05,
+        None,
+    )
     got, _, _ = robust_rows(step, sets, cat(vs)[:, None], np.array([x[-1] for x in vs])[:, None], maximize=maximize)
     rows = np.repeat(np.arange(num_rows), ks)
     l1 = l1_rows(rows, np.concatenate(vs), np.concatenate(freqs), radii / 2, num_rows, maximize=maximize)
@@ -177,7 +196,9 @@ def test_inner_problems_match_linear_programming(seed: int, maximize: bool) -> N
         a_ub = np.block([[np.eye(k), -np.eye(k)], [-np.eye(k), -np.eye(k)], [np.zeros((1, k)), np.ones((1, k))]])
         b_ub = np.concatenate([freq, -freq, [r]])
         a_eq = np.concatenate([np.ones(k), np.zeros(k)])[None, :]
-        lp = linprog(c, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=[1.0], bounds=[(0, 1)] * k + [(0, None)] * k, method="highs")
+        lp = linprog(
+            c, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=[1.0], bounds=[(0, 1)] * k + [(0, None)] * k, method="highs"
+        )
         assert lp.status == 0
         assert l1[i] == pytest.approx(sign * lp.fun, abs=1e-9)
 
@@ -225,7 +246,9 @@ def test_lumped_memories_and_tracked_columns_give_the_same_bounds(monkeypatch: p
     b = robust_bounds(model, sets, policy, policy.machines, problem=full)
     # and every column q of the value table, not only the q_j each node's memory has read
     every_q = _Hiding(policy, ("lumped_next_memories", "reward_machine_state"))
-    c = robust_bounds(model, sets, every_q, policy.machines, problem=robust_dp.RobustProblem.build(model, sets, every_q))
+    c = robust_bounds(
+        model, sets, every_q, policy.machines, problem=robust_dp.RobustProblem.build(model, sets, every_q)
+    )
     assert all(x.deviation < 0.99 for x in a[:2])  # informative deviation bounds, not the trivial 1
     for x, y, z in zip(a, b, c):
         assert (x.on_policy, x.deviation) == pytest.approx((y.on_policy, y.deviation), abs=1e-12)
@@ -256,7 +279,11 @@ def test_row_order_is_the_two_key_sort(seed: int, descending: bool) -> None:
     gen = np.random.default_rng(seed)
     n = int(gen.integers(1, 400))
     rows = gen.integers(0, 40, n)
-    v = gen.choice([0.0, 1.0, 0.5, 1 / 3, 0.25 + 1e-14, 0.25], n) + gen.random(n) * (gen.random(n) < 0.5) - 0.2 * (gen.random(n) < 0.1)
+    v = (
+        gen.choice([0.0, 1.0, 0.5, 1 / 3, 0.25 + 1e-14, 0.25], n)
+        + gen.random(n) * (gen.random(n) < 0.5)
+        - 0.2 * (gen.random(n) < 0.1)
+    )
     key = np.round(v, 12)
     want = np.lexsort((-key if descending else key, rows))
     np.testing.assert_array_equal(row_order(rows, v, descending=descending), want)
@@ -268,8 +295,15 @@ def test_rows_of_one_body_are_merged_unless_their_tags_differ() -> None:
     from marl_spec.certificate.robust_dp import RobustStep, distinct_rows, rows_of
 
     # rows 0, 1, 3 share body 0 (cells 0, 1), row 2 has body 1 (cell 2)
-    step = RobustStep(np.array([5, 6, 7, 8]), np.array([0, 0, 1, 0]), np.zeros(4), np.array([0, 2, 3]), np.array([10, 11, 12]),
-                      np.array([0, 1, 2]), np.array([0, 0, 1, 0]))
+    step = RobustStep(
+        np.array([5, 6, 7, 8]),
+        np.array([0, 0, 1, 0]),
+        np.zeros(4),
+        np.array([0, 2, 3]),
+        np.array([10, 11, 12]),
+        np.array([0, 1, 2]),
+        np.array([0, 0, 1, 0]),
+    )
     own, entry_row = rows_of(step, np.arange(4))
     np.testing.assert_array_equal(own.entry_node, [10, 11, 10, 11, 12, 10, 11])
     np.testing.assert_array_equal(entry_row, [0, 0, 1, 1, 2, 3, 3])

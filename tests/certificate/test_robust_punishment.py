@@ -21,7 +21,9 @@ from marl_spec.spectrl.reward_machine import reward_machine
 from .random_games import TableGame
 
 
-def _sampled(seed: int, k: int, *, states: int = 2, horizon: int = 3, rare: float = 0.0) -> tuple[TableGame, PunishmentGames, ConfidenceSets]:
+def _sampled(
+    seed: int, k: int, *, states: int = 2, horizon: int = 3, rare: float = 0.0
+) -> tuple[TableGame, PunishmentGames, ConfidenceSets]:
     game = TableGame(seed, states=states, branching=2, horizon=horizon, rare=rare)
     model = bfs_estimate(Sampler(game, rng=np.random.default_rng(seed)), samples_per_pair=k, horizon=game.horizon,
                          split=max(1, k // 10))
@@ -78,7 +80,11 @@ def brute_force_values(games: PunishmentGames, sets: ConfidenceSets, agent: int)
                     v = np.r_[values[t + 1, cells, q2], hi[q2]]
                     lo = np.r_[sets.lower[sets.ptr[i] : sets.ptr[i + 1]], sets.rest_lower[i]]
                     up = np.r_[sets.upper[sets.ptr[i] : sets.ptr[i + 1]], sets.rest_upper[i]]
-                    freq = None if sets.freq is None else np.r_[sets.freq[sets.ptr[i] : sets.ptr[i + 1]], sets.rest_freq[i]]
+                    freq = (
+                        None
+                        if sets.freq is None
+                        else np.r_[sets.freq[sets.ptr[i] : sets.ptr[i + 1]], sets.rest_freq[i]]
+                    )
                     radius = None if sets.radius is None else float(sets.radius[i])
                     w[a] = _lp_max(v, lo, up, freq, radius)
                 m = w.reshape(sizes)  # rows: agent 0's actions, columns: agent 1's

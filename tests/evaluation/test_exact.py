@@ -119,7 +119,11 @@ def test_batch_memory_updates_equal_single_ones(search_result: Any) -> None:
     for _ in range(20):
         s, mem = game.initial_state, policy.initial_memory()
         for t in range(game.horizon):
-            joint = tuple(int(rng.integers(n)) for n in sizes) if rng.random() < 0.2 else next(iter(policy.action_distribution(mem, s, t)))
+            joint = (
+                tuple(int(rng.integers(n)) for n in sizes)
+                if rng.random() < 0.2
+                else next(iter(policy.action_distribution(mem, s, t)))
+            )
             nexts = list(game.transition_distribution(s, joint))
             batch = policy.next_memories(mem, s, joint, nexts, t)
             assert batch == [policy.next_memory(mem, s, joint, s2, t) for s2 in nexts]

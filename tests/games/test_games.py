@@ -94,7 +94,9 @@ def test_known_distributions() -> None:
     assert lane.transition_distribution((3, 4, 0), (1, 1, 0)) == pytest.approx({(4, 4, 0): 0.95, (3, 4, 0): 0.05})
     cross = IntersectionEnv(ns_starts=(3, 3), ew_starts=(2,))
     dist = cross.transition_distribution((1, 3, 1), {"agent_0": 1, "agent_1": 1, "agent_2": 0})
-    assert dist == pytest.approx({(0, 2, 1): 0.95**2, (0, 3, 1): 0.95 * 0.05, (1, 2, 1): 0.05 * 0.95, (1, 3, 1): 0.05**2})
+    assert dist == pytest.approx(
+        {(0, 2, 1): 0.95**2, (0, 3, 1): 0.95 * 0.05, (1, 2, 1): 0.05 * 0.95, (1, 3, 1): 0.05**2}
+    )
     grid = GridworldEnv()
     dist = grid.transition_distribution(((0, 0), (0, 1)), (4, 0))  # left into the wall: clipped
     assert dist[((0, 0), (0, 1))] == pytest.approx((0.84 + 0.04 + 0.04) * (0.84 + 0.04))

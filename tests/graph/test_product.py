@@ -67,7 +67,9 @@ def test_k_i_positive_rule_for_non_initial_vertices() -> None:
 
 
 def _random_product(data: st.DataObject, n_agents: int) -> tuple[dict, ProductGraph]:
-    specs = {f"ag{i}": data.draw(specs_over(data.draw(atom_family(prefix=f"a{i}_")), max_leaves=3)) for i in range(n_agents)}
+    specs = {
+        f"ag{i}": data.draw(specs_over(data.draw(atom_family(prefix=f"a{i}_")), max_leaves=3)) for i in range(n_agents)
+    }
     graphs = {a: abstract_graph(s) for a, s in specs.items()}
     active = data.draw(st.sets(st.sampled_from(sorted(specs)), min_size=1))
     return specs, product_graph(graphs, active=active)

@@ -37,7 +37,9 @@ def _edge(pg, target):
 _MODELS: dict[int, dict] = {}
 
 
-def exact_success(game, sampler: Sampler, monitor: EdgeMonitor, policy: EdgePolicy, starts: list[EnvState], cap: int) -> float:
+def exact_success(
+    game, sampler: Sampler, monitor: EdgeMonitor, policy: EdgePolicy, starts: list[EnvState], cap: int
+) -> float:
     """Pr[π_e achieves e within ``cap`` steps], averaged over ``starts``, on the true model."""
     model = _MODELS.setdefault(id(game), {})
 
@@ -113,7 +115,9 @@ def test_indexed_monitor_matches_the_python_monitor_on_random_trajectories(name:
 
 def test_collision_update_is_c_sequential_updates_towards_the_mean() -> None:
     table = np.zeros((3, 2))
-    collision_update(table, np.array([0, 2, 0, 1, 0]), np.array([1, 0, 1, 1, 1]), np.array([1.0, 0.5, 0.0, 2.0, 0.5]), 0.1)
+    collision_update(
+        table, np.array([0, 2, 0, 1, 0]), np.array([1, 0, 1, 1, 1]), np.array([1.0, 0.5, 0.0, 2.0, 0.5]), 0.1
+    )
     assert table[0, 1] == pytest.approx((1 - 0.9**3) * 0.5)
     assert table[2, 0] == pytest.approx(0.05) and table[1, 1] == pytest.approx(0.2)
     assert table[0, 0] == table[1, 0] == table[2, 1] == 0.0
@@ -188,8 +192,14 @@ def test_nothing_to_learn_when_every_start_decides_the_edge() -> None:
     assert vec.table == seq.table == {} and vec.steps == seq.steps == 0 and vec.default == 3
     assert sampler.steps == before
     # one undecided start among them: learning happens, on the full budget
-    vec = learn_edge_policy(sampler, monitor, [*starts, sampler.initial_state] if len(starts) > 9 else [sampler.initial_state],
-                            config=config, default=3, rng=np.random.default_rng(0))
+    vec = learn_edge_policy(
+        sampler,
+        monitor,
+        [*starts, sampler.initial_state] if len(starts) > 9 else [sampler.initial_state],
+        config=config,
+        default=3,
+        rng=np.random.default_rng(0),
+    )
     assert vec.steps == 5000 or len(starts) > 9
 
 
@@ -236,7 +246,9 @@ def test_vectorized_reach_distribution_agrees_with_sequential_rollouts() -> None
     truth = exact_success(game, sampler, monitor, policy, starts, 20)
     n = 4000
     sv, rv = reach_distribution(sampler, monitor, policy, starts, rollouts=n, cap=20, rng=np.random.default_rng(1))
-    ss, rs = reach_distribution_sequential(sampler, monitor, policy, starts, rollouts=n, cap=20, rng=np.random.default_rng(1))
+    ss, rs = reach_distribution_sequential(
+        sampler, monitor, policy, starts, rollouts=n, cap=20, rng=np.random.default_rng(1)
+    )
     sd = max(np.sqrt(truth * (1 - truth) / n), 1e-3)
     assert abs(sv - truth) < 4 * sd and abs(ss - truth) < 4 * sd
     assert len(rv) == round(sv * n)
@@ -270,7 +282,9 @@ def test_games_without_a_vectorized_simulator_learn_on_the_same_budget() -> None
         starts = [sampler.initial_state]
         policy = learn_edge_policy(sampler, monitor, starts, config=QLearningConfig(edge_steps=20_000), default=0,
                                    rng=np.random.default_rng(4))
-        success, reached = reach_distribution(sampler, monitor, policy, starts, rollouts=200, cap=20, rng=np.random.default_rng(5))
+        success, reached = reach_distribution(
+            sampler, monitor, policy, starts, rollouts=200, cap=20, rng=np.random.default_rng(5)
+        )
         assert policy.steps == 20_000 and len(reached) == round(success * 200)
         results.append(exact_success(sc.game, sampler, monitor, policy, starts, 20))
     assert min(results) > 0.95

@@ -82,7 +82,9 @@ def test_bad_model_settings_are_refused(kwargs: dict[str, Any], message: str) ->
 
 def test_cli_run_with_model_exact_records_no_samples(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "run.json"
-    code = main(["run", "intersection", "--spec", "1", "--model", "exact", "--quiet", "--no-evaluate", "--out", str(out)])
+    code = main(
+        ["run", "intersection", "--spec", "1", "--model", "exact", "--quiet", "--no-evaluate", "--out", str(out)]
+    )
     assert code == 0, capsys.readouterr().err
     record = json.loads(out.read_text())
     assert record["samples"] == 0 and record["samples_by_phase"] == NO_SAMPLES

@@ -22,7 +22,9 @@ def intersection_1():  # noqa: ANN201
     return sc, high_nash_search(sc.game, sc.specs, seed=3, **SMALL)
 
 
-def test_intersection_phi1_rejects_the_cooperative_optimum_and_returns_a_true_equilibrium(intersection_1) -> None:  # noqa: ANN001
+def test_intersection_phi1_rejects_the_cooperative_optimum_and_returns_a_true_equilibrium(
+    intersection_1,  # noqa: ANN001
+) -> None:
     sc, result = intersection_1
     assert result.found
     # the top candidates let both NS cars go first (2/3) — the EW car can always rush: rejected

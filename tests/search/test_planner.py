@@ -36,7 +36,13 @@ from ..toy_games import ResetToInitial
 class TableGame(ResetToInitial):
     """A game given by a transition table {state: {joint action: {next state: probability}}}."""
 
-    def __init__(self, table: dict[int, dict[tuple[int, ...], dict[int, float]]], agents: list[str], horizon: int, actions: int = 2) -> None:
+    def __init__(
+        self,
+        table: dict[int, dict[tuple[int, ...], dict[int, float]]],
+        agents: list[str],
+        horizon: int,
+        actions: int = 2,
+    ) -> None:
         self.table = table
         self.possible_agents = list(agents)
         self.agents = list(agents)
@@ -84,7 +90,9 @@ def exact_model(game: TableGame, scale: int = 1000) -> EmpiricalGame:
             rc.append(np.array([round(dist[k] * scale) for k in keys], dtype=np.int64))
         nxt.append(rn)
         cnt.append(rc)
-    return EmpiricalGame(list(game.possible_agents), (game._actions,) * n, joint, states, game.horizon, scale, nxt, cnt, 0)
+    return EmpiricalGame(
+        list(game.possible_agents), (game._actions,) * n, joint, states, game.horizon, scale, nxt, cnt, 0
+    )
 
 
 # PromiseGame: A (agent 0) and B (agent 1), H = 2. At s0 the plan (wait, go) moves B on (s1, w.p. 0.9)
@@ -95,7 +103,12 @@ def exact_model(game: TableGame, scale: int = 1000) -> EmpiricalGame:
 # J_A = 0.1 · 0.4 = 0.04, J_B = 0.9, welfare 0.47 and A's gain 0.01.
 S0, S1, S2, WON_A, WON_B, DEAD = range(6)
 PROMISE_TABLE: dict[int, dict[tuple[int, ...], dict[int, float]]] = {
-    S0: {(0, 1): {S1: 0.9, S2: 0.1}, (1, 1): {WON_A: 0.05, DEAD: 0.95}, (1, 0): {WON_A: 0.05, DEAD: 0.95}, (0, 0): {DEAD: 1.0}},
+    S0: {
+        (0, 1): {S1: 0.9, S2: 0.1},
+        (1, 1): {WON_A: 0.05, DEAD: 0.95},
+        (1, 0): {WON_A: 0.05, DEAD: 0.95},
+        (0, 0): {DEAD: 1.0},
+    },
     S1: {(0, 1): {WON_B: 1.0}, (1, 0): {WON_A: 0.5, DEAD: 0.5}, (1, 1): {DEAD: 1.0}, (0, 0): {DEAD: 1.0}},
     S2: {(0, 1): {WON_B: 0.5, DEAD: 0.5}, (1, 0): {WON_A: 0.4, DEAD: 0.6}, (1, 1): {DEAD: 1.0}, (0, 0): {DEAD: 1.0}},
 }
@@ -107,7 +120,9 @@ PROMISE_SPECS = {
 }
 
 
-def _plan(game: TableGame, specs: dict[str, Any], model: EmpiricalGame, margin: float, config: PlannerConfig | None = None) -> tuple[list[Any], PunishmentGames]:
+def _plan(
+    game: TableGame, specs: dict[str, Any], model: EmpiricalGame, margin: float, config: PlannerConfig | None = None
+) -> tuple[list[Any], PunishmentGames]:
     games = PunishmentGames.solve(model, [reward_machine(specs[a]) for a in game.possible_agents], ZeroSumSolver())
     return plan_candidates(model, games.machines, games.tops, margin=margin, labels=games.labels, config=config), games
 
@@ -287,7 +302,9 @@ def test_a_version_1_plan_is_refused_with_the_way_out(promise_plan_json: dict[st
             del d[key]
         d.update({"t": [0], "state": [0], "action": [1], "succ_offsets": [0, 0], "succ_state": [], "succ_node": []})
 
-    with pytest.raises(PolicyFormatError, match=r"policy\.plan_version: expected PlannedPolicy tables of version 2 \(rerun the search"):
+    with pytest.raises(
+        PolicyFormatError, match=r"policy\.plan_version: expected PlannedPolicy tables of version 2 \(rerun the search"
+    ):
         policy_from_json(_resealed(promise_plan_json, as_version_1), None)
 
 
@@ -296,7 +313,10 @@ def test_a_version_1_plan_is_refused_with_the_way_out(promise_plan_json: dict[st
     [
         (lambda d: d["node_action"].__setitem__(0, 4), r"policy\.node_action\[0\]"),
         (lambda d: d["node_state"].__setitem__(0, 99), r"policy\.node_state\[0\]"),
-        (lambda d: d["node_offsets"].__setitem__(1, d["node_offsets"][-1] + 1), r"policy\.node_offsets: expected non-decreasing"),
+        (
+            lambda d: d["node_offsets"].__setitem__(1, d["node_offsets"][-1] + 1),
+            r"policy\.node_offsets: expected non-decreasing",
+        ),
         (lambda d: d.__setitem__("root", 10**6), r"policy\.root"),
         (lambda d: d["node_q"].__setitem__(0, True), r"policy\.node_q\[0\]"),
         (lambda d: d["states"].append(d["states"][0]), r"policy\.states\[\d+\]: expected each state once"),
@@ -378,10 +398,19 @@ def _check_indexed(model: EmpiricalGame, games: PunishmentGames, cands: list[Any
         ix = policy.indexed(states)
         ids = {ix.memory(i): i for i in range(ix.num_memories)}
         assert ix.memory(ix.first(0)) == policy.read_first(policy.initial_memory(), states[0])
-        m, s, s2 = (x.ravel() for x in np.meshgrid(np.arange(ix.num_memories), np.arange(len(states)), np.arange(len(states)),
-                                                  indexing="ij"))
-        assert ix.action(m, s).tolist() == [policy.action_index(ix.memory(a), states[b]) for a, b in zip(m.tolist(), s.tolist())]
-        want = [ids[policy.advance(ix.memory(a), states[b], states[c])] for a, b, c in zip(m.tolist(), s.tolist(), s2.tolist())]
+        m, s, s2 = (
+            x.ravel()
+            for x in np.meshgrid(
+                np.arange(ix.num_memories), np.arange(len(states)), np.arange(len(states)), indexing="ij"
+            )
+        )
+        assert ix.action(m, s).tolist() == [
+            policy.action_index(ix.memory(a), states[b]) for a, b in zip(m.tolist(), s.tolist())
+        ]
+        want = [
+            ids[policy.advance(ix.memory(a), states[b], states[c])]
+            for a, b, c in zip(m.tolist(), s.tolist(), s2.tolist())
+        ]
         assert ix.advance(m, s, s2).tolist() == want
         fast = support_graph(model, policy, games.machines, games.labels)
         slow = support_graph(model, _WithoutIndexed(policy), games.machines, games.labels)

@@ -115,7 +115,9 @@ def test_refinements_stay_on_levels_within_room_and_on_the_verified_pairs() -> N
     policy = RandomPolicy(3, mixed=False)
     rule = AdaptiveRule()
     sampler = Sampler(game, rng=np.random.default_rng(3))
-    model = bfs_estimate(sampler, samples_per_pair=rule.base, horizon=game.horizon, split=rule.split, levels=rule.levels)
+    model = bfs_estimate(
+        sampler, samples_per_pair=rule.base, horizon=game.horizon, split=rule.split, levels=rule.levels
+    )
     sets = confidence_sets(model, 0.05)
     problem = RobustProblem.build(model, sets, policy)
     d_run, d_dev = verification_occupancy(problem, sets)
@@ -138,13 +140,17 @@ def _verified_on_an_estimate(seed: int, actions: int, base: int) -> tuple[Punish
     model = bfs_estimate(sampler, samples_per_pair=base, horizon=game.horizon, split=max(1, base // 10), levels=(base,))
     specs = game.specs()
     punishment = PunishmentGames.solve(model, [reward_machine(specs[a]) for a in game.possible_agents], ZeroSumSolver())
-    verdict = verify_candidate(Candidate("test", 0, HashedPlan(seed, actions), 0.0, {}), punishment, epsilon=0.05, delta=0.01)
+    verdict = verify_candidate(
+        Candidate("test", 0, HashedPlan(seed, actions), 0.0, {}), punishment, epsilon=0.05, delta=0.01
+    )
     return punishment, verdict, confidence_sets(model, 0.05)
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 10_000), actions=st.sampled_from([2, 3]), base=st.sampled_from([5, 20]))
-def test_candidate_occupancy_equals_the_occupancy_on_the_robust_graph_of_pi_join_tau(seed: int, actions: int, base: int) -> None:
+def test_candidate_occupancy_equals_the_occupancy_on_the_robust_graph_of_pi_join_tau(
+    seed: int, actions: int, base: int
+) -> None:
     """The occupancy read from π's support graph and τ's tables equals the one walked over the rows of
     the robust DP's graph of π ⋈ τ, on estimated models with held-out draws (cells ⊂ successors)."""
     punishment, verdict, sets = _verified_on_an_estimate(seed, actions, base)
@@ -158,7 +164,9 @@ def test_candidate_occupancy_equals_the_occupancy_on_the_robust_graph_of_pi_join
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 10_000), actions=st.sampled_from([2, 3]), base=st.sampled_from([5, 20, 2000]))
-def test_the_robust_graph_listed_from_the_support_graph_gives_the_forward_pass_bounds(seed: int, actions: int, base: int) -> None:
+def test_the_robust_graph_listed_from_the_support_graph_gives_the_forward_pass_bounds(
+    seed: int, actions: int, base: int
+) -> None:
     """``robust_problem_of`` (π ⋈ τ's nodes from VERIFYNASH's support graph) and ``RobustProblem.build``
     (the forward pass over any policy) give the same L_j, U_j, pair weights and occupancies."""
     punishment, verdict, sets = _verified_on_an_estimate(seed, actions, base)

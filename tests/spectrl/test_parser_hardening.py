@@ -33,7 +33,13 @@ GAME = GAMES["intersection"].game
 
 @pytest.mark.parametrize(
     ("text", "line", "column"),
-    [("achieve\n", 2, 1), ("achieve crossed(0) &\n", 2, 1), ("\n", 2, 1), ("\n\n  ", 3, 3), ("achieve crossed(0)\n;\n", 3, 1)],
+    [
+        ("achieve\n", 2, 1),
+        ("achieve crossed(0) &\n", 2, 1),
+        ("\n", 2, 1),
+        ("\n\n  ", 3, 3),
+        ("achieve crossed(0)\n;\n", 3, 1),
+    ],
 )
 def test_end_of_input_after_a_newline_is_located(text: str, line: int, column: int) -> None:
     with pytest.raises(SpecSyntaxError, match="found end of input") as info:

@@ -52,8 +52,14 @@ def no_replay(monkeypatch: pytest.MonkeyPatch) -> None:
     (["--frames", "0,5,400"], "frames 400 out of range"),
     (["--frames", "-1"], "--frames expects frame numbers >= 0"),
 ])
-def test_render_checks_its_arguments_before_the_replay(flags: list[str], message: str, result_file: Path, tmp_path: Path,
-                                                       no_replay: None, capsys: pytest.CaptureFixture[str]) -> None:
+def test_render_checks_its_arguments_before_the_replay(
+    flags: list[str],
+    message: str,
+    result_file: Path,
+    tmp_path: Path,
+    no_replay: None,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
     t0 = time.perf_counter()
     assert main(["render", str(result_file), "--out", str(tmp_path / "r.png"), *flags]) == 2
     assert message in _err_lines(capsys)[0]

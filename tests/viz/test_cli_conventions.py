@@ -48,12 +48,21 @@ def no_search(monkeypatch: pytest.MonkeyPatch) -> None:
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["run", "intersection", "--spec", "1", "--sa", "100"], "unrecognized arguments: --sa 100 (did you mean '--spec'?)"),
-        (["run", "intersection", "--spec", "1", "--seeed", "3"], "unrecognized arguments: --seeed 3 (did you mean '--seed'?)"),
+        (
+            ["run", "intersection", "--spec", "1", "--sa", "100"],
+            "unrecognized arguments: --sa 100 (did you mean '--spec'?)",
+        ),
+        (
+            ["run", "intersection", "--spec", "1", "--seeed", "3"],
+            "unrecognized arguments: --seeed 3 (did you mean '--seed'?)",
+        ),
         (["run", "intersection", "--spec", "x"], "argument --spec: invalid int value: 'x'"),
         (["bench", "--backend", "rya"], "invalid choice: 'rya'"),
-        (["run", "intersection", "--spec", "1", "--sample-budget", "2.5"],
-         """argument --sample-budget: expected "verify", "certify" or a number of samples from 1 to 1,000,000,000,000 (e.g. 2e6), got '2.5'"""),
+        (
+            ["run", "intersection", "--spec", "1", "--sample-budget", "2.5"],
+            """argument --sample-budget: expected "verify", "certify" or a number of samples from 1 to """
+            """1,000,000,000,000 (e.g. 2e6), got '2.5'""",
+        ),
     ],
 )
 def test_usage_errors_show_the_subcommands_usage_and_exit_2(
@@ -70,7 +79,11 @@ def test_unknown_commands_and_games_suggest_the_closest(capsys: pytest.CaptureFi
     with pytest.raises(SystemExit) as info:
         main(["lst"])
     assert info.value.code == 2 and "(did you mean 'list'?)" in capsys.readouterr().err
-    for argv in (["run", "intersectoin", "--spec", "1"], ["bench", "--games", "gridwrld"], ["list", "--game", "singlelane"]):
+    for argv in (
+        ["run", "intersectoin", "--spec", "1"],
+        ["bench", "--games", "gridwrld"],
+        ["list", "--game", "singlelane"],
+    ):
         assert main(argv) == 2
         lines = _err_lines(capsys)
         assert len(lines) == 1 and "did you mean" in lines[0], argv
@@ -322,8 +335,12 @@ def test_check_refuses_to_write_over_its_own_input(spelling: str, intersection_r
     link = tmp_path / "link.json"
     if not link.exists():
         link.symlink_to(source)
-    out = {"same": str(source), "dot": f"{tmp_path}/./result.json", "parent": f"{tmp_path}/../{tmp_path.name}/result.json",
-           "link": str(link)}[spelling]
+    out = {
+        "same": str(source),
+        "dot": f"{tmp_path}/./result.json",
+        "parent": f"{tmp_path}/../{tmp_path.name}/result.json",
+        "link": str(link),
+    }[spelling]
     before = source.read_bytes()
     assert main(["check", str(source), "--out", out]) == 2
     assert "is the command's own input" in _err_lines(capsys)[0] and source.read_bytes() == before

@@ -38,7 +38,9 @@ def test_figure_5_1_graph_has_one_svg_node_per_vertex(tmp_path: Path) -> None:
         assert text in svg
 
 
-def test_product_graph_path_is_highlighted_with_edge_successes(intersection_result: dict[str, Any], tmp_path: Path) -> None:
+def test_product_graph_path_is_highlighted_with_edge_successes(
+    intersection_result: dict[str, Any], tmp_path: Path
+) -> None:
     sc = games.scenario("intersection", 1)
     picture = graph_for(sc.specs, result=intersection_result)
     accepted = next(c for c in intersection_result["candidates"] if c["accepted"])

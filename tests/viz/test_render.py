@@ -168,7 +168,9 @@ def test_a_missing_extra_fails_before_the_replay(intersection_result: dict[str, 
     from marl_spec.viz import render as render_module
 
     real_find_spec = importlib.util.find_spec
-    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "imageio_ffmpeg" else real_find_spec(name, *a))
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda name, *a: None if name == "imageio_ffmpeg" else real_find_spec(name, *a)
+    )
     monkeypatch.setattr(shutil, "which", lambda name: None)
 
     def no_replay(*args: Any, **kwargs: Any) -> None:
