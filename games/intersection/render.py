@@ -20,7 +20,7 @@ import numpy.typing as npt
 from marl_spec.errors import DependencyNotInstalled
 from marl_spec.types import AgentID, EnvState
 from marl_spec.viz.colors import agent_color
-from marl_spec.viz.frames import STATUS_COLORS, Frame, legend_lines, state_components
+from marl_spec.viz.frames import STATUS_COLORS, DefinesCollisions, Frame, legend_lines, state_components
 from marl_spec.viz.replay import Rollout
 
 __all__ = ["IntersectionRenderer"]
@@ -154,7 +154,7 @@ class IntersectionRenderer:
             surface.blit(text, (x + offset[0], y + offset[1]))
         caption = self.font.render(self.title, True, (255, 255, 255))
         surface.blit(caption, (8, 8))
-        if hasattr(self.game, "collision") and self.game.collision(state):
+        if isinstance(self.game, DefinesCollisions) and self.game.collision(state):
             warn = self.label_font.render("COLLISION", True, (255, 255, 255), (200, 30, 30))
             surface.blit(warn, (8, 30))
         image = np.ascontiguousarray(self.viewer.get_image(), dtype=np.uint8)

@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 import numpy.typing as npt
@@ -24,7 +24,8 @@ from .colors import agent_color_hex
 from .replay import NOT_SATISFIED, PENDING, SATISFIED, VIOLATED, Rollout
 
 __all__ = [
-    "Frame", "RenderedRollout", "FrameRenderer", "RendererFactory", "register_renderer", "find_renderer", "make_renderer",
+    "Frame", "RenderedRollout", "FrameRenderer", "RendererFactory", "RendererCatalog", "MarksLandmarks",
+    "DefinesCollisions", "register_renderer", "find_renderer", "make_renderer",
     "render_frames", "legend_lines", "STATUS_COLORS", "state_components", "MatplotlibRenderer",
 ]
 
@@ -63,8 +64,37 @@ class FrameRenderer(Protocol):
     def frame(self, rollout: Rollout, t: int) -> Frame: ...
 
 
+@runtime_checkable
+class MarksLandmarks(Protocol):
+    """A renderer that names pixels of its scene (``RenderedRollout.landmarks``)."""
+
+    landmarks: dict[str, tuple[int, int]]
+
+
+@runtime_checkable
+class DefinesCollisions(Protocol):
+    """A game that says which of its states are collisions (marked on the frames)."""
+
+    def collision(self, state: Any) -> bool:
+        """Whether ``state`` is a collision."""
+        ...
+
+
 RendererFactory = Callable[[Any, Mapping[AgentID, Any], str], FrameRenderer]
 """``factory(game, specs, title) -> FrameRenderer``."""
+
+
+@runtime_checkable
+class RendererCatalog(Protocol):
+    """A scenario catalogue (``marl_spec.scenarios``) that also supplies renderers by game name."""
+
+    def renderer(self, name: str) -> RendererFactory | None:
+        """The renderer factory for games whose ``metadata["name"]`` is ``name``, None if it has none."""
+        ...
+
+    def renderer_names(self) -> list[str]:
+        """The game names it has renderers for."""
+        ...
 
 _RENDERERS: dict[str, RendererFactory] = {}
 
@@ -86,13 +116,12 @@ def find_renderer(name: str) -> RendererFactory:
         return factory
     known = set(_RENDERERS)
     for catalog in load_catalogs():
-        lookup = getattr(catalog, "renderer", None)
-        if lookup is None:
+        if not isinstance(catalog, RendererCatalog):
             continue
-        factory = lookup(name)
+        factory = catalog.renderer(name)
         if factory is not None:
             return factory
-        known |= set(getattr(catalog, "renderer_names", lambda: [])())
+        known |= set(catalog.renderer_names())
     raise ValueError(f"no renderer for game {name!r}; known: {', '.join(sorted(known)) or '(none)'}")
 
 
@@ -123,7 +152,8 @@ def render_frames(
     if renderer is None:
         renderer = make_renderer(game, specs, title)
     frames = [renderer.frame(replay, t) for t in range(len(replay.states))]
-    return RenderedRollout(frames, replay, renderer.scene_height, None, dict(getattr(renderer, "landmarks", {})))
+    landmarks = dict(renderer.landmarks) if isinstance(renderer, MarksLandmarks) else {}
+    return RenderedRollout(frames, replay, renderer.scene_height, None, landmarks)
 
 
 def legend_lines(replay: Rollout, specs: Mapping[AgentID, Any], t: int) -> tuple[str, list[tuple[int, str, str]]]:
@@ -183,8 +213,7 @@ class MatplotlibRenderer:
         ax = fig.add_axes((0.04, self.legend_in / height, 0.92, (self.scene_in - 0.35) / height))
         self.draw_scene(ax, replay.states[t])
         ax.set_title(self.title, fontsize=10)
-        collision = getattr(self.game, "collision", None)
-        if collision is not None and collision(replay.states[t]):  # a game that defines collisions
+        if isinstance(self.game, DefinesCollisions) and self.game.collision(replay.states[t]):
             ax.text(0.01, 0.99, "COLLISION", transform=ax.transAxes, ha="left", va="top", fontsize=10,
                     fontweight="bold", color="white", zorder=10,
                     bbox=dict(boxstyle="square,pad=0.3", facecolor="#c81e1e", edgecolor="none"))
