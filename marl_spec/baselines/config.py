@@ -13,11 +13,10 @@ import dataclasses
 import math
 import multiprocessing
 from dataclasses import dataclass
-from typing import Any
 
 from ..learning.config import QLearningConfig
 from ..markov.budget import DEFAULT_MAX_STATES
-from ..markov.protocols import game_default
+from ..markov.protocols import RestorableGame, game_default
 from ..validation import in_range, positive_int, positive_number
 
 __all__ = ["DEFAULT_MAQRM_STEPS", "DEFAULT_NVI_SAMPLES", "MAQRMConfig", "NVIConfig"]
@@ -46,7 +45,7 @@ class NVIConfig:
     worker_start_method: str | None = None
     """Multiprocessing start method of the step-game worker (None: "fork" where available)."""
 
-    def checked(self, game: Any) -> NVIConfig:
+    def checked(self, game: RestorableGame) -> NVIConfig:
         """These settings for ``game`` (K resolved), as numbers of the right type.
 
         Raises:
@@ -88,7 +87,7 @@ class MAQRMConfig:
     rollouts: int = QLearningConfig.rollouts
     """Greedy-policy episodes for the Monte-Carlo estimate of J_i."""
 
-    def checked(self, game: Any) -> MAQRMConfig:
+    def checked(self, game: RestorableGame) -> MAQRMConfig:
         """These settings for ``game`` (N resolved), as numbers of the right type.
 
         Raises:

@@ -36,6 +36,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ..learning.vectorized import stacked_collision_update as _update
+from ..markov.protocols import RestorableGame
 from ..markov.sampler import Sampler
 from ..rng import as_generator
 from ..spectrl.ast import Spec
@@ -105,7 +106,7 @@ class _Product:
 
 
 def maqrm(
-    game: Any,
+    game: RestorableGame,
     specs: Mapping[AgentID, Spec],
     *,
     seed: int | np.random.Generator | None = 0,

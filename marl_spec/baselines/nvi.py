@@ -37,6 +37,7 @@ import scipy.sparse as sp
 from ..arrays import unique_rows
 from ..markov.empirical import EmpiricalGame
 from ..markov.estimate import bfs_estimate
+from ..markov.protocols import RestorableGame
 from ..markov.sampler import Sampler
 from ..rng import as_generator
 from ..spectrl.ast import Spec
@@ -147,7 +148,7 @@ class _Product:
 
 
 def nash_value_iteration(
-    game: Any,
+    game: RestorableGame,
     specs: Mapping[AgentID, Spec],
     *,
     seed: int | None = 0,

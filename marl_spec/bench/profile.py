@@ -33,9 +33,12 @@ import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..published import ALGORITHMS
+
+if TYPE_CHECKING:
+    from ..markov.protocols import RestorableGame
 
 __all__ = [
     "PhaseTime", "Profile", "profile_run", "profile_all", "sampling_floor", "startup_times", "timed_phases",
@@ -169,7 +172,7 @@ def timed_phases(phases: dict[str, PhaseTime]) -> Iterator[None]:
         Sampler.phase = original  # type: ignore[method-assign]
 
 
-def sampling_floor(game: Any, samples: int, *, seed: int = 0) -> tuple[dict[str, float], int]:
+def sampling_floor(game: RestorableGame, samples: int, *, seed: int = 0) -> tuple[dict[str, float], int]:
     """CPU seconds per sample of the game's batch samplers, each measured on ``min(samples,
     FLOOR_SAMPLES)`` draws: ``{"trajectories": …, "per pair": …}`` and the number of draws."""
     import numpy as np

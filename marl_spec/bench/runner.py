@@ -25,6 +25,7 @@ from typing import Any
 
 from ..jsonio import write_json_atomic
 from ..markov.protocols import has_transition_model
+from ..policy import JointPolicy
 from ..published import default_settings
 from ..run_result import record_identity, run_record
 from ..scenarios import find_scenario
@@ -115,7 +116,7 @@ class _Budget(Exception):
     pass
 
 
-def _evaluate(scenario: Any, policy: Any, task: RunTask) -> tuple[Any, str | None]:
+def _evaluate(scenario: Any, policy: JointPolicy, task: RunTask) -> tuple[Any, str | None]:
     """Exact evaluation when the game has a true model and it fits the budget, else learned."""
     from ..evaluation import evaluate, learned_scores
 

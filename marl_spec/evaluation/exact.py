@@ -37,7 +37,6 @@ from __future__ import annotations
 
 from collections.abc import Hashable, Mapping
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from scipy import sparse
@@ -60,7 +59,7 @@ _CHUNK = 50_000
 """Rows built per batch (bounds the temporaries of a batch)."""
 
 
-def _require_model(game: Any, what: str) -> None:
+def _require_model(game: object, what: str) -> None:
     if not has_transition_model(game):
         raise GameCapabilityError(
             f"{what} needs transition_distribution(state, joint_action) (the true model); "

@@ -17,6 +17,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ..types import EnvState, JointActionTuple
+from .protocols import TransitionModel
 
 __all__ = ["IndexedTransitions", "indexed_transitions"]
 
@@ -160,7 +161,7 @@ class IndexedTransitions:
 
 
 def indexed_transitions(
-    game: Any, action_sizes: Sequence[int], rng: Callable[[], np.random.Generator]
+    game: TransitionModel, action_sizes: Sequence[int], rng: Callable[[], np.random.Generator]
 ) -> IndexedTransitions:
     """``IndexedTransitions`` over ``game.transition_distribution`` with joint actions in
     ``itertools.product`` order of ``action_sizes``."""

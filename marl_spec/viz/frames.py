@@ -18,6 +18,7 @@ import numpy as np
 import numpy.typing as npt
 
 from ..errors import DependencyNotInstalled
+from ..markov.protocols import RestorableGame
 from ..scenarios import load_catalogs
 from ..types import AgentID, EnvState
 from .colors import agent_color_hex
@@ -130,7 +131,7 @@ def state_components(state: Any) -> tuple[Any, ...]:
     return tuple(state)
 
 
-def make_renderer(game: Any, specs: Mapping[AgentID, Any], title: str = "") -> FrameRenderer:
+def make_renderer(game: RestorableGame, specs: Mapping[AgentID, Any], title: str = "") -> FrameRenderer:
     """The game's frame renderer (``find_renderer`` by ``metadata["name"]``), created.
 
     Raises:
@@ -142,7 +143,8 @@ def make_renderer(game: Any, specs: Mapping[AgentID, Any], title: str = "") -> F
 
 
 def render_frames(
-    game: Any, specs: Mapping[AgentID, Any], replay: Rollout, *, title: str = "", renderer: FrameRenderer | None = None
+    game: RestorableGame, specs: Mapping[AgentID, Any], replay: Rollout, *, title: str = "",
+    renderer: FrameRenderer | None = None,
 ) -> RenderedRollout:
     """Draw every frame of ``replay`` (one per state) with ``renderer`` (default: ``make_renderer``).
 
@@ -188,7 +190,7 @@ class MatplotlibRenderer:
     scene_in = 3.0
     dpi = 80
 
-    def __init__(self, game: Any, specs: Mapping[AgentID, Any], title: str) -> None:
+    def __init__(self, game: RestorableGame, specs: Mapping[AgentID, Any], title: str) -> None:
         try:
             from matplotlib.backends.backend_agg import FigureCanvasAgg
             from matplotlib.figure import Figure

@@ -14,6 +14,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from ..policy import JointPolicy
 from ..types import AgentID
 from .common import load_policy_record
 from .frames import FrameRenderer, RenderedRollout, make_renderer, register_renderer, render_frames
@@ -39,7 +40,7 @@ __all__ = [
 @dataclass
 class _Loaded:
     scenario: Any
-    policy: Any
+    policy: JointPolicy
     data: dict[str, Any] = field(default_factory=dict)
 
 
