@@ -32,6 +32,34 @@ def _default_key(env: Any) -> EnvState:
     return (arr.shape, arr.dtype.str, arr.tobytes())
 
 
+def _random_holder(env: Any) -> Any:
+    """The env that owns the random generator: PettingZoo's and Gymnasium's ``env.unwrapped`` (a
+    wrapper reads ``np_random`` through to it, but setting it on the wrapper would not reach it)."""
+    return getattr(env, "unwrapped", env)
+
+
+def _continue_stream(env: Any, live: Any) -> None:
+    """Give a restored copy the generator the env was drawing from (its public ``np_random``, the
+    attribute PettingZoo's environments seed in ``reset`` and Gymnasium's settable property).
+
+    Without it the copy would draw from the generator as it was when the state was first seen,
+    and every restore of one state would replay the same draws: a stochastic step would always
+    give the same successor.
+
+    Raises:
+        GameCapabilityError: ``np_random`` cannot be set on the env.
+    """
+    if not hasattr(env, "np_random"):
+        return
+    try:
+        env.np_random = live
+    except AttributeError as exc:
+        raise GameCapabilityError(
+            f"{type(env).__name__}.np_random cannot be set, so a restored copy would replay the draws of its "
+            "first visit; make np_random a plain attribute or a property with a setter"
+        ) from exc
+
+
 class DeepCopyAdapter:
     """Make a PettingZoo ``ParallelEnv`` restorable by deep copies.
 
@@ -43,7 +71,11 @@ class DeepCopyAdapter:
         key: env → hashable, immutable, complete state (default: bytes of ``env.state()``).
 
     Each distinct key keeps one deep copy of the env, so memory grows with the number of
-    states visited.
+    states visited. The env's randomness is one stream across restores: a restored copy draws
+    from the generator the env was using (``env.unwrapped.np_random``, set through its public
+    name), not from the copy's generator as it was when the state was first seen. Randomness kept
+    anywhere else (an object inside the env holding its own generator) is restored with the copy,
+    and so replayed.
     """
 
     def __init__(
@@ -118,10 +150,10 @@ class DeepCopyAdapter:
                 "restore() can only resume from a state this adapter has observed (Assumption 6.1); "
                 f"unknown state {state!r:.80}"
             )
-        rng = getattr(self.env, "np_random", None)
+        live = getattr(_random_holder(self.env), "np_random", None)
         self.env = copy.deepcopy(stored)
-        if rng is not None and hasattr(self.env, "_np_random"):
-            self.env._np_random = rng  # keep one random stream across restores
+        if live is not None:
+            _continue_stream(_random_holder(self.env), live)
         observe = getattr(self.env, "observe", None)
         if callable(observe):
             return {a: observe(a) for a in self.env.agents}

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections import Counter
+
 import numpy as np
 import pytest
 
@@ -92,6 +94,45 @@ def test_deep_copy_adapter_makes_any_parallel_env_restorable() -> None:
         adapter.restore((9, 9, 9))
     sampler = Sampler(adapter, rng=np.random.default_rng(0))
     assert sampler.sample(s0, (0, 0, 0)) == s0
+
+
+def test_deep_copy_adapter_draws_one_random_stream_across_restores() -> None:
+    # the env keeps its generator in a plain np_random attribute, as PettingZoo's environments do
+    inner = games.make("intersection", horizon=10**6)
+    adapter = DeepCopyAdapter(inner, horizon=20, key=lambda env: env.snapshot())
+    adapter.reset(seed=3)
+    s0 = adapter.snapshot()
+    joint = {a: 1 for a in adapter.possible_agents}
+    draws = Counter()
+    for _ in range(400):
+        adapter.restore(s0)
+        adapter.step(joint)
+        draws[adapter.snapshot()] += 1
+    model = inner.transition_distribution(s0, tuple(joint.values()))
+    likely = max(model, key=model.get)
+    assert len(draws) > 1, "every restore replayed the first visit's draws"
+    assert set(draws) <= set(model) and abs(draws[likely] / 400 - model[likely]) < 0.06
+
+
+class _Frozen:
+    """An env whose ``np_random`` is a property without a setter."""
+
+    possible_agents = ["a"]
+    agents = ["a"]
+
+    @property
+    def np_random(self) -> np.random.Generator:
+        return np.random.default_rng(0)
+
+    def step(self, actions: dict) -> None:
+        pass
+
+
+def test_deep_copy_adapter_refuses_a_generator_it_cannot_continue() -> None:
+    adapter = DeepCopyAdapter(_Frozen(), horizon=2, key=lambda env: 0)
+    adapter.snapshot()
+    with pytest.raises(GameCapabilityError, match="np_random cannot be set"):
+        adapter.restore(0)
 
 
 class _OnlyStep:
