@@ -14,15 +14,18 @@ values of play it, times how loose its estimate is. The rule, the same for every
 
    - ``"certify"`` (the default): ``budget_factor`` × the first BFS-ESTIMATE's samples, in
      ``max_rounds`` rounds. When, from round ``judge_after`` on, even the whole remaining budget is
-     forecast (``plan_refinements``) to leave ε̄ > ``give_up`` · ε, the budget shrinks to the
-     "verify" one: a game that cannot be certified at a practical budget does not spend one.
+     forecast (``plan_refinements``) to leave the candidate's ε̄ > ``give_up`` · ε, the budget
+     shrinks to the "verify" one: a game that cannot be certified at a practical budget does not
+     spend one. A candidate is judged so only after a round has refined the model for it (a new
+     one, planned on a model refined for another, is not yet where its values are known).
    - ``"verify"`` (the cheap mode): ``estimate_factor`` × the first BFS-ESTIMATE's samples, in
      ``verify_rounds`` rounds. Enough for Alg. 6 to judge the candidate on a model that is good
      where the candidate's values depend on it; ε̄ is computed and reported, and it certifies
      where that happens to be cheap.
    - a number N: at most N estimation samples in all (at least the first BFS-ESTIMATE), in
      ``max_rounds`` rounds.
-4. Otherwise refine pairs, each ×``growth``, within this round's share of the budget. A refined
+4. Otherwise refine pairs, each ×``growth``, within this round's share of the budget (what is left
+   over the rounds left; when sampling for ε̄, at most ``round_growth`` × the samples drawn so far). A refined
    pair's earlier draws fix its new cells and the new draws are held out. Which pairs depends on
    the aim:
 
@@ -67,6 +70,7 @@ from ..certificate.certify import Certificate, certify, raise_lower, with_rollou
 from ..certificate.confidence import ConfidenceSets, confidence_sets, projected_sets
 from ..certificate.factored import DrawLog, FactorStreams, factored_confidence_sets
 from ..certificate.robust_dp import RobustProblem, robust_bounds
+from ..certificate.robust_punishment import robust_punishment_games
 from ..certificate.rollout_bound import RolloutBound, rollout_bound
 from ..errors import StateBudgetExceeded
 from ..markov.empirical import EmpiricalGame
@@ -123,6 +127,8 @@ class AdaptiveEstimate(NamedTuple):
     share of p the rollouts left): a certificate of another candidate on the final M̃ uses the same."""
     warnings: tuple[str, ...] = ()
     """What the run could not do as asked (a numeric budget below the first BFS-ESTIMATE)."""
+    policy: NashPolicy | None = None
+    """π ⋈ τ that ``certificate`` is of (τ the robust punishment with ``AdaptiveRule.robust_punishment``)."""
 
 
 def _pair_totals(model: EmpiricalGame) -> npt.NDArray[np.int64]:
@@ -338,6 +344,7 @@ def estimate_adaptively(
     warnings: list[str] = []
     start = sampler.steps
     factored = rule.factored and budget != "verify" and isinstance(sampler.game, FactoredTransitions)
+    robust = rule.robust_punishment and budget != "verify"
     log = sampler.log_draws() if factored else None
     with sampler.phase("estimation"):
         model = bfs_estimate(
@@ -371,6 +378,8 @@ def estimate_adaptively(
     incumbent: tuple[Candidate, CandidateVerdict] | None = None
     current: CandidateVerdict | None = None  # the incumbent's verdict on the current M̃
     final: Certificate | None = None
+    final_policy: NashPolicy | None = None
+    since = 0
     for r in range(rounds + 1):
         sampler.report("adaptive estimation", r, rounds + 1)
         candidate = propose(games)
@@ -383,6 +392,8 @@ def estimate_adaptively(
             gain = max(d - j for d, j in zip(kept.deviations, kept.scores))
             if kept.accepted and kept.welfare >= verdict.welfare - rule.switch_margin and gain <= rule.keep_gain * epsilon:
                 candidate, verdict, fresh = incumbent[0], kept, False
+        if fresh:
+            since = r  # the round this candidate was first proposed in
         incumbent = (candidate, verdict)
         current = verdict
         sets = sets_of(model)
@@ -390,14 +401,16 @@ def estimate_adaptively(
         problem: RobustProblem | None = None
         policy: NashPolicy | None = None
         cert: Certificate | None = None
+        punish = games
         if budget != "verify" or r == rounds:  # "verify" aims at the point estimates: ε̄ of its last round only
-            policy = nash_policy_of(verdict, games)
-            problem = robust_problem_of(verdict.support, games, sets, policy)
+            punish = robust_punishment_games(games, sets, solver) if robust else games
+            policy = nash_policy_of(verdict, punish)
+            problem = robust_problem_of(verdict.support, punish, sets, policy)
             # the last round's pair weights would only say where to sample after it
             cert = certify(model, policy, machines, p=p, sets=sets, problem=problem, weights=r < rounds)
             if rollouts is not None and not cert.certifies(epsilon):
                 cert = rollouts.raise_lower(cert, candidate, policy, verdict.scores, epsilon)
-            final = cert
+            final, final_policy = cert, policy
         report = RoundReport(
             r, sampler.steps - start, cert.epsilon_bound if cert is not None else None, verdict.accepted, verdict.welfare,
             fresh, per_agent=[b.gain for b in cert.bounds] if cert is not None else [],
@@ -405,7 +418,8 @@ def estimate_adaptively(
         reports.append(report)
         if r == rounds or (cert is not None and verdict.accepted and cert.certifies(epsilon)):
             break
-        if cert is not None and problem is not None and total > fallback and r >= rule.judge_after:  # can the whole remaining budget certify it?
+        judged = r >= rule.judge_after and r > since  # a candidate is judged once it has been refined for
+        if cert is not None and problem is not None and total > fallback and judged:  # a round: can the rest certify it?
             _, whole = plan_refinements(problem, sets, model, policy, machines, cert, epsilon, rule=rule,
                                         room=start + total - sampler.steps, floors=rollouts and rollouts.floors(candidate, verdict.scores),
                                         project=project)
@@ -413,6 +427,8 @@ def estimate_adaptively(
             if whole > rule.give_up * epsilon:
                 total = fallback  # no: sample only as much as a good estimate needs
         room = (start + total - sampler.steps) / (rounds - r)
+        if budget != "verify":  # rounds that sample for ε̄ grow geometrically (AdaptiveRule.round_growth)
+            room = min(room, rule.round_growth * (sampler.steps - start))
         if room <= 0:
             break
         if budget == "verify":  # where the verified values depend on M̃
@@ -425,14 +441,15 @@ def estimate_adaptively(
         if not extra:
             break
         report.pairs_refined, report.extra_samples = len(extra), int(sum(extra.values()))
-        del problem, sets, cert, policy  # this round's robust DP: not held while the next one is built
+        del problem, sets, cert, policy, punish  # this round's robust DP: not held while the next one is built
         final = current = None
         with sampler.phase("estimation"):
             model = refine(sampler, model, extra, rule=rule, max_states=max_states)
         del games
         games = PunishmentGames.solve(model, machines, solver, sampler.report)
     sampler.report("adaptive estimation", len(reports), len(reports))
-    return AdaptiveEstimate(games, reports, incumbent[0] if incumbent is not None else None, final, current, sets_of, tuple(warnings))
+    return AdaptiveEstimate(games, reports, incumbent[0] if incumbent is not None else None, final, current, sets_of,
+                            tuple(warnings), final_policy if final is not None else None)
 
 
 class _PooledSets:

@@ -50,6 +50,15 @@ class AdaptiveRule:
         factored: for a game that declares ``FactoredTransitions``, a certifying run builds its sets
             from the draws pooled per agent and factor key (``certificate.factored``) instead of per
             joint pair.
+        robust_punishment: a run that samples for ε̄ punishes with the robust min-max strategy τ̄ on
+            the confidence sets (``certificate.robust_punishment``) instead of M̃'s point one: the
+            certificate's U_j is then never larger, at the cost of one more value iteration per round
+            whose robust stage games rarely have a pure saddle point (off by default: on Intersection
+            φ2, seed 1, ε̄ 0.0258 instead of 0.0262 for 2.3× the time of the round).
+        round_growth: a round that samples for ε̄ draws at most this multiple of the samples drawn so far. The first
+            rounds' models are coarse, their best candidate is often replaced once a round has shown
+            where its values were wrong, and samples spent certifying it are lost; geometric rounds
+            bound that loss to the last round's share.
     """
 
     base: int = 50
@@ -57,7 +66,7 @@ class AdaptiveRule:
     estimate_factor: float = 4.0
     verify_rounds: int = 2
     growth: int = 4
-    max_rounds: int = 6
+    max_rounds: int = 8
     switch_margin: float = 0.02
     keep_gain: float = 0.6
     forecasts: int = 6
@@ -68,6 +77,8 @@ class AdaptiveRule:
     rollouts: int = 10_000
     rollout_share: float = 0.2
     factored: bool = True
+    robust_punishment: bool = False
+    round_growth: float = 1.0
 
     def rollout_alpha(self, p: float, agents: int) -> float:
         """Each rollout bound's failure probability (see ``rollout_share``)."""
@@ -90,15 +101,17 @@ class AdaptiveRule:
             if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < least:
                 raise ValueError(f"estimation.{name} must be an integer ≥ {least}, got {value!r}")
         positive = {"budget_factor": self.budget_factor, "estimate_factor": self.estimate_factor,
-                    "forecast_work": self.forecast_work, "aim": self.aim, "give_up": self.give_up}
+                    "forecast_work": self.forecast_work, "aim": self.aim, "give_up": self.give_up,
+                    "round_growth": self.round_growth}
         for name, value in positive.items():
             if isinstance(value, bool) or not isinstance(value, numbers.Real) or not 0 < value < math.inf:
                 raise ValueError(f"estimation.{name} must be a positive number, got {value!r}")
         for name, value in {"switch_margin": self.switch_margin, "keep_gain": self.keep_gain}.items():
             if isinstance(value, bool) or not isinstance(value, numbers.Real) or not 0 <= value < math.inf:
                 raise ValueError(f"estimation.{name} must be a number ≥ 0, got {value!r}")
-        if not isinstance(self.factored, bool):
-            raise ValueError(f"estimation.factored must be True or False, got {self.factored!r}")  # noqa: TRY004
+        for name, flag in {"factored": self.factored, "robust_punishment": self.robust_punishment}.items():
+            if not isinstance(flag, bool):
+                raise ValueError(f"estimation.{name} must be True or False, got {flag!r}")  # noqa: TRY004
         share = self.rollout_share
         if isinstance(share, bool) or not isinstance(share, numbers.Real) or not 0 < share < 1:
             raise ValueError(f"estimation.rollout_share must be in (0, 1), got {share!r}")

@@ -161,6 +161,7 @@ def high_nash_search(
     refined: Candidate | None = None
     refined_cert: Certificate | None = None
     refined_verdict: CandidateVerdict | None = None
+    refined_policy = None  # π ⋈ τ that refined_cert is of
     sets_of = None  # how the certificate's sets are built (adaptive estimation: as its rounds built them)
     estimate_warnings: tuple[str, ...] = ()
     if k == "adaptive":
@@ -170,10 +171,13 @@ def high_nash_search(
             best = merge_candidates(lists)
             return best[0] if best else None
 
-        games, reports, refined, refined_cert, refined_verdict, sets_of, estimate_warnings = estimate_adaptively(  # Alg. 5, sampled where ε̄ needs it
+        estimate = estimate_adaptively(  # Alg. 5, sampled where ε̄ needs it
             sampler, machines, propose, horizon=context.horizon, epsilon=config.epsilon, delta=config.delta, p=config.p,
             max_states=config.max_states, solver=solver, rule=config.estimation, budget=config.sample_budget,
         )
+        games, reports, refined, refined_cert = estimate.games, estimate.reports, estimate.candidate, estimate.certificate
+        refined_verdict, sets_of, estimate_warnings = estimate.verdict, estimate.sets_of, estimate.warnings
+        refined_policy = estimate.policy
         model, k, rounds = games.model, config.estimation.base, report_json(reports)
     else:
         model, k = estimate_model(sampler, config, context.horizon, memory_states=max_memory, rm_states=q_max)  # Alg. 5
@@ -203,6 +207,8 @@ def high_nash_search(
     certificate = None
     if policy is not None and config.certify and not model.exact:  # the last round's ε̄ is that of π ⋈ τ when its candidate won
         reuse = refined_cert is not None and accepted is not None and accepted.candidate is refined
+        if reuse and refined_policy is not None:  # the policy the certificate is of (its τ may be the robust one)
+            policy = refined_policy
         certificate = refined_cert if reuse else _certificate(accepted, games, policy, config, sets_of)
     if model.exact:
         verdict = exact_verdict(_bound(exact, None), config.epsilon, accepted=accepted is not None)

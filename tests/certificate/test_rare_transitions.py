@@ -32,7 +32,7 @@ def _search(game: RareShortcutRace, seed: int, **options: object) -> tuple[objec
     return result, eps_min
 
 
-@pytest.mark.parametrize("game_seed", [4, 5])
+@pytest.mark.parametrize("game_seed", [5, 19])
 def test_a_plan_checked_on_the_estimate_is_fooled_and_the_default_does_not_claim_it(game_seed: int) -> None:
     game = _race(game_seed)
     cheap, cheap_gain = _search(game, game_seed, sample_budget="verify")

@@ -98,3 +98,29 @@ def test_sources_that_are_no_candidate_sources_are_refused_before_any_sampling(s
     sc = games.scenario("single-lane", 1)
     with pytest.raises(TypeError, match="sources"):
         high_nash_search(sc.game, sc.specs, seed=0, sources=sources)
+
+
+def test_a_round_draws_at_most_round_growth_times_the_samples_so_far(verify_run) -> None:
+    sc, _ = verify_run
+    rule = AdaptiveRule(rollouts=0, factored=False, round_growth=0.5)  # (several rounds: per-pair sets, no rollouts)
+    result = high_nash_search(sc.game, sc.specs, seed=0, estimation=rule)
+    rounds = result.stats["adaptive_estimation"]
+    assert len(rounds) >= 3
+    for before, after in zip(rounds, rounds[1:]):
+        assert 0 < after["samples"] - before["samples"] <= rule.round_growth * before["samples"]
+        assert before["extra_samples"] == after["samples"] - before["samples"]
+
+
+def test_robust_punishment_never_loosens_the_bound() -> None:
+    """One round on the same M̃ and candidate: with the robust punishment τ̄ (its U_j never above the
+    point τ's, ``certificate.robust_punishment``) ε̄ is at most the point punishment's, and the
+    returned policy is the one certified (its τ̄ recorded in the result's config)."""
+    sc = games.scenario("intersection", 1)
+    bounds = {}
+    for robust in (False, True):
+        rule = AdaptiveRule(robust_punishment=robust, rollouts=0)
+        result = high_nash_search(sc.game, sc.specs, seed=0, estimation=rule, sample_budget=1)
+        assert len(result.stats["adaptive_estimation"]) == 1
+        assert result.config["estimation"]["robust_punishment"] is robust
+        bounds[robust] = result.epsilon_bound
+    assert bounds[True] <= bounds[False] + 1e-12
