@@ -35,3 +35,19 @@ def test_other_submodules_stay_modules() -> None:
     from marl_spec import search
 
     assert search.verify is verify_module and callable(search.verify_candidate)
+
+
+def test_a_default_search_loads_only_what_it_uses() -> None:
+    # NetworkX serves the path search and the drawings, scipy.optimize only linprog: a default (planned)
+    # search needs neither, nor the extras
+    code = (
+        "import sys, games, marl_spec\n"
+        "sc = games.scenario('single-lane', 1)\n"
+        "marl_spec.high_nash_search(sc.game, sc.specs, seed=0)\n"
+        "heavy = ('networkx', 'scipy.optimize', 'scipy.stats', 'matplotlib', 'pygambit', 'ray', 'highway_env',"
+        " 'pyspiel')\n"
+        "loaded = [m for m in heavy if m in sys.modules]\n"
+        "assert not loaded, loaded\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False)
+    assert proc.returncode == 0, proc.stderr

@@ -10,15 +10,17 @@ Every safe set has the form 𝒵_b or 𝒵_{b₁} ∘ 𝒵_{b₂} (Lemma 5.11), 
 from __future__ import annotations
 
 import itertools
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
-
-import networkx as nx
+from typing import TYPE_CHECKING, Any
 
 from ..errors import SpecError
 from ..spectrl.ast import Achieve, Choice, Ensuring, Sequencing, Spec
 from ..spectrl.predicates import TRUE, Predicate, conj
 from ..types import EnvState
+
+if TYPE_CHECKING:
+    import networkx as nx
 
 __all__ = ["SafeSet", "AbstractGraph", "abstract_graph"]
 
@@ -72,52 +74,81 @@ class SafeSet:
 
 
 class AbstractGraph:
-    """𝒢 = (U, E, u₀, F, β, 𝒵_safe) backed by a ``networkx.DiGraph``.
+    """𝒢 = (U, E, u₀, F, β, 𝒵_safe).
 
-    Vertices are ints ``0 … |U|-1`` (``initial`` is 0). Node attributes: ``beta``
+    Vertices are ints ``0 … |U|-1`` (``initial`` is 0). Vertex attributes: ``beta``
     (Predicate), ``final`` (bool), ``terminal`` (SafeSet, final vertices only). Edge
-    attribute: ``safe`` (SafeSet).
+    attribute: ``safe`` (SafeSet). The graph is kept in plain dicts; ``graph`` gives it as a
+    ``networkx.DiGraph`` (NetworkX is imported on first use: a search never needs it).
+
+    Args:
+        vertices: vertex → its attributes, in vertex order.
+        edges: (u, v) → 𝒵_safe^{u→v}, each vertex's edges in the order of its successors.
+        initial: u₀.
+        spec: the specification the graph was built from.
     """
 
-    def __init__(self, graph: nx.DiGraph, initial: int, spec: Spec | None = None) -> None:
-        self.graph = graph
+    def __init__(
+        self, vertices: Mapping[int, Mapping[str, Any]], edges: Mapping[tuple[int, int], SafeSet], initial: int,
+        spec: Spec | None = None,
+    ) -> None:
+        self._vertices = {u: dict(data) for u, data in vertices.items()}
+        self._succ: dict[int, dict[int, SafeSet]] = {u: {} for u in self._vertices}
+        for (u, v), z in edges.items():
+            self._succ[u][v] = z
         self.initial = initial
         self.spec = spec
-        self.final = frozenset(u for u, data in graph.nodes(data=True) if data["final"])
+        self.final = frozenset(u for u, data in self._vertices.items() if data["final"])
+        self._graph: nx.DiGraph | None = None
+
+    @property
+    def graph(self) -> nx.DiGraph:
+        """The graph as a ``networkx.DiGraph`` with the vertex and edge attributes above (built once)."""
+        if self._graph is None:
+            import networkx as nx
+
+            graph = nx.DiGraph()
+            for u, data in self._vertices.items():
+                graph.add_node(u, **data)
+            for u, succ in self._succ.items():
+                for v, z in succ.items():
+                    graph.add_edge(u, v, safe=z)
+            self._graph = graph
+        return self._graph
 
     # --- Def. 5.1 accessors
     @property
     def vertices(self) -> list[int]:
         """The vertex ids U (ints; ``initial`` is u₀)."""
-        return list(self.graph.nodes)
+        return list(self._vertices)
 
     @property
     def edges(self) -> list[tuple[int, int]]:
         """The edges E as (u, v) pairs; each is a subtask with safe set ``safe(u, v)``."""
-        return list(self.graph.edges)
+        return [(u, v) for u, succ in self._succ.items() for v in succ]
 
     @property
     def num_vertices(self) -> int:
         """|U|, the number of vertices."""
-        return self.graph.number_of_nodes()
+        return len(self._vertices)
 
     def beta(self, u: int) -> Predicate:
         """β(u) as a predicate (⊤ for the initial vertex, the whole state space)."""
-        return self.graph.nodes[u]["beta"]
+        return self._vertices[u]["beta"]
 
     def safe(self, u: int, v: int) -> SafeSet:
         """𝒵_safe^{u→v}."""
-        return self.graph.edges[u, v]["safe"]
+        return self._succ[u][v]
 
     def terminal(self, u: int) -> SafeSet:
         """𝒵_safe^f for a final vertex f (𝒵_term^f of Def. 5.4)."""
         if u not in self.final:
             raise KeyError(f"vertex {u} is not final")
-        return self.graph.nodes[u]["terminal"]
+        return self._vertices[u]["terminal"]
 
     def outgoing(self, u: int) -> list[int]:
-        """The successors of vertex ``u`` (raises ``networkx.NetworkXError`` for an unknown vertex)."""
-        return list(self.graph.successors(u))
+        """The successors of vertex ``u`` (raises ``KeyError`` for an unknown vertex)."""
+        return list(self._succ[u])
 
     def stay_constraint(self, u: int) -> Predicate:
         """What must hold while an agent sits at u without progressing (Def. 6.3, item 2).
@@ -135,13 +166,13 @@ class AbstractGraph:
         if not traj:
             raise SpecError("a trajectory has at least one state")
         t = len(traj) - 1
-        reach: dict[int, set[int]] = {u: set() for u in self.graph.nodes}
+        reach: dict[int, set[int]] = {u: set() for u in self._vertices}
         if self.beta(self.initial).holds(traj[0]):
             reach[self.initial].add(0)
-        for u in nx.topological_sort(self.graph):
+        for u in sorted(self._vertices):  # vertex ids are a topological order (``abstract_graph``)
             for i in sorted(reach[u]):
                 lo = i if u == self.initial else i + 1
-                for v in self.graph.successors(u):
+                for v in self._succ[u]:
                     safe = self.safe(u, v)
                     beta_v = self.beta(v)
                     for j in range(lo, t + 1):
@@ -151,23 +182,25 @@ class AbstractGraph:
 
     def paths(self) -> Iterator[list[int]]:
         """All paths from u₀ to a final vertex."""
+        import networkx as nx
+
         for f in sorted(self.final):
             yield from nx.all_simple_paths(self.graph, self.initial, f) if f != self.initial else iter([[f]])
 
     def describe(self) -> str:
         """A readable listing of vertices and edges."""
         lines = [f"abstract graph of {self.spec}" if self.spec is not None else "abstract graph"]
-        for u in sorted(self.graph.nodes):
+        for u in sorted(self._vertices):
             tag = " (initial)" if u == self.initial else ""
             if u in self.final:
                 tag += f" (final, terminal {self.terminal(u)})"
             lines.append(f"  u{u}: β = {self.beta(u)}{tag}")
-        for u, v in sorted(self.graph.edges):
+        for u, v in sorted(self.edges):
             lines.append(f"  u{u} -> u{v}: {self.safe(u, v)}")
         return "\n".join(lines)
 
     def __repr__(self) -> str:
-        return f"AbstractGraph(|U|={self.num_vertices}, |E|={self.graph.number_of_edges()}, F={sorted(self.final)})"
+        return f"AbstractGraph(|U|={self.num_vertices}, |E|={len(self.edges)}, F={sorted(self.final)})"
 
 
 @dataclass
@@ -244,19 +277,45 @@ def abstract_graph(spec: Spec) -> AbstractGraph:
     if not isinstance(spec, Spec):
         raise SpecError(f"abstract_graph expects a Spec, got {type(spec).__name__}")
     parts = _build(spec, itertools.count())
-    raw = nx.DiGraph()
-    raw.add_nodes_from(parts.beta)
-    raw.add_edges_from(parts.edges)
-    order = list(nx.lexicographical_topological_sort(raw, key=lambda u: (u != parts.initial, u)))
+    order = _lexicographic_topological_order(parts.beta, parts.edges, key=lambda u: (u != parts.initial, u))
     index = {u: k for k, u in enumerate(order)}
-    graph = nx.DiGraph()
     finals = set(parts.final)
+    vertices: dict[int, dict[str, Any]] = {}
     for u in order:
-        attrs = {"beta": parts.beta[u], "final": u in finals}
+        attrs: dict[str, Any] = {"beta": parts.beta[u], "final": u in finals}
         if u in finals:
             attrs["terminal"] = parts.terminal[u]
-        graph.add_node(index[u], **attrs)
-    for (u, v), z in parts.edges.items():
-        graph.add_edge(index[u], index[v], safe=z)
-    return AbstractGraph(graph, index[parts.initial], spec)
+        vertices[index[u]] = attrs
+    edges = {(index[u], index[v]): z for (u, v), z in parts.edges.items()}
+    return AbstractGraph(vertices, edges, index[parts.initial], spec)
 
+
+def _lexicographic_topological_order(
+    vertices: Mapping[int, Any], edges: Mapping[tuple[int, int], Any], key: Any
+) -> list[int]:
+    """The topological order that takes, of the vertices whose predecessors are all placed, the one
+    with the smallest ``key`` first (``networkx.lexicographical_topological_sort``'s order).
+
+    Raises:
+        SpecError: the edges have a cycle (an abstract graph is a DAG, Thm. 5.6).
+    """
+    import heapq
+
+    succ: dict[int, list[int]] = {u: [] for u in vertices}
+    indegree = dict.fromkeys(vertices, 0)
+    for u, v in edges:
+        succ[u].append(v)
+        indegree[v] += 1
+    heap = [(key(u), u) for u, d in indegree.items() if d == 0]
+    heapq.heapify(heap)
+    order: list[int] = []
+    while heap:
+        _, u = heapq.heappop(heap)
+        order.append(u)
+        for v in succ[u]:
+            indegree[v] -= 1
+            if indegree[v] == 0:
+                heapq.heappush(heap, (key(v), v))
+    if len(order) != len(indegree):  # pragma: no cover - the construction builds a DAG
+        raise SpecError("the abstract graph has a cycle")
+    return order

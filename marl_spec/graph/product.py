@@ -19,8 +19,6 @@ from dataclasses import asdict, dataclass
 from enum import IntEnum
 from typing import Any
 
-import networkx as nx
-
 from ..errors import SpecError
 from ..spectrl.parser import parse_predicate
 from ..spectrl.predicates import TRUE, Predicate, Top, conj
@@ -194,10 +192,12 @@ class ProductGraph:
             raise ValueError(f"active agents {sorted(map(str, unknown))} have no abstract graph; known: {list(graphs)}")
         self.agents: tuple[AgentID, ...] = tuple(a for a in graphs if a in active_set)
         self.graphs = {a: graphs[a] for a in self.agents}
+        import networkx as nx  # on first use: the default (planned) search builds no product graph
+
         self.graph = nx.DiGraph()
         gs = [self.graphs[a] for a in self.agents]
         self.initial: ProductVertex = tuple(g.initial for g in gs)
-        for vertex in itertools.product(*(sorted(g.graph.nodes) for g in gs)):
+        for vertex in itertools.product(*(sorted(g.vertices) for g in gs)):
             self.graph.add_node(vertex)
         for vertex in list(self.graph.nodes):
             choices = [[None, *g.outgoing(u)] for g, u in zip(gs, vertex)]
@@ -225,6 +225,8 @@ class ProductGraph:
 
     def topological_order(self) -> list[ProductVertex]:
         """Vertices in a topological order (ū₀ first)."""
+        import networkx as nx
+
         return list(nx.lexicographical_topological_sort(self.graph))
 
     def paths(self) -> Iterator[list[ProductVertex]]:
@@ -233,6 +235,8 @@ class ProductGraph:
             if f == self.initial:
                 yield [f]
             else:
+                import networkx as nx
+
                 yield from nx.all_simple_paths(self.graph, self.initial, f)
 
     def count_paths(self) -> int:
