@@ -17,7 +17,11 @@ actions a side) and there are thousands of them, so ``HighsLP`` hands each one t
 HiGHS binding directly, with the options and the column-wise matrix ``linprog`` would build:
 the same solver on the same input, so the same solution bit for bit, without ``linprog``'s
 per-call input checking (≈ 90% of its time on a 5 × 5 game). Where that binding is missing
-(it is SciPy's own module, not a public API), ``linprog`` itself is used. Cheaper exact routes are tried first, in this order:
+(it is SciPy's own module, not a public API), ``linprog`` itself is used. Importing
+``scipy.optimize`` takes longer than a search's LPs on the small games (≈ 0.2-0.4 s, most of it
+modules the binding does not use), so while that package is not loaded the binding's extension
+module is loaded by itself, under its own name (``highs_binding``). Cheaper exact routes are tried
+first, in this order:
 
 1. a pure saddle point (max_r min_c M = min_c max_r M): no LP;
 2. a coalition with two actions (N × 2): minimize the upper envelope of N lines in q;
@@ -29,8 +33,12 @@ per-call input checking (≈ 90% of its time on a 5 × 5 game). Where that bindi
 
 from __future__ import annotations
 
+import importlib.machinery
+import importlib.util
+import sys
 import threading
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -38,7 +46,10 @@ import numpy.typing as npt
 
 from ..errors import SolverError
 
-__all__ = ["ZeroSumSolution", "solve_zero_sum", "ZeroSumSolver", "solve_by_lp", "HighsLP", "highs_lp", "linprog_lp"]
+__all__ = [
+    "ZeroSumSolution", "solve_zero_sum", "ZeroSumSolver", "solve_by_lp", "HighsLP", "highs_lp", "linprog_lp",
+    "highs_binding", "HIGHS_BINDING",
+]
 
 _TOL = 1e-9
 
@@ -160,6 +171,56 @@ def _2_by_n(m: npt.NDArray[np.float64]) -> ZeroSumSolution:
     return ZeroSumSolution(value, y, x, "2-by-n")
 
 
+HIGHS_BINDING = "scipy.optimize._highspy._core"
+"""The module name of SciPy's HiGHS binding (an extension module)."""
+
+
+def highs_binding() -> Any:
+    """SciPy's HiGHS binding, ``scipy.optimize._highspy._core``.
+
+    Where ``scipy.optimize`` is not imported yet, the extension module is loaded from its file by
+    itself and entered in ``sys.modules`` under its own name, so a later ``import scipy.optimize``
+    finds it there and uses the same module (an extension is initialized once per process); else,
+    or when SciPy's layout differs, the ordinary import.
+
+    Raises:
+        ImportError: SciPy has no HiGHS binding.
+    """
+    loaded = sys.modules.get(HIGHS_BINDING)
+    if loaded is not None:
+        return loaded
+    if "scipy.optimize" not in sys.modules:
+        module = _load_binding_alone()
+        if module is not None:
+            return module
+    from scipy.optimize._highspy import _core
+
+    return _core
+
+
+def _load_binding_alone() -> Any:
+    """The binding's extension module loaded from its file without ``scipy.optimize``'s own imports,
+    or None where no such file is found or it does not load that way."""
+    import scipy
+
+    folder = Path(scipy.__file__).parent / "optimize" / "_highspy"
+    path = next((folder / f"_core{sfx}" for sfx in importlib.machinery.EXTENSION_SUFFIXES
+                 if (folder / f"_core{sfx}").is_file()), None)
+    if path is None:
+        return None
+    spec = importlib.util.spec_from_file_location(HIGHS_BINDING, path)
+    if spec is None or spec.loader is None:
+        return None
+    try:
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[HIGHS_BINDING] = module
+        spec.loader.exec_module(module)
+    except (ImportError, OSError):
+        sys.modules.pop(HIGHS_BINDING, None)
+        return None
+    return module
+
+
 class HighsLP:
     """min v s.t. M y − v ≤ 0, Σ y = 1, y ≥ 0 on one reusable HiGHS instance.
 
@@ -171,8 +232,7 @@ class HighsLP:
     """
 
     def __init__(self) -> None:
-        from scipy.optimize._highspy import _core  # SciPy's HiGHS binding (private module)
-
+        _core = highs_binding()  # SciPy's HiGHS binding (private module)
         self._h = _core
         options = _core.HighsOptions()
         # linprog's settings for method="highs" (scipy.optimize._linprog_highs)

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 
@@ -81,6 +84,25 @@ def test_direct_highs_is_linprog_bit_for_bit(kind: str) -> None:
         x_ref, duals_ref, value_ref, failure_ref = linprog_lp(m)
         assert failure == failure_ref == ""
         assert np.array_equal(x, x_ref) and np.array_equal(duals, duals_ref) and value == value_ref
+
+
+def test_the_binding_loads_alone_and_scipy_optimize_shares_it() -> None:
+    # a fresh interpreter: the first LP loads SciPy's HiGHS extension without scipy.optimize; a later
+    # import of scipy.optimize uses that same module, and linprog gives the same numbers bit for bit
+    code = (
+        "import sys, numpy as np\n"
+        "from marl_spec.nash.matrix_game import HIGHS_BINDING, highs_lp, linprog_lp\n"
+        "m = np.array([[1.0, 0.0, 2.0], [0.0, 1.0, 0.0], [2.0, 0.0, 1.0], [0.5, 0.5, 0.25]])\n"
+        "x, duals, value, failure = highs_lp().solve(m)\n"
+        "assert failure == '' and 'scipy.optimize' not in sys.modules, sorted(sys.modules)\n"
+        "import scipy.optimize\n"
+        "from scipy.optimize._highspy import _core\n"
+        "assert _core is sys.modules[HIGHS_BINDING]\n"
+        "x_ref, duals_ref, value_ref, _ = linprog_lp(m)\n"
+        "assert np.array_equal(x, x_ref) and np.array_equal(duals, duals_ref) and value == value_ref\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False)
+    assert proc.returncode == 0, proc.stderr
 
 
 def test_solver_cache_solves_each_distinct_matrix_once() -> None:
