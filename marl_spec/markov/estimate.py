@@ -15,6 +15,7 @@ it: the precision a given K actually certifies.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections import deque
 
@@ -208,9 +209,11 @@ def exact_model(sampler: Sampler, *, horizon: int, max_states: int = DEFAULT_MAX
                     queue.append(t)
                 ids.append(t)
                 ps.append(float(q))
-            order = np.argsort(ids)
-            row_next.append(np.asarray(ids, dtype=np.int64)[order])
-            row_probs.append(np.asarray(ps, dtype=np.float64)[order])
+            if any(a > b for a, b in itertools.pairwise(ids)):  # successors in increasing state order
+                order = sorted(range(len(ids)), key=ids.__getitem__)
+                ids, ps = [ids[k] for k in order], [ps[k] for k in order]
+            row_next.append(np.array(ids, dtype=np.int64))
+            row_probs.append(np.array(ps, dtype=np.float64))
         next_states.append(row_next)
         probs.append(row_probs)
         sampler.report("exact model", s + 1, len(states))

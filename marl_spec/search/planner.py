@@ -456,7 +456,10 @@ class _Backup:
         e0 = trans @ child.values[:, 0, :]  # (P, n) E_P̃[J_{t+1}] with option 0 everywhere
         # the objective with option 0 everywhere, smoothed (a child without a plan counts 0)
         obj0 = np.where(valid0, child.objective[:, 0], 0.0)[:, None]
-        pw0 = self._pessimistic(trans, layer, obj0, lam, np.zeros(len(lam)), node_of_pair)[0][:, 0]
+        if lam.any():
+            pw0 = self._pessimistic(trans, layer, obj0, lam, np.zeros(len(lam)), node_of_pair)[0][:, 0]
+        else:  # no unseen mass (the true model, or no smoothing): Ê = E_P̃, the same numbers
+            pw0 = (trans @ obj0)[:, 0]
         best_nominal = np.where(child.valid[:, :, None], child.values, -np.inf).max(axis=1)
         best_nominal = trans @ np.where(np.isfinite(best_nominal), best_nominal, 0.0)  # the most E[J^j] any assignment gives
         if theta_p is None:  # the constraints and promises on M̃ as estimated
@@ -495,10 +498,15 @@ class _Backup:
         num_n = len(nodes)
         num_o = len(targets)
         pairs_all = (nodes[:, None] * num_a + np.arange(num_a)[None, :]).ravel()  # global pair indices
+
+        def at(a: npt.NDArray[Any]) -> npt.NDArray[Any]:
+            # the pairs of ``nodes``: every pair when they are all the layer's nodes (read only, no copy)
+            return a if num_n == len(step.r) else a[pairs_all]
+
         num_p = len(pairs_all)
-        node_of_pair = step.node_of_pair[pairs_all]  # global node of each pair
-        theta, ex, up = step.theta[pairs_all], expect[pairs_all], upper[pairs_all]
-        pair_ok = step.pair_ok[pairs_all]
+        node_of_pair = at(step.node_of_pair)  # global node of each pair
+        theta, ex, up = at(step.theta), at(expect), at(upper)
+        pair_ok = at(step.pair_ok)
         inc_ok = pair_ok & np.all(theta <= ex, axis=1)
         inc_hope = pair_ok & np.all(theta <= up + 1e-12, axis=1)
         # promise levels met with option 0 everywhere (count) and with the best options (count_up)
@@ -525,7 +533,7 @@ class _Backup:
             bad_o.append(self.option_at[b, pos])
         bad_p_a, bad_o_a = np.concatenate(bad_p), np.concatenate(bad_o)
         rsum = r.sum(axis=1)[node_of_pair]
-        pw0 = step.pw0[pairs_all]
+        pw0 = at(step.pw0)
         welfare = np.where(feasible, (self.gamma * np.where(inc_ok, pw0, -np.inf) + rsum)[:, None], -np.inf)  # (P, O)
         item = edge = opt = np.zeros(0, dtype=np.int64)
         if len(bad_p_a):
