@@ -4,17 +4,15 @@ Importing marl_spec (numpy, scipy, networkx, ...) takes a second or more; a Ctrl
 that time would otherwise end in Python's KeyboardInterrupt traceback, an "Exception ignored in"
 line of the import system, or a silent death by the signal, instead of the command line's one
 line and exit code 130 / 143 (see ``marl_spec.cli_support``). Only the standard library's
-``signal``, ``os`` and ``threading`` are loaded before the handlers are installed; the library's
-own handlers take over inside ``marl_spec.cli_support.run_command`` (which reports the signals it
-receives), and a signal that arrived before is reported here.
+``signal`` is loaded before the handlers are installed. A signal that arrives where its exception
+would be swallowed is noted and reported once the import is over; the library's own handlers take
+over inside ``marl_spec.cli_support.run_command`` (which reports the signals it receives).
 """
 
 from __future__ import annotations
 
-import os
 import signal
 import sys
-import threading
 from types import FrameType
 
 EXIT_SIGINT = 130
@@ -22,7 +20,6 @@ EXIT_SIGTERM = 143
 _SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 _received: list[int] = []
-_timers: list[threading.Timer] = []
 
 
 class _Terminated(BaseException):
@@ -45,13 +42,8 @@ def _swallows(frame: FrameType | None) -> bool:
 
 def _on_signal(signum: int, frame: FrameType | None) -> None:
     _received.append(signum)
-    if _swallows(frame):  # sent again in 10 ms, when the exception can no longer be lost
-        timer = threading.Timer(0.01, os.kill, (os.getpid(), signum))
-        timer.daemon = True
-        _timers.append(timer)
-        timer.start()
-        return
-    raise KeyboardInterrupt if signum == signal.SIGINT else _Terminated
+    if not _swallows(frame):  # else noted only: main() reports it when the import is over
+        raise KeyboardInterrupt if signum == signal.SIGINT else _Terminated
 
 
 def _note(signum: int, frame: FrameType | None) -> None:
@@ -60,12 +52,9 @@ def _note(signum: int, frame: FrameType | None) -> None:
 
 def _settle() -> None:
     """From here on a signal is only noted (the outcome is being decided): no exception in the
-    middle of the report, no signal sent again later."""
+    middle of the report."""
     for sig in _SIGNALS:
         signal.signal(sig, _note)
-    for timer in _timers:
-        timer.cancel()
-        timer.join()
 
 
 def _signalled() -> int:

@@ -35,6 +35,7 @@ import signal
 import sys
 import tempfile
 import threading
+import time
 import traceback
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
@@ -59,6 +60,7 @@ __all__ = [
     "ascii_int",
     "check_output_dir",
     "check_output_file",
+    "comma_list",
     "did_you_mean",
     "output",
     "parse_count",
@@ -146,10 +148,25 @@ class Parser(argparse.ArgumentParser):
         return ns
 
 
+def comma_list(text: str, flag: str, example: str) -> list[str]:
+    """The entries of a comma-separated flag value (``--active agent_0,agent_2``), stripped.
+
+    Raises:
+        CliError: the value is blank or has an empty entry (``"0,,1"``, a trailing comma): a list
+            the user did not mean is never read as a shorter one, nor as "all".
+    """
+    items = [item.strip() for item in text.split(",")]
+    if not any(items):
+        raise CliError(f"{flag} is empty: give a comma-separated list such as {example}")
+    if not all(items):
+        raise CliError(f"{flag} {text!r} has an empty entry: give a comma-separated list such as {example}")
+    return items
+
+
 def parse_count(text: str) -> int | None:
     """``text`` as a whole number (``2000``, ``2e6``), or None when it is none or out of any count's range."""
     text = text.strip()
-    if not text.isascii() or len(text) > 40:
+    if not text.isascii() or len(text) > 40 or "_" in text:  # int() and float() would read "1_000"
         return None
     try:
         return int(text)
@@ -377,15 +394,12 @@ def run_command(func: Callable[[], int], *, debug: bool, prog: str = "marl-searc
     command returns: a signal is never lost.
     """
     received: list[int] = []
-    timers: list[threading.Timer] = []
+    relay = _Relay()
 
     def on_signal(signum: int, frame: FrameType | None) -> None:
         received.append(signum)
         if swallows_exceptions(frame):  # sent again in 10 ms, when its exception can no longer be lost
-            timer = threading.Timer(0.01, os.kill, (os.getpid(), signum))
-            timer.daemon = True
-            timers.append(timer)
-            timer.start()
+            relay.send_again(signum)
             return
         raise _signal_exception(signum)
 
@@ -399,9 +413,7 @@ def run_command(func: Callable[[], int], *, debug: bool, prog: str = "marl-searc
         if previous:
             for sig in previous:  # from here a signal is only noted: the outcome is being decided
                 signal.signal(sig, lambda signum, frame: received.append(signum))
-            for timer in timers:
-                timer.cancel()
-                timer.join()
+            relay.close()
             for sig, handler in previous.items():
                 signal.signal(sig, handler)
     if received and code not in _SIGNAL_EXIT.values():  # its exception was swallowed, or it came last
@@ -409,6 +421,39 @@ def run_command(func: Callable[[], int], *, debug: bool, prog: str = "marl-searc
         _report(prog, "interrupted (SIGINT)" if signum == signal.SIGINT else "terminated (SIGTERM)", False, prefix="")
         return _SIGNAL_EXIT[signum]
     return code
+
+
+class _Relay:
+    """Sends a signal to this process again 10 ms after ``send_again``, from a thread started
+    beforehand: the handler itself only writes a byte to a pipe (no lock taken, no thread started
+    inside a handler that may have interrupted threading's own code)."""
+
+    def __init__(self) -> None:
+        self.read_end, self.write_end = os.pipe()
+        self.open = True
+        self.thread = threading.Thread(target=self._run, name="marl-search-signal-relay", daemon=True)
+        self.thread.start()
+
+    def send_again(self, signum: int) -> None:
+        try:
+            os.write(self.write_end, bytes([signum]))
+        except OSError:
+            pass
+
+    def _run(self) -> None:
+        while True:
+            data = os.read(self.read_end, 1)
+            if not data:
+                return
+            time.sleep(0.01)
+            if self.open:
+                os.kill(os.getpid(), data[0])
+
+    def close(self) -> None:
+        self.open = False
+        os.close(self.write_end)
+        self.thread.join()
+        os.close(self.read_end)
 
 
 def _outcome(func: Callable[[], int], debug: bool, prog: str, received: Sequence[int]) -> int:
@@ -436,7 +481,8 @@ def _outcome(func: Callable[[], int], debug: bool, prog: str, received: Sequence
     except Exception as exc:  # noqa: BLE001 - a bug: one line, the traceback with --debug
         if received:
             signum = signal.Signals(received[0])
-            _report(prog, "interrupted (SIGINT)" if signum == signal.SIGINT else "terminated (SIGTERM)", debug, prefix="")
+            what = "interrupted (SIGINT)" if signum == signal.SIGINT else "terminated (SIGTERM)"
+            _report(prog, what, debug, prefix="")
             return _SIGNAL_EXIT[signum]
         if isinstance(exc, (CliError, MarlSpecError, ValueError, OSError)):
             _report(prog, _one_line(exc), debug)

@@ -56,9 +56,7 @@ def test_a_signal_during_the_start_of_a_run_is_one_line_and_its_exit_code(
             stderr=subprocess.PIPE,
             env=env,
             text=True,
-            # Python's own SIGINT default in the child (a background job's children inherit SIGINT ignored)
-            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
-        )
+        )  # marl_search installs its SIGINT handler even when the caller ignores SIGINT (a background job)
         time.sleep(max(delay, 1.5 * start_up))
         proc.send_signal(signum)
         _, err = proc.communicate(timeout=60)
