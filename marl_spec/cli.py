@@ -31,8 +31,10 @@ from .cli_support import (
     CliError,
     Parser,
     add_output_flags,
+    ascii_int,
     check_output_dir,
     check_output_file,
+    comma_list,
     did_you_mean,
     output,
     parse_count,
@@ -274,10 +276,10 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 def _frame_list(text: str | None) -> list[int] | None:
     """``--frames 0,1,2`` as a list of frame indices ≥ 0."""
-    if not text:
+    if text is None:
         return None
     try:
-        select = [int(k) for k in text.split(",") if k.strip()]
+        select = [ascii_int(k) for k in comma_list(text, "--frames", "0,1,2")]
     except ValueError:
         raise CliError(f"--frames expects frame numbers such as 0,1,2, got {text!r}") from None
     if not select or min(select) < 0:
@@ -293,7 +295,7 @@ def _cmd_graph(args: argparse.Namespace) -> int:
     agents = list(sc.specs)
     active = None
     if args.active is not None:
-        active = [_agent_name(a, agents) for a in args.active.split(",") if a.strip()]
+        active = [_agent_name(a, agents) for a in comma_list(args.active, "--active", "agent_0,agent_2")]
     agent = _agent_name(args.agent, agents) if args.agent is not None else None
     if args.result is not None:
         _check_result_scenario(args.result, sc)
@@ -326,7 +328,7 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     if not os.path.isdir(args.results_dir):
         raise CliError(f"results folder {args.results_dir!r} does not exist")
     check_output_dir(out)
-    formats = [f.strip().lstrip(".") for f in args.formats.split(",") if f.strip()]
+    formats = [f.lstrip(".") for f in comma_list(args.formats, "--formats", "png,svg")]
     written = plot_results(args.results_dir, out, formats=formats)
     if not written:
         print(f"marl-search: error: no run files under {args.results_dir} (expected runs/<game>/phi<k>/<algorithm>/seed<s>.json)", file=sys.stderr)

@@ -17,7 +17,8 @@ from pathlib import Path
 from typing import Any
 
 __all__ = [
-    "FORMAT_VERSION", "MAX_JSON_BYTES", "MAX_JSON_DEPTH", "JSONFileError", "check_json_depth", "json_depth_exceeds", "from_jsonable", "plain_number",
+    "FORMAT_VERSION", "MAX_JSON_BYTES", "MAX_JSON_DEPTH", "JSONFileError", "check_json_depth", "json_depth_exceeds",
+    "from_jsonable", "plain_number",
     "read_json_file", "to_jsonable", "write_json_atomic", "write_text_atomic",
 ]
 

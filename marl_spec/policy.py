@@ -321,7 +321,7 @@ def policy_from_json(data: Mapping[str, Any], predicates: Any, *, specs: Any = N
         importlib.import_module(module)  # (a NashPolicy's schema check reads the type of its π)
     _DEFERRED.clear()
     kind = data.get("type") if isinstance(data, Mapping) else None
-    loader = _REGISTRY.get(kind)  # type: ignore[arg-type]
+    loader = _REGISTRY.get(kind) if isinstance(kind, str) else None
     if loader is None:
         check_policy_json(data, predicates)  # raises, naming what is wrong
         raise PolicyFormatError("policy.type", f"policy.type: unknown policy type {kind!r}; expected one of {', '.join(policy_types())}")

@@ -21,8 +21,8 @@ from typing import Any, Protocol, runtime_checkable
 from .errors import PolicyFormatError
 
 __all__ = [
-    "FORMAT_VERSION", "POLICY_TYPES", "PROBABILITY_TOLERANCE", "StateValidation", "check_policy_json", "register_schema",
-    "seal",
+    "FORMAT_VERSION", "POLICY_TYPES", "PROBABILITY_TOLERANCE", "StateValidation", "check_policy_json",
+    "register_schema", "seal",
 ]
 
 
@@ -382,7 +382,9 @@ def _check_states(game: StateValidation, states: list[tuple[Any, str]]) -> None:
         except (ValueError, TypeError, KeyError, IndexError) as exc:
             raise PolicyFormatError(where, f"{where}: not a state of the game ({_short(str(exc))})") from None
         if normal != state:
-            raise PolicyFormatError(where, f"{where}: not a state of the game as it writes them (it reads {_short(repr(normal))})")
+            raise PolicyFormatError(
+                where, f"{where}: not a state of the game as it writes them (it reads {_short(repr(normal))})"
+            )
 
 
 def _as_tuples(value: Any) -> Any:
@@ -414,13 +416,16 @@ def _check_policy_json(data: Any, path: str, facts: tuple[Any, Any, Any], expect
     if not isinstance(data, Mapping):
         raise _fail(path, "a policy JSON object", data)
     kind = data.get("type")
+    if not isinstance(kind, (str, type(None))):
+        raise _fail(f"{path}.type", expected or " or ".join(POLICY_TYPES), kind)
     if kind is None and "policy" in data and "algorithm" in data:
         raise PolicyFormatError(f"{path}.type", f"{path}.type: missing; this is a whole result file, pass its \"policy\" entry")
     if kind not in _CHECKS or (expected is not None and kind != expected):
         want = expected or " or ".join(POLICY_TYPES)
         raise _fail(f"{path}.type", want, kind)
     version = data.get("format")
-    if version != FORMAT_VERSION:
+    # 2.0 and true are no version number
+    if isinstance(version, bool) or not isinstance(version, int) or version != FORMAT_VERSION:
         raise PolicyFormatError(
             f"{path}.format",
             f"{path}.format: this marl_spec reads policy format {FORMAT_VERSION}, the file has {version!r}"

@@ -269,11 +269,14 @@ def check_sources(sources: Any) -> list[Any] | None:
 
     Raises:
         TypeError: naming ``sources`` and the first entry that is not a source.
+        ValueError: ``sources`` is empty (a search with no source has no candidate).
     """
     if sources is None:
         return None
     if not isinstance(sources, (list, tuple)):
         raise TypeError(f"sources must be a list of candidate sources (CandidateSource), got {type(sources).__name__} {shown(sources)}")
+    if not sources:
+        raise ValueError("sources is empty: give at least one candidate source, or None for those `candidates` names")
     for k, src in enumerate(sources):
         problem = _source_problem(src)
         if problem:

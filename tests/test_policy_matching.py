@@ -21,7 +21,7 @@ from marl_spec.run_result import run_record
 from marl_spec.search import SearchResult, high_nash_search
 from marl_spec.viz.common import load_policy_record
 
-SMALL = dict(edge_steps=3000, rollouts=50, samples_per_pair=200, candidates="paths")
+SMALL = {"edge_steps": 3000, "rollouts": 50, "samples_per_pair": 200, "candidates": "paths"}
 
 
 def _record(k: int) -> dict[str, Any]:
@@ -91,7 +91,7 @@ def test_a_record_whose_spec_field_is_not_its_policys_is_refused(
         load_policy_record(moved, use="check")
     with pytest.raises(PolicyFormatError, match="computed for"):  # its own specs field against its policy
         SearchResult.from_json({**records[4], "specs": records[1]["specs"]}, games.scenario("intersection", 1).game)
-    data, sc, _ = load_policy_record(records[4], use="check")
+    _, sc, _ = load_policy_record(records[4], use="check")
     assert sc.k == 4
 
 

@@ -19,6 +19,7 @@ from ..cli_support import (
     EXIT_SIGTERM,
     CliError,
     Terminated,
+    ascii_int,
     check_output_dir,
     did_you_mean,
     output,
@@ -29,10 +30,14 @@ from ..scenarios import all_scenarios
 __all__ = ["add_bench_parser"]
 
 
-def _split(values: list[str] | None) -> list[str]:
+def _split(values: list[str] | None, flag: str) -> list[str]:
+    """The names of a list flag (``--games a b`` or ``--games a,b``); a flag given with nothing in
+    it is an error, not "all"."""
     out: list[str] = []
     for v in values or []:
         out.extend(x for x in v.replace(",", " ").split() if x)
+    if values is not None and not out:
+        raise CliError(f"{flag} is empty: give one or more names, or leave the flag out for all")
     return out
 
 
@@ -105,12 +110,12 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
     pairs = all_scenarios()
     known = sorted({name for name, _ in pairs})
-    names = _split(args.games) or known
+    names = _split(args.games, "--games") or known
     for name in names:
         if name not in known:
             raise CliError(f"unknown game {name!r}{did_you_mean(name, known)}; registered games: {', '.join(known)}")
     try:
-        wanted = [int(k) for k in _split(args.specs)] if args.specs else None
+        wanted = [ascii_int(k) for k in _split(args.specs, "--specs")] if args.specs is not None else None
     except ValueError:
         raise CliError(f"--specs expects spec numbers such as 1 2 3, got {' '.join(args.specs)!r}") from None
     cells = []
@@ -124,7 +129,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         if unknown:
             have = "; ".join(f"{n} has {', '.join(str(k) for nn, k in pairs if nn == n)}" for n in names)
             raise CliError(f"--specs {' '.join(map(str, unknown))}: no such spec for {', '.join(names)} ({have})")
-    algorithms = _split(args.algorithms) or list(DEFAULT_ALGORITHMS)
+    algorithms = _split(args.algorithms, "--algorithms") or list(DEFAULT_ALGORITHMS)
     for alg in algorithms:
         if alg not in ALGORITHMS:
             raise CliError(f"unknown algorithm {alg!r}{did_you_mean(alg, ALGORITHMS)}; choose from {', '.join(ALGORITHMS)}")

@@ -259,6 +259,8 @@ class _Parser:
                 raise self.error(f"an integer of at most {MAX_INT_DIGITS} digits (this one has {len(digits)})")
             if len(digits) > 1 and digits[0] == "0":
                 raise self.error(f"an integer without leading zeros (write {int(digits)}, not {digits})")
+            if tok.text == "-0":
+                raise self.error("an integer written canonically (write 0, not -0)")
             self.pos += 1
             return int(tok.text)
         if tok.kind == "float":

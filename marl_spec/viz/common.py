@@ -69,7 +69,9 @@ def load_policy_record(result: str | os.PathLike[str] | Mapping[str, Any], *, us
         try:
             check_policy_specs(policy, scenario.specs, scenario.game)
         except PolicyFormatError as exc:
-            raise PolicyFormatError(exc.path, f"the result names {scenario.title} (its game and spec fields), but {exc}") from None
+            raise PolicyFormatError(
+                exc.path, f"the result names {scenario.title} (its game and spec fields), but {exc}"
+            ) from None
     return data, scenario, policy_from_json(policy, scenario.game)
 
 

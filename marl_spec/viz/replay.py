@@ -134,9 +134,8 @@ def rollout(
                                deviation_action=deviation_action)
     machines = {a: reward_machine(specs[a]) for a in agents}
     br = None
-    if deviator is not None:
-        if deviation_action is None:
-            br = exact_best_response(game, specs[deviator], policy, deviator, horizon=horizon)
+    if deviator is not None and deviation_action is None:
+        br = exact_best_response(game, specs[deviator], policy, deviator, horizon=horizon)
     rng = np.random.default_rng(seed)
     game.reset(seed=seed)
     qs = {a: machines[a].initial for a in agents}
