@@ -34,7 +34,7 @@ from .version import __version__
 if TYPE_CHECKING:
     from .evaluation.result import Evaluation
 
-__all__ = ["RunResult", "record_identity", "record_scenario", "run_record", "run_summary"]
+__all__ = ["RunResult", "check_field_kind", "record_identity", "record_scenario", "run_record", "run_summary"]
 
 _IN_RECORD_AS = {
     "welfare": "welfare_estimate",
@@ -108,8 +108,9 @@ class RunResult:
                 (``marl_spec.policy_from_json``); needed only when ``data`` holds a policy.
 
         Raises:
-            ValueError: a field is missing (e.g. the record of a run that timed out), or the data
-                hold a policy and ``predicates`` is None.
+            ValueError: a field is missing (e.g. the record of a run that timed out) or of the
+                wrong kind (``"welfare": "high"``, ``"found": 1``), or the data hold a policy and
+                ``predicates`` is None.
 
         Example (``sc`` a scenario)::
 
@@ -123,6 +124,9 @@ class RunResult:
         if missing:
             raise ValueError(f"not a {cls.__name__} record: no field(s) {', '.join(missing)}")
         values = {f.name: data[f.name] for f in names if f.name in data}
+        for f in names:
+            if f.name in values and f.name != "policy":
+                check_field_kind(cls.__name__, f.name, str(f.type), values[f.name])
         policy = data.get("policy")
         if policy is not None:
             if predicates is None:
@@ -134,6 +138,41 @@ class RunResult:
             policy = policy_from_json(policy, predicates, specs=specs if isinstance(specs, Mapping) else None)
         values["policy"] = policy
         return cls(**values)
+
+
+_KINDS: dict[str, tuple[type, ...]] = {
+    "str": (str,), "bool": (bool,), "int": (int,), "float": (int, float), "dict": (dict,), "list": (list,),
+    "None": (type(None),),
+}
+
+
+def _of_kind(kind: str, value: Any) -> bool | None:
+    """Whether ``value`` is of the annotation ``kind`` (``"float | None"``, ``"dict[str, int]"``);
+    None when the annotation names a type this check does not know (a policy class, ``Any``)."""
+    base, _, inner = kind.partition("[")
+    types = _KINDS.get(base.strip())
+    if types is None:
+        return None
+    if isinstance(value, bool) and bool not in types:  # true is no count, no number
+        return False
+    if not isinstance(value, types):
+        return False
+    if base.strip() == "dict" and inner:
+        value_kind = inner.rsplit("]", 1)[0].split(",", 1)[-1].strip()
+        return all(isinstance(k, str) and _of_kind(value_kind, v) is not False for k, v in value.items())
+    return True
+
+
+def check_field_kind(owner: str, name: str, annotation: str, value: Any) -> None:
+    """``value`` fits the field's annotation (its alternatives ``a | b``, one level into a
+    ``dict[str, T]``; annotations naming other types are not checked).
+
+    Raises:
+        ValueError: naming the field, what it must be and what it is.
+    """
+    verdicts = [_of_kind(kind.strip(), value) for kind in annotation.split(" | ")]
+    if False in verdicts and not any(verdicts) and None not in verdicts:
+        raise ValueError(f"not a {owner} record: field {name} must be {annotation}, got {shown(value)}")
 
 
 def run_summary(result: RunResult) -> dict[str, Any]:

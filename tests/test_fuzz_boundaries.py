@@ -288,3 +288,27 @@ def test_a_bench_record_counts_only_at_its_own_path(own: tuple[str, int, str, in
     else:
         assert data is None and problem is not None and "sits at the path of" in problem
     assert not math.isnan(len(str(problem)))
+
+
+@FUZZ
+@given(data=st.data())
+def test_a_result_record_field_of_another_kind_is_refused_by_name(data: st.DataObject,
+                                                                  records: dict[int, dict[str, Any]]) -> None:
+    from marl_spec.search import SearchResult
+
+    record = records[1]
+    typed = {"welfare": 0.5, "found": True, "seed": 0, "samples_per_pair": 200, "verdict": "x", "scores": {"a": 0.5},
+             "samples": {"total": 5}, "wall_time": 1.0, "certified_delta": 0.01}
+    name = data.draw(st.sampled_from(sorted(typed)))
+    other = data.draw(st.sampled_from(["high", None, [1], {"a": "b"}, True, 1.5, 7]))
+    assume(type(other) is not type(typed[name]) and not (isinstance(typed[name], float) and type(other) is int))
+    assume(not (name == "seed" and other is None))  # a run without a seed
+    key = {"welfare": "welfare_estimate", "scores": "scores_estimate", "samples": "samples_by_phase",
+           "wall_time": "algorithm_wall_time"}.get(name, name)
+    if name == "found":
+        bad = {**SearchResult.from_json(record, games.scenario("intersection", 1).game).to_json(include_policy=False),
+               "found": other}
+    else:
+        bad = {**record, key: other, "policy": None}
+    with pytest.raises(ValueError, match=f"field {name} must be"):
+        SearchResult.from_json(bad)

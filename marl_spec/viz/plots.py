@@ -29,7 +29,9 @@ from ..errors import DependencyNotInstalled
 from ..published import ALGORITHMS, THESIS_FIGURES, ThesisFigure
 from .common import save_figure
 
-__all__ = ["ThesisFigure", "THESIS_FIGURES", "RunRecord", "load_runs", "plot_results", "ALGORITHMS", "CAPTION"]
+__all__ = [
+    "ThesisFigure", "THESIS_FIGURES", "FIGURE_FORMATS", "RunRecord", "load_runs", "plot_results", "ALGORITHMS", "CAPTION",
+]
 
 logger = logging.getLogger(__name__)
 
@@ -243,6 +245,12 @@ def _wrap(text: str, width: int) -> str:
     return "\n".join(textwrap.wrap(text, width))
 
 
+FIGURE_FORMATS = (
+    "avif", "eps", "gif", "jpeg", "jpg", "pdf", "pgf", "png", "ps", "raw", "rgba", "svg", "svgz", "tif", "tiff", "webp",
+)
+"""The file formats matplotlib's Agg canvas writes (with pillow for avif, gif and webp)."""
+
+
 def plot_results(
     results_dir: str | os.PathLike[str],
     out_dir: str | os.PathLike[str],
@@ -262,8 +270,14 @@ def plot_results(
         game → the files written. A results folder without runs gives an empty mapping.
 
     Raises:
+        ValueError: a format that is not one of ``FIGURE_FORMATS`` (before any work).
         DependencyNotInstalled: matplotlib is missing.
     """
+    formats = list(formats)
+    unknown = [f for f in formats if f.lower() not in FIGURE_FORMATS]
+    if unknown or not formats:
+        shown = ", ".join(map(repr, unknown)) or "(none)"
+        raise ValueError(f"figure format {shown} is not one of {', '.join(FIGURE_FORMATS)}")
     try:
         import matplotlib  # noqa: F401
     except ImportError as exc:

@@ -145,3 +145,14 @@ def test_a_result_kept_in_the_temporary_folder_is_complete(tmp_path: Path, monke
         save_json(tmp_path / "sub" / "r.json", {"a": [1, 2]})
     kept = Path(str(info.value).rsplit(" ", 1)[1])
     assert kept.parent == tmp_path and json.loads(kept.read_text()) == {"a": [1, 2]}
+
+
+@pytest.mark.parametrize("formats", ["nosuch", "png,docx", "PNG,svg,bmp"])
+def test_plot_refuses_an_unknown_format_before_any_figure(formats: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                          capsys: pytest.CaptureFixture[str]) -> None:
+    from marl_spec.viz import plots
+
+    monkeypatch.setattr(plots, "load_runs", lambda *a, **k: pytest.fail("read the runs although a format is unknown"))
+    (tmp_path / "runs").mkdir()
+    assert main(["plot", str(tmp_path), "--out", str(tmp_path / "plots"), "--formats", formats]) == 2
+    assert "is not one of avif, eps" in _err_lines(capsys)[0]
