@@ -55,6 +55,7 @@ a_count = st.integers(1, MAX_COUNT).flatmap(lambda n: st.sampled_from([n, np.int
 @FUZZ
 @given(name=st.sampled_from(COUNTS), value=not_a_count)
 def test_counts_out_of_range_or_of_another_type_are_refused_by_name(name: str, value: Any) -> None:
+    assume(not (name == "edge_steps" and value is None))  # None: the game's own default
     with pytest.raises((ValueError, TypeError), match=name):
         _validate(**{name: value})
 
