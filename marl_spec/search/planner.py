@@ -452,16 +452,23 @@ class _Backup:
         se_scale = float(self.config.confidence) / np.sqrt(np.maximum(self.samples[rows], 1.0))
         r = np.stack([self.reward[j][layer.s, layer.q[:, j]] for j in range(n)], axis=1).astype(np.float64)  # (N, n)
         valid0 = child.valid[:, 0]
-        pair_ok = trans @ (~valid0).astype(np.float64) == 0  # every child has an option
-        e0 = trans @ child.values[:, 0, :]  # (P, n) E_P̃[J_{t+1}] with option 0 everywhere
         # the objective with option 0 everywhere, smoothed (a child without a plan counts 0)
         obj0 = np.where(valid0, child.objective[:, 0], 0.0)[:, None]
-        if lam.any():
+        best_child = np.where(child.valid[:, :, None], child.values, -np.inf).max(axis=1)
+        smoothed = bool(lam.any())
+        # one pass over the pair → child matrix for every expectation (each column is summed on its own, in
+        # the same order as by a product of its own): children without an option, J_{t+1} with option 0
+        # everywhere, the most J^j any child option gives, and (no unseen mass: Ê = E_P̃) the objective
+        columns = [(~valid0).astype(np.float64)[:, None], child.values[:, 0, :],
+                   np.where(np.isfinite(best_child), best_child, 0.0)]
+        expected = trans @ np.concatenate(columns if smoothed else [*columns, obj0], axis=1)
+        pair_ok = expected[:, 0] == 0  # every child has an option
+        e0 = expected[:, 1 : 1 + n]  # (P, n) E_P̃[J_{t+1}] with option 0 everywhere
+        best_nominal = expected[:, 1 + n : 1 + 2 * n]  # the most E[J^j] any assignment gives
+        if smoothed:
             pw0 = self._pessimistic(trans, layer, obj0, lam, np.zeros(len(lam)), node_of_pair)[0][:, 0]
-        else:  # no unseen mass (the true model, or no smoothing): Ê = E_P̃, the same numbers
-            pw0 = (trans @ obj0)[:, 0]
-        best_nominal = np.where(child.valid[:, :, None], child.values, -np.inf).max(axis=1)
-        best_nominal = trans @ np.where(np.isfinite(best_nominal), best_nominal, 0.0)  # the most E[J^j] any assignment gives
+        else:
+            pw0 = expected[:, 1 + 2 * n]
         if theta_p is None:  # the constraints and promises on M̃ as estimated
             step = _Step(r, node_of_pair, pair_ok, e0, e0, pw0, np.zeros(len(lam)), theta, trans, child, lam)
             out = self._choose(step, np.arange(num_n), e0, best_nominal, child.values, np.ones(len(lam)))
