@@ -414,10 +414,11 @@ class _Backup:
         self.option_at = np.empty((len(self.binding), k), dtype=np.int64)  # (b, sorted position) → o
         self.option_at[self.opt_agent, self.opt_rank] = 1 + np.arange(len(self.binding) * k)
 
-    def _counts(self, x: npt.NDArray[np.float64], r: npt.NDArray[np.float64]) -> npt.NDArray[np.int64]:
-        """How many sorted levels w satisfy w − r − tol ≤ x, per entry."""
+    def _counts(
+        self, x: npt.NDArray[np.float64], r: npt.NDArray[np.float64], values: npt.NDArray[np.float64]
+    ) -> npt.NDArray[np.int64]:
+        """How many sorted levels w satisfy w − r − tol ≤ x, per entry (``values``: the distinct r, sorted)."""
         out = np.empty(len(x), dtype=np.int64)
-        values = np.unique(r)
         if len(values) == 1:
             return np.searchsorted(self.sorted_levels - values[0] - _TOL, x, side="right")
         for v in values.tolist():
@@ -514,16 +515,17 @@ class _Backup:
         node_of_pair = at(step.node_of_pair)  # global node of each pair
         theta, ex, up = at(step.theta), at(expect), at(upper)
         pair_ok = at(step.pair_ok)
-        inc_ok = pair_ok & np.all(theta <= ex, axis=1)
-        inc_hope = pair_ok & np.all(theta <= up + 1e-12, axis=1)
+        inc_ok = pair_ok & _rows_all(theta <= ex)
+        inc_hope = pair_ok & _rows_all(theta <= up + 1e-12)
         # promise levels met with option 0 everywhere (count) and with the best options (count_up)
         nb = len(self.binding)
         count = np.zeros((num_p, nb), dtype=np.int64)
         count_up = np.zeros((num_p, nb), dtype=np.int64)
         for b, j in enumerate(self.binding):
             rj = r[node_of_pair, j]
-            count[:, b] = self._counts(ex[:, j], rj)
-            count_up[:, b] = self._counts(up[:, j] + 1e-12, rj)
+            distinct = np.unique(r[nodes, j])  # those of rj: each node's reward, once per joint action
+            count[:, b] = self._counts(ex[:, j], rj, distinct)
+            count_up[:, b] = self._counts(up[:, j] + 1e-12, rj, distinct)
         feasible = np.empty((num_p, num_o), dtype=bool)
         feasible[:, 0] = inc_ok
         feasible[:, 1:] = inc_ok[:, None] & (count[:, self.opt_agent] > self.opt_rank[None, :])
@@ -679,6 +681,23 @@ def _canonical(
     return canon
 
 
+def _rows_all(cond: npt.NDArray[np.bool_]) -> npt.NDArray[np.bool_]:
+    """``np.all(cond, axis=1)`` for a matrix with a few columns (one per agent), column by column:
+    numpy's reduction along short rows costs more than the comparisons that made them."""
+    out = cond[:, 0].copy()
+    for j in range(1, cond.shape[1]):
+        out &= cond[:, j]
+    return out
+
+
+def _rows_any(cond: npt.NDArray[np.bool_]) -> npt.NDArray[np.bool_]:
+    """``np.any(cond, axis=1)`` column by column (as ``_rows_all``)."""
+    out = cond[:, 0].copy()
+    for j in range(1, cond.shape[1]):
+        out |= cond[:, j]
+    return out
+
+
 def _segments(keys: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
     """Start positions of the runs of equal values in the sorted array ``keys`` (non-empty)."""
     return np.concatenate([[0], np.nonzero(np.diff(keys))[0] + 1])
@@ -730,7 +749,7 @@ def _repair(
     edge_start = _segments(ce)  # every edge has option 0 among its candidates
     num_b = len(bad)
     # (a) one swap that closes every deficit at the least welfare
-    closes = np.all(dv >= need[owner[ce]] - 1e-15, axis=1) & np.isfinite(dl)
+    closes = _rows_all(dv >= need[owner[ce]] - 1e-15) & np.isfinite(dl)
     single = np.where(closes, dl, np.inf)
     e_best, e_first = _first_max(-single, edge_start)
     e_best = -e_best
@@ -741,7 +760,7 @@ def _repair(
     rem = need.copy()
     lost = np.zeros(num_b)
     for _ in range(config.swap_rounds):
-        active = np.any(rem > 1e-15, axis=1)
+        active = _rows_any(rem > 1e-15)
         if not active.any():
             break
         sub = np.nonzero(active[owner[ce]])[0]  # candidates of the active items' edges
@@ -765,7 +784,7 @@ def _repair(
         rem[b] -= dv[k_new] - dv[cur[chosen]]
         lost[b] += dl[k_new] - dl[cur[chosen]]
         cur[chosen] = k_new
-    greedy_ok = np.all(rem <= 1e-12, axis=1)
+    greedy_ok = _rows_all(rem <= 1e-12)
     greedy_loss = np.where(greedy_ok, lost, np.inf)
     use_single = best_single <= greedy_loss
     result = np.where(use_single, best_single, greedy_loss)
