@@ -28,7 +28,7 @@ import numpy as np
 from ..errors import StateBudgetExceeded
 from ..markov.budget import DEFAULT_MAX_STATES
 from ..markov.empirical import EmpiricalGame
-from ..markov.estimate import bfs_estimate
+from ..markov.estimate import bfs_estimate, heldout_split
 from ..markov.protocols import RestorableGame
 from ..markov.sampler import Sampler
 from ..policy import JointPolicy
@@ -38,7 +38,7 @@ from ..types import AgentID
 from ..validation import check_game_and_specs, check_policy, check_seed, check_specs_on_state, in_range, positive_int
 from .certify import Certificate, certify
 
-__all__ = ["CheckReport", "check_result", "check_generator", "check_split", "reachable_estimate", "CHECK_STREAM"]
+__all__ = ["CheckReport", "check_result", "check_generator", "reachable_estimate", "CHECK_STREAM"]
 
 CHECK_STREAM = 0x636865636B
 """The spawn key of the check's generator ("check" in ASCII): seed S of a check and seed S of a
@@ -50,11 +50,6 @@ def check_generator(seed: int) -> np.random.Generator:
     stream no search (``default_rng(seed)``) shares."""
     check_seed(seed)
     return np.random.default_rng(np.random.SeedSequence(int(seed), spawn_key=(CHECK_STREAM,)))
-
-
-def check_split(samples_per_pair: int) -> int:
-    """Draws per pair that fix the cells of its confidence set: a tenth of K, at least one."""
-    return max(1, samples_per_pair // 10)
 
 
 def reachable_estimate(
@@ -263,7 +258,7 @@ def check_result(
     sampler = Sampler(game, rng=check_generator(seed), who="check")
     check_specs_on_state(specs, sampler.initial_state)
     machines = [reward_machine(specs[a]) for a in sampler.agents]
-    split = check_split(k)
+    split = heldout_split(k)  # K ≥ 2: at least one
     with sampler.phase("check"):
         if reachable:
             model = reachable_estimate(sampler, policy, samples_per_pair=k, split=split, horizon=int(game.horizon), max_states=max_states)

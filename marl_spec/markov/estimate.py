@@ -18,6 +18,7 @@ from __future__ import annotations
 import itertools
 import math
 from collections import deque
+from collections.abc import Mapping
 
 import numpy as np
 
@@ -27,7 +28,7 @@ from .budget import DEFAULT_MAX_STATES
 from .empirical import EmpiricalGame
 from .sampler import Sampler
 
-__all__ = ["bfs_estimate", "exact_model", "pac_samples_per_pair", "certified_delta"]
+__all__ = ["bfs_estimate", "exact_model", "pac_samples_per_pair", "certified_delta", "heldout_split", "add_draws"]
 
 
 def pac_samples_per_pair(
@@ -221,4 +222,112 @@ def exact_model(sampler: Sampler, *, horizon: int, max_states: int = DEFAULT_MAX
         agents=list(sampler.agents), action_sizes=sampler.action_sizes, joint_actions=list(sampler.joint_actions),
         states=states, horizon=horizon, samples_per_pair=0, next_states=next_states, counts=probs,
         num_samples=0, index=index, exact=True,
+    )
+
+
+def heldout_split(samples_per_pair: int) -> int:
+    """Draws of a pair's K that fix the cells of its confidence set: a tenth, at least one; K = 1: none
+    (``bfs_estimate(split=…)``; the other K − split draws are held out and count the cells)."""
+    return max(1, samples_per_pair // 10) if samples_per_pair > 1 else 0
+
+
+class _Rows:
+    """The per-pair rows of an estimate being extended: all draws, and the held-out ones, by state id."""
+
+    def __init__(self, sampler: Sampler, model: EmpiricalGame, max_states: int) -> None:
+        if model.heldout_next is None or model.heldout_counts is None:
+            raise ValueError(
+                "add_draws extends an estimate with held-out draws; this one kept none "
+                "(estimate it with bfs_estimate(split=heldout_split(K)))"
+            )
+        self.sampler, self.max_states = sampler, max_states
+        self.states = list(model.states)
+        self.index = dict(model.index)
+        self.next = [list(r) for r in model.next_states]
+        self.counts = [list(r) for r in model.counts]
+        self.held_next = [list(r) for r in model.heldout_next]
+        self.held_counts = [list(r) for r in model.heldout_counts]
+        self.new: deque[int] = deque()  # states first seen among the new draws, in the order seen
+
+    def draw(self, s: int, a: int, n: int) -> dict[int, int]:
+        """``n`` draws of pair (s, a) as {successor id: count}; a new successor gets the next id."""
+        out: dict[int, int] = {}
+        for succ, c in self.sampler.sample_counts(self.states[s], self.sampler.joint_actions[a], n).items():
+            t = self.index.get(succ)
+            if t is None:
+                if len(self.states) >= self.max_states:
+                    raise StateBudgetExceeded(
+                        f"adaptive BFS-ESTIMATE discovered more than max_states={self.max_states} states; "
+                        "raise max_states or use a smaller game"
+                    )
+                t = self.index[succ] = len(self.states)
+                self.states.append(succ)
+                for rows in (self.next, self.counts, self.held_next, self.held_counts):
+                    rows.append([])
+                self.new.append(t)
+            out[t] = out.get(t, 0) + int(c)
+        return out
+
+    def prior(self, s: int, a: int) -> dict[int, int]:
+        """The draws pair (s, a) has so far, {successor id: count}."""
+        return {int(k): int(v) for k, v in zip(self.next[s][a].tolist(), self.counts[s][a].tolist())}
+
+    def store(self, s: int, a: int, prior: dict[int, int], held: dict[int, int]) -> None:
+        """Pair (s, a) with ``prior`` cell-fixing draws and ``held`` held-out ones (sorted by id)."""
+        total = dict(prior)
+        for k, c in held.items():
+            total[k] = total.get(k, 0) + c
+        keys = sorted(total)
+        self.next[s][a] = np.array(keys, dtype=np.int64)
+        self.counts[s][a] = np.array([total[k] for k in keys], dtype=np.int64)
+        held_keys = sorted(held)
+        self.held_next[s][a] = np.array(held_keys, dtype=np.int64)
+        self.held_counts[s][a] = np.array([held[k] for k in held_keys], dtype=np.int64)
+
+
+def add_draws(
+    sampler: Sampler, model: EmpiricalGame, extra: Mapping[tuple[int, int], int], *, growth: int,
+    new_pair_samples: int, max_states: int = DEFAULT_MAX_STATES,
+) -> EmpiricalGame:
+    """M̃ with ``extra[(s, a)]`` more draws of each pair (s, a), its held-out split moved up.
+
+    A pair refined to the total N keeps its draws up to the level N // ``growth`` as cell-fixing ones
+    and holds out the last N − N // growth, drawn after them (a jump of several levels first draws up
+    to the level below the target, so that the held-out batch is counted on cells that many draws
+    fixed). A state first seen among the new draws is estimated as BFS-ESTIMATE does, breadth-first:
+    ``new_pair_samples`` draws per joint action, ``heldout_split`` of them fixing its cells. ``model``
+    itself is left as it was.
+
+    Raises:
+        ValueError: ``model`` kept no held-out draws, or ``new_pair_samples`` < 2 (no split).
+        StateBudgetExceeded: more than ``max_states`` states were discovered.
+    """
+    split = heldout_split(new_pair_samples)
+    if split < 1:
+        raise ValueError(f"new_pair_samples must be at least 2 (a held-out split), got {new_pair_samples}")
+    rows = _Rows(sampler, model, max_states)
+    start = sampler.steps
+    for (s, a), n in sorted(extra.items()):
+        if n <= 0:
+            continue
+        prior = rows.prior(s, a)
+        now = sum(prior.values())
+        stage = (now + n) // growth
+        if stage > now:
+            for k, c in rows.draw(s, a, stage - now).items():
+                prior[k] = prior.get(k, 0) + c
+        rows.store(s, a, prior, rows.draw(s, a, now + n - max(stage, now)))
+    num_a = len(sampler.joint_actions)
+    while rows.new:
+        s = rows.new.popleft()
+        for table in (rows.next, rows.counts, rows.held_next, rows.held_counts):
+            table[s] = [np.zeros(0, dtype=np.int64)] * num_a
+        for a in range(num_a):
+            first = rows.draw(s, a, split)
+            rows.store(s, a, first, rows.draw(s, a, new_pair_samples - split))
+    return EmpiricalGame(
+        agents=list(model.agents), action_sizes=model.action_sizes, joint_actions=list(model.joint_actions),
+        states=rows.states, horizon=model.horizon, samples_per_pair=model.samples_per_pair,
+        next_states=rows.next, counts=rows.counts, num_samples=model.num_samples + sampler.steps - start,
+        index=rows.index, heldout_next=rows.held_next, heldout_counts=rows.held_counts, levels=model.levels,
     )
