@@ -263,6 +263,7 @@ def test_a_resealed_policy_with_a_leaf_of_another_type_is_refused(data: st.DataO
     old = holder[path[-1]]
     assume(type(other) is not type(old) and not (isinstance(old, float) and type(other) is int))
     assume(not (old is None and type(other) is int))  # an optional index (a monitor's stay) may be set
+    assume(not (other is None and "predicates" in path))  # a monitor predicate null is ⊤: another policy, well formed
     holder[path[-1]] = other
     inner = policy["path_policy"]
     policy["path_policy"] = seal({k: v for k, v in inner.items() if k not in ("format", "checksum")})
