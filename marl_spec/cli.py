@@ -163,7 +163,7 @@ def _add_search_flags(parser: argparse.ArgumentParser) -> None:
             kind = _parse_k
         elif f.name == "sample_budget":
             kind = _parse_budget
-        elif f.name == "max_candidates":
+        elif f.name in ("max_candidates", "edge_steps"):
             kind = int
         text = f.metadata.get("help", "")
         if "(default" not in text:
@@ -186,7 +186,7 @@ def _add_search_flags(parser: argparse.ArgumentParser) -> None:
 
 def _add_rule_flags(parser: argparse.ArgumentParser) -> None:
     """One flag per ``AdaptiveRule`` field, ``--estimation-<name>`` (``SearchConfig.estimation``)."""
-    from .search.adaptive_rule import AdaptiveRule
+    from .search.estimation.rule import AdaptiveRule
 
     for f in dataclasses.fields(AdaptiveRule):
         flag, dest = "--estimation-" + f.name.replace("_", "-"), "estimation." + f.name
@@ -200,7 +200,7 @@ def _add_rule_flags(parser: argparse.ArgumentParser) -> None:
 def search_options(args: argparse.Namespace) -> dict[str, Any]:
     """The ``SearchConfig`` fields the command line set (``estimation`` from its ``--estimation-*`` flags)."""
     from .search import SearchConfig
-    from .search.adaptive_rule import AdaptiveRule
+    from .search.estimation.rule import AdaptiveRule
 
     options = {f.name: getattr(args, f.name) for f in dataclasses.fields(SearchConfig)
                if f.name != "estimation" and getattr(args, f.name) is not None}

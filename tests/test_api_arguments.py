@@ -32,6 +32,7 @@ from marl_spec.baselines.nvi import nash_value_iteration
 from marl_spec.learning.policies import INITIAL_MEMORY
 from marl_spec.search import SearchConfig, high_nash_search
 from marl_spec.search.config import validate_search_arguments
+from marl_spec.search.estimation import AdaptiveEstimation, ExactModel, FixedSamples, PacSamples
 from marl_spec.validation import MAX_COUNT, MAX_HORIZON
 
 SEARCH = sys.modules["marl_spec.search.high_nash_search"]
@@ -44,8 +45,8 @@ def no_work(monkeypatch: pytest.MonkeyPatch) -> None:
     def boom(*args: object, **kwargs: object) -> None:
         raise AssertionError("enumeration ran before the arguments were checked")
 
-    for name in ("estimate_model", "estimate_adaptively"):
-        monkeypatch.setattr(SEARCH, name, boom)
+    for estimator in (AdaptiveEstimation, ExactModel, FixedSamples, PacSamples):  # the estimation stage
+        monkeypatch.setattr(estimator, "estimate", boom)
     for source in (SEARCH.PathCandidates, SEARCH.PlannedCandidates):
         monkeypatch.setattr(source, "candidates", boom)
 

@@ -23,9 +23,7 @@ PACKAGES = ("marl_spec", "games")
 SCANNED = ("marl_spec", "games", "tests")
 """The folders whose modules are scanned."""
 
-KNOWN: dict[str, str] = {
-    "tests/certificate/test_certify.py": "marl_spec.search.adaptive_estimation._greedy_steps",
-}
+KNOWN: dict[str, str] = {}
 """Imports still to be replaced (file → the private name it imports); the test fails once an entry
 is gone from its file, so the list only shrinks."""
 

@@ -191,10 +191,11 @@ def test_the_check_section_prints_what_the_readme_shows(tmp_path: Path) -> None:
 
 
 def test_the_layout_names_every_room_and_top_level_module() -> None:
-    """The Layout section lists every package and every top-level module of marl_spec."""
+    """The Layout section lists every package (a room's subpackages too) and every top-level module of marl_spec."""
     block = README.split("## Layout", 1)[1].split("```text", 1)[1].split("```", 1)[0]
     package = ROOT / "marl_spec"
     rooms = sorted(p.name for p in package.iterdir() if (p / "__init__.py").exists())
+    rooms += sorted(p.parent.name for p in package.glob("*/*/__init__.py"))
     modules = sorted(p.name for p in package.glob("*.py") if p.name != "__init__.py")
     missing = [f"{room}/" for room in rooms if not re.search(rf"(?m)^\s+{room}/", block)]
     missing += [m for m in modules if not re.search(rf"(?<![\w/]){re.escape(m)}", block)]

@@ -93,7 +93,7 @@ def projection(rec: dict[str, Any], epsilon: float = EPSILON) -> dict[str, Any] 
     """The samples the bound would need to reach ``epsilon``, by its own formula (None when certified):
     ``certificate.forecast.forecast_samples`` applied to the record."""
     from ..certificate.forecast import forecast_samples
-    from ..search.adaptive_estimation import AdaptiveRule
+    from ..search.estimation.rule import AdaptiveRule
 
     cert = rec.get("certificate")
     eb = rec.get("epsilon_bound")

@@ -34,7 +34,7 @@ two sides. So every interval of every window of every stream holds at once with 
   min( 1, Σ_i u_i(rest) + Π_i Σ_{c ∈ C_i} u_i(c) − Σ_{joint cells} Π_i u_i, 1 − Σ_{joint cells} Π_i l_i ).
 
 The true P(s, a, ·) lies in that box, so the robust DP's L_j and U_j hold as in ``confidence``. Only
-observed successors are cells, so the support-graph builder (``robust_join``) lists the same rows.
+observed successors are cells, so the support-graph builder (``support_problem``) lists the same rows.
 """
 
 from __future__ import annotations

@@ -194,7 +194,7 @@ class RobustStep:
 @dataclass
 class NodeTable:
     """Nodes (s, m) listed by a builder other than the forward pass (``RobustProblem.build``), e.g.
-    π ⋈ τ's from VERIFYNASH's support graph (``search.robust_join``): what the DP reads of a graph."""
+    π ⋈ τ's from VERIFYNASH's support graph (``support_problem``): what the DP reads of a graph."""
 
     policy: JointPolicy
     node_state: list[int]
@@ -450,7 +450,7 @@ class RobustProblem:
     """The part of the robust DP that depends on π and on the cells only (not on the bounds):
     the reachable nodes per step and their rows. ``robust_bounds`` can reuse it with other bounds
     on the same cells (e.g. projected ones, to decide where to sample). ``build`` finds the nodes by
-    a forward pass over any joint policy; ``search.robust_join`` lists π ⋈ τ's from VERIFYNASH's
+    a forward pass over any joint policy; ``support_problem`` lists π ⋈ τ's from VERIFYNASH's
     support graph instead.
 
     Per step t, ``layers[t]`` (sorted node ids) must hold every node some row of step t − 1 leads

@@ -29,7 +29,7 @@ from ..validation import (
     positive_number,
     shown,
 )
-from .adaptive_rule import AdaptiveRule
+from .estimation.rule import AdaptiveRule
 
 __all__ = ["SearchConfig", "validate_search_arguments", "resolved_samples_per_pair", "resolved_sample_budget"]
 
@@ -61,7 +61,11 @@ class SearchConfig:
     epsilon: float = _opt(0.05, "Nash factor, 0 < ε ≤ 1")
     delta: float = _opt(0.01, "precision δ of the deviation estimates, 0 < δ < ε")
     p: float = _opt(0.05, "failure probability p of the PAC guarantee, 0 < p ≤ 1")
-    edge_steps: int = _opt(_Q.edge_steps, "Q-learning steps per product edge (game default if it has one)")
+    edge_steps: int | None = _opt(
+        None,
+        "Q-learning steps per product edge (default: the game's default_edge_steps if it has one, else "
+        f"{_Q.edge_steps})",
+    )
     rollouts: int = _opt(_Q.rollouts, "rollouts per edge-success estimate and per candidate welfare estimate")
     samples_per_pair: int | str | None = _opt(
         None,
@@ -102,14 +106,15 @@ class SearchConfig:
     )
     estimation: AdaptiveRule = field(
         default_factory=AdaptiveRule,
-        metadata={"help": 'the rule of samples_per_pair="adaptive" (search.adaptive_rule.AdaptiveRule)'},
+        metadata={"help": 'the rule of samples_per_pair="adaptive" (search.estimation.rule.AdaptiveRule)'},
     )
 
     @property
     def qlearning(self) -> QLearningConfig:
-        """The settings of LearnEdgePolicy (Alg. 4, line 9) within this run."""
+        """The settings of LearnEdgePolicy (Alg. 4, line 9) within this run (``edge_steps`` None:
+        ``QLearningConfig``'s; the search sets the game's default first)."""
         return QLearningConfig(
-            edge_steps=self.edge_steps, exploration=self.exploration, learning_rate=self.learning_rate,
+            edge_steps=_Q.edge_steps if self.edge_steps is None else self.edge_steps, exploration=self.exploration, learning_rate=self.learning_rate,
             discount=self.discount, episode_cap=self.episode_cap, rollouts=self.rollouts,
         )
 
@@ -124,7 +129,8 @@ def validate_search_arguments(
     check_nash_factors(config.epsilon, config.delta, config.p)
     positive_number("max_pac_samples", config.max_pac_samples)
     optional_positive_int("max_candidates", config.max_candidates)
-    for name in ("edge_steps", "rollouts", "episode_cap", "max_states"):
+    optional_positive_int("edge_steps", config.edge_steps)
+    for name in ("rollouts", "episode_cap", "max_states"):
         positive_int(name, getattr(config, name))
     _check_model(game, config)
     _check_sample_settings(config)

@@ -1,8 +1,8 @@
-"""HIGHNASHSEARCH (Alg. 3): candidates, BFS-ESTIMATE, VERIFYNASH, PUNSTRAT, and the certificate.
+"""HIGHNASHSEARCH (Alg. 3): validate → estimate → candidates → verify → certify → result.
 
-By default (planned candidates, ``samples_per_pair="adaptive"``, ``sample_budget="certify"``):
+By default (planned candidates, adaptive estimation, ``sample_budget="certify"``):
 
-    M̃ ← BFS-ESTIMATE(M) with 50 draws per pair                  # Alg. 5, adaptive_estimation
+    M̃ ← BFS-ESTIMATE(M) with 50 draws per pair                  # Alg. 5, search.estimation.adaptive
     repeat (rounds):
         V^⊤_j ← min-max value iteration on M̃ × ℛ_j, for every j    # punishment games
         π ← the best planned candidate on M̃ (planner)             # keeps every deviation unprofitable
@@ -11,10 +11,10 @@ By default (planned candidates, ``samples_per_pair="adaptive"``, ``sample_budget
     verify the candidates on the final M̃ (the refined one first); return π ⋈ τ with its ε̄
 
 With ``candidates="paths"`` it is the thesis' algorithm: PRIORITIZEDENUMERATION (Alg. 4) for path
-policies, one BFS-ESTIMATE with the published K = 2000, then the candidates in welfare order
-through VERIFYNASH; ε̄ is computed for the accepted one. ``sample_budget="verify"`` is the cheap
-mode of adaptive estimation: only what verification on M̃ needs, and a verdict of "not certified"
-unless ε̄ happens to reach ε.
+policies, one BFS-ESTIMATE with the published K = 2000 (``search.estimation.fixed``), then the
+candidates in welfare order through VERIFYNASH; ε̄ is computed for the accepted one.
+``sample_budget="verify"`` is the cheap mode of adaptive estimation: only what verification on M̃
+needs, and a verdict of "not certified" unless ε̄ happens to reach ε.
 
 With ``model="exact"`` the game's ``transition_distribution`` replaces the samples: M̃ = M (BFS over
 the true model), the same candidates are planned and verified on it, no simulator step is taken,
@@ -26,37 +26,43 @@ from __future__ import annotations
 import dataclasses
 import logging
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 from ..certificate.certify import Certificate, certify, exact_verdict, verdict_of
-from ..certificate.confidence import ConfidenceSets, confidence_sets
+from ..certificate.confidence import confidence_sets
 from ..certificate.forecast import forecast_samples
+from ..certificate.support_problem import robust_problem_of
 from ..evaluation.result import Evaluation
 from ..graph.abstract import abstract_graph
+from ..learning.config import QLearningConfig
 from ..markov.empirical import EmpiricalGame
-from ..markov.estimate import bfs_estimate, certified_delta, exact_model, pac_samples_per_pair
+from ..markov.estimate import certified_delta, pac_samples_per_pair
 from ..markov.protocols import game_default
 from ..markov.sampler import Sampler
 from ..nash.matrix_game import ZeroSumSolver
+from ..nash.nash_policy import NashPolicy
 from ..nash.punishment import PunishmentGames
+from ..policy import JointPolicy
 from ..rng import as_generator
 from ..spectrl.ast import Spec
 from ..spectrl.reward_machine import reward_machine
 from ..types import AgentID, ProgressCallback
 from ..validation import check_callback, check_seed, check_specs_on_state
-from .adaptive_estimation import estimate_adaptively, report_json
-from .adaptive_rule import AdaptiveRule
 from .candidates import Candidate, CandidateContext, CandidateSource, merge_candidates
-from .config import SearchConfig, resolved_sample_budget, resolved_samples_per_pair, validate_search_arguments
+from .config import SearchConfig, resolved_sample_budget, validate_search_arguments
+from .estimation.choice import estimator_of
+from .estimation.rule import AdaptiveRule
+from .estimation.stage import Estimate
 from .planner import PlannedCandidates, PlannerConfig
 from .prioritized_enumeration import PathCandidates
 from .result import SearchResult
-from .robust_join import robust_problem_of
 from .verify import CandidateVerdict, punishment_strategy, verify_candidate, verify_nash
 
 __all__ = [
-    "high_nash_search", "estimate_model", "default_sources", "rank_on_model", "algorithm_name", "exact_certificate",
+    "high_nash_search", "search_config", "search_context", "Proposals", "Outcome", "certified_outcome",
+    "search_result", "default_sources", "rank_on_model", "algorithm_name", "exact_certificate",
     "exact_evaluation",
 ]
 
@@ -66,49 +72,31 @@ logger = logging.getLogger(__name__)
 def high_nash_search(
     game: Any,
     specs: Mapping[AgentID, Spec],
+    config: SearchConfig | None = None,
     *,
-    epsilon: float = SearchConfig.epsilon,
-    delta: float = SearchConfig.delta,
-    p: float = SearchConfig.p,
     seed: int | None = 0,
-    edge_steps: int | None = None,
-    rollouts: int = SearchConfig.rollouts,
-    samples_per_pair: int | str | None = None,
-    candidates: str = SearchConfig.candidates,
-    on_progress: ProgressCallback | None = None,
     sources: Sequence[CandidateSource] | None = None,
-    **options: Any,
+    on_progress: ProgressCallback | None = None,
+    **overrides: Any,
 ) -> SearchResult:
     """Find a high-welfare ε-Nash equilibrium with punishment strategies (Alg. 3).
+
+    By default the candidates are planned on M̃ (``search.planner``), M̃ is estimated adaptively
+    until the best candidate's ε̄ ≤ ε where that is in reach (``search.estimation.adaptive``), and
+    the result carries π ⋈ τ with its certificate ε̄ (``marl_spec.certificate``).
 
     Args:
         game: a game following the protocol (``marl_spec.markov.protocols``), with ``restore``.
         specs: one SPECTRL spec per agent (exactly the game's ``possible_agents``).
-        epsilon: Nash factor, 0 < ε ≤ 1.
-        delta: precision δ, 0 < δ < ε; a candidate is accepted when dev_j ≤ Ĵ_j + ε − δ.
-        p: failure probability, 0 < p ≤ 1 (used by ``samples_per_pair="pac"`` and the certificate).
+        config: every setting of the run (``SearchConfig``; default: its defaults). ``edge_steps``
+            None (the default) is the game's ``default_edge_steps`` if it has one.
         seed: the one seed every random choice flows from.
-        edge_steps: Q-learning steps per product edge (default: the game's ``default_edge_steps``
-            if it has one, else ``SearchConfig.edge_steps``).
-        rollouts: rollouts per edge-success and per welfare estimate.
-        samples_per_pair: K of BFS-ESTIMATE, ``"pac"`` (Alg. 5, line 2: astronomically large for
-            any real game — e.g. > 10¹² for Intersection φ1 — and refused beyond ``max_pac_samples``),
-            or ``"adaptive"`` (``search.adaptive_estimation``: 50 per pair, then more where the
-            best candidate's values depend on M̃, as ``sample_budget`` allows). Default:
-            2000 (the published K) for ``candidates="paths"``, ``"adaptive"`` otherwise.
-        candidates: ``"paths"`` — PRIORITIZEDENUMERATION (Alg. 4), the reproduction; ``"planned"`` —
-            joint policies planned on M̃ × ℛ⃗ that keep every deviation unprofitable
-            (``search.planner``; no Q-learning, no rollouts: its only samples are BFS-ESTIMATE's);
-            ``"both"`` — the two lists merged by welfare on M̃. Verification is Alg. 6 for all.
-        on_progress: called with (phase, done, total).
         sources: the candidate sources (``search.candidates.CandidateSource``), in tie-break
-            order; default: those ``candidates`` names.
-        **options: further ``SearchConfig`` fields (``sample_budget``: ``"certify"`` (the default:
-            sample until ε̄ ≤ ε where in reach), ``"verify"`` (the cheap mode: enough samples for
-            VERIFYNASH on M̃, no guarantee on the real game) or a number of samples;
-            ``model``: ``"sampled"`` (the default) or ``"exact"`` (plan and verify on the true model
-            from ``transition_distribution``: 0 samples, exact welfare and ε_min); ``episode_cap``,
-            ``exploration``, ``max_states``, …).
+            order; default: those ``config.candidates`` names.
+        on_progress: called with (phase, done, total).
+        **overrides: ``SearchConfig`` fields that replace the config's (``epsilon=0.1``,
+            ``candidates="paths"``, ``samples_per_pair=200``, ``model="exact"``, …; ``estimation``
+            may be an ``AdaptiveRule`` or a mapping of its fields, as a record keeps it).
 
     Notes:
         Joint action 0 (every agent's action 0) is the default action of the learned edge
@@ -116,145 +104,239 @@ def high_nash_search(
         to it. The game is left in an arbitrary state afterwards; reset it before using it.
 
     Returns:
-        A ``SearchResult``; ``found`` is False (with the best candidate's numbers) if no candidate passes.
+        A ``SearchResult`` with the config recorded whole; ``found`` is False (with the best
+        candidate's numbers) if no candidate passes.
 
     Raises:
+        TypeError: an override that is no ``SearchConfig`` field (the message lists them), or a
+            config that is no ``SearchConfig``.
         ValueError: invalid ε, δ, p, settings, or specs that do not match the game's agents.
         GameCapabilityError: the game lacks ``snapshot``/``restore`` or a needed attribute (for
             ``model="exact"``: ``transition_distribution``).
         StateBudgetExceeded: BFS-ESTIMATE found more than ``max_states`` states.
     """
-    if edge_steps is None:
-        edge_steps = int(game_default(game, "default_edge_steps", SearchConfig.edge_steps))
-    if isinstance(options.get("estimation"), Mapping):  # as a record keeps it
-        options["estimation"] = _rule_of(options["estimation"])
-    unknown = set(options) - set(SearchConfig.__dataclass_fields__)
-    if unknown:
-        raise TypeError(f"unknown option(s) {sorted(unknown)}; valid: {sorted(SearchConfig.__dataclass_fields__)}")
-    config = SearchConfig(
-        epsilon=epsilon, delta=delta, p=p, edge_steps=edge_steps, rollouts=rollouts,
-        samples_per_pair=samples_per_pair, candidates=candidates, **options,
-    )
+    config = search_config(game, config, overrides)
     validate_search_arguments(game, specs, config, sources=sources)
-    config = dataclasses.replace(config, sample_budget=resolved_sample_budget(config))
     check_seed(seed)
     check_callback("on_progress", on_progress)
-    sources_named = sources is None
+    config = dataclasses.replace(config, sample_budget=resolved_sample_budget(config))
+    estimator = estimator_of(config)
+    named = sources is None
     sources = list(sources) if sources is not None else default_sources(config.candidates, config.model)
-    wall0, cpu0 = time.perf_counter(), time.process_time()
+    clock = _Clock.start()
+    context = search_context(game, specs, config, seed, on_progress)
+    proposals = Proposals(context, sources)  # Alg. 4: the sources that need no model run first
+    estimate = estimator.estimate(context, proposals)  # Alg. 5
+    context = dataclasses.replace(context, punishment=estimate.punishment)
+    candidates = proposals.on_model(context, estimate)
+    verdicts = verify_nash(  # Alg. 6
+        candidates, estimate.punishment, epsilon=config.epsilon, delta=config.delta,
+        max_candidates=config.max_candidates, on_progress=on_progress, known=estimate.verdict,
+    )
+    outcome = certified_outcome(verdicts, estimate, config, context)  # PUNSTRAT and ε̄
+    return search_result(game, context, sources, estimate, candidates, verdicts, outcome, clock,
+                         algorithm=algorithm_name(config.candidates, config.model) if named else "high-nash", seed=seed)
+
+
+def search_config(game: Any, config: SearchConfig | None, overrides: Mapping[str, Any]) -> SearchConfig:
+    """The run's settings: ``config`` (default ``SearchConfig()``) with ``overrides`` applied, an
+    ``estimation`` mapping read as an ``AdaptiveRule``, and ``edge_steps`` None replaced by the
+    game's ``default_edge_steps`` (else ``QLearningConfig``'s).
+
+    Raises:
+        TypeError: an override that is no ``SearchConfig`` field, an unknown ``estimation``
+            setting, or a config that is no ``SearchConfig``.
+    """
+    if config is None:
+        config = SearchConfig()
+    elif not isinstance(config, SearchConfig):
+        raise TypeError(f"config must be a SearchConfig, got {type(config).__name__}")
+    fields = sorted(f.name for f in dataclasses.fields(SearchConfig))
+    unknown = sorted(set(overrides) - set(fields))
+    if unknown:
+        raise TypeError(f"unknown option(s) {unknown}; valid: {fields}")
+    changes = dict(overrides)
+    if isinstance(changes.get("estimation"), Mapping):  # as a record keeps it
+        changes["estimation"] = _rule_of(changes["estimation"])
+    config = dataclasses.replace(config, **changes)
+    if config.edge_steps is None:
+        edge_steps = int(game_default(game, "default_edge_steps", QLearningConfig.edge_steps))
+        config = dataclasses.replace(config, edge_steps=edge_steps)
+    return config
+
+
+def search_context(
+    game: Any, specs: Mapping[AgentID, Spec], config: SearchConfig, seed: Any, on_progress: ProgressCallback | None
+) -> CandidateContext:
+    """The run's sampler (its one generator from ``seed``), the specs in the game's agent order, their
+    abstract graphs and reward machines, and the run's zero-sum solver; no model yet."""
     rng = as_generator(seed)
     sampler = Sampler(game, rng=rng, who="HIGHNASHSEARCH", on_progress=on_progress)
     agents = tuple(sampler.agents)
     check_specs_on_state(specs, sampler.initial_state)
-    specs = {a: specs[a] for a in agents}
-    machines = tuple(reward_machine(specs[a]) for a in agents)
-    context = CandidateContext(
-        sampler=sampler, rng=rng, agents=agents, specs=specs, graphs={a: abstract_graph(s) for a, s in specs.items()},
-        machines=machines, horizon=int(game.horizon), config=config, on_progress=on_progress,
+    ordered = {a: specs[a] for a in agents}
+    return CandidateContext(
+        sampler=sampler, rng=rng, agents=agents, specs=ordered,
+        graphs={a: abstract_graph(s) for a, s in ordered.items()},
+        machines=tuple(reward_machine(ordered[a]) for a in agents), horizon=int(game.horizon), config=config,
+        on_progress=on_progress, solver=ZeroSumSolver(),
     )
-    found = {i: src.candidates(context) for i, src in enumerate(sources) if not src.needs_model}  # Alg. 4
-    max_memory = max((c.memory_bound for cands in found.values() for c in cands), default=1)
-    q_max = max(rm.size for rm in machines)
-    solver = ZeroSumSolver()
-    k = resolved_samples_per_pair(config)
-    rounds: list[dict[str, Any]] = []
-    refined: Candidate | None = None
-    refined_cert: Certificate | None = None
-    refined_verdict: CandidateVerdict | None = None
-    refined_policy = None  # π ⋈ τ that refined_cert is of
-    sets_of = None  # how the certificate's sets are built (adaptive estimation: as its rounds built them)
-    estimate_warnings: tuple[str, ...] = ()
-    if k == "adaptive":
-        def propose(g: PunishmentGames) -> Any:
-            ctx = dataclasses.replace(context, punishment=g, solver=solver)
-            lists = [src.candidates(ctx) for src in sources if src.needs_model] + list(found.values())
-            best = merge_candidates(lists)
-            return best[0] if best else None
 
-        estimate = estimate_adaptively(  # Alg. 5, sampled where ε̄ needs it
-            sampler, machines, propose, horizon=context.horizon, epsilon=config.epsilon, delta=config.delta, p=config.p,
-            max_states=config.max_states, solver=solver, rule=config.estimation, budget=config.sample_budget,
-        )
-        games, reports, refined, refined_cert = estimate.games, estimate.reports, estimate.candidate, estimate.certificate
-        refined_verdict, sets_of, estimate_warnings = estimate.verdict, estimate.sets_of, estimate.warnings
-        refined_policy = estimate.policy
-        model, k, rounds = games.model, config.estimation.base, report_json(reports)
-    else:
-        model, k = estimate_model(sampler, config, context.horizon, memory_states=max_memory, rm_states=q_max)  # Alg. 5
-        games = PunishmentGames.solve(model, machines, solver, sampler.report)
-    context = dataclasses.replace(context, punishment=games, solver=solver)
-    found |= {i: src.candidates(context) for i, src in enumerate(sources) if src.needs_model}
-    lists = [found[i] for i in range(len(sources))]
-    if any(getattr(src, "accepted_on_model", False) for src in sources) and not all(src.needs_model for src in sources):
-        lists = rank_on_model(lists, sources, games, config)
-    candidates = merge_candidates(lists)
-    if refined is not None:  # the candidate adaptive estimation sampled for comes first
-        candidates = [refined] + [c for c in candidates if c is not refined]
-    verdicts = verify_nash(  # Alg. 6
-        candidates, games, epsilon=config.epsilon, delta=config.delta, max_candidates=config.max_candidates,
-        on_progress=on_progress, known=refined_verdict,
-    )
+
+class Proposals:
+    """The candidates of a run's sources: those that need no model, found when this is built
+    (Alg. 4), and on a model the best of all (what adaptive estimation refines for)."""
+
+    def __init__(self, context: CandidateContext, sources: Sequence[CandidateSource]) -> None:
+        self.context, self.sources = context, list(sources)
+        self.found = {i: src.candidates(context) for i, src in enumerate(self.sources) if not src.needs_model}
+
+    @property
+    def memory_states(self) -> int:
+        """|M|: the largest memory bound of the candidates found before the model (1 if none)."""
+        return max((c.memory_bound for cands in self.found.values() for c in cands), default=1)
+
+    def __call__(self, punishment: PunishmentGames) -> Candidate | None:
+        """The best candidate of every source on the model of ``punishment`` (None: none)."""
+        ctx = dataclasses.replace(self.context, punishment=punishment)
+        lists = [src.candidates(ctx) for src in self.sources if src.needs_model] + list(self.found.values())
+        best = merge_candidates(lists)
+        return best[0] if best else None
+
+    def on_model(self, context: CandidateContext, estimate: Estimate) -> list[Candidate]:
+        """Every source's candidates on the final M̃, in verification order: by welfare (ranked on M̃
+        when a source's candidates pass there by construction), the estimate's incumbent first."""
+        found = self.found | {i: src.candidates(context) for i, src in enumerate(self.sources) if src.needs_model}
+        lists = [found[i] for i in range(len(self.sources))]
+        if any(src.accepted_on_model for src in self.sources) and not all(src.needs_model for src in self.sources):
+            lists = rank_on_model(lists, self.sources, estimate.punishment, context.config)
+        candidates = merge_candidates(lists)
+        if estimate.incumbent is not None:  # the candidate adaptive estimation sampled for comes first
+            candidates = [estimate.incumbent] + [c for c in candidates if c is not estimate.incumbent]
+        return candidates
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What the verification and the certificate gave.
+
+    Attributes:
+        accepted: the accepted verdict (None: no candidate passed).
+        best: the accepted verdict, else the first one tried (None: no candidate at all).
+        policy: π ⋈ τ of the accepted candidate (the one the certificate is of).
+        certificate: ε̄ of π ⋈ τ from the samples (None on the true model or without ``certify``).
+        exact: J_j, dev_j and ε_min on the true model (``model="exact"`` only).
+        delta_bound: the δ the run's K certifies by Thm. 6.10 (0 on the true model).
+        a_priori: K of Alg. 5, line 2, for the requested δ (None on the true model).
+        verdict: "PAC-certified", "not certified: …", "exact ε-Nash equilibrium", ….
+    """
+
+    accepted: CandidateVerdict | None
+    best: CandidateVerdict | None
+    policy: NashPolicy | None
+    certificate: Certificate | None
+    exact: Evaluation | None
+    delta_bound: float
+    a_priori: int | None
+    verdict: str
+
+
+def certified_outcome(
+    verdicts: Sequence[CandidateVerdict], estimate: Estimate, config: SearchConfig, context: CandidateContext
+) -> Outcome:
+    """PUNSTRAT for the accepted candidate and its ε̄: the estimate's certificate when its
+    incumbent won (with the policy it is of), else one from the estimation samples; on the true
+    model, the exact ε_min."""
+    model = estimate.model
     accepted = verdicts[-1] if verdicts and verdicts[-1].accepted else None
     best = accepted if accepted is not None else (verdicts[0] if verdicts else None)
-    policy = punishment_strategy(accepted, games) if accepted is not None else None
-    sizes = dict(
-        p=config.p, num_states=model.num_states, rm_states=q_max, horizon=context.horizon,
-        memory_states=max(verdicts[-1].memory_states if verdicts else 1, 1), joint_actions=model.num_joint_actions,
-    )
-    exact = exact_evaluation(accepted, agents) if model.exact else None
-    cert = 0.0 if model.exact else certified_delta(samples_per_pair=k, **sizes)
-    a_priori = None if model.exact else pac_samples_per_pair(delta=config.delta, **sizes)  # Alg. 5, line 2
-    certificate = None
-    if policy is not None and config.certify and not model.exact:  # the last round's ε̄ is that of π ⋈ τ when its candidate won
-        reuse = refined_cert is not None and accepted is not None and accepted.candidate is refined
-        if reuse and refined_policy is not None:  # the policy the certificate is of (its τ may be the robust one)
-            policy = refined_policy
-        certificate = refined_cert if reuse else _certificate(accepted, games, policy, config, sets_of)
+    policy = punishment_strategy(accepted, estimate.punishment) if accepted is not None else None
+    sizes = {  # |S̃|, |M|, |Q|, H and |A| of Alg. 5, line 2
+        "p": config.p, "num_states": model.num_states, "rm_states": max(rm.size for rm in context.machines),
+        "horizon": context.horizon, "memory_states": max(verdicts[-1].memory_states if verdicts else 1, 1),
+        "joint_actions": model.num_joint_actions,
+    }
     if model.exact:
+        exact = exact_evaluation(accepted, context.agents)
         verdict = exact_verdict(_bound(exact, None), config.epsilon, accepted=accepted is not None)
-    else:
-        verdict = verdict_of(
-            certificate, config.epsilon, accepted=accepted is not None, samples_needed=_samples_needed(certificate, model, config),
-        )
+        return Outcome(accepted, best, policy, None, exact, 0.0, None, verdict)
+    certificate = None
+    if policy is not None and config.certify:
+        # the last round's ε̄ is that of π ⋈ τ when its candidate won (its τ may be the robust one)
+        if estimate.certificate is not None and accepted is not None and accepted.candidate is estimate.incumbent:
+            policy = estimate.policy if estimate.policy is not None else policy
+            certificate = estimate.certificate
+        elif accepted is not None:
+            certificate = _certificate(accepted, estimate, policy, config)
+    verdict = verdict_of(certificate, config.epsilon, accepted=accepted is not None,
+                         samples_needed=_samples_needed(certificate, model, config))
+    return Outcome(
+        accepted, best, policy, certificate, None, certified_delta(samples_per_pair=estimate.samples_per_pair, **sizes),
+        pac_samples_per_pair(delta=config.delta, **sizes), verdict,  # Alg. 5, line 2
+    )
+
+
+def search_result(
+    game: Any, context: CandidateContext, sources: Sequence[CandidateSource], estimate: Estimate,
+    candidates: Sequence[Candidate], verdicts: Sequence[CandidateVerdict], outcome: Outcome, clock: _Clock, *,
+    algorithm: str, seed: Any,
+) -> SearchResult:
+    """The run's record: the outcome's numbers, the samples per phase, the config whole and the stats."""
+    agents, best, punishment, model = context.agents, outcome.best, estimate.punishment, estimate.model
+    solver = context.solver
+    rounds = estimate.rounds_json()
     return SearchResult(
-        algorithm=algorithm_name(config.candidates, config.model) if sources_named else "high-nash",
-        found=accepted is not None,
-        policy=policy,
+        algorithm=algorithm,
+        found=outcome.accepted is not None,
+        policy=outcome.policy,
         welfare=best.welfare if best is not None else 0.0,
         scores={str(a): float(v) for a, v in zip(agents, best.scores)} if best is not None else {},
         scores_mc={str(a): float(v) for a, v in best.candidate.scores.items()} if best is not None else {},
         deviations={str(a): float(v) for a, v in zip(agents, best.deviations)} if best is not None else {},
         candidates=[v.record(agents, rank) for rank, v in enumerate(verdicts)],
-        samples=sampler.counts("enumeration", "estimation", "evaluation"),
-        wall_time=time.perf_counter() - wall0,
-        cpu_time=time.process_time() - cpu0,
-        verdict=verdict,
-        epsilon_bound=_bound(exact, certificate),
-        certificate=exact_certificate(exact) if exact is not None else certificate.to_json() if certificate is not None else None,
-        certified_delta=cert,
-        a_priori_samples_per_pair=a_priori,
-        requested_delta=config.delta,
-        samples_per_pair=k,
-        punishments_pure=policy.all_pure if policy is not None else None,
-        config=dataclasses.asdict(config),
+        samples=context.sampler.counts("enumeration", "estimation", "evaluation"),
+        wall_time=time.perf_counter() - clock.wall,
+        cpu_time=time.process_time() - clock.cpu,
+        verdict=outcome.verdict,
+        epsilon_bound=_bound(outcome.exact, outcome.certificate),
+        certificate=(exact_certificate(outcome.exact) if outcome.exact is not None
+                     else outcome.certificate.to_json() if outcome.certificate is not None else None),
+        certified_delta=outcome.delta_bound,
+        a_priori_samples_per_pair=outcome.a_priori,
+        requested_delta=context.config.delta,
+        samples_per_pair=estimate.samples_per_pair,
+        punishments_pure=outcome.policy.all_pure if outcome.policy is not None else None,
+        config=dataclasses.asdict(context.config),
         seed=seed if isinstance(seed, int) else None,
         stats={
             "model_states": model.num_states,
             "joint_actions": model.num_joint_actions,
             "candidates_enumerated": len(candidates),
-            "stage_games": sum(t.stage_games for t in games.tops),
-            "non_saddle_stage_games": sum(t.non_saddle for t in games.tops),
-            "distinct_games_solved": solver.solved,
-            "solver_methods": dict(solver.by_method),
-            "reward_machine_states": {str(a): rm.size for a, rm in zip(agents, machines)},
-            "warnings": [*estimate_warnings, *_warnings(verdicts)],
+            "stage_games": sum(t.stage_games for t in punishment.deviated_values),
+            "non_saddle_stage_games": sum(t.non_saddle for t in punishment.deviated_values),
+            "distinct_games_solved": solver.solved if solver is not None else 0,
+            "solver_methods": dict(solver.by_method) if solver is not None else {},
+            "reward_machine_states": {str(a): rm.size for a, rm in zip(agents, context.machines)},
+            "warnings": [*estimate.warnings, *_warnings(verdicts)],
             "candidate_sources": [src.name for src in sources],
-            "planner_seconds": sum(float(getattr(src, "seconds", 0.0)) for src in sources),
+            "planner_seconds": sum(float(src.seconds) for src in sources),
             **({"adaptive_estimation": rounds} if rounds else {}),
         },
-        specs={str(a): str(s) for a, s in specs.items()},
+        specs={str(a): str(s) for a, s in context.specs.items()},
         game=str(getattr(game, "metadata", {}).get("name", type(game).__name__)),
     )
+
+
+@dataclass(frozen=True)
+class _Clock:
+    """Wall and CPU time at the start of the run."""
+
+    wall: float
+    cpu: float
+
+    @classmethod
+    def start(cls) -> _Clock:
+        return cls(time.perf_counter(), time.process_time())
 
 
 ALGORITHM_NAMES = {"paths": "high-nash", "planned": "high-nash-planned", "both": "high-nash-both"}
@@ -322,7 +404,8 @@ construction, so they would never be tried."""
 
 
 def rank_on_model(
-    lists: Sequence[Sequence[Candidate]], sources: Sequence[CandidateSource], games: PunishmentGames, config: SearchConfig
+    lists: Sequence[Sequence[Candidate]], sources: Sequence[CandidateSource], punishment: PunishmentGames,
+    config: SearchConfig,
 ) -> list[list[Candidate]]:
     """Give every candidate its welfare on M̃ as its ordering key (``"both"``: one scale for all).
 
@@ -331,7 +414,7 @@ def rank_on_model(
     pass on M̃ by construction (``accepted_on_model``).
     """
     best_planned = max(
-        (c.welfare for src, cands in zip(sources, lists) if getattr(src, "accepted_on_model", False) for c in cands),
+        (c.welfare for src, cands in zip(sources, lists) if src.accepted_on_model for c in cands),
         default=None,
     )
     out: list[list[Candidate]] = []
@@ -343,65 +426,29 @@ def rank_on_model(
         for c in cands:
             if best_planned is not None and c.welfare < best_planned - RANKING_WINDOW:
                 continue
-            v = verify_candidate(c, games, epsilon=config.epsilon, delta=config.delta)
+            v = verify_candidate(c, punishment, epsilon=config.epsilon, delta=config.delta)
             kept.append(dataclasses.replace(c, welfare=v.welfare, record={**c.record, "welfare_mc": c.welfare}))
         kept.sort(key=lambda c: -c.welfare)
         out.append([dataclasses.replace(c, rank=r) for r, c in enumerate(kept)])
     return out
 
 
-def estimate_model(
-    sampler: Sampler, config: SearchConfig, horizon: int, *, memory_states: int, rm_states: int
-) -> tuple[EmpiricalGame, int]:
-    """BFS-ESTIMATE (Alg. 5) once per search, with K = ``config.samples_per_pair`` or, for ``"pac"``,
-    the K of line 2 for |M| = ``memory_states`` and |Q| = ``rm_states``; returns (M̃, K). With
-    ``config.model == "exact"``: (M, 0), the true model and no draw (``markov.estimate.exact_model``).
-
-    Raises:
-        ValueError: ``"pac"`` would take more than ``config.max_pac_samples`` simulator steps.
-    """
-    if config.model == "exact":
-        return exact_model(sampler, horizon=horizon, max_states=config.max_states), 0
-    with sampler.phase("estimation"):
-        k = resolved_samples_per_pair(config)
-        if k == "pac":
-            probe = bfs_estimate(sampler, samples_per_pair=64, horizon=horizon, max_states=config.max_states)
-            k = pac_samples_per_pair(
-                delta=config.delta, p=config.p, num_states=probe.num_states, memory_states=memory_states,
-                rm_states=rm_states, horizon=horizon, joint_actions=probe.num_joint_actions,
-            )
-            total = float(k) * probe.num_states * probe.num_joint_actions
-            if total > config.max_pac_samples:
-                raise ValueError(
-                    f'samples_per_pair="pac" needs K = {k:.3g} samples per (state, joint action), '
-                    f"{total:.3g} simulator steps for |S̃|={probe.num_states}, |A|={probe.num_joint_actions}; "
-                    f"that exceeds max_pac_samples={config.max_pac_samples:.3g}. Use an integer K (the result "
-                    "reports the δ it certifies) or raise max_pac_samples"
-                )
-        split = heldout_split(int(k)) if config.certify else 0
-        model = bfs_estimate(sampler, samples_per_pair=int(k), horizon=horizon, max_states=config.max_states, split=split)
-    return model, int(k)
-
-
-def heldout_split(k: int) -> int:
-    """Draws per pair that fix the cells of its confidence set (a tenth, at least one; K = 1: none)."""
-    return max(1, k // 10) if k > 1 else 0
-
-
 def _certificate(
-    accepted: CandidateVerdict, games: PunishmentGames, policy: Any, config: SearchConfig,
-    sets_of: Callable[[EmpiricalGame], ConfidenceSets] | None,
+    accepted: CandidateVerdict, estimate: Estimate, policy: JointPolicy, config: SearchConfig
 ) -> Certificate | None:
-    """ε̄ of π ⋈ τ from the estimation samples (None when they kept no held-out draws); the robust DP's
-    graph listed from the accepted candidate's support graph (``robust_join``)."""
-    model = games.model
-    if not config.certify or model.heldout_next is None:
+    """ε̄ of π ⋈ τ from the estimation samples (None when they kept no held-out draws), the sets built
+    as the estimation built them; the robust DP's graph listed from the accepted candidate's support
+    graph (``certificate.support_problem``)."""
+    model = estimate.model
+    if model.heldout_next is None:
         return None
-    sets = sets_of(model) if sets_of is not None else confidence_sets(
-        model, config.p, max_pairs=config.max_states * model.num_joint_actions
-    )
-    problem = robust_problem_of(accepted.support, games, sets, policy)
-    return certify(model, policy, games.machines, p=config.p, sets=sets, problem=problem, weights=False)  # no sampling follows
+    if estimate.sets_of is not None:
+        sets = estimate.sets_of(model)
+    else:
+        sets = confidence_sets(model, config.p, max_pairs=config.max_states * model.num_joint_actions)
+    problem = robust_problem_of(accepted.support, estimate.punishment, sets, policy)
+    return certify(model, policy, estimate.punishment.machines, p=config.p, sets=sets, problem=problem,
+                   weights=False)  # no sampling follows
 
 
 def _rule_of(fields: Mapping[str, Any]) -> AdaptiveRule:
@@ -418,7 +465,8 @@ def _samples_needed(certificate: Certificate | None, model: EmpiricalGame, confi
     if certificate is None:
         return None
     forecast = forecast_samples(
-        certificate.epsilon_bound, heldout_samples=certificate.heldout_samples, pairs=certificate.pairs, p=certificate.p,
+        certificate.epsilon_bound, heldout_samples=certificate.heldout_samples, pairs=certificate.pairs,
+        p=certificate.p,
         max_pairs=config.max_states * model.num_joint_actions, levels=max(len(model.levels), 1), epsilon=config.epsilon,
     )
     return None if forecast is None else forecast.total_rest

@@ -3,7 +3,8 @@
 The games follow the protocol (reset/step/snapshot/restore, Discrete action spaces) and expose
 ``transition_distribution`` for exact evaluation and ``sample_transitions`` for fast sampling;
 ``true_model`` a game's true successors with point confidence sets at P;
-``HashedPlan`` a deterministic candidate policy with memory.
+``HashedPlan`` a deterministic candidate policy with memory; ``verified_on_an_estimate`` such a
+candidate verified on an estimate of a random game.
 """
 
 from __future__ import annotations
@@ -16,10 +17,17 @@ import gymnasium
 import numpy as np
 
 from marl_spec import achieve
-from marl_spec.certificate.confidence import ConfidenceSets
+from marl_spec.certificate.confidence import ConfidenceSets, confidence_sets
 from marl_spec.markov.empirical import EmpiricalGame
+from marl_spec.markov.estimate import bfs_estimate, heldout_split
+from marl_spec.markov.sampler import Sampler
+from marl_spec.nash.matrix_game import ZeroSumSolver
+from marl_spec.nash.punishment import PunishmentGames
 from marl_spec.policy import INITIAL_MEMORY
+from marl_spec.search.candidates import Candidate
+from marl_spec.search.verify import CandidateVerdict, verify_candidate
 from marl_spec.spectrl.predicates import Atom
+from marl_spec.spectrl.reward_machine import reward_machine
 
 
 class ModelSampling:
@@ -330,3 +338,20 @@ class HashedPlan:
 
     def to_json(self) -> dict[str, Any]:
         return {"type": "hashed-test-plan", "seed": self.seed}
+
+
+def verified_on_an_estimate(
+    seed: int, actions: int, base: int
+) -> tuple[PunishmentGames, CandidateVerdict, ConfidenceSets]:
+    """A random table game estimated with ``base`` draws per pair (a tenth fixing the cells, the rest
+    held out), its punishment games, a ``HashedPlan`` candidate's verdict and the confidence sets."""
+    game = TableGame(seed, states=6, actions=actions, branching=3, horizon=4, rare=0.1)
+    sampler = Sampler(game, rng=np.random.default_rng(seed))
+    model = bfs_estimate(sampler, samples_per_pair=base, horizon=game.horizon, split=heldout_split(base),
+                         levels=(base,))
+    specs = game.specs()
+    punishment = PunishmentGames.solve(model, [reward_machine(specs[a]) for a in game.possible_agents], ZeroSumSolver())
+    verdict = verify_candidate(
+        Candidate("test", 0, HashedPlan(seed, actions), 0.0, {}), punishment, epsilon=0.05, delta=0.01
+    )
+    return punishment, verdict, confidence_sets(model, 0.05)

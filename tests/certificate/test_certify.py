@@ -15,7 +15,6 @@ from marl_spec.certificate.confidence import CertificateUnavailable, clopper_pea
 from marl_spec.markov.estimate import bfs_estimate
 from marl_spec.markov.sampler import Sampler
 from marl_spec.search import SearchResult
-from marl_spec.search.adaptive_estimation import AdaptiveRule, _greedy_steps
 from marl_spec.spectrl.predicates import Atom
 from marl_spec.spectrl.reward_machine import reward_machine
 
@@ -149,26 +148,6 @@ def test_verdicts() -> None:
     )
     assert verdict_of(loose, 0.3, accepted=True) == "PAC-certified"
     assert verdict_of(loose, 0.05, accepted=False) == "no equilibrium found"
-
-
-def test_refinement_steps_stay_on_levels_and_within_room() -> None:
-    rule = AdaptiveRule(base=50, growth=4, max_rounds=3)
-    score = np.array([1.0, 0.5, 0.0, 0.2])
-    n_now = np.array([50, 200, 50, 3200])
-    out = _greedy_steps(score, n_now, top=max(rule.levels), growth=4, room=2000)
-    assert sum(n - n_now[f] for f, n in out.items()) <= 2000
-    assert all(n in rule.levels for n in out.values())
-    assert 2 not in out and 3 not in out  # no share, or already at the top level
-    assert out[0] >= 200
-
-
-def test_one_step_at_most_takes_the_best_share_per_sample() -> None:
-    score = np.array([1.0, 0.9, 0.0])
-    n_now = np.array([800, 50, 50])
-    # pair 0 has the largest share but costs 2400 per step; pair 1 has nearly as much for 150
-    assert _greedy_steps(score, n_now, top=51_200, growth=4, room=10_000, max_steps=1) == {1: 200}
-    # room below pair 1's step: nothing fits
-    assert _greedy_steps(score, n_now, top=51_200, growth=4, room=100, max_steps=1) == {}
 
 
 def test_search_reports_the_certificate_and_it_round_trips() -> None:

@@ -225,7 +225,8 @@ def test_lumped_memories_and_tracked_columns_give_the_same_bounds(monkeypatch: p
     as on the full memories (τ reads only the deviator's q), on fewer nodes."""
     import games
     from marl_spec.certificate import robust_dp
-    from marl_spec.search import adaptive_estimation, high_nash_search
+    from marl_spec.search import high_nash_search
+    from marl_spec.search.estimation import adaptive as adaptive_estimation
 
     seen = []
     certify = adaptive_estimation.certify

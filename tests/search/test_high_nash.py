@@ -158,3 +158,42 @@ def test_intersection_phi2_is_certified_by_default_above_the_path_policies() -> 
     assert result.verdict == "PAC-certified" and result.epsilon_bound <= 0.05
     ev = exact_scores(sc.game, sc.specs, result.policy)
     assert ev.welfare >= 0.70 and ev.epsilon_min <= result.epsilon_bound
+
+
+def _record(result: SearchResult) -> dict:
+    out = result.to_json()
+    for key in ("wall_time", "cpu_time"):
+        out.pop(key)
+    out["stats"].pop("planner_seconds")
+    return out
+
+
+def test_a_search_config_passed_whole_gives_the_run_of_its_fields_as_overrides() -> None:
+    from marl_spec.search import SearchConfig
+
+    sc = games.scenario("single-lane", 1)
+    config = SearchConfig(epsilon=0.1, samples_per_pair=60, candidates="paths", edge_steps=1500, rollouts=50)
+    whole = high_nash_search(sc.game, sc.specs, config, seed=2)
+    fields = {"epsilon": 0.1, "samples_per_pair": 60, "candidates": "paths", "edge_steps": 1500, "rollouts": 50}
+    assert _record(whole) == _record(high_nash_search(sc.game, sc.specs, seed=2, **fields))
+    assert whole.config == {**SearchConfig(**fields).__dict__, "estimation": whole.config["estimation"]}
+    # overrides replace the config's fields
+    assert high_nash_search(sc.game, sc.specs, config, seed=2, epsilon=0.2).config["epsilon"] == 0.2
+
+
+def test_overrides_are_search_config_fields_and_the_game_default_applies_only_to_an_unset_edge_steps() -> None:
+    from marl_spec.search import SearchConfig
+    from marl_spec.search.high_nash_search import search_config
+
+    game = games.scenario("gridworld", 1).game  # declares default_edge_steps
+    assert search_config(game, None, {}).edge_steps == game.default_edge_steps
+    assert search_config(game, SearchConfig(epsilon=0.1), {}).edge_steps == game.default_edge_steps
+    assert search_config(game, SearchConfig(edge_steps=7), {}).edge_steps == 7
+    assert search_config(game, SearchConfig(edge_steps=7), {"edge_steps": 9}).edge_steps == 9
+    with pytest.raises(TypeError, match=r"unknown option\(s\) \['epsilom'\]; valid: \[.*'epsilon'"):
+        search_config(game, None, {"epsilom": 0.1})
+    with pytest.raises(TypeError, match="config must be a SearchConfig, got dict"):
+        search_config(game, {"epsilon": 0.1}, {})  # type: ignore[arg-type]
+    with pytest.raises(TypeError, match=r"estimation has no setting\(s\) \['bse'\]"):
+        search_config(game, None, {"estimation": {"bse": 10}})
+    assert search_config(game, None, {"estimation": {"base": 10}}).estimation.base == 10

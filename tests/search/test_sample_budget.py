@@ -9,7 +9,7 @@ import pytest
 
 import games
 from marl_spec.search import high_nash_search
-from marl_spec.search.adaptive_estimation import AdaptiveRule
+from marl_spec.search.estimation.rule import AdaptiveRule
 
 
 @pytest.fixture(scope="module")

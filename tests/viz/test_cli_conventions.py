@@ -23,6 +23,7 @@ import marl_spec
 from marl_spec import cli
 from marl_spec.cli import main
 from marl_spec.jsonio import MAX_JSON_DEPTH
+from marl_spec.search.estimation import AdaptiveEstimation, ExactModel, FixedSamples, PacSamples
 from marl_spec.validation import MAX_COUNT
 
 SEARCH = sys.modules["marl_spec.search.high_nash_search"]
@@ -39,8 +40,8 @@ def no_search(monkeypatch: pytest.MonkeyPatch) -> None:
     def boom(*args: object, **kwargs: object) -> None:
         raise AssertionError("the search started although the command was invalid")
 
-    for name in ("estimate_model", "estimate_adaptively"):
-        monkeypatch.setattr(SEARCH, name, boom)
+    for estimator in (AdaptiveEstimation, ExactModel, FixedSamples, PacSamples):  # the estimation stage
+        monkeypatch.setattr(estimator, "estimate", boom)
     for source in (SEARCH.PathCandidates, SEARCH.PlannedCandidates):
         monkeypatch.setattr(source, "candidates", boom)
 

@@ -1,4 +1,4 @@
-"""The settings of adaptive BFS-ESTIMATE (``search.adaptive_estimation``): one rule for every game."""
+"""The settings of adaptive BFS-ESTIMATE (``search.estimation.adaptive``): one rule for every game."""
 
 from __future__ import annotations
 
@@ -14,7 +14,8 @@ class AdaptiveRule:
     """The adaptive estimation rule (one rule for every game).
 
     Attributes:
-        base: samples per (state, joint action) of the first BFS-ESTIMATE.
+        base: samples per (state, joint action) of the first BFS-ESTIMATE (at least 2: a tenth of
+            them, at least one, fixes the cells of each pair's confidence set, the rest are held out).
         budget_factor: the total may grow to this multiple of the first BFS-ESTIMATE's samples while
             certification is in reach (120: on average 3 × the published K = 2000 per pair, spent
             where the certificate needs it).
@@ -94,7 +95,7 @@ class AdaptiveRule:
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first setting out of its range."""
-        counts = {"base": (self.base, 1), "growth": (self.growth, 2), "max_rounds": (self.max_rounds, 1),
+        counts = {"base": (self.base, 2), "growth": (self.growth, 2), "max_rounds": (self.max_rounds, 1),
                   "verify_rounds": (self.verify_rounds, 1), "forecasts": (self.forecasts, 1),
                   "judge_after": (self.judge_after, 0), "rollouts": (self.rollouts, 0)}
         for name, (value, least) in counts.items():
@@ -123,5 +124,7 @@ class AdaptiveRule:
 
     @property
     def split(self) -> int:
-        """Draws of a new pair that fix its cells (a tenth of ``base``, at least one)."""
-        return max(1, self.base // 10)
+        """Draws of a new pair that fix its cells (``markov.estimate.heldout_split`` of ``base``)."""
+        from ...markov.estimate import heldout_split  # NumPy is not needed to read the settings (marl-search -h)
+
+        return heldout_split(self.base)

@@ -3,7 +3,7 @@
 Alg. 6 compares, per agent j, Ĵ_j (π's own run) with dev_j (j deviating, then punished by τ[j]).
 By the simulation lemma the error of such a value on M̃ is at most Σ_{t,s,a} d_t(s, a) ·
 ‖P̃(s, a, ·) − P(s, a, ·)‖₁ over the occupancy d of its process; ``sample_budget="verify"``
-(``adaptive_estimation``) samples where d × the width of the confidence set is largest. The
+(``search.estimation.refinements``) samples where d × the width of the confidence set is largest. The
 processes, each of mass ≤ 1 per step:
 
 - π ⋈ τ's own run (π's: nobody deviates);
@@ -14,12 +14,14 @@ processes, each of mass ≤ 1 per step:
 Transitions follow the held-out frequencies on the cells of the confidence sets C; the mass of the
 rest cell is not followed. Two computations of the same occupancies:
 
-- ``verification_occupancy``: over the rows of the robust DP's graph (``certificate.robust_dp``),
-  for any joint policy;
-- ``candidate_occupancy``: for π ⋈ τ of a verified candidate, from what VERIFYNASH already holds:
+- ``candidate_occupancy`` (what the search uses): for π ⋈ τ of a verified candidate, from what
+  VERIFYNASH already holds:
   π's support graph (nodes (t, s, m, q⃗)) and, once j has deviated, the ⊤ states (t, s, q_j) of the
   punishment game with τ[j] from ``PunisherValues`` (Thm. 6.8: punishment depends on nothing
-  else). Array operations per step over (s, q_j); no policy call, no node table.
+  else). Array operations per step over (s, q_j); no policy call, no node table;
+- ``verification_occupancy``: over the rows of the robust DP's graph (``robust_dp``), for any joint
+  policy. The search does not call it: it is the reference the tests check ``candidate_occupancy``
+  (and a brute-force walk over histories) against.
 """
 
 from __future__ import annotations
@@ -27,9 +29,9 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from ..certificate.confidence import ConfidenceSets
-from ..certificate.robust_dp import RobustProblem
 from ..nash.punishment import PunishmentGames, SupportGraph
+from .confidence import ConfidenceSets
+from .robust_dp import RobustProblem
 
 __all__ = ["Occupancy", "candidate_occupancy", "verification_occupancy"]
 
@@ -43,7 +45,8 @@ def _cell_freq(sets: ConfidenceSets) -> npt.NDArray[np.float64]:
 
 def verification_occupancy(problem: RobustProblem, sets: ConfidenceSets) -> Occupancy:
     """The occupancies of the module docstring for the policy of ``problem`` (any joint policy):
-    vectorized over the rows of each step of the robust DP's graph."""
+    vectorized over the rows of each step of the robust DP's graph. Kept as the tests' oracle for
+    ``candidate_occupancy`` (the search calls that one)."""
     model, graph, horizon = problem.model, problem.graph, problem.horizon
     sizes = model.action_sizes
     n_nodes = len(graph.node_state)
@@ -72,7 +75,6 @@ def verification_occupancy(problem: RobustProblem, sets: ConfidenceSets) -> Occu
             deviated[j] = new
         run = nxt
     return d, d_dev
-
 
 
 def candidate_occupancy(support: SupportGraph, punishment: PunishmentGames, sets: ConfidenceSets) -> Occupancy:

@@ -19,8 +19,8 @@ node where j deviated first), and it keeps the support nodes that only held-out 
 of j with the same pair and the same δ(q_j, s) lead to the same ⊤ nodes (s', δ(q_j, s)), wherever
 they start (an on-policy node or a ⊤ one): they share one body (``RobustStep.row_body``), whose
 entries are listed, and whose robust expectation is computed, once. The
-bounds at the root are those of ``RobustProblem.build`` on ``nash_policy_of``'s π ⋈ τ (the tests
-compare the two on random games).
+bounds at the root are those of ``RobustProblem.build`` on PUNSTRAT's π ⋈ τ (``search.verify.nash_policy_of``;
+the tests compare the two on random games).
 """
 
 from __future__ import annotations
@@ -28,10 +28,10 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from ..certificate.confidence import ConfidenceSets
-from ..certificate.robust_dp import NodeTable, RobustProblem, RobustStep, compact_ids
 from ..nash.punishment import PunishmentGames, SupportGraph
 from ..policy import JointPolicy
+from .confidence import ConfidenceSets
+from .robust_dp import NodeTable, RobustProblem, RobustStep, compact_ids
 
 __all__ = ["robust_problem_of"]
 
@@ -45,7 +45,8 @@ def robust_problem_of(
         support: π's support graph in M̃ (``CandidateVerdict.support``).
         punishment: the punishment games on M̃ (τ[j] from their ``PunisherValues``).
         sets: the confidence sets of M̃'s pairs.
-        policy: π ⋈ τ (``nash_policy_of``); the nodes carry the reward-machine states its memories read.
+        policy: π ⋈ τ (``search.verify.nash_policy_of``); the nodes carry the reward-machine states its
+            memories read.
 
     Raises:
         ValueError: a cell is no observed successor in ``support`` (``sets`` and ``support`` come from
