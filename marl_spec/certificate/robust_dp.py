@@ -588,76 +588,132 @@ def robust_bounds(
     """
     if problem is None:
         problem = RobustProblem.build(model, sets, policy, horizon=horizon)
-    graph, layers, horizon = problem.graph, problem.layers, problem.horizon
-    n_nodes = len(graph.node_state)
-    node_state = np.asarray(graph.node_state, dtype=np.int64)
-    sizes = model.action_sizes
-    out: list[AgentBounds] = []
-    for j in range(len(sizes)) if agents is None else agents:
-        rm = machines[j]
-        nq = rm.num_states
-        labels = rm.labels_of(model.states)[node_state]
-        table = np.asarray(rm.table, dtype=np.int64)
-        cols = _tracked_states(graph, rm, j)
-        if cols is None:  # a column per RM state q: the value from (n, q)
-            q_after = table[:, labels].T  # (nodes, |Q|): δ(q, s)
-            succ_col, root_col = q_after, rm.initial  # a successor's value is read in column δ(q, s)
-        else:  # one column: the q_j the node's memory has read
-            q_after = table[cols, labels][:, None]  # (nodes, 1): δ(q_j(n), s)
-            succ_col, root_col = np.zeros_like(q_after), 0
-        nc = q_after.shape[1]
-        acc = np.zeros(nq)
-        acc[list(rm.accepting)] = 1.0
-        lo_q, hi_q = value_bounds_of_machine(rm)
-        lower = acc[q_after].copy()  # L_H, U_H
-        upper = lower.copy()
-        kept: list[tuple[Any, ...]] = [()] * horizon
-        dev_rows: list[tuple[Any, ...]] = [()] * horizon  # per step, the rows of j's best actions (built as the pass goes)
-        tag = None if cols is None else q_after[:, 0]  # rows of one body read the column of δ(q_j(n), s)
-        # Rows that share a body are solved once only when no sampling follows (weights=False). The
-        # merge changes the rounding of the blocks' cumulative sums in the last bits, and the pair
-        # weights turn on best responses compared to 12 decimals; solving each row on its own there
-        # keeps the sample choices of adaptive estimation those results/ was produced with.
-        merge = not weights
-        for t in range(horizon - 1, -1, -1):
-            layer, full_step = layers[t], problem.steps[t]
-            # J_j from below: π's rows, the worst distribution in each set (once per distinct row)
-            rows = problem.on_policy_index(t)
-            st, entry_row, inv = problem.on_policy_distinct(t, tag, rm, merge=merge)
-            succ = lower[st.entry_node[:, None], succ_col[st.row_node][entry_row]]
-            rob, pt, p_on = robust_rows(st, sets, succ, lo_q[q_after[st.row_node]], maximize=False, full=weights)
-            new_lower = np.zeros_like(lower)
-            np.add.at(new_lower, full_step.row_node[rows], full_step.row_prob[rows, None] * rob[inv])
-            if weights:  # (every row solved on its own: st is ``on_policy_rows(t)``, inv the identity)
-                gap_on = (pt - rob).astype(np.float32)
-                p_on = p_on.astype(np.float32)
-            # j's best deviation from above: the rows j's deviations play, the best distribution, the best a_j
-            rows, marg, aj, pos = problem.deviation_index(j, t)
-            st, entry_row, inv = problem.deviation_distinct(j, t, tag, rm, merge=merge)
-            succ = upper[st.entry_node[:, None], succ_col[st.row_node][entry_row]]
-            rob, pt, p_dev = robust_rows(st, sets, succ, hi_q[q_after[st.row_node]], maximize=True, full=weights)
-            del succ
-            qa = np.zeros((len(layer), sizes[j], nc))
-            np.add.at(qa, (pos, aj), marg[:, None] * rob[inv])
-            new_upper = np.zeros_like(upper)
-            new_upper[layer] = qa.max(axis=1)
-            lower, upper = new_lower, new_upper
-            if not weights:
-                continue
-            choice = np.round(qa, 12).argmax(axis=1)  # (layer, |Q|); ties (to rounding) to the first a_j
-            # kept for the weights' forward pass, in single precision (they only rank pairs), and of
-            # the deviation rows only those whose a_j is j's best for some q
-            best = np.flatnonzero((aj[:, None] == choice[pos]).any(axis=1))
-            dev_rows[t] = (*rows_of(st, best), marg[best], aj[best], pos[best])  # (st: ``deviation_rows(j, t)``'s)
-            kept[t] = (gap_on, (rob - pt)[best].astype(np.float32), choice, p_on,
-                       p_dev[np.isin(entry_row, best)].astype(np.float32))
-        w_on, w_dev = (
-            _pair_weights(problem, dev_rows, kept, succ_col, graph.root, root_col, n_nodes, nc) if weights
-            else (np.zeros(0), np.zeros(0))
-        )
-        del dev_rows, kept
-        out.append(AgentBounds(float(lower[graph.root, root_col]), float(upper[graph.root, root_col]), w_on + w_dev, w_dev))
-    return out
+    node_state = np.asarray(problem.graph.node_state, dtype=np.int64)
+    chosen = range(len(model.action_sizes)) if agents is None else agents
+    return [_agent_bounds(problem, model, sets, machines[j], j, node_state, weights=weights) for j in chosen]
+
+
+@dataclass(frozen=True)
+class _Columns:
+    """The value table's columns of agent j's pass.
+
+    Attributes:
+        q_after: (nodes, columns): the RM state after reading the node's state, per column.
+        succ_col: (nodes, columns): the column a successor's value is read in.
+        root_col: the root's column (ℛ_j's initial state, or the one tracked column).
+        tag: per node, the column its rows read (one tracked column), or None: rows of one body
+            read the same columns only then.
+    """
+
+    q_after: npt.NDArray[np.int64]
+    succ_col: npt.NDArray[np.int64]
+    root_col: int
+    tag: npt.NDArray[np.int64] | None
+
+
+def _columns(graph: _Graph | NodeTable, rm: RewardMachine, j: int, labels: npt.NDArray[np.int64]) -> _Columns:
+    """A column per RM state q (the value from (n, q)), or one column when the policy tracks ℛ_j:
+    the q_j the node's memory has read (``_tracked_states``)."""
+    table = np.asarray(rm.table, dtype=np.int64)
+    cols = _tracked_states(graph, rm, j)
+    if cols is None:
+        q_after = table[:, labels].T  # (nodes, |Q|): δ(q, s)
+        return _Columns(q_after, q_after, rm.initial, None)  # a successor's value is read in column δ(q, s)
+    q_after = table[cols, labels][:, None]  # (nodes, 1): δ(q_j(n), s)
+    return _Columns(q_after, np.zeros_like(q_after), 0, q_after[:, 0])
+
+
+def _agent_bounds(
+    problem: RobustProblem, model: EmpiricalGame, sets: ConfidenceSets, rm: RewardMachine, j: int,
+    node_state: npt.NDArray[np.int64], *, weights: bool,
+) -> AgentBounds:
+    """Agent j's L_j and U_j by the backward pass over the steps, and its pair weights (``weights``)."""
+    graph, horizon = problem.graph, problem.horizon
+    columns = _columns(graph, rm, j, rm.labels_of(model.states)[node_state])
+    acc = np.zeros(rm.num_states)
+    acc[list(rm.accepting)] = 1.0
+    lo_q, hi_q = value_bounds_of_machine(rm)
+    lower = acc[columns.q_after].copy()  # L_H, U_H
+    upper = lower.copy()
+    kept: list[tuple[Any, ...]] = [()] * horizon
+    dev_rows: list[tuple[Any, ...]] = [()] * horizon  # per step, the rows of j's best actions (built as the pass goes)
+    # Rows that share a body are solved once only when no sampling follows (weights=False): the merge
+    # changes the rounding of the blocks' cumulative sums in the last bits, and the pair weights rank
+    # best responses compared to 12 decimals, so with weights every row is solved on its own (the
+    # sums of the forward pass's rows, whichever builder listed the graph).
+    merge = not weights
+    for t in range(horizon - 1, -1, -1):
+        new_lower, on_policy = _lower_step(problem, sets, rm, columns, lower, lo_q, t, merge=merge, weights=weights)
+        new_upper, deviation = _upper_step(problem, sets, rm, columns, upper, hi_q, j, model.action_sizes[j], t,
+                                           merge=merge, weights=weights)
+        lower, upper = new_lower, new_upper
+        if weights:
+            dev_rows[t], kept[t] = _kept_for_weights(on_policy, deviation)
+    nc = columns.q_after.shape[1]
+    w_on, w_dev = (
+        _pair_weights(problem, dev_rows, kept, columns.succ_col, graph.root, columns.root_col, len(graph.node_state),
+                      nc)
+        if weights else (np.zeros(0), np.zeros(0))
+    )
+    del dev_rows, kept
+    root, col = graph.root, columns.root_col
+    return AgentBounds(float(lower[root, col]), float(upper[root, col]), w_on + w_dev, w_dev)
+
+
+def _lower_step(
+    problem: RobustProblem, sets: ConfidenceSets, rm: RewardMachine, columns: _Columns,
+    lower: npt.NDArray[np.float64], lo_q: npt.NDArray[np.float64], t: int, *, merge: bool, weights: bool,
+) -> tuple[npt.NDArray[np.float64], tuple[Any, ...]]:
+    """L_t from L_{t+1}: π's rows, the worst distribution in each set (once per distinct row); and,
+    with ``weights``, the rows' gaps (point − robust) and minimizing distributions in single precision."""
+    full_step = problem.steps[t]
+    rows = problem.on_policy_index(t)
+    st, entry_row, inv = problem.on_policy_distinct(t, columns.tag, rm, merge=merge)
+    succ = lower[st.entry_node[:, None], columns.succ_col[st.row_node][entry_row]]
+    rob, pt, p_on = robust_rows(st, sets, succ, lo_q[columns.q_after[st.row_node]], maximize=False, full=weights)
+    new_lower = np.zeros_like(lower)
+    np.add.at(new_lower, full_step.row_node[rows], full_step.row_prob[rows, None] * rob[inv])
+    if not weights:
+        return new_lower, ()
+    # (every row solved on its own: st is ``on_policy_rows(t)``, inv the identity)
+    return new_lower, ((pt - rob).astype(np.float32), p_on.astype(np.float32))
+
+
+def _upper_step(
+    problem: RobustProblem, sets: ConfidenceSets, rm: RewardMachine, columns: _Columns,
+    upper: npt.NDArray[np.float64], hi_q: npt.NDArray[np.float64], j: int, n_j: int, t: int, *, merge: bool,
+    weights: bool,
+) -> tuple[npt.NDArray[np.float64], tuple[Any, ...]]:
+    """U_t from U_{t+1}: the rows j's deviations play, the best distribution in each set, the best a_j;
+    and, with ``weights``, what the weights' forward pass needs of them."""
+    layer = problem.layers[t]
+    _, marg, aj, pos = problem.deviation_index(j, t)
+    st, entry_row, inv = problem.deviation_distinct(j, t, columns.tag, rm, merge=merge)
+    succ = upper[st.entry_node[:, None], columns.succ_col[st.row_node][entry_row]]
+    rob, pt, p_dev = robust_rows(st, sets, succ, hi_q[columns.q_after[st.row_node]], maximize=True, full=weights)
+    del succ
+    qa = np.zeros((len(layer), n_j, columns.q_after.shape[1]))
+    np.add.at(qa, (pos, aj), marg[:, None] * rob[inv])
+    new_upper = np.zeros_like(upper)
+    new_upper[layer] = qa.max(axis=1)
+    if not weights:
+        return new_upper, ()
+    return new_upper, (qa, st, entry_row, marg, aj, pos, rob, pt, p_dev)
+
+
+def _kept_for_weights(
+    on_policy: tuple[Any, ...], deviation: tuple[Any, ...]
+) -> tuple[tuple[Any, ...], tuple[Any, ...]]:
+    """What step t keeps for the weights' forward pass, in single precision (they only rank pairs), and
+    of the deviation rows only those whose a_j is j's best for some q: (dev_rows[t], kept[t])."""
+    gap_on, p_on = on_policy
+    qa, st, entry_row, marg, aj, pos, rob, pt, p_dev = deviation
+    choice = np.round(qa, 12).argmax(axis=1)  # (layer, |Q|); ties (to rounding) to the first a_j
+    best = np.flatnonzero((aj[:, None] == choice[pos]).any(axis=1))
+    dev_rows = (*rows_of(st, best), marg[best], aj[best], pos[best])  # (st: ``deviation_rows(j, t)``'s)
+    kept = (gap_on, (rob - pt)[best].astype(np.float32), choice, p_on,
+            p_dev[np.isin(entry_row, best)].astype(np.float32))
+    return dev_rows, kept
 
 
 def _tracked_states(graph: _Graph | NodeTable, rm: RewardMachine, j: int) -> npt.NDArray[np.int64] | None:
