@@ -306,13 +306,25 @@ def _cmd_graph(args: argparse.Namespace) -> int:
 
 
 def _check_result_scenario(path: str, sc: Any) -> None:
-    """The result file at ``path`` is of scenario ``sc`` (``CliError`` naming both when not)."""
+    """The result file at ``path`` is of scenario ``sc``: its game and spec fields, the specs it
+    records and those its policy was computed for (``CliError`` naming both when not)."""
+    from .errors import PolicyFormatError
+    from .policy import check_policy_specs
     from .run_result import record_scenario
     from .viz.common import load_result
 
-    theirs = find_scenario(*record_scenario(load_result(path)))
+    data = load_result(path)
+    theirs = find_scenario(*record_scenario(data))
     if (theirs.name, theirs.k, theirs.variant) != (sc.name, sc.k, sc.variant):
         raise CliError(f"--result {path!r} is a result of {theirs.title}, not of {sc.title}")
+    recorded = data.get("specs")
+    try:
+        if isinstance(recorded, Mapping):
+            check_policy_specs({"specs": list(recorded.values())}, sc.specs, sc.game)
+        if isinstance(data.get("policy"), Mapping):
+            check_policy_specs(data["policy"], sc.specs, sc.game)
+    except PolicyFormatError as exc:
+        raise CliError(f"--result {path!r} names {sc.title}, but {exc}") from None
 
 
 def _agent_name(text: str, agents: list[str]) -> str:

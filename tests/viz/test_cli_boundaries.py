@@ -156,3 +156,22 @@ def test_plot_refuses_an_unknown_format_before_any_figure(formats: str, tmp_path
     (tmp_path / "runs").mkdir()
     assert main(["plot", str(tmp_path), "--out", str(tmp_path / "plots"), "--formats", formats]) == 2
     assert "is not one of avif, eps" in _err_lines(capsys)[0]
+
+
+def test_graph_refuses_a_result_relabelled_to_another_spec(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import games
+    from marl_spec.run_result import run_record
+    from marl_spec.search import high_nash_search
+
+    sc = games.scenario("intersection", 4)
+    small = {"edge_steps": 3000, "rollouts": 50, "samples_per_pair": 200, "candidates": "paths"}
+    result = high_nash_search(sc.game, sc.specs, seed=0, **small)
+    record = run_record(result, game=sc.name, spec=1, variant=sc.variant, seed=0, settings=small, include_policy=True)
+    path = tmp_path / "relabelled.json"  # a φ4 result whose spec field says φ1
+    path.write_text(json.dumps(record))
+    assert main(["graph", "intersection", "--spec", "1", "--result", str(path), "--out", str(tmp_path / "g.svg")]) == 2
+    assert "names Intersection φ1: " in _err_lines(capsys)[0] and not (tmp_path / "g.svg").exists()
+    record["policy"] = None  # the record's own specs field tells it as well
+    path.write_text(json.dumps(record))
+    assert main(["graph", "intersection", "--spec", "1", "--result", str(path), "--out", str(tmp_path / "g.svg")]) == 2
+    assert "computed for" in _err_lines(capsys)[0]
