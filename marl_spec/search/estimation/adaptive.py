@@ -48,7 +48,7 @@ rollouts of the candidate once the bounds expected from them would certify it
 (``rollouts``, ``certificate.rollout_bound``; they get ``rollout_share`` of p, the sets the rest).
 
 Repeated looks cost nothing extra in confidence: a pair's total is always one of the levels
-base · growth^i (i ≤ ``max_rounds``) declared before the first draw, and (★) of
+base · growth^i (i ≤ ``max_level``) declared before the first draw, and (★) of
 ``certificate.confidence`` holds for every level of every pair at once (its failure budget is
 split over the levels), so every round's ε̄ holds with probability ≥ 1 − p.
 """

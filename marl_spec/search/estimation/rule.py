@@ -25,7 +25,12 @@ class AdaptiveRule:
         verify_rounds: refinement rounds of ``sample_budget="verify"`` (each costs a verification and
             the occupancy pass over π ⋈ τ's nodes, so a small budget is spent in few rounds).
         growth: a refined pair's sample count is multiplied by this factor.
-        max_rounds: refinement rounds at most; also the top level (levels base · growth^i, i ≤ max_rounds).
+        max_rounds: refinement rounds at most.
+        max_level: a pair's samples grow to at most base · growth^max_level (its levels: base · growth^i,
+            i ≤ max_level, declared before the first draw). A cap spreads a round's samples over more
+            pairs (measured on Intersection φ5, seed 0: with pairs allowed up to growth^8, one round put
+            its 9.2M samples on 54 pairs and ε̄ stayed at 0.058 for two more rounds, 48M samples in all;
+            with the cap at growth^6, 9.2M in all).
         switch_margin: a round's new best candidate replaces the one being refined only when its
             welfare on M̃ is higher by more than this (or the old one no longer passes VERIFYNASH):
             samples spent certifying a candidate are not thrown away for a statistical tie.
@@ -68,6 +73,7 @@ class AdaptiveRule:
     verify_rounds: int = 2
     growth: int = 4
     max_rounds: int = 8
+    max_level: int = 6
     switch_margin: float = 0.02
     keep_gain: float = 0.6
     forecasts: int = 6
@@ -95,7 +101,7 @@ class AdaptiveRule:
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first setting out of its range."""
-        counts = {"base": (self.base, 2), "growth": (self.growth, 2), "max_rounds": (self.max_rounds, 1),
+        counts = {"base": (self.base, 2), "growth": (self.growth, 2), "max_rounds": (self.max_rounds, 1), "max_level": (self.max_level, 1),
                   "verify_rounds": (self.verify_rounds, 1), "forecasts": (self.forecasts, 1),
                   "judge_after": (self.judge_after, 0), "rollouts": (self.rollouts, 0)}
         for name, (value, least) in counts.items():
@@ -120,7 +126,7 @@ class AdaptiveRule:
     @property
     def levels(self) -> tuple[int, ...]:
         """The per-pair totals a pair can have, fixed before the first draw."""
-        return tuple(self.base * self.growth**i for i in range(self.max_rounds + 1))
+        return tuple(self.base * self.growth**i for i in range(self.max_level + 1))
 
     @property
     def split(self) -> int:
