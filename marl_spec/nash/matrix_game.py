@@ -186,16 +186,20 @@ def highs_binding() -> Any:
     Raises:
         ImportError: SciPy has no HiGHS binding.
     """
-    loaded = sys.modules.get(HIGHS_BINDING)
-    if loaded is not None:
-        return loaded
-    if "scipy.optimize" not in sys.modules:
-        module = _load_binding_alone()
-        if module is not None:
-            return module
-    from scipy.optimize._highspy import _core
+    with _BINDING_LOCK:  # threads that start their first LP together load the extension once
+        loaded = sys.modules.get(HIGHS_BINDING)
+        if loaded is not None:
+            return loaded
+        if "scipy.optimize" not in sys.modules:
+            module = _load_binding_alone()
+            if module is not None:
+                return module
+        from scipy.optimize._highspy import _core
 
-    return _core
+        return _core
+
+
+_BINDING_LOCK = threading.Lock()
 
 
 def _load_binding_alone() -> Any:
