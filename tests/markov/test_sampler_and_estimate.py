@@ -117,8 +117,9 @@ def test_deep_copy_adapter_draws_one_random_stream_across_restores() -> None:
 class _Frozen:
     """An env whose ``np_random`` is a property without a setter."""
 
-    possible_agents = ["a"]
-    agents = ["a"]
+    def __init__(self) -> None:
+        self.possible_agents = ["a"]
+        self.agents = ["a"]
 
     @property
     def np_random(self) -> np.random.Generator:
