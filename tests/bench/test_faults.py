@@ -161,9 +161,32 @@ def test_bad_bench_arguments_are_refused_before_anything_is_written(
     assert not (tmp_path / "x" / "bench_command.txt").exists()
 
 
-def test_a_run_that_cannot_write_its_record_fails_alone(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_a_record_folder_that_cannot_be_made_is_refused_before_any_run(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     (tmp_path / "runs" / "single-lane" / "phi1").mkdir(parents=True)
     (tmp_path / "runs" / "single-lane" / "phi1" / "maqrm").write_text("a file where the folder should be")
+    code = main(["bench", "--games", "single-lane", "--specs", "1", "--algorithms", "maqrm", "nvi", "--runs", "1",
+                 "--out", str(tmp_path), "--quiet"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "runs/single-lane/phi1/maqrm" in err[0] and "is a file" in err[0], err
+    assert not (tmp_path / "runs" / "single-lane" / "phi1" / "nvi" / "seed0.json").exists()  # no run started
+
+
+def test_a_run_that_cannot_write_its_record_fails_alone(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from marl_spec.bench import harness, runner
+
+    def unwritable_maqrm(write: Callable[..., object]) -> Callable[..., object]:
+        def fn(path: object, data: object) -> object:
+            if "maqrm" in str(path):  # the folder went away while the grid ran (forked runs see this patch)
+                raise OSError(30, "Read-only file system", str(path))
+            return write(path, data)
+        return fn
+
+    monkeypatch.setattr(runner, "write_json_atomic", unwritable_maqrm(runner.write_json_atomic))
+    monkeypatch.setattr(harness, "write_json_atomic", unwritable_maqrm(harness.write_json_atomic))
     code = main(["bench", "--games", "single-lane", "--specs", "1", "--algorithms", "maqrm", "nvi", "--runs", "1",
                  "--set", "maqrm.steps=2000", "--set", "nvi.samples_per_pair=20", "--out", str(tmp_path), "--quiet"])
     err = capsys.readouterr().err
