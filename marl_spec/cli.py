@@ -213,6 +213,7 @@ def search_options(args: argparse.Namespace) -> dict[str, Any]:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from .evaluation import exact_scores
+    from .evaluation.result import Evaluation
     from .markov.protocols import has_transition_model
     from .run_result import run_record
     from .search import SearchConfig, high_nash_search
@@ -231,8 +232,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     ev = seconds = None
     if result.found and not args.no_evaluate and has_transition_model(sc.game):
         t_eval = time.perf_counter()
-        with output(args) as progress:
-            ev = exact_scores(sc.game, sc.specs, result.policy, on_progress=progress)
+        if result.config.get("model") == "exact":  # the search's J_j and dev_j are already M's (Thm. 6.8)
+            ev = Evaluation.of(dict(result.scores), dict(result.deviations), "exact")
+        else:
+            with output(args) as progress:
+                ev = exact_scores(sc.game, sc.specs, result.policy, on_progress=progress)
         seconds = time.perf_counter() - t_eval
         print(f"exact evaluation on the true model: welfare {ev.welfare:.3f}, ε_min {ev.epsilon_min:.4f}")
     data = run_record(
@@ -354,23 +358,31 @@ def _cmd_check(args: argparse.Namespace) -> int:
     from .certificate.check import check_result
     from .markov.budget import DEFAULT_MAX_STATES
     from .markov.protocols import has_transition_model
-    from .validation import MAX_COUNT
-    from .viz.common import load_policy_record
+    from .run_result import record_scenario
+    from .validation import MAX_COUNT, in_range
+    from .viz.common import load_policy_record, load_result
 
     if not 2 <= args.samples <= MAX_COUNT:
         raise CliError(f"--samples must be an integer from 2 to {MAX_COUNT:,}, got {args.samples}")
     if args.seed < 0:
         raise CliError(f"--seed must be >= 0, got {args.seed}")
+    for flag in ("epsilon", "p"):  # the flags before the file is read, the record's values after
+        if getattr(args, flag) is not None:
+            in_range(f"--{flag}", getattr(args, flag), 0.0, 1.0, low_open=True)
     if args.out is not None:
         check_output_file(args.out, suffixes=(".json",), inputs=[args.result])
-    data, sc, policy = load_policy_record(args.result, use="check")
+    data = load_result(args.result)
+    sc = find_scenario(*record_scenario(data))
     config = data.get("config") if isinstance(data.get("config"), dict) else {}
     epsilon = args.epsilon if args.epsilon is not None else config.get("epsilon")
     if epsilon is None:
         raise CliError(f"{args.result} records no ε (config.epsilon); give --epsilon")
     p = args.p if args.p is not None else config.get("p", 0.05)
+    for flag, value in (("epsilon", epsilon), ("p", p)):  # before the policy loads
+        in_range(f"{args.result}'s config.{flag}", value, 0.0, 1.0, low_open=True)
     if args.exact and not has_transition_model(sc.game):
         raise CliError(f"--exact needs a game with transition_distribution; {sc.name} has none")
+    data, sc, policy = load_policy_record(data, use="check")  # after every check that needs no policy
     report = check_result(
         sc.game, sc.specs, policy, samples_per_pair=args.samples, p=p, seed=args.seed, epsilon=epsilon,
         max_states=int(config.get("max_states") or DEFAULT_MAX_STATES), reachable=args.reachable,

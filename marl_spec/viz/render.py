@@ -16,7 +16,7 @@ from typing import Any
 
 from ..policy import JointPolicy
 from ..types import AgentID
-from .common import load_policy_record
+from .common import load_policy_record, load_result
 from .frames import FrameRenderer, RenderedRollout, make_renderer, register_renderer, render_frames
 from .replay import NOT_SATISFIED, PENDING, SATISFIED, VIOLATED, Rollout, check_deviation, rollout
 from .video import check_writer, write_frames
@@ -85,15 +85,20 @@ def render_rollout(
 
         render_rollout("res.json", out="rollout.gif", deviate="agent_1", deviation_step=1)
     """
-    loaded = _load(result)
-    sc = loaded.scenario
-    # every argument before any drawing library loads and before the replay
-    check_deviation(sc.game, [str(a) for a in loaded.policy.agents], deviate=deviate, deviation_step=deviation_step,
+    from ..run_result import record_scenario
+    from ..scenarios import find_scenario
+
+    data = load_result(result)
+    game = find_scenario(*record_scenario(data)).game
+    # every argument before the policy loads (seconds for a large one), any drawing library and the replay
+    check_deviation(game, [str(a) for a in game.possible_agents], deviate=deviate, deviation_step=deviation_step,
                     deviation_action=deviation_action)
-    last = int(sc.game.horizon)
+    last = int(game.horizon)
     if select is not None and any(isinstance(k, bool) or not 0 <= k <= last for k in select):
         raise ValueError(f"frames {', '.join(str(k) for k in select if not 0 <= k <= last)} out of range: the replay "
                          f"has frames 0..{last} (H = {last})")
+    loaded = _load(data)
+    sc = loaded.scenario
     renderer = make_renderer(sc.game, sc.specs, _short_title(loaded.data))  # a missing extra fails here ...
     if out is not None:
         check_writer(out)  # ... or here, before the replay

@@ -175,3 +175,25 @@ def test_graph_refuses_a_result_relabelled_to_another_spec(tmp_path: Path, capsy
     path.write_text(json.dumps(record))
     assert main(["graph", "intersection", "--spec", "1", "--result", str(path), "--out", str(tmp_path / "g.svg")]) == 2
     assert "computed for" in _err_lines(capsys)[0]
+
+
+@pytest.mark.parametrize("flags", [["--epsilon", "nan"], ["--epsilon", "0"], ["--p", "1.5"], ["--p", "-1"]])
+def test_check_refuses_its_flags_before_reading_the_file(flags: list[str], result_file: Path,
+                                                         monkeypatch: pytest.MonkeyPatch,
+                                                         capsys: pytest.CaptureFixture[str]) -> None:
+    from marl_spec.viz import common
+
+    monkeypatch.setattr(common, "load_result", lambda *a, **k: pytest.fail("read the result although a flag is bad"))
+    assert main(["check", str(result_file), *flags]) == 2
+    assert f"{flags[0]} must be in (0.0, 1.0]" in _err_lines(capsys)[0]
+
+
+@pytest.mark.parametrize("flags", [["--deviate", "agent_7"], ["--frames", "0,99"],
+                                   ["--deviate", "0", "--deviation-action", "5"]])
+def test_render_loads_no_policy_before_its_arguments_are_checked(
+    flags: list[str], result_file: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setattr(render, "load_policy_record", lambda *a, **k: pytest.fail("loaded the policy first"))
+    assert main(["render", str(result_file), "--out", str(tmp_path / "r.png"), *flags]) == 2
+    assert _err_lines(capsys)[0].startswith("marl-search: error: ")
