@@ -1,4 +1,4 @@
-"""Planned candidates (search/planner.py): promise keeping on a hand-solved game, soundness on random games.
+"""Planned candidates (search/planner/): promise keeping on a hand-solved game, soundness on random games.
 
 Oracles: the hand-derived equilibrium of ``PromiseGame`` below; on random small games with
 M̃ = M, VERIFYNASH on M̃ and the exact evaluator on the true model (Thm. 6.8: the punishment
