@@ -394,28 +394,29 @@ def run_command(func: Callable[[], int], *, debug: bool, prog: str = "marl-searc
     command returns: a signal is never lost.
     """
     received: list[int] = []
-    relay = _Relay()
+    main_thread = _in_main_thread()  # signal handlers can be installed from the main thread only
+    relay = _Relay() if main_thread else None
 
     def on_signal(signum: int, frame: FrameType | None) -> None:
         received.append(signum)
-        if swallows_exceptions(frame):  # sent again in 10 ms, when its exception can no longer be lost
+        if relay is not None and swallows_exceptions(frame):  # sent again in 10 ms, when it can no longer be lost
             relay.send_again(signum)
             return
         raise _signal_exception(signum)
 
     previous: dict[int, Any] = {}
-    if _in_main_thread():
+    if main_thread:
         # Ctrl-C (or kill -INT) interrupts even when the shell started us with SIGINT ignored
         previous = {sig: signal.signal(sig, on_signal) for sig in _SIGNAL_EXIT}
     try:
         code = _outcome(func, debug, prog, received)
     finally:
-        if previous:
-            for sig in previous:  # from here a signal is only noted: the outcome is being decided
-                signal.signal(sig, lambda signum, frame: received.append(signum))
+        for sig in previous:  # from here a signal is only noted: the outcome is being decided
+            signal.signal(sig, lambda signum, frame: received.append(signum))
+        if relay is not None:
             relay.close()
-            for sig, handler in previous.items():
-                signal.signal(sig, handler)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     if received and code not in _SIGNAL_EXIT.values():  # its exception was swallowed, or it came last
         signum = signal.Signals(received[0])
         _report(prog, "interrupted (SIGINT)" if signum == signal.SIGINT else "terminated (SIGTERM)", False, prefix="")
