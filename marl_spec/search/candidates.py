@@ -127,8 +127,9 @@ class CandidateSource(Protocol):
         accepted_on_model: True when every candidate the source returns passes VERIFYNASH on the
             model it was built from (the planner's plans do by construction); the driver then
             checks that every source runs on M̃.
-        seconds: wall time the source spent on its own computation (not counted by the sampler's
-            phases) during the current search; the driver records the sum as ``planner_seconds``.
+        seconds: wall time the source has spent on its own computation (not counted by the
+            sampler's phases), counting on over every search it is given to; the driver records
+            what the sources added during the search as ``planner_seconds``.
     """
 
     name: str

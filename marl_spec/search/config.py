@@ -30,6 +30,7 @@ from ..validation import (
     shown,
 )
 from .estimation.rule import AdaptiveRule
+from .planner.config import PlannerConfig
 
 __all__ = ["SearchConfig", "validate_search_arguments", "resolved_samples_per_pair", "resolved_sample_budget"]
 
@@ -108,6 +109,11 @@ class SearchConfig:
         default_factory=AdaptiveRule,
         metadata={"help": 'the rule of samples_per_pair="adaptive" (search.estimation.rule.AdaptiveRule)'},
     )
+    planner: PlannerConfig = field(
+        default_factory=PlannerConfig,
+        metadata={"help": 'the settings of the planned candidates (search.planner.PlannerConfig); margin_fraction None '
+                          'is resolved by the model: 0.5 on M̃ from samples, 1.0 for model="exact"'},
+    )
 
     @property
     def qlearning(self) -> QLearningConfig:
@@ -123,8 +129,9 @@ def validate_search_arguments(
     game: Any, specs: Mapping[AgentID, Spec], config: SearchConfig, *, sources: Any = None
 ) -> None:
     """Raise ``ValueError`` naming the bad argument (0 < ε ≤ 1, 0 < δ < ε, 0 < p ≤ 1, every count an
-    integer in [1, ``MAX_COUNT``], ``certify`` a bool, ``model`` one of ``MODELS``, specs per agent),
-    ``TypeError`` for ``sources`` that are not candidate sources, ``GameCapabilityError`` for
+    integer in [1, ``MAX_COUNT``], ``certify`` a bool, ``model`` one of ``MODELS``, the ``estimation``
+    and ``planner`` settings, specs per agent), ``TypeError`` for ``sources`` that are not candidate
+    sources or an ``estimation``/``planner`` of the wrong type, ``GameCapabilityError`` for
     ``model="exact"`` on a game without ``transition_distribution``."""
     check_nash_factors(config.epsilon, config.delta, config.p)
     positive_number("max_pac_samples", config.max_pac_samples)
@@ -137,6 +144,9 @@ def validate_search_arguments(
     if not isinstance(config.estimation, AdaptiveRule):
         raise TypeError(f"estimation must be an AdaptiveRule, got {type(config.estimation).__name__}")
     config.estimation.validate()
+    if not isinstance(config.planner, PlannerConfig):
+        raise TypeError(f"planner must be a PlannerConfig, got {type(config.planner).__name__}")
+    config.planner.validate()
     if config.candidates not in CANDIDATE_SOURCES:
         raise ValueError(f"candidates must be one of {', '.join(map(repr, CANDIDATE_SOURCES))}, got {shown(config.candidates)}")
     for name in ("exploration", "discount"):

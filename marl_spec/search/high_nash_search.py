@@ -92,11 +92,12 @@ def high_nash_search(
             None (the default) is the game's ``default_edge_steps`` if it has one.
         seed: the one seed every random choice flows from.
         sources: the candidate sources (``search.candidates.CandidateSource``), in tie-break
-            order; default: those ``config.candidates`` names.
+            order; default: those ``config.candidates`` names, the planner's with ``config.planner``.
         on_progress: called with (phase, done, total).
         **overrides: ``SearchConfig`` fields that replace the config's (``epsilon=0.1``,
             ``candidates="paths"``, ``samples_per_pair=200``, ``model="exact"``, …; ``estimation``
-            may be an ``AdaptiveRule`` or a mapping of its fields, as a record keeps it).
+            may be an ``AdaptiveRule`` or a mapping of its fields, as a record keeps it, and
+            ``planner`` a ``PlannerConfig`` or a mapping of its fields).
 
     Notes:
         Joint action 0 (every agent's action 0) is the default action of the learned edge
@@ -122,8 +123,8 @@ def high_nash_search(
     config = dataclasses.replace(config, sample_budget=resolved_sample_budget(config))
     estimator = estimator_of(config)
     named = sources is None
-    sources = list(sources) if sources is not None else default_sources(config.candidates, config.model)
-    clock = _Clock.start()
+    sources = list(sources) if sources is not None else default_sources(config.candidates, config.planner)
+    clock = _Clock.start(sources)
     context = search_context(game, specs, config, seed, on_progress)
     proposals = Proposals(context, sources)  # Alg. 4: the sources that need no model run first
     estimate = estimator.estimate(context, proposals)  # Alg. 5
@@ -140,12 +141,14 @@ def high_nash_search(
 
 def search_config(game: Any, config: SearchConfig | None, overrides: Mapping[str, Any]) -> SearchConfig:
     """The run's settings: ``config`` (default ``SearchConfig()``) with ``overrides`` applied, an
-    ``estimation`` mapping read as an ``AdaptiveRule``, and ``edge_steps`` None replaced by the
-    game's ``default_edge_steps`` (else ``QLearningConfig``'s).
+    ``estimation`` mapping read as an ``AdaptiveRule`` and a ``planner`` mapping as a
+    ``PlannerConfig``, ``edge_steps`` None replaced by the game's ``default_edge_steps`` (else
+    ``QLearningConfig``'s) and the planner's ``margin_fraction`` None by the one of the model
+    (``PlannerConfig.fraction_on``: 1.0 for ``model="exact"``, else 0.5), so the record says what ran.
 
     Raises:
-        TypeError: an override that is no ``SearchConfig`` field, an unknown ``estimation``
-            setting, or a config that is no ``SearchConfig``.
+        TypeError: an override that is no ``SearchConfig`` field, an unknown ``estimation`` or
+            ``planner`` setting, or a config that is no ``SearchConfig``.
     """
     if config is None:
         config = SearchConfig()
@@ -156,12 +159,16 @@ def search_config(game: Any, config: SearchConfig | None, overrides: Mapping[str
     if unknown:
         raise TypeError(f"unknown option(s) {unknown}; valid: {fields}")
     changes = dict(overrides)
-    if isinstance(changes.get("estimation"), Mapping):  # as a record keeps it
-        changes["estimation"] = _rule_of(changes["estimation"])
+    for name, kind in (("estimation", AdaptiveRule), ("planner", PlannerConfig)):
+        if isinstance(changes.get(name), Mapping):  # as a record keeps it
+            changes[name] = _settings_of(kind, name, changes[name])
     config = dataclasses.replace(config, **changes)
     if config.edge_steps is None:
         edge_steps = int(game_default(game, "default_edge_steps", QLearningConfig.edge_steps))
         config = dataclasses.replace(config, edge_steps=edge_steps)
+    if isinstance(config.planner, PlannerConfig) and config.planner.margin_fraction is None:
+        fraction = config.planner.fraction_on(config.model == "exact")
+        config = dataclasses.replace(config, planner=dataclasses.replace(config.planner, margin_fraction=fraction))
     return config
 
 
@@ -319,7 +326,7 @@ def search_result(
             "reward_machine_states": {str(a): rm.size for a, rm in zip(agents, context.machines)},
             "warnings": [*estimate.warnings, *_warnings(verdicts)],
             "candidate_sources": [src.name for src in sources],
-            "planner_seconds": sum(float(src.seconds) for src in sources),
+            "planner_seconds": sum(float(src.seconds) - s0 for src, s0 in zip(sources, clock.source_seconds)),
             **({"adaptive_estimation": rounds} if rounds else {}),
         },
         specs={str(a): str(s) for a, s in context.specs.items()},
@@ -329,14 +336,16 @@ def search_result(
 
 @dataclass(frozen=True)
 class _Clock:
-    """Wall and CPU time at the start of the run."""
+    """Wall and CPU time at the start of the run, and each source's ``seconds`` then (a source given
+    to several searches counts on: each records what it added)."""
 
     wall: float
     cpu: float
+    source_seconds: tuple[float, ...]
 
     @classmethod
-    def start(cls) -> _Clock:
-        return cls(time.perf_counter(), time.process_time())
+    def start(cls, sources: Sequence[CandidateSource]) -> _Clock:
+        return cls(time.perf_counter(), time.process_time(), tuple(float(src.seconds) for src in sources))
 
 
 ALGORITHM_NAMES = {"paths": "high-nash", "planned": "high-nash-planned", "both": "high-nash-both"}
@@ -381,15 +390,10 @@ def exact_evaluation(accepted: CandidateVerdict | None, agents: Sequence[AgentID
     return Evaluation.of(scores, deviations, "exact")
 
 
-EXACT_PLANNER = PlannerConfig(margin_fraction=1.0)
-"""The planner on the true model: its constraints use the whole ε − δ, since no estimation error of
-M̃ is left for a margin to absorb (measured on Intersection φ2: welfare 0.746 with it, 0.741 with
-the sampled default ``margin_fraction`` = 0.5, both exact ε-Nash equilibria)."""
-
-
-def default_sources(candidates: str, model: str = "sampled") -> list[CandidateSource]:
-    """The candidate sources that ``SearchConfig.candidates`` names (on ``model``: "sampled" or "exact")."""
-    planned = PlannedCandidates(EXACT_PLANNER if model == "exact" else None)
+def default_sources(candidates: str, planner: PlannerConfig | None = None) -> list[CandidateSource]:
+    """The candidate sources that ``SearchConfig.candidates`` names, the planner's with ``planner``
+    (``SearchConfig.planner``; None: ``PlannerConfig()``, whose ``margin_fraction`` follows the model)."""
+    planned = PlannedCandidates(planner)
     if candidates == "paths":
         return [PathCandidates()]
     if candidates == "planned":
@@ -451,13 +455,14 @@ def _certificate(
                    weights=False)  # no sampling follows
 
 
-def _rule_of(fields: Mapping[str, Any]) -> AdaptiveRule:
-    """An ``AdaptiveRule`` from its fields (a record's ``settings``), naming any unknown one."""
-    known = {f.name for f in dataclasses.fields(AdaptiveRule)}
+def _settings_of(kind: type[Any], name: str, fields: Mapping[str, Any]) -> Any:
+    """The settings ``kind`` (``AdaptiveRule``, ``PlannerConfig``) of ``SearchConfig.<name>`` from their
+    fields (a record's ``config``, where a tuple became a list), naming any unknown one."""
+    known = {f.name for f in dataclasses.fields(kind)}
     unknown = sorted(set(fields) - known)
     if unknown:
-        raise TypeError(f"estimation has no setting(s) {unknown}; its settings: {sorted(known)}")
-    return AdaptiveRule(**fields)
+        raise TypeError(f"{name} has no setting(s) {unknown}; its settings: {sorted(known)}")
+    return kind(**{k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()})
 
 
 def _samples_needed(certificate: Certificate | None, model: EmpiricalGame, config: SearchConfig) -> int | None:

@@ -52,7 +52,7 @@ def plan_candidates(
     agents = list(model.agents)
     if labels is None:
         labels = [np.array([rm.label(s) for s in model.states], dtype=np.int64) for rm in rms]
-    m = float(margin) * float(config.margin_fraction) - TOLERANCE
+    m = float(margin) * config.fraction_on(model.exact) - TOLERANCE
     horizon = model.horizon
     num_a = model.num_joint_actions
     layers = forward_layers(model, rms, labels)

@@ -30,7 +30,7 @@ from marl_spec.search.planner import PlannerConfig, plan_candidates
 from marl_spec.spectrl.predicates import Atom
 from marl_spec.spectrl.reward_machine import reward_machine
 
-from ..toy_games import ResetToInitial
+from ...toy_games import ResetToInitial
 
 
 class TableGame(ResetToInitial):
