@@ -154,8 +154,8 @@ def _add_search_flags(parser: argparse.ArgumentParser) -> None:
     from .search.config import SearchConfig
 
     for f in dataclasses.fields(SearchConfig):
-        if f.name == "estimation":
-            _add_rule_flags(parser)
+        if f.name in _NESTED:
+            _add_nested_flags(parser, f.name)
             continue
         flag = "--" + f.name.replace("_", "-")
         kind: Any = {"float": float, "int": int}.get(str(f.type), None)
@@ -184,30 +184,51 @@ def _add_search_flags(parser: argparse.ArgumentParser) -> None:
         parser.add_argument(flag, dest=f.name, type=kind, default=None, help=text.replace("%", "%%"), **extra)
 
 
-def _add_rule_flags(parser: argparse.ArgumentParser) -> None:
-    """One flag per ``AdaptiveRule`` field, ``--estimation-<name>`` (``SearchConfig.estimation``)."""
-    from .search.estimation.rule import AdaptiveRule
+_NESTED = {"estimation": "adaptive estimation", "planner": "planned candidates"}
+"""The ``SearchConfig`` fields that nest settings of their own (``AdaptiveRule``, ``PlannerConfig``),
+with what their flags' help calls them."""
 
-    for f in dataclasses.fields(AdaptiveRule):
-        flag, dest = "--estimation-" + f.name.replace("_", "-"), "estimation." + f.name
-        text = f"adaptive estimation: {f.name} (AdaptiveRule; default: {f.default})"
-        if str(f.type) == "bool":
+
+def _nested_kind(name: str) -> type[Any]:
+    """The settings class of ``SearchConfig.<name>`` (``AdaptiveRule``, ``PlannerConfig``)."""
+    from .search.config import SearchConfig
+
+    (f,) = [f for f in dataclasses.fields(SearchConfig) if f.name == name]
+    assert f.default_factory is not dataclasses.MISSING
+    return type(f.default_factory())
+
+
+def _add_nested_flags(parser: argparse.ArgumentParser, name: str) -> None:
+    """One flag per field of ``SearchConfig.<name>``'s settings, ``--<name>-<field>``
+    (``--estimation-rollouts``, ``--planner-levels 0.1 0.5``, ``--no-planner-smoothing``)."""
+    kind = _nested_kind(name)
+    defaults = kind()
+    for f in dataclasses.fields(kind):
+        flag, dest = f"--{name}-" + f.name.replace("_", "-"), f"{name}.{f.name}"
+        text = f"{_NESTED[name]}: {f.name} ({kind.__name__}; default: {getattr(defaults, f.name)})".replace("%", "%%")
+        typed = str(f.type)
+        if typed == "bool":
             parser.add_argument(flag, dest=dest, action=argparse.BooleanOptionalAction, default=None, help=text)
+        elif typed.startswith("tuple"):  # a list of numbers, possibly none
+            parser.add_argument(flag, dest=dest, type=float, nargs="*", default=None, help=text)
         else:
-            parser.add_argument(flag, dest=dest, type=float if str(f.type) == "float" else int, default=None, help=text)
+            parser.add_argument(flag, dest=dest, type=float if typed.startswith("float") else int, default=None,
+                                help=text)
 
 
 def search_options(args: argparse.Namespace) -> dict[str, Any]:
-    """The ``SearchConfig`` fields the command line set (``estimation`` from its ``--estimation-*`` flags)."""
+    """The ``SearchConfig`` fields the command line set (``estimation`` and ``planner`` from their
+    ``--estimation-*`` and ``--planner-*`` flags)."""
     from .search import SearchConfig
-    from .search.estimation.rule import AdaptiveRule
 
     options = {f.name: getattr(args, f.name) for f in dataclasses.fields(SearchConfig)
-               if f.name != "estimation" and getattr(args, f.name) is not None}
-    rule = {f.name: getattr(args, "estimation." + f.name) for f in dataclasses.fields(AdaptiveRule)
-            if getattr(args, "estimation." + f.name, None) is not None}
-    if rule:
-        options["estimation"] = AdaptiveRule(**rule)
+               if f.name not in _NESTED and getattr(args, f.name) is not None}
+    for name in _NESTED:
+        kind = _nested_kind(name)
+        given = {f.name: getattr(args, f"{name}.{f.name}") for f in dataclasses.fields(kind)
+                 if getattr(args, f"{name}.{f.name}", None) is not None}
+        if given:
+            options[name] = kind(**{k: tuple(v) if isinstance(v, list) else v for k, v in given.items()})
     return options
 
 

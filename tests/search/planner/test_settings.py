@@ -6,11 +6,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from pathlib import Path
 from typing import Any
 
 import pytest
 
 import games
+from marl_spec.cli import main
 from marl_spec.search import PlannedCandidates, PlannerConfig, SearchConfig, high_nash_search
 from marl_spec.search.estimation import FixedSamples
 from marl_spec.search.high_nash_search import Proposals, default_sources, search_config, search_context
@@ -75,3 +77,17 @@ def test_the_plans_are_memoized_on_the_model_object_not_on_its_id() -> None:
     assert source.candidates(on_model) is first  # the same model and margin: planned once
     copy = dataclasses.replace(estimate.punishment, model=dataclasses.replace(estimate.model))
     assert source.candidates(dataclasses.replace(context, punishment=copy)) is not first  # another model object
+
+
+def test_the_planner_is_set_by_its_own_flags_and_recorded(tmp_path: Path) -> None:
+    out = tmp_path / "sl4.json"
+    argv = ["run", "single-lane", "--spec", "4", "--model", "exact", "--planner-levels", "--planner-swap-rounds", "2",
+            "--no-planner-smoothing", "--quiet", "--no-evaluate", "--out", str(out)]
+    assert main(argv) == 0
+    record = json.loads(out.read_text())
+    expected = {**dataclasses.asdict(PlannerConfig()), "levels": [], "swap_rounds": 2, "smoothing": False}
+    assert record["config"]["planner"] == {**expected, "margin_fraction": 1.0}  # unset: the true model's
+    assert record["settings"]["planner"] == expected
+    argv[argv.index("--planner-levels") + 1: argv.index("--planner-levels") + 1] = ["0.1", "0.5"]
+    assert main([*argv, "--planner-margin-fraction", "0.8"]) == 0
+    assert json.loads(out.read_text())["config"]["planner"] == {**expected, "levels": [0.1, 0.5], "margin_fraction": 0.8}
