@@ -171,101 +171,168 @@ class Backup:
         """The best action per (node, option) of ``nodes`` when the constraints and promises are kept on
         ``expect`` (per pair, with option 0 on every child; ``upper`` the most any assignment gives),
         the knapsack swapping child options of ``basis`` (moving ``expect`` by ``scale`` · p · change)."""
-        n, num_a, targets = self.n, self.num_a, self.targets
-        child, trans, r = step.child, step.trans, step.r
+        child, num_a, num_o = step.child, self.num_a, len(self.targets)
         assert child.values is not None and child.low is not None and child.canon is not None
-        num_n = len(nodes)
-        num_o = len(targets)
-        pairs_all = (nodes[:, None] * num_a + np.arange(num_a)[None, :]).ravel()  # global pair indices
+        pairs = _Pairs.of(step, nodes, expect, upper, num_a)
+        count, count_up = self._promise_counts(step.r, pairs)
+        welfare = self._welfare(pairs, count)  # (P, O)
+        bad_p, bad_o = self._to_repair(pairs, count, count_up)
+        item = edge = opt = np.zeros(0, dtype=np.int64)
+        if len(bad_p):
+            item, edge, opt = self._repair(step, pairs, bad_p, bad_o, welfare, basis, scale)
+        # the best action per (node, option) (ties: the lowest joint-action index)
+        wel_na = welfare.reshape(len(nodes), num_a, num_o)
+        best = wel_na.max(axis=1)  # (M, O)
+        ok_node = np.isfinite(best)
+        choose = np.argmax(wel_na >= best[:, None, :] - 1e-12, axis=1)  # (M, O)
+        # the chosen plans' values: option 0 on every child, plus the swaps of repaired pairs
+        chosen = nodes[:, None] * num_a + choose  # global chosen pairs
+        rn = step.r[nodes]
+        values = rn[:, None, :] + step.e0[chosen]  # (M, O, n)
+        low = values if step.pe0 is step.e0 else rn[:, None, :] + step.pe0[chosen]
+        exceptions = (np.zeros(0, dtype=np.int64),) * 3
+        if len(item):
+            swapped = ok_node[bad_p[item] // num_a, bad_o[item]] & (
+                choose[bad_p[item] // num_a, bad_o[item]] == bad_p[item] % num_a
+            )
+            exceptions = self._exceptions(step, pairs, bad_p[item][swapped], bad_o[item][swapped], edge[swapped],
+                                          opt[swapped], values, low)
+        valid = self._promised(ok_node, low if basis is child.low else values)
+        return _Choice(values, low, valid, ok_node, best, choose, *exceptions)
 
-        def at(a: npt.NDArray[Any]) -> npt.NDArray[Any]:
-            # the pairs of ``nodes``: every pair when they are all the layer's nodes (read only, no copy)
-            return a if num_n == len(step.r) else a[pairs_all]
-
-        num_p = len(pairs_all)
-        node_of_pair = at(step.node_of_pair)  # global node of each pair
-        theta, ex, up = at(step.theta), at(expect), at(upper)
-        pair_ok = at(step.pair_ok)
-        inc_ok = pair_ok & rows_all(theta <= ex)
-        inc_hope = pair_ok & rows_all(theta <= up + 1e-12)
-        # promise levels met with option 0 everywhere (count) and with the best options (count_up)
-        nb = len(self.binding)
+    def _promise_counts(
+        self, r: npt.NDArray[np.float64], pairs: _Pairs
+    ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+        """Per pair and binding agent, the promise levels met with option 0 on every child (``count``)
+        and with the best child options (``count_up``)."""
+        num_p, nb = len(pairs.pairs), len(self.binding)
         count = np.zeros((num_p, nb), dtype=np.int64)
         count_up = np.zeros((num_p, nb), dtype=np.int64)
         for b, j in enumerate(self.binding):
-            rj = r[node_of_pair, j]
-            distinct = np.unique(r[nodes, j])  # those of rj: each node's reward, once per joint action
-            count[:, b] = self._counts(ex[:, j], rj, distinct)
-            count_up[:, b] = self._counts(up[:, j] + 1e-12, rj, distinct)
-        feasible = np.empty((num_p, num_o), dtype=bool)
-        feasible[:, 0] = inc_ok
-        feasible[:, 1:] = inc_ok[:, None] & (count[:, self.opt_agent] > self.opt_rank[None, :])
-        # pairs to repair: not feasible but not hopeless, per option (local pair positions)
-        bad_p = [np.nonzero(inc_hope & ~inc_ok)[0]]
+            rj = r[pairs.node_of_pair, j]
+            distinct = np.unique(r[pairs.nodes, j])  # those of rj: each node's reward, once per joint action
+            count[:, b] = self._counts(pairs.expect[:, j], rj, distinct)
+            count_up[:, b] = self._counts(pairs.upper[:, j] + 1e-12, rj, distinct)
+        return count, count_up
+
+    def _welfare(self, pairs: _Pairs, count: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
+        """Per pair and option: r + γ Ê[objective] where the pair keeps the constraints and the option's
+        promise with option 0 on every child, else −∞."""
+        feasible = np.empty((len(pairs.pairs), len(self.targets)), dtype=bool)
+        feasible[:, 0] = pairs.ok
+        feasible[:, 1:] = pairs.ok[:, None] & (count[:, self.opt_agent] > self.opt_rank[None, :])
+        kept = self.gamma * np.where(pairs.ok, pairs.pw0, -np.inf) + pairs.rsum
+        return np.where(feasible, kept[:, None], -np.inf)
+
+    def _to_repair(
+        self, pairs: _Pairs, count: npt.NDArray[np.int64], count_up: npt.NDArray[np.int64]
+    ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+        """The (pair, option) to repair: not feasible with option 0 on every child but not hopeless
+        (local pair positions); a promise level is hopeless where the best child options miss it."""
+        num_p = len(pairs.pairs)
+        bad_p = [np.nonzero(pairs.hope & ~pairs.ok)[0]]
         bad_o = [np.zeros(len(bad_p[0]), dtype=np.int64)]
-        for b in range(nb):
-            lo = np.where(inc_ok, count[:, b], 0)
-            hi = np.where(inc_hope, count_up[:, b], 0)
+        for b in range(len(self.binding)):
+            lo = np.where(pairs.ok, count[:, b], 0)
+            hi = np.where(pairs.hope, count_up[:, b], 0)
             reps = np.maximum(hi - lo, 0)
             p = np.repeat(np.arange(num_p), reps)
             pos = np.arange(len(p)) - np.repeat(np.cumsum(reps) - reps, reps) + np.repeat(lo, reps)
             bad_p.append(p)
             bad_o.append(self.option_at[b, pos])
-        bad_p_a, bad_o_a = np.concatenate(bad_p), np.concatenate(bad_o)
-        rsum = r.sum(axis=1)[node_of_pair]
-        pw0 = at(step.pw0)
-        welfare = np.where(feasible, (self.gamma * np.where(inc_ok, pw0, -np.inf) + rsum)[:, None], -np.inf)  # (P, O)
-        item = edge = opt = np.zeros(0, dtype=np.int64)
-        if len(bad_p_a):
-            self.stats["infeasible_pairs"] += len(bad_p_a)
-            need = theta[bad_p_a] - ex[bad_p_a]
-            k = np.nonzero(bad_o_a > 0)[0]
-            jb = np.asarray(self.binding, dtype=np.int64)[self.opt_agent[bad_o_a[k] - 1]]
-            tw = np.asarray([tgt[1] for tgt in targets[1:]], dtype=np.float64)  # type: ignore[index]
-            promise = tw[bad_o_a[k] - 1] - r[node_of_pair[bad_p_a[k]], jb] - TOLERANCE
-            need[k, jb] = np.maximum(theta[bad_p_a[k], jb], promise) - ex[bad_p_a[k], jb]
-            glob = pairs_all[bad_p_a]
-            loss, item, edge, opt = repair(glob, need, trans, child, self.config, basis, scale[glob], 1.0 - step.lam_objective[glob])
-            ok = np.isfinite(loss)
-            welfare[bad_p_a[ok], bad_o_a[ok]] = self.gamma * (pw0[bad_p_a[ok]] - loss[ok]) + rsum[bad_p_a[ok]]
-        # the best action per (node, option) (ties: the lowest joint-action index)
-        wel_na = welfare.reshape(num_n, num_a, num_o)
-        best = wel_na.max(axis=1)  # (M, O)
-        ok_node = np.isfinite(best)
-        choose = np.argmax(wel_na >= best[:, None, :] - 1e-12, axis=1)  # (M, O)
-        pairs = nodes[:, None] * num_a + choose  # global chosen pairs
-        # the chosen plans' values: option 0 on every child, plus the swaps of repaired pairs
-        rn = r[nodes]
-        values = rn[:, None, :] + step.e0[pairs]  # (M, O, n)
-        low = values if step.pe0 is step.e0 else rn[:, None, :] + step.pe0[pairs]
-        exc_owner = exc_child = exc_opt = np.zeros(0, dtype=np.int64)
-        if len(item):
-            loc_p, own_o = bad_p_a[item], bad_o_a[item]  # local pair position, option
-            loc_n = loc_p // num_a
-            chosen = ok_node[loc_n, own_o] & (choose[loc_n, own_o] == loc_p % num_a)
-            loc_n, own_o, edge, opt = loc_n[chosen], own_o[chosen], edge[chosen], opt[chosen]
-            gp = pairs_all[loc_p[chosen]]
-            owner = loc_n * num_o + own_o  # local owner
-            exc_child = trans.indices[edge].astype(np.int64)
-            pr = trans.data[edge, None]
-            gain = pr * (child.values[exc_child, opt, :] - child.values[exc_child, 0, :])
-            gain_low = pr * (child.low[exc_child, opt, :] - child.low[exc_child, 0, :]) * (1.0 - step.lam[gp])[:, None]
-            for out, g in ((values, gain), (low, gain_low))[: 1 if low is values else 2]:
-                flat = out.reshape(num_n * num_o, n)
-                for j in range(n):
-                    flat[:, j] += np.bincount(owner, weights=g[:, j], minlength=num_n * num_o)
-            # exceptions keep their canonical child option; a swap to a copy of option 0 is none
-            copt = child.canon[exc_child, opt]
-            keep = copt != 0
-            owner = nodes[loc_n[keep]] * num_o + own_o[keep]  # global owner
-            order = np.lexsort((exc_child[keep], owner))
-            exc_owner, exc_child, exc_opt = owner[order], exc_child[keep][order], copt[keep][order]
+        return np.concatenate(bad_p), np.concatenate(bad_o)
+
+    def _repair(
+        self, step: _Step, pairs: _Pairs, bad_p: npt.NDArray[np.int64], bad_o: npt.NDArray[np.int64],
+        welfare: npt.NDArray[np.float64], basis: npt.NDArray[np.float64], scale: npt.NDArray[np.float64],
+    ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+        """The knapsack on the (pair, option) ``bad_p``, ``bad_o``: their deficits max(θ^j, w − r^j) − Ê[J^j],
+        the welfare of those repaired written into ``welfare``; returns the swaps (item, edge, option)."""
+        self.stats["infeasible_pairs"] += len(bad_p)
+        theta, ex = pairs.theta, pairs.expect
+        need = theta[bad_p] - ex[bad_p]
+        k = np.nonzero(bad_o > 0)[0]
+        jb = np.asarray(self.binding, dtype=np.int64)[self.opt_agent[bad_o[k] - 1]]
+        tw = np.asarray([tgt[1] for tgt in self.targets[1:]], dtype=np.float64)  # type: ignore[index]
+        promise = tw[bad_o[k] - 1] - step.r[pairs.node_of_pair[bad_p[k]], jb] - TOLERANCE
+        need[k, jb] = np.maximum(theta[bad_p[k], jb], promise) - ex[bad_p[k], jb]
+        glob = pairs.pairs[bad_p]
+        loss, item, edge, opt = repair(glob, need, step.trans, step.child, self.config, basis, scale[glob],
+                                       1.0 - step.lam_objective[glob])
+        ok = np.isfinite(loss)
+        welfare[bad_p[ok], bad_o[ok]] = self.gamma * (pairs.pw0[bad_p[ok]] - loss[ok]) + pairs.rsum[bad_p[ok]]
+        return item, edge, opt
+
+    def _exceptions(
+        self, step: _Step, pairs: _Pairs, loc_p: npt.NDArray[np.int64], own_o: npt.NDArray[np.int64],
+        edge: npt.NDArray[np.int64], opt: npt.NDArray[np.int64], values: npt.NDArray[np.float64],
+        low: npt.NDArray[np.float64],
+    ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+        """The swaps of the chosen repaired plans (local pair ``loc_p``, option ``own_o``; child option
+        ``opt`` on the entry ``edge``): their gains added to ``values`` and ``low`` (in place), and the
+        exceptions (global owner node · O + option, child, canonical child option), sorted."""
+        child, trans, n, num_o = step.child, step.trans, self.n, len(self.targets)
+        assert child.values is not None and child.low is not None and child.canon is not None
+        num_n = len(pairs.nodes)
+        loc_n = loc_p // self.num_a
+        gp = pairs.pairs[loc_p]
+        owner = loc_n * num_o + own_o  # local owner
+        exc_child = trans.indices[edge].astype(np.int64)
+        pr = trans.data[edge, None]
+        gain = pr * (child.values[exc_child, opt, :] - child.values[exc_child, 0, :])
+        gain_low = pr * (child.low[exc_child, opt, :] - child.low[exc_child, 0, :]) * (1.0 - step.lam[gp])[:, None]
+        for out, g in ((values, gain), (low, gain_low))[: 1 if low is values else 2]:
+            flat = out.reshape(num_n * num_o, n)
+            for j in range(n):
+                flat[:, j] += np.bincount(owner, weights=g[:, j], minlength=num_n * num_o)
+        # exceptions keep their canonical child option; a swap to a copy of option 0 is none
+        copt = child.canon[exc_child, opt]
+        keep = copt != 0
+        owner = pairs.nodes[loc_n[keep]] * num_o + own_o[keep]  # global owner
+        order = np.lexsort((exc_child[keep], owner))
+        return owner[order], exc_child[keep][order], copt[keep][order]
+
+    def _promised(self, ok_node: npt.NDArray[np.bool_], kept: npt.NDArray[np.float64]) -> npt.NDArray[np.bool_]:
+        """Which chosen plans exist: a best action, and the option's promise J^j ≥ w kept on ``kept``."""
         valid = ok_node.copy()
-        kept = low if basis is child.low else values  # the values the promises were kept on
-        for o, tgt in enumerate(targets):
+        for o, tgt in enumerate(self.targets):
             if tgt is not None:
                 valid[:, o] &= kept[:, o, tgt[0]] >= tgt[1] - 1e-6
-        return _Choice(values, low, valid, ok_node, best, choose, exc_owner, exc_child, exc_opt)
+        return valid
+
+
+@dataclass(frozen=True)
+class _Pairs:
+    """The (node, joint action) pairs of the nodes a choice is made for, at local positions."""
+
+    nodes: npt.NDArray[np.int64]  # (M,) the nodes
+    pairs: npt.NDArray[np.int64]  # (P,) their global pair indices
+    node_of_pair: npt.NDArray[np.int64]  # (P,) the global node of each pair
+    theta: npt.NDArray[np.float64]  # (P, n) the thresholds
+    expect: npt.NDArray[np.float64]  # (P, n) what the constraints are kept on, option 0 on every child
+    upper: npt.NDArray[np.float64]  # (P, n) the most any assignment gives
+    ok: npt.NDArray[np.bool_]  # (P,) every constraint kept with option 0 on every child
+    hope: npt.NDArray[np.bool_]  # (P,) every constraint within reach of the best assignment
+    rsum: npt.NDArray[np.float64]  # (P,) Σ_j r^j of the pair's node
+    pw0: npt.NDArray[np.float64]  # (P,) Ê of the objective, option 0 on every child
+
+    @classmethod
+    def of(
+        cls, step: _Step, nodes: npt.NDArray[np.int64], expect: npt.NDArray[np.float64],
+        upper: npt.NDArray[np.float64], num_a: int,
+    ) -> _Pairs:
+        pairs = (nodes[:, None] * num_a + np.arange(num_a)[None, :]).ravel()  # global pair indices
+
+        def at(a: npt.NDArray[Any]) -> npt.NDArray[Any]:
+            # the pairs of ``nodes``: every pair when they are all the layer's nodes (read only, no copy)
+            return a if len(nodes) == len(step.r) else a[pairs]
+
+        node_of_pair, theta, ex, up, pair_ok = at(step.node_of_pair), at(step.theta), at(expect), at(upper), at(step.pair_ok)
+        return cls(
+            nodes=nodes, pairs=pairs, node_of_pair=node_of_pair, theta=theta, expect=ex, upper=up,
+            ok=pair_ok & rows_all(theta <= ex), hope=pair_ok & rows_all(theta <= up + 1e-12),
+            rsum=step.r.sum(axis=1)[node_of_pair], pw0=at(step.pw0),
+        )
 
 
 @dataclass

@@ -10,6 +10,7 @@ candidates are contiguous, so each per-item choice is a segment reduction.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -72,10 +73,40 @@ def repair(
 
     Returns the welfare lost per item (inf where not repaired) and the (item, edge, option)
     reassignments of the repaired items (edges not listed keep option 0; an edge is an entry of
-    ``trans``). The candidates of an edge are its child's canonical options (a copy of a smaller
-    option has the same values and welfare, and would lose every tie to it); an item's edges, and
-    an edge's candidates, are contiguous, so every per-item choice is a segment reduction.
+    ``trans``): each item's single swap or greedy rounds, whichever loses less (ties: the single swap).
     """
+    swaps = _swaps(bad, trans, child, basis, scale, objective_scale)
+    single = _single_swap(swaps, need)
+    cur, rem, lost = _greedy_swaps(swaps, need, config.swap_rounds)
+    greedy_loss = np.where(rows_all(rem <= 1e-12), lost, np.inf)
+    use_single = single.loss <= greedy_loss
+    result = np.where(use_single, single.loss, greedy_loss)
+    items, edges, options = _assignments(
+        swaps, single, use_single & np.isfinite(single.loss), cur, ~use_single & np.isfinite(greedy_loss)
+    )
+    return result, items, edges, options
+
+
+@dataclass(frozen=True)
+class _Swaps:
+    """The items' edges and every edge's candidates: its child's canonical options (a copy of a smaller
+    option has the same values and welfare, and would lose every tie to it), contiguous per edge."""
+
+    owner: npt.NDArray[np.int64]  # (E,) the item of each edge
+    starts: npt.NDArray[np.int64]  # (B,) the first edge of each item
+    edges: npt.NDArray[np.int64]  # (E,) each edge's entry of the pair → child matrix
+    edge: npt.NDArray[np.int64]  # (C,) the edge of each candidate
+    option: npt.NDArray[np.int64]  # (C,) its child option
+    gain: npt.NDArray[np.float64]  # (C, n) what it adds to the constrained expectations over option 0
+    loss: npt.NDArray[np.float64]  # (C,) the welfare it loses over option 0
+    edge_start: npt.NDArray[np.int64]  # (E,) each edge's first candidate (option 0)
+
+
+def _swaps(
+    bad: npt.NDArray[np.int64], trans: sp.csr_matrix, child: Options, basis: npt.NDArray[np.float64],
+    scale: npt.NDArray[np.float64], objective_scale: npt.NDArray[np.float64],
+) -> _Swaps:
+    """The candidate swaps of the items ``bad`` (their edges are their rows of ``trans``)."""
     assert child.objective is not None and child.canon is not None
     lo, hi = trans.indptr[bad], trans.indptr[bad + 1]
     lens = hi - lo
@@ -89,68 +120,98 @@ def repair(
     cc = ec[ce]
     dv = (basis[cc, co, :] - basis[cc, :1, :][:, 0, :]) * pr[ce, None] * scale[owner[ce], None]  # gain over option 0
     dl = (child.objective[cc, 0] - child.objective[cc, co]) * pr[ce] * objective_scale[owner[ce]]  # welfare lost
-    edge_start = _segments(ce)  # every edge has option 0 among its candidates
-    num_b = len(bad)
-    # (a) one swap that closes every deficit at the least welfare
-    closes = rows_all(dv >= need[owner[ce]] - 1e-15) & np.isfinite(dl)
-    single = np.where(closes, dl, np.inf)
-    e_best, e_first = _first_max(-single, edge_start)
+    return _Swaps(owner, starts, edges, ce, co, dv, dl, _segments(ce))  # every edge has option 0 among its candidates
+
+
+@dataclass(frozen=True)
+class _Single:
+    """Per item the least welfare one swap that closes every deficit loses (inf: none does), and per
+    edge its best such swap (its loss and option)."""
+
+    loss: npt.NDArray[np.float64]  # (B,)
+    edge_loss: npt.NDArray[np.float64]  # (E,)
+    edge_option: npt.NDArray[np.int64]  # (E,)
+
+
+def _single_swap(swaps: _Swaps, need: npt.NDArray[np.float64]) -> _Single:
+    """(a) One swap that closes every deficit at the least welfare (ties: the first edge and option)."""
+    closes = rows_all(swaps.gain >= need[swaps.owner[swaps.edge]] - 1e-15) & np.isfinite(swaps.loss)
+    single = np.where(closes, swaps.loss, np.inf)
+    e_best, e_first = _first_max(-single, swaps.edge_start)
     e_best = -e_best
-    e_arg = co[e_first]
-    best_single = np.minimum.reduceat(e_best, starts)
-    # (b) greedy rounds over the current assignment, on the edges of the items still short
-    cur = edge_start.copy()  # the current candidate of every edge (option 0)
+    return _Single(np.minimum.reduceat(e_best, swaps.starts), e_best, swaps.option[e_first])
+
+
+def _greedy_swaps(
+    swaps: _Swaps, need: npt.NDArray[np.float64], rounds: int
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """(b) Greedy rounds over the current assignment (option 0 on every edge at first): each round,
+    every item still short takes the swap of best deficit reduction per welfare lost. Returns each
+    edge's current candidate, each item's deficits left and the welfare it lost."""
+    cur = swaps.edge_start.copy()  # the current candidate of every edge (option 0)
     rem = need.copy()
-    lost = np.zeros(num_b)
-    for _ in range(config.swap_rounds):
+    lost = np.zeros(len(need))
+    for _ in range(rounds):
         active = _rows_any(rem > 1e-15)
         if not active.any():
             break
-        sub = np.nonzero(active[owner[ce]])[0]  # candidates of the active items' edges
-        se = ce[sub]
-        rem_c = rem[owner[se]]
-        new_rem = rem_c - (dv[sub] - dv[cur[se]])
-        reduction = np.maximum(rem_c, 0.0).sum(axis=1) - np.maximum(new_rem, 0.0).sum(axis=1)
-        extra = dl[sub] - dl[cur[se]]
-        score = np.where((reduction > 1e-15) & np.isfinite(dl[sub]), reduction / (np.maximum(extra, 0.0) + 1e-9), -np.inf)
-        seg = _segments(se)
-        e_score, e_pos = _first_max(score, seg)  # per active edge
-        act_edges = se[seg]
-        best_score, first = _first_max(e_score, _segments(owner[act_edges]))  # per active item: the first best edge
-        keep = np.isfinite(best_score)
-        if not keep.any():
+        best = _best_swaps(swaps, active, rem, cur)
+        if best is None:
             break
-        first = first[keep]
-        chosen = act_edges[first]
-        k_new = sub[e_pos[first]]
-        b = owner[chosen]
-        rem[b] -= dv[k_new] - dv[cur[chosen]]
-        lost[b] += dl[k_new] - dl[cur[chosen]]
+        chosen, k_new = best
+        b = swaps.owner[chosen]
+        rem[b] -= swaps.gain[k_new] - swaps.gain[cur[chosen]]
+        lost[b] += swaps.loss[k_new] - swaps.loss[cur[chosen]]
         cur[chosen] = k_new
-    greedy_ok = rows_all(rem <= 1e-12)
-    greedy_loss = np.where(greedy_ok, lost, np.inf)
-    use_single = best_single <= greedy_loss
-    result = np.where(use_single, best_single, greedy_loss)
-    # assignments
-    asg_items: list[npt.NDArray[np.int64]] = []
-    asg_edges: list[npt.NDArray[np.int64]] = []
-    asg_opts: list[npt.NDArray[np.int64]] = []
-    sel = use_single & np.isfinite(best_single)
-    if np.any(sel):
-        # the edge achieving the single best for each selected item (the first one)
-        _, firsts = _first_max(-e_best, starts)
-        firsts = firsts[sel]
-        asg_items.append(owner[firsts])
-        asg_edges.append(edges[firsts])
-        asg_opts.append(e_arg[firsts])
-    gsel = ~use_single & np.isfinite(greedy_loss)
-    if np.any(gsel):
-        cur_o = co[cur]
-        ge = np.nonzero(gsel[owner] & (cur_o > 0))[0]
-        asg_items.append(owner[ge])
-        asg_edges.append(edges[ge])
-        asg_opts.append(cur_o[ge])
-    if asg_edges:
-        return result, np.concatenate(asg_items), np.concatenate(asg_edges), np.concatenate(asg_opts)
+    return cur, rem, lost
+
+
+def _best_swaps(
+    swaps: _Swaps, active: npt.NDArray[np.bool_], rem: npt.NDArray[np.float64], cur: npt.NDArray[np.int64]
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]] | None:
+    """Per active item that can still reduce its deficits: the edge of its best swap (the first best)
+    and the candidate that edge takes; None when no item can."""
+    ce, dv, dl, owner = swaps.edge, swaps.gain, swaps.loss, swaps.owner
+    sub = np.nonzero(active[owner[ce]])[0]  # candidates of the active items' edges
+    se = ce[sub]
+    rem_c = rem[owner[se]]
+    new_rem = rem_c - (dv[sub] - dv[cur[se]])
+    reduction = np.maximum(rem_c, 0.0).sum(axis=1) - np.maximum(new_rem, 0.0).sum(axis=1)
+    extra = dl[sub] - dl[cur[se]]
+    score = np.where((reduction > 1e-15) & np.isfinite(dl[sub]), reduction / (np.maximum(extra, 0.0) + 1e-9), -np.inf)
+    seg = _segments(se)
+    e_score, e_pos = _first_max(score, seg)  # per active edge
+    act_edges = se[seg]
+    best_score, first = _first_max(e_score, _segments(owner[act_edges]))  # per active item: the first best edge
+    keep = np.isfinite(best_score)
+    if not keep.any():
+        return None
+    first = first[keep]
+    return act_edges[first], sub[e_pos[first]]
+
+
+def _assignments(
+    swaps: _Swaps, single: _Single, by_single: npt.NDArray[np.bool_], cur: npt.NDArray[np.int64],
+    by_greedy: npt.NDArray[np.bool_],
+) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    """The (item, edge, option) reassignments: the single swap of the items ``by_single`` (its first
+    best edge) and the swapped edges of the greedy rounds of the items ``by_greedy``."""
+    items: list[npt.NDArray[np.int64]] = []
+    edges: list[npt.NDArray[np.int64]] = []
+    options: list[npt.NDArray[np.int64]] = []
+    if np.any(by_single):
+        _, firsts = _first_max(-single.edge_loss, swaps.starts)
+        firsts = firsts[by_single]
+        items.append(swaps.owner[firsts])
+        edges.append(swaps.edges[firsts])
+        options.append(single.edge_option[firsts])
+    if np.any(by_greedy):
+        cur_o = swaps.option[cur]
+        ge = np.nonzero(by_greedy[swaps.owner] & (cur_o > 0))[0]
+        items.append(swaps.owner[ge])
+        edges.append(swaps.edges[ge])
+        options.append(cur_o[ge])
+    if edges:
+        return np.concatenate(items), np.concatenate(edges), np.concatenate(options)
     empty = np.zeros(0, dtype=np.int64)
-    return result, empty, empty, empty
+    return empty, empty, empty
