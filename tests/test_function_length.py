@@ -27,7 +27,6 @@ KNOWN: dict[str, int] = {
     "marl_spec/evaluation/learned.py::learned_scores": 98,
     "marl_spec/learning/qlearning.py::learn_edge_policies": 97,
     "marl_spec/viz/replay.py::rollout": 96,
-    "marl_spec/markov/estimate.py::bfs_estimate": 95,
 }
 """Functions still to be cut into named steps (file::qualified name → their length today)."""
 

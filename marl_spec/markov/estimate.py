@@ -18,7 +18,8 @@ from __future__ import annotations
 import itertools
 import math
 from collections import deque
-from collections.abc import Mapping
+from collections.abc import Hashable, Iterable, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -96,49 +97,24 @@ def bfs_estimate(
     heldout_next: list[list[np.ndarray]] = []
     heldout_counts: list[list[np.ndarray]] = []
     start_steps = sampler.steps
-    s0 = sampler.initial_state
-    states = [s0]
-    index = {s0: 0}
+    found = _Discovery(sampler, max_states, start_steps)
+    states, index = found.states, found.index
     next_states: list[list[np.ndarray]] = []
     counts: list[list[np.ndarray]] = []
-    queue = deque([0])
-    while queue:
-        s = queue.popleft()
-        state = states[s]
+    while found.queue:
+        s = found.queue.popleft()
         row_next, row_counts = [], []
         row_hnext: list[np.ndarray] = []
         row_hcounts: list[np.ndarray] = []
         for a in sampler.joint_actions:
-            if split:
-                first = sampler.sample_counts(state, a, split)
-                held = sampler.sample_counts(state, a, samples_per_pair - split)
-                observed = dict(first)
-                for succ, c in held.items():
-                    observed[succ] = observed.get(succ, 0) + c
-            else:
-                observed = sampler.sample_counts(state, a, samples_per_pair)
-            nxt = []
-            for succ in observed:
-                t = index.get(succ)
-                if t is None:
-                    if len(states) >= max_states:
-                        raise StateBudgetExceeded(
-                            f"BFS-ESTIMATE discovered more than max_states={max_states} states "
-                            f"(after {sampler.steps - start_steps} samples); raise max_states or use a smaller game"
-                        )
-                    t = len(states)
-                    index[succ] = t
-                    states.append(succ)
-                    queue.append(t)
-                nxt.append(t)
-            order = np.argsort(nxt)
-            row_next.append(np.asarray(nxt, dtype=np.int64)[order])
-            row_counts.append(np.asarray(list(observed.values()), dtype=np.int64)[order])
-            if split:
-                h_ids = np.asarray([index[x] for x in held], dtype=np.int64)
-                h_order = np.argsort(h_ids)
-                row_hnext.append(h_ids[h_order])
-                row_hcounts.append(np.asarray(list(held.values()), dtype=np.int64)[h_order])
+            observed, held = _draws(sampler, states[s], a, samples_per_pair, split)
+            ids, cs = _sorted_row([found.id_of(succ) for succ in observed], observed.values())
+            row_next.append(ids)
+            row_counts.append(cs)
+            if held is not None:
+                ids, cs = _sorted_row([index[x] for x in held], held.values())
+                row_hnext.append(ids)
+                row_hcounts.append(cs)
         next_states.append(row_next)
         counts.append(row_counts)
         if split:
@@ -161,6 +137,56 @@ def bfs_estimate(
         levels=tuple(levels) if levels else (samples_per_pair,),
     )
 
+
+
+class _Discovery:
+    """The states BFS-ESTIMATE has found (BFS order from s₀, and their index) and those still to expand."""
+
+    def __init__(self, sampler: Sampler, max_states: int, start_steps: int) -> None:
+        self.sampler, self.max_states, self.start_steps = sampler, max_states, start_steps
+        self.states = [sampler.initial_state]
+        self.index = {sampler.initial_state: 0}
+        self.queue = deque([0])
+
+    def id_of(self, state: Hashable) -> int:
+        """The index of ``state``, a new one (queued for expansion) if it was not found before.
+
+        Raises:
+            StateBudgetExceeded: it would be state number ``max_states`` + 1.
+        """
+        t = self.index.get(state)
+        if t is None:
+            if len(self.states) >= self.max_states:
+                raise StateBudgetExceeded(
+                    f"BFS-ESTIMATE discovered more than max_states={self.max_states} states "
+                    f"(after {self.sampler.steps - self.start_steps} samples); raise max_states or use a smaller game"
+                )
+            t = len(self.states)
+            self.index[state] = t
+            self.states.append(state)
+            self.queue.append(t)
+        return t
+
+
+def _draws(
+    sampler: Sampler, state: Hashable, joint_action: Any, samples_per_pair: int, split: int
+) -> tuple[dict[Hashable, int], dict[Hashable, int] | None]:
+    """K draws of (state, joint action): all outcomes counted, and (``split`` > 0) the held-out
+    K − split drawn after the first ``split`` (None without a split)."""
+    if not split:
+        return sampler.sample_counts(state, joint_action, samples_per_pair), None
+    first = sampler.sample_counts(state, joint_action, split)
+    held = sampler.sample_counts(state, joint_action, samples_per_pair - split)
+    observed = dict(first)
+    for succ, c in held.items():
+        observed[succ] = observed.get(succ, 0) + c
+    return observed, held
+
+
+def _sorted_row(ids: list[int], counts: Iterable[int]) -> tuple[np.ndarray, np.ndarray]:
+    """A pair's successors and their counts as arrays, by successor index."""
+    order = np.argsort(ids)
+    return np.asarray(ids, dtype=np.int64)[order], np.asarray(list(counts), dtype=np.int64)[order]
 
 def exact_model(sampler: Sampler, *, horizon: int, max_states: int = DEFAULT_MAX_STATES) -> EmpiricalGame:
     """M itself: BFS from s₀ over the game's ``transition_distribution``, no simulator step.
