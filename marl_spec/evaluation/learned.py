@@ -59,6 +59,39 @@ def learned_scores(
         ValueError: ``episodes`` or ``br_steps`` not positive.
         GameCapabilityError: the game cannot be reset and stepped (or has no horizon).
     """
+    _check_arguments(game, specs, policy, episodes, br_steps, exploration, learning_rate)
+    rng = as_generator(seed)
+    sampler = Sampler(game, rng=rng, require_restore=False, who="learned evaluation")
+    agents = sampler.agents
+    check_specs_on_state(specs, sampler.initial_state)
+    horizon = int(game.horizon)
+    machines = [reward_machine(specs[a]) for a in agents]
+    episode_seeds = [(child_seed(rng), child_seed(rng)) for _ in range(episodes)]  # (the game's, the policy's)
+    rollout = _Rollouts(game, policy, sampler, horizon, episode_seeds)
+    with sampler.phase("evaluation"):
+        on_policy = np.array([rollout(k, machines, None) for k in range(episodes)], dtype=float)
+    scores = {str(a): float(on_policy[:, i].mean()) for i, a in enumerate(agents)}
+    brs: dict[str, float] = {}
+    for i, agent in enumerate(agents):
+        table = learn_best_response(
+            sampler, policy, machines[i], i, horizon=horizon, steps=br_steps, exploration=exploration,
+            learning_rate=learning_rate, rng=rng,
+        )
+        with sampler.phase("evaluation"):
+            returns = [rollout(k, [machines[i]], _GreedyResponse(table, i))[0] for k in range(episodes)]
+        brs[str(agent)] = float(np.mean(returns))
+    return Evaluation.of(
+        scores, brs, "learned",
+        samples=int(sampler.steps),
+        details={"episodes": int(episodes), "br_steps": int(br_steps), "samples_by_phase": dict(sampler.by_phase)},
+    )
+
+
+def _check_arguments(
+    game: Any, specs: Mapping[AgentID, Spec], policy: JointPolicy, episodes: Any, br_steps: Any, exploration: Any,
+    learning_rate: Any,
+) -> None:
+    """``learned_scores``' refusals, before any step (see its Raises)."""
     positive_int("episodes", episodes)
     positive_int("br_steps", br_steps)
     in_range("exploration", exploration, 0.0, 1.0)
@@ -67,18 +100,22 @@ def learned_scores(
         raise GameCapabilityError(f"evaluation needs the game's horizon H; {type(game).__name__} has no `horizon`")
     check_game_and_specs(game, specs, "learned evaluation")
     check_policy(game, policy, "learned evaluation")
-    rng = as_generator(seed)
-    sampler = Sampler(game, rng=rng, require_restore=False, who="learned evaluation")
-    agents = sampler.agents
-    check_specs_on_state(specs, sampler.initial_state)
-    horizon = int(game.horizon)
-    machines = [reward_machine(specs[a]) for a in agents]
-    s0 = sampler.initial_state
 
-    Response = Callable[[int, Any, Any, int, list[int]], None]
-    episode_seeds = [(child_seed(rng), child_seed(rng)) for _ in range(episodes)]  # (the game's, the policy's)
 
-    def rollout(k: int, tracked: list[RewardMachine], response: Response | None) -> list[int]:
+_Response = Callable[[int, Any, Any, int, list[int]], None]
+"""``response(t, s, memory, q, joint)``: replaces one agent's action in ``joint``."""
+
+
+class _Rollouts:
+    """Episodes of the policy on the game, episode k from its own seeds (the game's and the policy's)."""
+
+    def __init__(
+        self, game: Any, policy: JointPolicy, sampler: Sampler, horizon: int, episode_seeds: list[tuple[int, int]]
+    ) -> None:
+        self.game, self.policy, self.sampler, self.horizon = game, policy, sampler, horizon
+        self.episode_seeds = episode_seeds
+
+    def __call__(self, k: int, tracked: list[RewardMachine], response: _Response | None) -> list[int]:
         """Episode k (s₀ … s_H) of the policy, the RM return of each machine of ``tracked`` (1 iff
         its spec holds); ``response(t, s, memory, q, joint)`` may replace one agent's action
         in ``joint``, q being the first tracked machine's state before reading s.
@@ -86,8 +123,9 @@ def learned_scores(
         Episode k draws from its own seeds (the game's and the policy's), whoever responds: the
         rollouts of π and of a response coincide until the response leaves π (common random
         numbers), so J_i(π₋ᵢ, br_i) − J_i(π) is estimated with far less noise than either."""
-        game_seed, policy_seed = episode_seeds[k]
-        game.reset(seed=game_seed)
+        policy = self.policy
+        game_seed, policy_seed = self.episode_seeds[k]
+        self.game.reset(seed=game_seed)
         draws = as_generator(policy_seed)
         policy_act, next_memory = joint_policy_actor(policy, draws)
         qs = [rm.initial for rm in tracked]
@@ -107,27 +145,9 @@ def learned_scores(
             response(t, s, mem, q_before[0], joint)
             return tuple(joint), mem
 
-        play_episode(s0, policy.initial_memory(), horizon, act=act, step=sampler.sample,
-                     next_memory=next_memory, read=read)
+        play_episode(self.sampler.initial_state, policy.initial_memory(), self.horizon, act=act,
+                     step=self.sampler.sample, next_memory=next_memory, read=read)
         return total
-
-    with sampler.phase("evaluation"):
-        on_policy = np.array([rollout(k, machines, None) for k in range(episodes)], dtype=float)
-    scores = {str(a): float(on_policy[:, i].mean()) for i, a in enumerate(agents)}
-    brs: dict[str, float] = {}
-    for i, agent in enumerate(agents):
-        table = learn_best_response(
-            sampler, policy, machines[i], i, horizon=horizon, steps=br_steps, exploration=exploration,
-            learning_rate=learning_rate, rng=rng,
-        )
-        with sampler.phase("evaluation"):
-            returns = [rollout(k, [machines[i]], _GreedyResponse(table, i))[0] for k in range(episodes)]
-        brs[str(agent)] = float(np.mean(returns))
-    return Evaluation.of(
-        scores, brs, "learned",
-        samples=int(sampler.steps),
-        details={"episodes": int(episodes), "br_steps": int(br_steps), "samples_by_phase": dict(sampler.by_phase)},
-    )
 
 
 class _GreedyResponse:
