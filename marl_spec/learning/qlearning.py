@@ -217,86 +217,141 @@ def learn_edge_policies(
     for draw.
     """
     budget = config.edge_steps
-    num_envs = _num_envs(envs, budget)
-    eps, lr, gamma, cap = config.exploration, config.learning_rate, config.discount, config.episode_cap
+    lr, gamma, cap = config.learning_rate, config.discount, config.episode_cap
     num_actions = len(sampler.joint_actions)
     bank = _bank(sampler, tasks)
     q = RowIndex(num_actions)
-    draws: dict[int, _StartDraws] = {}  # the edges that learn, by task index
-    start_sid, start_gid, start_row, start_at = [], [], [], {}  # every edge's starts, concatenated
-    slots = []  # (edge, start indices) of the first episodes
-    offset = 0
-    for edge, task in enumerate(tasks):
-        ids = np.array([sampler.index(s) for s in task.starts], dtype=np.int64)
-        gid = bank.start(np.full(len(ids), edge, dtype=np.int64), ids)
-        d = _StartDraws(ids, bank.status[gid] == RUNNING, rng)
-        if not d.running.any() or budget <= 0:
-            continue
-        draws[edge] = d
-        start_sid.append(ids), start_gid.append(gid), start_row.append(q.rows(ids, gid))
-        start_at[edge] = offset
-        offset += len(ids)
-        first = d.draw(num_envs)
-        slots.append((edge, first + start_at[edge]))
+    starts = _Starts.of(sampler, tasks, bank, q, rng, budget, _num_envs(envs, budget))
+    slots = starts.first_slots(len(tasks))
     steps = np.zeros(len(tasks), dtype=np.int64)
-    if slots:
-        starts_sid, starts_gid, starts_row = (np.concatenate(x) for x in (start_sid, start_gid, start_row))
-        picks = np.concatenate([p for _, p in slots])
-        owner = np.concatenate([np.full(len(p), e, dtype=np.int64) for e, p in slots])
-        rank = np.concatenate([np.arange(len(p)) for _, p in slots])  # slot index within its edge
-        # slot state: game state id, monitor (global) id, Q row of (state, monitor state), steps into the episode
-        sid, gid, row = starts_sid[picks], starts_gid[picks], starts_row[picks]
-        age = np.zeros(len(sid), dtype=np.int64)
-        width = np.bincount(owner, minlength=len(tasks))
-    else:
-        sid = np.zeros(0, dtype=np.int64)
-    while len(sid):
+    while len(slots.sid):
         left = budget - steps
-        if (left < width).any():  # an edge's last batch: only as many steps as its budget has left
-            keep = rank < left[owner]
-            sid, gid, row, age, owner, rank = sid[keep], gid[keep], row[keep], age[keep], owner[keep], rank[keep]
-        k = len(sid)
-        acts = q.best[row]  # greedy: ties → lowest index, as row.index(max(row))
-        # ε-greedy from one uniform u per slot: explore iff u < ε, and then u/ε is again
-        # uniform on [0, 1), so ⌊(u/ε)·|A|⌋ is a uniform random joint action
-        u = rng.random(k)
-        explore = np.flatnonzero(u < eps)
-        if len(explore):
-            acts[explore] = np.minimum((u[explore] * (num_actions / eps)).astype(np.int64), num_actions - 1)
-        nxt = sampler.sample_batch(sid, acts)
-        width = np.bincount(owner, minlength=len(tasks))
-        steps += width
-        gid2 = bank.step(gid, nxt)
+        if (left < slots.width).any():  # an edge's last batch: only as many steps as its budget has left
+            slots = slots.kept(slots.rank < left[slots.owner])
+        acts = _epsilon_greedy(q, slots.row, rng, config.exploration, num_actions)
+        nxt = sampler.sample_batch(slots.sid, acts)
+        steps += slots.width
+        gid2 = bank.step(slots.gid, nxt)
         status = bank.status[gid2]
         row2 = q.rows(nxt, gid2)  # (Q of a decided pair stays 0 forever: never a current state)
         running = status == RUNNING
         target = np.where(running, gamma * q.best_value[row2], status == ACHIEVED)
-        q.update(row, acts, target, lr)
-        age += 1
-        done = np.flatnonzero(~running | (age >= cap))
-        sid, gid, row = nxt, gid2, row2
+        q.update(slots.row, acts, target, lr)
+        slots.age += 1
+        done = np.flatnonzero(~running | (slots.age >= cap))
+        slots.sid, slots.gid, slots.row = nxt, gid2, row2
         ended = steps >= budget  # (an edge's episodes restart even then, as the sequential learner's do)
         if len(done):
-            done_owner = owner[done]  # (ascending: slots are edge after edge)
-            cuts = np.flatnonzero(done_owner[1:] != done_owner[:-1]) + 1
-            fresh = []
-            for lo, hi in zip([0, *cuts.tolist()], [*cuts.tolist(), len(done)]):
-                edge = int(done_owner[lo])
-                got = draws[edge].draw(hi - lo)
-                if len(got) < hi - lo:  # nothing left to learn: stop as the sequential learner does
-                    ended[edge] = True
-                    continue
-                fresh.append((done[lo:hi], got + start_at[edge]))
-            if fresh:
-                at = np.concatenate([n for n, _ in fresh])
-                picks = np.concatenate([g for _, g in fresh])
-                sid[at], gid[at], row[at], age[at] = starts_sid[picks], starts_gid[picks], starts_row[picks], 0
-        if ended[owner].any():
-            keep = ~ended[owner]
-            sid, gid, row, age, owner, rank = sid[keep], gid[keep], row[keep], age[keep], owner[keep], rank[keep]
-            width = np.bincount(owner, minlength=len(tasks))
+            starts.restart(slots, done, ended)
+        if ended[slots.owner].any():
+            slots = slots.kept(~ended[slots.owner])
     tables = _greedy_tables(sampler, bank, q, len(tasks))
     return [EdgePolicy(table=tables[e], default=default, steps=int(steps[e])) for e in range(len(tasks))]
+
+
+def _epsilon_greedy(
+    q: RowIndex, row: npt.NDArray[np.int64], rng: np.random.Generator, eps: float, num_actions: int
+) -> npt.NDArray[np.int64]:
+    """Each slot's joint action: greedy in its Q row (ties → lowest index, as row.index(max(row))), or
+    from one uniform u per slot: explore iff u < ε, and then u/ε is again uniform on [0, 1), so
+    ⌊(u/ε)·|A|⌋ is a uniform random joint action."""
+    acts = q.best[row]
+    u = rng.random(len(row))
+    explore = np.flatnonzero(u < eps)
+    if len(explore):
+        acts[explore] = np.minimum((u[explore] * (num_actions / eps)).astype(np.int64), num_actions - 1)
+    return acts
+
+
+@dataclass
+class _Slots:
+    """The learning slots of every edge, edge after edge: game state id, monitor (global) id, Q row of
+    (state, monitor state), steps into the episode, the edge and the slot's index within its edge."""
+
+    sid: npt.NDArray[np.int64]
+    gid: npt.NDArray[np.int64]
+    row: npt.NDArray[np.int64]
+    age: npt.NDArray[np.int64]
+    owner: npt.NDArray[np.int64]
+    rank: npt.NDArray[np.int64]
+    num_edges: int
+
+    @property
+    def width(self) -> npt.NDArray[np.int64]:
+        """The slots of each edge."""
+        return np.bincount(self.owner, minlength=self.num_edges)
+
+    def kept(self, keep: npt.NDArray[np.bool_]) -> _Slots:
+        """The slots of ``keep``."""
+        return _Slots(self.sid[keep], self.gid[keep], self.row[keep], self.age[keep], self.owner[keep], self.rank[keep],
+                      self.num_edges)
+
+
+@dataclass
+class _Starts:
+    """Every learning edge's start states (concatenated: game state id, monitor id, Q row), the start
+    draws of each (by task index), where its starts begin, and the first episodes' picks."""
+
+    draws: dict[int, _StartDraws]
+    start_at: dict[int, int]
+    sid: npt.NDArray[np.int64]
+    gid: npt.NDArray[np.int64]
+    row: npt.NDArray[np.int64]
+    first: list[tuple[int, npt.NDArray[np.int64]]]  # (edge, start indices) of the first episodes
+
+    @classmethod
+    def of(
+        cls, sampler: Sampler, tasks: Sequence[EdgeTask], bank: MonitorBank, q: RowIndex, rng: np.random.Generator,
+        budget: int, num_envs: int,
+    ) -> _Starts:
+        draws: dict[int, _StartDraws] = {}
+        start_at: dict[int, int] = {}
+        sids, gids, rows, first = [], [], [], []
+        offset = 0
+        for edge, task in enumerate(tasks):
+            ids = np.array([sampler.index(s) for s in task.starts], dtype=np.int64)
+            gid = bank.start(np.full(len(ids), edge, dtype=np.int64), ids)
+            d = _StartDraws(ids, bank.status[gid] == RUNNING, rng)
+            if not d.running.any() or budget <= 0:
+                continue
+            draws[edge] = d
+            sids.append(ids), gids.append(gid), rows.append(q.rows(ids, gid))
+            start_at[edge] = offset
+            offset += len(ids)
+            first.append((edge, d.draw(num_envs) + start_at[edge]))
+        sid, gid, row = (np.concatenate(x) if x else np.zeros(0, dtype=np.int64) for x in (sids, gids, rows))
+        return cls(draws, start_at, sid, gid, row, first)
+
+    def first_slots(self, num_edges: int) -> _Slots:
+        """The slots of the first episodes (none when no edge learns)."""
+        if not self.first:
+            empty = np.zeros(0, dtype=np.int64)
+            return _Slots(empty, empty, empty, empty, empty, empty, num_edges)
+        picks = np.concatenate([p for _, p in self.first])
+        owner = np.concatenate([np.full(len(p), e, dtype=np.int64) for e, p in self.first])
+        rank = np.concatenate([np.arange(len(p)) for _, p in self.first])  # slot index within its edge
+        sid, gid, row = self.sid[picks], self.gid[picks], self.row[picks]
+        return _Slots(sid, gid, row, np.zeros(len(sid), dtype=np.int64), owner, rank, num_edges)
+
+    def restart(self, slots: _Slots, done: npt.NDArray[np.int64], ended: npt.NDArray[np.bool_]) -> None:
+        """Start new episodes in the slots ``done`` (ascending), in place; an edge whose draws have
+        nothing left to learn is marked in ``ended`` (it stops as the sequential learner does)."""
+        done_owner = slots.owner[done]  # (ascending: slots are edge after edge)
+        cuts = np.flatnonzero(done_owner[1:] != done_owner[:-1]) + 1
+        fresh = []
+        for lo, hi in zip([0, *cuts.tolist()], [*cuts.tolist(), len(done)]):
+            edge = int(done_owner[lo])
+            got = self.draws[edge].draw(hi - lo)
+            if len(got) < hi - lo:
+                ended[edge] = True
+                continue
+            fresh.append((done[lo:hi], got + self.start_at[edge]))
+        if fresh:
+            at = np.concatenate([n for n, _ in fresh])
+            picks = np.concatenate([g for _, g in fresh])
+            slots.sid[at], slots.gid[at], slots.row[at], slots.age[at] = (
+                self.sid[picks], self.gid[picks], self.row[picks], 0
+            )
 
 
 def _greedy_tables(sampler: Sampler, bank: MonitorBank, q: RowIndex, n: int) -> list[dict[tuple[EnvState, tuple[int, ...]], int]]:
