@@ -165,8 +165,8 @@ class Backup:
         )
 
     def _choose(
-        self, step: _Step, nodes: npt.NDArray[np.int64], expect: npt.NDArray[np.float64], upper: npt.NDArray[np.float64],
-        basis: npt.NDArray[np.float64], scale: npt.NDArray[np.float64],
+        self, step: _Step, nodes: npt.NDArray[np.int64], expect: npt.NDArray[np.float64],
+        upper: npt.NDArray[np.float64], basis: npt.NDArray[np.float64], scale: npt.NDArray[np.float64],
     ) -> _Choice:
         """The best action per (node, option) of ``nodes`` when the constraints and promises are kept on
         ``expect`` (per pair, with option 0 on every child; ``upper`` the most any assignment gives),
@@ -327,7 +327,8 @@ class _Pairs:
             # the pairs of ``nodes``: every pair when they are all the layer's nodes (read only, no copy)
             return a if len(nodes) == len(step.r) else a[pairs]
 
-        node_of_pair, theta, ex, up, pair_ok = at(step.node_of_pair), at(step.theta), at(expect), at(upper), at(step.pair_ok)
+        node_of_pair, theta, ex, up = at(step.node_of_pair), at(step.theta), at(expect), at(upper)
+        pair_ok = at(step.pair_ok)
         return cls(
             nodes=nodes, pairs=pairs, node_of_pair=node_of_pair, theta=theta, expect=ex, upper=up,
             ok=pair_ok & rows_all(theta <= ex), hope=pair_ok & rows_all(theta <= up + 1e-12),

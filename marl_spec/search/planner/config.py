@@ -78,7 +78,7 @@ class PlannerConfig:
             if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < least:
                 raise ValueError(f"planner.{name} must be an integer ≥ {least}, got {value!r}")
         if not isinstance(self.levels, tuple) or not all(_number_in(w, 0.0, 1.0) for w in self.levels):
-            raise ValueError(f"planner.levels must be a tuple of numbers in [0, 1] (promise levels), got {self.levels!r}")
+            raise ValueError(f"planner.levels must be a tuple of numbers in [0, 1], got {self.levels!r}")
         fraction = self.margin_fraction
         if fraction is not None and not (_number_in(fraction, 0.0, 1.0) and fraction > 0):
             raise ValueError(f"planner.margin_fraction must be in (0, 1] or None (by the model), got {fraction!r}")

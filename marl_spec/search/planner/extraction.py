@@ -49,9 +49,10 @@ def extract_candidates(
     discounted welfare) first, then best welfare on M̃."""
     root = options[0]
     assert root.values is not None and root.canon is not None and root.objective is not None
+    objective, values = root.objective[0], root.values[0]
     order = sorted(
         (o for o in range(len(targets)) if root.valid[0, o]),
-        key=lambda o: (-round(float(root.objective[0, o]), 12), -round(float(root.values[0, o].sum()), 12), o),  # type: ignore[index]
+        key=lambda o: (-round(float(objective[o]), 12), -round(float(values[o].sum()), 12), o),
     )
     out: list[PlannedCandidate] = []
     seen: set[tuple[float, ...]] = set()
@@ -62,7 +63,8 @@ def extract_candidates(
         seen.add(key)
         tgt = targets[o]
         desc = "best welfare" if tgt is None else f"best welfare with J[{agents[tgt[0]]}] ≥ {tgt[1]:g}"
-        policy = PlannedPolicy(agents, model.joint_actions, _plan_tables(model, layers, options, int(root.canon[0, o])), default=0, description=desc)
+        tables = _plan_tables(model, layers, options, int(root.canon[0, o]))
+        policy = PlannedPolicy(agents, model.joint_actions, tables, default=0, description=desc)
         scores = {str(a): float(v) for a, v in zip(agents, root.values[0, o])}
         out.append(
             PlannedCandidate(
@@ -119,7 +121,9 @@ def _plan_tables(model: EmpiricalGame, layers: list[Layer], options: list[Option
         sel = exc_t[t]
         owner = opt.exc_owner[sel]  # type: ignore[index]
         i, o = owner // num_o, owner % num_o
-        e_plan.append(np.where(o == 0, offsets[t] + np.searchsorted(nodes, i), ext_start[t] + np.searchsorted(extras, owner)))
+        e_plan.append(
+            np.where(o == 0, offsets[t] + np.searchsorted(nodes, i), ext_start[t] + np.searchsorted(extras, owner))
+        )
         e_state.append(layers[t + 1].s[opt.exc_child[sel]])  # type: ignore[index]
         e_opt.append(opt.exc_option[sel])  # type: ignore[index]
     cat = np.concatenate

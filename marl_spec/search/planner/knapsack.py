@@ -47,7 +47,9 @@ def _segments(keys: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
     return np.concatenate([[0], np.nonzero(np.diff(keys))[0] + 1])
 
 
-def _first_max(values: npt.NDArray[np.float64], starts: npt.NDArray[np.int64]) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
+def _first_max(
+    values: npt.NDArray[np.float64], starts: npt.NDArray[np.int64]
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
     """Per segment (``starts``): the maximum and the position of its first occurrence (argmax's rule)."""
     best = np.maximum.reduceat(values, starts)
     seg = np.repeat(np.arange(len(starts)), np.diff(np.append(starts, len(values))))

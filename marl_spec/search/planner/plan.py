@@ -60,7 +60,9 @@ def plan_candidates(
     samples, unseen = pair_samples(model)
     if not config.smoothing:
         unseen = np.zeros_like(unseen)
-    theta, theta_p = incentive_thresholds(model, layers, tops, samples, m, float(margin) - TOLERANCE, float(config.confidence))
+    theta, theta_p = incentive_thresholds(
+        model, layers, tops, samples, m, float(margin) - TOLERANCE, float(config.confidence)
+    )
     binding = [j for j in range(n) if any(bool(np.any(th[:, j] > 0.0)) for th in theta)]
     targets: list[tuple[int, float] | None] = [None] + [(j, w) for j in binding for w in config.levels]
     num_o = len(targets)
@@ -82,7 +84,8 @@ def plan_candidates(
         "binding_agents": [str(agents[j]) for j in binding], "options": num_o,
     }
     backup = Backup(
-        n, num_a, reward, targets, binding, tuple(config.levels), float(config.discount), config, stats, samples, unseen,
+        n, num_a, reward, targets, binding, tuple(config.levels), float(config.discount), config, stats, samples,
+        unseen,
     )
     trans: sp.csr_matrix | None = None
     for t in range(horizon - 1, -1, -1):

@@ -38,7 +38,9 @@ class Layer:
     nbr_child: npt.NDArray[np.int64] | None = None  # (E,) those successors (nodes of layer t + 1)
 
 
-def forward_layers(model: EmpiricalGame, rms: Sequence[RewardMachine], labels: Sequence[npt.NDArray[np.int64]]) -> list[Layer]:
+def forward_layers(
+    model: EmpiricalGame, rms: Sequence[RewardMachine], labels: Sequence[npt.NDArray[np.int64]]
+) -> list[Layer]:
     """Every (s, q⃗) reachable from (s₀, q⃗₀) in M̃ under any joint actions, per t = 0 … H."""
     n = len(rms)
     num_s, num_a = model.num_states, model.num_joint_actions

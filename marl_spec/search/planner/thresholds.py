@@ -67,7 +67,8 @@ def incentive_thresholds(
         theta.append(np.stack([best_other(w, model.action_sizes, j).ravel() for j, w in enumerate(after)], axis=1) - m)
         if raise_w is not None:
             high = [w + raise_w[j][t][layer.s, :, layer.q[:, j]] for j, w in enumerate(after)]
-            theta_p.append(np.stack([best_other(w, model.action_sizes, j).ravel() for j, w in enumerate(high)], axis=1) - m_full)
+            worst = [best_other(w, model.action_sizes, j).ravel() for j, w in enumerate(high)]
+            theta_p.append(np.stack(worst, axis=1) - m_full)
     return theta, theta_p
 
 
@@ -82,7 +83,8 @@ def _deviation_errors(
     idx = np.broadcast_to(top.next_q.T[:, None, :], (num_s, num_a, num_q))
     scale = beta / np.sqrt(np.maximum(samples, 1.0)).reshape(num_s, num_a, 1)
     for t in range(horizon):
-        sq = np.take_along_axis(np.asarray(model.matrix @ top.values[t + 1] ** 2).reshape(num_s, num_a, num_q), idx, axis=2)
+        mean_sq = np.asarray(model.matrix @ top.values[t + 1] ** 2).reshape(num_s, num_a, num_q)
+        sq = np.take_along_axis(mean_sq, idx, axis=2)
         out[t] = np.sqrt(np.maximum(sq - top.after[t] ** 2, 0.0)) * scale
     return out
 

@@ -25,17 +25,18 @@ def test_the_margin_fraction_follows_the_model_unless_it_is_set() -> None:
     assert search_config(game, None, {"model": "exact"}).planner.margin_fraction == EXACT_MARGIN_FRACTION == 1.0
     chosen = PlannerConfig(margin_fraction=0.5)
     assert search_config(game, None, {"model": "exact", "planner": chosen}).planner == chosen
-    assert PlannerConfig().fraction_on(exact=True) == 1.0 and PlannerConfig(margin_fraction=0.3).fraction_on(True) == 0.3
+    assert PlannerConfig().fraction_on(exact=True) == 1.0
+    assert PlannerConfig(margin_fraction=0.3).fraction_on(exact=True) == 0.3
 
 
 def test_the_planner_settings_are_used_recorded_whole_and_read_back() -> None:
     sc = games.scenario("single-lane", 4)
     result = high_nash_search(sc.game, sc.specs, model="exact", planner=PlannerConfig(levels=(), swap_rounds=2))
     recorded = json.loads(json.dumps(result.to_json(include_policy=False)))["config"]["planner"]
-    assert recorded == {**dataclasses.asdict(PlannerConfig(levels=(), swap_rounds=2, margin_fraction=1.0)), "levels": []}
+    ran = PlannerConfig(levels=(), swap_rounds=2, margin_fraction=1.0)  # margin_fraction unset: the true model's
+    assert recorded == {**dataclasses.asdict(ran), "levels": []}
     assert all(c["planner"]["options"] == 1 for c in result.candidates)  # no promise level: option 0 only
-    again = search_config(sc.game, None, {"model": "exact", "planner": recorded})
-    assert again.planner == PlannerConfig(levels=(), swap_rounds=2, margin_fraction=1.0)
+    assert search_config(sc.game, None, {"model": "exact", "planner": recorded}).planner == ran
 
 
 @pytest.mark.parametrize(
@@ -90,4 +91,5 @@ def test_the_planner_is_set_by_its_own_flags_and_recorded(tmp_path: Path) -> Non
     assert record["settings"]["planner"] == expected
     argv[argv.index("--planner-levels") + 1: argv.index("--planner-levels") + 1] = ["0.1", "0.5"]
     assert main([*argv, "--planner-margin-fraction", "0.8"]) == 0
-    assert json.loads(out.read_text())["config"]["planner"] == {**expected, "levels": [0.1, 0.5], "margin_fraction": 0.8}
+    planner = json.loads(out.read_text())["config"]["planner"]
+    assert planner == {**expected, "levels": [0.1, 0.5], "margin_fraction": 0.8}
