@@ -115,6 +115,10 @@ class Backup:
         self, layer: Layer, child: Options, trans: sp.csr_matrix, theta: npt.NDArray[np.float64],
         theta_p: npt.NDArray[np.float64] | None,
     ) -> Options:
+        """The options of ``layer`` (t) from those of its children ``child`` (t + 1), ``trans`` the
+        pair → child matrix, ``theta`` the thresholds θ^j_t per pair and ``theta_p`` the pessimistic
+        ones (None: β = 0). With β > 0 the constraints are kept on the pessimistic values first and,
+        at nodes where no plan keeps them, on M̃ as estimated."""
         n, num_a, num_o = self.n, self.num_a, len(self.targets)
         assert child.values is not None and child.low is not None and child.objective is not None
         num_n = len(layer.s)
@@ -321,6 +325,7 @@ class _Pairs:
         cls, step: _Step, nodes: npt.NDArray[np.int64], expect: npt.NDArray[np.float64],
         upper: npt.NDArray[np.float64], num_a: int,
     ) -> _Pairs:
+        """The pairs of ``nodes``, with the thresholds and expectations at their positions."""
         pairs = (nodes[:, None] * num_a + np.arange(num_a)[None, :]).ravel()  # global pair indices
 
         def at(a: npt.NDArray[Any]) -> npt.NDArray[Any]:
