@@ -3,6 +3,7 @@ true model, a rejected top candidate, determinism, and argument errors."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import pytest
@@ -11,7 +12,7 @@ import games
 from marl_spec import GameCapabilityError
 from marl_spec.evaluation import exact_scores
 from marl_spec.policy import policy_from_json
-from marl_spec.search import SearchResult, high_nash_search
+from marl_spec.search import PlannerConfig, SearchResult, high_nash_search
 
 SMALL = dict(edge_steps=4000, rollouts=200, samples_per_pair=400, candidates="paths")
 
@@ -176,7 +177,9 @@ def test_a_search_config_passed_whole_gives_the_run_of_its_fields_as_overrides()
     whole = high_nash_search(sc.game, sc.specs, config, seed=2)
     fields = {"epsilon": 0.1, "samples_per_pair": 60, "candidates": "paths", "edge_steps": 1500, "rollouts": 50}
     assert _record(whole) == _record(high_nash_search(sc.game, sc.specs, seed=2, **fields))
-    assert whole.config == {**SearchConfig(**fields).__dict__, "estimation": whole.config["estimation"]}
+    nested = {"estimation": whole.config["estimation"], "planner": whole.config["planner"]}
+    assert whole.config == {**SearchConfig(**fields).__dict__, **nested}
+    assert whole.config["planner"] == dataclasses.asdict(PlannerConfig(margin_fraction=0.5))  # unset: M̃'s
     # overrides replace the config's fields
     assert high_nash_search(sc.game, sc.specs, config, seed=2, epsilon=0.2).config["epsilon"] == 0.2
 
