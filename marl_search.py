@@ -46,6 +46,16 @@ def _on_signal(signum: int, frame: FrameType | None) -> None:
         raise KeyboardInterrupt if signum == signal.SIGINT else _Terminated
 
 
+def _unraisable(unraisable: sys.UnraisableHookArgs) -> None:
+    """An exception Python swallowed: a signal's is not printed ("Exception ignored in ..."), it is
+    in ``_received`` and reported once the import is over."""
+    if not isinstance(unraisable.exc_value, (KeyboardInterrupt, _Terminated)):
+        _previous_unraisable(unraisable)
+
+
+_previous_unraisable = sys.unraisablehook
+
+
 def _note(signum: int, frame: FrameType | None) -> None:
     _received.append(signum)
 
@@ -70,6 +80,7 @@ def main() -> int:
     """Entry point of ``marl-search``."""
     for sig in _SIGNALS:
         signal.signal(sig, _on_signal)
+    sys.unraisablehook = _unraisable
     try:
         try:
             from marl_spec.cli import main as cli_main

@@ -390,8 +390,9 @@ def run_command(func: Callable[[], int], *, debug: bool, prog: str = "marl-searc
 
     SIGTERM and SIGINT raise ``Terminated`` and ``KeyboardInterrupt`` in the main thread, except
     where Python would swallow the exception (``swallows_exceptions``): there the signal is sent
-    again 10 ms later. A signal whose exception was swallowed all the same is reported when the
-    command returns: a signal is never lost.
+    again 10 ms later, as it is when Python swallowed its exception all the same (through
+    ``sys.unraisablehook``: a gc callback). A signal whose exception was lost anyway is reported
+    when the command returns: a signal is never lost.
     """
     received: list[int] = []
     main_thread = _in_main_thread()  # signal handlers can be installed from the main thread only
@@ -404,10 +405,21 @@ def run_command(func: Callable[[], int], *, debug: bool, prog: str = "marl-searc
             return
         raise _signal_exception(signum)
 
+    previous_hook = sys.unraisablehook
+
+    def on_unraisable(unraisable: Any) -> None:
+        """Python swallowed an exception (a gc callback, a ``__del__``, a weakref callback): when it is
+        a signal's, it is sent again instead of printed as "Exception ignored in ..." and lost."""
+        if relay is not None and received and isinstance(unraisable.exc_value, (KeyboardInterrupt, Terminated)):
+            relay.send_again(received[-1])
+            return
+        previous_hook(unraisable)
+
     previous: dict[int, Any] = {}
     if main_thread:
         # Ctrl-C (or kill -INT) interrupts even when the shell started us with SIGINT ignored
         previous = {sig: signal.signal(sig, on_signal) for sig in _SIGNAL_EXIT}
+        sys.unraisablehook = on_unraisable
     try:
         code = _outcome(func, debug, prog, received)
     finally:
@@ -417,6 +429,8 @@ def run_command(func: Callable[[], int], *, debug: bool, prog: str = "marl-searc
             relay.close()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+        if main_thread:
+            sys.unraisablehook = previous_hook
     if received and code not in _SIGNAL_EXIT.values():  # its exception was swallowed, or it came last
         signum = signal.Signals(received[0])
         _report(prog, "interrupted (SIGINT)" if signum == signal.SIGINT else "terminated (SIGTERM)", False, prefix="")

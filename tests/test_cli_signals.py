@@ -95,3 +95,32 @@ def test_a_signal_where_its_exception_would_be_swallowed_is_not_lost(
     err = capsys.readouterr().err
     assert err.strip().splitlines() == [MESSAGE[signum]] and "Exception ignored" not in err
     time.sleep(0.05)  # a timer that would send the signal again has fired by now (into pytest's handlers)
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_whose_exception_a_gc_callback_swallowed_is_sent_again(
+    signum: signal.Signals, capsys: pytest.CaptureFixture[str]
+) -> None:
+    fired: list[bool] = []
+
+    def callback(phase: str, info: dict[str, int]) -> None:  # Python prints and drops what a gc callback raises
+        if phase == "start" and not fired:
+            fired.append(True)
+            os.kill(os.getpid(), signum)
+            for _ in range(1000):  # the handler runs here and raises: swallowed by the collector
+                pass
+
+    def command() -> int:
+        gc.callbacks.append(callback)
+        try:
+            gc.collect()
+        finally:
+            gc.callbacks.remove(callback)
+        deadline = time.monotonic() + 2.0
+        while time.monotonic() < deadline:
+            time.sleep(0.005)
+        pytest.fail("the swallowed signal was not sent again")
+
+    assert run_command(command, debug=False) == CODE[signum]
+    err = capsys.readouterr().err
+    assert err.strip().splitlines() == [MESSAGE[signum]] and "Exception ignored" not in err
