@@ -36,6 +36,7 @@ from ..certificate.forecast import forecast_samples
 from ..certificate.support_problem import robust_problem_of
 from ..evaluation.result import Evaluation
 from ..graph.abstract import abstract_graph
+from ..jsonio import to_jsonable
 from ..learning.config import QLearningConfig
 from ..markov.empirical import EmpiricalGame
 from ..markov.estimate import certified_delta, pac_samples_per_pair
@@ -62,7 +63,7 @@ from .verify import CandidateVerdict, punishment_strategy, verify_candidate, ver
 
 __all__ = [
     "high_nash_search", "search_config", "search_context", "Proposals", "Outcome", "certified_outcome",
-    "search_result", "default_sources", "rank_on_model", "algorithm_name", "exact_certificate",
+    "search_result", "recorded_config", "default_sources", "rank_on_model", "algorithm_name", "exact_certificate",
     "exact_evaluation",
 ]
 
@@ -313,7 +314,7 @@ def search_result(
         requested_delta=context.config.delta,
         samples_per_pair=estimate.samples_per_pair,
         punishments_pure=outcome.policy.all_pure if outcome.policy is not None else None,
-        config=dataclasses.asdict(context.config),
+        config=recorded_config(context.config),
         seed=seed if isinstance(seed, int) else None,
         stats={
             "model_states": model.num_states,
@@ -332,6 +333,15 @@ def search_result(
         specs={str(a): str(s) for a, s in context.specs.items()},
         game=str(getattr(game, "metadata", {}).get("name", type(game).__name__)),
     )
+
+
+def recorded_config(config: SearchConfig) -> dict[str, Any]:
+    """``config`` whole as a record keeps it: plain JSON values, a nested setting's tuple as a list
+    (``planner.levels``), so a result in memory holds what its file holds."""
+    return {
+        name: {k: to_jsonable(v) for k, v in value.items()} if isinstance(value, dict) else to_jsonable(value)
+        for name, value in dataclasses.asdict(config).items()
+    }
 
 
 @dataclass(frozen=True)

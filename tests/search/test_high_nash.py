@@ -179,7 +179,8 @@ def test_a_search_config_passed_whole_gives_the_run_of_its_fields_as_overrides()
     assert _record(whole) == _record(high_nash_search(sc.game, sc.specs, seed=2, **fields))
     nested = {"estimation": whole.config["estimation"], "planner": whole.config["planner"]}
     assert whole.config == {**SearchConfig(**fields).__dict__, **nested}
-    assert whole.config["planner"] == dataclasses.asdict(PlannerConfig(margin_fraction=0.5))  # unset: M̃'s
+    ran = PlannerConfig(margin_fraction=0.5)  # unset: M̃'s
+    assert whole.config["planner"] == {**dataclasses.asdict(ran), "levels": list(ran.levels)}  # as its file holds it
     # overrides replace the config's fields
     assert high_nash_search(sc.game, sc.specs, config, seed=2, epsilon=0.2).config["epsilon"] == 0.2
 
