@@ -22,7 +22,7 @@ from .config import TOLERANCE, PlannerConfig
 from .knapsack import repair, rows_all
 from .reachability import Layer
 
-__all__ = ["Backup", "Options"]
+__all__ = ["Backup", "Options", "last_options"]
 
 
 @dataclass
@@ -42,6 +42,24 @@ class Options:
     exc_child: npt.NDArray[np.int64] | None = None  # (X,) child node in layer t + 1
     exc_option: npt.NDArray[np.int64] | None = None  # (X,) its canonical option (never 0)
 
+
+
+def last_options(
+    last: Layer, reward: Sequence[npt.NDArray[np.int64]], targets: Sequence[tuple[int, float] | None]
+) -> Options:
+    """The options of layer H: the last reward r^j only, so every option of a node is the same (empty)
+    plan, valid where it keeps the option's promise r^j ≥ w."""
+    n, num_o = len(reward), len(targets)
+    r_h = np.stack([reward[j][last.s, last.q[:, j]] for j in range(n)], axis=1).astype(np.float64)
+    valid = np.ones((len(last.s), num_o), dtype=bool)
+    for o, tgt in enumerate(targets):
+        if tgt is not None:
+            valid[:, o] = r_h[:, tgt[0]] >= tgt[1] - TOLERANCE
+    values_h = np.repeat(r_h[:, None, :], num_o, axis=1)
+    return Options(
+        values=values_h, low=values_h, valid=valid,
+        objective=np.repeat(r_h.sum(axis=1)[:, None], num_o, axis=1), canon=np.where(valid, 0, -1),
+    )
 
 
 @dataclass

@@ -13,7 +13,7 @@ from ...markov.empirical import EmpiricalGame
 from ...nash.minmax import PunisherValues
 from ...spectrl.reward_machine import RewardMachine
 from ...types import ProgressCallback
-from .backup import Backup, Options
+from .backup import Backup, Options, last_options
 from .config import TOLERANCE, PlannerConfig
 from .extraction import PlannedCandidate, extract_candidates
 from .reachability import forward_layers, layer_transitions, same_transitions
@@ -66,19 +66,8 @@ def plan_candidates(
     binding = [j for j in range(n) if any(bool(np.any(th[:, j] > 0.0)) for th in theta)]
     targets: list[tuple[int, float] | None] = [None] + [(j, w) for j in binding for w in config.levels]
     num_o = len(targets)
-    # t = H: the last reward only; every option of a node is the same (empty) plan
-    last = layers[horizon]
-    r_h = np.stack([reward[j][last.s, last.q[:, j]] for j in range(n)], axis=1).astype(np.float64)
-    valid = np.ones((len(last.s), num_o), dtype=bool)
-    for o, tgt in enumerate(targets):
-        if tgt is not None:
-            valid[:, o] = r_h[:, tgt[0]] >= tgt[1] - TOLERANCE
     options: list[Options] = [None] * (horizon + 1)  # type: ignore[list-item]
-    values_h = np.repeat(r_h[:, None, :], num_o, axis=1)
-    options[horizon] = Options(
-        values=values_h, low=values_h, valid=valid,
-        objective=np.repeat(r_h.sum(axis=1)[:, None], num_o, axis=1), canon=np.where(valid, 0, -1),
-    )
+    options[horizon] = last_options(layers[horizon], reward, targets)
     stats: dict[str, Any] = {
         "nodes": int(sum(len(layer.s) for layer in layers)), "edges": 0, "infeasible_pairs": 0,
         "binding_agents": [str(agents[j]) for j in binding], "options": num_o,
