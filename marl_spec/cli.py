@@ -334,20 +334,15 @@ def _check_result_scenario(path: str, sc: Any) -> None:
     """The result file at ``path`` is of scenario ``sc``: its game and spec fields, the specs it
     records and those its policy was computed for (``CliError`` naming both when not)."""
     from .errors import PolicyFormatError
-    from .policy import check_policy_specs
     from .run_result import record_scenario
-    from .viz.common import load_result
+    from .viz.common import check_result_specs, load_result
 
     data = load_result(path)
     theirs = find_scenario(*record_scenario(data))
     if (theirs.name, theirs.k, theirs.variant) != (sc.name, sc.k, sc.variant):
         raise CliError(f"--result {path!r} is a result of {theirs.title}, not of {sc.title}")
-    recorded = data.get("specs")
     try:
-        if isinstance(recorded, Mapping):
-            check_policy_specs({"specs": list(recorded.values())}, sc.specs, sc.game)
-        if isinstance(data.get("policy"), Mapping):
-            check_policy_specs(data["policy"], sc.specs, sc.game)
+        check_result_specs(data, sc.specs, sc.game)
     except PolicyFormatError as exc:
         raise CliError(f"--result {path!r} names {sc.title}, but {exc}") from None
 

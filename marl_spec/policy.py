@@ -332,7 +332,8 @@ def policy_from_json(data: Mapping[str, Any], predicates: Any, *, specs: Any = N
 
 def check_policy_specs(data: Mapping[str, Any], specs: Any, predicates: Any) -> None:
     """The policy JSON ``data`` records the specs ``specs`` (agent → spec or text, or a sequence
-    in agent order), compared as parsed specs; nothing to compare when it records none.
+    in agent order), compared as parsed specs (as text when ``predicates`` is None); nothing to
+    compare when it records none.
 
     Raises:
         PolicyFormatError: ``policy.specs[i]``: the policy was computed for another spec.
@@ -349,8 +350,8 @@ def check_policy_specs(data: Mapping[str, Any], specs: Any, predicates: Any) -> 
         raise PolicyFormatError("policy.specs", f"policy.specs: the policy is for {len(stored)} agents' specs, "
                                 f"the game and specs given have {len(wanted)}")
 
-    def canonical(spec: Any) -> str:
-        return str(parse_spec(spec, predicates)) if isinstance(spec, str) else str(spec)
+    def canonical(spec: Any) -> str:  # as parsed when there are predicates to parse with, else as written
+        return str(parse_spec(spec, predicates)) if isinstance(spec, str) and predicates is not None else str(spec)
 
     for i, (theirs, ours) in enumerate(zip(stored, wanted)):
         if not isinstance(theirs, str):

@@ -13,6 +13,7 @@ from collections.abc import Mapping
 from typing import Any
 
 __all__ = [
+    "check_result_specs",
     "load_policy_record",
     "load_result",
     "resolve_agent",
@@ -29,16 +30,35 @@ def load_result(result: str | os.PathLike[str] | Mapping[str, Any]) -> dict[str,
     Raises:
         ValueError: naming the file: missing, a folder, not UTF-8, not JSON, nested too deeply
             (``marl_spec.jsonio.read_json_file``) or not a JSON object.
+        TypeError: ``result`` is neither a path nor a mapping.
     """
     from ..jsonio import check_json_depth, read_json_file
 
     if isinstance(result, Mapping):
         check_json_depth(result, "the result")
         return dict(result)
+    if not isinstance(result, (str, os.PathLike)):
+        raise TypeError(f"a result must be a path or a loaded result JSON (a mapping), got {type(result).__name__}")
     data = read_json_file(result, "result file")
     if not isinstance(data, dict):
         raise ValueError(f"{str(result)!r} is not a result JSON (expected an object, got {type(data).__name__})")
     return data
+
+
+def check_result_specs(data: Mapping[str, Any], specs: Mapping[Any, Any], predicates: Any) -> None:
+    """The result record ``data`` is one of ``specs``: the specs it records (its ``specs`` field)
+    and those its policy was computed for, when it has them.
+
+    Raises:
+        PolicyFormatError: naming the agent whose spec differs.
+    """
+    from ..policy import check_policy_specs
+
+    recorded = data.get("specs")
+    if isinstance(recorded, Mapping):
+        check_policy_specs({"specs": list(recorded.values())}, specs, predicates)
+    if isinstance(data.get("policy"), Mapping):
+        check_policy_specs(data["policy"], specs, predicates)
 
 
 def load_policy_record(result: str | os.PathLike[str] | Mapping[str, Any], *, use: str) -> tuple[dict[str, Any], Any, Any]:

@@ -33,7 +33,7 @@ from ..graph.abstract import AbstractGraph, SafeSet
 from ..graph.product import ProductGraph, product_graph
 from ..types import AgentID
 from .colors import agent_color_hex
-from .common import load_result, save_figure
+from .common import check_result_specs, load_result, save_figure
 
 __all__ = ["GraphPicture", "graph_for", "draw_graph", "graph_layout"]
 
@@ -206,7 +206,8 @@ def graph_for(
             without ``agent``/``active`` its active set B is drawn.
 
     Raises:
-        ValueError: both ``agent`` and ``active``, or unknown agents.
+        ValueError: both ``agent`` and ``active``, or unknown agents; PolicyFormatError (a
+            ValueError): a result of other specs than ``specs``.
     """
     from ..graph.abstract import abstract_graph
 
@@ -219,6 +220,7 @@ def graph_for(
     candidate = None
     if result is not None:
         data = load_result(result)
+        check_result_specs(data, specs, None)  # a result of other specs has another graph
         accepted = [c for c in data.get("candidates", []) if c.get("accepted")]
         candidate = accepted[0] if accepted else None
         if candidate is None:

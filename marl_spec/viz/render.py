@@ -87,7 +87,9 @@ def render_rollout(
     """
     from ..run_result import record_scenario
     from ..scenarios import find_scenario
+    from ..validation import check_seed
 
+    check_seed(seed)
     data = load_result(result)
     game = find_scenario(*record_scenario(data)).game
     # every argument before the policy loads (seconds for a large one), any drawing library and the replay

@@ -20,6 +20,7 @@ from ..markov.protocols import RestorableGame
 from ..policy import JointPolicy, ReportsDeviator
 from ..spectrl.reward_machine import reward_machine
 from ..types import AgentID, EnvState
+from ..validation import check_seed
 from .common import resolve_agent
 
 __all__ = ["Rollout", "check_deviation", "rollout", "SATISFIED", "VIOLATED", "PENDING", "NOT_SATISFIED"]
@@ -128,6 +129,7 @@ def rollout(
     Raises:
         ValueError: an unknown agent, a negative step or an invalid action.
     """
+    check_seed(seed)
     agents = [str(a) for a in policy.agents]
     horizon = int(game.horizon if horizon is None else horizon)
     deviator = check_deviation(game, agents, deviate=deviate, deviation_step=deviation_step,

@@ -197,3 +197,19 @@ def test_render_loads_no_policy_before_its_arguments_are_checked(
     monkeypatch.setattr(render, "load_policy_record", lambda *a, **k: pytest.fail("loaded the policy first"))
     assert main(["render", str(result_file), "--out", str(tmp_path / "r.png"), *flags]) == 2
     assert _err_lines(capsys)[0].startswith("marl-search: error: ")
+
+
+def test_the_viz_api_refuses_results_and_seeds_by_name(intersection_result: dict[str, Any]) -> None:
+    import games
+    from marl_spec.errors import PolicyFormatError
+    from marl_spec.viz.common import load_result
+    from marl_spec.viz.graphs import graph_for
+
+    phi4 = games.scenario("intersection", 4)
+    with pytest.raises(PolicyFormatError, match="computed for"):  # a φ1 result on φ4's graph
+        graph_for(phi4.specs, result=intersection_result)
+    graph_for(games.scenario("intersection", 1).specs, result=intersection_result)
+    with pytest.raises(TypeError, match="a result must be a path or a loaded result JSON"):
+        load_result(5)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="seed must be an int >= 0"):
+        render.render_rollout(intersection_result, seed=-1)
