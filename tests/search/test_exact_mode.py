@@ -104,3 +104,23 @@ def test_bench_runs_the_exact_row(tmp_path: Path, capsys: pytest.CaptureFixture[
     record = json.loads((tmp_path / "runs/single-lane/phi1/high-nash-exact/seed0.json").read_text())
     assert record["status"] == "ok" and record["samples"] == 0 and record["welfare"] == pytest.approx(1.0)
     assert record["epsilon_min"] <= 0.05 and record["epsilon_bound"] == pytest.approx(record["epsilon_min"], abs=1e-9)
+
+
+def test_cli_run_with_model_exact_evaluates_with_the_searchs_own_exact_values(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """In exact mode J_j and dev_j are computed on M itself (Thm. 6.8): the command's evaluation is
+    those values, and they agree with an independent exact evaluation of the saved policy."""
+    from marl_spec.evaluation import exact_scores
+    from marl_spec.search import SearchResult
+
+    out = tmp_path / "run.json"
+    assert main(["run", "single-lane", "--spec", "4", "--model", "exact", "--quiet", "--out", str(out)]) == 0
+    record = json.loads(out.read_text())
+    sc = games.scenario("single-lane", 4)
+    ev = exact_scores(sc.game, sc.specs, SearchResult.from_json(record, sc.game).policy)
+    assert record["epsilon_min_method"] == "exact"
+    for agent, j in ev.scores.items():
+        assert record["scores"][agent] == pytest.approx(j, abs=1e-9)
+        assert record["best_response"][agent] == pytest.approx(ev.best_response[agent], abs=1e-9)
+    assert record["epsilon_min"] == pytest.approx(ev.epsilon_min, abs=1e-9)
