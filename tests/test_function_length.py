@@ -24,7 +24,7 @@ KNOWN: dict[str, int] = {
     "marl_spec/viz/graphs.py::draw_graph": 180,
     "marl_spec/baselines/maqrm.py::maqrm": 167,
     "marl_spec/baselines/nvi.py::nash_value_iteration": 133,
-    "marl_spec/viz/replay.py::rollout": 96,
+    "marl_spec/viz/replay.py::rollout": 84,
 }
 """Functions still to be cut into named steps (file::qualified name → their length today)."""
 

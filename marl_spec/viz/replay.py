@@ -143,7 +143,7 @@ def rollout(
     qs = {a: machines[a].initial for a in agents}
     q_before = dict(qs)  # the machines before reading the current state (what the best response reads)
     states, actions, planned, status, punished = [game.snapshot()], [], [], [], [None]
-    first_dev: int | None = None
+    dev = _Deviation(agents.index(deviator), deviation_step, deviation_action, br) if deviator is not None else None
     deviator_of = policy.deviator if isinstance(policy, ReportsDeviator) else None
 
     def read(t: int, s: EnvState, memory: Any) -> None:
@@ -153,22 +153,9 @@ def rollout(
         status.append({a: _status(machines[a], qs[a], t == horizon) for a in agents})
 
     def act(t: int, s: EnvState, memory: Any) -> tuple[tuple[int, ...], Any]:
-        nonlocal first_dev
         plan = policy.sample(memory, s, t, rng)
         plan_tuple = tuple(int(plan[a]) for a in agents)
-        act = list(plan_tuple)
-        if deviator is not None and t >= deviation_step:
-            i = agents.index(deviator)
-            if deviation_action is not None:
-                act[i] = int(deviation_action)
-            elif br is not None:
-                q_dev = q_before[deviator]
-                if first_dev is None:
-                    act[i] = br.action(t, s, memory, q_dev, exclude=plan_tuple[i])
-                else:
-                    act[i] = br.action(t, s, memory, q_dev, prefer=plan_tuple[i])
-            if act[i] != plan_tuple[i] and first_dev is None:
-                first_dev = t
+        act = list(plan_tuple) if dev is None else dev.joint(t, s, memory, q_before[deviator], plan_tuple)
         actions.append(tuple(act))
         planned.append(plan_tuple)
         return tuple(act), memory
@@ -193,7 +180,33 @@ def rollout(
         status=tuple(status),
         punished=tuple(punished),
         deviator=deviator,
-        deviation_step=first_dev if deviator is not None else None,
+        deviation_step=dev.first if dev is not None else None,
         mode=mode,
         seed=seed,
     )
+
+
+class _Deviation:
+    """What the deviator (agent ``index``) plays from step ``step`` on: ``action`` at every step, or
+    (``action`` None) its exact best response ``br``, the first step forced off the policy."""
+
+    def __init__(self, index: int, step: int, action: int | None, br: Any) -> None:
+        self.index, self.step, self.action, self.br = index, step, action, br
+        self.first: int | None = None  # the first step it played other than the policy
+
+    def joint(self, t: int, s: EnvState, memory: Any, q_dev: int, plan: tuple[int, ...]) -> list[int]:
+        """The joint action played at step t: the policy's ``plan`` with the deviator's action replaced
+        from ``step`` on (``q_dev``: the deviator's machine state before reading s)."""
+        act, i = list(plan), self.index
+        if t < self.step:
+            return act
+        if self.action is not None:
+            act[i] = int(self.action)
+        elif self.br is not None:
+            if self.first is None:
+                act[i] = self.br.action(t, s, memory, q_dev, exclude=plan[i])
+            else:
+                act[i] = self.br.action(t, s, memory, q_dev, prefer=plan[i])
+        if act[i] != plan[i] and self.first is None:
+            self.first = t
+        return act
