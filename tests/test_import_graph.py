@@ -15,6 +15,8 @@ import pytest
 
 import marl_spec
 
+from .import_scan import imported, package_of
+
 ROOT = Path(marl_spec.__file__).parent
 
 LAYERS = [
@@ -50,25 +52,15 @@ def _is_type_checking(node: ast.If) -> bool:
 
 def _imports(name: str, path: Path, modules: dict[str, Path]) -> set[str]:
     tree = ast.parse(path.read_text(encoding="utf-8"))
-    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
     found: set[str] = set()
     guarded = [node for node in ast.walk(tree) if isinstance(node, ast.If) and _is_type_checking(node)]
-    skip = {id(n) for node in guarded for n in ast.walk(node)}
-    for node in ast.walk(tree):
-        if id(node) in skip:
+    skip = frozenset(id(n) for node in guarded for n in ast.walk(node))
+    for _, target, member in imported(package_of(name, path), tree, skip):
+        if not member:
+            found.add(target)
             continue
-        if isinstance(node, ast.Import):
-            found.update(alias.name for alias in node.names)
-        elif isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = package.split(".")
-                base = base[: len(base) - node.level + 1]
-                target = ".".join(base + ([node.module] if node.module else []))
-            else:
-                target = node.module or ""
-            for alias in node.names:
-                sub = f"{target}.{alias.name}"
-                found.add(sub if sub in modules else target)
+        sub = f"{target}.{member}"
+        found.add(sub if sub in modules else target)
     return {m for m in found if m in modules and m != name}
 
 

@@ -12,10 +12,11 @@ Every import statement counts, also those inside functions and ``if TYPE_CHECKIN
 from __future__ import annotations
 
 import ast
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+
+from .import_scan import imported, package_of
 
 REPO = Path(__file__).resolve().parent.parent
 PACKAGES = ("marl_spec", "games")
@@ -43,28 +44,10 @@ def _modules() -> dict[str, Path]:
     return {_module_name(p): p for folder in SCANNED for p in sorted((REPO / folder).rglob("*.py"))}
 
 
-def _imported(name: str, path: Path, tree: ast.AST) -> Iterator[tuple[int, str, str]]:
-    """(line, module path, imported name or "") of every import in ``tree``, relative ones resolved."""
-    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            for alias in node.names:
-                yield node.lineno, alias.name, ""
-        elif isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = package.split(".")
-                base = base[: len(base) - node.level + 1]
-                target = ".".join(base + ([node.module] if node.module else []))
-            else:
-                target = node.module or ""
-            for alias in node.names:
-                yield node.lineno, target, alias.name
-
-
 def private_imports(name: str, path: Path, tree: ast.AST, modules: set[str]) -> list[str]:
     """The private names that module ``name`` imports against the rules of the module docstring."""
     found = []
-    for line, target, member in _imported(name, path, tree):
+    for line, target, member in imported(package_of(name, path), tree):
         if target.split(".")[0] not in PACKAGES:
             continue
         dotted = f"{target}.{member}" if member else target
@@ -131,7 +114,7 @@ def test_no_test_module_imports_another_test_module() -> None:
     for name, path in _modules().items():
         if not name.startswith("tests."):
             continue
-        for line, target, member in _imported(name, path, ast.parse(path.read_text(encoding="utf-8"))):
+        for line, target, member in imported(package_of(name, path), ast.parse(path.read_text(encoding="utf-8"))):
             dotted = f"{target}.{member}" if member else target
             if any(part.startswith("test_") for part in dotted.split(".")[1:]) and dotted.startswith("tests."):
                 offenders.append(f"{path.relative_to(REPO)}:{line} {dotted}")
