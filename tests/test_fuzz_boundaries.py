@@ -130,7 +130,9 @@ def test_a_game_horizon_that_is_no_step_count_is_refused_by_name(horizon: Any) -
 @given(agents=st.one_of(st.none(), st.text(max_size=5),
                         st.lists(st.sampled_from(["agent_0", "agent_1", "agent_2", "x", 0]), max_size=4)))
 def test_game_agents_that_are_not_the_specs_agents_are_refused(agents: Any) -> None:
-    assume(agents != ["agent_0", "agent_1", "agent_2"])
+    # the specs' agents in any order are the same agents (specs and actions are keyed by name)
+    assume(not (isinstance(agents, list) and sorted(map(str, agents)) == ["agent_0", "agent_1", "agent_2"]
+                and all(isinstance(a, str) for a in agents)))
     with pytest.raises((MarlSpecError, ValueError, TypeError), match="agents|possible_agents"):
         check_game_and_specs(_With(SL.game, possible_agents=agents), SL.specs, "HIGHNASHSEARCH")
 
