@@ -91,6 +91,7 @@ class FactorStreams:
         self._cache: dict[tuple[int, Hashable], tuple[int, FactorSet]] = {}
         self._prefixes: dict[tuple[int, Hashable], dict[int, Counter[Hashable]]] = {}
         self._totals: dict[tuple[int, Hashable], int] = {}
+        self._full: dict[tuple[int, Hashable], Counter[Hashable]] = {}  # what each stream's real draws showed
         self._keys: dict[tuple[EnvState, JointActionTuple], tuple[Hashable, ...]] = {}
         self._walks: dict[tuple[int, Hashable], _Walk] = {}
         self._label: dict[tuple[int, Hashable], int] = {}
@@ -108,8 +109,10 @@ class FactorStreams:
         """Append the batches of ``log[self.read:]`` to their streams."""
         for b in range(self.read, len(log)):
             self._append(self.streams, b, log[b])
-            for i, key in enumerate(self.keys_of(log[b][0], log[b][1])):
-                self._totals[(i, key)] = self._totals.get((i, key), 0) + sum(log[b][2].values())
+            for i, key in enumerate(self.keys_of(log[b][0], tuple(log[b][1]))):
+                fk = (i, key)
+                self._totals[fk] = self._totals.get(fk, 0) + sum(log[b][2].values())
+                self._full.setdefault(fk, Counter()).update(self.streams[fk][-1][1])
         self.read = len(log)
 
     def _append(self, streams: dict[tuple[int, Hashable], list[tuple[int, Counter[Hashable]]]], b: int,
@@ -126,18 +129,21 @@ class FactorStreams:
         for i, key in enumerate(keys):
             streams.setdefault((i, key), []).append((b, per_agent[i]))
 
-    def _memo(self, fk: tuple[int, Hashable]) -> Callable[[int, Callable[[], Counter[Hashable]]], Counter[Hashable]]:
+    def _memo(self, fk: tuple[int, Hashable]) -> Callable[[int, list[tuple[int, Counter[Hashable]]]], Counter[Hashable]]:
         """The prefixes of stream ``fk``, each walk resumed where the last one over real draws
         stopped: what its first n draws showed cannot change once the stream holds n real draws
-        (batches are only appended), forecasts or not."""
+        (batches are only appended), forecasts or not. A forecast's prefix longer than the real
+        draws starts from all of them (every real batch lies inside it) and walks the forecast's
+        batches only."""
         known = self._prefixes.setdefault(fk, {})
         real = self._totals.get(fk, 0)
         walk = self._walks.setdefault(fk, _Walk())
         batches = self.streams.get(fk, [])
 
-        def prefix(length: int, compute: Callable[[], Counter[Hashable]]) -> Counter[Hashable]:
+        def prefix(length: int, grown: list[tuple[int, Counter[Hashable]]]) -> Counter[Hashable]:
             if length > real:
-                return compute()
+                return _Walk(len(batches), real, self._full.get(fk, Counter())).prefix(
+                    grown, length, self._label[fk], self._seed)
             if length not in known:
                 known[length] = walk.prefix(batches, length, self._label[fk], self._seed)
             return known[length]
@@ -147,13 +153,15 @@ class FactorStreams:
     def sets(self, p: float, *, seed: int, extra: DrawLog = ()) -> dict[tuple[int, Hashable], FactorSet]:
         """The set of every stream; ``extra`` batches are appended to a copy (a forecast)."""
         streams = self.streams
+        totals = self._totals
         if extra:
-            streams = dict(streams)
+            streams, totals = dict(streams), dict(totals)
             grown: dict[tuple[int, Hashable], list[tuple[int, Counter[Hashable]]]] = {}
             for k, entry in enumerate(extra):
                 self._append(grown, self.read + k, entry)
             for fk, batches in grown.items():
                 streams[fk] = [*streams.get(fk, []), *batches]
+                totals[fk] = totals.get(fk, 0) + sum(sum(c.values()) for _, c in batches)
         if (p, seed) != self._params:  # every set depends on p, and a cut batch's order on the seed
             self._params, self._seed, self._walks, self._prefixes, self._cache = (p, seed), seed, {}, {}, {}
         out = {}
@@ -163,7 +171,7 @@ class FactorStreams:
             if cached is not None and cached[0] == len(batches):
                 out[fk] = cached[1]
                 continue
-            out[fk] = _factor_set(batches, label + 1, p, seed, self._memo(fk))
+            out[fk] = _factor_set(batches, label + 1, p, seed, self._memo(fk), total=totals[fk])
             if streams is self.streams:
                 self._cache[fk] = (len(batches), out[fk])
         return out
@@ -173,8 +181,8 @@ class _Walk:
     """A resumable walk along one stream's real batches: the counts of the batches before batch
     ``index`` (``before``, ``taken`` draws), from which any longer prefix continues."""
 
-    def __init__(self) -> None:
-        self.index, self.taken, self.before = 0, 0, Counter[Hashable]()
+    def __init__(self, index: int = 0, taken: int = 0, before: Counter[Hashable] | None = None) -> None:
+        self.index, self.taken, self.before = index, taken, Counter(before) if before is not None else Counter[Hashable]()
 
     def prefix(self, batches: list[tuple[int, Counter[Hashable]]], length: int, label: int, seed: int) -> Counter[Hashable]:
         """What the first ``length`` draws showed (the same as ``_prefix``); the walk moves on to the
@@ -204,17 +212,20 @@ def factor_sets(log: DrawLog, game: FactoredTransitions, p: float, *, seed: int)
 
 def _factor_set(
     batches: list[tuple[int, Counter[Hashable]]], label: int, p: float, seed: int,
-    memo: Callable[[int, Callable[[], Counter[Hashable]]], Counter[Hashable]] | None = None,
+    memo: Callable[[int, list[tuple[int, Counter[Hashable]]]], Counter[Hashable]] | None = None, *,
+    total: int | None = None,
 ) -> FactorSet:
-    total = sum(sum(c.values()) for _, c in batches)
+    """The set of one stream from its batches (``total``: their draws, when the caller knows them)."""
+    if total is None:
+        total = sum(sum(c.values()) for _, c in batches)
     if total < 2**_FIRST_WINDOW:
         return FactorSet({}, 1.0, 0, 0.0)
     m = int(math.floor(math.log2(total)))
     end = 2**m
     start = end // 4
-    memo = memo or (lambda length, compute: compute())
-    fixed = memo(start, lambda: _prefix(batches, start, label, seed))
-    upto = memo(end, lambda: _prefix(batches, end, label, seed))
+    memo = memo or (lambda length, grown: _prefix(grown, length, label, seed))
+    fixed = memo(start, batches)
+    upto = memo(end, batches)
     cells = sorted(fixed, key=repr)
     held = {c: upto[c] - fixed.get(c, 0) for c in upto}
     n = end - start
