@@ -93,3 +93,62 @@ def test_a_certifying_search_bounds_J_by_rollouts_and_counts_them() -> None:
     assert exact.epsilon_min <= result.epsilon_bound
     for name, part in cert["agents"].items():
         assert part["J_lower"] <= exact.scores[name] + 1e-9
+
+
+def _batches(rollout_cost: float, seed: int = 3):
+    """RolloutBounds on a random game, a policy, its exact J and a vacuous-L certificate whose U_j sits
+    0.01 above J_j: what a batch of N rollouts is expected to give decides whether ε = ``epsilon(N)`` is met."""
+    from marl_spec.search.estimation import AdaptiveRule
+    from marl_spec.search.estimation.rollouts import RolloutBounds
+
+    game = TableGame(seed, states=5, branching=3, horizon=3)
+    policy = RandomPolicy(seed, mixed=True)
+    exact = list(exact_scores(game, game.specs(), policy).scores.values())
+    machines = [reward_machine(s) for s in game.specs().values()]
+    sampler = Sampler(game, rng=np.random.default_rng(seed))
+    rule = AdaptiveRule(rollouts=100, rollout_cost=rollout_cost)
+    rolls = RolloutBounds(rule, 0.05, machines, game.horizon, sampler)
+    bounds = [AgentBounds(0.0, j + 0.01, np.zeros(1), np.zeros(1)) for j in exact]
+    cert = Certificate(max(b.gain for b in bounds), {"a0": {"J_lower": 0.0}, "a1": {"J_lower": 0.0}}, "m", 0.05, 10, 9,
+                       1, bounds)
+
+    def epsilon(n: int) -> float:
+        return max(b.gain for b in raise_lower(bounds, rolls.expected(exact, n)))
+
+    return rolls, sampler, policy, exact, cert, epsilon
+
+
+def test_a_rollout_batch_grows_by_fours_where_the_smaller_would_not_certify_and_it_is_affordable() -> None:
+    rolls, sampler, policy, exact, cert, epsilon = _batches(rollout_cost=1.0)
+    candidate = object()
+    eps = 0.5 * (epsilon(400) + epsilon(1600))  # 400 episodes are not expected to certify, 1,600 are
+    assert rolls.affordable(400 * 3) == 400 and rolls.affordable(1600 * 3) == 1600  # before a batch: H = 3 steps each
+    out = rolls.raise_lower(cert, candidate, policy, exact, eps, 400 * 3)
+    assert out is cert and sampler.steps == 0  # 1,600 are not affordable yet: nothing drawn
+    out = rolls.raise_lower(cert, candidate, policy, exact, eps, 1600 * 3)
+    bound = rolls.bound_of(candidate)
+    assert bound is not None and bound.rollouts == 1600 and sampler.steps == bound.samples > 0
+    assert all(low <= j + 1e-12 for low, j in zip(bound.lower, exact))
+    assert out.rollouts == 1600 and out.epsilon_bound == pytest.approx(max(b.gain for b in raise_lower(cert.bounds, bound.lower)))
+    # a later round, with more samples drawn, may give the same candidate a larger batch; its latest bounds it
+    later = 0.5 * (epsilon(1600) + epsilon(6400))
+    steps = sampler.steps
+    again = rolls.raise_lower(cert, candidate, policy, exact, later, 10**7)
+    if out.epsilon_bound <= later:  # the batch drawn already certifies there
+        assert again.rollouts == 1600 and sampler.steps == steps
+    else:
+        assert rolls.bound_of(candidate).rollouts == 6400 and again.rollouts == 6400 and sampler.steps > steps
+
+
+def test_without_rollout_cost_a_candidate_gets_one_batch_of_the_smallest_size() -> None:
+    rolls, sampler, policy, exact, cert, epsilon = _batches(rollout_cost=0.0)
+    candidate = object()
+    assert rolls.affordable(10**9) == 100
+    assert rolls.raise_lower(cert, candidate, policy, exact, epsilon(100) - 1e-6, 10**9) is cert  # not expected to certify
+    assert sampler.steps == 0
+    rolls.raise_lower(cert, candidate, policy, exact, epsilon(100) + 1e-6, 10**9)
+    steps = sampler.steps
+    assert rolls.bound_of(candidate).rollouts == 100 and steps > 0
+    rolls.raise_lower(cert, candidate, policy, exact, 0.0, 10**9)  # never certifies: still no second batch
+    assert sampler.steps == steps and len(rolls.drawn) == 1
+    assert rolls.floors(candidate, exact, 10**9) == list(rolls.bound_of(candidate).lower)

@@ -313,7 +313,8 @@ class _Rounds:
         cert = certify(self.model, policy, self.machines, p=self.p, sets=this.sets, problem=problem,
                        weights=r < self.limits.rounds)
         if self.rollouts is not None and not cert.certifies(self.epsilon):
-            cert = self.rollouts.raise_lower(cert, this.candidate, policy, this.verdict.scores, self.epsilon)
+            cert = self.rollouts.raise_lower(cert, this.candidate, policy, this.verdict.scores, self.epsilon,
+                                             self.sampler.steps - self.start)
         this.bound = _Bound(policy, problem, cert)
         self.final, self.final_policy = cert, policy
         return this
@@ -328,7 +329,9 @@ class _Rounds:
         return report
 
     def _floors(self, this: _Round) -> list[float] | None:
-        return self.rollouts.floors(this.candidate, this.verdict.scores) if self.rollouts is not None else None
+        if self.rollouts is None:
+            return None
+        return self.rollouts.floors(this.candidate, this.verdict.scores, self.sampler.steps - self.start)
 
     def _project(self) -> Callable[[dict[int, int]], ConfidenceSets] | None:
         """The forecast sets with more draws of some pairs (pooled sets re-pool their streams)."""

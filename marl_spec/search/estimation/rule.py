@@ -47,12 +47,15 @@ class AdaptiveRule:
         give_up: ... it is out of reach when that forecast exceeds give_up · ε (forecasts plan
             greedily in a few chunks, so they overshoot what the rounds then reach).
         rollouts: a round that samples for ε̄ (``sample_budget`` other than ``"verify"``) whose robust
-            bound does not certify draws this many fresh rollouts of its candidate π, once per
-            candidate, and bounds J_j from below by them as well (``certificate.rollout_bound``):
-            the robust L_j loses the sets' width at every step of π's run, the rollouts only a
-            Clopper-Pearson width that vanishes near J_j = 1. 0: no rollouts.
+            bound does not certify draws at least this many fresh rollouts of its candidate π (when
+            they are expected to certify it), and bounds J_j from below by them as well
+            (``certificate.rollout_bound``): the robust L_j loses the sets' width at every step of
+            π's run, the rollouts only a Clopper-Pearson width that vanishes near J_j = 1. 0: no rollouts.
+        rollout_cost: ... or ×4, ×16, … as many, where the smaller batch is not expected to certify π and
+            the larger one's expected steps stay within this multiple of the samples drawn so far
+            (``rollouts.RolloutBounds``; 0: always ``rollouts``, one batch per candidate).
         rollout_share: ... the share of p those bounds get (α = share · p / ((max_rounds + 1) · n)
-            per candidate and agent, at most one candidate per round); the sets get the rest.
+            per batch and agent, at most one batch per round); the sets get the rest.
         factored: for a game that declares ``FactoredTransitions``, a certifying run builds its sets
             from the draws pooled per agent and factor key (``certificate.factored``) instead of per
             joint pair.
@@ -82,6 +85,7 @@ class AdaptiveRule:
     judge_after: int = 2
     give_up: float = 2.0
     rollouts: int = 10_000
+    rollout_cost: float = 0.0
     rollout_share: float = 0.2
     factored: bool = True
     robust_punishment: bool = False
@@ -113,7 +117,8 @@ class AdaptiveRule:
         for name, value in positive.items():
             if isinstance(value, bool) or not isinstance(value, numbers.Real) or not 0 < value < math.inf:
                 raise ValueError(f"estimation.{name} must be a positive number, got {value!r}")
-        for name, value in {"switch_margin": self.switch_margin, "keep_gain": self.keep_gain}.items():
+        for name, value in {"switch_margin": self.switch_margin, "keep_gain": self.keep_gain,
+                            "rollout_cost": self.rollout_cost}.items():
             if isinstance(value, bool) or not isinstance(value, numbers.Real) or not 0 <= value < math.inf:
                 raise ValueError(f"estimation.{name} must be a number ≥ 0, got {value!r}")
         for name, flag in {"factored": self.factored, "robust_punishment": self.robust_punishment}.items():
