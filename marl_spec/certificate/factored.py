@@ -52,7 +52,7 @@ from ..markov.protocols import FactoredTransitions
 from ..types import EnvState, JointActionTuple
 from .confidence import ConfidenceSets, clopper_pearson, label_failure
 
-__all__ = ["FACTORED_METHOD", "FactorSet", "FactorStreams", "factor_sets", "factored_confidence_sets", "DrawLog"]
+__all__ = ["FACTORED_METHOD", "FactorSet", "FactorStreams", "PairIndex", "factor_sets", "factored_confidence_sets", "DrawLog"]
 
 FACTORED_METHOD = (
     "per agent, the draws of every joint pair sharing a factor key pooled in the order drawn; cells fixed by a "
@@ -93,7 +93,8 @@ class FactorStreams:
         self._totals: dict[tuple[int, Hashable], int] = {}
         self._full: dict[tuple[int, Hashable], Counter[Hashable]] = {}  # what each stream's real draws showed
         self._keys: dict[tuple[EnvState, JointActionTuple], tuple[Hashable, ...]] = {}
-        self._walks: dict[tuple[int, Hashable], _Walk] = {}
+        self._walks: dict[tuple[int, Hashable], tuple[_Walk, _Walk]] = {}  # for windows' starts, for their ends
+        self.pair_index = PairIndex()  # the ids of M̃'s pairs' factor keys and states' parts
         self._label: dict[tuple[int, Hashable], int] = {}
         self._seed = 0
         self._params: tuple[float, int] | None = None
@@ -108,15 +109,18 @@ class FactorStreams:
     def update(self, log: DrawLog) -> None:
         """Append the batches of ``log[self.read:]`` to their streams."""
         for b in range(self.read, len(log)):
-            self._append(self.streams, b, log[b])
-            for i, key in enumerate(self.keys_of(log[b][0], tuple(log[b][1]))):
-                fk = (i, key)
-                self._totals[fk] = self._totals.get(fk, 0) + sum(log[b][2].values())
-                self._full.setdefault(fk, Counter()).update(self.streams[fk][-1][1])
+            size = sum(log[b][2].values())
+            for fk, shown in self._append(self.streams, b, log[b]):
+                self._totals[fk] = self._totals.get(fk, 0) + size
+                full = self._full.get(fk)
+                if full is None:
+                    full = self._full[fk] = Counter()
+                full.update(shown)
         self.read = len(log)
 
     def _append(self, streams: dict[tuple[int, Hashable], list[tuple[int, Counter[Hashable]]]], b: int,
-                entry: tuple[EnvState, JointActionTuple, dict[EnvState, int]]) -> None:
+                entry: tuple[EnvState, JointActionTuple, dict[EnvState, int]]) -> list[tuple[tuple[int, Hashable], Counter[Hashable]]]:
+        """Add what batch ``b`` showed to each agent's stream; returns (stream, what it showed) per agent."""
         state, joint, counts = entry
         keys = self.keys_of(state, tuple(joint))
         per_agent: list[Counter[Hashable]] = [Counter() for _ in keys]
@@ -126,8 +130,11 @@ class FactorStreams:
                 parts = self._parts[succ] = tuple(self.game.state_parts(succ))
             for i, part in enumerate(parts):
                 per_agent[i][part] += c
+        out = []
         for i, key in enumerate(keys):
             streams.setdefault((i, key), []).append((b, per_agent[i]))
+            out.append(((i, key), per_agent[i]))
+        return out
 
     def _memo(self, fk: tuple[int, Hashable]) -> Callable[[int, list[tuple[int, Counter[Hashable]]]], Counter[Hashable]]:
         """The prefixes of stream ``fk``, each walk resumed where the last one over real draws
@@ -137,14 +144,17 @@ class FactorStreams:
         batches only."""
         known = self._prefixes.setdefault(fk, {})
         real = self._totals.get(fk, 0)
-        walk = self._walks.setdefault(fk, _Walk())
+        walks = self._walks.get(fk)
+        if walks is None:
+            walks = self._walks[fk] = (_Walk(), _Walk())
         batches = self.streams.get(fk, [])
 
         def prefix(length: int, grown: list[tuple[int, Counter[Hashable]]]) -> Counter[Hashable]:
             if length > real:
                 return _Walk(len(batches), real, self._full.get(fk, Counter())).prefix(
                     grown, length, self._label[fk], self._seed)
-            if length not in known:
+            if length not in known:  # a window's start (g/4) and end (g): each grows with the windows
+                walk = walks[0] if length < walks[1].taken else walks[1]
                 known[length] = walk.prefix(batches, length, self._label[fk], self._seed)
             return known[length]
 
@@ -274,17 +284,8 @@ def factored_confidence_sets(
         streams.update(log)
         log = streams
     factors = log.sets(p, seed=seed, extra=extra)
-    pair_factor, index = _pair_factors(model, log.keys_of, factors)
+    pair_factor, index, state_part, part_ids = log.pair_index.tables(model, log.keys_of, game, factors)
     n_agents = pair_factor.shape[1]
-    part_ids = [dict[Hashable, int]() for _ in range(n_agents)]
-    state_part = np.asarray(
-        [[part_ids[i].setdefault(part, len(part_ids[i])) for i, part in enumerate(game.state_parts(x))] for x in model.states],
-        dtype=np.int64,
-    ).reshape(len(model.states), n_agents)
-    for fs in factors.values():  # parts that only factors know (never a state of M̃) get ids too
-        for part in fs.cells:
-            for ids in part_ids:
-                ids.setdefault(part, len(ids))
     tables = [_factor_table(i, index[i], part_ids[i], factors) for i in range(n_agents)]
     src, succ, _ = model.successors(np.arange(model.num_states * model.num_joint_actions, dtype=np.int64))
     lo = np.ones(len(src))
@@ -322,19 +323,57 @@ def factored_confidence_sets(
     )
 
 
-def _pair_factors(
-    model: EmpiricalGame, keys_of: Callable[[EnvState, JointActionTuple], tuple[Hashable, ...]],
-    factors: dict[tuple[int, Hashable], FactorSet],
-) -> tuple[npt.NDArray[np.int64], list[dict[Hashable, int]]]:
-    """Per pair of M̃ and agent, the index of its factor among that agent's keys (index[i]: key → index;
-    a key without draws gets one too, and is vacuous)."""
-    rows = [keys_of(state, tuple(joint)) for state in model.states for joint in model.joint_actions]
-    n_agents = len(rows[0]) if rows else 0
-    index: list[dict[Hashable, int]] = [{} for _ in range(n_agents)]
-    for i, key in factors:
-        index[i].setdefault(key, len(index[i]))
-    table = np.asarray([[index[i].setdefault(k, len(index[i])) for i, k in enumerate(row)] for row in rows], dtype=np.int64)
-    return table.reshape(len(rows), n_agents), index
+class PairIndex:
+    """Per pair of M̃ and agent the id of its factor key, and per state of M̃ and agent the id of its
+    part: kept from call to call and extended by the states a refined M̃ appended (ids are assigned
+    at first sight and never change; a key without draws gets one too, and is vacuous). Rebuilt
+    when M̃'s states are not an extension of the last ones."""
+
+    def __init__(self) -> None:
+        self._reset()
+
+    def _reset(self) -> None:
+        self._states: list[EnvState] = []
+        self._joints: list[JointActionTuple] = []
+        self._pairs: list[npt.NDArray[np.int64]] = []
+        self._parts: list[npt.NDArray[np.int64]] = []
+        self.key_ids: list[dict[Hashable, int]] = []
+        self.part_ids: list[dict[Hashable, int]] = []
+
+    def tables(
+        self, model: EmpiricalGame, keys_of: Callable[[EnvState, JointActionTuple], tuple[Hashable, ...]],
+        game: FactoredTransitions, factors: dict[tuple[int, Hashable], FactorSet],
+    ) -> tuple[npt.NDArray[np.int64], list[dict[Hashable, int]], npt.NDArray[np.int64], list[dict[Hashable, int]]]:
+        """(pair → factor ids (pairs × agents), key ids per agent, state → part ids (states × agents), part
+        ids per agent), every factor key of ``factors`` and every part of their cells with an id."""
+        known = len(self._states)
+        if (known > len(model.states) or list(model.joint_actions) != self._joints
+                or model.states[:known] != self._states):
+            self._reset()
+            self._joints, known = list(model.joint_actions), 0
+        new = model.states[known:]
+        if new:
+            if not self.key_ids:
+                n_agents = len(keys_of(new[0], tuple(model.joint_actions[0]))) if model.joint_actions else 0
+                self.key_ids = [{} for _ in range(n_agents)]
+                self.part_ids = [{} for _ in range(n_agents)]
+            ids, parts = self.key_ids, self.part_ids
+            rows = [[ids[i].setdefault(k, len(ids[i])) for i, k in enumerate(keys_of(state, tuple(joint)))]
+                    for state in new for joint in model.joint_actions]
+            self._pairs.append(np.asarray(rows, dtype=np.int64).reshape(len(rows), len(ids)))
+            shown = [[parts[i].setdefault(part, len(parts[i])) for i, part in enumerate(game.state_parts(x))] for x in new]
+            self._parts.append(np.asarray(shown, dtype=np.int64).reshape(len(new), len(parts)))
+            self._states.extend(new)
+        for i, key in factors:
+            self.key_ids[i].setdefault(key, len(self.key_ids[i]))
+        for fs in factors.values():  # parts that only factors know (never a state of M̃) get ids too
+            for part in fs.cells:
+                for ids in self.part_ids:
+                    ids.setdefault(part, len(ids))
+        width = len(self.key_ids)
+        pair_factor = np.concatenate(self._pairs) if self._pairs else np.zeros((0, width), dtype=np.int64)
+        state_part = np.concatenate(self._parts) if self._parts else np.zeros((0, width), dtype=np.int64)
+        return pair_factor, self.key_ids, state_part, self.part_ids
 
 
 def _factor_table(
