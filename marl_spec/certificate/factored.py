@@ -13,16 +13,19 @@ a generator seeded by the run's seed and the batch's position only). Whatever th
 decide to sample next, the d-th draw of the stream is a fresh draw from P_i(· | k), independent of
 the draws before it: the stream is a prefix of an i.i.d. sequence.
 
-**Windows.** For g_m = 2^m (m ≥ 3) the stream's first g_m / 4 draws fix the factor's *cells* (the
-parts they showed, and a rest cell for every other part) and draws g_m / 4 … g_m − 1 count them: a
-fixed window of the i.i.d. sequence, so the exact Clopper-Pearson interval of each cell holds with
-its level whatever was decided from any other draw (as for a joint pair's held-out draws in
-``confidence``). A stream of N draws uses its largest window with g_m ≤ N (at least 3/8 of its
-draws); a stream with fewer than 8 draws has no cells (its rest cell is [0, 1]).
+**Windows.** For k = 0, 1, … the window g_k = ⌊2^(3 + k/4)⌋ (four per doubling: 8, 9, 11, 13, 16,
+…): the stream's first ⌊g_k / 16⌋ draws fix the factor's *cells* (the parts they showed, and a rest
+cell for every other part) and draws ⌊g_k / 16⌋ … g_k − 1 count them: a fixed window of the i.i.d.
+sequence, so the exact Clopper-Pearson interval of each cell holds with its level whatever was
+decided from any other draw (as for a joint pair's held-out draws in ``confidence``). A stream of N
+draws uses its largest window g_k ≤ N, and counts at least (15/16) · 2^(−1/4) ≈ 79 % of its draws
+(with windows of 2^m and a quarter fixing the cells it was 3/8 to 3/4: on seeds 0-4, Single Lane φ4
+then needed 1.10M samples on average, now 0.70M, and Intersection φ1 0.54M, now 0.42M); a stream
+with fewer than 8 draws has no cells (its rest cell is [0, 1]).
 
 **Failure split.** Factor streams get labels k = 1, 2, … in the order of their first draw, and label
-k may fail with δ_k = p / (2^j (j+1) (j+2)), j = ⌊log₂ k⌋ (Σ_k δ_k ≤ p, ``label_failure``); window m
-gets δ_k / ((m − 2)(m − 1)) (Σ_m ≤ δ_k), split over the window's cells, the rest included, and the
+k may fail with δ_k = p / (2^j (j+1) (j+2)), j = ⌊log₂ k⌋ (Σ_k δ_k ≤ p, ``label_failure``); window k'
+gets δ_k / ((k'+1)(k'+2)) (Σ_k' ≤ δ_k), split over the window's cells, the rest included, and the
 two sides. So every interval of every window of every stream holds at once with probability ≥ 1 − p.
 
 **Joint sets.** On that event, for a joint pair with factor cells C_i and bounds [l, u]:
@@ -52,20 +55,30 @@ from ..markov.protocols import FactoredTransitions
 from ..types import EnvState, JointActionTuple
 from .confidence import ConfidenceSets, clopper_pearson, label_failure
 
-__all__ = ["FACTORED_METHOD", "FactorSet", "FactorStreams", "PairIndex", "factor_sets", "factored_confidence_sets", "DrawLog"]
+__all__ = ["FACTORED_METHOD", "FactorSet", "FactorStreams", "PairIndex", "factor_sets", "factored_confidence_sets",
+           "DrawLog", "window_index", "window_size"]
 
 FACTORED_METHOD = (
     "per agent, the draws of every joint pair sharing a factor key pooled in the order drawn; cells fixed by a "
-    "stream's first quarter of a window of 2^m draws, masses from the rest of it; Clopper-Pearson boxes multiplied "
-    "into the joint pairs'; union bound over streams, windows, cells and sides"
+    "stream's first sixteenth of a window of 2^(3 + k/4) draws, masses from the rest of it; Clopper-Pearson boxes "
+    "multiplied into the joint pairs'; union bound over streams, windows, cells and sides"
 )
 """The confidence method of factored sets, as reported in certificates."""
 
 DrawLog = Sequence[tuple[EnvState, JointActionTuple, dict[EnvState, int]]]
 """The estimation draws in the order drawn (``Sampler.log_draws``)."""
 
+_Batches = list[tuple[int, Counter[Hashable]]]
+"""One stream's batches: (the batch's position in the log, what the stream's draws in it showed)."""
+
 _FIRST_WINDOW = 3
 """The smallest window exponent m: g_m = 8 draws."""
+
+_PER_DOUBLING = 4
+"""Windows per doubling of their size (module docstring, Windows)."""
+
+_FIX_SHARE = 16
+"""A window's first 1 / _FIX_SHARE draws fix its cells (module docstring, Windows)."""
 
 
 @dataclass(frozen=True)
@@ -119,7 +132,8 @@ class FactorStreams:
         self.read = len(log)
 
     def _append(self, streams: dict[tuple[int, Hashable], list[tuple[int, Counter[Hashable]]]], b: int,
-                entry: tuple[EnvState, JointActionTuple, dict[EnvState, int]]) -> list[tuple[tuple[int, Hashable], Counter[Hashable]]]:
+                entry: tuple[EnvState, JointActionTuple, dict[EnvState, int]],
+                ) -> list[tuple[tuple[int, Hashable], Counter[Hashable]]]:
         """Add what batch ``b`` showed to each agent's stream; returns (stream, what it showed) per agent."""
         state, joint, counts = entry
         keys = self.keys_of(state, tuple(joint))
@@ -136,7 +150,7 @@ class FactorStreams:
             out.append(((i, key), per_agent[i]))
         return out
 
-    def _memo(self, fk: tuple[int, Hashable]) -> Callable[[int, list[tuple[int, Counter[Hashable]]]], Counter[Hashable]]:
+    def _memo(self, fk: tuple[int, Hashable]) -> Callable[[int, _Batches], Counter[Hashable]]:
         """The prefixes of stream ``fk``, each walk resumed where the last one over real draws
         stopped: what its first n draws showed cannot change once the stream holds n real draws
         (batches are only appended), forecasts or not. A forecast's prefix longer than the real
@@ -149,7 +163,7 @@ class FactorStreams:
             walks = self._walks[fk] = (_Walk(), _Walk())
         batches = self.streams.get(fk, [])
 
-        def prefix(length: int, grown: list[tuple[int, Counter[Hashable]]]) -> Counter[Hashable]:
+        def prefix(length: int, grown: _Batches) -> Counter[Hashable]:
             if length > real:
                 return _Walk(len(batches), real, self._full.get(fk, Counter())).prefix(
                     grown, length, self._label[fk], self._seed)
@@ -192,7 +206,8 @@ class _Walk:
     ``index`` (``before``, ``taken`` draws), from which any longer prefix continues."""
 
     def __init__(self, index: int = 0, taken: int = 0, before: Counter[Hashable] | None = None) -> None:
-        self.index, self.taken, self.before = index, taken, Counter(before) if before is not None else Counter[Hashable]()
+        self.index, self.taken = index, taken
+        self.before = Counter(before) if before is not None else Counter[Hashable]()
 
     def prefix(self, batches: list[tuple[int, Counter[Hashable]]], length: int, label: int, seed: int) -> Counter[Hashable]:
         """What the first ``length`` draws showed (the same as ``_prefix``); the walk moves on to the
@@ -220,26 +235,43 @@ def factor_sets(log: DrawLog, game: FactoredTransitions, p: float, *, seed: int)
     return streams.sets(p, seed=seed)
 
 
+def window_size(k: int) -> int:
+    """g_k, the draws of window k = 0, 1, …: ⌊2^(3 + k/4)⌋ (module docstring, Windows)."""
+    return int(math.floor(2.0 ** (_FIRST_WINDOW + k / _PER_DOUBLING) + 1e-9))
+
+
+def window_index(total: int) -> int:
+    """The largest k with g_k ≤ ``total`` (−1 when even g_0 is larger)."""
+    if total < window_size(0):
+        return -1
+    k = int(math.floor(_PER_DOUBLING * (math.log2(total) - _FIRST_WINDOW) + 1e-9))
+    while window_size(k + 1) <= total:
+        k += 1
+    while window_size(k) > total:
+        k -= 1
+    return k
+
+
 def _factor_set(
     batches: list[tuple[int, Counter[Hashable]]], label: int, p: float, seed: int,
-    memo: Callable[[int, list[tuple[int, Counter[Hashable]]]], Counter[Hashable]] | None = None, *,
+    memo: Callable[[int, _Batches], Counter[Hashable]] | None = None, *,
     total: int | None = None,
 ) -> FactorSet:
     """The set of one stream from its batches (``total``: their draws, when the caller knows them)."""
     if total is None:
         total = sum(sum(c.values()) for _, c in batches)
-    if total < 2**_FIRST_WINDOW:
+    k = window_index(total)
+    if k < 0:
         return FactorSet({}, 1.0, 0, 0.0)
-    m = int(math.floor(math.log2(total)))
-    end = 2**m
-    start = end // 4
+    end = window_size(k)
+    start = end // _FIX_SHARE
     memo = memo or (lambda length, grown: _prefix(grown, length, label, seed))
     fixed = memo(start, batches)
     upto = memo(end, batches)
     cells = sorted(fixed, key=repr)
     held = {c: upto[c] - fixed.get(c, 0) for c in upto}
     n = end - start
-    delta = float(label_failure(np.asarray([label]), p, None)[0]) / ((m - _FIRST_WINDOW + 1) * (m - _FIRST_WINDOW + 2))
+    delta = float(label_failure(np.asarray([label]), p, None)[0]) / ((k + 1) * (k + 2))
     alpha = delta / 2.0 / (len(cells) + 1)
     counts = np.asarray([held.get(c, 0) for c in cells], dtype=np.int64)
     rest = n - int(counts.sum())
@@ -361,7 +393,8 @@ class PairIndex:
             rows = [[ids[i].setdefault(k, len(ids[i])) for i, k in enumerate(keys_of(state, tuple(joint)))]
                     for state in new for joint in model.joint_actions]
             self._pairs.append(np.asarray(rows, dtype=np.int64).reshape(len(rows), len(ids)))
-            shown = [[parts[i].setdefault(part, len(parts[i])) for i, part in enumerate(game.state_parts(x))] for x in new]
+            shown = [[parts[i].setdefault(part, len(parts[i])) for i, part in enumerate(game.state_parts(x))]
+                     for x in new]
             self._parts.append(np.asarray(shown, dtype=np.int64).reshape(len(new), len(parts)))
             self._states.extend(new)
         for i, key in factors:

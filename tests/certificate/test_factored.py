@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 import games
 from games.conformance import factorization_test
 from marl_spec import high_nash_search
-from marl_spec.certificate.factored import factor_sets, factored_confidence_sets
+from marl_spec.certificate.factored import factor_sets, factored_confidence_sets, window_index, window_size
 from marl_spec.certificate.robust_dp import robust_bounds
 from marl_spec.evaluation import exact_scores
 from marl_spec.markov.estimate import bfs_estimate
@@ -72,7 +72,7 @@ def test_robust_bounds_on_factored_sets_contain_the_exact_values(seed: int, k: i
         assert b.deviation >= exact.best_response[agent] - 1e-9
 
 
-def test_a_stream_counts_the_last_three_quarters_of_its_largest_window() -> None:
+def test_a_stream_counts_all_but_the_first_sixteenth_of_its_largest_window() -> None:
     class Solo:
         possible_agents = ["a"]
 
@@ -85,12 +85,30 @@ def test_a_stream_counts_the_last_three_quarters_of_its_largest_window() -> None
     log = [(0, (0,), {0: 30, 1: 10}), (0, (0,), {0: 60, 2: 3})]  # 103 draws of one stream
     sets = factor_sets(log, Solo(), 0.05, seed=1)
     only = sets[(0, (0, 0))]
-    assert only.heldout == 64 - 16  # window 2^6: cells from draws 0-15, masses from 16-63
-    assert set(only.cells) == {0, 1}  # the first 16 draws are the first batch's: part 2 comes later
+    assert window_size(window_index(103)) == 90 == int(2 ** (3 + 14 / 4))  # the next, ⌊2^(3 + 15/4)⌋ = 107 > 103
+    assert only.heldout == 90 - 5  # cells from draws 0-4, masses from 5-89
+    assert set(only.cells) == {0, 1}  # the first 5 draws are the first batch's: part 2 comes later
     assert factor_sets(log, Solo(), 0.05, seed=1) == sets  # the order inside a cut batch is drawn the same way
     assert all(lo <= f <= hi for lo, hi, f in only.cells.values())
     short = factor_sets([(0, (0,), {0: 7})], Solo(), 0.05, seed=1)[(0, (0, 0))]
     assert short.cells == {} and short.rest_upper == 1.0 and short.heldout == 0
+
+
+@given(total=st.integers(1, 10**12))
+def test_a_stream_of_n_draws_uses_the_largest_window_up_to_n_and_counts_most_of_it(total: int) -> None:
+    k = window_index(total)
+    if total < 8:
+        assert k == -1
+        return
+    assert window_size(k) <= total < window_size(k + 1)
+    assert window_size(k + 1) > window_size(k) >= 8 * 2 ** (k / 4) - 1
+    counted = window_size(k) - window_size(k) // 16  # the draws after those that fix the cells
+    assert counted >= 0.75 * total
+
+
+def test_the_windows_failure_shares_sum_to_at_most_one() -> None:
+    shares = sum(1.0 / ((k + 1) * (k + 2)) for k in range(100_000))
+    assert shares <= 1.0 and shares > 1.0 - 1e-4
 
 
 def test_a_declared_factorization_is_checked_against_the_model() -> None:

@@ -129,7 +129,8 @@ def test_a_rollout_batch_grows_by_fours_where_the_smaller_would_not_certify_and_
     bound = rolls.bound_of(candidate)
     assert bound is not None and bound.rollouts == 1600 and sampler.steps == bound.samples > 0
     assert all(low <= j + 1e-12 for low, j in zip(bound.lower, exact))
-    assert out.rollouts == 1600 and out.epsilon_bound == pytest.approx(max(b.gain for b in raise_lower(cert.bounds, bound.lower)))
+    assert out.rollouts == 1600
+    assert out.epsilon_bound == pytest.approx(max(b.gain for b in raise_lower(cert.bounds, bound.lower)))
     # a later round, with more samples drawn, may give the same candidate a larger batch; its latest bounds it
     later = 0.5 * (epsilon(1600) + epsilon(6400))
     steps = sampler.steps
@@ -144,7 +145,8 @@ def test_without_rollout_cost_a_candidate_gets_one_batch_of_the_smallest_size() 
     rolls, sampler, policy, exact, cert, epsilon = _batches(rollout_cost=0.0)
     candidate = object()
     assert rolls.affordable(10**9) == 100
-    assert rolls.raise_lower(cert, candidate, policy, exact, epsilon(100) - 1e-6, 10**9) is cert  # not expected to certify
+    # 100 episodes are not expected to certify: nothing is drawn
+    assert rolls.raise_lower(cert, candidate, policy, exact, epsilon(100) - 1e-6, 10**9) is cert
     assert sampler.steps == 0
     rolls.raise_lower(cert, candidate, policy, exact, epsilon(100) + 1e-6, 10**9)
     steps = sampler.steps
