@@ -103,7 +103,6 @@ class FactorStreams:
         self._parts: dict[EnvState, tuple[Hashable, ...]] = {}
         self._cache: dict[tuple[int, Hashable], tuple[int, FactorSet]] = {}
         self._prefixes: dict[tuple[int, Hashable], dict[int, Counter[Hashable]]] = {}
-        self._totals: dict[tuple[int, Hashable], int] = {}
         self._full: dict[tuple[int, Hashable], Counter[Hashable]] = {}  # what each stream's real draws showed
         self._keys: dict[tuple[EnvState, JointActionTuple], tuple[Hashable, ...]] = {}
         self._walks: dict[tuple[int, Hashable], tuple[_Walk, _Walk]] = {}  # for windows' starts, for their ends
@@ -122,9 +121,7 @@ class FactorStreams:
     def update(self, log: DrawLog) -> None:
         """Append the batches of ``log[self.read:]`` to their streams."""
         for b in range(self.read, len(log)):
-            size = sum(log[b][2].values())
             for fk, shown in self._append(self.streams, b, log[b]):
-                self._totals[fk] = self._totals.get(fk, 0) + size
                 full = self._full.get(fk)
                 if full is None:
                     full = self._full[fk] = Counter()
@@ -150,6 +147,11 @@ class FactorStreams:
             out.append(((i, key), per_agent[i]))
         return out
 
+    def _real_draws(self, fk: tuple[int, Hashable]) -> int:
+        """The draws stream ``fk`` holds (real ones, not a forecast's)."""
+        full = self._full.get(fk)
+        return sum(full.values()) if full is not None else 0
+
     def _memo(self, fk: tuple[int, Hashable]) -> Callable[[int, _Batches], Counter[Hashable]]:
         """The prefixes of stream ``fk``, each walk resumed where the last one over real draws
         stopped: what its first n draws showed cannot change once the stream holds n real draws
@@ -157,7 +159,7 @@ class FactorStreams:
         draws starts from all of them (every real batch lies inside it) and walks the forecast's
         batches only."""
         known = self._prefixes.setdefault(fk, {})
-        real = self._totals.get(fk, 0)
+        real = self._real_draws(fk)
         walks = self._walks.get(fk)
         if walks is None:
             walks = self._walks[fk] = (_Walk(), _Walk())
@@ -167,7 +169,7 @@ class FactorStreams:
             if length > real:
                 return _Walk(len(batches), real, self._full.get(fk, Counter())).prefix(
                     grown, length, self._label[fk], self._seed)
-            if length not in known:  # a window's start (g/4) and end (g): each grows with the windows
+            if length not in known:  # a window's start (g/16) and end (g): each grows with the windows
                 walk = walks[0] if length < walks[1].taken else walks[1]
                 known[length] = walk.prefix(batches, length, self._label[fk], self._seed)
             return known[length]
@@ -177,15 +179,15 @@ class FactorStreams:
     def sets(self, p: float, *, seed: int, extra: DrawLog = ()) -> dict[tuple[int, Hashable], FactorSet]:
         """The set of every stream; ``extra`` batches are appended to a copy (a forecast)."""
         streams = self.streams
-        totals = self._totals
+        forecast: dict[tuple[int, Hashable], int] = {}  # the forecast's draws per stream
         if extra:
-            streams, totals = dict(streams), dict(totals)
+            streams = dict(streams)
             grown: dict[tuple[int, Hashable], list[tuple[int, Counter[Hashable]]]] = {}
             for k, entry in enumerate(extra):
                 self._append(grown, self.read + k, entry)
             for fk, batches in grown.items():
                 streams[fk] = [*streams.get(fk, []), *batches]
-                totals[fk] = totals.get(fk, 0) + sum(sum(c.values()) for _, c in batches)
+                forecast[fk] = sum(sum(c.values()) for _, c in batches)
         if (p, seed) != self._params:  # every set depends on p, and a cut batch's order on the seed
             self._params, self._seed, self._walks, self._prefixes, self._cache = (p, seed), seed, {}, {}, {}
         out = {}
@@ -195,7 +197,8 @@ class FactorStreams:
             if cached is not None and cached[0] == len(batches):
                 out[fk] = cached[1]
                 continue
-            out[fk] = _factor_set(batches, label + 1, p, seed, self._memo(fk), total=totals[fk])
+            total = self._real_draws(fk) + forecast.get(fk, 0)
+            out[fk] = _factor_set(batches, label + 1, p, seed, self._memo(fk), total=total)
             if streams is self.streams:
                 self._cache[fk] = (len(batches), out[fk])
         return out
