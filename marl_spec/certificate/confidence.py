@@ -98,8 +98,8 @@ class ConfidenceSets:
     """C(s, a) for every pair of M̃, flattened (pair index s·|A| + a).
 
     Attributes:
-        ptr: pair i's cells (observed successors) are ``cells[ptr[i]:ptr[i+1]]``.
-        cells: successor state ids of the observed cells.
+        ptr: pair i's cells are ``cells[ptr[i]:ptr[i+1]]``, by increasing successor.
+        cells: successor state ids of the cells (observed successors, and composed ones: ``observed``).
         lower / upper: the Clopper-Pearson bounds of each observed cell.
         rest_lower / rest_upper: the bounds of each pair's rest cell (every other successor).
         heldout: held-out draws per pair.
@@ -111,6 +111,8 @@ class ConfidenceSets:
         method: how the sets were built (``METHOD``, or ``factored.FACTORED_METHOD``).
         heldout_total: the draws that counted cell masses, when that is not Σ ``heldout`` (factored
             sets pool draws across pairs).
+        observed: per cell, whether the pair showed that successor (None: every cell): factored
+            sets also have *composed* cells, successors whose every part is a cell of its factor.
     """
 
     ptr: npt.NDArray[np.int64]
@@ -128,6 +130,7 @@ class ConfidenceSets:
     radius: npt.NDArray[np.float64] | None = None
     method: str = METHOD
     heldout_total: int | None = None
+    observed: npt.NDArray[np.bool_] | None = None
     _cell_keys: tuple[int, npt.NDArray[np.int64], npt.NDArray[np.int64]] | None = field(default=None, repr=False, compare=False)
 
     @property

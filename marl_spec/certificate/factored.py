@@ -28,16 +28,24 @@ k may fail with δ_k = p / (2^j (j+1) (j+2)), j = ⌊log₂ k⌋ (Σ_k δ_k ≤ 
 gets δ_k / ((k'+1)(k'+2)) (Σ_k' ≤ δ_k), split over the window's cells, the rest included, and the
 two sides. So every interval of every window of every stream holds at once with probability ≥ 1 − p.
 
-**Joint sets.** On that event, for a joint pair with factor cells C_i and bounds [l, u]:
+**Joint sets.** On that event, for a joint pair with factor cells C_i and bounds [l, u], a product
+c = (c_1, …, c_n) of cells (c_i ∈ C_i) is one joint successor with probability Π_i P_i(c_i) ∈
+[Π_i l_i, Π_i u_i] (independent factors multiply). Such a product is a joint cell when it is known:
 
-- an observed successor of the pair whose parts all lie in the factors' cells is a joint cell with
-  [Π_i l_i, Π_i u_i] (independent factors multiply);
-- everything else (successors with a part in some rest cell, and the products of cells the pair
-  never showed) is the joint rest cell, with mass at most
-  min( 1, Σ_i u_i(rest) + Π_i Σ_{c ∈ C_i} u_i(c) − Σ_{joint cells} Π_i u_i, 1 − Σ_{joint cells} Π_i l_i ).
+- *observed*: the pair showed that successor;
+- *composed*: the pair never showed it, but some state of M̃ has exactly those parts (distinct
+  states have distinct parts, so that state is the successor). A rare outcome of one agent next to
+  a rare outcome of another is seldom drawn together, yet each factor knows its own well: without
+  these cells the product's mass would sit in the rest cell, which a deviator's bound values at 1.
 
-The true P(s, a, ·) lies in that box, so the robust DP's L_j and U_j hold as in ``confidence``. Only
-observed successors are cells, so the support-graph builder (``support_problem``) lists the same rows.
+Everything else (successors with a part in some rest cell, and products of cells that are no state
+of M̃) is the joint rest cell, with mass at most
+  min( 1, Σ_i u_i(rest) + Π_i Σ_{c ∈ C_i} u_i(c) − Σ_{joint cells} Π_i u_i, 1 − Σ_{joint cells} Π_i l_i ),
+since Π_i Σ_{c ∈ C_i} u_i(c) is Σ over all products of Π_i u_i. The true P(s, a, ·) lies in that box,
+so the robust DP's L_j and U_j hold as in ``confidence``. A composed cell is no successor in π's
+support graph, so the support-graph builder (``support_problem``) moves it into the rest cell of
+π's own rows (its bounds added to the rest's) and keeps it in deviation rows, whose ⊤ nodes any
+state of M̃ can reach.
 """
 
 from __future__ import annotations
@@ -46,10 +54,12 @@ import math
 from collections import Counter
 from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
+from ..arrays import ranges
 from ..markov.empirical import EmpiricalGame
 from ..markov.protocols import FactoredTransitions
 from ..types import EnvState, JointActionTuple
@@ -302,17 +312,20 @@ def _cut(counts: Counter[Hashable], first: int, label: int, seed: int, b: int) -
 
 def factored_confidence_sets(
     model: EmpiricalGame, log: DrawLog | FactorStreams, game: FactoredTransitions, p: float, *, seed: int,
-    extra: DrawLog = (),
+    extra: DrawLog = (), layout: ConfidenceSets | None = None,
 ) -> ConfidenceSets:
     """C(s, a) for every pair of M̃ from the pooled factor streams of ``log`` (module docstring).
 
     Args:
-        model: M̃ (its pairs and observed successors index the sets).
+        model: M̃ (its pairs, observed successors and states index the sets).
         log: every estimation draw behind ``model``, in the order drawn (or its streams, kept up to date).
         game: the game's factorization.
         p: failure probability of all the sets together, 0 < p < 1.
         seed: the run's seed for the order inside a batch a window boundary cuts.
         extra: batches appended for a forecast (never a bound).
+        layout: sets of the same ``model`` whose cells these sets keep, cell for cell (a forecast
+            read through a robust problem built on ``layout``); None: the cells of the module
+            docstring, observed and composed.
     """
     if not isinstance(log, FactorStreams):  # a plain log: its streams read once
         streams = FactorStreams(game)
@@ -320,41 +333,137 @@ def factored_confidence_sets(
         log = streams
     factors = log.sets(p, seed=seed, extra=extra)
     pair_factor, index, state_part, part_ids = log.pair_index.tables(model, log.keys_of, game, factors)
-    n_agents = pair_factor.shape[1]
-    tables = [_factor_table(i, index[i], part_ids[i], factors) for i in range(n_agents)]
-    src, succ, _ = model.successors(np.arange(model.num_states * model.num_joint_actions, dtype=np.int64))
-    lo = np.ones(len(src))
-    hi = np.ones(len(src))
-    fr = np.ones(len(src))
-    inside = np.ones(len(src), dtype=bool)
-    rest_hi = np.zeros(len(pair_factor))
-    products = np.ones(len(pair_factor))
-    heldout = np.full(len(pair_factor), np.iinfo(np.int64).max, dtype=np.int64)
-    alpha = np.ones(len(pair_factor))
-    for i, (low, up, freq, rest, held, alph, sum_up) in enumerate(tables):
-        g, part = pair_factor[src, i], state_part[succ, i]
+    tables = [_factor_table(i, index[i], part_ids[i], factors) for i in range(pair_factor.shape[1])]
+    if layout is not None:
+        src = np.repeat(np.arange(layout.num_pairs, dtype=np.int64), np.diff(layout.ptr))
+        succ, observed = layout.cells, layout.observed
+    else:
+        src, succ, _ = model.successors(np.arange(model.num_states * model.num_joint_actions, dtype=np.int64))
+        observed = None
+    lo, hi, fr, inside = _joint_cells(tables, pair_factor[src], state_part[succ])
+    if layout is None:
+        keep = np.flatnonzero(inside)
+        src, succ, lo, hi, fr = src[keep], succ[keep], lo[keep], hi[keep], fr[keep]
+        more = _composed_cells(tables, pair_factor, state_part, src, succ, hi, model.num_states)
+        if len(more[0]):
+            src, succ, lo, hi, fr, observed = _merged((src, succ, lo, hi, fr), more)
+    return _joint_sets(tables, pair_factor, src, succ, lo, hi, fr, observed, factors, p)
+
+
+def _joint_cells(
+    tables: list[tuple[npt.NDArray[np.float64], ...]], factor_of: npt.NDArray[np.int64], parts: npt.NDArray[np.int64],
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.bool_]]:
+    """Per joint successor (its pair's factor ids ``factor_of`` and its parts ``parts``, both
+    successors × agents): [Π_i l_i, Π_i u_i], Π_i of the held-out frequencies, and whether every
+    part is a cell of its factor (the bounds are then those of the module docstring; else 0, 0, 0)."""
+    n = len(factor_of)
+    lo, hi, fr = np.ones(n), np.ones(n), np.ones(n)
+    inside = np.ones(n, dtype=bool)
+    for i, (low, up, freq, *_) in enumerate(tables):
+        g, part = factor_of[:, i], parts[:, i]
         inside &= np.isfinite(low[g, part])
         lo *= np.nan_to_num(low[g, part])
         hi *= np.nan_to_num(up[g, part])
         fr *= np.nan_to_num(freq[g, part])
+    return lo, hi, fr, inside
+
+
+_COMPOSED_PER_PAIR = 4096
+"""A pair whose factors' cells combine into more joint successors than this keeps the ones it never
+showed in its rest cell (sound, only looser)."""
+
+
+def _composed_cells(
+    tables: list[tuple[npt.NDArray[np.float64], ...]], pair_factor: npt.NDArray[np.int64],
+    state_part: npt.NDArray[np.int64], src: npt.NDArray[np.int64], succ: npt.NDArray[np.int64],
+    hi: npt.NDArray[np.float64], num_states: int,
+) -> tuple[npt.NDArray[Any], ...]:
+    """The composed cells (module docstring): per pair, every product of its factors' cells that the
+    pair never showed but whose parts are those of a state of M̃, as (pair, state, Π l, Π u, Π f).
+
+    Distinct states have distinct parts (``FactoredTransitions.state_parts``), so such a product is
+    exactly one successor, with probability Π_i P_i(c_i) ∈ [Π l_i, Π u_i]. Only pairs whose cells'
+    products leave mass unexplained by their joint cells are looked at."""
+    empty = tuple(np.zeros(0, dtype=t) for t in (np.int64, np.int64, float, float, float))
+    radix = [max(int(t[0].shape[1]), 1) for t in tables]
+    if not tables or math.prod(radix) >= 2**62:
+        return empty
+    n_pairs = len(pair_factor)
+    products = np.ones(n_pairs)
+    combos = np.ones(n_pairs)
+    for i, (_, _, _, _, _, _, sum_up) in enumerate(tables):
+        products *= sum_up[pair_factor[:, i]]
+        combos *= np.isfinite(tables[i][0]).sum(axis=1)[pair_factor[:, i]]
+    explained = np.bincount(src, weights=hi, minlength=n_pairs)
+    shown = np.bincount(src, minlength=n_pairs)
+    pairs = np.flatnonzero((products - explained > 1e-12) & (combos > shown) & (combos <= _COMPOSED_PER_PAIR))
+    if len(pairs) == 0:
+        return empty
+    code, lo, up, fr = np.zeros(len(pairs), dtype=np.int64), np.ones(len(pairs)), np.ones(len(pairs)), np.ones(len(pairs))
+    scale = 1
+    for i, (low, upper, freq, *_) in enumerate(tables):
+        g_cell, part = np.nonzero(np.isfinite(low))  # the factors' cells, factor by factor
+        ptr = np.searchsorted(g_cell, np.arange(low.shape[0] + 1))
+        g = pair_factor[pairs, i]
+        lens = ptr[g + 1] - ptr[g]
+        at = ranges(ptr[g], lens)
+        rep = np.repeat(np.arange(len(pairs)), lens)
+        pairs, code = pairs[rep], code[rep] + part[at] * scale
+        lo, up, fr = lo[rep] * low[g_cell[at], part[at]], up[rep] * upper[g_cell[at], part[at]], fr[rep] * freq[g_cell[at], part[at]]
+        scale *= radix[i]
+    state_code = (state_part * np.cumprod([1, *radix[:-1]], dtype=np.int64)[None, :]).sum(axis=1)
+    order = np.argsort(state_code, kind="stable")
+    pos = np.minimum(np.searchsorted(state_code[order], code), max(len(order) - 1, 0))
+    hit = state_code[order][pos] == code
+    state = order[pos]
+    seen = np.isin(pairs * num_states + state, src * num_states + succ)
+    pick = np.flatnonzero(hit & ~seen)
+    return pairs[pick], state[pick], lo[pick], up[pick], fr[pick]
+
+
+def _merged(
+    shown: tuple[npt.NDArray[Any], ...], composed: tuple[npt.NDArray[Any], ...],
+) -> tuple[npt.NDArray[Any], ...]:
+    """The observed cells and the composed ones in one list, pair by pair and by state within a pair,
+    with the flag ``observed``."""
+    src = np.concatenate([shown[0], composed[0]])
+    succ = np.concatenate([shown[1], composed[1]])
+    order = np.lexsort((succ, src))
+    observed = np.concatenate([np.ones(len(shown[0]), dtype=bool), np.zeros(len(composed[0]), dtype=bool)])
+    rest = (np.concatenate([a, b])[order] for a, b in zip(shown[2:], composed[2:]))
+    return (src[order], succ[order], *rest, observed[order])
+
+
+def _joint_sets(
+    tables: list[tuple[npt.NDArray[np.float64], ...]], pair_factor: npt.NDArray[np.int64],
+    src: npt.NDArray[np.int64], succ: npt.NDArray[np.int64], lo: npt.NDArray[np.float64],
+    hi: npt.NDArray[np.float64], fr: npt.NDArray[np.float64], observed: npt.NDArray[np.bool_] | None,
+    factors: dict[tuple[int, Hashable], FactorSet], p: float,
+) -> ConfidenceSets:
+    """The ``ConfidenceSets`` of the joint cells (pair ``src``, successor ``succ``, sorted by pair)
+    and of each pair's rest cell (module docstring, Joint sets)."""
+    n_pairs = len(pair_factor)
+    rest_hi = np.zeros(n_pairs)
+    products = np.ones(n_pairs)
+    heldout = np.full(n_pairs, np.iinfo(np.int64).max, dtype=np.int64)
+    alpha = np.ones(n_pairs)
+    for i, (_, _, _, rest, held, alph, sum_up) in enumerate(tables):
         gp = pair_factor[:, i]
         rest_hi += rest[gp]
         products *= sum_up[gp]
         heldout = np.minimum(heldout, held[gp])
         alpha = np.minimum(alpha, alph[gp])
-    keep = np.flatnonzero(inside)
-    n_pairs = len(pair_factor)
-    cells_per = np.bincount(src[keep], minlength=n_pairs)
-    sum_lo = np.bincount(src[keep], weights=lo[keep], minlength=n_pairs)
-    sum_hi = np.bincount(src[keep], weights=hi[keep], minlength=n_pairs)
-    sum_fr = np.bincount(src[keep], weights=fr[keep], minlength=n_pairs)
+    cells_per = np.bincount(src, minlength=n_pairs)
+    sum_lo = np.bincount(src, weights=lo, minlength=n_pairs)
+    sum_hi = np.bincount(src, weights=hi, minlength=n_pairs)
+    sum_fr = np.bincount(src, weights=fr, minlength=n_pairs)
     ptr = np.zeros(n_pairs + 1, dtype=np.int64)
     ptr[1:] = np.cumsum(cells_per)
     rest_upper = np.minimum(np.minimum(1.0, rest_hi + np.maximum(0.0, products - sum_hi)), np.maximum(0.0, 1.0 - sum_lo))
     return ConfidenceSets(
-        ptr, succ[keep].astype(np.int64), lo[keep], hi[keep], np.zeros(n_pairs), rest_upper, np.maximum(heldout, 1),
-        float(p), None, alpha, freq=fr[keep], rest_freq=np.maximum(0.0, 1.0 - sum_fr), radius=np.full(n_pairs, np.inf),
-        method=FACTORED_METHOD, heldout_total=int(sum(f.heldout for f in factors.values())),
+        ptr, succ.astype(np.int64), lo, hi, np.zeros(n_pairs), rest_upper, np.maximum(heldout, 1),
+        float(p), None, alpha, freq=fr, rest_freq=np.maximum(0.0, 1.0 - sum_fr), radius=np.full(n_pairs, np.inf),
+        method=FACTORED_METHOD, heldout_total=int(sum(f.heldout for f in factors.values())), observed=observed,
     )
 
 

@@ -178,6 +178,8 @@ class RobustStep:
     entry_node: npt.NDArray[np.integer[Any]]  # successor node per observed cell
     entry_cell: npt.NDArray[np.integer[Any]]  # index into the sets' cell arrays
     row_body: npt.NDArray[np.integer[Any]] | None = None  # body of each row (None: its own)
+    body_rest: npt.NDArray[np.float64] | None = None  # (bodies, 3): rest lower, upper, frequency added
+    # per body, for cells of its pair that the body leaves out (their masses join its rest cell)
 
     def bodies(self, rows: npt.NDArray[np.int64]) -> npt.NDArray[np.int64]:
         """The body of each of ``rows``."""
@@ -216,7 +218,8 @@ def rows_of(st: RobustStep, rows: npt.NDArray[np.int64]) -> tuple[RobustStep, np
     lens = np.diff(st.entry_ptr)[bodies]
     ptr = np.concatenate([[0], np.cumsum(lens)]).astype(np.int64)
     idx = ranges(st.entry_ptr[bodies], lens)
-    sub = RobustStep(st.row_node[rows], st.row_pair[rows], st.row_prob[rows], ptr, st.entry_node[idx], st.entry_cell[idx])
+    sub = RobustStep(st.row_node[rows], st.row_pair[rows], st.row_prob[rows], ptr, st.entry_node[idx], st.entry_cell[idx],
+                     body_rest=None if st.body_rest is None else st.body_rest[bodies])
     return sub, np.repeat(np.arange(len(rows), dtype=np.int32), lens)
 
 
@@ -342,7 +345,8 @@ def robust_rows(
         r1 = min(nrows, r0 + per_block)
         e0, e1 = int(step.entry_ptr[r0]), int(step.entry_ptr[r1])
         block = RobustStep(step.row_node[r0:r1], step.row_pair[r0:r1], step.row_prob[r0:r1], step.entry_ptr[r0 : r1 + 1] - e0,
-                      step.entry_node[e0:e1], step.entry_cell[e0:e1])
+                           step.entry_node[e0:e1], step.entry_cell[e0:e1],
+                           body_rest=None if step.body_rest is None else step.body_rest[r0:r1])
         parts.append(_robust_block(block, sets, values[e0:e1], rest_value[r0:r1], maximize=maximize, full=full))
     return tuple(np.concatenate([part[k] for part in parts]) for k in range(3))  # type: ignore[return-value]
 
@@ -362,8 +366,9 @@ def _robust_block(
     nq = values.shape[1]
     lens = np.diff(step.entry_ptr)
     row_of_entry = np.repeat(np.arange(nrows), lens)
-    lo1 = np.concatenate([sets.lower[step.entry_cell], sets.rest_lower[step.row_pair]])
-    hi1 = np.concatenate([sets.upper[step.entry_cell], sets.rest_upper[step.row_pair]])
+    rest_lo, rest_hi, rest_fr = _rest_bounds(step, sets)
+    lo1 = np.concatenate([sets.lower[step.entry_cell], rest_lo])
+    hi1 = np.concatenate([sets.upper[step.entry_cell], rest_hi])
     rows1 = np.concatenate([row_of_entry, np.arange(nrows)])
     n_e = len(lo1)
     # flatten (entry, q) → one problem per (row, q): id row·|Q| + q (one column: the row itself)
@@ -388,7 +393,7 @@ def _robust_block(
     take = np.clip(slack[r_sorted] - before, 0.0, cap)
     robust = base + np.bincount(r_sorted, weights=take * v_sorted, minlength=n)
     if sets.freq is not None and sets.rest_freq is not None and sets.radius is not None:
-        freq = per_column(np.concatenate([sets.freq[step.entry_cell], sets.rest_freq[step.row_pair]]))
+        freq = per_column(np.concatenate([sets.freq[step.entry_cell], rest_fr]))
         l1 = l1_rows(rows, v, freq, per_column(sets.radius[step.row_pair] / 2.0), n, maximize=maximize)
         robust = np.minimum(robust, l1) if maximize else np.maximum(robust, l1)
     if not full:
@@ -405,6 +410,18 @@ def _robust_block(
     chosen = lo.copy()
     chosen[order] += take
     return robust.reshape(nrows, nq), point.reshape(nrows, nq), chosen.reshape(n_e, nq)[: len(values)]
+
+
+def _rest_bounds(step: RobustStep, sets: ConfidenceSets) -> tuple[npt.NDArray[np.float64], ...]:
+    """Each row's rest cell (every row its own body): its pair's, with the masses of the cells the
+    row's body leaves out added (``RobustStep.body_rest``): lower, upper, held-out frequency."""
+    lo = sets.rest_lower[step.row_pair]
+    hi = sets.rest_upper[step.row_pair]
+    fr = sets.rest_freq[step.row_pair] if sets.rest_freq is not None else np.zeros(len(step.row_pair))
+    if step.body_rest is None:
+        return lo, hi, fr
+    add = step.body_rest
+    return np.minimum(1.0, lo + add[:, 0]), np.minimum(1.0, hi + add[:, 1]), fr + add[:, 2]
 
 
 def row_order(rows: npt.NDArray[np.int64], v: npt.NDArray[np.float64], *, descending: bool) -> npt.NDArray[np.intp]:

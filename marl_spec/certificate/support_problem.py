@@ -130,12 +130,12 @@ class _Lister:
         parts += [self._deviator_rows(t, j, reached[j]) for j in range(self.n_agents) if len(reached[j])]
         rows = _Rows.joined(parts)
         bodies = self._bodies(rows)
-        entry_body, cell = self.sets.cells_of(bodies.pair)
+        entry_body, cell, body_rest = self._body_cells(bodies)
         entry_node, reached = self._entry_nodes(t, rows, bodies, entry_body, self.sets.cells[cell])
         lens = np.bincount(entry_body, minlength=len(bodies.pair))
         ptr = np.concatenate([[0], np.cumsum(lens)]).astype(np.int64)
         step = RobustStep(compact_ids(rows.node), rows.pair.astype(np.int64), rows.prob, ptr, compact_ids(entry_node),
-                          compact_ids(cell), compact_ids(bodies.row_body))
+                          compact_ids(cell), compact_ids(bodies.row_body), body_rest)
         return step, reached
 
     def _on_policy_rows(self, t: int, on_ids: npt.NDArray[np.int64]) -> _Rows:
@@ -188,6 +188,25 @@ class _Lister:
         kind_pair, body_q = np.divmod(keys, width)
         body_kind, dev_pair = np.divmod(kind_pair, num_pairs)
         return _Bodies(row_body, np.concatenate([rows.pair[sigma_rows], dev_pair]), len(sigma_rows), body_kind, body_q)
+
+    def _body_cells(
+        self, bodies: _Bodies
+    ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.float64] | None]:
+        """Each body's cells (body, cell index), and what σ bodies leave out: a composed cell
+        (``ConfidenceSets.observed``) is no successor in π's support graph, so a σ body's composed
+        cells join its rest cell (their bounds and frequencies added, ``RobustStep.body_rest``)."""
+        sets = self.sets
+        entry_body, cell = sets.cells_of(bodies.pair)
+        if sets.observed is None:
+            return entry_body, cell, None
+        drop = (entry_body < bodies.sigma) & ~sets.observed[cell]
+        if not drop.any():
+            return entry_body, cell, None
+        body_rest = np.zeros((len(bodies.pair), 3))
+        freq = sets.freq if sets.freq is not None else np.zeros(len(sets.cells))
+        for k, per_cell in enumerate((sets.lower, sets.upper, freq)):
+            body_rest[:, k] = np.bincount(entry_body[drop], weights=per_cell[cell[drop]], minlength=len(bodies.pair))
+        return entry_body[~drop], cell[~drop], body_rest
 
     def _entry_nodes(
         self, t: int, rows: _Rows, bodies: _Bodies, entry_body: npt.NDArray[np.int64], succ: npt.NDArray[np.int64]

@@ -72,6 +72,45 @@ def test_robust_bounds_on_factored_sets_contain_the_exact_values(seed: int, k: i
         assert b.deviation >= exact.best_response[agent] - 1e-9
 
 
+@settings(max_examples=15, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), k=st.sampled_from([10, 20, 60]))
+def test_products_of_factor_cells_a_pair_never_showed_are_cells_that_hold_their_true_mass(seed: int, k: int) -> None:
+    game = FactoredTableGame(seed, rare=0.03)
+    model, log = _estimate(game, k, seed)
+    sets = factored_confidence_sets(model, log, game, 1e-3, seed=seed)
+    if sets.observed is None:  # every product of cells was shown by its pair
+        return
+    pair_of = np.repeat(np.arange(sets.num_pairs), np.diff(sets.ptr))
+    for c in np.flatnonzero(~sets.observed):
+        s, a = divmod(int(pair_of[c]), model.num_joint_actions)
+        successor = int(sets.cells[c])
+        assert successor not in model.next_states[s][a].tolist()
+        true = game.transition_distribution(model.states[s], model.joint_actions[a])
+        assert sets.lower[c] - 1e-12 <= true.get(model.states[successor], 0.0) <= sets.upper[c] + 1e-12
+        assert true.get(model.states[successor], 0.0) > 0.0  # a product of cells of true outcomes
+
+
+@pytest.mark.parametrize("seed", [7, 11])
+def test_composed_cells_only_tighten_the_robust_expectations(seed: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    import marl_spec.certificate.factored as factored
+    from marl_spec.certificate.robust_dp import pair_expectations
+
+    game = FactoredTableGame(seed, parts=4, rare=0.03)
+    model, log = _estimate(game, 40, seed)
+    composed = factored_confidence_sets(model, log, game, 1e-3, seed=seed)
+    monkeypatch.setattr(factored, "_COMPOSED_PER_PAIR", 0)
+    shown_only = factored_confidence_sets(model, log, game, 1e-3, seed=seed)
+    assert shown_only.observed is None and composed.observed is not None and not composed.observed.all()
+    kept = composed.observed  # the observed cells are the same, with the same bounds
+    assert np.array_equal(composed.cells[kept], shown_only.cells)
+    assert np.array_equal(composed.upper[kept], shown_only.upper)
+    values = np.random.default_rng(seed).random((model.num_states, 3))
+    high = [pair_expectations(x, values, np.ones(3), maximize=True) for x in (composed, shown_only)]
+    low = [pair_expectations(x, values, np.zeros(3), maximize=False) for x in (composed, shown_only)]
+    assert np.all(high[0] <= high[1] + 1e-12) and np.all(low[0] >= low[1] - 1e-12)
+    assert np.any(high[0] < high[1] - 1e-6) and np.any(low[0] > low[1] + 1e-6)
+
+
 def test_a_stream_counts_all_but_the_first_sixteenth_of_its_largest_window() -> None:
     class Solo:
         possible_agents = ["a"]
@@ -119,9 +158,11 @@ def test_a_declared_factorization_is_checked_against_the_model() -> None:
         factorization_test(FactoredTableGame(3, coupled=True))
 
 
-def test_a_search_on_a_factored_game_is_certified_soundly() -> None:
-    game = FactoredTableGame(5, parts=3, horizon=4, rare=0.03)
-    result = high_nash_search(game, game.specs(), seed=0)
+@settings(max_examples=6, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), parts=st.sampled_from([3, 4]))
+def test_a_search_on_a_factored_game_is_certified_soundly(seed: int, parts: int) -> None:
+    game = FactoredTableGame(seed, parts=parts, horizon=4, rare=0.03)
+    result = high_nash_search(game, game.specs(), seed=seed)
     assert result.certificate is not None and "pooled" in result.certificate["method"]
     exact = exact_scores(game, game.specs(), result.policy)
     assert exact.epsilon_min <= result.epsilon_bound + 1e-9

@@ -333,17 +333,18 @@ class _Rounds:
             return None
         return self.rollouts.floors(this.candidate, this.verdict.scores, self.sampler.steps - self.start)
 
-    def _project(self) -> Callable[[dict[int, int]], ConfidenceSets] | None:
-        """The forecast sets with more draws of some pairs (pooled sets re-pool their streams)."""
+    def _project(self, sets: ConfidenceSets) -> Callable[[dict[int, int]], ConfidenceSets] | None:
+        """The forecast sets with more draws of some pairs, on the cells of ``sets`` (pooled sets
+        re-pool their streams)."""
         pooled, model = self.pooled, self.model
-        return (lambda totals: pooled.projected(model, totals)) if pooled is not None else None
+        return (lambda totals: pooled.projected(model, totals, sets)) if pooled is not None else None
 
     def _plan(self, this: _Round, bound: _Bound, room: float, *,
               forecast_last: bool) -> tuple[dict[tuple[int, int], int], float]:
         """``refinements.plan_refinements`` for the round's bound."""
         return plan_refinements(bound.problem, this.sets, self.model, bound.policy, self.machines, bound.certificate,
                                 self.epsilon, rule=self.rule, room=room, forecast_last=forecast_last,
-                                floors=self._floors(this), project=self._project())
+                                floors=self._floors(this), project=self._project(this.sets))
 
     def _refinements(self, r: int, this: _Round, report: RoundReport) -> dict[tuple[int, int], int]:
         """The extra draws per pair of the round after ``r`` (none: stop), within its share of the

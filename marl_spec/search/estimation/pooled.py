@@ -34,8 +34,9 @@ class PooledSets:
         self.streams.update(self.log)
         return factored_confidence_sets(model, self.streams, self.game, self.p, seed=self.seed)
 
-    def projected(self, model: EmpiricalGame, totals: dict[int, int]) -> ConfidenceSets:
-        """A forecast: the sets as if pair f had ``totals[f]`` draws, the new ones with its frequencies."""
+    def projected(self, model: EmpiricalGame, totals: dict[int, int], layout: ConfidenceSets) -> ConfidenceSets:
+        """A forecast: the sets as if pair f had ``totals[f]`` draws, the new ones with its frequencies,
+        on the cells of ``layout`` (the sets the robust problem it is read through was built on)."""
         extra = []
         for f, total in sorted(totals.items()):
             s, a = divmod(f, model.num_joint_actions)
@@ -47,4 +48,4 @@ class PooledSets:
             succ = {model.states[x]: int(c) for x, c in zip(model.next_states[s][a].tolist(), share.tolist()) if c}
             extra.append((model.states[s], model.joint_actions[a], succ))
         self.streams.update(self.log)
-        return factored_confidence_sets(model, self.streams, self.game, self.p, seed=self.seed, extra=extra)
+        return factored_confidence_sets(model, self.streams, self.game, self.p, seed=self.seed, extra=extra, layout=layout)
