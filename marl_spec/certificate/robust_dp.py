@@ -392,9 +392,11 @@ def _robust_block(
     before -= before[first][r_sorted]
     take = np.clip(slack[r_sorted] - before, 0.0, cap)
     robust = base + np.bincount(r_sorted, weights=take * v_sorted, minlength=n)
-    if sets.freq is not None and sets.rest_freq is not None and sets.radius is not None:
+    radius = sets.radius[step.row_pair] if sets.radius is not None else None
+    # (an infinite radius is no constraint: rows without a finite one keep the box's value)
+    if sets.freq is not None and sets.rest_freq is not None and radius is not None and np.isfinite(radius).any():
         freq = per_column(np.concatenate([sets.freq[step.entry_cell], rest_fr]))
-        l1 = l1_rows(rows, v, freq, per_column(sets.radius[step.row_pair] / 2.0), n, maximize=maximize)
+        l1 = l1_rows(rows, v, freq, per_column(radius / 2.0), n, maximize=maximize)
         robust = np.minimum(robust, l1) if maximize else np.maximum(robust, l1)
     if not full:
         return robust.reshape(nrows, nq), np.zeros((0, nq)), np.zeros((0, nq))
