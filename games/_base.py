@@ -289,7 +289,10 @@ class TabularParallelEnv(ParallelEnv):  # type: ignore[misc]
     def sample_transitions(self, state: Any, joint_action: Any, n: int) -> dict[State, int]:
         """``n`` independent next states from (s, a) as counts: one multinomial draw from the
         same table ``step`` samples (a vectorized simulator; the caller counts ``n`` steps)."""
-        outcomes, cumulative = self._sampling_entry(state, joint_action)
+        try:
+            outcomes, cumulative = self._sampling_cache[(state, joint_action)]
+        except (KeyError, TypeError):
+            outcomes, cumulative = self._sampling_entry(state, joint_action)
         if len(outcomes) == 1:
             return {outcomes[0]: int(n)}
         probs = np.diff(np.concatenate([[0.0], cumulative]))

@@ -93,21 +93,24 @@ class GridworldEnv(OwnComponentMoves, TabularParallelEnv):
         self.predicates: dict[str, PredicateFactory] = _make_predicates(self.n, self.rows, self.cols)
 
     def _validate_state(self, state: Any) -> State:
-        expected = f"a Gridworld state is a tuple of {self.n} cells (row, col), e.g. ((0, 0), (3, 3)); got {state!r}"
+        def expected() -> ValueError:  # (the message is formatted only when raised)
+            return ValueError(f"a Gridworld state is a tuple of {self.n} cells (row, col), e.g. ((0, 0), (3, 3)); "
+                              f"got {state!r}")
+
         try:
             cells = tuple(state)
         except TypeError:
-            raise ValueError(expected) from None
+            raise expected() from None
         if len(cells) != self.n:
-            raise ValueError(expected)
+            raise expected()
         result = []
         for i, cell in enumerate(cells):
             try:
                 pair = tuple(cell)
             except TypeError:
-                raise ValueError(expected) from None
+                raise expected() from None
             if len(pair) != 2 or not all(_is_int(v) for v in pair):
-                raise ValueError(expected)
+                raise expected()
             row, col = int(pair[0]), int(pair[1])
             if not (0 <= row < self.rows and 0 <= col < self.cols):
                 raise ValueError(
