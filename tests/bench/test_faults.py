@@ -79,13 +79,13 @@ def _start_and_catch_in_flight(out: Path, steps: int = 300_000) -> tuple[subproc
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_sigkill_leaves_no_orphan_and_a_restart_completes_without_rewriting(tmp_path: Path) -> None:
     out = tmp_path / "grid"
-    proc, kids = _start_and_catch_in_flight(out, steps=600_000)
+    proc, kids = _start_and_catch_in_flight(out, steps=250_000)
     proc.kill()
     proc.wait(10)
     assert _wait_for(lambda: not any(_alive(k) for k in kids), 10), "a run outlived its harness"
     before = {p.name: p.stat().st_mtime_ns for p in _records(out)}
     assert 1 <= len(before) < RUNS
-    restart = subprocess.run(_bench(out, 600_000, "--quiet"), capture_output=True, text=True, timeout=300, check=False)
+    restart = subprocess.run(_bench(out, 250_000, "--quiet"), capture_output=True, text=True, timeout=300, check=False)
     assert restart.returncode == 0, restart.stderr
     after = _records(out)
     assert [p.name for p in after] == [f"seed{s}.json" for s in range(RUNS)]

@@ -20,7 +20,7 @@ def test_small_grid_on_a_local_ray_cluster(tmp_path) -> None:
     run_grid(
         [*tasks, slow],
         workers=2,
-        timeout=45.0,
+        timeout=20.0,
         backend="ray",
         on_event=lambda t, r: events.append((t.label, r["status"])),
     )

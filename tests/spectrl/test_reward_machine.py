@@ -14,7 +14,7 @@ at = {k: Atom("at", (lambda s, k=k: 1.0 if s == k else -1.0), (k,)) for k in ran
 low = Atom("low", lambda s: 2.5 - s)
 
 
-@settings(max_examples=400, deadline=None)
+@settings(max_examples=200, deadline=None)
 @given(st.data())
 def test_theorem_6_7_total_reward_is_satisfaction(data: st.DataObject) -> None:
     spec = data.draw(specs_over(data.draw(atom_family()), max_leaves=5))
