@@ -7,8 +7,8 @@ row, for two shapes of C:
 - the box the certificate uses (``certificate.factored``): per cell and side a Clopper-Pearson
   bound at δ / (2k), intersected with the simplex;
 - the KL ball {q : KL(p̂ ‖ q) ≤ ε} with ε = (log(1/δ) + (k − 1) log(e (1 + n/(k − 1)))) / n, for
-  which Pr[KL(p̂ ‖ P) > ε] ≤ δ (Jonsson et al., 2020, the KL concentration of categorical distributions), its maximum by the dual of
-  Filippi et al. (2010, KL-UCRL): q_i ∝ p̂_i / (ν − v_i).
+  which Pr[KL(p̂ ‖ P) > ε] ≤ δ (Jonsson et al., 2020: the KL concentration of categorical
+  distributions), its maximum by the dual of Filippi et al. (2010, KL-UCRL): q_i ∝ p̂_i / (ν − v_i).
 
 v puts value 1 on the rarest cell and 0 elsewhere (a deviation that pays only through a rare
 outcome). ``python -m marl_spec.bench.set_shapes`` prints the table that docs/certificate.md quotes.
@@ -65,7 +65,8 @@ def kl_gap(freq: npt.ArrayLike, n: int, v: npt.ArrayLike, delta: float) -> float
 
 def table(delta: float = 1e-4, sizes: tuple[int, ...] = (100, 1000, 10000)) -> str:
     """The comparison as a Markdown table."""
-    lines = ["| cells p̂ | held-out n | box: max q·v − p̂·v | KL ball: max q·v − p̂·v | KL / box |", "|---|---|---|---|---|"]
+    lines = ["| cells p̂ | held-out n | box: max q·v − p̂·v | KL ball: max q·v − p̂·v | KL / box |",
+             "|---|---|---|---|---|"]
     for freq in CASES:
         v = np.zeros(len(freq))
         v[-1] = 1.0

@@ -399,7 +399,8 @@ def _composed_cells(
     pairs = np.flatnonzero((products - explained > 1e-12) & (combos > shown) & (combos <= _COMPOSED_PER_PAIR))
     if len(pairs) == 0:
         return empty
-    code, lo, up, fr = np.zeros(len(pairs), dtype=np.int64), np.ones(len(pairs)), np.ones(len(pairs)), np.ones(len(pairs))
+    code = np.zeros(len(pairs), dtype=np.int64)
+    lo, up, fr = np.ones(len(pairs)), np.ones(len(pairs)), np.ones(len(pairs))
     scale = 1
     for i, (low, upper, freq, *_) in enumerate(tables):
         g_cell, part = np.nonzero(np.isfinite(low))  # the factors' cells, factor by factor
@@ -409,7 +410,8 @@ def _composed_cells(
         at = ranges(ptr[g], lens)
         rep = np.repeat(np.arange(len(pairs)), lens)
         pairs, code = pairs[rep], code[rep] + part[at] * scale
-        lo, up, fr = lo[rep] * low[g_cell[at], part[at]], up[rep] * upper[g_cell[at], part[at]], fr[rep] * freq[g_cell[at], part[at]]
+        g_at, p_at = g_cell[at], part[at]
+        lo, up, fr = lo[rep] * low[g_at, p_at], up[rep] * upper[g_at, p_at], fr[rep] * freq[g_at, p_at]
         scale *= radix[i]
     state_code = (state_part * np.cumprod([1, *radix[:-1]], dtype=np.int64)[None, :]).sum(axis=1)
     order = np.argsort(state_code, kind="stable")
