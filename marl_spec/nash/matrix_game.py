@@ -28,7 +28,11 @@ first, in this order:
 3. a deviator with two actions (2 × N): maximize the lower envelope of N lines in p;
 4. otherwise the LP.
 
-``ZeroSumSolver`` solves each distinct matrix once (cache keyed by the matrix bytes).
+``ZeroSumSolver`` solves each distinct matrix once (cache keyed by the matrix bytes). Its
+``solve_many`` takes a stack of games of one shape and gives what ``solve`` gives for each, bit
+for bit, with the per-game work that is not HiGHS' own (rounding, the saddle-point test, the
+column-wise arrays of the LP) done for the whole stack in array operations: on the thousands of
+5 × 5 stage games of a punishment game that work costs as much as the LPs themselves.
 """
 
 from __future__ import annotations
@@ -48,7 +52,7 @@ from ..errors import SolverError
 
 __all__ = [
     "ZeroSumSolution", "solve_zero_sum", "ZeroSumSolver", "solve_by_lp", "HighsLP", "highs_lp", "linprog_lp",
-    "highs_binding", "HIGHS_BINDING",
+    "highs_binding", "HIGHS_BINDING", "solve_zero_sum_many",
 ]
 
 _TOL = 1e-9
@@ -294,6 +298,41 @@ class HighsLP:
         x = np.array(solution.col_value)
         return x, np.array(solution.row_dual)[:rows], float(self._highs.getObjectiveValue()), ""
 
+    def solve_many(
+        self, games: npt.NDArray[np.float64]
+    ) -> list[tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], float, str]]:
+        """``solve`` for every game of ``games`` (K, rows, cols), in order: the column-wise matrices of
+        all K are built in one pass of array operations (each game's arrays are those ``solve`` builds),
+        then each LP is passed and run as by ``solve``."""
+        num_g, rows, cols = games.shape
+        a = np.empty((num_g, cols + 1, rows + 1))  # per game, the constraint matrix transposed
+        a[:, :cols, :rows] = games.transpose(0, 2, 1)
+        a[:, cols, :rows] = -1.0
+        a[:, :cols, rows] = 1.0
+        a[:, cols, rows] = 0.0
+        nonzero = a != 0
+        per_column = nonzero.sum(axis=2)
+        start = np.zeros((num_g, cols + 1), dtype=np.int32)
+        np.cumsum(per_column[:, :-1], axis=1, out=start[:, 1:])
+        value = a[nonzero]  # game after game, each in its own column-wise order
+        index = np.nonzero(nonzero)[2].astype(np.int32)
+        ends = np.cumsum(per_column.sum(axis=1)).tolist()
+        cost, lower, upper, row_lower, row_upper, integrality = self._bounds(rows, cols)
+        highs, optimal = self._highs, self._h.HighsModelStatus.kOptimal
+        out = []
+        for k, (lo, hi) in enumerate(zip([0, *ends[:-1]], ends)):
+            highs.passModel(cols + 1, rows + 1, hi - lo, self._colwise, self._minimize, 0.0, cost, lower, upper,
+                            row_lower, row_upper, start[k], index[lo:hi], value[lo:hi], integrality)
+            highs.run()
+            status = highs.getModelStatus()
+            if status != optimal:
+                out.append((np.zeros(0), np.zeros(0), 0.0, highs.modelStatusToString(status)))
+                continue
+            solution = highs.getSolution()
+            out.append((np.array(solution.col_value), np.array(solution.row_dual)[:rows],
+                        float(highs.getObjectiveValue()), ""))
+        return out
+
 
 def linprog_lp(m: npt.NDArray[np.float64]) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], float, str]:
     """``HighsLP.solve``'s LP through ``scipy.optimize.linprog`` (where SciPy's HiGHS binding is
@@ -336,26 +375,42 @@ def solve_by_lp(m: npt.NDArray[np.float64]) -> ZeroSumSolution:
     Raises:
         SolverError: the LP was not solved to optimality.
     """
-    rows, cols = m.shape
     backend = highs_lp()
-    xs, duals, _, failure = backend.solve(m) if backend is not None else linprog_lp(m)
+    return _lp_solution(m, *(backend.solve(m) if backend is not None else linprog_lp(m)))
+
+
+def _lp_solution(
+    m: npt.NDArray[np.float64], xs: npt.NDArray[np.float64], duals: npt.NDArray[np.float64], _value: float,
+    failure: str,
+) -> ZeroSumSolution:
+    """The game's solution from its LP's (y and v, the row constraints' duals, v, failure).
+
+    Raises:
+        SolverError: ``failure`` is set (the LP was not solved to optimality).
+    """
+    rows, cols = m.shape
     if failure:
         raise SolverError(f"zero-sum LP failed: {failure} for a {rows}x{cols} game")
-    y = np.clip(xs[:cols], 0.0, None)
-    y /= y.sum()
-    x = np.clip(-duals, 0.0, None)
-    x = x / x.sum() if x.sum() > 0 else _pure(rows, int((m @ y).argmax()))
+    y = np.maximum(xs[:cols], 0.0)  # np.clip(·, 0, None) is this very ufunc call
+    y /= np.add.reduce(y)
+    x = np.maximum(-duals, 0.0)
+    total = np.add.reduce(x)
+    x = x / total if total > 0 else _pure(rows, int((m @ y).argmax()))
     return ZeroSumSolution(float(xs[-1]), y, x, "lp")
 
 
 def _prefer_pure(m: npt.NDArray[np.float64], sol: ZeroSumSolution) -> ZeroSumSolution:
     """Where a pure coalition action achieves the value (within 1e-9), use it."""
+    return sol if sol.col_is_pure else _pure_where_optimal(m.max(axis=0), sol)
+
+
+def _pure_where_optimal(col_maxs: npt.NDArray[np.float64], sol: ZeroSumSolution) -> ZeroSumSolution:
+    """``_prefer_pure`` given the game's column maxima ``col_maxs``."""
     if sol.col_is_pure:
         return sol
-    col_maxs = m.max(axis=0)
     k = int(col_maxs.argmin())
     if col_maxs[k] <= sol.value + _TOL:
-        return ZeroSumSolution(sol.value, _pure(m.shape[1], k), sol.row_strategy, sol.method)
+        return ZeroSumSolution(sol.value, _pure(len(col_maxs), k), sol.row_strategy, sol.method)
     return sol
 
 
@@ -429,3 +484,42 @@ class ZeroSumSolver:
             self._cache[key] = sol
             self.by_method[sol.method] = self.by_method.get(sol.method, 0) + 1
         return sol
+
+    def solve_many(self, payoffs: npt.NDArray[np.float64]) -> list[ZeroSumSolution]:
+        """``solve`` for every game of ``payoffs`` (K, rows, cols), in order: the same solutions (and
+        counters) as K calls of ``solve``, the games new to the cache solved together
+        (``solve_zero_sum_many``).
+
+        Raises:
+            SolverError: a linear program could not be solved.
+        """
+        games = np.round(np.asarray(payoffs, dtype=np.float64), self.decimals) + 0.0
+        self.calls += len(games)
+        shape = tuple(int(x) for x in games.shape[1:])
+        keys = [(shape, game.tobytes()) for game in games]
+        new: dict[tuple[tuple[int, ...], bytes], int] = {}
+        for k, key in enumerate(keys):
+            if key not in self._cache and key not in new:
+                new[key] = k
+        if new:
+            for key, sol in zip(new, solve_zero_sum_many(games[list(new.values())])):
+                self._cache[key] = sol
+                self.by_method[sol.method] = self.by_method.get(sol.method, 0) + 1
+        return [self._cache[key] for key in keys]
+
+
+def solve_zero_sum_many(payoffs: npt.NDArray[np.float64]) -> list[ZeroSumSolution]:
+    """``solve_zero_sum`` for every game of ``payoffs`` (K, rows, cols), in order, with the same results:
+    the games that need the LP have their saddle-point test and column maxima computed together and
+    their LPs built together (``HighsLP.solve_many``); the others go to ``solve_zero_sum`` one by one."""
+    games = np.asarray(payoffs, dtype=np.float64)
+    num_g, rows, cols = games.shape
+    out: list[ZeroSumSolution | None] = [None] * num_g
+    backend = highs_lp() if num_g and rows != 2 and cols != 2 else None
+    if backend is not None:
+        col_maxs = games.max(axis=1)
+        lp = np.flatnonzero(col_maxs.min(axis=1) - games.min(axis=2).max(axis=1) > _TOL)  # no saddle point
+        for k, result in zip(lp.tolist(), backend.solve_many(games[lp])):
+            out[k] = _pure_where_optimal(col_maxs[k], _lp_solution(games[k], *result))
+    return [sol if sol is not None else solve_zero_sum(game) for sol, game in zip(out, games)]
+

@@ -16,7 +16,7 @@ where the stage game's rows are j's actions and its columns the coalition's join
 The coalition's optimal y at (t, s, q) is the punishment strategy τ[j] (PUNSTRAT).
 Stage games with a pure saddle point are resolved in one vectorized pass; the others go
 to ``ZeroSumSolver`` (closed forms for 2 × N and N × 2, HiGHS otherwise, each distinct
-matrix solved once).
+matrix solved once), those of one step t in one call (``ZeroSumSolver.solve_many``).
 """
 
 from __future__ import annotations
@@ -147,14 +147,14 @@ def solve_deviated_game(
         lower = m.min(axis=3).max(axis=2)
         val = upper.copy()
         pure[t] = col_max.argmin(axis=2)
-        for s, q in zip(*np.nonzero(upper - lower > _SADDLE_TOL)):
-            non_saddle += 1
-            sol = solver.solve(m[s, q])
+        rest_s, rest_q = np.nonzero(upper - lower > _SADDLE_TOL)
+        non_saddle += len(rest_s)
+        for s, q, sol in zip(rest_s.tolist(), rest_q.tolist(), solver.solve_many(m[rest_s, rest_q])):
             val[s, q] = sol.value
             if sol.col_is_pure:
                 pure[t, s, q] = int(np.argmax(sol.col_strategy))
             else:
-                mixed[(t, int(s), int(q))] = sol.col_strategy
+                mixed[(t, s, q)] = sol.col_strategy
         values[t] = reward + val
         if tick is not None:
             tick()

@@ -8,7 +8,9 @@ import sys
 import numpy as np
 import pytest
 
-from marl_spec.nash.matrix_game import ZeroSumSolver, highs_lp, linprog_lp, solve_by_lp, solve_zero_sum
+from marl_spec.nash.matrix_game import (
+    ZeroSumSolver, highs_lp, linprog_lp, solve_by_lp, solve_zero_sum, solve_zero_sum_many,
+)
 
 
 def _check_optimal(m: np.ndarray, sol) -> None:  # noqa: ANN001
@@ -112,6 +114,22 @@ def test_solver_cache_solves_each_distinct_matrix_once() -> None:
         solver.solve(m.copy())
     solver.solve(np.eye(3))
     assert solver.calls == 6 and solver.solved == 2
+
+
+@pytest.mark.parametrize("shape", [(4, 5), (5, 5), (2, 4), (4, 2), (1, 3)])
+def test_solving_many_games_at_once_is_solving_each_bit_for_bit(shape: tuple[int, int]) -> None:
+    rng = np.random.default_rng(3)
+    games = rng.integers(0, 4, size=(40, *shape)).astype(np.float64) / 3  # saddle points, ties, duplicates
+    games[5] = games[2]
+    one, many = ZeroSumSolver(), ZeroSumSolver()
+    singles = [one.solve(g) for g in games]
+    for a, b in zip(singles, many.solve_many(games)):
+        assert a.method == b.method and a.value == b.value
+        assert a.col_strategy.tobytes() == b.col_strategy.tobytes()
+        assert a.row_strategy.tobytes() == b.row_strategy.tobytes()
+    assert (one.calls, one.solved, one.by_method) == (many.calls, many.solved, many.by_method)
+    assert [s.value for s in solve_zero_sum_many(games)] == [solve_zero_sum(g).value for g in games]
+    assert many.solve_many(np.zeros((0, *shape))) == []
 
 
 def test_bad_input() -> None:
