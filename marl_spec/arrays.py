@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-__all__ = ["ranges", "unique_rows"]
+__all__ = ["ranges", "unique_rows", "unique_bounded"]
 
 
 def unique_rows(a: npt.ArrayLike) -> tuple[np.ndarray, npt.NDArray[np.int64]]:
@@ -38,3 +38,20 @@ def ranges(starts: npt.ArrayLike, lens: npt.ArrayLike) -> npt.NDArray[np.int64]:
     total = int(lens.sum())
     offsets = np.cumsum(lens) - lens
     return np.arange(total, dtype=np.int64) + np.repeat(starts - offsets, lens)
+
+
+def unique_bounded(keys: npt.NDArray[np.int64], bound: int) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    """``np.unique(keys, return_inverse=True)`` (the sorted distinct keys, each key's index among them)
+    for non-negative integer keys below ``bound``: by a table of the ``bound`` values where it is no
+    larger than a few times the keys (no sort), else by ``np.unique`` itself."""
+    keys = np.asarray(keys, dtype=np.int64)
+    if bound > 4 * len(keys) + 1024:
+        distinct, inverse = np.unique(keys, return_inverse=True)
+        return distinct, np.asarray(inverse, dtype=np.int64).reshape(-1)
+    seen = np.zeros(bound, dtype=bool)
+    seen[keys] = True
+    distinct = np.flatnonzero(seen)
+    position = np.empty(bound, dtype=np.int64)
+    position[distinct] = np.arange(len(distinct), dtype=np.int64)
+    return distinct.astype(np.int64), position[keys]
+

@@ -108,7 +108,10 @@ class SupportGraph:
 
     def memories(self) -> int:
         """Number of distinct policy memories reached in M̃ (|M| in the PAC bound of Alg. 5)."""
-        return len(np.unique(np.concatenate(self.memory)))
+        seen = np.zeros(len(self.memory_values), dtype=bool)  # memories are ids into memory_values
+        for layer in self.memory:
+            seen[layer] = True
+        return int(np.count_nonzero(seen))
 
     def _as_lists(self) -> tuple[list[Any], list[Any], list[Any]]:
         if self._lists is None:
@@ -142,12 +145,16 @@ class SupportGraph:
 
 def _ids_by_first_sight(keys: npt.NDArray[np.int64]) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
     """(the position of each distinct key's first occurrence, in order of first occurrence; each
-    key's rank in that order)."""
-    _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
-    order = np.argsort(first, kind="stable")
+    key's rank in that order). The first occurrences are the least positions per distinct key (one
+    unordered sort, not the stable one ``np.unique(return_index=True)`` needs)."""
+    _, inverse = np.unique(keys, return_inverse=True)
+    inverse = np.asarray(inverse).reshape(-1)
+    first = np.full(int(inverse.max()) + 1 if len(inverse) else 0, len(keys), dtype=np.int64)
+    np.minimum.at(first, inverse, np.arange(len(keys), dtype=np.int64))
+    order = np.argsort(first)  # distinct positions: any sort gives the same order
     rank = np.empty(len(order), dtype=np.int64)
     rank[order] = np.arange(len(order))
-    return first[order], rank[np.asarray(inverse).reshape(-1)]
+    return first[order], rank[inverse]
 
 
 def _combined(columns: Sequence[npt.NDArray[np.int64]], bounds: Sequence[int]) -> npt.NDArray[np.int64]:

@@ -148,7 +148,7 @@ class Backup:
         valid0 = child.valid[:, 0]
         # the objective with option 0 everywhere, smoothed (a child without a plan counts 0)
         obj0 = np.where(valid0, child.objective[:, 0], 0.0)[:, None]
-        best_child = np.where(child.valid[:, :, None], child.values, -np.inf).max(axis=1)
+        best_child = _best_valid(child.values, child.valid)
         smoothed = bool(lam.any())
         # one pass over the pair → child matrix for every expectation (each column is summed on its own, in
         # the same order as by a product of its own): children without an option, J_{t+1} with option 0
@@ -197,16 +197,18 @@ class Backup:
         assert child.values is not None and child.low is not None and child.canon is not None
         pairs = _Pairs.of(step, nodes, expect, upper, num_a)
         count, count_up = self._promise_counts(step.r, pairs)
-        welfare = self._welfare(pairs, count)  # (P, O)
+        welfare = self._welfare(pairs, count)  # (O, P)
         bad_p, bad_o = self._to_repair(pairs, count, count_up)
         item = edge = opt = np.zeros(0, dtype=np.int64)
         if len(bad_p):
             item, edge, opt = self._repair(step, pairs, bad_p, bad_o, welfare, basis, scale)
-        # the best action per (node, option) (ties: the lowest joint-action index)
-        wel_na = welfare.reshape(len(nodes), num_a, num_o)
-        best = wel_na.max(axis=1)  # (M, O)
+        # the best action per (node, option) (ties: the lowest joint-action index), each node's actions
+        # contiguous per option
+        wel = welfare.reshape(num_o, len(nodes), num_a)
+        best_on = wel.max(axis=2)  # (O, M)
+        choose = np.ascontiguousarray(np.argmax(wel >= best_on[:, :, None] - 1e-12, axis=2).T)  # (M, O)
+        best = np.ascontiguousarray(best_on.T)
         ok_node = np.isfinite(best)
-        choose = np.argmax(wel_na >= best[:, None, :] - 1e-12, axis=1)  # (M, O)
         # the chosen plans' values: option 0 on every child, plus the swaps of repaired pairs
         chosen = nodes[:, None] * num_a + choose  # global chosen pairs
         rn = step.r[nodes]
@@ -225,26 +227,26 @@ class Backup:
     def _promise_counts(
         self, r: npt.NDArray[np.float64], pairs: _Pairs
     ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
-        """Per pair and binding agent, the promise levels met with option 0 on every child (``count``)
-        and with the best child options (``count_up``)."""
+        """Per binding agent and pair, the promise levels met with option 0 on every child (``count``)
+        and with the best child options (``count_up``), shape (binding agents, P)."""
         num_p, nb = len(pairs.pairs), len(self.binding)
-        count = np.zeros((num_p, nb), dtype=np.int64)
-        count_up = np.zeros((num_p, nb), dtype=np.int64)
+        count = np.zeros((nb, num_p), dtype=np.int64)
+        count_up = np.zeros((nb, num_p), dtype=np.int64)
         for b, j in enumerate(self.binding):
             rj = r[pairs.node_of_pair, j]
             distinct = np.unique(r[pairs.nodes, j])  # those of rj: each node's reward, once per joint action
-            count[:, b] = self._counts(pairs.expect[:, j], rj, distinct)
-            count_up[:, b] = self._counts(pairs.upper[:, j] + 1e-12, rj, distinct)
+            count[b] = self._counts(pairs.expect[:, j], rj, distinct)
+            count_up[b] = self._counts(pairs.upper[:, j] + 1e-12, rj, distinct)
         return count, count_up
 
     def _welfare(self, pairs: _Pairs, count: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
-        """Per pair and option: r + γ Ê[objective] where the pair keeps the constraints and the option's
-        promise with option 0 on every child, else −∞."""
-        feasible = np.empty((len(pairs.pairs), len(self.targets)), dtype=bool)
-        feasible[:, 0] = pairs.ok
-        feasible[:, 1:] = pairs.ok[:, None] & (count[:, self.opt_agent] > self.opt_rank[None, :])
+        """Per option and pair, shape (O, P): r + γ Ê[objective] where the pair keeps the constraints and
+        the option's promise with option 0 on every child, else −∞."""
+        welfare = np.empty((len(self.targets), len(pairs.pairs)))
         kept = self.gamma * np.where(pairs.ok, pairs.pw0, -np.inf) + pairs.rsum
-        return np.where(feasible, kept[:, None], -np.inf)
+        welfare[0] = np.where(pairs.ok, kept, -np.inf)
+        welfare[1:] = np.where(count[self.opt_agent] > self.opt_rank[:, None], welfare[0][None, :], -np.inf)
+        return welfare
 
     def _to_repair(
         self, pairs: _Pairs, count: npt.NDArray[np.int64], count_up: npt.NDArray[np.int64]
@@ -255,8 +257,8 @@ class Backup:
         bad_p = [np.nonzero(pairs.hope & ~pairs.ok)[0]]
         bad_o = [np.zeros(len(bad_p[0]), dtype=np.int64)]
         for b in range(len(self.binding)):
-            lo = np.where(pairs.ok, count[:, b], 0)
-            hi = np.where(pairs.hope, count_up[:, b], 0)
+            lo = np.where(pairs.ok, count[b], 0)
+            hi = np.where(pairs.hope, count_up[b], 0)
             reps = np.maximum(hi - lo, 0)
             p = np.repeat(np.arange(num_p), reps)
             pos = np.arange(len(p)) - np.repeat(np.cumsum(reps) - reps, reps) + np.repeat(lo, reps)
@@ -282,7 +284,7 @@ class Backup:
         loss, item, edge, opt = repair(glob, need, step.trans, step.child, self.config, basis, scale[glob],
                                        1.0 - step.lam_objective[glob])
         ok = np.isfinite(loss)
-        welfare[bad_p[ok], bad_o[ok]] = self.gamma * (pairs.pw0[bad_p[ok]] - loss[ok]) + pairs.rsum[bad_p[ok]]
+        welfare[bad_o[ok], bad_p[ok]] = self.gamma * (pairs.pw0[bad_p[ok]] - loss[ok]) + pairs.rsum[bad_p[ok]]
         return item, edge, opt
 
     def _exceptions(
@@ -409,6 +411,16 @@ class _Choice:
         order = np.lexsort((child, owner))
         self.exc_owner, self.exc_child = owner[order], child[order]
         self.exc_option = np.concatenate([self.exc_option, other.exc_option[sel]])[order]
+
+
+def _best_valid(values: npt.NDArray[np.float64], valid: npt.NDArray[np.bool_]) -> npt.NDArray[np.float64]:
+    """Per node and agent, the most J^j any valid option gives (−∞: none), ``values`` (N, O, n) and
+    ``valid`` (N, O): the maximum over the options taken one option at a time (a reduction along the
+    short middle axis costs more)."""
+    best = np.where(valid[:, 0, None], values[:, 0, :], -np.inf)
+    for o in range(1, values.shape[1]):
+        np.maximum(best, np.where(valid[:, o, None], values[:, o, :], -np.inf), out=best)
+    return best
 
 
 def _canonical(

@@ -15,7 +15,7 @@ import numpy as np
 import numpy.typing as npt
 import scipy.sparse as sp
 
-from ...arrays import ranges
+from ...arrays import ranges, unique_bounded
 from ...markov.empirical import EmpiricalGame
 from ...spectrl.reward_machine import RewardMachine
 
@@ -61,18 +61,17 @@ def forward_layers(
         layer = layers[-1]
         q2 = np.stack([next_q[j][layer.q[:, j], layer.s] for j in range(n)], axis=1)  # (N, n)
         layer.next_code = (q2 * qstride).sum(axis=1)
-        codes, layer.group = np.unique(layer.next_code, return_inverse=True)
-        layer.group = layer.group.ravel()
+        codes, layer.group = unique_bounded(layer.next_code, qprod)
         lo, hi = adj.indptr[layer.s], adj.indptr[layer.s + 1]
         lens = hi - lo
         node_of_edge = np.repeat(np.arange(len(layer.s)), lens)
         succ = adj.indices[ranges(lo, lens)]
         key = succ.astype(np.int64) * qprod + layer.next_code[node_of_edge]
-        keys, child = np.unique(key, return_inverse=True)
+        keys, child = unique_bounded(key, num_s * qprod)
         layer.child_of = np.full((len(codes), num_s), -1, dtype=np.int64)
-        layer.child_of[layer.group[node_of_edge], succ] = child.ravel()
+        layer.child_of[layer.group[node_of_edge], succ] = child
         layer.nbr_start = np.concatenate([[0], np.cumsum(lens)]).astype(np.int64)
-        layer.nbr_child = child.ravel().astype(np.int64)
+        layer.nbr_child = child
         nxt_s = keys // qprod
         rem = keys % qprod
         nxt_q = np.stack([(rem // qstride[j]) % radix[j] for j in range(n)], axis=1)
@@ -82,13 +81,19 @@ def forward_layers(
 
 def layer_transitions(model: EmpiricalGame, layer: Layer, num_next: int) -> sp.csr_matrix:
     """The pair → child matrix of one layer: row i·|A| + a is P̃(s_i, a, ·) over the nodes of layer t + 1."""
-    num_a = model.num_joint_actions
-    rows = (layer.s[:, None] * num_a + np.arange(num_a)[None, :]).ravel()
-    sub = model.matrix[rows]
+    num_a, num_s = model.num_joint_actions, model.num_states
+    matrix = model.matrix
+    ptr = np.asarray(matrix.indptr, dtype=np.int64)
     assert layer.group is not None and layer.child_of is not None
-    node_of_entry = np.repeat(np.arange(len(rows)) // num_a, np.diff(sub.indptr))
-    cols = layer.child_of[layer.group[node_of_entry], sub.indices]
-    return sp.csr_matrix((sub.data.astype(np.float64), cols, sub.indptr), shape=(len(rows), num_next))
+    # a node's rows s·|A| … s·|A| + |A| − 1 are one run of M̃'s entries: the rows M̃[rows] copies, in order
+    lo = ptr[layer.s * num_a]
+    lens = ptr[(layer.s + 1) * num_a] - lo
+    at = ranges(lo, lens)
+    row_lens = np.diff(ptr).reshape(num_s, num_a)[layer.s].ravel()
+    indptr = np.zeros(len(row_lens) + 1, dtype=np.int64)
+    np.cumsum(row_lens, out=indptr[1:])
+    cols = layer.child_of.ravel()[np.repeat(layer.group * num_s, lens) + matrix.indices[at]]
+    return sp.csr_matrix((matrix.data[at].astype(np.float64), cols, indptr), shape=(len(row_lens), num_next))
 
 
 def same_transitions(layer: Layer, nxt: Layer) -> bool:
