@@ -16,6 +16,7 @@ on the same estimated model.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass, field
@@ -24,7 +25,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from ..arrays import unique_rows
+from ..arrays import unique_bounded, unique_rows
 from ..markov.empirical import EmpiricalGame
 from ..policy import INITIAL_MEMORY, DeterministicPolicy, IndexablePolicy, ReadsNext
 from ..progress import ProgressCallback, Steps
@@ -300,29 +301,50 @@ def punishment_tables(
         stride, n_j, num_q = strides[j], sizes[j], punisher.next_q.shape[0]
         offsets = punisher.coalition_offsets(sizes)
         reached = np.zeros((horizon + 1, num_s, num_q), dtype=bool)
-
-        def mark(t: int, s: npt.NDArray[np.int64], joint: npt.NDArray[np.int64], q2: npt.NDArray[np.int64]) -> None:
-            src, s2, _ = model.successors(s * n_a + joint)
-            reached[t, s2, q2[src]] = True
-
         for t in range(horizon):  # the entry points: j's deviations from the support at t
             s, qj, a = graph.state[t], graph.machine[t][j], graph.action[t]
             pick, _ = _ids_by_first_sight(_combined([s, a, qj], [num_s, n_a, num_q]))
             s, qj, a = s[pick], qj[pick], a[pick]
             own = (a // stride) % n_j
-            base = a - own * stride
-            for alt in range(n_j):
-                dev = own != alt
-                mark(t + 1, s[dev], base[dev] + alt * stride, punisher.next_q[qj[dev], s[dev]])
+            base = s * n_a + a - own * stride
+            dev = [own != alt for alt in range(n_j)]
+            rows = np.concatenate([base[d] + alt * stride for alt, d in enumerate(dev)])
+            _mark(reached[t + 1], model, rows, np.concatenate([punisher.next_q[qj[d], s[d]] for d in dev]))
         table: dict[tuple[int, int, int], dict[tuple[int, ...], float]] = {}
         for t in range(horizon):  # the closure under j's actions and the coalition's strategy
             s, q = np.nonzero(reached[t])
-            q2 = punisher.next_q[q, s]
-            for si, qi in zip(s.tolist(), q.tolist()):
-                table[(t, si, qi)] = punisher.strategy(t, si, qi)
-            pos, act, _ = punisher.play(t, s, q)  # every coalition action of τ[j]'s support
-            s_all, q_all, joint_all = s[pos], q2[pos], offsets[act]
-            for alt in range(n_j):
-                mark(t + 1, s_all, joint_all + alt * stride, q_all)
+            pos, act, prob = punisher.play(t, s, q)  # every coalition action of τ[j]'s support
+            _strategies(table, t, s, q, pos, act, prob, punisher.coalition_actions)
+            base, q_all = s[pos] * n_a + offsets[act], punisher.next_q[q, s][pos]
+            rows = np.concatenate([base + alt * stride for alt in range(n_j)])
+            _mark(reached[t + 1], model, rows, np.tile(q_all, n_j))
         tables.append(table)
     return tables
+
+
+def _mark(
+    reached: npt.NDArray[np.bool_], model: EmpiricalGame, rows: npt.NDArray[np.int64], q2: npt.NDArray[np.int64]
+) -> None:
+    """``reached[s', q2[i]] = True`` for every successor s' of M̃'s row ``rows[i]`` (each distinct
+    (row, q2) once)."""
+    num_q = reached.shape[1]
+    keys, _ = unique_bounded(rows * num_q + q2, model.num_states * model.num_joint_actions * num_q)
+    rows_u, q_u = np.divmod(keys, num_q)
+    src, s2, _ = model.successors(rows_u)
+    reached[s2, q_u[src]] = True
+
+
+def _strategies(
+    table: dict[tuple[int, int, int], dict[tuple[int, ...], float]], t: int, s: npt.NDArray[np.int64],
+    q: npt.NDArray[np.int64], pos: npt.NDArray[np.int64], act: npt.NDArray[np.int64], prob: npt.NDArray[np.float64],
+    actions: Sequence[tuple[int, ...]],
+) -> None:
+    """``table[(t, s[i], q[i])]`` = τ[j] at that state (``PunisherValues.strategy``) for every i, in
+    order, from ``PunisherValues.play``'s flat support (``pos``, ``act``, ``prob``)."""
+    order = np.argsort(pos, kind="stable")  # each state's actions together, in increasing order
+    bounds = np.searchsorted(pos[order], np.arange(len(s) + 1)).tolist()
+    names = [actions[k] for k in act[order].tolist()]
+    probs = prob[order].tolist()
+    for i, key in enumerate(zip(itertools.repeat(t), s.tolist(), q.tolist())):
+        lo, hi = bounds[i], bounds[i + 1]
+        table[key] = dict(zip(names[lo:hi], probs[lo:hi]))

@@ -91,28 +91,57 @@ class PlannedPolicy:
         self.description = description
         self.active: list[AgentID] = []
         tb = tables
-        rows = len(tb.node_state)
-        layer = np.repeat(np.arange(len(tb.node_offsets) - 1), np.diff(np.asarray(tb.node_offsets, dtype=np.int64))).tolist()
-        # per (layer, q): state → the plan id of its option 0 (only nodes that have one), shared by
-        # every plan node whose successors are there; exceptions: state → the plan id they name
-        by_layer_q: dict[tuple[int, int], dict[EnvState, int]] = {}
-        node_at: dict[tuple[int, int, int], int] = {}
-        for k, (t, s, q, a) in enumerate(zip(layer, tb.node_state, tb.node_q, tb.node_action)):
-            node_at[(t, s, q)] = k
-            if a >= 0:
-                by_layer_q.setdefault((t, q), {})[tb.states[s]] = k
-        extra = {(node, o): rows + k for k, (node, o) in enumerate(zip(tb.extra_node, tb.extra_option))}
-        node_of = list(range(rows)) + list(tb.extra_node)
-        empty: dict[EnvState, int] = {}
-        self._successors = [by_layer_q.get((layer[i] + 1, tb.node_next_q[i]), empty) for i in node_of]
-        self._state = [tb.node_state[i] for i in node_of]
+        offsets = np.asarray(tb.node_offsets, dtype=np.int64)
+        self._layer = np.repeat(np.arange(len(offsets) - 1, dtype=np.int64), np.diff(offsets))
+        self._node_of = list(range(len(tb.node_state))) + list(tb.extra_node)  # plan id → its node row
         self._action = list(tb.node_action) + list(tb.extra_action)
-        self._exceptions: dict[int, dict[EnvState, int]] = {}
-        for k, s, o in zip(tb.exception_plan, tb.exception_state, tb.exception_option):
-            i = node_of[k]
-            node = node_at.get((layer[i] + 1, s, tb.node_next_q[i]))
-            self._exceptions.setdefault(k, {})[tb.states[s]] = OFF_PLAN if node is None else extra.get((node, o), OFF_PLAN)
-        self._root_state = tb.states[self._state[tb.root]] if self._action[tb.root] >= 0 else None
+        self._successor_maps: list[dict[EnvState, int]] | None = None  # built when ``advance`` first needs them
+        self._exceptions = self._exception_maps()
+        root = self._node_of[tb.root] if self._action[tb.root] >= 0 else None
+        self._root_state = tb.states[tb.node_state[root]] if root is not None else None
+
+    def _exception_maps(self) -> dict[int, dict[EnvState, int]]:
+        """Per plan id with exceptions: successor state → the plan id they name (``OFF_PLAN``: a node or
+        option the plan does not have). A node row is found by its (t, s, q⃗) (the last row if one were
+        repeated), in one sorted search."""
+        tb, layer = self.tables, self._layer
+        exceptions: dict[int, dict[EnvState, int]] = {}
+        if not tb.exception_plan:
+            return exceptions
+        rows = len(tb.node_state)
+        extra = {(node, o): rows + k for k, (node, o) in enumerate(zip(tb.extra_node, tb.extra_option))}
+        node_state, node_q = np.asarray(tb.node_state, dtype=np.int64), np.asarray(tb.node_q, dtype=np.int64)
+        next_q = np.asarray(tb.node_next_q, dtype=np.int64)
+        n_s, n_q = len(tb.states), int(max(node_q.max(initial=0), next_q.max(initial=0))) + 1
+        at_row = np.asarray(self._node_of, dtype=np.int64)[np.asarray(tb.exception_plan, dtype=np.int64)]
+        exception_state = np.asarray(tb.exception_state, dtype=np.int64)
+        if rows and len(tb.node_offsets) * n_s * n_q < 2**62:  # (t, s, q⃗) as one int64 key
+            key = (layer * n_s + node_state) * n_q + node_q
+            order = np.argsort(key, kind="stable")
+            ordered = key[order]
+            want = ((layer[at_row] + 1) * n_s + exception_state) * n_q + next_q[at_row]
+            pos = np.maximum(np.searchsorted(ordered, want, side="right") - 1, 0)
+            found = np.where(ordered[pos] == want, order[pos], -1).tolist()
+        else:
+            node_at = {k: i for i, k in enumerate(zip(layer.tolist(), tb.node_state, tb.node_q))}
+            found = [node_at.get((int(layer[i]) + 1, s, tb.node_next_q[i]), -1)
+                     for i, s in zip(at_row.tolist(), tb.exception_state)]
+        for k, s, o, node in zip(tb.exception_plan, tb.exception_state, tb.exception_option, found):
+            exceptions.setdefault(k, {})[tb.states[s]] = OFF_PLAN if node < 0 else extra.get((node, o), OFF_PLAN)
+        return exceptions
+
+    def _successors(self) -> list[dict[EnvState, int]]:
+        """Per plan id: successor state → the plan id of its option 0 (without the exceptions), the maps
+        shared by every plan id whose successors are in the same (layer, q⃗')."""
+        if self._successor_maps is None:
+            tb, layer = self.tables, self._layer.tolist()
+            by_layer_q: dict[tuple[int, int], dict[EnvState, int]] = {}
+            for k, (t, s, q, a) in enumerate(zip(layer, tb.node_state, tb.node_q, tb.node_action)):
+                if a >= 0:
+                    by_layer_q.setdefault((t, q), {})[tb.states[s]] = k
+            empty: dict[EnvState, int] = {}
+            self._successor_maps = [by_layer_q.get((layer[i] + 1, tb.node_next_q[i]), empty) for i in self._node_of]
+        return self._successor_maps
 
     @property
     def num_nodes(self) -> int:
@@ -154,7 +183,7 @@ class PlannedPolicy:
             target = exceptions.get(next_state)
             if target is not None:
                 return target
-        return self._successors[k].get(next_state, OFF_PLAN)  # type: ignore[index]
+        return self._successors()[k].get(next_state, OFF_PLAN)  # type: ignore[index]
 
     def indexed(self, states: Sequence[EnvState]) -> IndexedPlan:
         """σ and α over integer memory ids and the indices of ``states`` (``DeterministicPolicy``'s
