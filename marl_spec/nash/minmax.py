@@ -65,7 +65,8 @@ class PunisherValues:
     mixed: dict[tuple[int, int, int], npt.NDArray[np.float64]] = field(default_factory=dict)
     stage_games: int = 0
     non_saddle: int = 0
-    _mixed_keys: dict[int, npt.NDArray[np.int64]] = field(default_factory=dict, repr=False, compare=False)
+    _mixed_keys: dict[int, tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]] = field(
+        default_factory=dict, repr=False, compare=False)
 
     def strategy(self, t: int, s: int, q: int) -> dict[tuple[int, ...], float]:
         """τ[j] at (t, s, q): the coalition's distribution over its joint actions."""
@@ -90,18 +91,35 @@ class PunisherValues:
         with a pure strategy come first, in input order, then the mixed ones, in input order, each
         with the actions of its support (probability > 1e-12) in increasing order."""
         s, q = np.asarray(s, dtype=np.int64), np.asarray(q, dtype=np.int64)
-        keys = self._mixed_keys.get(t)
-        if keys is None:
-            nq = self.next_q.shape[0]
-            keys = self._mixed_keys[t] = np.array(sorted(si * nq + qi for tt, si, qi in self.mixed if tt == t), dtype=np.int64)
-        is_mixed = np.isin(s * self.next_q.shape[0] + q, keys) if len(keys) else np.zeros(len(s), dtype=bool)
+        keys, strategies = self._mixed_at(t)
+        code = s * self.next_q.shape[0] + q
+        at = np.minimum(np.searchsorted(keys, code), max(len(keys) - 1, 0))
+        is_mixed = keys[at] == code if len(keys) else np.zeros(len(s), dtype=bool)
         pure = np.flatnonzero(~is_mixed)
-        pos, act, prob = [pure], [self.pure[t, s[pure], q[pure]]], [np.ones(len(pure))]
-        for i in np.flatnonzero(is_mixed).tolist():
-            y = self.mixed[(t, int(s[i]), int(q[i]))]
-            sup = np.flatnonzero(y > _SUPPORT_TOL)
-            pos.append(np.full(len(sup), i, dtype=np.int64)), act.append(sup), prob.append(y[sup])
-        return np.concatenate(pos), np.concatenate(act).astype(np.int64), np.concatenate(prob).astype(np.float64)
+        mixed = np.flatnonzero(is_mixed)
+        row, col = np.nonzero(strategies[at[mixed]] > _SUPPORT_TOL)  # by state, then action
+        pos = np.concatenate([pure, mixed[row]])
+        act = np.concatenate([self.pure[t, s[pure], q[pure]], col]).astype(np.int64)
+        prob = np.concatenate([np.ones(len(pure)), strategies[at[mixed][row], col]]).astype(np.float64)
+        return pos, act, prob
+
+    def _mixed_at(self, t: int) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.float64]]:
+        """The mixed strategies of step t: their codes s·|Q_j| + q, sorted, and the strategies in that
+        order, one row each (computed for every t at the first call)."""
+        if not self._mixed_keys:
+            nq, width = self.next_q.shape[0], len(self.coalition_actions)
+            by_t: dict[int, list[tuple[int, npt.NDArray[np.float64]]]] = {tt: [] for tt in range(len(self.pure))}
+            for (tt, si, qi), y in self.mixed.items():
+                by_t.setdefault(tt, []).append((si * nq + qi, y))
+            for tt, entries in by_t.items():
+                entries.sort(key=lambda entry: entry[0])
+                keys = np.array([k for k, _ in entries], dtype=np.int64)
+                rows = np.array([y for _, y in entries], dtype=np.float64).reshape(len(entries), width)
+                self._mixed_keys[tt] = (keys, rows)
+        found = self._mixed_keys.get(t)
+        if found is None:  # a step past the horizon: nothing mixed
+            found = (np.zeros(0, dtype=np.int64), np.zeros((0, len(self.coalition_actions))))
+        return found
 
 
 def solve_deviated_game(
