@@ -186,7 +186,7 @@ def support_graph(model: EmpiricalGame, policy: DeterministicPolicy, rms: Sequen
     alpha: Callable[[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]], npt.NDArray[np.int64]]
     if isinstance(policy, IndexablePolicy):  # σ and α on arrays, memory ids the policy's own
         ix = policy.indexed(states)
-        memories.extend(ix.memory(i) for i in range(ix.num_memories))
+        memories.extend(map(ix.memory, range(ix.num_memories)))
         first, sigma, alpha = ix.first(0), ix.action, ix.advance
     else:
         ids: dict[Hashable, int] = {}

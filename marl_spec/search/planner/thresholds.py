@@ -38,19 +38,21 @@ def best_other(w: npt.NDArray[np.float64], action_sizes: Sequence[int], j: int) 
     if sizes[j] < 2:
         return np.full(w.shape, -np.inf)
     lead = w.shape[:-1]
-    v = w.reshape(*lead, *sizes)
-    axis = len(lead) + j
-    own = _own_index(v.shape, axis)
-    arg1 = np.expand_dims(np.argmax(v, axis=axis), axis)
-    top1 = np.max(v, axis=axis, keepdims=True)
-    top2 = np.max(np.where(arg1 == own, -np.inf, v), axis=axis, keepdims=True)  # second best
-    return np.where(own == arg1, top2, top1).reshape(w.shape)
-
-
-def _own_index(shape: tuple[int, ...], axis: int) -> npt.NDArray[np.int64]:
-    view = [1] * len(shape)
-    view[axis] = shape[axis]
-    return np.arange(shape[axis]).reshape(view)
+    v = np.moveaxis(w.reshape(*lead, *sizes), len(lead) + j, 0)  # j's action first
+    out = np.empty(w.shape)
+    out_j = np.moveaxis(out.reshape(*lead, *sizes), len(lead) + j, 0)
+    # the maximum over a'_j ≠ a_j is the larger of the maxima over a'_j < a_j and over a'_j > a_j
+    n_j = sizes[j]
+    before = [v[0]]
+    for k in range(1, n_j - 1):
+        before.append(np.maximum(before[-1], v[k]))
+    after = v[n_j - 1].copy()
+    out_j[n_j - 1] = before[n_j - 2]
+    for k in range(n_j - 2, 0, -1):
+        np.maximum(before[k - 1], after, out=out_j[k])
+        np.maximum(after, v[k], out=after)
+    out_j[0] = after
+    return out
 
 def incentive_thresholds(
     model: EmpiricalGame, layers: Sequence[Layer], tops: Sequence[PunisherValues], samples: npt.NDArray[np.float64],

@@ -27,6 +27,7 @@ from marl_spec.policy_schema import seal
 from marl_spec.search import Candidate, high_nash_search, punishment_strategy, verify_candidate
 from marl_spec.search.planned_policy import PLAN_VERSION, PlanTables
 from marl_spec.search.planner import PlannerConfig, plan_candidates
+from marl_spec.search.planner.thresholds import best_other
 from marl_spec.spectrl.predicates import Atom
 from marl_spec.spectrl.reward_machine import reward_machine
 
@@ -438,3 +439,17 @@ def test_indexed_plan_follows_the_promise_plans_exception() -> None:
     cands, games = _plan(game, PROMISE_SPECS, model, margin=0.04)
     assert cands[0].policy.tables.exception_plan
     _check_indexed(model, games, cands)
+
+
+@pytest.mark.parametrize("sizes", [(5, 5), (2, 3), (3, 2, 4), (2,)])
+def test_best_other_is_the_best_other_action_of_the_agent(sizes: tuple[int, ...]) -> None:
+    rng = np.random.default_rng(0)
+    joint = list(itertools.product(*(range(k) for k in sizes)))
+    w = rng.integers(0, 3, size=(6, len(joint))).astype(np.float64)  # ties between actions
+    w[rng.random(w.shape) < 0.1] = -np.inf
+    for j in range(len(sizes)):
+        want = np.array([[max((w[r, b] for b, other in enumerate(joint)
+                               if other[j] != a[j] and all(other[k] == a[k] for k in range(len(sizes)) if k != j)),
+                              default=-np.inf) for a in joint] for r in range(len(w))])
+        np.testing.assert_array_equal(best_other(w, sizes, j), want)
+
