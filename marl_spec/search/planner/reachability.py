@@ -90,10 +90,14 @@ def layer_transitions(model: EmpiricalGame, layer: Layer, num_next: int) -> sp.c
     lens = ptr[(layer.s + 1) * num_a] - lo
     at = ranges(lo, lens)
     row_lens = np.diff(ptr).reshape(num_s, num_a)[layer.s].ravel()
-    indptr = np.zeros(len(row_lens) + 1, dtype=np.int64)
+    # int32 indices where they fit, as the CSR constructor would choose (given int32, it has nothing to check)
+    index = np.int32 if max(len(at), layer.child_of.size, num_next) < 2**31 else np.int64
+    indptr = np.zeros(len(row_lens) + 1, dtype=index)
     np.cumsum(row_lens, out=indptr[1:])
-    cols = layer.child_of.ravel()[np.repeat(layer.group * num_s, lens) + matrix.indices[at]]
-    return sp.csr_matrix((matrix.data[at].astype(np.float64), cols, indptr), shape=(len(row_lens), num_next))
+    child_of = layer.child_of.ravel().astype(index)
+    cols = child_of[np.repeat((layer.group * num_s).astype(index), lens) + matrix.indices[at].astype(index)]
+    data = np.asarray(matrix.data[at], dtype=np.float64)
+    return sp.csr_matrix((data, cols, indptr), shape=(len(row_lens), num_next))
 
 
 def same_transitions(layer: Layer, nxt: Layer) -> bool:
