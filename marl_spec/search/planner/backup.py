@@ -197,17 +197,13 @@ class Backup:
         assert child.values is not None and child.low is not None and child.canon is not None
         pairs = _Pairs.of(step, nodes, expect, upper, num_a)
         count, count_up = self._promise_counts(step.r, pairs)
-        welfare = self._welfare(pairs, count)  # (O, P)
         bad_p, bad_o = self._to_repair(pairs, count, count_up)
         item = edge = opt = np.zeros(0, dtype=np.int64)
+        repaired: tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.float64]]
+        repaired = (item, item, np.zeros(0))
         if len(bad_p):
-            item, edge, opt = self._repair(step, pairs, bad_p, bad_o, welfare, basis, scale)
-        # the best action per (node, option) (ties: the lowest joint-action index), each node's actions
-        # contiguous per option
-        wel = welfare.reshape(num_o, len(nodes), num_a)
-        best_on = wel.max(axis=2)  # (O, M)
-        choose = np.ascontiguousarray(np.argmax(wel >= best_on[:, :, None] - 1e-12, axis=2).T)  # (M, O)
-        best = np.ascontiguousarray(best_on.T)
+            item, edge, opt, repaired = self._repair(step, pairs, bad_p, bad_o, basis, scale)
+        best, choose = self._best_actions(pairs, count, repaired, len(nodes))
         ok_node = np.isfinite(best)
         # the chosen plans' values: option 0 on every child, plus the swaps of repaired pairs
         chosen = nodes[:, None] * num_a + choose  # global chosen pairs
@@ -239,14 +235,32 @@ class Backup:
             count_up[b] = self._counts(pairs.upper[:, j] + 1e-12, rj, distinct)
         return count, count_up
 
-    def _welfare(self, pairs: _Pairs, count: npt.NDArray[np.int64]) -> npt.NDArray[np.float64]:
-        """Per option and pair, shape (O, P): r + γ Ê[objective] where the pair keeps the constraints and
-        the option's promise with option 0 on every child, else −∞."""
-        welfare = np.empty((len(self.targets), len(pairs.pairs)))
+    def _best_actions(
+        self, pairs: _Pairs, count: npt.NDArray[np.int64],
+        repaired: tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.float64]], num_m: int,
+    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.int64]]:
+        """Per node and option (M, O): the best welfare over the node's actions and the first action that
+        attains it within 1e-12 (−∞ and action 0 where none is feasible). A pair's welfare for an option is
+        r + γ Ê[objective] where it keeps the constraints and the option's promise with option 0 on every
+        child, the knapsack's where ``repaired`` lists (option, local pair, welfare), else −∞; each option's
+        welfare is made, written and reduced on its own (one array of |P| at a time)."""
+        num_o, num_a = len(self.targets), self.num_a
         kept = self.gamma * np.where(pairs.ok, pairs.pw0, -np.inf) + pairs.rsum
-        welfare[0] = np.where(pairs.ok, kept, -np.inf)
-        welfare[1:] = np.where(count[self.opt_agent] > self.opt_rank[:, None], welfare[0][None, :], -np.inf)
-        return welfare
+        kept = np.where(pairs.ok, kept, -np.inf)
+        rep_o, rep_p, rep_v = repaired
+        best = np.empty((num_m, num_o))
+        choose = np.empty((num_m, num_o), dtype=np.int64)
+        for o in range(num_o):
+            if o == 0:
+                welfare = kept.copy()
+            else:
+                welfare = np.where(count[self.opt_agent[o - 1]] > self.opt_rank[o - 1], kept, -np.inf)
+            mine = rep_o == o
+            welfare[rep_p[mine]] = rep_v[mine]
+            per_node = welfare.reshape(num_m, num_a)
+            best[:, o] = top = per_node.max(axis=1)
+            choose[:, o] = np.argmax(per_node >= top[:, None] - 1e-12, axis=1)
+        return best, choose
 
     def _to_repair(
         self, pairs: _Pairs, count: npt.NDArray[np.int64], count_up: npt.NDArray[np.int64]
@@ -268,10 +282,11 @@ class Backup:
 
     def _repair(
         self, step: _Step, pairs: _Pairs, bad_p: npt.NDArray[np.int64], bad_o: npt.NDArray[np.int64],
-        welfare: npt.NDArray[np.float64], basis: npt.NDArray[np.float64], scale: npt.NDArray[np.float64],
-    ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]]:
-        """The knapsack on the (pair, option) ``bad_p``, ``bad_o``: their deficits max(θ^j, w − r^j) − Ê[J^j],
-        the welfare of those repaired written into ``welfare``; returns the swaps (item, edge, option)."""
+        basis: npt.NDArray[np.float64], scale: npt.NDArray[np.float64],
+    ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64],
+               tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.float64]]]:
+        """The knapsack on the (pair, option) ``bad_p``, ``bad_o``: their deficits max(θ^j, w − r^j) − Ê[J^j].
+        Returns the swaps (item, edge, option) and the repaired (option, pair, welfare)."""
         self.stats["infeasible_pairs"] += len(bad_p)
         theta, ex = pairs.theta, pairs.expect
         need = theta[bad_p] - ex[bad_p]
@@ -284,8 +299,8 @@ class Backup:
         loss, item, edge, opt = repair(glob, need, step.trans, step.child, self.config, basis, scale[glob],
                                        1.0 - step.lam_objective[glob])
         ok = np.isfinite(loss)
-        welfare[bad_o[ok], bad_p[ok]] = self.gamma * (pairs.pw0[bad_p[ok]] - loss[ok]) + pairs.rsum[bad_p[ok]]
-        return item, edge, opt
+        value = self.gamma * (pairs.pw0[bad_p[ok]] - loss[ok]) + pairs.rsum[bad_p[ok]]
+        return item, edge, opt, (bad_o[ok], bad_p[ok], value)
 
     def _exceptions(
         self, step: _Step, pairs: _Pairs, loc_p: npt.NDArray[np.int64], own_o: npt.NDArray[np.int64],
