@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import numbers
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 from .errors import GameCapabilityError, GameModelError, MarlSpecError, PredicateArgumentError, SpecError
@@ -200,17 +200,26 @@ def check_policy(game: Any, policy: Any, who: str) -> None:
         raise ValueError(f"the policy's agents {theirs!r} are not the game's agents {agents} (in that order)")
 
 
-def check_distribution(dist: Any, what: str, tolerance: float = 1e-6) -> None:
-    """``dist`` is a mapping outcome → probability: non-negative, finite, summing to 1 (±tolerance)."""
+def check_distribution(dist: Any, what: str | Callable[[], str], tolerance: float = 1e-6) -> None:
+    """``dist`` is a mapping outcome → probability: non-negative, finite, summing to 1 (±tolerance).
+
+    ``what`` names the distribution in the error, or makes that name when there is an error (a
+    model's distributions are checked by the thousand, and their names can be long to write).
+    """
     if not isinstance(dist, Mapping) or not dist:
-        raise GameModelError(f"{what} must be a non-empty mapping outcome -> probability, got {dist!r}"[:300])
+        raise GameModelError(f"{_named(what)} must be a non-empty mapping outcome -> probability, got {dist!r}"[:300])
     total = 0.0
     for outcome, prob in dist.items():
         if isinstance(prob, bool) or not isinstance(prob, _NUMBER) or not math.isfinite(prob) or prob < 0:
-            raise GameModelError(f"{what}: probability of {outcome!r} must be a finite number >= 0, got {prob!r}"[:300])
+            raise GameModelError(
+                f"{_named(what)}: probability of {outcome!r} must be a finite number >= 0, got {prob!r}"[:300])
         total += float(prob)
     if abs(total - 1.0) > tolerance:
-        raise GameModelError(f"{what}: probabilities sum to {total:.6g}, not 1"[:300])
+        raise GameModelError(f"{_named(what)}: probabilities sum to {total:.6g}, not 1"[:300])
+
+
+def _named(what: str | Callable[[], str]) -> str:
+    return what() if callable(what) else what
 
 
 def _check_agents(game: Any) -> list[AgentID]:

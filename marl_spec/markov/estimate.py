@@ -219,7 +219,7 @@ def exact_model(sampler: Sampler, *, horizon: int, max_states: int = DEFAULT_MAX
         row_next, row_probs = [], []
         for a in sampler.joint_actions:
             dist = game.transition_distribution(states[s], a)
-            check_distribution(dist, f"{type(game).__name__}.transition_distribution({states[s]!r}, {a!r})")
+            check_distribution(dist, lambda: f"{type(game).__name__}.transition_distribution({states[s]!r}, {a!r})")
             ids, ps = [], []
             for succ, q in dist.items():
                 if q <= 0.0:

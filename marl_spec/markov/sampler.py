@@ -63,7 +63,7 @@ def _checked_model(game: Any) -> Callable[[EnvState, JointActionTuple], Mapping[
 
     def distribution(state: EnvState, joint_action: JointActionTuple) -> Mapping[EnvState, float]:
         dist = game.transition_distribution(state, joint_action)
-        check_distribution(dist, f"{type(game).__name__}.transition_distribution({state!r}, {joint_action!r})")
+        check_distribution(dist, lambda: f"{type(game).__name__}.transition_distribution({state!r}, {joint_action!r})")
         return dist
 
     return distribution
