@@ -101,6 +101,24 @@ class EmpiricalGame:
     ) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.float64]]:
         """Every observed successor of the pairs ``rows`` (row s·|A| + a), row after row and each
         row's successors in increasing state order: (position in ``rows``, successor, P̃(s, a, s'))."""
+        src, at = self._entries(rows)
+        _, successor, probability = self._flat_rows()
+        return src, successor[at], probability[at]
+
+    def successor_states(self, rows: npt.NDArray[np.int64]) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+        """``successors`` without the probabilities: (position in ``rows``, successor)."""
+        src, at = self._entries(rows)
+        return src, self._flat_rows()[1][at]
+
+    def _entries(self, rows: npt.NDArray[np.int64]) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+        """The successors of ``rows`` as (position in ``rows``, entry of the flat rows)."""
+        ptr = self._flat_rows()[0]
+        lo = ptr[rows]
+        sizes = ptr[rows + 1] - lo
+        return np.repeat(np.arange(len(rows), dtype=np.int64), sizes), ranges(lo, sizes)
+
+    def _flat_rows(self) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.float64]]:
+        """Every pair's successors and P̃, row after row: (row offsets, successors, probabilities)."""
         if self._flat is None:
             na = self.num_joint_actions
             nxt = [self.next_states[s][a] for s in range(self.num_states) for a in range(na)]
@@ -108,12 +126,7 @@ class EmpiricalGame:
             ptr = np.zeros(len(nxt) + 1, dtype=np.int64)
             ptr[1:] = np.cumsum([len(x) for x in nxt])
             self._flat = (ptr, np.concatenate(nxt).astype(np.int64), np.concatenate([c / c.sum() for c in cnt]))
-        ptr, nxt_all, prob_all = self._flat
-        lo = ptr[rows]
-        sizes = ptr[rows + 1] - lo
-        src = np.repeat(np.arange(len(rows), dtype=np.int64), sizes)
-        at = ranges(lo, sizes)
-        return src, nxt_all[at], prob_all[at]
+        return self._flat
 
     @property
     def matrix(self) -> sp.csr_matrix:

@@ -284,13 +284,15 @@ def unilateral_deviations(a: int, stride: int, n_j: int) -> list[int]:
     return [base + alt * stride for alt in range(n_j) if alt != own]
 
 def punishment_tables(
-    graph: SupportGraph, model: EmpiricalGame, deviated_values: Sequence[PunisherValues]
-) -> list[dict[tuple[int, int, int], dict[tuple[int, ...], float]]]:
+    graph: SupportGraph, model: EmpiricalGame, deviated_values: Sequence[PunisherValues],
+    states: Sequence[Hashable] | None = None,
+) -> list[dict[tuple[int, Any, int], dict[tuple[int, ...], float]]]:
     """PUNSTRAT: τ[j] on every ⊤ state (t, s, q_j) reachable after a deviation of j from π.
 
     Entry points are the successors of every deviation from the support; the closure runs
     forward under every action of j and the support of the coalition's strategy. The ⊤
-    states of each t are a mask over (s, q_j), advanced in array operations.
+    states of each t are a mask over (s, q_j), advanced in array operations. The tables are keyed
+    by (t, s, q_j) with s the model's state index, or ``states[s]`` when ``states`` is given.
     """
     horizon = model.horizon
     sizes = model.action_sizes
@@ -310,11 +312,12 @@ def punishment_tables(
             dev = [own != alt for alt in range(n_j)]
             rows = np.concatenate([base[d] + alt * stride for alt, d in enumerate(dev)])
             _mark(reached[t + 1], model, rows, np.concatenate([punisher.next_q[qj[d], s[d]] for d in dev]))
-        table: dict[tuple[int, int, int], dict[tuple[int, ...], float]] = {}
+        table: dict[tuple[int, Any, int], dict[tuple[int, ...], float]] = {}
         for t in range(horizon):  # the closure under j's actions and the coalition's strategy
             s, q = np.nonzero(reached[t])
             pos, act, prob = punisher.play(t, s, q)  # every coalition action of τ[j]'s support
-            _strategies(table, t, s, q, pos, act, prob, punisher.coalition_actions)
+            named = s.tolist() if states is None else [states[k] for k in s.tolist()]
+            _strategies(table, t, named, q, pos, act, prob, punisher.coalition_actions)
             base, q_all = s[pos] * n_a + offsets[act], punisher.next_q[q, s][pos]
             rows = np.concatenate([base + alt * stride for alt in range(n_j)])
             _mark(reached[t + 1], model, rows, np.tile(q_all, n_j))
@@ -330,12 +333,12 @@ def _mark(
     num_q = reached.shape[1]
     keys, _ = unique_bounded(rows * num_q + q2, model.num_states * model.num_joint_actions * num_q)
     rows_u, q_u = np.divmod(keys, num_q)
-    src, s2, _ = model.successors(rows_u)
+    src, s2 = model.successor_states(rows_u)
     reached[s2, q_u[src]] = True
 
 
 def _strategies(
-    table: dict[tuple[int, int, int], dict[tuple[int, ...], float]], t: int, s: npt.NDArray[np.int64],
+    table: dict[tuple[int, Any, int], dict[tuple[int, ...], float]], t: int, s: Sequence[Any],
     q: npt.NDArray[np.int64], pos: npt.NDArray[np.int64], act: npt.NDArray[np.int64], prob: npt.NDArray[np.float64],
     actions: Sequence[tuple[int, ...]],
 ) -> None:
@@ -345,6 +348,5 @@ def _strategies(
     bounds = np.searchsorted(pos[order], np.arange(len(s) + 1)).tolist()
     names = [actions[k] for k in act[order].tolist()]
     probs = prob[order].tolist()
-    for i, key in enumerate(zip(itertools.repeat(t), s.tolist(), q.tolist())):
-        lo, hi = bounds[i], bounds[i + 1]
-        table[key] = dict(zip(names[lo:hi], probs[lo:hi]))
+    for key, lo, hi in zip(zip(itertools.repeat(t), s, q.tolist()), bounds[:-1], bounds[1:]):
+        table[key] = {names[lo]: probs[lo]} if hi - lo == 1 else dict(zip(names[lo:hi], probs[lo:hi]))

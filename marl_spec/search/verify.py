@@ -140,7 +140,6 @@ def punishment_strategy(verdict: CandidateVerdict, punishment: PunishmentGames) 
 def nash_policy_of(verdict: CandidateVerdict, punishment: PunishmentGames) -> NashPolicy:
     """π ⋈ τ for a verified candidate, accepted or not (PUNSTRAT's tables on its support; what
     adaptive estimation certifies while it is still refining M̃)."""
-    tables = punishment_tables(verdict.support, punishment.model, punishment.deviated_values)
-    states = punishment.model.states
-    punishments = [{(t, states[s], q): dist for (t, s, q), dist in table.items()} for table in tables]
+    punishments = punishment_tables(verdict.support, punishment.model, punishment.deviated_values,
+                                    punishment.model.states)
     return NashPolicy(verdict.candidate.policy, punishment.machines, punishments)
