@@ -264,6 +264,11 @@ class IndexedPlan:
         key = (layer[has] * n_q + node_q[has]) * n_s + node_state[has]
         order = np.argsort(key)
         self._succ_key, self._succ_id = key[order], np.flatnonzero(has)[order] + 1
+        bound = (len(offsets) + 1) * n_q * n_s  # every key α looks up is below this
+        self._succ_table: np.ndarray | None = None  # key → memory id (0: none), where that table is small
+        if bound <= 16 * len(key) + 2**16:
+            self._succ_table = np.zeros(bound, dtype=np.int64)
+            self._succ_table[self._succ_key] = self._succ_id
         self._prefix = np.concatenate([[-1], (layer[node_of] + 1) * n_q + next_q[node_of]])  # per memory id
         exc_key, exc_id = [], []
         for k, targets in policy._exceptions.items():
@@ -294,8 +299,11 @@ class IndexedPlan:
         ps2 = self._plan_state[s2]
         out = np.zeros(len(m), dtype=np.int64)
         on = np.flatnonzero((m > 0) & (ps2 >= 0))
-        for keys, ids, want in ((self._succ_key, self._succ_id, self._prefix[m[on]] * self._width + ps2[on]),
-                                (self._exc_key, self._exc_id, m[on] * self._width + ps2[on])):
+        lookups = [(self._succ_key, self._succ_id, self._prefix[m[on]] * self._width + ps2[on]),
+                   (self._exc_key, self._exc_id, m[on] * self._width + ps2[on])]
+        if self._succ_table is not None:  # option 0's successors by table, the same ids as the search
+            out[on] = self._succ_table[lookups.pop(0)[2]]
+        for keys, ids, want in lookups:
             if len(keys) == 0:
                 continue
             at = np.minimum(np.searchsorted(keys, want), len(keys) - 1)
