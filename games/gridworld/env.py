@@ -91,6 +91,7 @@ class GridworldEnv(OwnComponentMoves, TabularParallelEnv):
         space = gymnasium.spaces.MultiDiscrete([self.rows, self.cols] * self.n, dtype=np.int64)
         self._setup(self.n, len(MOVES), space, horizon, starts, render_mode)
         self.predicates: dict[str, PredicateFactory] = _make_predicates(self.n, self.rows, self.cols)
+        self._outcome_memo: dict[tuple[Cell, int], dict[Cell, float]] = {}  # (cell, action) → next cells
 
     def _validate_state(self, state: Any) -> State:
         expected = f"a Gridworld state is a tuple of {self.n} cells (row, col), e.g. ((0, 0), (3, 3)); got {state!r}"
@@ -122,13 +123,18 @@ class GridworldEnv(OwnComponentMoves, TabularParallelEnv):
         return (min(max(cell[0] + d_row, 0), self.rows - 1), min(max(cell[1] + d_col, 0), self.cols - 1))
 
     def _agent_outcomes(self, state: State, i: int, action: int) -> dict[Cell, float]:
+        """Agent i's next cell → probability; it reads the agent's own cell only, so each (cell, action)
+        is worked out once (the exact model asks for every pair of cells)."""
         cell = state[i]
-        outcomes: dict[Cell, float] = {}
-        replaced = self.noise / len(MOVES)
-        for actual in range(len(MOVES)):
-            prob = replaced + (1.0 - self.noise if actual == action else 0.0)
-            nxt = self.move(cell, actual)
-            outcomes[nxt] = outcomes.get(nxt, 0.0) + prob
+        outcomes = self._outcome_memo.get((cell, action))
+        if outcomes is None:
+            outcomes = {}
+            replaced = self.noise / len(MOVES)
+            for actual in range(len(MOVES)):
+                prob = replaced + (1.0 - self.noise if actual == action else 0.0)
+                nxt = self.move(cell, actual)
+                outcomes[nxt] = outcomes.get(nxt, 0.0) + prob
+            self._outcome_memo[(cell, action)] = outcomes
         return outcomes
 
     def _observe(self, state: State) -> npt.NDArray[np.int64]:
