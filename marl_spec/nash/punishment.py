@@ -16,6 +16,7 @@ on the same estimated model.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass, field
@@ -24,7 +25,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from ..arrays import unique_rows
+from ..arrays import unique_bounded, unique_rows
 from ..markov.empirical import EmpiricalGame
 from ..policy import INITIAL_MEMORY, DeterministicPolicy, IndexablePolicy, ReadsNext
 from ..progress import ProgressCallback, Steps
@@ -108,7 +109,10 @@ class SupportGraph:
 
     def memories(self) -> int:
         """Number of distinct policy memories reached in M̃ (|M| in the PAC bound of Alg. 5)."""
-        return len(np.unique(np.concatenate(self.memory)))
+        seen = np.zeros(len(self.memory_values), dtype=bool)  # memories are ids into memory_values
+        for layer in self.memory:
+            seen[layer] = True
+        return int(np.count_nonzero(seen))
 
     def _as_lists(self) -> tuple[list[Any], list[Any], list[Any]]:
         if self._lists is None:
@@ -142,12 +146,16 @@ class SupportGraph:
 
 def _ids_by_first_sight(keys: npt.NDArray[np.int64]) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
     """(the position of each distinct key's first occurrence, in order of first occurrence; each
-    key's rank in that order)."""
-    _, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
-    order = np.argsort(first, kind="stable")
+    key's rank in that order). The first occurrences are the least positions per distinct key (one
+    unordered sort, not the stable one ``np.unique(return_index=True)`` needs)."""
+    _, inverse = np.unique(keys, return_inverse=True)
+    inverse = np.asarray(inverse).reshape(-1)
+    first = np.full(int(inverse.max()) + 1 if len(inverse) else 0, len(keys), dtype=np.int64)
+    np.minimum.at(first, inverse, np.arange(len(keys), dtype=np.int64))
+    order = np.argsort(first)  # distinct positions: any sort gives the same order
     rank = np.empty(len(order), dtype=np.int64)
     rank[order] = np.arange(len(order))
-    return first[order], rank[np.asarray(inverse).reshape(-1)]
+    return first[order], rank[inverse]
 
 
 def _combined(columns: Sequence[npt.NDArray[np.int64]], bounds: Sequence[int]) -> npt.NDArray[np.int64]:
@@ -178,7 +186,7 @@ def support_graph(model: EmpiricalGame, policy: DeterministicPolicy, rms: Sequen
     alpha: Callable[[npt.NDArray[np.int64], npt.NDArray[np.int64], npt.NDArray[np.int64]], npt.NDArray[np.int64]]
     if isinstance(policy, IndexablePolicy):  # σ and α on arrays, memory ids the policy's own
         ix = policy.indexed(states)
-        memories.extend(ix.memory(i) for i in range(ix.num_memories))
+        memories.extend(map(ix.memory, range(ix.num_memories)))
         first, sigma, alpha = ix.first(0), ix.action, ix.advance
     else:
         ids: dict[Hashable, int] = {}
@@ -276,13 +284,15 @@ def unilateral_deviations(a: int, stride: int, n_j: int) -> list[int]:
     return [base + alt * stride for alt in range(n_j) if alt != own]
 
 def punishment_tables(
-    graph: SupportGraph, model: EmpiricalGame, deviated_values: Sequence[PunisherValues]
-) -> list[dict[tuple[int, int, int], dict[tuple[int, ...], float]]]:
+    graph: SupportGraph, model: EmpiricalGame, deviated_values: Sequence[PunisherValues],
+    states: Sequence[Hashable] | None = None,
+) -> list[dict[tuple[int, Any, int], dict[tuple[int, ...], float]]]:
     """PUNSTRAT: τ[j] on every ⊤ state (t, s, q_j) reachable after a deviation of j from π.
 
     Entry points are the successors of every deviation from the support; the closure runs
     forward under every action of j and the support of the coalition's strategy. The ⊤
-    states of each t are a mask over (s, q_j), advanced in array operations.
+    states of each t are a mask over (s, q_j), advanced in array operations. The tables are keyed
+    by (t, s, q_j) with s the model's state index, or ``states[s]`` when ``states`` is given.
     """
     horizon = model.horizon
     sizes = model.action_sizes
@@ -293,29 +303,50 @@ def punishment_tables(
         stride, n_j, num_q = strides[j], sizes[j], punisher.next_q.shape[0]
         offsets = punisher.coalition_offsets(sizes)
         reached = np.zeros((horizon + 1, num_s, num_q), dtype=bool)
-
-        def mark(t: int, s: npt.NDArray[np.int64], joint: npt.NDArray[np.int64], q2: npt.NDArray[np.int64]) -> None:
-            src, s2, _ = model.successors(s * n_a + joint)
-            reached[t, s2, q2[src]] = True
-
         for t in range(horizon):  # the entry points: j's deviations from the support at t
             s, qj, a = graph.state[t], graph.machine[t][j], graph.action[t]
             pick, _ = _ids_by_first_sight(_combined([s, a, qj], [num_s, n_a, num_q]))
             s, qj, a = s[pick], qj[pick], a[pick]
             own = (a // stride) % n_j
-            base = a - own * stride
-            for alt in range(n_j):
-                dev = own != alt
-                mark(t + 1, s[dev], base[dev] + alt * stride, punisher.next_q[qj[dev], s[dev]])
-        table: dict[tuple[int, int, int], dict[tuple[int, ...], float]] = {}
+            base = s * n_a + a - own * stride
+            dev = [own != alt for alt in range(n_j)]
+            rows = np.concatenate([base[d] + alt * stride for alt, d in enumerate(dev)])
+            _mark(reached[t + 1], model, rows, np.concatenate([punisher.next_q[qj[d], s[d]] for d in dev]))
+        table: dict[tuple[int, Any, int], dict[tuple[int, ...], float]] = {}
         for t in range(horizon):  # the closure under j's actions and the coalition's strategy
             s, q = np.nonzero(reached[t])
-            q2 = punisher.next_q[q, s]
-            for si, qi in zip(s.tolist(), q.tolist()):
-                table[(t, si, qi)] = punisher.strategy(t, si, qi)
-            pos, act, _ = punisher.play(t, s, q)  # every coalition action of τ[j]'s support
-            s_all, q_all, joint_all = s[pos], q2[pos], offsets[act]
-            for alt in range(n_j):
-                mark(t + 1, s_all, joint_all + alt * stride, q_all)
+            pos, act, prob = punisher.play(t, s, q)  # every coalition action of τ[j]'s support
+            named = s.tolist() if states is None else [states[k] for k in s.tolist()]
+            _strategies(table, t, named, q, pos, act, prob, punisher.coalition_actions)
+            base, q_all = s[pos] * n_a + offsets[act], punisher.next_q[q, s][pos]
+            rows = np.concatenate([base + alt * stride for alt in range(n_j)])
+            _mark(reached[t + 1], model, rows, np.tile(q_all, n_j))
         tables.append(table)
     return tables
+
+
+def _mark(
+    reached: npt.NDArray[np.bool_], model: EmpiricalGame, rows: npt.NDArray[np.int64], q2: npt.NDArray[np.int64]
+) -> None:
+    """``reached[s', q2[i]] = True`` for every successor s' of M̃'s row ``rows[i]`` (each distinct
+    (row, q2) once)."""
+    num_q = reached.shape[1]
+    keys, _ = unique_bounded(rows * num_q + q2, model.num_states * model.num_joint_actions * num_q)
+    rows_u, q_u = np.divmod(keys, num_q)
+    src, s2 = model.successor_states(rows_u)
+    reached[s2, q_u[src]] = True
+
+
+def _strategies(
+    table: dict[tuple[int, Any, int], dict[tuple[int, ...], float]], t: int, s: Sequence[Any],
+    q: npt.NDArray[np.int64], pos: npt.NDArray[np.int64], act: npt.NDArray[np.int64], prob: npt.NDArray[np.float64],
+    actions: Sequence[tuple[int, ...]],
+) -> None:
+    """``table[(t, s[i], q[i])]`` = τ[j] at that state (``PunisherValues.strategy``) for every i, in
+    order, from ``PunisherValues.play``'s flat support (``pos``, ``act``, ``prob``)."""
+    order = np.argsort(pos, kind="stable")  # each state's actions together, in increasing order
+    bounds = np.searchsorted(pos[order], np.arange(len(s) + 1)).tolist()
+    names = [actions[k] for k in act[order].tolist()]
+    probs = prob[order].tolist()
+    for key, lo, hi in zip(zip(itertools.repeat(t), s, q.tolist()), bounds[:-1], bounds[1:]):
+        table[key] = {names[lo]: probs[lo]} if hi - lo == 1 else dict(zip(names[lo:hi], probs[lo:hi]))
