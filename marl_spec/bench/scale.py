@@ -35,6 +35,9 @@ __all__ = ["GAMES", "ScaleGame", "measure", "run_all", "table", "main"]
 POLL = 0.05
 """Seconds between two samples of the resident set."""
 
+REPORT = 5.0
+"""Seconds between two progress lines of a run (the phase and peaks it has reached, read if it is killed)."""
+
 
 @dataclass(frozen=True)
 class ScaleGame:
@@ -89,18 +92,28 @@ class _PhaseMemory:
         self._thread.start()
 
     def __call__(self, phase: str, done: float, total: float) -> None:
+        if phase != self.phase:  # a phase shorter than POLL still gets its sample
+            rss = _resident_gb()
+            self.peak[self.phase] = max(self.peak.get(self.phase, 0.0), rss)
+            self.peak[phase] = max(self.peak.get(phase, 0.0), rss)
         self.phase = phase
 
     def _poll(self) -> None:
+        start = last = time.perf_counter()
         while not self._stop.wait(POLL):
             rss = _resident_gb()
             if rss > self.peak.get(self.phase, 0.0):
                 self.peak[self.phase] = rss
+            if time.perf_counter() - last >= REPORT:  # what a run killed from outside has reached
+                last = time.perf_counter()
+                print(json.dumps({"progress": True, "phase": self.phase, "wall": round(last - start, 1),
+                                  "phase_peak_gb": {k: round(v, 3) for k, v in self.peak.items() if k != "start"}}),
+                      flush=True)
 
     def close(self) -> dict[str, float]:
         self._stop.set()
         self._thread.join()
-        return {k: round(v, 3) for k, v in self.peak.items()}
+        return {k: round(v, 3) for k, v in self.peak.items() if k != "start"}
 
 
 def _resident_gb() -> float:
@@ -142,26 +155,38 @@ def _child(label: str, cap_gb: float, timeout: float) -> dict[str, Any]:
     cmd = [sys.executable, "-m", "marl_spec.bench.scale", "--one", label]
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, preexec_fn=limit, check=False)
-    except subprocess.TimeoutExpired:
-        return {"game": label, "status": f"over the time limit ({timeout:.0f} s)"}
-    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("{")]
+    except subprocess.TimeoutExpired as over:
+        return {"game": label, **_reached(over.stdout), "status": f"over the time limit ({timeout:.0f} s)"}
+    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("{") and '"progress"' not in ln]
     if proc.returncode != 0 or not lines:
         tail = (proc.stderr.strip().splitlines() or ["(no output)"])[-1]
         status = "out of memory" if "MemoryError" in proc.stderr else f"failed: {tail[:200]}"
-        return {"game": label, "status": status}
+        return {"game": label, **_reached(proc.stdout), "status": status}
     return dict(json.loads(lines[-1]))
+
+
+def _reached(stdout: str | bytes | None) -> dict[str, Any]:
+    """The last progress line of a run that did not finish: its phase, wall time and peaks."""
+    text = stdout.decode(errors="replace") if isinstance(stdout, bytes) else (stdout or "")
+    found = [ln for ln in text.splitlines() if ln.startswith('{"progress"')]
+    if not found:
+        return {}
+    last = json.loads(found[-1])
+    peaks = last.get("phase_peak_gb", {})
+    return {"phase": last["phase"], "wall": last["wall"], "phase_peak_gb": peaks,
+            "peak_gb": max(peaks.values(), default=None)}
 
 
 def run_all(labels: Sequence[str], out: Path, *, cap_gb: float, timeout: float) -> list[dict[str, Any]]:
     """Each game of ``labels`` in its own capped process; writes ``out``/scale.json and scale.md."""
-    rows = []
-    for label in labels:
-        rows.append(_child(label, cap_gb, timeout))
-        print(json.dumps(rows[-1]), flush=True)
     command = " ".join(["python -m marl_spec.bench.scale", "--out", str(out), "--games", *labels,
                         "--cap-gb", f"{cap_gb:g}", "--timeout", f"{timeout:g}"])
-    write_json_atomic(out / "scale.json", {"command": command, "runs": rows})
-    write_text_atomic(out / "scale.md", table(rows, command, cap_gb))
+    rows: list[dict[str, Any]] = []
+    for label in labels:  # the files are rewritten after every game: a stopped run keeps what it measured
+        rows.append(_child(label, cap_gb, timeout))
+        print(json.dumps(rows[-1]), flush=True)
+        write_json_atomic(out / "scale.json", {"command": command, "runs": rows})
+        write_text_atomic(out / "scale.md", table(rows, command, cap_gb))
     return rows
 
 
@@ -185,7 +210,8 @@ def table(rows: Sequence[dict[str, Any]], command: str, cap_gb: float) -> str:
               "sampled):", ""]
     for r in rows:
         phases = r.get("phase_peak_gb") or {}
-        lines.append(f"- {r['game']}: " + (", ".join(f"{k} {v:.2f}" for k, v in phases.items()) or "—"))
+        where = f" (stopped in {r['phase']})" if r.get("status") != "ok" and r.get("phase") else ""
+        lines.append(f"- {r['game']}{where}: " + (", ".join(f"{k} {v:.2f}" for k, v in phases.items()) or "—"))
     return "\n".join(lines) + "\n"
 
 

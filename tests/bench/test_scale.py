@@ -24,5 +24,12 @@ def test_a_run_that_does_not_fit_is_reported_with_what_it_reached(tmp_path) -> N
     assert rows[0]["status"] != "ok" and "samples" not in rows[0]
     text = table([{"game": "cars-8", "status": "out of memory", "phase": "estimation", "wall": 12.0,
                    "phase_peak_gb": {"estimation": 11.5}, "peak_gb": 11.9}], "cmd", 12)
-    assert "| out of memory | 12.0 | 11.90 | — | — |" in text and "cars-8: estimation 11.50" in text
+    assert "| out of memory | 12.0 | 11.90 | — | — |" in text and "cars-8 (stopped in estimation): estimation 11.50" in text
     assert set(GAMES) >= {"cars-3", "cars-4", "cars-6", "cars-8", "robots-3"}
+
+
+def test_a_run_stopped_at_the_time_limit_keeps_the_phase_and_memory_it_had_reached(tmp_path) -> None:
+    rows = run_all(["cars-6"], tmp_path, cap_gb=8, timeout=8)
+    assert rows[0]["status"] == "over the time limit (8 s)"
+    assert rows[0]["phase"] and rows[0]["wall"] >= 4 and rows[0]["peak_gb"] > 0
+    assert "over the time limit (8 s)" in (tmp_path / "scale.md").read_text()
