@@ -45,7 +45,8 @@ since Π_i Σ_{c ∈ C_i} u_i(c) is Σ over all products of Π_i u_i. The true P
 so the robust DP's L_j and U_j hold as in ``confidence``. A composed cell is no successor in π's
 support graph, so the support-graph builder (``support_problem``) moves it into the rest cell of
 π's own rows (its bounds added to the rest's) and keeps it in deviation rows, whose ⊤ nodes any
-state of M̃ can reach.
+state of M̃ can reach; the policy such a certificate is of punishes on those nodes too
+(``search.verify.nash_policy_of`` with the sets).
 """
 
 from __future__ import annotations

@@ -283,9 +283,13 @@ def unilateral_deviations(a: int, stride: int, n_j: int) -> list[int]:
     base = a - own * stride
     return [base + alt * stride for alt in range(n_j) if alt != own]
 
+Successors = Callable[[npt.NDArray[np.int64]], tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]]
+"""Given rows s·|A| + a, (position in the rows, successor state) of more successors to reckon with."""
+
+
 def punishment_tables(
     graph: SupportGraph, model: EmpiricalGame, deviated_values: Sequence[PunisherValues],
-    states: Sequence[Hashable] | None = None,
+    states: Sequence[Hashable] | None = None, also: Successors | None = None,
 ) -> list[dict[tuple[int, Any, int], dict[tuple[int, ...], float]]]:
     """PUNSTRAT: τ[j] on every ⊤ state (t, s, q_j) reachable after a deviation of j from π.
 
@@ -293,6 +297,9 @@ def punishment_tables(
     forward under every action of j and the support of the coalition's strategy. The ⊤
     states of each t are a mask over (s, q_j), advanced in array operations. The tables are keyed
     by (t, s, q_j) with s the model's state index, or ``states[s]`` when ``states`` is given.
+    A row's successors are M̃'s, and those ``also`` lists for it (states of M̃ that a certificate
+    reckons with although the row never showed them: the composed cells of factored sets), so
+    that π ⋈ τ punishes wherever the certificate's graph assumes it does.
     """
     horizon = model.horizon
     sizes = model.action_sizes
@@ -311,7 +318,7 @@ def punishment_tables(
             base = s * n_a + a - own * stride
             dev = [own != alt for alt in range(n_j)]
             rows = np.concatenate([base[d] + alt * stride for alt, d in enumerate(dev)])
-            _mark(reached[t + 1], model, rows, np.concatenate([punisher.next_q[qj[d], s[d]] for d in dev]))
+            _mark(reached[t + 1], model, rows, np.concatenate([punisher.next_q[qj[d], s[d]] for d in dev]), also)
         table: dict[tuple[int, Any, int], dict[tuple[int, ...], float]] = {}
         for t in range(horizon):  # the closure under j's actions and the coalition's strategy
             s, q = np.nonzero(reached[t])
@@ -320,21 +327,25 @@ def punishment_tables(
             _strategies(table, t, named, q, pos, act, prob, punisher.coalition_actions)
             base, q_all = s[pos] * n_a + offsets[act], punisher.next_q[q, s][pos]
             rows = np.concatenate([base + alt * stride for alt in range(n_j)])
-            _mark(reached[t + 1], model, rows, np.tile(q_all, n_j))
+            _mark(reached[t + 1], model, rows, np.tile(q_all, n_j), also)
         tables.append(table)
     return tables
 
 
 def _mark(
-    reached: npt.NDArray[np.bool_], model: EmpiricalGame, rows: npt.NDArray[np.int64], q2: npt.NDArray[np.int64]
+    reached: npt.NDArray[np.bool_], model: EmpiricalGame, rows: npt.NDArray[np.int64], q2: npt.NDArray[np.int64],
+    also: Successors | None = None,
 ) -> None:
-    """``reached[s', q2[i]] = True`` for every successor s' of M̃'s row ``rows[i]`` (each distinct
-    (row, q2) once)."""
+    """``reached[s', q2[i]] = True`` for every successor s' of M̃'s row ``rows[i]``, and every one
+    ``also`` lists for it (each distinct (row, q2) once)."""
     num_q = reached.shape[1]
     keys, _ = unique_bounded(rows * num_q + q2, model.num_states * model.num_joint_actions * num_q)
     rows_u, q_u = np.divmod(keys, num_q)
     src, s2 = model.successor_states(rows_u)
     reached[s2, q_u[src]] = True
+    if also is not None:
+        src, s2 = also(rows_u)
+        reached[s2, q_u[src]] = True
 
 
 def _strategies(

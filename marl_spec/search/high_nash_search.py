@@ -275,7 +275,7 @@ def certified_outcome(
             policy = estimate.policy if estimate.policy is not None else policy
             certificate = estimate.certificate
         elif accepted is not None:
-            certificate = _certificate(accepted, estimate, policy, config)
+            policy, certificate = _certificate(accepted, estimate, policy, config)
     verdict = verdict_of(certificate, config.epsilon, accepted=accepted is not None,
                          samples_needed=_samples_needed(certificate, model, config))
     return Outcome(
@@ -448,21 +448,24 @@ def rank_on_model(
 
 
 def _certificate(
-    accepted: CandidateVerdict, estimate: Estimate, policy: JointPolicy, config: SearchConfig
-) -> Certificate | None:
-    """ε̄ of π ⋈ τ from the estimation samples (None when they kept no held-out draws), the sets built
-    as the estimation built them; the robust DP's graph listed from the accepted candidate's support
-    graph (``certificate.support_problem``)."""
+    accepted: CandidateVerdict, estimate: Estimate, policy: NashPolicy, config: SearchConfig
+) -> tuple[NashPolicy, Certificate | None]:
+    """π ⋈ τ and its ε̄ from the estimation samples (None when they kept no held-out draws), the sets
+    built as the estimation built them; the robust DP's graph listed from the accepted candidate's
+    support graph (``certificate.support_problem``). Where the sets have composed cells, τ is
+    rebuilt to cover the ⊤ states they lead to (``verify.nash_policy_of``)."""
     model = estimate.model
     if model.heldout_next is None:
-        return None
+        return policy, None
     if estimate.sets_of is not None:
         sets = estimate.sets_of(model)
     else:
         sets = confidence_sets(model, config.p, max_pairs=config.max_states * model.num_joint_actions)
+    if sets.observed is not None:
+        policy = punishment_strategy(accepted, estimate.punishment, sets)
     problem = robust_problem_of(accepted.support, estimate.punishment, sets, policy)
-    return certify(model, policy, estimate.punishment.machines, p=config.p, sets=sets, problem=problem,
-                   weights=False)  # no sampling follows
+    return policy, certify(model, policy, estimate.punishment.machines, p=config.p, sets=sets, problem=problem,
+                           weights=False)  # no sampling follows
 
 
 def _settings_of(kind: type[Any], name: str, fields: Mapping[str, Any]) -> Any:

@@ -17,7 +17,9 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
+from ..certificate.confidence import ConfidenceSets
 from ..nash.nash_policy import NashPolicy
 from ..nash.punishment import PunishmentGames, SupportGraph, deviation_values, punishment_tables, support_graph
 from ..types import AgentID
@@ -126,20 +128,41 @@ def verify_nash(
     return verdicts
 
 
-def punishment_strategy(verdict: CandidateVerdict, punishment: PunishmentGames) -> NashPolicy:
-    """PUNSTRAT: π ⋈ τ for an accepted verdict, τ[j] keyed by (t, snapshot, q_j).
+def punishment_strategy(
+    verdict: CandidateVerdict, punishment: PunishmentGames, sets: ConfidenceSets | None = None
+) -> NashPolicy:
+    """PUNSTRAT: π ⋈ τ for an accepted verdict, τ[j] keyed by (t, snapshot, q_j) (``nash_policy_of``).
 
     Raises:
         ValueError: the verdict was not accepted.
     """
     if not verdict.accepted:
         raise ValueError("PUNSTRAT needs an accepted candidate; this verdict rejected it")
-    return nash_policy_of(verdict, punishment)
+    return nash_policy_of(verdict, punishment, sets)
 
 
-def nash_policy_of(verdict: CandidateVerdict, punishment: PunishmentGames) -> NashPolicy:
+def nash_policy_of(
+    verdict: CandidateVerdict, punishment: PunishmentGames, sets: ConfidenceSets | None = None
+) -> NashPolicy:
     """π ⋈ τ for a verified candidate, accepted or not (PUNSTRAT's tables on its support; what
-    adaptive estimation certifies while it is still refining M̃)."""
+    adaptive estimation certifies while it is still refining M̃).
+
+    With the confidence sets a certificate of the policy uses, τ[j] also covers the ⊤ states
+    their composed cells lead to (``ConfidenceSets.observed``): the certificate's graph
+    (``certificate.support_problem``) punishes a deviator there, so the policy must too."""
+    also = None if sets is None or sets.observed is None else _composed_successors(sets)
     punishments = punishment_tables(verdict.support, punishment.model, punishment.deviated_values,
-                                    punishment.model.states)
+                                    punishment.model.states, also)
     return NashPolicy(verdict.candidate.policy, punishment.machines, punishments)
+
+
+def _composed_successors(sets: ConfidenceSets) -> Callable[[npt.NDArray[np.int64]], tuple[Any, Any]]:
+    """For rows s·|A| + a: (position in the rows, successor) of each of their composed cells."""
+    composed = ~np.asarray(sets.observed, dtype=bool)
+
+    def successors(rows: npt.NDArray[np.int64]) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+        pos, cell = sets.cells_of(rows)
+        pick = composed[cell]
+        return pos[pick], sets.cells[cell[pick]]
+
+    return successors

@@ -355,3 +355,39 @@ def verified_on_an_estimate(
         Candidate("test", 0, HashedPlan(seed, actions), 0.0, {}), punishment, epsilon=0.05, delta=0.01
     )
     return punishment, verdict, confidence_sets(model, 0.05)
+
+
+class PairHashedPlan(HashedPlan):
+    """``HashedPlan`` on the pair states of ``FactoredTableGame`` (state (x0, x1) read as 10·x0 + x1)."""
+
+    def read_first(self, memory: Hashable, state: Any) -> Hashable:
+        return super().read_first(memory, 10 * int(state[0]) + int(state[1]))
+
+    def action_index(self, memory: Hashable, state: Any) -> int:
+        return super().action_index(memory, 10 * int(state[0]) + int(state[1]))
+
+    def action(self, memory: Hashable, state: Any) -> tuple[int, ...]:
+        return self.joint_actions[self.action_index(memory, state)]
+
+    def advance(self, memory: Hashable, state: Any, next_state: Any) -> Hashable:
+        return super().advance(memory, state, 10 * int(next_state[0]) + int(next_state[1]))
+
+
+def verified_on_a_factored_estimate(seed: int, base: int) -> tuple[PunishmentGames, CandidateVerdict, ConfidenceSets]:
+    """``verified_on_an_estimate`` on a ``FactoredTableGame`` (four parts per agent, a rare outcome),
+    with the factored sets of its draws: few draws per pair leave products of factor cells that no
+    pair showed, so the sets have composed cells."""
+    from marl_spec.certificate.factored import factored_confidence_sets
+
+    game = FactoredTableGame(seed, parts=4, horizon=4, rare=0.03)
+    sampler = Sampler(game, rng=np.random.default_rng(seed))
+    log = sampler.log_draws()
+    with sampler.phase("estimation"):
+        model = bfs_estimate(sampler, samples_per_pair=base, horizon=game.horizon, split=heldout_split(base),
+                             levels=(base,))
+    specs = game.specs()
+    punishment = PunishmentGames.solve(model, [reward_machine(specs[a]) for a in game.possible_agents], ZeroSumSolver())
+    verdict = verify_candidate(
+        Candidate("test", 0, PairHashedPlan(seed, 2), 0.0, {}), punishment, epsilon=0.05, delta=0.01
+    )
+    return punishment, verdict, factored_confidence_sets(model, log, game, 0.05, seed=seed)

@@ -16,7 +16,7 @@ from marl_spec.certificate.support_problem import robust_problem_of
 from marl_spec.nash.punishment import PunishmentGames
 from marl_spec.search.verify import nash_policy_of
 
-from .random_games import verified_on_an_estimate
+from .random_games import verified_on_a_factored_estimate, verified_on_an_estimate
 
 
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -38,6 +38,31 @@ def test_the_robust_graph_listed_from_the_support_graph_gives_the_forward_pass_b
         np.testing.assert_allclose(got.pair_weight, want.pair_weight, atol=1e-9)
     for want, got in zip(verification_occupancy(generic, sets), verification_occupancy(listed, sets)):
         np.testing.assert_allclose(np.asarray(got), np.asarray(want), atol=1e-12)
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), base=st.sampled_from([5, 12, 40]))
+def test_with_composed_cells_the_listed_graph_bounds_what_pi_join_tau_does(seed: int, base: int) -> None:
+    """On factored sets with composed cells (successors no pair showed), π ⋈ τ built for those sets
+    punishes wherever the listed graph assumes it does, so the listed bounds hold for that very
+    policy: U_j at least, and L_j at most, what the forward pass over the policy gives (the listed
+    graph moves π's own composed cells into the rest cell, where the forward pass follows the
+    policy there). Without composed cells the two are equal (the property above)."""
+    punishment, verdict, sets = verified_on_a_factored_estimate(seed, base)
+    model, machines = punishment.model, punishment.machines
+    policy = nash_policy_of(verdict, punishment, sets)
+    generic = RobustProblem.build(model, sets, policy)
+    listed = robust_problem_of(verdict.support, punishment, sets, policy)
+    for want, got in zip(robust_bounds(model, sets, policy, machines, problem=generic, weights=False),
+                         robust_bounds(model, sets, policy, machines, problem=listed, weights=False)):
+        assert got.deviation >= want.deviation - 1e-12
+        assert got.on_policy <= want.on_policy + 1e-12
+
+
+def test_composed_cells_occur_in_the_factored_test_games() -> None:
+    """(The property above is not vacuous: its games' sets do have composed cells.)"""
+    _, _, sets = verified_on_a_factored_estimate(3, 5)
+    assert sets.observed is not None and (~sets.observed).sum() > 0
 
 
 @settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])

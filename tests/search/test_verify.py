@@ -96,3 +96,34 @@ def test_punstrat_needs_an_accepted_verdict_and_keys_tau_by_state(setting: Setti
             assert 0 <= t < punishment.model.horizon and state in states
             assert 0 <= q < punishment.machines[j].num_states
             assert sum(dist.values()) == pytest.approx(1.0) and all(len(c) == 1 for c in dist)
+
+
+@pytest.mark.parametrize(("seed", "base"), [(9, 12), (15, 12)])
+def test_pi_join_tau_punishes_on_every_state_a_composed_cell_leads_to(seed: int, base: int) -> None:
+    """Given factored sets, τ[j]'s tables are closed under their composed cells too: from every ⊤
+    state (t, s, q_j) in the table, every action of j against τ[j]'s support and every composed
+    successor s' of that pair lead to a ⊤ state in the table (the certificate's graph punishes
+    there); without the sets, some of them are missing."""
+    from tests.certificate.random_games import verified_on_a_factored_estimate
+
+    punishment, verdict, sets = verified_on_a_factored_estimate(seed, base)
+    model = punishment.model
+    with_sets, without = nash_policy_of(verdict, punishment, sets), nash_policy_of(verdict, punishment)
+    composed = ~np.asarray(sets.observed)
+    index = {x: k for k, x in enumerate(model.states)}
+    missing_without = 0
+    for j, (table, punisher) in enumerate(zip(with_sets.punishments, punishment.deviated_values)):
+        for (t, state, q), dist in table.items():
+            if t + 1 >= model.horizon:
+                continue
+            s = index[state]
+            q2 = int(punisher.next_q[q, s])
+            for coalition in dist:
+                for a_j in range(model.action_sizes[j]):
+                    f = s * model.num_joint_actions + model.joint_action_index((*coalition[:j], a_j, *coalition[j:]))
+                    for c in range(int(sets.ptr[f]), int(sets.ptr[f + 1])):
+                        if composed[c]:
+                            key = (t + 1, model.states[int(sets.cells[c])], q2)
+                            assert key in table
+                            missing_without += key not in without.punishments[j]
+    assert missing_without > 0

@@ -307,7 +307,7 @@ class _Rounds:
         if self.budget == "verify" and r < self.limits.rounds:
             return this
         punish = robust_punishment_games(self.games, this.sets, self.solver) if self.robust else self.games
-        policy = nash_policy_of(this.verdict, punish)
+        policy = nash_policy_of(this.verdict, punish, this.sets)
         problem = robust_problem_of(this.verdict.support, punish, this.sets, policy)
         # the last round's pair weights would only say where to sample after it
         cert = certify(self.model, policy, self.machines, p=self.p, sets=this.sets, problem=problem,
