@@ -141,7 +141,7 @@ def measure(label: str, seed: int = 0) -> dict[str, Any]:
         out.update(status="out of memory", phase=memory.phase)
     out["wall"] = round(time.perf_counter() - start, 2)
     out["phase_peak_gb"] = memory.close()
-    out["peak_gb"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6, 3)
+    out["peak_gb"] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024 / 1e9, 3)  # (KiB on Linux)
     return out
 
 
