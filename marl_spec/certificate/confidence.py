@@ -100,7 +100,7 @@ class ConfidenceSets:
     Attributes:
         ptr: pair i's cells are ``cells[ptr[i]:ptr[i+1]]``, by increasing successor.
         cells: successor state ids of the cells (observed successors, and composed ones: ``observed``).
-        lower / upper: the Clopper-Pearson bounds of each observed cell.
+        lower / upper: the bounds of each cell (Clopper-Pearson; products of them for factored sets).
         rest_lower / rest_upper: the bounds of each pair's rest cell (every other successor).
         heldout: held-out draws per pair.
         alpha: per pair, the failure probability of each side of each of its cells.

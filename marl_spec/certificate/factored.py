@@ -342,13 +342,24 @@ def factored_confidence_sets(
         src, succ, _ = model.successors(np.arange(model.num_states * model.num_joint_actions, dtype=np.int64))
         observed = None
     lo, hi, fr, inside = _joint_cells(tables, pair_factor[src], state_part[succ])
+    products = _cell_products(tables, pair_factor)
     if layout is None:
         keep = np.flatnonzero(inside)
         src, succ, lo, hi, fr = src[keep], succ[keep], lo[keep], hi[keep], fr[keep]
-        more = _composed_cells(tables, pair_factor, state_part, src, succ, hi, model.num_states)
+        more = _composed_cells(tables, pair_factor, state_part, (src, succ, hi), products, model.num_states)
         if len(more[0]):
             src, succ, lo, hi, fr, observed = _merged((src, succ, lo, hi, fr), more)
-    return _joint_sets(tables, pair_factor, src, succ, lo, hi, fr, observed, factors, p)
+    return _joint_sets(tables, pair_factor, products, src, succ, lo, hi, fr, observed, factors, p)
+
+
+def _cell_products(
+    tables: list[tuple[npt.NDArray[np.float64], ...]], pair_factor: npt.NDArray[np.int64]
+) -> npt.NDArray[np.float64]:
+    """Per pair, Π_i Σ_{c ∈ C_i} u_i(c): the upper bounds of all products of its factors' cells, summed."""
+    products = np.ones(len(pair_factor))
+    for i, table in enumerate(tables):
+        products *= table[6][pair_factor[:, i]]  # Σ_cells u of each factor
+    return products
 
 
 def _joint_cells(
@@ -376,25 +387,24 @@ showed in its rest cell (sound, only looser)."""
 
 def _composed_cells(
     tables: list[tuple[npt.NDArray[np.float64], ...]], pair_factor: npt.NDArray[np.int64],
-    state_part: npt.NDArray[np.int64], src: npt.NDArray[np.int64], succ: npt.NDArray[np.int64],
-    hi: npt.NDArray[np.float64], num_states: int,
+    state_part: npt.NDArray[np.int64], shown: tuple[npt.NDArray[Any], ...], products: npt.NDArray[np.float64],
+    num_states: int,
 ) -> tuple[npt.NDArray[Any], ...]:
     """The composed cells (module docstring): per pair, every product of its factors' cells that the
     pair never showed but whose parts are those of a state of M̃, as (pair, state, Π l, Π u, Π f).
 
     Distinct states have distinct parts (``FactoredTransitions.state_parts``), so such a product is
     exactly one successor, with probability Π_i P_i(c_i) ∈ [Π l_i, Π u_i]. Only pairs whose cells'
-    products leave mass unexplained by their joint cells are looked at."""
+    products leave mass unexplained by their joint cells (``shown``: pair, successor, Π u) are looked at."""
     empty = tuple(np.zeros(0, dtype=t) for t in (np.int64, np.int64, float, float, float))
     radix = [max(int(t[0].shape[1]), 1) for t in tables]
     if not tables or math.prod(radix) >= 2**62:
         return empty
+    src, succ, hi = shown
     n_pairs = len(pair_factor)
-    products = np.ones(n_pairs)
     combos = np.ones(n_pairs)
-    for i, (_, _, _, _, _, _, sum_up) in enumerate(tables):
-        products *= sum_up[pair_factor[:, i]]
-        combos *= np.isfinite(tables[i][0]).sum(axis=1)[pair_factor[:, i]]
+    for i, table in enumerate(tables):
+        combos *= np.isfinite(table[0]).sum(axis=1)[pair_factor[:, i]]
     explained = np.bincount(src, weights=hi, minlength=n_pairs)
     shown = np.bincount(src, minlength=n_pairs)
     pairs = np.flatnonzero((products - explained > 1e-12) & (combos > shown) & (combos <= _COMPOSED_PER_PAIR))
@@ -439,21 +449,19 @@ def _merged(
 
 def _joint_sets(
     tables: list[tuple[npt.NDArray[np.float64], ...]], pair_factor: npt.NDArray[np.int64],
-    src: npt.NDArray[np.int64], succ: npt.NDArray[np.int64], lo: npt.NDArray[np.float64],
+    products: npt.NDArray[np.float64], src: npt.NDArray[np.int64], succ: npt.NDArray[np.int64], lo: npt.NDArray[np.float64],
     hi: npt.NDArray[np.float64], fr: npt.NDArray[np.float64], observed: npt.NDArray[np.bool_] | None,
     factors: dict[tuple[int, Hashable], FactorSet], p: float,
 ) -> ConfidenceSets:
     """The ``ConfidenceSets`` of the joint cells (pair ``src``, successor ``succ``, sorted by pair)
-    and of each pair's rest cell (module docstring, Joint sets)."""
+    and of each pair's rest cell (module docstring, Joint sets); ``products``: ``_cell_products``."""
     n_pairs = len(pair_factor)
     rest_hi = np.zeros(n_pairs)
-    products = np.ones(n_pairs)
     heldout = np.full(n_pairs, np.iinfo(np.int64).max, dtype=np.int64)
     alpha = np.ones(n_pairs)
-    for i, (_, _, _, rest, held, alph, sum_up) in enumerate(tables):
+    for i, (_, _, _, rest, held, alph, _) in enumerate(tables):
         gp = pair_factor[:, i]
         rest_hi += rest[gp]
-        products *= sum_up[gp]
         heldout = np.minimum(heldout, held[gp])
         alpha = np.minimum(alpha, alph[gp])
     cells_per = np.bincount(src, minlength=n_pairs)
