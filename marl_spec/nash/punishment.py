@@ -283,6 +283,7 @@ def unilateral_deviations(a: int, stride: int, n_j: int) -> list[int]:
     base = a - own * stride
     return [base + alt * stride for alt in range(n_j) if alt != own]
 
+
 Successors = Callable[[npt.NDArray[np.int64]], tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]]
 """Given rows s·|A| + a, (position in the rows, successor state) of more successors to reckon with."""
 

@@ -45,7 +45,6 @@ from ..markov.sampler import Sampler
 from ..nash.matrix_game import ZeroSumSolver
 from ..nash.nash_policy import NashPolicy
 from ..nash.punishment import PunishmentGames
-from ..policy import JointPolicy
 from ..rng import as_generator
 from ..spectrl.ast import Spec
 from ..spectrl.reward_machine import reward_machine
